@@ -1,0 +1,3 @@
+"""slidingmodes: sliding-mode control of constrained mechanical multibody systems."""
+
+__version__ = "0.1.0"

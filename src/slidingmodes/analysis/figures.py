@@ -1,0 +1,45 @@
+"""Figure helpers (matplotlib, Agg backend, PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def pyplot() -> Any:
+    """matplotlib.pyplot with the non-interactive Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def decimate(n: int, max_points: int = 20000) -> slice:
+    """A slice that keeps at most ``max_points`` evenly spaced samples of ``n``."""
+    step = max(1, n // max_points)
+    return slice(None, None, step)
+
+
+def shade(ax: Any, t: FloatArray, mask: NDArray[np.bool_], *, color: str = "tab:orange",
+          alpha: float = 0.15, label: str | None = None) -> None:
+    """Shade the time intervals where ``mask`` holds."""
+    from .metrics import segments
+
+    first = True
+    for a, b in segments(mask):
+        ax.axvspan(t[a], t[min(b, t.size - 1)], color=color, alpha=alpha, lw=0,
+                   label=label if first else None)
+        first = False
+
+
+def save(fig: Any, path: Path) -> Path:
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    pyplot().close(fig)
+    return path

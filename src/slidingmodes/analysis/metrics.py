@@ -1,0 +1,70 @@
+"""Metric building blocks: pure functions of trajectory arrays.
+
+Scenario metrics are assembled from these; nothing here recomputes the physics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+def rms(x: FloatArray, mask: BoolArray | None = None) -> float:
+    """Root mean square of ``x`` (over ``mask``); NaN if empty."""
+    a = np.asarray(x, dtype=float)
+    if mask is not None:
+        a = a[mask]
+    if a.size == 0:
+        return math.nan
+    return float(np.sqrt(np.mean(a * a)))
+
+
+def max_abs(x: FloatArray, mask: BoolArray | None = None) -> float:
+    a = np.asarray(x, dtype=float)
+    if mask is not None:
+        a = a[mask]
+    return float(np.max(np.abs(a))) if a.size else math.nan
+
+
+def segments(mask: BoolArray) -> list[tuple[int, int]]:
+    """Contiguous runs of True as half-open index intervals [start, stop)."""
+    m = np.asarray(mask, dtype=bool)
+    if m.size == 0:
+        return []
+    d = np.diff(m.astype(np.int8))
+    starts = list(np.flatnonzero(d == 1) + 1)
+    stops = list(np.flatnonzero(d == -1) + 1)
+    if m[0]:
+        starts.insert(0, 0)
+    if m[-1]:
+        stops.append(m.size)
+    return list(zip((int(s) for s in starts), (int(s) for s in stops)))
+
+
+def transitions(x: FloatArray) -> int:
+    """Number of changes of value of a piecewise-constant channel (a mode)."""
+    a = np.asarray(x)
+    return int(np.count_nonzero(a[1:] != a[:-1])) if a.size > 1 else 0
+
+
+def exclude_after(t: FloatArray, events: FloatArray, window: float) -> BoolArray:
+    """Mask that is False within ``window`` seconds after any event time."""
+    keep = np.ones(t.shape, dtype=bool)
+    for te in np.atleast_1d(events):
+        keep &= ~((t >= te) & (t < te + window))
+    return keep
+
+
+def loglog_slope(x: FloatArray, y: FloatArray) -> float:
+    """Least-squares slope of log y against log x (NaN if fewer than two positive points)."""
+    xa = np.asarray(x, dtype=float)
+    ya = np.asarray(y, dtype=float)
+    ok = (xa > 0) & (ya > 0) & np.isfinite(ya)
+    if np.count_nonzero(ok) < 2:
+        return math.nan
+    return float(np.polyfit(np.log(xa[ok]), np.log(ya[ok]), 1)[0])

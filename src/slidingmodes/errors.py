@@ -1,0 +1,82 @@
+"""Exceptions and warnings of slidingmodes.
+
+One root, :class:`SlidingModesError`; every subclass also derives from the natural built-in so
+callers can catch either. Each error carries its evidence (the field, the value given, what is
+allowed) and its message names the fix.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from typing import Any
+
+
+class SlidingModesError(Exception):
+    """Root of every error raised by slidingmodes."""
+
+
+class ParameterError(SlidingModesError, ValueError):
+    """A parameter is out of its allowed range or of the wrong type.
+
+    Attributes:
+        field: dotted name of the parameter (``"T"``, ``"controller.D"``).
+        value: the value that was given.
+        allowed: human-readable description of the allowed values, with unit.
+    """
+
+    def __init__(self, field: str, value: Any, allowed: str, *, hint: str = "") -> None:
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        msg = f"parameter '{field}' = {value!r} is not allowed: expected {allowed}"
+        if hint:
+            msg += f"; {hint}"
+        super().__init__(msg)
+
+
+class UnknownNameError(SlidingModesError, KeyError):
+    """A name (scenario, parameter, frame, robot, law ...) does not exist.
+
+    The message lists the valid names, nearest match first.
+    """
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = sorted(valid)
+        self.suggestions = nearest_first(name, self.valid)
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        listing = ", ".join(self.suggestions) if self.suggestions else "(none)"
+        return f"unknown {self.kind} '{self.name}'; valid {self.kind}s: {listing}"
+
+
+class ModelError(SlidingModesError, RuntimeError):
+    """A model cannot be built or evaluated (missing file, inconsistent dimensions, ...)."""
+
+
+class ConfigError(SlidingModesError, ValueError):
+    """A scenario description (file or dictionary) is invalid."""
+
+
+class SlidingModesWarning(UserWarning):
+    """Base category of the warnings of slidingmodes."""
+
+
+class RankLossWarning(SlidingModesWarning):
+    """A priority level lost rank: it is solved with a damped inverse on its deficient directions."""
+
+
+class FaultWarning(SlidingModesWarning):
+    """A run-time fault (non-finite measurement or command) was caught and handled."""
+
+
+def nearest_first(name: str, valid: Iterable[str]) -> list[str]:
+    """Return ``valid`` sorted with the closest matches to ``name`` first."""
+    valid = list(valid)
+    close = difflib.get_close_matches(name, valid, n=len(valid), cutoff=0.0)
+    # get_close_matches with cutoff 0 returns all in similarity order; keep stable for ties
+    seen = set(close)
+    return close + [v for v in sorted(valid) if v not in seen]

@@ -1,0 +1,150 @@
+"""The force-limited position manifold of the paper's PZT experiment (Sec. II-D, physics notes C.2).
+
+Position mode (alpha = 0):  sigma = G dx + dx',     dx = x - x_r
+Force mode   (alpha = 1):  sigma = G dx + dx' - theta_F,  theta_F = theta_Feq - eta_F D_F sigma_F,
+                            sigma_F = F_e - F_r, theta_Feq = G dx - x_r'
+                       =>   sigma = x' + eta_F D_F (F_e - F_r)        (admittance-type force manifold)
+
+On sigma = 0 in force mode sigma_F' = -k_e eta_F D_F sigma_F: the force converges to F_r with the
+pole -eta_F D_F k_e, whatever k_e is, and the motion gives way. alpha is a force *limit*, not
+"alpha = 1 whenever in contact" (which would push the stack past x_r for a high F_r). The mode
+logic, with hysteresis delta_x:
+
+    enter force mode when F_e >= F_r and x_r >= x - delta_x / 2
+    leave force mode when x_r <= x - delta_x   (reference retracted below the limited position)
+
+The x_r condition on entry stops sensor noise on F_e from toggling the mode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+from ..references import Constant, Reference
+from .base import ChannelSpec, Context, Manifold, ManifoldEval, error_rate
+from .tracking import ERROR_RATES, TaskMap
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class _ForceLimitState:
+    mode: int = 0
+    e_prev: FloatArray | None = None
+    sigma_pos_prev: float | None = None
+    sigma_force_prev: float | None = None
+
+
+class ForceLimitedTracking(Manifold):
+    """Position tracking with a force limit and hysteretic mode logic (1-D task).
+
+    Args:
+        task: 1-D task map (the stack position x [m]).
+        reference: position reference x_r(t) [m].
+        G: manifold slope C [1/s] (paper: 800).
+        force_signal: name of the measured contact force signal [N].
+        F_r: force limit [N], a constant or a 1-D Reference.
+        eta_F: force-manifold compliance [m/N] (paper: 0.25 um/N = 2.5e-7 m/N).
+        D_F: force-manifold gain [1/s] (paper: 1900); eta_F D_F [m/(N s)] is the admittance.
+        delta_x: mode-switch hysteresis [m] (20 nm).
+        error_rate: ``"difference"`` (backward difference of the error) or ``"velocity"``.
+    """
+
+    def __init__(
+        self,
+        task: TaskMap,
+        reference: Reference,
+        G: float,
+        *,
+        force_signal: str,
+        F_r: float | Reference,
+        eta_F: float,
+        D_F: float,
+        delta_x: float = 20e-9,
+        error_rate: str = "difference",
+        name: str = "x",
+    ) -> None:
+        if task.dim != 1 or reference.dim != 1:
+            raise ParameterError("task", task.dim, "a 1-D task and reference")
+        for fname, val, allowed in (
+            ("G", G, "G > 0 [1/s]"),
+            ("eta_F", eta_F, "eta_F > 0 [m/N]"),
+            ("D_F", D_F, "D_F > 0 [1/s]"),
+        ):
+            if not (val > 0) or not math.isfinite(val):
+                raise ParameterError(fname, val, allowed)
+        if not (delta_x >= 0):
+            raise ParameterError("delta_x", delta_x, "delta_x >= 0 [m]")
+        if error_rate not in ERROR_RATES:
+            raise ParameterError("error_rate", error_rate, f"one of {ERROR_RATES}")
+        self.task = task
+        self.reference = reference
+        self.G = float(G)
+        self.force_signal = force_signal
+        self.F_r: Reference = F_r if isinstance(F_r, Reference) else Constant([float(F_r)])
+        self.eta_F = float(eta_F)
+        self.D_F = float(D_F)
+        self.delta_x = float(delta_x)
+        self.error_rate = error_rate
+        self.name = name
+        self.dim = 1
+
+    def new_state(self) -> _ForceLimitState:
+        return _ForceLimitState()
+
+    def evaluate(self, ctx: Context, state: Any) -> ManifoldEval:
+        te = self.task.compute(ctx)
+        r, rd, rdd = self.reference.evaluate(ctx.t)
+        e = self.task.error(te.x, r)
+        ed = error_rate(e, state.e_prev, te.J, ctx.v, rd, ctx.dt, self.error_rate)
+        state.e_prev = e
+        F = float(np.asarray(ctx.signals[self.force_signal]).ravel()[0])
+        Fr, Frd, _ = self.F_r.evaluate(ctx.t)
+        x = float(te.x[0])
+        xr = float(r[0])
+        # mode logic (physics notes C.2)
+        if state.mode == 0:
+            if F >= Fr[0] and xr >= x - 0.5 * self.delta_x:
+                state.mode = 1
+        elif xr <= x - self.delta_x:
+            state.mode = 0
+        k = self.eta_F * self.D_F
+        sigma_pos = self.G * float(e[0]) + float(ed[0])
+        sigma_force = float(ed[0]) + float(rd[0]) + k * (F - float(Fr[0]))
+        if state.mode == 1:
+            sigma = sigma_force
+            drift = -k * float(Frd[0])  # F_e' is unknown: left to the estimate
+            prev = state.sigma_force_prev
+        else:
+            sigma = sigma_pos
+            drift = self.G * float(ed[0]) + float(te.Jdot_v[0]) - float(rdd[0])
+            prev = state.sigma_pos_prev
+        state.sigma_pos_prev = sigma_pos
+        state.sigma_force_prev = sigma_force
+        channels = {
+            "force_mode": float(state.mode),
+            f"e_{self.name}_0": float(e[0]),
+            "sigma_F": F - float(Fr[0]),
+            "F_r": float(Fr[0]),
+        }
+        return ManifoldEval(
+            np.array([sigma]),
+            te.J,
+            np.array([drift]),
+            sigma_prev=None if prev is None else np.array([prev]),
+            channels=channels,
+        )
+
+    def channel_specs(self) -> dict[str, ChannelSpec]:
+        return {
+            "force_mode": ChannelSpec("1", "force-limited mode alpha (0 position, 1 force)"),
+            f"e_{self.name}_0": ChannelSpec(self.task.unit, "position error x - x_r (measured)"),
+            "sigma_F": ChannelSpec("N", "force error F_e - F_r (measured)"),
+            "F_r": ChannelSpec("N", "force limit F_r"),
+        }

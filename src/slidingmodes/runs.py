@@ -1,0 +1,93 @@
+"""Run folders: what a run leaves on disk.
+
+A run folder holds ``metrics.json`` (the metrics), ``run.json`` (scenario, parameters, units,
+versions, seed, wall time), ``trajectory.parquet`` (one column per scalar channel, SI units,
+with units and meanings in the file's metadata), any study tables (``<name>.parquet``) and the
+figures (``*.png``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import platform
+from pathlib import Path
+from typing import Any
+
+from .scenarios.base import RunResult, Scenario
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if hasattr(x, "item") and callable(x.item):  # numpy scalars
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the libraries a run depends on."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for pkg in ("slidingmodes", "numpy", "scipy", "numba", "pin", "mujoco", "matplotlib"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def new_run_dir(base: Path, scenario: str) -> Path:
+    """A fresh folder ``base/<scenario>-<UTC timestamp>[-n]``."""
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
+    d = base / f"{scenario}-{stamp}"
+    i = 1
+    while d.exists():
+        d = base / f"{scenario}-{stamp}-{i}"
+        i += 1
+    return d
+
+
+def write_run(
+    scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True
+) -> dict[str, Path]:
+    """Write a run folder (see module docstring); returns the written files by role."""
+    outdir.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    m = outdir / "metrics.json"
+    m.write_text(json.dumps(_jsonable(result.metrics), indent=2, sort_keys=False) + "\n")
+    paths["metrics"] = m
+    info = {
+        "scenario": result.scenario,
+        "params": _jsonable(result.params.model_dump()),
+        "param_units": {r["name"]: r["unit"] for r in scenario.describe()},
+        "metric_specs": {
+            k: {"unit": s.unit, "description": s.description}
+            for k, s in result.metric_specs.items()
+        },
+        "versions": versions(),
+        "seed": _jsonable(getattr(result.params, "seed", None)),
+        "wall_time_s": result.wall_time,
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "extra": _jsonable(result.extra),
+    }
+    r = outdir / "run.json"
+    r.write_text(json.dumps(info, indent=2) + "\n")
+    paths["run"] = r
+    tp = outdir / "trajectory.parquet"
+    result.trajectory.to_parquet(tp)
+    paths["trajectory"] = tp
+    for name, table in result.tables.items():
+        p = outdir / f"{name}.parquet"
+        table.to_parquet(p)
+        paths[name] = p
+    if figures:
+        for i, f in enumerate(scenario.figures(result, outdir)):
+            paths[f"figure{i}"] = f
+    return paths

@@ -1,0 +1,93 @@
+"""Fixed-step integrators of the simulator: one clear Python reference and a compiled fast path.
+
+Both integrate y' = f(t, y, u) with the command u held constant (zero-order hold) over ``n``
+classical RK4 steps of size ``h``. The compiled version takes a numba ``rhs(t, y, u, p, dy)``
+selected by an integer identifier (numba caches module-level functions only, and calling a
+first-class function argument costs several microseconds per call); the tests compare it against
+the reference.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from ..plants.axis import axis_rhs
+from ..plants.piezo import pzt_rhs
+
+FloatArray = NDArray[np.float64]
+
+
+def rk4_reference(
+    f: Callable[[float, FloatArray, FloatArray], FloatArray],
+    y: FloatArray,
+    t: float,
+    u: FloatArray,
+    h: float,
+    n: int,
+    record: FloatArray | None = None,
+) -> FloatArray:
+    """n RK4 steps of f from (t, y) with u held; fills ``record[i]`` with the state after step i."""
+    y = np.array(y, dtype=float)
+    for i in range(n):
+        k1 = f(t, y, u)
+        k2 = f(t + 0.5 * h, y + 0.5 * h * k1, u)
+        k3 = f(t + 0.5 * h, y + 0.5 * h * k2, u)
+        k4 = f(t + h, y + h * k3, u)
+        y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        t = t + h
+        if record is not None:
+            record[i] = y
+    return y
+
+
+#: identifiers of the compiled right-hand sides known to :func:`compiled_rhs`
+RHS_PZT = 0
+RHS_AXIS = 1
+
+
+@nb.njit(cache=True)
+def compiled_rhs(kind, t, y, u, p, dy):  # type: ignore[no-untyped-def]
+    """Dispatch to a compiled rhs by identifier (numba cannot cache first-class functions).
+
+    A new compiled world adds its rhs here under a new identifier.
+    """
+    if kind == RHS_PZT:
+        pzt_rhs(t, y, u, p, dy)
+    elif kind == RHS_AXIS:
+        axis_rhs(t, y, u, p, dy)
+    else:
+        raise ValueError("unknown compiled rhs")
+
+
+@nb.njit(cache=True)
+def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):  # type: ignore[no-untyped-def]
+    """Compiled twin of :func:`rk4_reference` for the rhs with identifier ``kind``."""
+    m = y.size
+    y = y.copy()
+    k1 = np.empty(m)
+    k2 = np.empty(m)
+    k3 = np.empty(m)
+    k4 = np.empty(m)
+    tmp = np.empty(m)
+    for i in range(n):
+        compiled_rhs(kind, t, y, u, p, k1)
+        for j in range(m):
+            tmp[j] = y[j] + 0.5 * h * k1[j]
+        compiled_rhs(kind, t + 0.5 * h, tmp, u, p, k2)
+        for j in range(m):
+            tmp[j] = y[j] + 0.5 * h * k2[j]
+        compiled_rhs(kind, t + 0.5 * h, tmp, u, p, k3)
+        for j in range(m):
+            tmp[j] = y[j] + h * k3[j]
+        compiled_rhs(kind, t + h, tmp, u, p, k4)
+        for j in range(m):
+            y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        t = t + h
+        if do_record:
+            for j in range(m):
+                record[i, j] = y[j]
+    return y

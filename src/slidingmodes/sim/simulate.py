@@ -1,0 +1,307 @@
+"""The sampled-data simulator.
+
+The simulator owns time. Three periods, each a multiple of the next:
+
+* the control period T_c: the controller runs at t_k = k T_c on the measurements of that instant
+  and its command is held (zero-order hold) until t_{k+1};
+* the sensor periods: each sensor samples the world's true signals at its own period (a divisor
+  of T_c) with its noise, quantization and averaging;
+* the integration step h: the plant and environment are integrated with fixed RK4 steps.
+
+The controller never reads the world's state: it gets a :class:`Measurement` built by the sensors.
+Continuous-time controllers (``period=None``) are evaluated inside the integrator instead, on ideal
+measurements (:func:`simulate_continuous`).
+
+A run returns one :class:`Trajectory` with the world's true signals, the measurements
+(``<name>_meas``) and the controller's channels, recorded at every control instant
+(``record="control"``) or at every integration step (``record="integration"``; controller
+channels then hold their value over each period).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..control.controller import Measurement, SlidingModeController
+from ..errors import ParameterError
+from ..manifolds.base import ChannelSpec
+from .sensors import Sensor, SensorBank
+from .trajectory import Trajectory
+from .world import World
+
+FloatArray = NDArray[np.float64]
+
+ProgressFn = Callable[[float], None]
+
+
+def _ratio(big: float, small: float, what: str, field: str) -> int:
+    r = big / small
+    n = round(r)
+    if n < 1 or abs(r - n) > 1e-6 * max(1.0, r):
+        raise ParameterError(
+            field, small, f"a period that divides the {what} ({big:g} s) an integer number of times"
+        )
+    return int(n)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The periods of a sampled-data run (validated).
+
+    Args:
+        control_period: T_c [s].
+        integration_step: h [s]; must divide every sensor period.
+        duration: simulated time [s]; rounded down to whole control periods.
+    """
+
+    control_period: float
+    integration_step: float
+    duration: float
+
+    def __post_init__(self) -> None:
+        for field, val in (
+            ("control_period", self.control_period),
+            ("integration_step", self.integration_step),
+            ("duration", self.duration),
+        ):
+            if not (val > 0) or not math.isfinite(val):
+                raise ParameterError(field, val, f"{field} > 0 [s]")
+
+
+def _sensor_schedule(sensors: Sequence[Sensor], timing: Timing) -> tuple[int, list[list[int]]]:
+    """Integration steps per base tick, and for each base tick in a control period the sensors
+    that sample."""
+    Tc = timing.control_period
+    periods = [s.period if s.period is not None else Tc for s in sensors]
+    base = min(periods) if periods else Tc
+    n_ticks = _ratio(Tc, base, "control period", "sensor period")
+    n_sub = _ratio(base, timing.integration_step, "sensor period", "integration_step")
+    due: list[list[int]] = [[] for _ in range(n_ticks)]
+    for i, (s, p) in enumerate(zip(sensors, periods)):
+        every = _ratio(p, base, "smallest sensor period", f"sensors[{s.label}].period")
+        _ratio(Tc, p, "control period", f"sensors[{s.label}].period")
+        for j in range(n_ticks):
+            if (j + 1) % every == 0:
+                due[j].append(i)
+    return n_sub, due
+
+
+def _measured_specs(sensors: Sequence[Sensor], world_specs: dict[str, ChannelSpec]):
+    specs = {}
+    for s in sensors:
+        base = world_specs.get(s.signal) or world_specs.get(f"{s.signal}_0")
+        unit = base.unit if base else ""
+        specs[f"{s.label}_meas"] = ChannelSpec(unit, f"measured {s.signal} (as the controller saw it)")
+    return specs
+
+
+def _flatten(prefix: str, arr: FloatArray) -> dict[str, FloatArray]:
+    a = np.asarray(arr, dtype=float)
+    if a.ndim == 1:
+        return {prefix: a}
+    return {f"{prefix}_{i}": a[:, i] for i in range(a.shape[1])}
+
+
+def simulate(
+    world: World,
+    controller: SlidingModeController,
+    sensors: Sequence[Sensor],
+    timing: Timing,
+    *,
+    seed: int = 0,
+    tau_init: ArrayLike | None = None,
+    record: str = "control",
+    progress: ProgressFn | None = None,
+    compiled: bool = True,
+    meta: dict[str, Any] | None = None,
+) -> Trajectory:
+    """Run a sampled-data closed loop (see module docstring).
+
+    Args:
+        world: the simulated plant and environment.
+        controller: a discrete-time controller (its period must equal ``timing.control_period``).
+        sensors: what the controller measures.
+        timing: control period, integration step and duration.
+        seed: seed of the sensor noise (each sensor draws from its own stream).
+        tau_init: generalized force applied before t = 0 (seeds the estimate).
+        record: ``"control"`` or ``"integration"`` (see module docstring).
+        progress: called with the fraction done, about 200 times per run.
+        compiled: use the world's compiled integrator when it has one (False: reference path).
+    """
+    if record not in ("control", "integration"):
+        raise ParameterError("record", record, "'control' or 'integration'")
+    Tc = timing.control_period
+    if controller.period is None:
+        raise ParameterError(
+            "controller.period", None, "a discrete-time controller (use simulate_continuous)"
+        )
+    if abs(controller.period - Tc) > 1e-12 * Tc:
+        raise ParameterError(
+            "control_period", Tc, f"the controller's period ({controller.period:g} s)"
+        )
+    n_sub, due = _sensor_schedule(sensors, timing)
+    n_ticks = len(due)
+    h = timing.integration_step
+    n_ctrl = int(math.floor(timing.duration / Tc + 1e-9))
+    if n_ctrl < 1:
+        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    bank = SensorBank(sensors, seed)
+    y = world.initial_state()
+    fine = record == "integration"
+    per_ctrl = n_ticks * n_sub
+    n_rows = n_ctrl if not fine else 1 + n_ctrl * per_ctrl
+    Y = np.empty((n_rows, world.n_state))
+    T = np.empty(n_rows)
+
+    def sample_all(t: float, yy: FloatArray, which: Sequence[int]) -> None:
+        bank.sample(t, world.sample(t, yy), which)
+
+    sample_all(0.0, y, range(len(sensors)))
+    meas_signals = bank.read()
+    meas0 = Measurement(0.0, meas_signals)
+    controller.reset(meas0, tau_init)
+
+    keys: list[str] | None = None
+    C: FloatArray | None = None
+    meas_names = [s.label for s in sensors]
+    meas_buf: dict[str, FloatArray] = {}
+    report_every = max(1, n_ctrl // 200)
+    if fine:
+        Y[0] = y
+        T[0] = 0.0
+    for k in range(n_ctrl):
+        t = k * Tc
+        out = controller.step(Measurement(t, meas_signals))
+        if keys is None:
+            keys = list(out.channels)
+            C = np.full((n_ctrl, len(keys)), np.nan)
+            for nm in meas_names:
+                meas_buf[nm] = np.full((n_ctrl, np.asarray(meas_signals[nm]).size), np.nan)
+        ch = out.channels
+        C[k] = [ch.get(key, math.nan) for key in keys]  # type: ignore[index]
+        for nm in meas_names:
+            meas_buf[nm][k] = meas_signals[nm]
+        if not fine:
+            Y[k] = y
+            T[k] = t
+        u = out.u
+        tj = t
+        for j in range(n_ticks):
+            if fine:
+                r0 = 1 + k * per_ctrl + j * n_sub
+                rec = Y[r0 : r0 + n_sub]
+                y = world.integrate(y, tj, u, h, n_sub, rec, compiled=compiled)
+                T[r0 : r0 + n_sub] = tj + h * np.arange(1, n_sub + 1)
+            else:
+                y = world.integrate(y, tj, u, h, n_sub, compiled=compiled)
+            tj = t + (j + 1) * n_sub * h
+            if due[j]:
+                sample_all(tj, y, due[j])
+        meas_signals = bank.read()
+        if progress is not None and (k % report_every == 0 or k == n_ctrl - 1):
+            progress((k + 1) / n_ctrl)
+    if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked
+        raise RuntimeError("no control step was taken")
+    # assemble the trajectory
+    if fine:
+        idx = np.concatenate([[0], np.repeat(np.arange(n_ctrl), per_ctrl)])
+    else:
+        idx = np.arange(n_ctrl)
+    channels: dict[str, FloatArray] = {"t": T}
+    for name, arr in world.signals(T, Y).items():
+        channels.update(_flatten(name, arr))
+    for nm, arr in meas_buf.items():
+        vals = arr[idx]
+        channels.update(_flatten(f"{nm}_meas", vals if vals.shape[1] > 1 else vals[:, 0]))
+    for j, key in enumerate(keys):
+        channels[key] = C[idx, j]
+    specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time")}
+    specs.update(world.signal_specs())
+    specs.update(_measured_specs(sensors, specs))
+    specs.update(controller.channel_specs(world.n_u))
+    m = dict(meta or {})
+    m.update(
+        {
+            "control_period": Tc,
+            "integration_step": h,
+            "duration": n_ctrl * Tc,
+            "seed": seed,
+            "record": record,
+        }
+    )
+    return Trajectory(channels, specs, m)
+
+
+def simulate_continuous(
+    world: World,
+    controller: SlidingModeController,
+    *,
+    duration: float,
+    integration_step: float,
+    measure: Callable[[dict[str, FloatArray]], dict[str, FloatArray]] | None = None,
+    tau_init: ArrayLike | None = None,
+    record_every: int = 1,
+    meta: dict[str, Any] | None = None,
+) -> Trajectory:
+    """Continuous-time control: the controller is evaluated at every RK4 stage on ideal
+    measurements (the world's true signals, renamed by ``measure`` if given), with its observer
+    states integrated together with the world. Python reference integrator only.
+    """
+    h = float(integration_step)
+    if not (h > 0):
+        raise ParameterError("integration_step", h, "integration_step > 0 [s]")
+    if controller.period is not None:
+        raise ParameterError("controller.period", controller.period, "None (continuous time)")
+    n_steps = int(math.floor(duration / h + 1e-9))
+    ny = world.n_state
+
+    def meas_at(t: float, y: FloatArray) -> Measurement:
+        sig = {k: np.atleast_1d(v[0]) for k, v in world.signals(np.array([t]), y[None, :]).items()}
+        return Measurement(t, measure(sig) if measure else sig)
+
+    y = world.initial_state()
+    z = np.asarray(controller.continuous_init(meas_at(0.0, y), tau_init), dtype=float)
+    nz = z.size
+
+    def f(t: float, s: FloatArray) -> tuple[FloatArray, dict[str, float]]:
+        yy, zz = s[:ny], s[ny:]
+        u, zdot, ch = controller.continuous_output(meas_at(t, yy), zz)
+        return np.concatenate([world.derivative(t, yy, u), zdot]), ch
+
+    s = np.concatenate([y, z])
+    rows_t: list[float] = []
+    rows_y: list[FloatArray] = []
+    rows_c: list[dict[str, float]] = []
+    t = 0.0
+    for i in range(n_steps + 1):
+        k1, ch = f(t, s)
+        if i % record_every == 0:
+            rows_t.append(t)
+            rows_y.append(s[:ny].copy())
+            rows_c.append(ch)
+        if i == n_steps:
+            break
+        k2, _ = f(t + 0.5 * h, s + 0.5 * h * k1)
+        k3, _ = f(t + 0.5 * h, s + 0.5 * h * k2)
+        k4, _ = f(t + h, s + h * k3)
+        s = s + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        t = (i + 1) * h
+    T = np.asarray(rows_t)
+    Y = np.asarray(rows_y)
+    channels: dict[str, FloatArray] = {"t": T}
+    for name, arr in world.signals(T, Y).items():
+        channels.update(_flatten(name, arr))
+    for key in rows_c[0]:
+        channels[key] = np.asarray([c.get(key, math.nan) for c in rows_c])
+    specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time")}
+    specs.update(world.signal_specs())
+    specs.update(controller.channel_specs(world.n_u))
+    m = dict(meta or {})
+    m.update({"integration_step": h, "duration": n_steps * h, "continuous": True, "nz": nz})
+    return Trajectory(channels, specs, m)
