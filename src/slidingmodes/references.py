@@ -105,15 +105,15 @@ class Sinusoid(Reference):
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         if self.offset.size == 1:  # scalar fast path, same values
-            w = float(self.omega[0])
-            a = float(self.amplitude[0])
-            arg1 = w * t + float(self.phase[0])
+            w1 = float(self.omega[0])
+            a1 = float(self.amplitude[0])
+            arg1 = w1 * t + float(self.phase[0])
             c1 = math.cos(arg1)
             s1 = math.sin(arg1)
             return (
-                np.array([float(self.offset[0]) + a * c1]),
-                np.array([-a * w * s1]),
-                np.array([-a * w * w * c1]),
+                np.array([float(self.offset[0]) + a1 * c1]),
+                np.array([-a1 * w1 * s1]),
+                np.array([-a1 * w1 * w1 * c1]),
             )
         arg = self.omega * t + self.phase
         c = np.cos(arg)

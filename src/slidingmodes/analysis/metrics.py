@@ -37,13 +37,13 @@ def segments(mask: BoolArray) -> list[tuple[int, int]]:
     if m.size == 0:
         return []
     d = np.diff(m.astype(np.int8))
-    starts = list(np.flatnonzero(d == 1) + 1)
-    stops = list(np.flatnonzero(d == -1) + 1)
+    starts: list[int] = [int(i) for i in np.flatnonzero(d == 1) + 1]
+    stops: list[int] = [int(i) for i in np.flatnonzero(d == -1) + 1]
     if m[0]:
         starts.insert(0, 0)
     if m[-1]:
         stops.append(m.size)
-    return list(zip((int(s) for s in starts), (int(s) for s in stops)))
+    return list(zip(starts, stops))
 
 
 def transitions(x: FloatArray) -> int:

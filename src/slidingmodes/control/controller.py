@@ -89,7 +89,7 @@ class _Workspace:
     q_prev: FloatArray | None = None
     t_prev: float | None = None
     v_prev: FloatArray | None = None
-    sigma_prev: list[FloatArray | None] = field(default_factory=list)
+    sigma_prev: list[Any] = field(default_factory=list)
     last_channels: dict[str, float] = field(default_factory=dict)
     rank_loss: list[int] = field(default_factory=list)
     warned: set[str] = field(default_factory=set)
@@ -159,7 +159,9 @@ class SlidingModeController:
         self.nv = model.nv
         self.level_dims = [lv.dim for lv in self.levels]
         names = [m.name for lv in self.levels for m in lv.manifolds]
-        self._tau_names = list(torque_names) if torque_names else [f"tau_{i}" for i in range(self.nv)]
+        self._tau_names = (
+            list(torque_names) if torque_names else [f"tau_{i}" for i in range(self.nv)]
+        )
         self._cmd_names = list(command_names) if command_names else None
         self._initial_velocity = (
             np.zeros(self.nv) if initial_velocity is None else np.asarray(initial_velocity, float)
@@ -366,7 +368,7 @@ class SlidingModeController:
         ws.q_prev = q
         ws.t_prev = t
         ws.v_prev = v
-        ws.sigma_prev = sigmas
+        ws.sigma_prev = list(sigmas)
         ws.last_channels = channels
         ws.first = False
         return ControlOutput(u, channels)

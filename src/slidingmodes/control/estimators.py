@@ -6,6 +6,7 @@ not in the model (friction, hysteresis, contact forces, mass error) is handled b
 
 * :class:`ExactModel` -- d = d_model: the model is taken as complete (analytic tests, or a plant
   whose model is exact).
+* :class:`NoEstimate` -- d = 0: the reaching law alone (the pure relay of physics notes B.2).
 * :class:`EquivalentControlEstimate` -- the low-pass equivalent-control estimate of physics notes
   A.6, ``f_eq_hat = g/(s+g) [f - Lambda s sigma]``, written in acceleration units per level:
   ``d_hat = d_ff + g/(s+g) [sigma' - J P tau - d_ff]``. With ``g = inf`` in discrete time this is
@@ -62,13 +63,13 @@ class Estimator(ABC):
     def check(self, period: float | None) -> None:  # noqa: B027 - optional hook
         """Validate the estimator for a control period (None: continuous time)."""
 
-    def new_state(self) -> dict[str, Any]:
+    def new_state(self) -> dict[Any, Any]:
         return {}
 
     # ---- discrete time -------------------------------------------------------------------
     def joint_update(
-        self, state: dict[str, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
-    ) -> dict[str, Any]:
+        self, state: dict[Any, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
+    ) -> dict[Any, Any]:
         """Joint-level work at the start of a step; returns state updates (not yet applied)."""
         return {}
 
@@ -77,11 +78,11 @@ class Estimator(ABC):
         self,
         i: int,
         lt: LevelTerms,
-        state: dict[str, Any],
-        joint: dict[str, Any],
+        state: dict[Any, Any],
+        joint: dict[Any, Any],
         tau_prev: FloatArray,
         dt: float,
-    ) -> tuple[FloatArray, dict[str, Any]]:
+    ) -> tuple[FloatArray, dict[Any, Any]]:
         """Return ``(d_hat, updates)`` for level ``i``."""
 
     # ---- continuous time -----------------------------------------------------------------
@@ -129,17 +130,38 @@ class ExactModel(Estimator):
         self,
         i: int,
         lt: LevelTerms,
-        state: dict[str, Any],
-        joint: dict[str, Any],
+        state: dict[Any, Any],
+        joint: dict[Any, Any],
         tau_prev: FloatArray,
         dt: float,
-    ) -> tuple[FloatArray, dict[str, Any]]:
+    ) -> tuple[FloatArray, dict[Any, Any]]:
         return -lt.JPn + lt.Ja0 + lt.drift, {}
 
     def continuous_disturbances(
         self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         return [-lt.JPn + lt.Ja0 + lt.drift for lt in level_terms]
+
+
+@dataclass(frozen=True)
+class NoEstimate(Estimator):
+    """d_hat = 0: the reaching law alone (with a relay law, the pure relay tau = -M K sign sigma)."""
+
+    def level_disturbance(
+        self,
+        i: int,
+        lt: LevelTerms,
+        state: dict[Any, Any],
+        joint: dict[Any, Any],
+        tau_prev: FloatArray,
+        dt: float,
+    ) -> tuple[FloatArray, dict[Any, Any]]:
+        return np.zeros_like(lt.sigma), {}
+
+    def continuous_disturbances(
+        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+    ) -> list[FloatArray]:
+        return [np.zeros_like(lt.sigma) for lt in level_terms]
 
 
 @dataclass(frozen=True)
@@ -172,11 +194,11 @@ class EquivalentControlEstimate(Estimator):
         self,
         i: int,
         lt: LevelTerms,
-        state: dict[str, Any],
-        joint: dict[str, Any],
+        state: dict[Any, Any],
+        joint: dict[Any, Any],
         tau_prev: FloatArray,
         dt: float,
-    ) -> tuple[FloatArray, dict[str, Any]]:
+    ) -> tuple[FloatArray, dict[Any, Any]]:
         ff = self._ff(lt)
         ff_prev = state.get(("ff", i), ff)
         dsig = 0.0 if lt.sigma_prev is None else (lt.sigma - lt.sigma_prev) / dt
@@ -230,7 +252,7 @@ class EquivalentControlEstimate(Estimator):
         return np.concatenate(parts) if parts else np.zeros(0)
 
 
-def TaskDisturbanceObserver(g: float, *, feedforward: bool = True) -> EquivalentControlEstimate:  # noqa: N802
+def TaskDisturbanceObserver(g: float, *, feedforward: bool = True) -> EquivalentControlEstimate:
     """The task-level disturbance observer: the equivalent-control estimate with the known drift
     fed forward, so only the unknown disturbance is filtered."""
     return EquivalentControlEstimate(g=g, feedforward=feedforward, include_drift=True)
@@ -256,7 +278,7 @@ class DisturbanceObserver(Estimator):
         _check_gain(self.g, period)
 
     def joint_update(
-        self, state: dict[str, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
+        self, state: dict[Any, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
     ) -> dict[str, Any]:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         v_prev = state.get("v_prev")
@@ -273,11 +295,11 @@ class DisturbanceObserver(Estimator):
         self,
         i: int,
         lt: LevelTerms,
-        state: dict[str, Any],
-        joint: dict[str, Any],
+        state: dict[Any, Any],
+        joint: dict[Any, Any],
         tau_prev: FloatArray,
         dt: float,
-    ) -> tuple[FloatArray, dict[str, Any]]:
+    ) -> tuple[FloatArray, dict[Any, Any]]:
         return -lt.JP @ joint["tau_dis"] + lt.Ja0 + lt.drift, {}
 
     def continuous_size(self, level_dims: list[int], nv: int) -> int:

@@ -18,9 +18,9 @@ may be a posture (joint tracking, all of q).
 Rank loss: A_i is symmetric positive semi-definite. When its smallest eigenvalues fall below
 ``rank_tol`` times the scale of the unprojected J_i P J_i^T (a singular configuration, or a task
 that conflicts with a higher level) the level is solved with a damped inverse ``s / (s^2 + mu^2)``
-(mu = ``damping`` x that scale) and only its well-conditioned directions are removed from the null space. The levels
-above stay exact by construction (C_i lies in their null space). The number of lost directions is
-reported per level.
+(mu = ``damping`` x that scale) and only its well-conditioned directions are removed from the
+null space. The levels above stay exact by construction (C_i lies in their null space). The
+number of lost directions is reported per level.
 """
 
 from __future__ import annotations

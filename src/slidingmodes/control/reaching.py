@@ -196,4 +196,4 @@ def make_law(kind: str, **kw: float) -> ReachingLaw:
     }
     if kind not in table:
         raise UnknownNameError("reaching law", kind, table)
-    return table[kind](**kw)  # type: ignore[arg-type]
+    return table[kind](**kw)

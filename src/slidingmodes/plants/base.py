@@ -58,7 +58,7 @@ class Plant(ABC):
         self, q: FloatArray, v: FloatArray, z: FloatArray, tau: FloatArray, t: float
     ) -> FloatArray:
         """q'' for the total generalized force ``tau`` (actuators minus interaction)."""
-        return np.linalg.solve(self.mass_matrix(q), tau - self.bias(q, v, z, t))
+        return np.asarray(np.linalg.solve(self.mass_matrix(q), tau - self.bias(q, v, z, t)), float)
 
     @abstractmethod
     def initial_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:

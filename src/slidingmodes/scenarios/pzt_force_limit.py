@@ -274,9 +274,10 @@ class PztForceLimit(Scenario):
         shade(a1, t, fm, label="force-limited")
         a1.set_ylabel("position [µm]")
         a1.legend(loc="upper right", fontsize=8)
-        a1.set_title(f"PZT position tracking with force limit $F_r$ = {result.params.F_r:g} N")
+        p: Any = result.params
+        a1.set_title(f"PZT position tracking with force limit $F_r$ = {p.F_r:g} N")
         a2.plot(t, tr["F_e"][s], "tab:red", lw=1.2, label="$F_e$")
-        a2.axhline(result.params.F_r, color="k", ls="--", lw=1, label="$F_r$")
+        a2.axhline(p.F_r, color="k", ls="--", lw=1, label="$F_r$")
         shade(a2, t, fm)
         a2.set_ylabel("contact force [N]")
         a2.set_xlabel("time [s]")

@@ -50,7 +50,7 @@ RHS_AXIS = 1
 
 
 @nb.njit(cache=True)
-def compiled_rhs(kind, t, y, u, p, dy):  # type: ignore[no-untyped-def]
+def compiled_rhs(kind, t, y, u, p, dy):
     """Dispatch to a compiled rhs by identifier (numba cannot cache first-class functions).
 
     A new compiled world adds its rhs here under a new identifier.
@@ -64,7 +64,7 @@ def compiled_rhs(kind, t, y, u, p, dy):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):  # type: ignore[no-untyped-def]
+def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):
     """Compiled twin of :func:`rk4_reference` for the rhs with identifier ``kind``."""
     m = y.size
     y = y.copy()

@@ -109,7 +109,9 @@ class SensorBank:
         for i, s in enumerate(self.sensors):
             if s.average and self._count[i] > 0:
                 acc = self._sum[i]
-                out[s.label] = (acc if acc is not None else np.nan) / self._count[i]
+                out[s.label] = (
+                    acc / self._count[i] if acc is not None else np.full(1, np.nan)
+                )
                 self._sum[i] = None
                 self._count[i] = 0
             else:

@@ -148,7 +148,7 @@ def simulate(
     n_sub, due = _sensor_schedule(sensors, timing)
     n_ticks = len(due)
     h = timing.integration_step
-    n_ctrl = int(math.floor(timing.duration / Tc + 1e-9))
+    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
     if n_ctrl < 1:
         raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
     bank = SensorBank(sensors, seed)
@@ -258,7 +258,7 @@ def simulate_continuous(
         raise ParameterError("integration_step", h, "integration_step > 0 [s]")
     if controller.period is not None:
         raise ParameterError("controller.period", controller.period, "None (continuous time)")
-    n_steps = int(math.floor(duration / h + 1e-9))
+    n_steps = math.floor(duration / h + 1e-9)
     ny = world.n_state
 
     def meas_at(t: float, y: FloatArray) -> Measurement:

@@ -8,7 +8,6 @@ Only the simulator touches a world; the controller sees sensor samples.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray

@@ -1,0 +1,317 @@
+"""Rigid-body plants and models through Pinocchio (URDF files and ``example-robot-data`` robots).
+
+Everything dynamic or kinematic comes from Pinocchio: M(q) (``crba``), b + g
+(``nonLinearEffects``), frame placements, frame Jacobians and their J' v terms.
+
+* :func:`load_robot` -- a robot shipped by ``example-robot-data`` by name (``panda`` with its
+  fingers locked: the 7-DOF arm; ``ur5``; ``double_pendulum``), or :func:`load_urdf` for a file.
+* :class:`RigidBodyPlant` -- the true dynamics (a :class:`Plant`), with optional viscous joint
+  friction, integrated with Pinocchio's ABA.
+* :class:`RigidBodyModel` -- the controller's model (a :class:`ControlModel`); its
+  :class:`ModelState` carries the Pinocchio ``Data`` evaluated at the sample, so task maps can read
+  frame placements, Jacobians and J' v without recomputing kinematics.
+
+Pinocchio pitfall handled here: ``crba``/``nonLinearEffects`` do not update frame placements; the
+model calls ``computeAllTerms`` and ``updateFramePlacements`` at every sample.
+"""
+
+from __future__ import annotations
+
+import os
+import sysconfig
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..control.model import ControlModel, ModelState
+from ..errors import ModelError, ParameterError, UnknownNameError
+from ..manifolds.base import ChannelSpec
+from .base import Plant
+
+FloatArray = NDArray[np.float64]
+
+
+def _pin() -> Any:
+    try:
+        import pinocchio as pin
+    except ImportError as exc:  # pragma: no cover - pin is a dependency
+        raise ModelError("Pinocchio is needed for rigid-body plants: pip install pin") from exc
+    return pin
+
+
+def share_dir() -> Path:
+    """``<site-packages>/cmeel.prefix/share`` (where example-robot-data installs its robots)."""
+    return Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"
+
+
+def robots_dir() -> Path:
+    """The folder of example-robot-data's robot descriptions."""
+    d = share_dir() / "example-robot-data" / "robots"
+    if not d.is_dir():
+        raise ModelError(
+            f"example-robot-data not found under {share_dir()}: pip install example-robot-data"
+        )
+    return d
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot of example-robot-data: its URDF, joints to lock and a home configuration."""
+
+    urdf: str
+    lock: tuple[str, ...] = ()
+    home: tuple[float, ...] | None = None
+
+
+ROBOTS: dict[str, RobotSpec] = {
+    "panda": RobotSpec(
+        "panda_description/urdf/panda.urdf",
+        lock=("panda_finger_joint1", "panda_finger_joint2"),
+        home=(0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398),
+    ),
+    "ur5": RobotSpec(
+        "ur_description/urdf/ur5_robot.urdf",
+        home=(0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0),
+    ),
+    "double_pendulum": RobotSpec("double_pendulum_description/urdf/double_pendulum.urdf"),
+}
+
+
+def load_urdf(
+    path: str | os.PathLike[str],
+    *,
+    package_dirs: Sequence[str | os.PathLike[str]] | None = None,
+    lock_joints: Sequence[str] = (),
+    lock_positions: ArrayLike | None = None,
+) -> Any:
+    """A Pinocchio model from a URDF file, with ``lock_joints`` removed (fixed at
+    ``lock_positions`` or the neutral configuration)."""
+    pin = _pin()
+    p = Path(path)
+    if not p.is_file():
+        raise ModelError(f"URDF file not found: {p}")
+    dirs = [str(d) for d in (package_dirs or [])] + [str(share_dir())]
+    try:
+        model = pin.buildModelFromUrdf(str(p))
+    except Exception as exc:  # Pinocchio raises a plain RuntimeError/ValueError
+        raise ModelError(f"cannot parse URDF {p}: {exc}") from exc
+    del dirs  # meshes are not needed for dynamics
+    if lock_joints:
+        names = list(model.names)
+        ids = []
+        for j in lock_joints:
+            if j not in names:
+                raise UnknownNameError("joint", j, names[1:])
+            ids.append(model.getJointId(j))
+        q_lock = pin.neutral(model) if lock_positions is None else np.asarray(lock_positions)
+        model = pin.buildReducedModel(model, ids, q_lock)
+    return model
+
+
+def load_robot(name: str) -> Any:
+    """The Pinocchio model of an example-robot-data robot by name (see :data:`ROBOTS`)."""
+    if name not in ROBOTS:
+        raise UnknownNameError("robot", name, ROBOTS)
+    spec = ROBOTS[name]
+    return load_urdf(robots_dir() / spec.urdf, lock_joints=spec.lock)
+
+
+def home_configuration(name: str, model: Any) -> FloatArray:
+    spec = ROBOTS.get(name)
+    if spec is not None and spec.home is not None:
+        return np.array(spec.home, dtype=float)
+    return np.asarray(_pin().neutral(model), dtype=float)
+
+
+def frame_names(model: Any) -> list[str]:
+    return [f.name for f in model.frames]
+
+
+def frame_id(model: Any, name: str) -> int:
+    """Index of frame ``name``; :class:`UnknownNameError` listing the frames if none."""
+    if not model.existFrame(name):
+        raise UnknownNameError("frame", name, frame_names(model))
+    return int(model.getFrameId(name))
+
+
+class RigidBodyModel(ControlModel):
+    """The controller's rigid-body model (module docstring).
+
+    Args:
+        model: a Pinocchio ``Model`` (copied; it is never modified).
+        feedforward: ``"full"`` uses b + g from the model as known forces, ``"gravity"`` only g,
+            ``"none"`` nothing (all of it left to the estimator).
+    """
+
+    def __init__(self, model: Any, *, feedforward: str = "full") -> None:
+        pin = _pin()
+        if feedforward not in ("full", "gravity", "none"):
+            raise ParameterError("feedforward", feedforward, "'full', 'gravity' or 'none'")
+        self.pin_model = model.copy()
+        self.data = self.pin_model.createData()
+        self.nq = self.pin_model.nq
+        self.nv = self.pin_model.nv
+        self.feedforward = feedforward
+        self._pin = pin
+        self._zero = np.zeros(self.nv)
+
+    def frame_id(self, name: str) -> int:
+        return frame_id(self.pin_model, name)
+
+    def evaluate(self, q: FloatArray, v: FloatArray) -> ModelState:
+        pin = self._pin
+        m, d = self.pin_model, self.data
+        pin.computeAllTerms(m, d, q, v)
+        pin.updateFramePlacements(m, d)
+        M = np.triu(d.M) + np.triu(d.M, 1).T
+        Minv = np.linalg.inv(M)
+        if self.feedforward == "full":
+            n = d.nle.copy()
+        elif self.feedforward == "gravity":
+            n = pin.computeGeneralizedGravity(m, d, q).copy()
+        else:
+            n = self._zero
+        return ModelState(M, Minv, n, self._zero, q, v, data=d)
+
+    def difference(self, q1: FloatArray, q0: FloatArray) -> FloatArray:
+        return np.asarray(self._pin.difference(self.pin_model, q0, q1), dtype=float)
+
+    # -- kinematics at the evaluated sample (valid until the next evaluate) ---------------
+    def frame_position(self, ms: ModelState, fid: int) -> FloatArray:
+        return np.array(ms.data.oMf[fid].translation)
+
+    def frame_rotation(self, ms: ModelState, fid: int) -> FloatArray:
+        return np.array(ms.data.oMf[fid].rotation)
+
+    def frame_jacobian(self, ms: ModelState, fid: int) -> FloatArray:
+        """6 x nv Jacobian [linear; angular] in LOCAL_WORLD_ALIGNED (world axes at the frame)."""
+        key = ("J", fid)
+        J = ms.cache.get(key)
+        if J is None:
+            pin = self._pin
+            J = pin.getFrameJacobian(
+                self.pin_model, ms.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            ms.cache[key] = J
+        return J
+
+    def frame_bias_acceleration(self, ms: ModelState, fid: int) -> FloatArray:
+        """J' v of the frame (classical acceleration at q'' = 0), [linear; angular], (6,)."""
+        key = ("Jdv", fid)
+        a = ms.cache.get(key)
+        if a is None:
+            pin = self._pin
+            acc = pin.getFrameClassicalAcceleration(
+                self.pin_model, ms.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            a = np.concatenate([acc.linear, acc.angular])
+            ms.cache[key] = a
+        return a
+
+
+class RigidBodyPlant(Plant):
+    """True rigid-body dynamics from Pinocchio (module docstring).
+
+    Args:
+        model: a Pinocchio ``Model`` (copied).
+        q0, v0: initial configuration and velocity (default: neutral, zero).
+        viscous_friction: joint viscous friction [N m s/rad], scalar or (nv,), unknown to the
+            controller's model.
+        name: robot name, for messages.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        q0: ArrayLike | None = None,
+        v0: ArrayLike | None = None,
+        viscous_friction: ArrayLike = 0.0,
+        name: str = "robot",
+    ) -> None:
+        pin = _pin()
+        self._pin = pin
+        self.pin_model = model.copy()
+        self.data = self.pin_model.createData()
+        self.name = name
+        self.nq = self.pin_model.nq
+        self.nv = self.pin_model.nv
+        self.n_u = self.nv
+        self.command_unit = "N m"
+        q0a = pin.neutral(self.pin_model) if q0 is None else np.asarray(q0, dtype=float)
+        v0a = np.zeros(self.nv) if v0 is None else np.asarray(v0, dtype=float)
+        if q0a.shape != (self.nq,):
+            raise ParameterError("q0", q0a.tolist(), f"a configuration of size nq = {self.nq}")
+        if v0a.shape != (self.nv,):
+            raise ParameterError("v0", v0a.tolist(), f"a velocity of size nv = {self.nv}")
+        self.q0 = q0a
+        self.v0 = v0a
+        fr = np.broadcast_to(np.asarray(viscous_friction, dtype=float), (self.nv,)).copy()
+        if np.any(fr < 0):
+            raise ParameterError("viscous_friction", fr.tolist(), "friction >= 0 [N m s/rad]")
+        self.viscous_friction = fr
+
+    @classmethod
+    def from_robot(cls, name: str, **kw: Any) -> RigidBodyPlant:
+        """An example-robot-data robot by name, starting at its home configuration."""
+        model = load_robot(name)
+        kw.setdefault("q0", home_configuration(name, model))
+        return cls(model, name=name, **kw)
+
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike[str], **kw: Any) -> RigidBodyPlant:
+        lock = kw.pop("lock_joints", ())
+        return cls(load_urdf(path, lock_joints=lock), name=Path(path).stem, **kw)
+
+    def frame_id(self, name: str) -> int:
+        return frame_id(self.pin_model, name)
+
+    def mass_matrix(self, q: FloatArray) -> FloatArray:
+        M = self._pin.crba(self.pin_model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def bias(self, q: FloatArray, v: FloatArray, z: FloatArray, t: float) -> FloatArray:
+        nle = self._pin.nonLinearEffects(self.pin_model, self.data, q, v)
+        return np.asarray(nle + self.viscous_friction * v, dtype=float)
+
+    def acceleration(
+        self, q: FloatArray, v: FloatArray, z: FloatArray, tau: FloatArray, t: float
+    ) -> FloatArray:
+        return np.asarray(
+            self._pin.aba(self.pin_model, self.data, q, v, tau - self.viscous_friction * v),
+            dtype=float,
+        )
+
+    def integrate_configuration(self, q: FloatArray, dq: FloatArray) -> FloatArray:
+        """q (+) dq on the configuration manifold."""
+        return np.asarray(self._pin.integrate(self.pin_model, q, dq), dtype=float)
+
+    def initial_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return self.q0.copy(), self.v0.copy(), np.zeros(0)
+
+    def nominal_model(self, *, mass_scale: float = 1.0, feedforward: str = "full",
+                      **errors: Any) -> RigidBodyModel:
+        """The controller's model; ``mass_scale`` scales every link's inertia (model error)."""
+        if errors:
+            raise ParameterError("errors", sorted(errors), "mass_scale, feedforward")
+        if not (mass_scale > 0):
+            raise ParameterError("mass_scale", mass_scale, "mass_scale > 0")
+        m = self.pin_model.copy()
+        if mass_scale != 1.0:
+            pin = self._pin
+            for i in range(1, m.njoints):
+                Y = m.inertias[i]
+                m.inertias[i] = pin.Inertia(Y.mass * mass_scale, Y.lever, Y.inertia * mass_scale)
+        return RigidBodyModel(m, feedforward=feedforward)
+
+    def signal_specs(self) -> dict[str, ChannelSpec]:
+        specs = {}
+        for i in range(self.nq):
+            specs[f"q_{i}"] = ChannelSpec("rad", f"joint position {i} (true)")
+        for i in range(self.nv):
+            specs[f"v_{i}"] = ChannelSpec("rad/s", f"joint velocity {i} (true)")
+        return specs
