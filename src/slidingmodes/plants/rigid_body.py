@@ -12,7 +12,10 @@ Everything dynamic or kinematic comes from Pinocchio: M(q) (``crba``), b + g
   frame placements, Jacobians and J' v without recomputing kinematics.
 
 Pinocchio pitfall handled here: ``crba``/``nonLinearEffects`` do not update frame placements; the
-model calls ``computeAllTerms`` and ``updateFramePlacements`` at every sample.
+model calls ``computeAllTerms`` and ``updateFramePlacements`` at every sample (then
+``getFrameClassicalAcceleration`` in LOCAL_WORLD_ALIGNED is J' v, since ``computeAllTerms`` runs the
+kinematics with q'' = 0), and ``computeMinverse`` for M^-1. The plant's :meth:`RigidBodyPlant.frame_state`
+gives the true frame position, velocity and Jacobian the simulated worlds need for contacts and pushes.
 """
 
 from __future__ import annotations
@@ -89,17 +92,21 @@ def load_urdf(
     lock_positions: ArrayLike | None = None,
 ) -> Any:
     """A Pinocchio model from a URDF file, with ``lock_joints`` removed (fixed at
-    ``lock_positions`` or the neutral configuration)."""
+    ``lock_positions`` or the neutral configuration).
+
+    ``package_dirs`` is accepted for symmetry with Pinocchio's ``buildModelsFromUrdf``; it is not
+    used, since the dynamics need no meshes. Errors: :class:`ModelError` for a missing or
+    unparsable file, :class:`UnknownNameError` (listing the joints) for an unknown joint to lock.
+    """
     pin = _pin()
+    del package_dirs  # meshes are not needed for dynamics
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"URDF file not found: {p}")
-    dirs = [str(d) for d in (package_dirs or [])] + [str(share_dir())]
     try:
         model = pin.buildModelFromUrdf(str(p))
     except Exception as exc:  # Pinocchio raises a plain RuntimeError/ValueError
         raise ModelError(f"cannot parse URDF {p}: {exc}") from exc
-    del dirs  # meshes are not needed for dynamics
     if lock_joints:
         names = list(model.names)
         ids = []
@@ -168,7 +175,8 @@ class RigidBodyModel(ControlModel):
         pin.computeAllTerms(m, d, q, v)
         pin.updateFramePlacements(m, d)
         M = np.triu(d.M) + np.triu(d.M, 1).T
-        Minv = np.linalg.inv(M)
+        pin.computeMinverse(m, d, q)
+        Minv = np.triu(d.Minv) + np.triu(d.Minv, 1).T
         if self.feedforward == "full":
             n = d.nle.copy()
         elif self.feedforward == "gravity":
@@ -222,6 +230,8 @@ class RigidBodyPlant(Plant):
         viscous_friction: joint viscous friction [N m s/rad], scalar or (nv,), unknown to the
             controller's model.
         name: robot name, for messages.
+        urdf_path: the URDF the model came from (other backends, e.g. MuJoCo, load it again).
+        locked_joints: joints removed from the URDF's model (fixed at their neutral position).
     """
 
     def __init__(
@@ -232,12 +242,17 @@ class RigidBodyPlant(Plant):
         v0: ArrayLike | None = None,
         viscous_friction: ArrayLike = 0.0,
         name: str = "robot",
+        urdf_path: str | os.PathLike[str] | None = None,
+        locked_joints: Sequence[str] = (),
     ) -> None:
         pin = _pin()
         self._pin = pin
         self.pin_model = model.copy()
         self.data = self.pin_model.createData()
+        self._kin = self.pin_model.createData()  # kinematics for frame_state (worlds)
         self.name = name
+        self.urdf_path = None if urdf_path is None else Path(urdf_path)
+        self.locked_joints = tuple(locked_joints)
         self.nq = self.pin_model.nq
         self.nv = self.pin_model.nv
         self.n_u = self.nv
@@ -260,15 +275,59 @@ class RigidBodyPlant(Plant):
         """An example-robot-data robot by name, starting at its home configuration."""
         model = load_robot(name)
         kw.setdefault("q0", home_configuration(name, model))
-        return cls(model, name=name, **kw)
+        spec = ROBOTS[name]
+        return cls(
+            model, name=name, urdf_path=robots_dir() / spec.urdf, locked_joints=spec.lock, **kw
+        )
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike[str], **kw: Any) -> RigidBodyPlant:
-        lock = kw.pop("lock_joints", ())
-        return cls(load_urdf(path, lock_joints=lock), name=Path(path).stem, **kw)
+        lock = tuple(kw.pop("lock_joints", ()))
+        return cls(
+            load_urdf(path, lock_joints=lock),
+            name=Path(path).stem,
+            urdf_path=path,
+            locked_joints=lock,
+            **kw,
+        )
 
     def frame_id(self, name: str) -> int:
+        """Index of frame ``name``; :class:`UnknownNameError` listing the frames if none."""
         return frame_id(self.pin_model, name)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the (unlocked) joints, in the order of q."""
+        return list(self.pin_model.names)[1:]
+
+    @property
+    def effort_limit(self) -> FloatArray:
+        """Joint effort limits from the URDF [N m or N], shape (nv,)."""
+        return np.array(self.pin_model.effortLimit, dtype=float)
+
+    def frame_state(
+        self, q: FloatArray, v: FloatArray, fid: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """True position [m] (3,), linear velocity [m/s] (3,) and linear Jacobian (3, nv) of the
+        origin of frame ``fid``, all in world axes (LOCAL_WORLD_ALIGNED)."""
+        pin = self._pin
+        m, d = self.pin_model, self._kin
+        J = pin.computeFrameJacobian(m, d, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+        pin.updateFramePlacement(m, d, fid)
+        p = np.array(d.oMf[fid].translation)
+        return p, J @ v, J
+
+    def frame_position(self, q: FloatArray, fid: int) -> FloatArray:
+        """True position of frame ``fid`` [m], world axes, shape (3,)."""
+        pin = self._pin
+        pin.framesForwardKinematics(self.pin_model, self._kin, q)
+        return np.array(self._kin.oMf[fid].translation)
+
+    def frame_rotation(self, q: FloatArray, fid: int) -> FloatArray:
+        """True orientation of frame ``fid`` (rotation matrix world <- frame), shape (3, 3)."""
+        pin = self._pin
+        pin.framesForwardKinematics(self.pin_model, self._kin, q)
+        return np.array(self._kin.oMf[fid].rotation)
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         M = self._pin.crba(self.pin_model, self.data, q)
