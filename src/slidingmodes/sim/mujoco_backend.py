@@ -1,0 +1,535 @@
+"""MuJoCo as a simulation backend: the 7-DOF Panda on a table, with MuJoCo's contact physics.
+
+:class:`MujocoPandaWorld` is a :class:`~slidingmodes.sim.world.World` that steps a MuJoCo model
+instead of the simulator's RK4 integrator; the controller is unchanged (it sees the same signal
+names as the analytic multibody world: ``q``, ``v``, ``F_e``, ``p_ee``).
+
+How the model is built (:func:`panda_spec`):
+
+* the URDF ``panda.urdf`` of ``example-robot-data``, its ``package://`` mesh paths replaced by the
+  installed robots folder, loaded with :class:`mujoco.MjSpec` with static bodies kept (so the
+  hand and TCP frames stay bodies) and the collision meshes kept as visual-only geoms (MuJoCo
+  drops the URDF visuals, which are Collada files it cannot read);
+* the two finger joints and their mimic equality are removed, so the fingers are welded to the
+  hand at their neutral position (0 m), as :func:`~slidingmodes.plants.rigid_body.load_robot`
+  locks them for Pinocchio: both models then have the same 7 joints and the same inertia
+  (M(q) and g(q) agree to about 1e-14, see the tests);
+* joint damping, friction loss, armature and limits are removed (Pinocchio's ABA has none);
+  the plant's ``viscous_friction`` becomes MuJoCo's joint damping (the same tau = -b v);
+* the joint torques are applied through ``qfrc_applied`` (no actuator model);
+* no robot geom collides with anything except a small *probe* sphere on the contact frame, whose
+  lowest point (along the table normal, at the plant's initial configuration) is the frame's
+  origin, so the penetration is the analytic world's ``-n . (p - point)``.
+
+The table (:class:`~slidingmodes.environment.frame_contact.Table`) is a MuJoCo plane and the
+probe-plane contact is an explicit pair. Stiffness and damping mapping (``ContactMapping``):
+MuJoCo's soft contact gives, for the normal row with constant impedance d (solimp = (d, d, ...)),
+regularizer R = (1 - d)/d * A_hat (A_hat = MuJoCo's inverse-weight approximation of the probe
+body) and reference acceleration aref = -B r' - K d r (direct solref, K = -solref[0]/d^2,
+B = -solref[1]/d), the force f = (aref - a_n)/R, i.e. with the penetration delta = -r
+
+    f = K_P delta + K_D delta' + m_c delta'',   K_P = K d / R,  K_D = B / R,  m_c = 1 / R.
+
+So ``solref = (-K_P (1 - d) A_hat, -K_D (1 - d) A_hat)`` reproduces the table's stiffness and
+damping exactly, with a parasitic contact mass m_c = d / ((1 - d) A_hat) along the normal (about
+d / (1 - d) times the probe body's effective mass; d = 1e-3 by default). Tangentially (elliptic
+cone, impratio 1) the same algebra gives a viscous force -c_t v_t - m_c a_t capped by the
+Coulomb cone mu f: c_t is the table's ``tangential_damping``; a table with ``friction = 0`` and
+``tangential_damping > 0`` gets an effectively uncapped cone (mu = 1e3), one with ``friction > 0``
+and no tangential damping the viscous slope ``friction_damping``; a table with neither is
+frictionless (condim 1).
+
+Contact forces (the force sensor): ``F_e`` is the force the robot exerts on the table, world axes
+[N], summed over MuJoCo's contacts of robot geoms with the table (``mj_contactForce``); with an
+upward table normal it points down while pressing. ``F_n = -n . F_e`` is the pressing normal force
+(> 0 in contact). MuJoCo's contact force at a state also depends on the applied torque (it is the
+solution of MuJoCo's constraint problem); the value reported for a state is the one under the
+command held *up to* that instant (the left limit, what a sensor read before the controller acts
+sees). :meth:`MujocoPandaWorld.integrate` computes it for every state it returns or records and
+caches it by the state's bytes; :meth:`MujocoPandaWorld.signals` looks the rows up in that cache.
+A state the world did not produce (e.g. y(0)) gets the force under the hold-still command
+(``qfrc_bias``, gravity and velocity products compensated), or under ``initial_command`` for y(0).
+
+Run-time faults: MuJoCo resets its data when the accelerations blow up; this world checks MuJoCo's
+warning counters after every call and raises :class:`~slidingmodes.errors.ModelError` (with the
+time and advice) instead of continuing from a reset state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..environment.frame_contact import Table
+from ..errors import ModelError, ParameterError
+from ..manifolds.base import ChannelSpec
+from ..plants.rigid_body import RigidBodyPlant, robots_dir
+from .world import World
+
+FloatArray = NDArray[np.float64]
+
+#: the 7 arm joints, in the order of Pinocchio's reduced model (and of q, v)
+PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+PANDA_URDF = "panda_description/urdf/panda.urdf"
+INTEGRATORS = ("Euler", "implicitfast", "RK4")
+#: friction coefficient used to realize pure viscous tangential damping (cone never reached)
+UNCAPPED_MU = 1e3
+_ROBOT_RGBA = (0.92, 0.92, 0.94, 1.0)
+_DARK_RGBA = (0.25, 0.25, 0.28, 1.0)
+
+
+def import_mujoco() -> Any:
+    """Import MuJoCo, choosing EGL offscreen rendering on Linux unless ``MUJOCO_GL`` is set
+    (MuJoCo reads the variable at import time)."""
+    if sys.platform.startswith("linux"):
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - mujoco is a dependency
+        raise ModelError("MuJoCo is needed for this backend: pip install mujoco==4.0.1") from exc
+    return mujoco
+
+
+def _quat_z_to(n: FloatArray) -> FloatArray:
+    """Unit quaternion (w, x, y, z) rotating the z axis onto the unit vector ``n``."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ n)
+    if c < -1.0 + 1e-12:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    axis = np.cross(z, n)
+    q = np.array([1.0 + c, axis[0], axis[1], axis[2]])
+    return q / np.linalg.norm(q)
+
+
+@dataclass(frozen=True)
+class Probe:
+    """The contact probe: a sphere on the MuJoCo body ``body`` (the body of the contact frame's
+    parent joint). ``site_pos``/``site_quat``: the contact frame in that body [m], (w, x, y, z);
+    ``center``: the sphere's center in that body [m]; ``radius`` [m]."""
+
+    body: str
+    site_pos: FloatArray
+    site_quat: FloatArray
+    center: FloatArray
+    radius: float
+
+
+def panda_spec(
+    *,
+    table: Table | None = None,
+    probe: Probe | None = None,
+    viscous_friction: ArrayLike = 0.0,
+    floor: bool = True,
+    offscreen: tuple[int, int] = (640, 480),
+) -> Any:
+    """An :class:`mujoco.MjSpec` of the 7-DOF Panda (module docstring), optionally with a table
+    (plane geom ``table``, a visual slab below it), a probe sphere ``probe`` with a site
+    ``contact`` and a visual floor at z = 0. ``offscreen``: (width, height) of the offscreen
+    framebuffer [px]."""
+    mujoco = import_mujoco()
+    rdir = robots_dir()
+    urdf = rdir / PANDA_URDF
+    if not urdf.is_file():
+        raise ModelError(f"Panda URDF not found: {urdf} (pip install example-robot-data)")
+    text = urdf.read_text().replace("package://example-robot-data/robots", str(rdir))
+    try:
+        spec = mujoco.MjSpec.from_string(text)
+    except Exception as exc:  # MuJoCo raises a plain ValueError naming the bad mesh
+        raise ModelError(f"MuJoCo cannot load {urdf}: {exc}") from exc
+    spec.compiler.fusestatic = False
+    for eq in list(spec.equalities):
+        spec.delete(eq)
+    fr = np.broadcast_to(np.asarray(viscous_friction, dtype=float), (7,))
+    for j in list(spec.joints):
+        if j.name not in PANDA_JOINTS:
+            spec.delete(j)
+            continue
+        j.damping = np.array([fr[PANDA_JOINTS.index(j.name)], 0.0, 0.0])
+        j.armature = 0.0
+        j.frictionloss = 0.0
+        j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for g in spec.geoms:
+        g.contype = 0
+        g.conaffinity = 0
+        dark = g.meshname in ("link7", "hand") or g.type == mujoco.mjtGeom.mjGEOM_BOX
+        g.rgba = _DARK_RGBA if dark else _ROBOT_RGBA
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.visual.global_.offwidth = int(offscreen[0])
+    spec.visual.global_.offheight = int(offscreen[1])
+    wb = spec.worldbody
+    wb.add_light(pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0], diffuse=[0.8, 0.8, 0.8])
+    if floor:
+        wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.5, 1.5, 0.05],
+                    rgba=[0.55, 0.6, 0.65, 1.0], contype=0, conaffinity=0)
+    if table is not None:
+        quat = _quat_z_to(table.normal)
+        wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=table.point.tolist(),
+                    quat=quat.tolist(), size=[0.3, 0.3, 0.02], rgba=[0.62, 0.45, 0.3, 1.0],
+                    contype=0, conaffinity=0)
+        slab = table.point - 0.021 * table.normal
+        wb.add_geom(name="table_slab", type=mujoco.mjtGeom.mjGEOM_BOX, pos=slab.tolist(),
+                    quat=quat.tolist(), size=[0.3, 0.3, 0.02], rgba=[0.5, 0.36, 0.24, 1.0],
+                    contype=0, conaffinity=0)
+    if probe is not None:
+        body = spec.body(probe.body)
+        if body is None:
+            raise ModelError(f"MuJoCo Panda has no body '{probe.body}' for the contact probe")
+        body.add_site(name="contact", pos=probe.site_pos.tolist(), quat=probe.site_quat.tolist(),
+                      size=[0.004, 0.004, 0.004])
+        body.add_geom(name="probe", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                      size=[probe.radius, 0.0, 0.0], pos=probe.center.tolist(),
+                      rgba=[0.85, 0.15, 0.1, 1.0], contype=0, conaffinity=0, mass=0.0)
+    return spec
+
+
+@dataclass(frozen=True)
+class ContactMapping:
+    """MuJoCo parameters realizing a :class:`Table` (module docstring for the algebra).
+
+    Attributes:
+        impedance: d of solimp (constant), 1e-4 < d < 0.9999.
+        inv_weight: A_hat, MuJoCo's inverse-weight approximation of the probe body [1/kg].
+        solref, solreffriction: direct-format reference parameters (both negative).
+        condim: 1 (frictionless) or 3. mu: Coulomb coefficient given to MuJoCo.
+        stiffness, damping, tangential_damping: what the contact realizes [N/m], [N s/m].
+        contact_mass: the parasitic mass m_c = 1/R along the normal [kg].
+    """
+
+    impedance: float
+    inv_weight: float
+    solref: tuple[float, float]
+    solreffriction: tuple[float, float]
+    condim: int
+    mu: float
+    stiffness: float
+    damping: float
+    tangential_damping: float
+    contact_mass: float
+
+    @classmethod
+    def for_table(
+        cls, table: Table, inv_weight: float, *, impedance: float, friction_damping: float
+    ) -> ContactMapping:
+        d = float(impedance)
+        R = (1.0 - d) / d * inv_weight
+        kp, kd = table.stiffness, table.damping
+        solref = (-kp * (1.0 - d) * inv_weight, -kd * (1.0 - d) * inv_weight)
+        if kd == 0.0:  # both numbers must be negative in the direct format
+            solref = (solref[0], -1e-12)
+        ct = table.tangential_damping
+        if table.friction == 0.0 and ct == 0.0:
+            condim, mu = 1, 0.0
+        elif table.friction == 0.0:
+            condim, mu = 3, UNCAPPED_MU
+        else:
+            condim, mu = 3, table.friction
+            ct = ct if ct > 0 else friction_damping
+        # elliptic cone, impratio 1: friction rows have R_t = R; slope c_t = B_f / R_t
+        sf = (solref[0], -max(ct, 1e-12) * R * d) if condim == 3 else (0.0, 0.0)
+        return cls(d, float(inv_weight), solref, sf, condim, mu, kp, kd, ct, 1.0 / R)
+
+
+def probe_for_frame(plant: RigidBodyPlant, frame: str, table: Table | None, radius: float) -> Probe:
+    """The probe sphere for Pinocchio frame ``frame``: in the body of the frame's parent joint,
+    tangent (at the plant's initial configuration) to the frame origin on the table side."""
+    import pinocchio as pin
+
+    fid = plant.frame_id(frame)
+    model = plant.pin_model
+    f = model.frames[fid]
+    joint = model.names[f.parentJoint]
+    if joint not in PANDA_JOINTS:
+        raise ParameterError("contact_frame", frame, "a frame on the Panda's arm (after joint 1)")
+    body = f"panda_link{PANDA_JOINTS.index(joint) + 1}"
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, plant.q0)
+    R_w = data.oMf[fid].rotation
+    n = table.normal if table is not None else np.array([0.0, 0.0, 1.0])
+    o_frame = R_w.T @ (radius * n)
+    P = f.placement
+    center = P.translation + P.rotation @ o_frame
+    quat = pin.Quaternion(P.rotation)
+    return Probe(body, P.translation.copy(), np.array([quat.w, quat.x, quat.y, quat.z]),
+                 np.asarray(center, dtype=float), float(radius))
+
+
+class MujocoPandaWorld(World):
+    """The Panda on a table simulated by MuJoCo (module docstring). State y = [q, v], (14,).
+
+    Args:
+        plant: the Pinocchio Panda (:meth:`RigidBodyPlant.from_robot` ``("panda")``): its
+            initial state, joint viscous friction and frames are used; its dynamics are MuJoCo's.
+        table: the table, or None (free motion).
+        contact_frame: the Pinocchio frame that touches the table (e.g. ``"panda_hand_tcp"``);
+            ``p_ee`` is its position.
+        timestep: MuJoCo's timestep [s]; must equal the simulator's integration step.
+        probe_radius: radius of the contact sphere [m].
+        impedance: constant MuJoCo impedance d of the contact (smaller: less parasitic mass).
+        friction_damping: viscous slope regularizing Coulomb friction when the table has
+            ``friction > 0`` and no ``tangential_damping`` [N s/m].
+        integrator: MuJoCo integrator, one of ``"Euler"``, ``"implicitfast"``, ``"RK4"``.
+        initial_command: joint torque taken as applied before t = 0 [N m], (7,), for the contact
+            force at y(0); None: the hold-still torque qfrc_bias(q0, v0).
+    """
+
+    def __init__(
+        self,
+        plant: RigidBodyPlant,
+        table: Table | None,
+        *,
+        contact_frame: str,
+        timestep: float,
+        probe_radius: float = 0.005,
+        impedance: float = 1e-3,
+        friction_damping: float = 1e3,
+        integrator: str = "implicitfast",
+        initial_command: ArrayLike | None = None,
+    ) -> None:
+        if not isinstance(plant, RigidBodyPlant):
+            raise ParameterError("plant", type(plant).__name__, "a RigidBodyPlant (the Panda)")
+        names = [plant.pin_model.names[i] for i in range(1, plant.pin_model.njoints)]
+        if tuple(names) != PANDA_JOINTS:
+            raise ParameterError("plant", names, f"the 7-DOF Panda with joints {PANDA_JOINTS}",
+                                 hint="build it with RigidBodyPlant.from_robot('panda')")
+        if table is not None and not isinstance(table, Table):
+            raise ParameterError("table", type(table).__name__, "a Table or None")
+        if not (timestep > 0) or not math.isfinite(timestep):
+            raise ParameterError("timestep", timestep, "a MuJoCo timestep > 0 [s]")
+        if not (probe_radius > 0) or not math.isfinite(probe_radius):
+            raise ParameterError("probe_radius", probe_radius, "a probe radius > 0 [m]")
+        if not (1e-4 <= impedance <= 0.9999):
+            raise ParameterError("impedance", impedance, "MuJoCo impedance d in [1e-4, 0.9999]")
+        if not (friction_damping > 0) or not math.isfinite(friction_damping):
+            raise ParameterError("friction_damping", friction_damping, "a slope > 0 [N s/m]")
+        if integrator not in INTEGRATORS:
+            raise ParameterError("integrator", integrator, f"one of {INTEGRATORS}")
+        mujoco = import_mujoco()
+        self._mj = mujoco
+        self.plant = plant
+        self.table = table
+        self.contact_frame = contact_frame
+        self.timestep = float(timestep)
+        self.n_state = 14
+        self.n_u = 7
+        self.probe = probe_for_frame(plant, contact_frame, table, probe_radius)
+        spec = panda_spec(table=table, probe=self.probe, viscous_friction=plant.viscous_friction,
+                          floor=False)
+        spec.option.timestep = self.timestep
+        spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+        if table is not None:
+            spec.add_pair(name="probe_table", geomname1="table", geomname2="probe", condim=1)
+        self.model = spec.compile()
+        m = self.model
+        self.data = mujoco.MjData(m)
+        self._site = m.site("contact").id
+        self._table_geom = m.geom("table").id if table is not None else -1
+        self.mapping: ContactMapping | None = None
+        if table is not None:
+            probe_body = m.geom_bodyid[m.geom("probe").id]
+            mp = ContactMapping.for_table(
+                table, float(m.body_invweight0[probe_body, 0]), impedance=impedance,
+                friction_damping=friction_damping,
+            )
+            m.pair_dim[0] = mp.condim
+            m.pair_solref[0] = mp.solref
+            m.pair_solreffriction[0] = mp.solreffriction
+            m.pair_solimp[0] = [mp.impedance, mp.impedance, 0.001, 0.5, 2.0]
+            m.pair_friction[0] = [max(mp.mu, 1e-5), max(mp.mu, 1e-5), 0.005, 1e-4, 1e-4]
+            m.pair_margin[0] = 0.0
+            m.pair_gap[0] = 0.0
+            self.mapping = mp
+        if initial_command is None:
+            self._u0: FloatArray | None = None
+        else:
+            u0 = np.asarray(initial_command, dtype=float)
+            if u0.shape != (7,) or not np.all(np.isfinite(u0)):
+                raise ParameterError("initial_command", u0.tolist(), "7 finite torques [N m]")
+            self._u0 = u0
+        self._f6 = np.zeros(6)
+        self._cache: dict[bytes, FloatArray] = {}
+        self._last: bytes | None = None
+        self._warnings = 0
+
+    # -- the World contract ---------------------------------------------------------------
+    def initial_state(self) -> FloatArray:
+        """y(0) = [q0, v0]; starts a new run (clears the contact-force cache)."""
+        self._cache.clear()
+        self._last = None
+        mujoco = self._mj
+        mujoco.mj_resetData(self.model, self.data)
+        y = np.concatenate([self.plant.q0, self.plant.v0])
+        self._set_state(y, 0.0)
+        if self._u0 is None:
+            self.data.qfrc_applied[:] = 0.0
+            mujoco.mj_forward(self.model, self.data)
+            self.data.qfrc_applied[:] = self.data.qfrc_bias
+        else:
+            self.data.qfrc_applied[:] = self._u0
+        mujoco.mj_forward(self.model, self.data)
+        self._store(y)
+        self._warnings = self._warning_count()
+        return y
+
+    def derivative(self, t: float, y: FloatArray, u: FloatArray) -> FloatArray:
+        raise ModelError(
+            "MujocoPandaWorld has no state derivative: MuJoCo integrates with its own contact "
+            "solver. Use the sampled-data simulate() (it calls integrate()); "
+            "simulate_continuous() and the reference RK4 path need an analytic world"
+        )
+
+    def integrate(
+        self,
+        y: FloatArray,
+        t: float,
+        u: FloatArray,
+        h: float,
+        n: int,
+        record: FloatArray | None = None,
+        *,
+        compiled: bool = True,
+    ) -> FloatArray:
+        """n MuJoCo steps of the timestep h from (t, y) with the joint torque u held (ZOH).
+
+        ``record[i]`` gets the state after step i. ``compiled`` is ignored (MuJoCo is compiled).
+        Caches the contact force and contact-frame position of every returned or recorded state.
+        """
+        if abs(h - self.timestep) > 1e-9 * self.timestep:
+            raise ParameterError(
+                "integration_step", h, f"the MuJoCo timestep {self.timestep:g} s of this world",
+                hint="build MujocoPandaWorld with timestep equal to the integration step",
+            )
+        uu = np.asarray(u, dtype=float)
+        if uu.shape != (7,):
+            raise ParameterError("u", uu.shape, "7 joint torques [N m]")
+        mujoco = self._mj
+        m, d = self.model, self.data
+        y = np.asarray(y, dtype=float)
+        if self._last is None or y.tobytes() != self._last:
+            self._set_state(y, t)
+        d.time = t
+        d.qfrc_applied[:] = uu
+        for i in range(n):
+            mujoco.mj_step(m, d)
+            if record is not None:
+                if i > 0:  # d now holds the forward pass at the state before this step
+                    self._cache[record[i - 1].tobytes()] = self._measure()
+                record[i, :7] = d.qpos
+                record[i, 7:] = d.qvel
+        mujoco.mj_forward(m, d)
+        self._check(t + n * h)
+        out = np.concatenate([d.qpos, d.qvel])
+        self._store(out)
+        if record is not None and n > 0:
+            record[n - 1] = out
+        return out
+
+    def sample(self, t: float, y: FloatArray) -> dict[str, FloatArray]:
+        vals = self._lookup(np.asarray(y, dtype=float))
+        return {"q": y[:7].copy(), "v": y[7:].copy(), "F_e": vals[:3].copy(),
+                "p_ee": vals[3:6].copy(), "F_n": vals[6:7].copy()}
+
+    def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
+        """True signals at recorded states (contact forces from the integrate cache)."""
+        Y = np.atleast_2d(np.asarray(Y, dtype=float))
+        vals = np.array([self._lookup(row) for row in Y]).reshape(len(Y), 7)
+        return {"q": Y[:, :7], "v": Y[:, 7:], "F_e": vals[:, :3], "p_ee": vals[:, 3:6],
+                "F_n": vals[:, 6]}
+
+    def signal_specs(self) -> dict[str, ChannelSpec]:
+        specs = dict(self.plant.signal_specs())
+        for i, ax in enumerate("xyz"):
+            specs[f"F_e_{i}"] = ChannelSpec(
+                "N", f"force the contact frame exerts on the table, world {ax} (MuJoCo, true)")
+            specs[f"p_ee_{i}"] = ChannelSpec("m", f"contact-frame position, world {ax} (true)")
+        specs["F_n"] = ChannelSpec("N", "normal force pressing the table, -n . F_e (MuJoCo, true)")
+        return specs
+
+    # -- helpers ----------------------------------------------------------------------------
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """MuJoCo's M(q) [kg m^2], (7, 7) (uses a scratch MjData)."""
+        mujoco = self._mj
+        d = mujoco.MjData(self.model)
+        d.qpos[:] = np.asarray(q, dtype=float)
+        mujoco.mj_forward(self.model, d)
+        M = np.zeros((7, 7))
+        mujoco.mj_fullM(self.model, d, M)
+        return M
+
+    def bias_force(self, q: ArrayLike, v: ArrayLike) -> FloatArray:
+        """MuJoCo's b(q, v) + g(q) (qfrc_bias) [N m], (7,); joint damping not included."""
+        mujoco = self._mj
+        d = mujoco.MjData(self.model)
+        d.qpos[:] = np.asarray(q, dtype=float)
+        d.qvel[:] = np.asarray(v, dtype=float)
+        mujoco.mj_forward(self.model, d)
+        return np.array(d.qfrc_bias)
+
+    def _set_state(self, y: FloatArray, t: float) -> None:
+        if y.shape != (14,) or not np.all(np.isfinite(y)):
+            raise ParameterError("y", np.asarray(y).tolist(), "a finite state [q, v] of size 14")
+        self.data.qpos[:] = y[:7]
+        self.data.qvel[:] = y[7:]
+        self.data.time = t
+
+    def _store(self, y: FloatArray) -> None:
+        key = y.tobytes()
+        self._cache[key] = self._measure()
+        self._last = key
+
+    def _lookup(self, y: FloatArray) -> FloatArray:
+        vals = self._cache.get(y.tobytes())
+        if vals is None:
+            vals = self._passive(y)
+        return vals
+
+    def _passive(self, y: FloatArray) -> FloatArray:
+        """Signals at a state this world did not produce: under the hold-still command."""
+        mujoco = self._mj
+        d = mujoco.MjData(self.model)
+        d.qpos[:] = y[:7]
+        d.qvel[:] = y[7:]
+        mujoco.mj_forward(self.model, d)
+        d.qfrc_applied[:] = d.qfrc_bias
+        mujoco.mj_forward(self.model, d)
+        return self._measure(d)
+
+    def _measure(self, d: Any = None) -> FloatArray:
+        """[F_e (3), p_ee (3), F_n] from the forward pass held in ``d`` (default: self.data)."""
+        d = self.data if d is None else d
+        out = np.zeros(7)
+        out[3:6] = d.site_xpos[self._site]
+        tg = self._table_geom
+        if tg < 0:
+            return out
+        f6 = self._f6
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.efc_address < 0 or (c.geom1 != tg and c.geom2 != tg):
+                continue
+            self._mj.mj_contactForce(self.model, d, i, f6)
+            frame = c.frame.reshape(3, 3)
+            f_on_geom2 = frame.T @ f6[:3]  # MuJoCo: the force geom1 exerts on geom2
+            out[:3] += f_on_geom2 if c.geom2 == tg else -f_on_geom2
+        out[6] = -float(self.table.normal @ out[:3]) if self.table is not None else 0.0
+        return out
+
+    def _warning_count(self) -> int:
+        w = self.data.warning
+        mj = self._mj.mjtWarning
+        return int(sum(w[k].number for k in (mj.mjWARN_BADQACC, mj.mjWARN_BADQVEL,
+                                                 mj.mjWARN_BADQPOS)))
+
+    def _check(self, t: float) -> None:
+        count = self._warning_count()
+        if count != self._warnings:
+            self._warnings = count
+            raise ModelError(
+                f"MuJoCo became unstable before t = {t:.6g} s (bad accelerations; it reset its "
+                "state): lower the timestep, the table stiffness or the controller gains"
+            )
