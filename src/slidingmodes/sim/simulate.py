@@ -16,6 +16,11 @@ A run returns one :class:`Trajectory` with the world's true signals, the measure
 (``<name>_meas``) and the controller's channels, recorded at every control instant
 (``record="control"``) or at every integration step (``record="integration"``; controller
 channels then hold their value over each period).
+
+Two engines run the same loop. The Python loop below is the reference. For 1-DOF closed loops
+(a compiled :class:`~.world.OneDofWorld`, one tracking or force-limited manifold, see
+:mod:`.fastloop`) a compiled engine runs the whole loop inside numba kernels and returns the same
+trajectory; ``engine="auto"`` (the default) picks it whenever the configuration is supported.
 """
 
 from __future__ import annotations
@@ -120,6 +125,7 @@ def simulate(
     progress: ProgressFn | None = None,
     compiled: bool = True,
     meta: dict[str, Any] | None = None,
+    engine: str = "auto",
 ) -> Trajectory:
     """Run a sampled-data closed loop (see module docstring).
 
@@ -132,25 +138,38 @@ def simulate(
         tau_init: generalized force applied before t = 0 (seeds the estimate).
         record: ``"control"`` or ``"integration"`` (see module docstring).
         progress: called with the fraction done, about 200 times per run.
-        compiled: use the world's compiled integrator when it has one (False: reference path).
+        compiled: use the world's compiled integrator when it has one (False: reference path,
+            which also rules out the compiled engine).
+        engine: ``"auto"`` -- the compiled loop of :mod:`.fastloop` when the configuration is
+            supported, else the Python loop; ``"compiled"`` -- the compiled loop, or a
+            ParameterError naming what is not supported; ``"reference"`` -- the Python loop.
     """
-    if record not in ("control", "integration"):
-        raise ParameterError("record", record, "'control' or 'integration'")
+    if engine not in ENGINES:
+        raise ParameterError("engine", engine, f"one of {ENGINES}")
+    n_ctrl, n_sub, due = _check_run(controller, sensors, timing, record)
+    if engine != "reference":
+        from .fastloop import compile_loop, unsupported_reason
+
+        loop = None
+        if compiled:
+            loop = compile_loop(
+                world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
+            )
+        if loop is not None:
+            return loop.run(progress=progress, meta=meta)
+        if engine == "compiled":
+            reason = (
+                unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
+                if compiled
+                else "compiled=False asks for the reference integrator"
+            )
+            raise ParameterError(
+                "engine", engine, "a configuration the compiled loop supports",
+                hint=f"not supported: {reason}; use engine='auto' or 'reference'",
+            )
     Tc = timing.control_period
-    if controller.period is None:
-        raise ParameterError(
-            "controller.period", None, "a discrete-time controller (use simulate_continuous)"
-        )
-    if abs(controller.period - Tc) > 1e-12 * Tc:
-        raise ParameterError(
-            "control_period", Tc, f"the controller's period ({controller.period:g} s)"
-        )
-    n_sub, due = _sensor_schedule(sensors, timing)
     n_ticks = len(due)
     h = timing.integration_step
-    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
-    if n_ctrl < 1:
-        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
     bank = SensorBank(sensors, seed)
     y = world.initial_state()
     fine = record == "integration"
@@ -208,8 +227,61 @@ def simulate(
             progress((k + 1) / n_ctrl)
     if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked
         raise RuntimeError("no control step was taken")
-    # assemble the trajectory
+    return _assemble(
+        world, controller, sensors, timing, T, Y, C, keys, meas_buf,
+        seed=seed, record=record, meta=meta,
+    )
+
+
+ENGINES = ("auto", "compiled", "reference")
+
+
+def _check_run(
+    controller: SlidingModeController, sensors: Sequence[Sensor], timing: Timing, record: str
+) -> tuple[int, int, list[list[int]]]:
+    """Validate a sampled-data run before any work; return (control steps, integration steps
+    per sensor tick, the sensors due at each tick of a control period)."""
+    if record not in ("control", "integration"):
+        raise ParameterError("record", record, "'control' or 'integration'")
+    Tc = timing.control_period
+    if controller.period is None:
+        raise ParameterError(
+            "controller.period", None, "a discrete-time controller (use simulate_continuous)"
+        )
+    if abs(controller.period - Tc) > 1e-12 * Tc:
+        raise ParameterError(
+            "control_period", Tc, f"the controller's period ({controller.period:g} s)"
+        )
+    n_sub, due = _sensor_schedule(sensors, timing)
+    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
+    if n_ctrl < 1:
+        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    return n_ctrl, n_sub, due
+
+
+def _assemble(
+    world: World,
+    controller: SlidingModeController,
+    sensors: Sequence[Sensor],
+    timing: Timing,
+    T: FloatArray,
+    Y: FloatArray,
+    C: FloatArray,
+    keys: list[str],
+    meas_buf: dict[str, FloatArray],
+    *,
+    seed: int,
+    record: str,
+    meta: dict[str, Any] | None,
+) -> Trajectory:
+    """The trajectory of a run (both engines): recorded instants T, world states Y (rows of
+    T), controller channels C (n_ctrl, len(keys)) and measurements (n_ctrl, size) per sensor."""
+    Tc = timing.control_period
+    h = timing.integration_step
+    n_ctrl = C.shape[0]
+    fine = record == "integration"
     if fine:
+        per_ctrl = (T.shape[0] - 1) // n_ctrl
         idx = np.concatenate([[0], np.repeat(np.arange(n_ctrl), per_ctrl)])
     else:
         idx = np.arange(n_ctrl)
