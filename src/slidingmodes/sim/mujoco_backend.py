@@ -143,6 +143,7 @@ def panda_spec(
     except Exception as exc:  # MuJoCo raises a plain ValueError naming the bad mesh
         raise ModelError(f"MuJoCo cannot load {urdf}: {exc}") from exc
     spec.compiler.fusestatic = False
+    spec.compiler.discardvisual = False  # keep our visual-only (contype 0) geoms
     for eq in list(spec.equalities):
         spec.delete(eq)
     fr = np.broadcast_to(np.asarray(viscous_friction, dtype=float), (7,))
@@ -165,8 +166,13 @@ def panda_spec(
     wb = spec.worldbody
     wb.add_light(pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0], diffuse=[0.8, 0.8, 0.8])
     if floor:
+        spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.72, 0.74, 0.76],
+                         rgb2=[0.6, 0.62, 0.65], width=256, height=256)
+        mat = spec.add_material(name="grid", texrepeat=[6.0, 6.0])
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
         wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.5, 1.5, 0.05],
-                    rgba=[0.55, 0.6, 0.65, 1.0], contype=0, conaffinity=0)
+                    material="grid", contype=0, conaffinity=0)
     if table is not None:
         quat = _quat_z_to(table.normal)
         wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=table.point.tolist(),
