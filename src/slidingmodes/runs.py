@@ -55,9 +55,13 @@ def new_run_dir(base: Path, scenario: str) -> Path:
 
 
 def write_run(
-    scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True
+    scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True,
+    trajectory: bool = True, report: bool = True,
 ) -> dict[str, Path]:
-    """Write a run folder (see module docstring); returns the written files by role."""
+    """Write a run folder (see module docstring); returns the written files by role.
+
+    ``trajectory=False`` leaves out ``trajectory.parquet`` (sweeps keep only metrics by default);
+    ``report=False`` leaves out ``report.html`` (written last, from the folder's files)."""
     outdir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
     m = outdir / "metrics.json"
@@ -80,9 +84,10 @@ def write_run(
     r = outdir / "run.json"
     r.write_text(json.dumps(info, indent=2) + "\n")
     paths["run"] = r
-    tp = outdir / "trajectory.parquet"
-    result.trajectory.to_parquet(tp)
-    paths["trajectory"] = tp
+    if trajectory:
+        tp = outdir / "trajectory.parquet"
+        result.trajectory.to_parquet(tp)
+        paths["trajectory"] = tp
     for name, table in result.tables.items():
         p = outdir / f"{name}.parquet"
         table.to_parquet(p)
@@ -90,4 +95,8 @@ def write_run(
     if figures:
         for i, f in enumerate(scenario.figures(result, outdir)):
             paths[f"figure{i}"] = f
+    if report:
+        from .analysis.report import write_report
+
+        paths["report"] = write_report(outdir)
     return paths

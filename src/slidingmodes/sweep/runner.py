@@ -1,0 +1,250 @@
+"""Running a sweep plan on Dask distributed.
+
+By default a :class:`distributed.LocalCluster` bound to 127.0.0.1 (worker processes, one thread
+each, no dashboard); with ``scheduler`` an existing cluster. Workers run a scenario and write its
+run folder into a private temporary folder, and send the files back: the client writes every run
+folder (so workers need no shared file system) as each run completes, the completion marker last.
+A run that raises is recorded as failed with its error and traceback; a worker that dies is
+recorded the same way; neither stops the other runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import logging
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import ParameterError, SlidingModesError
+from ..scenarios.base import Scenario
+from . import store
+from .plan import PlannedRun, SweepPlan
+
+CONNECT_TIMEOUT = 5.0  # [s] to reach an existing scheduler (the error comes well within 10 s)
+
+ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted over the whole plan
+
+
+class SchedulerError(SlidingModesError, ConnectionError):
+    """The Dask scheduler named by ``--scheduler`` cannot be reached or used."""
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
+
+
+def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
+                trajectory: bool) -> dict[str, Any]:
+    """Run one combination (on a worker) and return its run folder as bytes plus its status.
+
+    Returns a dict with ``status`` ("ok" | "failed"), ``error`` (one line, "" when ok),
+    ``traceback``, ``warnings`` (distinct warning messages, at most 10), ``n_warnings``,
+    ``started``/``finished`` (UTC ISO), ``wall_time_s``, ``host``, ``pid`` and ``files``
+    (file name -> bytes of the run folder written by :func:`slidingmodes.runs.write_run`)."""
+    import os
+    import socket
+    import tempfile
+    import traceback
+    import warnings
+
+    from ..runs import write_run
+
+    started, t0 = _now(), time.perf_counter()
+    files: dict[str, bytes] = {}
+    status, error, tb = "ok", "", ""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = scenario.run(overrides)
+            with tempfile.TemporaryDirectory(prefix="slidingmodes-run-") as tmp:
+                write_run(scenario, result, Path(tmp), figures=figures, trajectory=trajectory,
+                          report=True)
+                files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
+                         if p.is_file()}
+        except Exception as e:
+            status, error, tb = "failed", f"{type(e).__name__}: {e}", traceback.format_exc()
+            files = {}
+    messages = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+    return {
+        "status": status,
+        "error": error,
+        "traceback": tb,
+        "warnings": messages[:10],
+        "n_warnings": len(caught),
+        "started": started,
+        "finished": _now(),
+        "wall_time_s": time.perf_counter() - t0,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "files": files,
+    }
+
+
+def _lost(run: PlannedRun, exc: BaseException) -> dict[str, Any]:
+    """The outcome of a run whose worker died or whose result could not be fetched."""
+    return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "traceback": "",
+            "warnings": [], "n_warnings": 0, "started": "", "finished": _now(),
+            "wall_time_s": float("nan"), "host": "", "pid": -1, "files": {}}
+
+
+@contextlib.contextmanager
+def connect(*, workers: int = 2, scheduler: str | None = None,
+            processes: bool = True) -> Iterator[Any]:
+    """A Dask client: on a new local cluster (127.0.0.1, ``workers`` processes with one thread
+    each, no dashboard), or on the existing scheduler at address ``scheduler``.
+
+    Raises:
+        ParameterError: ``workers`` < 1.
+        SchedulerError: the scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("--workers", workers, "an integer >= 1")
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        addr = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+        try:
+            client = Client(addr, timeout=CONNECT_TIMEOUT, set_as_default=False)
+        except Exception as e:
+            raise SchedulerError(
+                f"cannot reach the Dask scheduler at '{scheduler}' within {CONNECT_TIMEOUT:g} s "
+                f"({type(e).__name__}: {e}); start one (dask scheduler) and its workers, or omit "
+                "--scheduler for a local cluster") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    # a run that kills its worker is retried once on another, then recorded as failed
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                               host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.ERROR)
+        client = Client(cluster, set_as_default=False)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
+
+
+@dataclass
+class SweepSummary:
+    """What a sweep did.
+
+    Attributes:
+        total: runs in the plan. skipped: done before this call (their markers existed).
+        done: finished in this call without error. failed: failed in this call.
+        failed_total: runs of the plan recorded as failed (this call or earlier).
+        results: the results table path. figures: the metric figures. wall_time: seconds.
+    """
+
+    total: int
+    skipped: int = 0
+    done: int = 0
+    failed: int = 0
+    failed_total: int = 0
+    results: Path | None = None
+    figures: list[Path] = field(default_factory=list)
+    wall_time: float = 0.0
+
+
+def run_sweep(
+    plan: SweepPlan,
+    out: str | Path,
+    *,
+    workers: int = 2,
+    scheduler: str | None = None,
+    client: Any = None,
+    figures: bool = False,
+    trajectories: bool = False,
+    retry_failed: bool = False,
+    metric_figures: bool = True,
+    processes: bool = True,
+    progress: ProgressFn | None = None,
+) -> SweepSummary:
+    """Run every planned run not yet done, writing each run folder as it completes.
+
+    Args:
+        plan: the validated plan (:func:`.plan.build_plan`).
+        out: the sweep folder (created; a folder of the same sweep is resumed).
+        workers: local worker processes (ignored with ``scheduler`` or ``client``).
+        scheduler: address of an existing Dask scheduler (``tcp://host:port``).
+        client: an existing ``distributed.Client`` to use as it is (benchmarks, tests).
+        figures: draw each run's figures. trajectories: keep each run's trajectory.parquet.
+        retry_failed: run again the runs recorded as failed (by default they count as done).
+        metric_figures: draw one figure per metric when the table is written.
+        processes: local cluster of processes (True) or of threads in this process (tests).
+        progress: called with (done, failed, left) at the start and after each run.
+
+    Returns the :class:`SweepSummary`; the table is ``out/results.parquet``.
+    """
+    from .results import write_results
+
+    out = Path(out)
+    t0 = time.perf_counter()
+    store.prepare(out, plan)
+    todo: list[PlannedRun] = []
+    summary = SweepSummary(total=len(plan.runs))
+    prior_failed = 0
+    for r in plan.runs:
+        m = store.read_marker(store.run_dir(out, r.run_id))
+        if m is None or (retry_failed and m["status"] == "failed"):
+            todo.append(r)
+        else:
+            summary.skipped += 1
+            prior_failed += m["status"] == "failed"
+
+    def report() -> None:
+        if progress is not None:
+            ok_total = summary.skipped - prior_failed + summary.done
+            progress(ok_total, prior_failed + summary.failed, len(todo) - summary.done
+                     - summary.failed)
+
+    report()
+    try:
+        if todo:
+            ctx = contextlib.nullcontext(client) if client is not None else connect(
+                workers=workers, scheduler=scheduler, processes=processes)
+            with ctx as cl:
+                _execute(cl, plan, todo, out, figures, trajectories, summary, report)
+    finally:
+        summary.failed_total = prior_failed + summary.failed
+        summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
+        summary.wall_time = time.perf_counter() - t0
+    return summary
+
+
+def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, figures: bool,
+             trajectories: bool, summary: SweepSummary, report: Callable[[], None]) -> None:
+    from distributed import as_completed
+
+    token = uuid.uuid4().hex[:8]
+    futures = {}
+    for r in todo:
+        fut = client.submit(execute_run, plan.scenario, r.overrides, figures, trajectories,
+                            key=f"slidingmodes-{token}-{r.run_id}", pure=False, retries=0)
+        futures[fut] = r
+    try:
+        for fut in as_completed(list(futures), loop=client.loop):
+            r = futures.pop(fut)
+            try:
+                outcome = fut.result()
+            except Exception as e:  # the worker died, or the result could not be sent back
+                outcome = _lost(r, e)
+            fut.release()
+            store.write_outcome(out, r.run_id, outcome)
+            if outcome["status"] == "ok":
+                summary.done += 1
+            else:
+                summary.failed += 1
+            report()
+    finally:
+        if futures:  # interrupted: do not leave work queued on a shared cluster
+            client.cancel(list(futures))
