@@ -218,3 +218,45 @@ def test_instability_is_reported_not_reset(plant, tmp_path, monkeypatch):
     y = world.initial_state()
     with pytest.raises(ModelError, match="unstable"):
         world.integrate(y, 0.0, np.full(7, 1e12), 1e-3, 20)
+
+
+class _HalfSinePush:
+    """A half-sine force on a frame (the same shape as the analytic world's Push)."""
+
+    def __init__(self, frame, force, start, duration):
+        self.frame = frame
+        self.force = np.asarray(force, dtype=float)
+        self.start = start
+        self.duration = duration
+
+    def value(self, t):
+        s = (t - self.start) / self.duration
+        return self.force * np.sin(np.pi * s) if 0.0 <= s < 1.0 else np.zeros(3)
+
+
+def test_push_matches_pinocchio_with_external_force(plant):
+    """A 20 N half-sine push on the hand link (another frame than the contact frame) under a
+    hold-still torque: MuJoCo vs RK4 on Pinocchio's ABA with J^T F added."""
+    push = _HalfSinePush("panda_link7", [0.0, 20.0, -10.0], 0.02, 0.1)
+    h, n = 2e-4, 750
+    world = MujocoPandaWorld(plant, None, contact_frame=FRAME, timestep=h, push=push)
+    y = world.initial_state()
+    u = world.bias_force(plant.q0, np.zeros(7))  # holds the arm still until the push
+    rec = np.empty((n, 14))
+    world.integrate(y, 0.0, u, h, n, rec)
+    fid = plant.frame_id("panda_link7")
+
+    def f(t, yy, uu):
+        _, _, Jp = plant.frame_state(yy[:7], yy[7:], fid)
+        tau = uu + Jp.T @ push.value(t)
+        return np.concatenate([yy[7:], plant.acceleration(yy[:7], yy[7:], np.zeros(0), tau, t)])
+
+    ref = np.empty((n, 14))
+    rk4_reference(f, y, 0.0, u, h, n, ref)
+    moved = np.max(np.abs(ref[-1, :7] - plant.q0))
+    assert moved > 0.02
+    # semi-implicit Euler vs RK4, the force held per step: O(h) apart (measured 1e-4 of the
+    # motion at h = 2e-4 s, half that at h = 1e-4 s)
+    assert_allclose(rec[:, :7], ref[:, :7], rtol=0, atol=3e-4 * moved)
+    sig = world.signals(h * np.arange(1, n + 1), rec)
+    assert_allclose(sig["F_push"][250], push.value(251 * h), rtol=1e-12, atol=0)

@@ -21,34 +21,19 @@ How the model is built (:func:`panda_spec`):
   lowest point (along the table normal, at the plant's initial configuration) is the frame's
   origin, so the penetration is the analytic world's ``-n . (p - point)``.
 
-The table (:class:`~slidingmodes.environment.frame_contact.Table`) is a MuJoCo plane and the
-probe-plane contact is an explicit pair. Stiffness and damping mapping (``ContactMapping``):
-MuJoCo's soft contact gives, for the normal row with constant impedance d (solimp = (d, d, ...)),
-regularizer R = (1 - d)/d * A_hat (A_hat = MuJoCo's inverse-weight approximation of the probe
-body) and reference acceleration aref = -B r' - K d r (direct solref, K = -solref[0]/d^2,
-B = -solref[1]/d), the force f = (aref - a_n)/R, i.e. with the penetration delta = -r
-
-    f = K_P delta + K_D delta' + m_c delta'',   K_P = K d / R,  K_D = B / R,  m_c = 1 / R.
-
-So ``solref = (-K_P (1 - d) A_hat, -K_D (1 - d) A_hat)`` reproduces the table's stiffness and
-damping exactly, with a parasitic contact mass m_c = d / ((1 - d) A_hat) along the normal (about
-d / (1 - d) times the probe body's effective mass; d = 1e-3 by default). Tangentially (elliptic
-cone, impratio 1) the same algebra gives a viscous force -c_t v_t - m_c a_t capped by the
-Coulomb cone mu f: c_t is the table's ``tangential_damping``; a table with ``friction = 0`` and
-``tangential_damping > 0`` gets an effectively uncapped cone (mu = 1e3), one with ``friction > 0``
-and no tangential damping the viscous slope ``friction_damping``; a table with neither is
-frictionless (condim 1).
+The table (:class:`~slidingmodes.environment.frame_contact.Table`) is a MuJoCo plane; the
+probe-plane contact is an explicit pair whose direct-format solref/solimp realize the table's
+stiffness K_P and damping K_D exactly, plus a small parasitic mass along the normal
+(:class:`ContactMapping`, docs/mujoco.md for the algebra).
 
 Contact forces (the force sensor): ``F_e`` is the force the robot exerts on the table, world axes
-[N], summed over MuJoCo's contacts of robot geoms with the table (``mj_contactForce``); with an
-upward table normal it points down while pressing. ``F_n = -n . F_e`` is the pressing normal force
-(> 0 in contact). MuJoCo's contact force at a state also depends on the applied torque (it is the
-solution of MuJoCo's constraint problem); the value reported for a state is the one under the
-command held *up to* that instant (the left limit, what a sensor read before the controller acts
-sees). :meth:`MujocoPandaWorld.integrate` computes it for every state it returns or records and
-caches it by the state's bytes; :meth:`MujocoPandaWorld.signals` looks the rows up in that cache.
-A state the world did not produce (e.g. y(0)) gets the force under the hold-still command
-(``qfrc_bias``, gravity and velocity products compensated), or under ``initial_command`` for y(0).
+[N], summed over MuJoCo's contacts with the table (``mj_contactForce``); ``F_n = -n . F_e`` > 0
+while pressing. MuJoCo's contact force depends on the applied torque too (it solves a constraint
+problem), so the value of a state is the one under the command held *up to* that instant (the left
+limit, what a sensor reads before the controller acts). :meth:`MujocoPandaWorld.integrate`
+computes it for every state it returns or records and caches it by the state's bytes;
+:meth:`~MujocoPandaWorld.signals` looks the rows up there. A state the world did not produce gets
+the force under the hold-still torque ``qfrc_bias`` (y(0): under ``initial_command`` if given).
 
 Run-time faults: MuJoCo resets its data when the accelerations blow up; this world checks MuJoCo's
 warning counters after every call and raises :class:`~slidingmodes.errors.ModelError` (with the
@@ -61,7 +46,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,6 +67,14 @@ INTEGRATORS = ("Euler", "implicitfast", "RK4")
 UNCAPPED_MU = 1e3
 _ROBOT_RGBA = (0.92, 0.92, 0.94, 1.0)
 _DARK_RGBA = (0.25, 0.25, 0.28, 1.0)
+
+
+class PushLike(Protocol):
+    """An external force on a frame: ``frame`` name and ``value(t)`` [N], world axes, (3,)."""
+
+    frame: str
+
+    def value(self, t: float) -> FloatArray: ...
 
 
 def import_mujoco() -> Any:
@@ -108,6 +101,31 @@ def _quat_z_to(n: FloatArray) -> FloatArray:
 
 
 @dataclass(frozen=True)
+class FrameSite:
+    """A Pinocchio frame as a MuJoCo site: the body of the frame's parent joint and the frame's
+    placement in it (``pos`` [m], ``quat`` (w, x, y, z))."""
+
+    body: str
+    pos: FloatArray
+    quat: FloatArray
+
+
+def frame_site(plant: RigidBodyPlant, frame: str, field: str = "frame") -> FrameSite:
+    """The MuJoCo placement of Pinocchio frame ``frame`` of the Panda ``plant``."""
+    import pinocchio as pin
+
+    model = plant.pin_model
+    f = model.frames[plant.frame_id(frame)]
+    joint = model.names[f.parentJoint]
+    if joint not in PANDA_JOINTS:
+        raise ParameterError(field, frame, "a frame on the Panda's arm (after joint 1)")
+    P = f.placement
+    quat = pin.Quaternion(P.rotation)
+    return FrameSite(f"panda_link{PANDA_JOINTS.index(joint) + 1}", P.translation.copy(),
+                     np.array([quat.w, quat.x, quat.y, quat.z]))
+
+
+@dataclass(frozen=True)
 class Probe:
     """The contact probe: a sphere on the MuJoCo body ``body`` (the body of the contact frame's
     parent joint). ``site_pos``/``site_quat``: the contact frame in that body [m], (w, x, y, z);
@@ -127,11 +145,12 @@ def panda_spec(
     viscous_friction: ArrayLike = 0.0,
     floor: bool = True,
     offscreen: tuple[int, int] = (640, 480),
+    sites: dict[str, FrameSite] | None = None,
 ) -> Any:
     """An :class:`mujoco.MjSpec` of the 7-DOF Panda (module docstring), optionally with a table
     (plane geom ``table``, a visual slab below it), a probe sphere ``probe`` with a site
-    ``contact`` and a visual floor at z = 0. ``offscreen``: (width, height) of the offscreen
-    framebuffer [px]."""
+    ``contact``, extra ``sites`` by name and a visual floor at z = 0. ``offscreen``: (width,
+    height) of the offscreen framebuffer [px]."""
     mujoco = import_mujoco()
     rdir = robots_dir()
     urdf = rdir / PANDA_URDF
@@ -182,6 +201,12 @@ def panda_spec(
         wb.add_geom(name="table_slab", type=mujoco.mjtGeom.mjGEOM_BOX, pos=slab.tolist(),
                     quat=quat.tolist(), size=[0.3, 0.3, 0.02], rgba=[0.5, 0.36, 0.24, 1.0],
                     contype=0, conaffinity=0)
+    for name, fs in (sites or {}).items():
+        body = spec.body(fs.body)
+        if body is None:
+            raise ModelError(f"MuJoCo Panda has no body '{fs.body}' for site '{name}'")
+        body.add_site(name=name, pos=fs.pos.tolist(), quat=fs.quat.tolist(),
+                      size=[0.004, 0.004, 0.004])
     if probe is not None:
         body = spec.body(probe.body)
         if body is None:
@@ -196,7 +221,17 @@ def panda_spec(
 
 @dataclass(frozen=True)
 class ContactMapping:
-    """MuJoCo parameters realizing a :class:`Table` (module docstring for the algebra).
+    """MuJoCo parameters realizing a :class:`Table`.
+
+    Normal row, constant impedance d (solimp = (d, d, ...)): regularizer R = (1 - d)/d A_hat,
+    aref = -B r' - K d r with direct solref (K = -solref[0]/d^2, B = -solref[1]/d) and force
+    f = (aref - a_n)/R; with the penetration delta = -r: f = K_P delta + K_D delta' + m_c delta''
+    where K_P = K d/R, K_D = B/R, m_c = 1/R. Hence solref = (-K_P (1-d) A_hat, -K_D (1-d) A_hat)
+    and m_c = d/((1-d) A_hat). Friction rows (elliptic cone, impratio 1, R_t = R): f_t =
+    -c_t v_t - m_c a_t inside the cone mu f, with solreffriction[1] = -c_t R d. c_t: the table's
+    ``tangential_damping``; with ``friction = 0`` the cone is made wide (mu = 1e3) so it never
+    caps; with ``friction > 0`` and no tangential damping c_t = ``friction_damping``; neither:
+    frictionless (condim 1).
 
     Attributes:
         impedance: d of solimp (constant), 1e-4 < d < 0.9999.
@@ -244,25 +279,14 @@ class ContactMapping:
 def probe_for_frame(plant: RigidBodyPlant, frame: str, table: Table | None, radius: float) -> Probe:
     """The probe sphere for Pinocchio frame ``frame``: in the body of the frame's parent joint,
     tangent (at the plant's initial configuration) to the frame origin on the table side."""
-    import pinocchio as pin
-
+    fs = frame_site(plant, frame, "contact_frame")
     fid = plant.frame_id(frame)
-    model = plant.pin_model
-    f = model.frames[fid]
-    joint = model.names[f.parentJoint]
-    if joint not in PANDA_JOINTS:
-        raise ParameterError("contact_frame", frame, "a frame on the Panda's arm (after joint 1)")
-    body = f"panda_link{PANDA_JOINTS.index(joint) + 1}"
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, plant.q0)
-    R_w = data.oMf[fid].rotation
+    R_w = plant.frame_rotation(plant.q0, fid)
     n = table.normal if table is not None else np.array([0.0, 0.0, 1.0])
     o_frame = R_w.T @ (radius * n)
-    P = f.placement
+    P = plant.pin_model.frames[fid].placement
     center = P.translation + P.rotation @ o_frame
-    quat = pin.Quaternion(P.rotation)
-    return Probe(body, P.translation.copy(), np.array([quat.w, quat.x, quat.y, quat.z]),
-                 np.asarray(center, dtype=float), float(radius))
+    return Probe(fs.body, fs.pos, fs.quat, np.asarray(center, dtype=float), float(radius))
 
 
 class MujocoPandaWorld(World):
@@ -282,6 +306,10 @@ class MujocoPandaWorld(World):
         integrator: MuJoCo integrator, one of ``"Euler"``, ``"implicitfast"``, ``"RK4"``.
         initial_command: joint torque taken as applied before t = 0 [N m], (7,), for the contact
             force at y(0); None: the hold-still torque qfrc_bias(q0, v0).
+        push: an external force on a frame, unknown to the controller: any object with ``frame``
+            (a Pinocchio frame name) and ``value(t)`` -> force [N], world axes, (3,), such as
+            :class:`~slidingmodes.sim.multibody_world.Push`; applied as J^T F at the frame origin,
+            F held over each MuJoCo step (not with ``integrator="RK4"``).
     """
 
     def __init__(
@@ -296,6 +324,7 @@ class MujocoPandaWorld(World):
         friction_damping: float = 1e3,
         integrator: str = "implicitfast",
         initial_command: ArrayLike | None = None,
+        push: PushLike | None = None,
     ) -> None:
         if not isinstance(plant, RigidBodyPlant):
             raise ParameterError("plant", type(plant).__name__, "a RigidBodyPlant (the Panda)")
@@ -315,6 +344,14 @@ class MujocoPandaWorld(World):
             raise ParameterError("friction_damping", friction_damping, "a slope > 0 [N s/m]")
         if integrator not in INTEGRATORS:
             raise ParameterError("integrator", integrator, f"one of {INTEGRATORS}")
+        if push is not None:
+            if not (isinstance(getattr(push, "frame", None), str) and callable(
+                    getattr(push, "value", None))):
+                raise ParameterError("push", type(push).__name__,
+                                     "an object with a frame name and value(t) -> force (3,)")
+            if integrator == "RK4":
+                raise ParameterError("integrator", integrator, "'Euler' or 'implicitfast' with a push",
+                                     hint="MuJoCo's RK4 cannot hold a push per step")
         mujoco = import_mujoco()
         self._mj = mujoco
         self.plant = plant
@@ -324,8 +361,12 @@ class MujocoPandaWorld(World):
         self.n_state = 14
         self.n_u = 7
         self.probe = probe_for_frame(plant, contact_frame, table, probe_radius)
+        self.push = push
+        sites = {}
+        if push is not None and push.frame != contact_frame:
+            sites["push"] = frame_site(plant, push.frame, "push.frame")
         spec = panda_spec(table=table, probe=self.probe, viscous_friction=plant.viscous_friction,
-                          floor=False)
+                          floor=False, sites=sites)
         spec.option.timestep = self.timestep
         spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
         if table is not None:
@@ -334,6 +375,8 @@ class MujocoPandaWorld(World):
         m = self.model
         self.data = mujoco.MjData(m)
         self._site = m.site("contact").id
+        self._push_site = m.site("push").id if "push" in sites else self._site
+        self._jac = np.zeros((3, 7))
         self._table_geom = m.geom("table").id if table is not None else -1
         self.mapping: ContactMapping | None = None
         if table is not None:
@@ -420,14 +463,22 @@ class MujocoPandaWorld(World):
             self._set_state(y, t)
         d.time = t
         d.qfrc_applied[:] = uu
+        push = self.push
         for i in range(n):
-            mujoco.mj_step(m, d)
+            if push is None:
+                mujoco.mj_step(m, d)
+            else:  # the push needs the Jacobian at the current state: split step
+                mujoco.mj_step1(m, d)
+                self._apply_push(uu, t + i * h)
+                mujoco.mj_step2(m, d)
             if record is not None:
                 if i > 0:  # d now holds the forward pass at the state before this step
                     self._cache[record[i - 1].tobytes()] = self._measure()
                 record[i, :7] = d.qpos
                 record[i, 7:] = d.qvel
         mujoco.mj_forward(m, d)
+        if push is not None and self._apply_push(uu, t + n * h):
+            mujoco.mj_forward(m, d)
         self._check(t + n * h)
         out = np.concatenate([d.qpos, d.qvel])
         self._store(out)
@@ -435,17 +486,35 @@ class MujocoPandaWorld(World):
             record[n - 1] = out
         return out
 
+    def _apply_push(self, u: FloatArray, t: float) -> bool:
+        """qfrc_applied = u + J^T F_push(t) at the current kinematics; True if a push acts."""
+        d = self.data
+        F = np.asarray(self.push.value(t), dtype=float) if self.push is not None else None
+        if F is None or not F.any():
+            d.qfrc_applied[:] = u
+            return False
+        self._mj.mj_jacSite(self.model, d, self._jac, None, self._push_site)
+        d.qfrc_applied[:] = u + self._jac.T @ F
+        return True
+
     def sample(self, t: float, y: FloatArray) -> dict[str, FloatArray]:
         vals = self._lookup(np.asarray(y, dtype=float))
         return {"q": y[:7].copy(), "v": y[7:].copy(), "F_e": vals[:3].copy(),
-                "p_ee": vals[3:6].copy(), "F_n": vals[6:7].copy()}
+                "p_ee": vals[3:6].copy(), "F_n": vals[6:7].copy(), "F_push": self._push_at(t)}
+
+    def _push_at(self, t: float) -> FloatArray:
+        if self.push is None:
+            return np.zeros(3)
+        return np.asarray(self.push.value(float(t)), dtype=float).reshape(3)
 
     def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
         """True signals at recorded states (contact forces from the integrate cache)."""
         Y = np.atleast_2d(np.asarray(Y, dtype=float))
+        ts = np.broadcast_to(np.atleast_1d(np.asarray(t, dtype=float)), (len(Y),))
         vals = np.array([self._lookup(row) for row in Y]).reshape(len(Y), 7)
+        Fp = np.array([self._push_at(tt) for tt in ts]).reshape(len(Y), 3)
         return {"q": Y[:, :7], "v": Y[:, 7:], "F_e": vals[:, :3], "p_ee": vals[:, 3:6],
-                "F_n": vals[:, 6]}
+                "F_n": vals[:, 6], "F_push": Fp}
 
     def signal_specs(self) -> dict[str, ChannelSpec]:
         specs = dict(self.plant.signal_specs())
@@ -453,28 +522,29 @@ class MujocoPandaWorld(World):
             specs[f"F_e_{i}"] = ChannelSpec(
                 "N", f"force the contact frame exerts on the table, world {ax} (MuJoCo, true)")
             specs[f"p_ee_{i}"] = ChannelSpec("m", f"contact-frame position, world {ax} (true)")
+            specs[f"F_push_{i}"] = ChannelSpec("N", f"push force, world {ax} (true)")
         specs["F_n"] = ChannelSpec("N", "normal force pressing the table, -n . F_e (MuJoCo, true)")
         return specs
 
     # -- helpers ----------------------------------------------------------------------------
-    def mass_matrix(self, q: ArrayLike) -> FloatArray:
-        """MuJoCo's M(q) [kg m^2], (7, 7) (uses a scratch MjData)."""
-        mujoco = self._mj
-        d = mujoco.MjData(self.model)
+    def _scratch(self, q: ArrayLike, v: ArrayLike | None = None) -> Any:
+        """A fresh MjData after mj_forward at (q, v) (v = 0 by default), zero applied torque."""
+        d = self._mj.MjData(self.model)
         d.qpos[:] = np.asarray(q, dtype=float)
-        mujoco.mj_forward(self.model, d)
+        if v is not None:
+            d.qvel[:] = np.asarray(v, dtype=float)
+        self._mj.mj_forward(self.model, d)
+        return d
+
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """MuJoCo's M(q) [kg m^2], (7, 7)."""
         M = np.zeros((7, 7))
-        mujoco.mj_fullM(self.model, d, M)
+        self._mj.mj_fullM(self.model, self._scratch(q), M)
         return M
 
     def bias_force(self, q: ArrayLike, v: ArrayLike) -> FloatArray:
         """MuJoCo's b(q, v) + g(q) (qfrc_bias) [N m], (7,); joint damping not included."""
-        mujoco = self._mj
-        d = mujoco.MjData(self.model)
-        d.qpos[:] = np.asarray(q, dtype=float)
-        d.qvel[:] = np.asarray(v, dtype=float)
-        mujoco.mj_forward(self.model, d)
-        return np.array(d.qfrc_bias)
+        return np.array(self._scratch(q, v).qfrc_bias)
 
     def _set_state(self, y: FloatArray, t: float) -> None:
         if y.shape != (14,) or not np.all(np.isfinite(y)):
@@ -496,13 +566,9 @@ class MujocoPandaWorld(World):
 
     def _passive(self, y: FloatArray) -> FloatArray:
         """Signals at a state this world did not produce: under the hold-still command."""
-        mujoco = self._mj
-        d = mujoco.MjData(self.model)
-        d.qpos[:] = y[:7]
-        d.qvel[:] = y[7:]
-        mujoco.mj_forward(self.model, d)
+        d = self._scratch(y[:7], y[7:])
         d.qfrc_applied[:] = d.qfrc_bias
-        mujoco.mj_forward(self.model, d)
+        self._mj.mj_forward(self.model, d)
         return self._measure(d)
 
     def _measure(self, d: Any = None) -> FloatArray:
