@@ -448,7 +448,9 @@ class CompiledLoop:
         y = np.array(self.world.initial_state(), dtype=float)
         T = np.empty(n_rows)
         Y = np.empty((n_rows, y.size))
-        C = np.empty((n_ctrl, K.CH_SIZE))
+        C = np.empty((n_ctrl, len(p.keys)))
+        cols = np.full(K.CH_SIZE, -1, dtype=np.int64)
+        cols[p.slots] = np.arange(len(p.slots))
         MEAS = np.empty((n_ctrl, n_sens))
         st = np.zeros(K.S_SIZE)
         ss = np.zeros((n_sens, K.SS_SIZE))
@@ -465,7 +467,7 @@ class CompiledLoop:
             status = K.loop_run(
                 k, k1, p.ci, p.cp, p.ref_kind, p.ref_par, p.fr_kind, p.fr_par, p.sens_sig,
                 p.sens_par, p.faults, noise, noise_off, p.due, p.rhs_p, y, st, ss, meas,
-                last_row, work, T, Y, C, MEAS,
+                last_row, work, cols, T, Y, C, MEAS,
             )
             if status == K.FAULT_AT_FIRST_STEP:
                 return simulate(
@@ -479,7 +481,7 @@ class CompiledLoop:
         self._warn(st)
         meas_buf = {s.label: MEAS[:, i : i + 1] for i, s in enumerate(self.sensors)}
         return _assemble(
-            self.world, self.controller, self.sensors, self.timing, T, Y, C[:, p.slots],
+            self.world, self.controller, self.sensors, self.timing, T, Y, C,
             p.keys, meas_buf, seed=self.seed, record=self.record, meta=meta,
         )
 

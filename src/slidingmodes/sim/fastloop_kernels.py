@@ -532,9 +532,11 @@ def loop_init(ci, cp, sens_sig, sens_par, faults, noise, noise_off, y, st, ss, m
 @nb.njit(cache=True)
 def loop_run(
     k0, k1, ci, cp, ref_kind, ref_par, fr_kind, fr_par, sens_sig, sens_par, faults, noise,
-    noise_off, due, rhs_p, y, st, ss, meas, last_row, work, T, Y, C, MEAS,
+    noise_off, due, rhs_p, y, st, ss, meas, last_row, work, cols, T, Y, C, MEAS,
 ):
     """Control periods k0 <= k < k1 of simulate(): controller, RK4 substeps, sensor samples.
+
+    Channel slot c of a step goes to column ``cols[c]`` of C (-1: not recorded).
 
     Returns OK, or FAULT_AT_FIRST_STEP when the very first step faulted (the reference then
     records only the fault channel; the caller falls back to it).
@@ -555,7 +557,8 @@ def loop_run(
         if st[S_HAS_LAST] == 0:
             return FAULT_AT_FIRST_STEP
         for c in range(CH_SIZE):
-            C[k, c] = row[c]
+            if cols[c] >= 0:
+                C[k, cols[c]] = row[c]
         for i in range(n_sens):
             MEAS[k, i] = meas[i]
         if not fine:
