@@ -158,6 +158,15 @@ class SlidingModeController:
         self.damping = damping
         self.nv = model.nv
         self.level_dims = [lv.dim for lv in self.levels]
+        free = self.nv  # directions left by the levels above; the lowest level may exceed them
+        for i, lv in enumerate(self.levels[:-1]):
+            if lv.dim > free:
+                raise ParameterError(
+                    f"levels[{i}] ('{lv.name}')", lv.dim,
+                    f"a level dimension <= {free}, the directions the levels above leave free "
+                    f"(nv = {self.nv}); only the lowest level (a posture) may have more",
+                )
+            free -= lv.dim
         names = [m.name for lv in self.levels for m in lv.manifolds]
         self._tau_names = (
             list(torque_names) if torque_names else [f"tau_{i}" for i in range(self.nv)]
