@@ -240,7 +240,7 @@ def plot_metrics(df: Any, plan: SweepPlan, meta: dict[str, Any], outdir: Path) -
         meaning = meta["metric_meanings"].get(metric, "")
         if meaning:
             fig.text(0.01, 0.005, meaning[:110], fontsize=7, color="0.35")
-        if len(groups) > 1:
+        if drew and others:
             ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
         paths.append(save(fig, outdir / f"{_file_name(metric)}.png"))

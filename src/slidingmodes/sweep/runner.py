@@ -123,9 +123,10 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
         return
     # a run that kills its worker is retried once on another, then recorded as failed
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        # threads (tests): in-process transport, nothing listens; processes: TCP on loopback
+        net: dict[str, Any] = {"host": "127.0.0.1", "protocol": "tcp"} if processes else {}
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               host="127.0.0.1", dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.ERROR, **net)
         client = Client(cluster, set_as_default=False)
         try:
             yield client
