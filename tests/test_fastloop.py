@@ -274,3 +274,19 @@ def test_invalid_input_is_refused_like_the_reference():
     for engine in ("reference", "compiled"):
         with pytest.raises(ParameterError, match="period"):
             simulate(parts["world"], parts["controller"], bad, parts["timing"], engine=engine)
+
+
+def test_fault_at_the_first_step_is_run_by_the_reference():
+    """A non-finite command at t = 0: the reference records only the fault channel; the
+    compiled engine hands the run to it and gives the same trajectory."""
+    ax = Axis1D(1.0, x0=1e-3)
+    manifold = TrackingManifold(JointTask([0], 1), Constant(0.0), 1e300, name="q")
+    controller = SlidingModeController(
+        ConstantInertiaModel(1e20), [Level("lv", [manifold], Linear(100.0))],
+        estimator=ExactModel(), period=T_AX, position_signal="x", velocity_signal="v")
+    parts = {"world": OneDofWorld(ax), "controller": controller,
+             "sensors": [Sensor("x"), Sensor("v")], "timing": Timing(T_AX, T_AX / 4, 0.01)}
+    ref, fast, w_ref, w_fast = run_both(parts)
+    assert_same(ref, fast)
+    assert np.all(fast["fault"] == 2)
+    assert w_fast == w_ref and len(w_fast) == 1
