@@ -405,6 +405,8 @@ class FiveBarPlant(RigidBodyPlant):
         passive_friction: viscous friction of the passive elbows [N m s/rad].
         q_a0: initial base angles [rad] (default home, 110 and 70 deg); the elbows close the loop.
         v_a0: initial base velocities [rad/s]; the elbows get the consistent velocities.
+        q0, v0: a full initial state (4,) [rad], [rad/s] instead (e.g. an open configuration for
+            the open-chain world); given with ``q_a0``/``v_a0`` it is an error.
         tau_max: actuator bound |tau_a,i| [N m] (used by the scenario's actuation).
     """
 
@@ -419,6 +421,8 @@ class FiveBarPlant(RigidBodyPlant):
         passive_friction: float = 0.0,
         q_a0: ArrayLike | None = None,
         v_a0: ArrayLike | None = None,
+        q0: ArrayLike | None = None,
+        v0: ArrayLike | None = None,
         tau_max: float = 2.0,
     ) -> None:
         self.geometry = geometry or FiveBarGeometry()
@@ -433,9 +437,14 @@ class FiveBarPlant(RigidBodyPlant):
         if not (tau_max > 0):
             raise ParameterError("tau_max", tau_max, "an actuator bound > 0 [N m]")
         model = build_five_bar_model(self.geometry, gravity=gravity)
-        qa0 = home_actuated() if q_a0 is None else _as_pair(q_a0, "q_a0", "rad")
-        q0 = closed_configuration(qa0, self.geometry)
-        super().__init__(model, q0=q0, name="five_bar")
+        if q0 is not None and q_a0 is not None:
+            raise ParameterError("q0", np.asarray(q0).tolist(), "either q0 or q_a0, not both")
+        if v0 is not None and v_a0 is not None:
+            raise ParameterError("v0", np.asarray(v0).tolist(), "either v0 or v_a0, not both")
+        if q0 is None:
+            qa0 = home_actuated() if q_a0 is None else _as_pair(q_a0, "q_a0", "rad")
+            q0 = closed_configuration(qa0, self.geometry)
+        super().__init__(model, q0=q0, v0=v0, name="five_bar")
         self.actuated = ACTUATED
         self.passive = PASSIVE
         self.n_u = len(ACTUATED)

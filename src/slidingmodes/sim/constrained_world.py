@@ -45,9 +45,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..control.model import ModelState
 from ..errors import ParameterError
 from ..manifolds.base import ChannelSpec
 from ..plants.five_bar import (
+    ConstrainedRigidBodyModel,
     ConstraintTerms,
     FiveBarPlant,
     PlanarFramePosition,
@@ -116,7 +118,8 @@ class ConstrainedWorld(World):
             raise ParameterError("handle_force", type(handle_force).__name__,
                                  "a callable (t, p, p_dot) -> F [N], or None")
         self.plant = plant
-        self.model = plant.true_model()
+        # the world's own exact model (own Pinocchio data: nobody else evaluates it)
+        self.model = ConstrainedRigidBodyModel(plant.pin_model)
         self.nv = plant.nv
         self.closed = bool(closed)
         self.baumgarte = float(baumgarte)
@@ -133,6 +136,8 @@ class ConstrainedWorld(World):
         self._log_t: list[float] = []
         self._log_u: list[FloatArray] = []
         self.projections = 0  # number of projections applied in the current run
+        self._key: tuple[bytes, bytes] | None = None
+        self._ms: ModelState | None = None
 
     # -- state ----------------------------------------------------------------------------
     def initial_state(self) -> FloatArray:
@@ -154,7 +159,7 @@ class ConstrainedWorld(World):
         """Every quantity at one instant; ``full=False`` skips what q'' does not need."""
         q = y[: self.nv]
         v = y[self.nv :]
-        ms = self.model.evaluate(q, v)
+        ms = self._state(q, v)
         ct: ConstraintTerms = constraint_terms(ms)
         Minv = ms.cache["Minv"]
         f = self._tau(u) - ms.n - self.plant.friction(v)  # tau - h
@@ -178,6 +183,17 @@ class ConstrainedWorld(World):
         out.update(qdd=qdd, lam=lam)
         return out
 
+    def _state(self, q: FloatArray, v: FloatArray) -> ModelState:
+        """The true model at (q, v); the last evaluation is reused for the same state (the
+        continuous-time simulator asks for the signals and then the derivative of one state).
+        Only this method evaluates the world's model, so its Pinocchio data always belongs to
+        the cached state."""
+        key = (q.tobytes(), v.tobytes())
+        if key != self._key or self._ms is None:
+            self._ms = self.model.evaluate(np.array(q, dtype=float), np.array(v, dtype=float))
+            self._key = key
+        return self._ms
+
     def _rhs(self, t: float, y: FloatArray, u: FloatArray) -> FloatArray:
         qdd = self._evaluate(t, y, u, full=False)["qdd"]
         return np.concatenate([y[self.nv :], qdd])
@@ -195,8 +211,7 @@ class ConstrainedWorld(World):
         """
         q = y[: self.nv].copy()
         v = y[self.nv :].copy()
-        ms = self.model.evaluate(q, v)
-        ct = constraint_terms(ms)
+        ct = constraint_terms(self._state(q, v))
         scale = max(self.baumgarte, 1.0)
         tol = self.projection_tol
         if np.max(np.abs(ct.phi)) <= tol and np.max(np.abs(ct.J @ v)) <= tol * scale:
@@ -205,8 +220,7 @@ class ConstrainedWorld(World):
             if np.max(np.abs(ct.phi)) <= 1e-3 * tol:
                 break
             q = q - ct.Jt @ ct.phi
-            ms = self.model.evaluate(q, v)
-            ct = constraint_terms(ms)
+            ct = constraint_terms(self._state(q, v))
         v = ct.N @ v
         self.projections += 1
         return np.concatenate([q, v])
