@@ -1,0 +1,444 @@
+"""Bilateral coupling manifolds (Sec. III-E, eqs. (39)-(41); physics notes D.2).
+
+The master and slave are one compound plant with generalized coordinates q (e.g. [x_m, x_s],
+x positive toward the environment for both) and M = diag(m_m, m_s). The transparency objectives
+are ordinary manifolds on it, stacked in ONE controller level:
+
+* position  ``zeta_x = x_m - alpha x_s -> 0``:  sigma_x = C_x zeta_x + zeta_x'
+  (:class:`PositionCoupling`, any row ``a``: zeta = a . q);
+* force     ``zeta_F = F_h - beta F_e -> 0``, set at the acceleration level (modal, physics notes
+  D.2):  sigma_F = (x_m' + gamma x_s') - K_F Integral(F_h - beta F_e - B_v x_m') dt
+  (:class:`ForceCoupling`). The integral is the manifold's state; F_h (operator on the master)
+  and F_e (slave on the environment) are the measured signals ``ctx.signals["F_h"]``,
+  ``ctx.signals["F_e"]``.
+
+sigma' = A diag(1/m_m, 1/m_s) [f_m; f_s] + d with the modal matrix A = [[1, -alpha], [1, gamma]],
+det A = alpha + gamma. The controller's hierarchy solves (J P J^T) f = target with J = A, i.e.
+q'' = A^-1 target: exactly the 2x2 modal map of physics notes D.2 (:func:`modal_map`)
+
+    f_m / m_m = (gamma f_x + alpha f_F) / (alpha + gamma),   f_s / m_s = (f_F - f_x) / (alpha + gamma).
+
+On sigma = 0: zeta_x'' + (C_x + D_x) zeta_x' + C_x D_x zeta_x = p_x (the slave follows x_m/alpha)
+and (1 + gamma/alpha) x_m'' = K_F (F_h - beta F_e - B_v x_m'), i.e. F_h = beta F_e + M_v x_m'' +
+B_v x_m' with the virtual tool mass M_v = (1 + gamma/alpha)/K_F and damping B_v.
+
+The paper's printed force manifold (40), ``sigma_F = Z_m x_m + beta F_e = C_m x_m + Q_m x_m' +
+beta F_e`` (:class:`LiteralForceManifold`) is kept for comparison. It treats Z_m x_m as the
+operator's force, which holds only if the operator's hand rests at x = 0: enforced, it pins the
+master at C_m x_m + Q_m x_m' = -beta F_e, so in free motion the operator cannot move the master
+(physics notes D.1). It fails; docs/bilateral.md has the measured numbers.
+
+Design rules (physics notes D.2), checked before a run by :func:`check_design`:
+
+* the sampled modal loops must be stable: with velocities from differences of averaged
+  positions, eq. (8) on a mode with slope C and gain D is stable only for D below a bound that
+  :func:`sampled_loop_radius` / :func:`max_stable_gain` compute exactly (about D T < 0.63 for
+  C T = 0.02 without averaging, physics notes B.2);
+* M_v >= the nominal master mass (M_v = 0.2 kg with a 0.3 kg master is unstable);
+* B_v + B_h > (C_h + beta k_e / alpha) tau_delay, tau_delay ~ 1.5 T (+ the link round trip):
+  a margin, not a hard bound; violated, it is a :class:`DesignRuleWarning` (the delay sweep
+  runs such cases on purpose).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ModelError, ParameterError, SlidingModesWarning
+from .base import ChannelSpec, Context, Manifold, ManifoldEval
+
+FloatArray = NDArray[np.float64]
+
+MANIFOLD_KINDS = ("consistent", "literal")
+
+#: suffix of the running integral of a measured signal, T sum_{i<=k} F(i) [N s] (see
+#: :class:`ForceCoupling`)
+INTEGRAL_SUFFIX = "@integral"
+
+
+class DesignRuleWarning(SlidingModesWarning):
+    """A bilateral design margin (physics notes D.2) is not met; the run may oscillate."""
+
+
+def _positive(name: str, value: float, unit: str, *, allow_zero: bool = False) -> float:
+    ok = value >= 0 if allow_zero else value > 0
+    if not ok or not math.isfinite(value):
+        sym = ">=" if allow_zero else ">"
+        raise ParameterError(name, value, f"{name} {sym} 0 [{unit}]")
+    return float(value)
+
+
+def _row(row: ArrayLike, name: str) -> FloatArray:
+    r = np.atleast_1d(np.asarray(row, dtype=float)).ravel()
+    if r.size == 0 or not np.all(np.isfinite(r)) or not np.any(r != 0):
+        raise ParameterError(name, np.asarray(row).tolist(), "a finite, nonzero row over q")
+    return r
+
+
+def _scalar(ctx: Context, name: str) -> float:
+    try:
+        val = ctx.signals[name]
+    except KeyError:
+        raise ModelError(
+            f"the force coupling needs the measured signal '{name}'; the measurement has "
+            f"{sorted(ctx.signals)}"
+        ) from None
+    return float(np.asarray(val).ravel()[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# manifolds
+class PositionCoupling(Manifold):
+    """sigma = C zeta + zeta', zeta = a . q (a position coupling between devices, eq. (40) S_x).
+
+    For the pair, a = [1, -alpha] gives zeta_x = x_m - alpha x_s (master units).
+
+    Args:
+        row: a, shape (nv,) [1] (q and v are vector spaces here: linear axes).
+        C: slope C_x [1/s] > 0 (physics notes D.3: 20).
+        name: channel suffix: records ``zeta_<name>`` [m].
+    """
+
+    def __init__(self, row: ArrayLike, C: float, *, name: str = "x") -> None:
+        self.row = _row(row, "row")
+        self.C = _positive("C_x", C, "1/s")
+        self.J = self.row[None, :].copy()
+        self.name = name
+        self.dim = 1
+
+    def evaluate(self, ctx: Context, state: Any) -> ManifoldEval:
+        zeta = float(self.row @ ctx.q)
+        zdot = float(self.row @ ctx.v)
+        sigma = self.C * zeta + zdot
+        return ManifoldEval(
+            np.array([sigma]), self.J, np.array([self.C * zdot]),
+            channels={f"zeta_{self.name}": zeta},
+        )
+
+    def channel_specs(self) -> dict[str, ChannelSpec]:
+        return {f"zeta_{self.name}": ChannelSpec("m", "position coupling a.q (measured)")}
+
+
+@dataclass
+class _ForceState:
+    integral: float = 0.0
+    q0: float = 0.0
+
+
+class ForceCoupling(Manifold):
+    """sigma = c . v - K_F [ Integral( sum_j b_j F_j ) dt - B_v (q_i - q_i(0)) ]  (physics notes D.2).
+
+    The integral of B_v q_i' is written exactly as B_v (q_i - q_i(0)). The force integral is
+    the manifold's state, accumulated at each sample with the control period (rectangle rule
+    on the measured forces, which the sensors already average over the period):
+    I_k = I_{k-1} + T sum_j b_j F_j(k). On sigma = 0: c . q'' = K_F (sum_j b_j F_j - B_v q_i').
+
+    Split over a delayed link, the master side and the slave side each evaluate this manifold,
+    and each sees the remote force d samples late: integrating their freshest views, the two
+    integrals would differ by about d T (F_h + beta F_e) for ever, which the modal map turns
+    into a static position error (measured: 120 um at 1 ms delay), and every lost packet would
+    add to the difference. So when the measurement carries running integrals
+    ``<signal>@integral`` (kept by the side that measures the force, sent over the link, and
+    used by both sides with the same delay, which :func:`~slidingmodes.sim.link.simulate_sites`
+    provides), I_k = sum_j b_j (their values): both sides then integrate the same samples, and a
+    lost packet only delays the integral (the next one carries the whole sum). The drift uses
+    (I_k - I_{k-1}) / T, which without a link is sum_j b_j F_j(k).
+
+    Args:
+        velocity_row: c, shape (nv,) (pair: [1, gamma]).
+        forces: (signal name, coefficient b_j) pairs (pair: ("F_h", 1), ("F_e", -beta)).
+        K_F: force gain [1/kg] > 0 (pair: (1 + gamma/alpha) / M_v).
+        B_v: virtual tool damping [N s/m] >= 0, acting on coordinate ``damped_index``.
+        damped_index: index of the device whose velocity is damped (the master).
+        name: records ``zeta_<name>`` = sum_j b_j F_j [N] (the measured force error).
+    """
+
+    def __init__(
+        self,
+        velocity_row: ArrayLike,
+        forces: Sequence[tuple[str, float]],
+        K_F: float,
+        B_v: float,
+        damped_index: int,
+        *,
+        name: str = "F",
+    ) -> None:
+        self.row = _row(velocity_row, "velocity_row")
+        if not forces:
+            raise ParameterError("forces", [], "at least one (signal, coefficient) pair")
+        self.forces = [(str(s), float(c)) for s, c in forces]
+        self.K_F = _positive("K_F", K_F, "1/kg")
+        self.B_v = _positive("B_v", B_v, "N s/m", allow_zero=True)
+        if not (0 <= damped_index < self.row.size):
+            raise ParameterError("damped_index", damped_index, f"an index in [0, {self.row.size})")
+        self.i = int(damped_index)
+        self.J = self.row[None, :].copy()
+        self.name = name
+        self.dim = 1
+
+    def new_state(self) -> _ForceState:
+        return _ForceState()
+
+    def reset(self, ctx: Context, state: Any) -> None:
+        state.integral = 0.0
+        state.q0 = float(ctx.q[self.i])
+
+    def force_error(self, ctx: Context) -> float:
+        """sum_j b_j F_j of the measured forces [N]."""
+        return sum(c * _scalar(ctx, s) for s, c in self.forces)
+
+    def _integral(self, ctx: Context, state: Any, eF: float, dt: float) -> float:
+        sig = ctx.signals
+        keys = [s + INTEGRAL_SUFFIX for s, _ in self.forces]
+        if all(k in sig for k in keys):
+            return sum(c * _scalar(ctx, k) for k, (_, c) in zip(keys, self.forces))
+        return float(state.integral + dt * eF)
+
+    def evaluate(self, ctx: Context, state: Any) -> ManifoldEval:
+        if ctx.dt is None:
+            raise ModelError("ForceCoupling integrates the measured forces: it needs a sampled "
+                             "controller (period T)")
+        eF = self.force_error(ctx)
+        integral = self._integral(ctx, state, eF, ctx.dt)
+        rate = (integral - state.integral) / ctx.dt
+        state.integral = integral
+        vi = float(ctx.v[self.i])
+        sigma = float(self.row @ ctx.v) - self.K_F * (
+            integral - self.B_v * (float(ctx.q[self.i]) - state.q0)
+        )
+        drift = -self.K_F * (rate - self.B_v * vi)
+        return ManifoldEval(np.array([sigma]), self.J, np.array([drift]),
+                            channels={f"zeta_{self.name}": eF})
+
+    def channel_specs(self) -> dict[str, ChannelSpec]:
+        return {f"zeta_{self.name}": ChannelSpec("N", "force coupling sum_j b_j F_j (measured)")}
+
+
+class LiteralForceManifold(Manifold):
+    """The paper's printed force manifold (40): sigma_F = C_m x_m + Q_m x_m' + beta F_e.
+
+    Kept to show why it fails (module docstring): its Jacobian d sigma / d v is [Q_m, 0] (it
+    contains no slave force), and enforcing it pins the master. F_e' is not known and is left
+    to the equivalent-control estimate.
+
+    Args:
+        C_m: [N/m] > 0 and Q_m: [N s/m] > 0, the paper's Z_m = C_m + Q_m s (5000, 25).
+        beta: force scaling [1]. master_index: index of x_m in q. nv: size of v.
+        env_force: name of the measured environment force signal.
+    """
+
+    def __init__(
+        self, C_m: float, Q_m: float, beta: float, *, master_index: int = 0, nv: int = 2,
+        env_force: str = "F_e", name: str = "F",
+    ) -> None:
+        self.C_m = _positive("C_m", C_m, "N/m")
+        self.Q_m = _positive("Q_m", Q_m, "N s/m")
+        self.beta = _positive("beta", beta, "1")
+        self.i = int(master_index)
+        self.J = np.zeros((1, nv))
+        self.J[0, self.i] = self.Q_m
+        self.env_force = env_force
+        self.name = name
+        self.dim = 1
+
+    def evaluate(self, ctx: Context, state: Any) -> ManifoldEval:
+        Fe = _scalar(ctx, self.env_force)
+        x = float(ctx.q[self.i])
+        v = float(ctx.v[self.i])
+        sigma = self.C_m * x + self.Q_m * v + self.beta * Fe
+        return ManifoldEval(np.array([sigma]), self.J, np.array([self.C_m * v]),
+                            channels={f"zeta_{self.name}": sigma})
+
+    def channel_specs(self) -> dict[str, ChannelSpec]:
+        return {f"zeta_{self.name}": ChannelSpec("N", "literal zeta_F = Z_m x_m + beta F_e")}
+
+
+# ---------------------------------------------------------------------------------------------
+# the pair
+def modal_matrix(alpha: float, gamma: float) -> FloatArray:
+    """A = [[1, -alpha], [1, gamma]] of sigma' = A diag(1/m_m, 1/m_s) f + d (physics notes D.2).
+
+    Raises :class:`ParameterError` if alpha + gamma = 0 (det A = alpha + gamma: singular map).
+    """
+    _positive("alpha", alpha, "1")
+    if not math.isfinite(gamma) or abs(alpha + gamma) <= 1e-9 * max(1.0, abs(alpha)):
+        raise ParameterError(
+            "gamma", gamma, f"gamma != -alpha = {-alpha:g} (det A = alpha + gamma = 0 makes the "
+            "modal map singular)", hint="use gamma = alpha (common mode) or gamma = beta")
+    return np.array([[1.0, -alpha], [1.0, gamma]])
+
+
+def modal_map(
+    f_x: float, f_F: float, alpha: float, gamma: float, m_m: float, m_s: float
+) -> tuple[float, float]:
+    """Master and slave forces [N] for the modal accelerations f_x, f_F [m/s^2] (explicit 2x2).
+
+    f_m / m_m = (gamma f_x + alpha f_F)/(alpha + gamma), f_s / m_s = (f_F - f_x)/(alpha + gamma).
+    """
+    modal_matrix(alpha, gamma)
+    s = alpha + gamma
+    return m_m * (gamma * f_x + alpha * f_F) / s, m_s * (f_F - f_x) / s
+
+
+def bilateral_pair(
+    alpha: float,
+    beta: float,
+    *,
+    gamma: float | None = None,
+    C_x: float,
+    M_v: float,
+    B_v: float,
+    manifold: str = "consistent",
+    C_m: float = 5000.0,
+    Q_m: float = 25.0,
+    master_index: int = 0,
+    slave_index: int = 1,
+    nv: int = 2,
+    signals: tuple[str, str] = ("F_h", "F_e"),
+) -> list[Manifold]:
+    """The pair's two manifolds [position, force], to be stacked in one level.
+
+    Args:
+        alpha: position scaling x_m / x_s [1] > 0 (paper: 20/3). beta: force scaling [1] > 0.
+        gamma: slave weight of the force mode [1] (default alpha, the common mode in
+            master-scaled coordinates); alpha + gamma != 0.
+        C_x: position-manifold slope [1/s]. M_v: virtual tool mass [kg] > 0 (K_F =
+            (1 + gamma/alpha)/M_v). B_v: virtual tool damping [N s/m] >= 0.
+        manifold: ``"consistent"`` (physics notes D.2) or ``"literal"`` (the paper's (40), which
+            fails; C_m [N/m], Q_m [N s/m] are its Z_m).
+        master_index, slave_index, nv: where x_m and x_s sit in q.
+        signals: names of the measured F_h and F_e.
+    """
+    _positive("alpha", alpha, "1")
+    _positive("beta", beta, "1")
+    g = float(alpha if gamma is None else gamma)
+    modal_matrix(alpha, g)
+    _positive("M_v", M_v, "kg")
+    if manifold not in MANIFOLD_KINDS:
+        raise ParameterError("manifold", manifold, f"one of {MANIFOLD_KINDS}")
+    a = np.zeros(nv)
+    a[master_index] = 1.0
+    a[slave_index] = -alpha
+    pos = PositionCoupling(a, C_x, name="x")
+    if manifold == "literal":
+        return [pos, LiteralForceManifold(C_m, Q_m, beta, master_index=master_index, nv=nv,
+                                          env_force=signals[1])]
+    c = np.zeros(nv)
+    c[master_index] = 1.0
+    c[slave_index] = g
+    K_F = (1.0 + g / alpha) / M_v
+    force = ForceCoupling(c, [(signals[0], 1.0), (signals[1], -beta)], K_F, B_v, master_index)
+    return [pos, force]
+
+
+# ---------------------------------------------------------------------------------------------
+# design rules
+def _loop_matrix(C: float, D: float, T: float, n_avg: int) -> FloatArray:
+    """The sampled modal loop of eq. (8), velocity from differences of averaged positions.
+
+    A mode zeta'' = a (a held over each period, exact model). The controller reads the mean of
+    n_avg samples at t_{k-1} + j T / n_avg (j = 1..n_avg), differences it for the velocity,
+    forms sigma_k = C zbar_k + v_k and applies a_k = a_{k-1} - (sigma_k - sigma_{k-1})/T -
+    D sigma_k. State [zeta, zeta', zbar, sigma, a] after step k (C > 0); for C = 0 the absolute
+    position is not observed and the state is [zeta', zbar - zeta, sigma, a].
+    """
+    tau = T * np.arange(1, n_avg + 1) / n_avg
+    t1 = float(np.mean(tau))
+    t2 = float(np.mean(tau * tau)) / 2.0
+    # zeta+, zeta'+ and zbar+ as rows over [zeta, zeta', zbar, sigma, a]
+    z_n = np.array([1.0, T, 0.0, 0.0, T * T / 2.0])
+    zd_n = np.array([0.0, 1.0, 0.0, 0.0, T])
+    zb_n = np.array([1.0, t1, 0.0, 0.0, t2])
+    v_n = (zb_n - np.array([0.0, 0.0, 1.0, 0.0, 0.0])) / T
+    s_n = C * zb_n + v_n
+    a_n = np.array([0, 0, 0, 0, 1.0]) - (s_n - np.array([0, 0, 0, 1.0, 0])) / T - D * s_n
+    Phi = np.vstack([z_n, zd_n, zb_n, s_n, a_n])
+    if C > 0:
+        return Phi
+    # C = 0: coordinates [zeta', zbar - zeta, sigma, a]; zeta drops out of every other row
+    S = np.array([[0, 1.0, 0, 0, 0], [-1.0, 0, 1.0, 0, 0], [0, 0, 0, 1.0, 0], [0, 0, 0, 0, 1.0]])
+    Sinv = np.array([[0, 0, 0, 0], [1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0],
+                     [0, 0, 0, 1.0]])  # reconstruct with zeta = 0 (it does not enter)
+    return np.asarray(S @ Phi @ Sinv, dtype=float)
+
+
+def sampled_loop_radius(C: float, D: float, T: float, n_avg: int = 1) -> float:
+    """Spectral radius of the sampled modal loop (see :func:`_loop_matrix`); < 1 is stable.
+
+    Args:
+        C: manifold slope [1/s] >= 0 (0 for the force mode, whose sigma is a velocity).
+        D: reaching-law gain [1/s] > 0. T: control period [s] > 0.
+        n_avg: sensor samples averaged per control period (1: the sample at t_k).
+    """
+    if n_avg < 1:
+        raise ParameterError("n_avg", n_avg, "n_avg >= 1 samples per control period")
+    return float(np.max(np.abs(np.linalg.eigvals(_loop_matrix(C, D, T, n_avg)))))
+
+
+def max_stable_gain(C: float, T: float, n_avg: int = 1) -> float:
+    """The largest D [1/s] with a stable sampled loop (bisection on :func:`sampled_loop_radius`)."""
+    lo, hi = 1e-6 / T, 2.0 / T
+    if sampled_loop_radius(C, lo, T, n_avg) >= 1.0:
+        return 0.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if sampled_loop_radius(C, mid, T, n_avg) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def check_design(
+    *,
+    T: float,
+    n_avg: int,
+    C_x: float,
+    D_x: float,
+    D_F: float,
+    M_v: float,
+    m_m_nominal: float,
+    B_v: float,
+    B_h: float,
+    C_h: float,
+    k_e: float,
+    alpha: float,
+    beta: float,
+    link_delay: float = 0.0,
+) -> dict[str, float]:
+    """Check the design rules of the module docstring before a run.
+
+    Raises :class:`ParameterError` for an unstable sampled loop (D_x or D_F) and for
+    M_v < m_m_nominal; warns (:class:`DesignRuleWarning`) when the damping margin
+    B_v + B_h > (C_h + beta k_e/alpha)(1.5 T + 2 link_delay) is not met. Returns the margins.
+    """
+    out: dict[str, float] = {}
+    for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
+        rho = sampled_loop_radius(C, D, T, n_avg)
+        out[f"radius_{name}"] = rho
+        if rho >= 1.0:
+            dmax = max_stable_gain(C, T, n_avg)
+            raise ParameterError(
+                name, D, f"{name} < {dmax:.4g} 1/s: the sampled loop (T = {T:g} s, velocity from "
+                f"differences of {n_avg}-sample averages) has spectral radius {rho:.3f} >= 1",
+                hint="physics notes D.2 recommend D T ~ 0.1")
+    if M_v < m_m_nominal:
+        raise ParameterError(
+            "M_v", M_v, f"M_v >= the nominal master mass {m_m_nominal:g} kg (a lighter virtual "
+            "tool needs positive force feedback through the sampling delay: unstable)")
+    tau_delay = 1.5 * T + 2.0 * link_delay
+    need = (C_h + beta * k_e / alpha) * tau_delay
+    out["damping_margin"] = (B_v + B_h) / need if need > 0 else math.inf
+    if B_v + B_h <= need:
+        warnings.warn(
+            f"B_v + B_h = {B_v + B_h:g} N s/m <= (C_h + beta k_e/alpha) tau_delay = {need:.4g} "
+            f"N s/m (tau_delay = {tau_delay * 1e3:.3g} ms): expect contact oscillations",
+            DesignRuleWarning, stacklevel=2)
+    return out

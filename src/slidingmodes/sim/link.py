@@ -1,0 +1,310 @@
+"""The communication link of a teleoperator, and the sampled-data loop of controllers split by it.
+
+A bilateral (or multilateral) controller can run in one place (centralized) or be split into
+**sites** (the master side and the slave side), each running its own copy of the same
+:class:`~slidingmodes.control.controller.SlidingModeController` on its own view of the
+measurements and applying only the commands of its own devices. Each site measures its own
+devices' sensors fresh and receives the other sites' measurements over a :class:`Link`:
+
+* **delay**: one-way, d = delay / T control periods (a non-negative multiple of T, else a
+  :class:`~slidingmodes.errors.ParameterError` before anything runs); a packet sent at t_k is used
+  at t_{k+d}. Before the first packet arrives the receiver uses the t = 0 measurement (the system
+  was at rest before the start).
+* **loss**: each packet is lost independently with probability ``loss`` (seeded); the receiving
+  side then holds the last value it received (running integrals advance with the held sample),
+  and the trajectory marks the sample (channel ``lost_<src>_<dst>`` = 1).
+
+Each site also keeps the running integral ``<label>@integral`` = T sum_{i<=k} of each of its
+signals, sends it with the samples, and uses its own with the same delay d as the remote ones:
+the force couplings integrate with it, so both sides integrate the same samples and a lost packet
+only delays the integral (:class:`~slidingmodes.manifolds.bilateral.ForceCoupling`).
+
+With zero delay and no loss every site sees exactly the centralized measurement, so the split
+loop reproduces the centralized one (the tests check it against
+:func:`~slidingmodes.sim.simulate.simulate`). With a delay, each site's equivalent-control
+estimate uses its own computed command for the remote devices: that and the stale data are the
+physics of the delayed link.
+
+:func:`simulate_sites` is the loop: sensors sample at their periods (averaging over the control
+period), the sites exchange packets at each control instant t_k = k T, compute, and the commands
+are held (ZOH) until t_{k+1}.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..control.controller import Measurement, SlidingModeController
+from ..errors import ParameterError
+from ..manifolds.base import ChannelSpec
+from ..manifolds.bilateral import INTEGRAL_SUFFIX
+from .bilateral_world import CoupledAxesWorld
+from .sensors import Sensor, SensorBank
+from .simulate import Timing, _sensor_schedule
+from .trajectory import Trajectory
+
+FloatArray = NDArray[np.float64]
+Packet = dict[str, FloatArray]
+
+
+@dataclass(frozen=True)
+class Link:
+    """A symmetric communication link between sites (module docstring).
+
+    Args:
+        delay: one-way delay [s], a non-negative multiple of the control period (0: none).
+        loss: probability that a packet is lost, 0 <= loss < 1 (0: none).
+        seed: seed of the losses.
+    """
+
+    delay: float = 0.0
+    loss: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (self.delay >= 0) or not math.isfinite(self.delay):
+            raise ParameterError("delay", self.delay, "a one-way delay >= 0 [s]")
+        if not (0.0 <= self.loss < 1.0):
+            raise ParameterError("loss", self.loss, "a packet-loss probability 0 <= loss < 1")
+
+    @property
+    def ideal(self) -> bool:
+        return self.delay == 0.0 and self.loss == 0.0
+
+    def delay_steps(self, period: float) -> int:
+        """d = delay / T; raises :class:`ParameterError` if not a whole number of periods."""
+        r = self.delay / period
+        d = round(r)
+        if abs(r - d) > 1e-6 * max(1.0, r):
+            raise ParameterError(
+                "delay", self.delay,
+                f"a multiple of the control period T = {period:g} s (e.g. {d * period:g} s)")
+        return int(d)
+
+
+@dataclass
+class Site:
+    """One side of the split controller.
+
+    Args:
+        name: site name (``"master"``, ``"slave"``), used in channel names.
+        controller: its controller (a full copy: all devices' model and manifolds).
+        devices: indices of the devices it owns: it applies their commands and reads their
+            sensors fresh.
+    """
+
+    name: str
+    controller: SlidingModeController
+    devices: Sequence[int]
+
+
+class _Channel:
+    """One directed link channel: a FIFO of d packets, losses, the last value received.
+
+    On a loss the samples are held and each running integral advances with its held sample
+    (T x the held value), as the receiver's own integration of the held value would; the next
+    packet that arrives carries the sender's exact integral again.
+    """
+
+    def __init__(self, first: Packet, d: int, period: float) -> None:
+        self.queue: deque[Packet] = deque([first] * d)
+        self.last = first
+        self.period = period
+
+    def transfer(self, pkt: Packet, lost: bool) -> Packet:
+        self.queue.append(pkt)
+        arrived = self.queue.popleft()
+        if not lost:
+            self.last = arrived
+        else:
+            held = dict(self.last)
+            for key, val in self.last.items():
+                if key.endswith(INTEGRAL_SUFFIX):
+                    held[key] = val + self.period * self.last[key[: -len(INTEGRAL_SUFFIX)]]
+            self.last = held
+        return self.last
+
+
+def _assemble(view: dict[str, FloatArray], pos_labels: list[str]) -> dict[str, FloatArray]:
+    sig = dict(view)
+    sig["q"] = np.array([float(view[lb][0]) for lb in pos_labels])
+    return sig
+
+
+def simulate_sites(
+    world: CoupledAxesWorld,
+    sites: Sequence[Site],
+    sensors: Sequence[Sensor],
+    timing: Timing,
+    *,
+    link: Link | None = None,
+    seed: int = 0,
+    tau_init: ArrayLike | None = None,
+    progress: Callable[[float], None] | None = None,
+    meta: dict[str, Any] | None = None,
+) -> Trajectory:
+    """Run the split (or, with one site, centralized) sampled-data loop (module docstring).
+
+    Args:
+        world: the compound world of axes, operators and walls.
+        sites: the sites; together they own every device exactly once.
+        sensors: one position sensor ``x_<device>`` per device (label) and any force sensors;
+            each belongs to the device of its signal.
+        timing: control period, integration step, duration.
+        link: the link between sites (None: ideal). Ignored with a single site.
+        seed: sensor-noise seed.
+        tau_init: generalized force applied before t = 0 (seeds every site's estimate).
+        progress: called with the fraction done.
+
+    Channels: the world's true signals, ``<label>_meas`` (the owning site's fresh
+    measurement), the controller channels (with one site unprefixed; with several, prefixed
+    ``<site>_``, except each device's command ``f_<device>`` / ``f_<device>_req``, taken from the
+    site that owns it) and ``lost_<src>_<dst>``.
+    """
+    Tc = timing.control_period
+    owned = sorted(i for s in sites for i in s.devices)
+    if owned != list(range(world.n)):
+        raise ParameterError("sites", [list(s.devices) for s in sites],
+                             f"sites owning each of the {world.n} devices exactly once")
+    for s in sites:
+        if s.controller.period is None or abs(s.controller.period - Tc) > 1e-12 * Tc:
+            raise ParameterError(f"sites[{s.name}].controller.period", s.controller.period,
+                                 f"the control period {Tc:g} s")
+    link = link or Link()
+    d = link.delay_steps(Tc)
+    pos_labels = [f"x_{nm}" for nm in world.names]
+    labels = [s.label for s in sensors]
+    missing = [lb for lb in pos_labels if lb not in labels]
+    if missing:
+        raise ParameterError("sensors", labels, f"a position sensor for each device ({missing})")
+    owner_site = {}
+    for si, s in enumerate(sites):
+        for i in s.devices:
+            owner_site[i] = si
+    sensor_site = [owner_site[world.signal_owner(s.signal)] for s in sensors]
+    site_labels = [[lb for lb, ss in zip(labels, sensor_site) if ss == si]
+                   for si in range(len(sites))]
+
+    n_sub, due = _sensor_schedule(sensors, timing)
+    n_ticks = len(due)
+    h = timing.integration_step
+    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
+    if n_ctrl < 1:
+        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    bank = SensorBank(sensors, seed)
+    rng = np.random.default_rng([int(link.seed), 104729])
+    y = world.initial_state()
+    bank.sample(0.0, world.sample(0.0, y), range(len(sensors)))
+    meas = bank.read()
+    for s in sites:
+        s.controller.reset(Measurement(0.0, _assemble(meas, pos_labels)), tau_init)
+    multi = len(sites) > 1
+    pairs = [(a, b) for a in range(len(sites)) for b in range(len(sites)) if a != b]
+    integ = {lb: np.zeros(1) for lb in labels}
+    zero_int = [{lb + INTEGRAL_SUFFIX: integ[lb] for lb in site_labels[a]}
+                for a in range(len(sites))]
+    hist = [deque([zero_int[a]] * (d + 1), maxlen=d + 1) for a in range(len(sites))]
+    chans = {
+        (a, b): _Channel({**{lb: meas[lb] for lb in site_labels[a]}, **zero_int[a]}, d, Tc)
+        for a, b in pairs
+    }
+    lost_names = {(a, b): f"lost_{sites[a].name}_{sites[b].name}" for a, b in pairs}
+    dev_cmd = {f"f_{world.names[i]}": owner_site[i] for i in range(world.n)}
+
+    Y = np.empty((n_ctrl, world.n_state))
+    T = np.empty(n_ctrl)
+    meas_rec = np.empty((n_ctrl, len(labels)))
+    keys: list[str] | None = None
+    C: FloatArray | None = None
+    u = np.zeros(world.n)
+    report_every = max(1, n_ctrl // 200)
+    for k in range(n_ctrl):
+        t = k * Tc
+        channels: dict[str, float] = {}
+        if multi:
+            for lb in labels:
+                integ[lb] = integ[lb] + Tc * meas[lb]
+            pkts = []
+            views: list[dict[str, FloatArray]] = []
+            for a in range(len(sites)):
+                own = {lb: meas[lb] for lb in site_labels[a]}
+                ints = {lb + INTEGRAL_SUFFIX: integ[lb] for lb in site_labels[a]}
+                hist[a].append(ints)
+                pkts.append({**own, **ints})
+                views.append({**own, **hist[a][0]})  # own integrals with the link's delay
+            draws = rng.random(len(pairs)) if link.loss > 0 else np.ones(len(pairs))
+            for (a, b), r in zip(pairs, draws):
+                lost = bool(r < link.loss)
+                views[b].update(chans[(a, b)].transfer(pkts[a], lost))
+                channels[lost_names[(a, b)]] = float(lost)
+        else:
+            views = [meas]
+        for si, s in enumerate(sites):
+            out = s.controller.step(Measurement(t, _assemble(views[si], pos_labels)))
+            for i in s.devices:
+                u[i] = out.u[i]
+            for key, val in out.channels.items():
+                if key.startswith("tau_"):
+                    continue
+                base = key[:-4] if key.endswith("_req") else key
+                if not multi:
+                    channels[key] = val
+                elif base in dev_cmd:
+                    if dev_cmd[base] == si:
+                        channels[key] = val
+                else:
+                    channels[f"{s.name}_{key}"] = val
+        if keys is None:
+            keys = list(channels)
+            C = np.full((n_ctrl, len(keys)), np.nan)
+        C[k] = [channels.get(key, math.nan) for key in keys]  # type: ignore[index]
+        meas_rec[k] = [float(meas[lb][0]) for lb in labels]
+        Y[k] = y
+        T[k] = t
+        states = world.integrate_ticks(y, t, u, h, n_sub, n_ticks)
+        tick_t = np.asarray(t + h * n_sub * np.arange(1, n_ticks + 1), dtype=float)
+        rows = world.sample_many(tick_t, states)
+        for j in range(n_ticks):
+            if due[j]:
+                bank.sample(float(tick_t[j]), rows[j], due[j])
+        y = states[-1].copy()
+        meas = bank.read()
+        if progress is not None and (k % report_every == 0 or k == n_ctrl - 1):
+            progress((k + 1) / n_ctrl)
+    if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked
+        raise RuntimeError("no control step was taken")
+    out_ch: dict[str, FloatArray] = {"t": T}
+    out_ch.update(world.signals(T, Y))
+    for j, lb in enumerate(labels):
+        out_ch[f"{lb}_meas"] = meas_rec[:, j]
+    for j, key in enumerate(keys):
+        out_ch[key] = C[:, j]
+    specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time of the control sample")}
+    specs.update(world.signal_specs())
+    for lb, sn in zip(labels, sensors):
+        bspec = specs.get(sn.signal)
+        specs[f"{lb}_meas"] = ChannelSpec(bspec.unit if bspec else "",
+                                          f"measured {sn.signal} (fresh, on its own side)")
+    for s in sites:
+        for key, spec in s.controller.channel_specs(world.n_u, "N").items():
+            base = key[:-4] if key.endswith("_req") else key
+            if not multi or base in dev_cmd:
+                specs[key] = spec
+            else:
+                specs[f"{s.name}_{key}"] = ChannelSpec(spec.unit, f"{spec.description} "
+                                                       f"(site '{s.name}')")
+    for (a, b), nm in lost_names.items():
+        specs[nm] = ChannelSpec("1", f"1 when the packet from '{sites[a].name}' to "
+                                f"'{sites[b].name}' was lost (the last value is held)")
+    m = dict(meta or {})
+    m.update({"control_period": Tc, "integration_step": h, "duration": n_ctrl * Tc,
+              "seed": seed, "link_delay": link.delay if multi else 0.0,
+              "link_loss": link.loss if multi else 0.0, "sites": [s.name for s in sites]})
+    return Trajectory(out_ch, specs, m)
