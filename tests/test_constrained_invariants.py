@@ -115,7 +115,9 @@ def _terms(plant: FiveBarPlant, q, v):
 
 # ---- eqs. (15)-(16) against Pinocchio and the KKT system ----------------------------------
 def test_eqs_15_16_match_pinocchio_constraint_dynamics(plant, ref, states):
-    worst_a = worst_l = worst_kkt = worst_c = 0.0
+    """q'' and lambda of (15)-(16) vs constraintDynamics, the KKT system and reduced
+    coordinates; J q'' + J' v = 0."""
+    worst_a = worst_l = worst_kkt = worst_c = worst_red = 0.0
     for q, v, tau in states:
         ms, ct = _terms(plant, q, v)
         qdd, lam = constrained_dynamics(ms.M, ms.n, tau, ct.J, ct.Jdot_v)
@@ -126,12 +128,20 @@ def test_eqs_15_16_match_pinocchio_constraint_dynamics(plant, ref, states):
         K = np.block([[ms.M, -ct.J.T], [ct.J, np.zeros((2, 2))]])
         sol = np.linalg.solve(K, np.concatenate([tau - ms.n, -ct.Jdot_v]))
         worst_kkt = max(worst_kkt, rel(np.concatenate([qdd, lam]), sol))
+        # reduced coordinates: v = S v_a, q'' = S a_a + c, c = [0; -J_p^-1 J' v] on the passive
+        # rows, M_r a_a = S^T (tau - h - M c), M_r = S^T M S
+        S = actuated_basis(ct.J)
+        c = np.zeros(4)
+        c[list(PASSIVE)] = -np.linalg.solve(ct.J[:, list(PASSIVE)], ct.Jdot_v)
+        a_a = np.linalg.solve(S.T @ ms.M @ S, S.T @ (tau - ms.n - ms.M @ c))
+        worst_red = max(worst_red, rel(qdd, S @ a_a + c))
         # the constraint holds at the acceleration level: J q'' + J' v = 0
         worst_c = max(worst_c, float(np.linalg.norm(ct.J @ qdd + ct.Jdot_v)
                                      / np.linalg.norm(ct.Jdot_v)))
     assert worst_a < RTOL
     assert worst_l < RTOL
     assert worst_kkt < RTOL
+    assert worst_red < RTOL
     assert worst_c < RTOL
 
 

@@ -296,3 +296,38 @@ def test_world_refuses_bad_settings():
         ConstrainedWorld(plant, handle_force=3.0)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="plant"):
         ConstrainedWorld(object())  # type: ignore[arg-type]
+
+
+def test_loop_closure_singularity_is_a_defined_fault():
+    """Both chains folded onto the x axis (tips at the origin): J_phi loses rank. The model's
+    P is NaN, so the discrete controller holds its command (fault = 2, FaultWarning); the
+    world refuses to integrate with a ModelError naming the state."""
+    from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+    from slidingmodes.control.estimators import EquivalentControlEstimate
+    from slidingmodes.control.reaching import Linear
+    from slidingmodes.errors import FaultWarning
+    from slidingmodes.manifolds.tracking import TrackingManifold
+    from slidingmodes.references import Constant
+
+    q_sing = np.array([np.pi, np.pi, 0.0, np.pi])
+    plant = FiveBarPlant()
+    t1, t2 = tips(plant.pin_model, q_sing)
+    assert_allclose(t1, t2, atol=1e-15)  # a closed (singular) configuration
+    model = plant.nominal_model()
+    assert isinstance(model, ConstrainedRigidBodyModel)
+    assert np.isnan(model.evaluate(q_sing, np.zeros(4)).P).all()
+    task = TrackingManifold(PlanarFramePosition(model, "handle"), Constant([0.0, 0.3]), 20.0)
+    ctrl = SlidingModeController(model, [Level("h", [task], Linear(50.0))],
+                                 estimator=EquivalentControlEstimate(),
+                                 actuation=ConstrainedActuation(model, ACTUATED), period=1e-3,
+                                 velocity_signal="v")
+    good = Measurement(0.0, {"q": plant.q0, "v": np.zeros(4)})
+    ctrl.reset(good)
+    u0 = ctrl.step(good).u
+    with pytest.warns(FaultWarning, match="non-finite command"):
+        out = ctrl.step(Measurement(1e-3, {"q": q_sing, "v": np.zeros(4)}))
+    assert out.channels["fault"] == 2.0
+    assert_allclose(out.u, u0, atol=0)
+    world = ConstrainedWorld(plant)
+    with pytest.raises(ModelError, match="singular"):
+        world.derivative(0.0, np.concatenate([q_sing, np.zeros(4)]), np.zeros(2))

@@ -296,14 +296,22 @@ class ConstraintTerms:
 CONSTRAINT_KEY = "constraint"
 
 
+#: reciprocal condition below which J_phi M^-1 J_phi^T counts as singular
+SINGULAR_RCOND = 1e-12
+
+
 def _inverse(A: FloatArray) -> FloatArray:
-    """Inverse of a small matrix (closed form for 2 x 2, which numpy's inv makes slow)."""
+    """Inverse of a small symmetric positive definite matrix (closed form for 2 x 2, which
+    numpy's inv makes slow); NaN-filled when A is singular (for 2 x 2: det below SINGULAR_RCOND
+    times trace^2, about lambda_min / lambda_max) or not finite."""
     if A.shape == (2, 2):
         a, b, c, d = float(A[0, 0]), float(A[0, 1]), float(A[1, 0]), float(A[1, 1])
         det = a * d - b * c
-        if det == 0.0 or not math.isfinite(det):
-            raise ModelError("the constraint Jacobian lost rank (J_phi M^-1 J_phi^T singular)")
+        if not (abs(det) > SINGULAR_RCOND * (a + d) ** 2) or not math.isfinite(det):
+            return np.full((2, 2), math.nan)
         return np.array([[d, -b], [-c, a]]) / det
+    if not np.all(np.isfinite(A)) or np.linalg.cond(A) * SINGULAR_RCOND > 1.0:
+        return np.full(A.shape, math.nan)
     return np.asarray(np.linalg.inv(A), dtype=float)
 
 
@@ -314,6 +322,10 @@ class ConstrainedRigidBodyModel(RigidBodyModel):
     (so that the model's q'' = P (tau - n) + a0 is eq. (16) solved for q''), ``n = b + g`` (or
     less, see ``feedforward``), and the :class:`ConstraintTerms` in ``cache["constraint"]``. The
     latest evaluated state is kept as :attr:`last_state` (read by the constrained actuation).
+
+    At a configuration where the constraint loses rank (J_phi M^-1 J_phi^T singular) L, P and
+    a0 are NaN: the controller then holds its last command and reports ``fault = 2`` (its
+    defined behaviour for a singular model); the world refuses to integrate through it.
 
     Args:
         model: the Pinocchio model of the open chain (copied).

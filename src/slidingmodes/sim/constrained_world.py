@@ -33,6 +33,9 @@ commands it was integrated with (the held command of each ZOH interval, or each 
 ``derivative`` in a continuous-time run) and ``signals`` evaluates lambda with the command in
 force at each instant (right-continuous: at a control instant, the command that starts there).
 Where no command was logged (before any integration) the command is taken as zero.
+
+Faults: a non-finite acceleration (a singular loop closure, a non-finite command or handle
+force) stops the run with :class:`~slidingmodes.errors.ModelError` naming the time and state.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..control.model import ModelState
-from ..errors import ParameterError
+from ..errors import ModelError, ParameterError
 from ..manifolds.base import ChannelSpec
 from ..plants.five_bar import (
     ConstrainedRigidBodyModel,
@@ -180,6 +183,12 @@ class ConstrainedWorld(World):
         else:
             lam = np.zeros(self.m)
             qdd = Minv @ f
+        if not np.all(np.isfinite(qdd)):
+            raise ModelError(
+                f"the five-bar's dynamics are singular or not finite at t = {t:.6g} s, "
+                f"q = {np.round(q, 6).tolist()} rad, v = {np.round(v, 6).tolist()} rad/s "
+                "(a loop-closure singularity, or a non-finite command or handle force)"
+            )
         out.update(qdd=qdd, lam=lam)
         return out
 
