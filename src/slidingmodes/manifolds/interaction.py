@@ -20,8 +20,10 @@ axis. A force axis must be oriented so that pressing increases both x_i and g_i 
 normal -n of a table). J is the task's J in every mode; the drift is G e' + J'v - x_ref'' on
 position axes and J'v - eta_F D_F f_ref' on force axes. The force rates g' are unknown to the
 manifold and left to the estimator (eq. (8)'s previous-sample estimate measures them), except
-that with ``contact_stiffness`` k_hat a force axis in contact adds eta_F D_F k_hat x_i' to its drift
-(the rate model g_i' = k_hat x_i' of an elastic contact).
+with ``contact_stiffness`` k_hat (per task axis): then, while g_i > 0, the rate model
+g_i' = k_hat_i x_i' of an elastic contact adds Gamma_i k_hat_i x_i' to a position axis' drift and
+eta_F D_F k_hat_i x_i' to a force axis' drift in contact (exact for a spring contact along the
+axis, which makes the exact-model closed loops analytic).
 
 Switching rule (free motion and contact with the same controller, one mode per manifold):
 
@@ -114,8 +116,8 @@ class InteractionManifold(Manifold):
         force_reference: f_ref(t) [N], dimension len(force_axes); a constant or a Reference.
         admittance: eta_F D_F > 0 [m/(N s)], scalar or per force axis. In discrete time keep
             k_contact * admittance * T <~ 0.5 (physics notes C.3).
-        contact_stiffness: k_hat [N/m] of the force-rate model (None: force rate left to the
-            estimator).
+        contact_stiffness: k_hat >= 0 [N/m] of the force-rate model, scalar or (k,) per task
+            axis (None: the force rates are left to the estimator).
         switch: the switching rule (:class:`ContactSwitch`).
         error_rate: ``"velocity"`` or ``"difference"`` (as for TrackingManifold).
         name: channel prefix.
@@ -180,14 +182,13 @@ class InteractionManifold(Manifold):
             if admittance is None:
                 raise ParameterError("admittance", None, "eta_F D_F > 0 [m/(N s)] per force axis")
             self.admittance = _gain_vector(admittance, nf, "admittance")
-            self.contact_stiffness = (
-                None if contact_stiffness is None
-                else _nonneg_vector(contact_stiffness, nf, "contact_stiffness", "N/m")
-            )
         else:
             self.force_reference = None
             self.admittance = np.zeros(0)
-            self.contact_stiffness = None
+        self.contact_stiffness = (
+            None if contact_stiffness is None
+            else _nonneg_vector(contact_stiffness, k, "contact_stiffness", "N/m")
+        )
         self.switch = switch or ContactSwitch()
         self.error_rate = error_rate
         self.name = name
@@ -227,6 +228,13 @@ class InteractionManifold(Manifold):
         g = self.force_map @ F
         sigma_pos = self.G * e + ed + self.compliance * g
         drift = self.G * ed + te.Jdot_v - rdd
+        xdot = ed + rd  # task velocity x'
+        rate = (
+            None if self.contact_stiffness is None
+            else np.where(g > 0, self.contact_stiffness * xdot, 0.0)  # modelled g'
+        )
+        if rate is not None:
+            drift = drift + self.compliance * rate
         channels = {f"e_{self.name}_{i}": float(e[i]) for i in range(self.dim)}
         channels.update({f"ref_{self.name}_{i}": float(r[i]) for i in range(self.dim)})
         channels.update({f"g_{self.name}_{i}": float(g[i]) for i in range(self.dim)})
@@ -237,17 +245,14 @@ class InteractionManifold(Manifold):
             fr, frd, _ = self.force_reference.evaluate(ctx.t)
             gf = g[fa]
             self._update_mode(st, ctx.t, gf, fr)
-            xd = ed[fa] + rd[fa]  # task velocity x' along the force axes
             sigma_force = sigma_pos.copy()
-            sigma_force[fa] = xd + self.admittance * (gf - fr)
+            sigma_force[fa] = xdot[fa] + self.admittance * (gf - fr)
             if st.mode == 1:
                 sigma = sigma_force
                 drift = drift.copy()
                 fdrift = te.Jdot_v[fa] - self.admittance * frd
-                if self.contact_stiffness is not None:
-                    fdrift = fdrift + np.where(
-                        gf > 0, self.admittance * self.contact_stiffness * xd, 0.0
-                    )
+                if rate is not None:
+                    fdrift = fdrift + self.admittance * rate[fa]
                 drift[fa] = fdrift
                 sigma_prev = st.sigma_force_prev
             st.sigma_force_prev = sigma_force
