@@ -195,6 +195,20 @@ def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     err = capsys.readouterr().err
     assert rc == 1 and "cannot reach the Dask scheduler" in err and "Traceback" not in err
     assert elapsed < 10.0
+    assert not out.exists()  # nothing written either
+    assert main([*base, "--grid", "F_r=8", "--scheduler", "no-port-here"]) == 2
+    assert "tcp://HOST:PORT" in capsys.readouterr().err
+
+
+def test_sweep_refuses_a_scheduler_without_workers(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=0, processes=False, host="127.0.0.1", protocol="tcp",
+                      dashboard_address=None) as cluster:
+        rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=8", "--out", str(tmp_path / "s"),
+                   "--scheduler", cluster.scheduler_address, "--quiet"])
+    assert rc == 1 and "has no workers" in capsys.readouterr().err
 
 
 def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -315,11 +315,13 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
 
     from .sweep.plan import build_plan, parse_grid
     from .sweep.resolve import resolve_scenario
-    from .sweep.runner import run_sweep
+    from .sweep.runner import run_sweep, scheduler_address
 
     if scheduler is not None and workers is not None:
         raise UsageFailure("--workers sets the size of the local cluster; with --scheduler the "
                            "cluster's own workers run the sweep: give one of the two")
+    if scheduler is not None:
+        scheduler_address(scheduler)  # a malformed address: exit 2 before anything starts
     sc = resolve_scenario(name)
     plan = build_plan(sc, parse_grid(grids), fixed=parse_sets(sets), seeds=seeds,
                       scenario_ref=name)  # validated before anything is submitted

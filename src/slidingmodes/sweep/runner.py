@@ -92,6 +92,50 @@ def _lost(run: PlannedRun, exc: BaseException) -> dict[str, Any]:
             "wall_time_s": float("nan"), "host": "", "pid": -1, "files": {}}
 
 
+def scheduler_address(text: str) -> str:
+    """``HOST:PORT`` or ``tcp://HOST:PORT`` (also ``tls://``) as a Dask address.
+
+    Raises :class:`ParameterError` for anything else, before any connection is tried."""
+    addr = text.strip() if "://" in text else f"tcp://{text.strip()}"
+    scheme, _, loc = addr.partition("://")
+    host, _, port = loc.rpartition(":")
+    if scheme not in ("tcp", "tls") or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ParameterError("--scheduler", text, "a scheduler address tcp://HOST:PORT "
+                             "(for example tcp://127.0.0.1:8786)")
+    return addr
+
+
+def _probe_scheduler(addr: str, given: str) -> None:
+    """Ask the scheduler who it is (Dask's ``identity``), so that a closed port, a server that
+    is not a Dask scheduler or a scheduler without workers fails fast and clearly.
+
+    Raises :class:`SchedulerError` within about :data:`CONNECT_TIMEOUT` seconds."""
+    import asyncio
+
+    from distributed.comm import connect as comm_connect
+
+    async def ask() -> Any:
+        comm = await comm_connect(addr, timeout=CONNECT_TIMEOUT)
+        try:
+            await comm.write({"op": "identity"})
+            return await asyncio.wait_for(comm.read(), CONNECT_TIMEOUT / 2)
+        finally:
+            comm.abort()
+
+    try:
+        ident = asyncio.run(asyncio.wait_for(ask(), CONNECT_TIMEOUT + 1.0))
+    except Exception as e:
+        raise SchedulerError(
+            f"cannot reach the Dask scheduler at '{given}' within {CONNECT_TIMEOUT:g} s "
+            f"({type(e).__name__}: {e}); start one (dask scheduler) and its workers, or omit "
+            "--scheduler for a local cluster") from None
+    if not isinstance(ident, dict) or ident.get("type") != "Scheduler":
+        raise SchedulerError(f"'{given}' answered, but not as a Dask scheduler")
+    if not ident.get("n_workers"):
+        raise SchedulerError(f"the Dask scheduler at '{given}' has no workers: start some "
+                             f"(dask worker {addr}) before the sweep")
+
+
 @contextlib.contextmanager
 def connect(*, workers: int = 2, scheduler: str | None = None,
             processes: bool = True) -> Iterator[Any]:
@@ -99,8 +143,9 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
     each, no dashboard), or on the existing scheduler at address ``scheduler``.
 
     Raises:
-        ParameterError: ``workers`` < 1.
-        SchedulerError: the scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds.
+        ParameterError: ``workers`` < 1, a malformed ``scheduler`` address.
+        SchedulerError: the scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds,
+            is not a Dask scheduler, or has no workers.
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParameterError("--workers", workers, "an integer >= 1")
@@ -108,14 +153,14 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        addr = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+        addr = scheduler_address(scheduler)
+        _probe_scheduler(addr, scheduler)
         try:
             client = Client(addr, timeout=CONNECT_TIMEOUT, set_as_default=False)
         except Exception as e:
             raise SchedulerError(
-                f"cannot reach the Dask scheduler at '{scheduler}' within {CONNECT_TIMEOUT:g} s "
-                f"({type(e).__name__}: {e}); start one (dask scheduler) and its workers, or omit "
-                "--scheduler for a local cluster") from None
+                f"cannot connect a client to the Dask scheduler at '{scheduler}' within "
+                f"{CONNECT_TIMEOUT:g} s ({type(e).__name__}: {e})") from None
         try:
             yield client
         finally:
@@ -190,7 +235,7 @@ def run_sweep(
 
     out = Path(out)
     t0 = time.perf_counter()
-    store.prepare(out, plan)
+    store.check(out, plan)  # before connecting: a wrong folder fails fast
     todo: list[PlannedRun] = []
     summary = SweepSummary(total=len(plan.runs))
     prior_failed = 0
@@ -208,17 +253,19 @@ def run_sweep(
             progress(ok_total, prior_failed + summary.failed, len(todo) - summary.done
                      - summary.failed)
 
-    report()
-    try:
-        if todo:
-            ctx = contextlib.nullcontext(client) if client is not None else connect(
-                workers=workers, scheduler=scheduler, processes=processes)
-            with ctx as cl:
+    ctx: Any = contextlib.nullcontext(client)
+    if todo and client is None:
+        ctx = connect(workers=workers, scheduler=scheduler, processes=processes)
+    with ctx as cl:  # a scheduler that cannot be reached fails here, nothing written yet
+        store.prepare(out, plan)
+        report()
+        try:
+            if todo:
                 _execute(cl, plan, todo, out, figures, trajectories, summary, report)
-    finally:
-        summary.failed_total = prior_failed + summary.failed
-        summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
-        summary.wall_time = time.perf_counter() - t0
+        finally:
+            summary.failed_total = prior_failed + summary.failed
+            summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
+            summary.wall_time = time.perf_counter() - t0
     return summary
 
 

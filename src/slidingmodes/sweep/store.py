@@ -69,8 +69,8 @@ def write_outcome(out: Path, run_id: str, outcome: dict[str, Any]) -> Path:
     return folder
 
 
-def prepare(out: Path, plan: SweepPlan) -> None:
-    """Create (or reopen) the sweep folder; refuse a folder holding another scenario's sweep."""
+def check(out: Path, plan: SweepPlan) -> None:
+    """Refuse, before anything is written, a file or a folder that is not this sweep's."""
     if out.exists() and not out.is_dir():
         raise ParameterError("--out", str(out), "a folder (this path is a file)")
     existing = out / PLAN_FILE
@@ -87,5 +87,11 @@ def prepare(out: Path, plan: SweepPlan) -> None:
     elif out.is_dir() and any(out.iterdir()) and not (out / RUNS).is_dir():
         raise ParameterError("--out", str(out), "an empty or new folder, or a sweep folder to "
                              "resume (this folder holds other files)")
+
+
+def prepare(out: Path, plan: SweepPlan) -> None:
+    """Create (or reopen) the sweep folder and write the plan (``sweep.json``)."""
+    check(out, plan)
+    existing = out / PLAN_FILE
     (out / RUNS).mkdir(parents=True, exist_ok=True)
     _atomic_write_bytes(existing, (json.dumps(plan.describe(), indent=2) + "\n").encode("utf-8"))
