@@ -339,6 +339,12 @@ def test_closed_chain_task_error_follows_designed_dynamics():
     e_an = _analytic(e[0], ed0, G_VC, D_VC, t)
     assert np.max(np.abs(e - e_an)) < 1e-6 * np.max(np.abs(e_an))
     assert np.max(np.abs(traj.stack("phi"))) < 1e-9  # the loop stayed closed
+    # the multiplier channel of a continuous-time run is Pinocchio's, with the recorded torques
+    ref = PinReference(plant)
+    Q, V, TAU, LAM = (traj.stack(k) for k in ("q", "v", "tau", "lambda"))
+    for k in (0, 10, 500, traj.n - 1):
+        _, lam_ref = ref(Q[k], V[k], TAU[k])
+        assert_allclose(LAM[k], lam_ref, rtol=1e-8, atol=1e-12)
 
 
 def test_virtual_constraint_on_open_five_bar_matches_analytic():

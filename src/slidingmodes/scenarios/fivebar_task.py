@@ -14,7 +14,7 @@ P_0 + r (-sin w t, cos w t - 1) below home (where J_r is well conditioned: its s
 within 0.095-0.16 m/rad for r <= 4 cm; above home the distal link of chain 1 soon stretches out),
 so the reference starts with speed r w: the initial transient is the designed one,
 e'' + (G + D) e' + G D e = 0.
-``max_constraint_error`` is the largest loop-closure residual |phi| [m] over the run.
+``max_constraint_error`` is the largest loop-closure residual |phi| over the run, in metres.
 """
 
 from __future__ import annotations

@@ -313,9 +313,15 @@ class ConstrainedWorld(World):
     def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
         Y = np.atleast_2d(np.asarray(Y, dtype=float))
         tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if Y.shape[0] == 0:
+            shapes = {"q": self.nv, "v": self.nv, "lambda": self.m, "phi": self.m,
+                      "p_handle": 2, "v_handle": 2, "F_h": 2}
+            out = {k: np.zeros((0, n)) for k, n in shapes.items()}
+            out["kinetic_energy"] = np.zeros(0)
+            return out
         rows = [self._instant(float(ti), yi, self.command_at(float(ti))) for ti, yi in zip(tt, Y)]
-        out = {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
-        out["kinetic_energy"] = out["kinetic_energy"][:, 0] if rows else np.zeros(0)
+        out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        out["kinetic_energy"] = out["kinetic_energy"][:, 0]
         return out
 
     def signal_specs(self) -> dict[str, ChannelSpec]:
