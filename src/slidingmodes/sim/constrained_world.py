@@ -316,9 +316,9 @@ class ConstrainedWorld(World):
         if Y.shape[0] == 0:
             shapes = {"q": self.nv, "v": self.nv, "lambda": self.m, "phi": self.m,
                       "p_handle": 2, "v_handle": 2, "F_h": 2}
-            out = {k: np.zeros((0, n)) for k, n in shapes.items()}
-            out["kinetic_energy"] = np.zeros(0)
-            return out
+            empty: dict[str, FloatArray] = {k: np.zeros((0, n)) for k, n in shapes.items()}
+            empty["kinetic_energy"] = np.zeros(0)
+            return empty
         rows = [self._instant(float(ti), yi, self.command_at(float(ti))) for ti, yi in zip(tt, Y)]
         out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
         out["kinetic_energy"] = out["kinetic_energy"][:, 0]
