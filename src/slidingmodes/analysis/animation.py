@@ -6,8 +6,8 @@
 cannot read the URDF's Collada visuals), with the table if one is given, and writes a short MP4
 (H.264 through imageio-ffmpeg) or, when no MP4 encoder is available, a GIF. When the trajectory has
 the contact-frame position ``p_ee_*`` and the contact force ``F_e_*`` (the force on the table), an
-arrow ending at the contact point shows the force (1 cm per ``arrow_scale`` N) and a trace shows the
-path of the contact frame.
+arrow ending at the contact height, 7 cm beside the contact point on the camera's side, shows the
+force (``arrow_scale`` m per N) and a trace shows the path of the contact frame.
 
 Rendering uses MuJoCo's offscreen context; on Linux ``MUJOCO_GL=egl`` is chosen before MuJoCo is
 imported (unless the variable is already set). If no context can be made, the function warns
@@ -38,7 +38,7 @@ FloatArray = NDArray[np.float64]
 ROBOTS = ("panda",)
 #: default camera: point looked at [m], distance [m], azimuth and elevation [deg]
 DEFAULT_CAMERA: dict[str, Any] = {
-    "lookat": (0.3, 0.0, 0.35), "distance": 1.6, "azimuth": 125.0, "elevation": -20.0,
+    "lookat": (0.3, 0.0, 0.35), "distance": 1.45, "azimuth": 125.0, "elevation": -20.0,
 }
 
 
@@ -105,6 +105,8 @@ class SceneRenderer:
         self.camera.azimuth = float(cam["azimuth"])
         self.camera.elevation = float(cam["elevation"])
         self.size = (w, h)
+        az = math.radians(self.camera.azimuth)
+        self._aside = -0.07 * np.array([math.cos(az), math.sin(az), 0.0])  # toward the camera
 
     def close(self) -> None:
         self.renderer.close()
@@ -146,8 +148,9 @@ class SceneRenderer:
             if float(np.linalg.norm(f)) * arrow_scale > 1e-3:
                 g = self._add_geom(mj.mjtGeom.mjGEOM_ARROW, np.zeros(3),
                                    np.array([0.9, 0.1, 0.1, 1.0], dtype=np.float32))
-                if g is not None:
-                    mj.mjv_connector(g, mj.mjtGeom.mjGEOM_ARROW, 0.008, p - arrow_scale * f, p)
+                if g is not None:  # beside the hand, on the camera's side, so it is not hidden
+                    end = p + self._aside
+                    mj.mjv_connector(g, mj.mjtGeom.mjGEOM_ARROW, 0.008, end - arrow_scale * f, end)
         return np.asarray(r.render(), dtype=np.uint8)
 
 

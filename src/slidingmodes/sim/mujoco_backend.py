@@ -194,12 +194,16 @@ def panda_spec(
                     material="grid", contype=0, conaffinity=0)
     if table is not None:
         quat = _quat_z_to(table.normal)
-        wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=table.point.tolist(),
-                    quat=quat.tolist(), size=[0.3, 0.3, 0.02], rgba=[0.62, 0.45, 0.3, 1.0],
+        # the plane is infinite for contacts; its drawn patch is shifted away from the base
+        away = table.point - (table.normal @ table.point) * table.normal
+        na = float(np.linalg.norm(away))
+        center = table.point + (0.12 * away / na if na > 1e-9 else 0.0)
+        wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=center.tolist(),
+                    quat=quat.tolist(), size=[0.18, 0.18, 0.02], rgba=[0.62, 0.45, 0.3, 1.0],
                     contype=0, conaffinity=0)
-        slab = table.point - 0.021 * table.normal
+        slab = center - 0.021 * table.normal
         wb.add_geom(name="table_slab", type=mujoco.mjtGeom.mjGEOM_BOX, pos=slab.tolist(),
-                    quat=quat.tolist(), size=[0.3, 0.3, 0.02], rgba=[0.5, 0.36, 0.24, 1.0],
+                    quat=quat.tolist(), size=[0.18, 0.18, 0.02], rgba=[0.5, 0.36, 0.24, 1.0],
                     contype=0, conaffinity=0)
     for name, fs in (sites or {}).items():
         body = spec.body(fs.body)
