@@ -3,7 +3,7 @@ reference and slides along a line (Sec. II-C at task level, Sec. III-C/D for the
 
 The 7-DOF Panda (fingers locked) runs at T = 1 ms with three strict priority levels:
 
-1. ``contact`` -- the TCP position in axes [x, y, -n] (the third axis points into the table) as a
+1. ``contact`` -- the TCP position in the axes (x, y, -n) (the third axis points into the table) as a
    combined interaction manifold (eq. (12) case 3, :class:`CompliantForceTracking`): in free
    motion every axis tracks its position reference (the approach comes down to ``approach_depth``
    below the surface); once contact is detected (normal force >= ``f_on``) the normal axis follows
@@ -26,7 +26,7 @@ channels.
 
 Metrics after the contact transient (from first contact + ``settle_time``): the RMS normal-force
 error (relative to the mean force reference), the tangential tracking error (x and y) and
-``max_constraint_error`` [m], the largest cross-track error |e_y| from contact on (the hand stays
+``max_constraint_error`` (m), the largest cross-track error |e_y| from contact on (the hand stays
 on its line).
 """
 

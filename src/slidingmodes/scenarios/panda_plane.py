@@ -5,7 +5,7 @@ T = 1 ms, like the paper's rig:
 
 1. ``plane`` -- a virtual constraint phi = n . (p - p_0) = 0 keeping the hand TCP on a plane
    through its initial position, tilted by ``plane_tilt`` about the world x axis (eqs. (17)-(23));
-2. ``hand``  -- the TCP position (3-D, in plane-aligned axes [t_1, t_2, n]) tracks a path: a circle
+2. ``hand``  -- the TCP position (3-D, in the plane-aligned axes t_1, t_2, n) tracks a path: a circle
    in the plane that starts ``start_offset`` away from the hand (a designed transient), and whose
    normal coordinate leaves the plane by ``leave_height`` during a segment (eq. (36), J_T = J N);
 3. ``posture`` -- all seven joints toward the home configuration, in what null space is left.
@@ -20,8 +20,8 @@ with the joint-level disturbance observer of eq. (7) (previous-sample form for
 ``observer_bandwidth = inf``) and without it (exact nominal model, no estimate), and
 ``push_peak_error`` reports both.
 
-Metrics (from the true states): ``max_constraint_error`` [m] is the largest |phi| of the
-observer run outside the push window [push_start, push_start + push_duration + recovery_window);
+Metrics (from the true states): ``max_constraint_error`` (m) is the largest |phi| of the
+observer run outside the push window, from push_start to push_start + push_duration + recovery_window;
 the designed transients use the sampled reaching law's rate D' = -ln(1 - D T) / T (eq. (8):
 sigma_{k+1} = (1 - D T) sigma_k) in e(t) = e_0 e^(-G t) + sigma_0 (e^(-D' t) - e^(-G t)) / (G - D').
 """
