@@ -260,3 +260,31 @@ def test_push_matches_pinocchio_with_external_force(plant):
     assert_allclose(rec[:, :7], ref[:, :7], rtol=0, atol=3e-4 * moved)
     sig = world.signals(h * np.arange(1, n + 1), rec)
     assert_allclose(sig["F_push"][250], push.value(251 * h), rtol=1e-12, atol=0)
+
+
+def test_panda_contact_same_controller_on_both_backends():
+    """The panda-contact scenario (shortened) on the analytic spring-damper table and on MuJoCo's
+    contact: the normal force tracks its reference on both, and the two runs agree closely (the
+    solref mapping realizes the same stiffness and damping)."""
+    import warnings
+
+    from slidingmodes.errors import RankLossWarning
+    from slidingmodes.scenarios.registry import get
+
+    sc = get("panda-contact")
+    short = {"duration": 2.4, "slide_start": 1.7, "slide_duration": 0.6, "slide_length": 0.03}
+    runs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankLossWarning)  # the structural posture rank loss
+        for backend in ("analytic", "mujoco"):
+            runs[backend] = sc.run({**short, "backend": backend})
+    for res in runs.values():
+        m = res.metrics
+        assert m["fault_samples"] == 0 and m["saturated_samples"] == 0
+        assert m["force_error_rms_relative"] < 0.02
+        assert m["tangential_error_max"] < 1e-3
+    a, b = runs["analytic"].trajectory, runs["mujoco"].trajectory
+    inc = a["contact_contact"] > 0.5
+    assert inc.any() and np.array_equal(inc, b["contact_contact"] > 0.5)
+    assert_allclose(b["F_n"][inc], a["F_n"][inc], rtol=0, atol=0.1)
+    assert_allclose(b.stack("p_ee"), a.stack("p_ee"), rtol=0, atol=1e-5)
