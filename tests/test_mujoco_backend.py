@@ -88,7 +88,7 @@ def test_free_motion_matches_pinocchio_aba(plant):
     ref = np.empty((n, 14))
     rk4_reference(f, y, 0.0, np.zeros(7), h, n, ref)
     assert np.max(np.abs(ref[-1, :7] - q0)) > 0.05  # it really moved
-    assert_allclose(rec, ref, rtol=0, atol=1e-9)
+    assert_allclose(rec, ref, rtol=0, atol=1e-10)  # measured 7e-14
 
 
 def _press(world, plant, table, push, *, steps, h, tangential=None, kv=3.0):
