@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 import numpy as np
 import pandas as pd
@@ -150,6 +151,20 @@ def test_sweep_table_failures_and_resume_in_process(tmp_path: Path) -> None:
     assert "Traceback" in (tmp_path / "runs" / fid / "error.txt").read_text()
     figs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
     assert "y.png" in figs and "nested.pair.0.png" in figs
+
+    # the sweep's page: one row per run, links to the run reports, metric ranges
+    from test_report import parse
+
+    assert main(["report", str(tmp_path)]) == 0
+    page = parse(tmp_path / "report.html")
+    runs_rows = page.tables["runs"][1:]
+    assert [r[0] for r in runs_rows] == list(df["run_id"])
+    assert [r[-2] for r in runs_rows] == list(df["status"])
+    linked = [h for h in page.links if h.endswith("/report.html")]
+    assert len(linked) == n - n_fail and all((tmp_path / unquote(h)).is_file() for h in linked)
+    ranges = {r[0]: r for r in page.tables["metric-ranges"][1:]}
+    assert ranges["count"][1:4] == ["3", "3", "3"] and ranges["undefined"][4] == f"0/{n - n_fail}"
+    assert main(["report", str(tmp_path), "--compare", str(tmp_path)]) == 2
 
     markers = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*/done.json")}
     assert len(markers) == n

@@ -232,10 +232,18 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
 @click.option("--labels", default=None, metavar="A,B",
               help="Column titles for --compare (default: the folder names).")
 def report_cmd(run_dir: Path, other: Path | None, out: Path | None, labels: str | None) -> None:
-    """Rebuild the HTML report of RUN_DIR from its files (metrics.json, run.json, *.png)."""
-    from .analysis.report import write_compare, write_report
+    """Rebuild the HTML report of RUN_DIR from its files (metrics.json, run.json, *.png).
 
-    if other is None:
+    RUN_DIR may also be a sweep folder (sweep.json, results.parquet, figures/)."""
+    from .analysis.report import write_compare, write_report
+    from .sweep.report import is_sweep_folder, write_sweep_report
+
+    if is_sweep_folder(run_dir):
+        if other is not None or labels is not None:
+            raise UsageFailure(f"{run_dir} is a sweep folder: --compare and --labels apply to "
+                               "run folders")
+        path = write_sweep_report(run_dir, out)
+    elif other is None:
         if labels is not None:
             raise UsageFailure("--labels applies to --compare only")
         path = write_report(run_dir, out)
@@ -248,6 +256,13 @@ def report_cmd(run_dir: Path, other: Path | None, out: Path | None, labels: str 
             lab = (parts[0], parts[1])
         path = write_compare(run_dir, other, out, labels=lab)
     click.echo(f"report: {path}")
+
+
+class _SweepInterrupted(click.ClickException):
+    exit_code = 130
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"interrupted: {self.message}", err=True)
 
 
 class _SweepProgress:
@@ -335,6 +350,9 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
             summary = run_sweep(plan, out, workers=2 if workers is None else workers,
                                 scheduler=scheduler, figures=figures, trajectories=trajectories,
                                 retry_failed=retry_failed, progress=prog)
+    except KeyboardInterrupt:
+        raise _SweepInterrupted(f"sweep interrupted; the finished runs are kept in {out}/runs: "
+                                "run the same command again to do the rest") from None
     finally:
         signal.signal(signal.SIGTERM, previous)
     if as_json:

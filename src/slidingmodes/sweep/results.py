@@ -23,6 +23,7 @@ import json
 import math
 import os
 import re
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -149,15 +150,24 @@ def write_table(df: Any, meta: dict[str, Any], path: Path) -> Path:
 
 
 def write_results(plan: SweepPlan, out: Path, *, figures: bool = True) -> tuple[Path, list[Path]]:
-    """Write ``results.parquet`` and (``figures``) one figure per numeric metric."""
+    """Write ``results.parquet``, (``figures``) one figure per numeric metric, and the sweep's
+    ``report.html`` (:mod:`.report`)."""
+    from .report import write_sweep_report
+
     df, meta = collect(plan, out)
     path = write_table(df, meta, out / RESULTS)
     figs = plot_metrics(df, plan, meta, out / FIGURES) if figures else []
+    write_sweep_report(out)
     return path, figs
 
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def figure_name(metric: str) -> str:
+    """File name of a metric's figure under ``figures/``."""
+    return f"{_file_name(metric)}.png"
 
 
 def _file_name(metric: str) -> str:
@@ -236,12 +246,12 @@ def plot_metrics(df: Any, plan: SweepPlan, meta: dict[str, Any], outdir: Path) -
             notes.insert(0, f"mean ± std over {plan.seeds} seeds")
         if notes:
             title += " (" + ", ".join(notes) + ")"
-        ax.set_title(title, fontsize=10)
         meaning = meta["metric_meanings"].get(metric, "")
         if meaning:
-            fig.text(0.01, 0.005, meaning[:110], fontsize=7, color="0.35")
+            title += "\n" + textwrap.shorten(meaning, 90, placeholder=" …")
+        ax.set_title(title, fontsize=9)
         if drew and others:
             ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-        paths.append(save(fig, outdir / f"{_file_name(metric)}.png"))
+        paths.append(save(fig, outdir / figure_name(metric)))
     return paths

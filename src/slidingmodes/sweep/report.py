@@ -1,0 +1,116 @@
+"""The HTML page of a sweep folder (``<out>/report.html``), built from the folder alone.
+
+The plan (scenario, grid, fixed values, seeds), the count of runs by status, one table row per
+run (its swept values, status and error, with a link to the run's own report), the range of each
+numeric metric over the finished runs, and every metric figure embedded. Written at the end of
+every sweep; ``slidingmodes report <out>`` rebuilds it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from ..analysis.report import (
+    REPORT_NAME,
+    _atomic_write,
+    _e,
+    _figure_html,
+    _href,
+    _page,
+    _table,
+    format_value,
+    si_format,
+)
+from ..errors import ConfigError
+from . import store
+from .results import FIGURES, RESULTS, figure_name
+
+
+def is_sweep_folder(path: str | Path) -> bool:
+    """True when ``path`` holds a sweep (its ``sweep.json`` and ``results.parquet``)."""
+    p = Path(path)
+    return (p / store.PLAN_FILE).is_file() and (p / RESULTS).is_file()
+
+
+def render_sweep_report(out: Path, *, base: Path | None = None) -> str:
+    """The HTML text of the sweep folder ``out``; links relative to ``base`` (default ``out``)."""
+    import pyarrow.parquet as pq
+
+    try:
+        plan = json.loads((out / store.PLAN_FILE).read_text(encoding="utf-8"))
+        table = pq.read_table(out / RESULTS)
+    except (OSError, json.JSONDecodeError, ValueError) as e:
+        raise ConfigError(f"'{out}' is not a readable sweep folder: {e}") from None
+    raw = (table.schema.metadata or {}).get(b"slidingmodes", b"{}")
+    meta = json.loads(raw.decode("utf-8"))
+    df = table.to_pandas()
+    grid = plan.get("grid", {})
+    swept = [*grid, *(["seed"] if plan.get("seeds") else [])]
+    units = meta.get("param_units", {})
+    munits = meta.get("metric_units", {})
+    meanings = meta.get("metric_meanings", {})
+    name = str(plan.get("scenario", "?"))
+    base = out if base is None else base
+
+    parts = [f"<h1>sweep of {_e(name)}</h1>"]
+    counts = df["status"].value_counts().to_dict() if len(df) else {}
+    parts.append('<p class="sub">' + _e(" · ".join(
+        [f"{len(df)} runs"] + [f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "pending")
+                               if counts.get(s, 0)])) + "</p>")
+
+    parts.append("<h2>Plan</h2>")
+    rows = [[_e(k), _e(format_value(v)), _e(units.get(k, ""))] for k, v in grid.items()]
+    if plan.get("seeds"):
+        rows.append([_e("seed"), _e(f"0 .. {plan['seeds'] - 1}"), "1"])
+    rows += [[_e(k), _e(format_value(v)) + " (fixed)", _e(units.get(k, ""))]
+             for k, v in plan.get("fixed", {}).items()]
+    parts.append(_table(["parameter", "values", "unit"], rows, table_id="plan"))
+
+    parts.append("<h2>Metrics over the finished runs</h2>")
+    ok = df[df["status"] == "ok"] if len(df) else df
+    mrows = []
+    for m in meta.get("metric_columns", []):
+        vals = [float(v) for v in ok[m].tolist() if v is not None and math.isfinite(float(v))] \
+            if m in ok else []
+        u = munits.get(m, "")
+        cells = [si_format(f(vals), u) if vals else "undefined"
+                 for f in (min, lambda v: sum(v) / len(v), max)]
+        mrows.append([_e(m), *(_e(c) for c in cells), _e(f"{len(vals)}/{len(ok)}"), _e(u),
+                      _e(meanings.get(m, ""))])
+    parts.append(_table(["metric", "min", "mean", "max", "defined", "unit", "meaning"], mrows,
+                        table_id="metric-ranges", num_cols=(1, 2, 3, 4)))
+
+    fig_dir = out / FIGURES
+    figs = [fig_dir / figure_name(m) for m in meta.get("metric_columns", [])
+            if (fig_dir / figure_name(m)).is_file()]
+    parts.append(f"<h2>Figures ({len(figs)})</h2>")
+    parts.append('<div class="pair">' + "".join(f"<div>{_figure_html(f)}</div>" for f in figs)
+                 + "</div>" if figs else "<p>No metric figures.</p>")
+
+    parts.append("<h2>Runs</h2>")
+    rrows = []
+    for rec in df.to_dict("records"):
+        rid = str(rec["run_id"])
+        rep = store.run_dir(out, rid) / REPORT_NAME
+        link = f'<a href="{_href(rep, base)}">{_e(rid)}</a>' if rep.is_file() else _e(rid)
+        rrows.append([link, *(_e(format_value(_plain(rec.get(k)))) for k in swept),
+                      _e(rec["status"]), _e(rec.get("error", ""))])
+    parts.append(_table(["run", *swept, "status", "error"], rrows, table_id="runs"))
+    parts.append(f'<p>Table of every run with all parameters and metrics: '
+                 f'<a href="{_href(out / RESULTS, base)}">{RESULTS}</a>.</p>')
+    return _page(f"sweep of {name}", "\n".join(parts))
+
+
+def _plain(v: Any) -> Any:
+    return v.item() if hasattr(v, "item") and callable(v.item) else v
+
+
+def write_sweep_report(out: str | Path, path: str | Path | None = None) -> Path:
+    """Write the sweep page (default ``out/report.html``); returns its path."""
+    out = Path(out)
+    target = out / REPORT_NAME if path is None else Path(path)
+    _atomic_write(target, render_sweep_report(out, base=target.parent))
+    return target
