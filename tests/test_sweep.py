@@ -32,7 +32,7 @@ from slidingmodes.sim.trajectory import Trajectory
 from slidingmodes.sweep.plan import build_plan, parse_grid, parse_grid_values
 from slidingmodes.sweep.resolve import resolve_scenario
 from slidingmodes.sweep.results import flatten_numeric
-from slidingmodes.sweep.runner import run_sweep
+from slidingmodes.sweep.runner import LOOPBACK, run_sweep
 
 RTOL = 1e-12  # the synthetic metric is computed in closed form
 
@@ -215,12 +215,27 @@ def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "tcp://HOST:PORT" in capsys.readouterr().err
 
 
+def test_local_cluster_listens_on_loopback_only() -> None:
+    import psutil
+
+    from slidingmodes.sweep.runner import connect
+
+    me = psutil.Process()
+    before = {c.laddr for c in me.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN}
+    with connect(workers=2, processes=False) as client:
+        info = client.scheduler_info()
+        listening = [c.laddr for c in me.net_connections(kind="inet")
+                     if c.status == psutil.CONN_LISTEN and c.laddr not in before]
+    addresses = [info["address"], *info["workers"]]
+    assert all(a.startswith("tcp://127.0.0.1:") for a in addresses), addresses
+    assert len(listening) >= 3 and all(a.ip == "127.0.0.1" for a in listening), listening
+
+
 def test_sweep_refuses_a_scheduler_without_workers(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=0, processes=False, host="127.0.0.1", protocol="tcp",
-                      dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=False, **LOOPBACK) as cluster:
         rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=8", "--out", str(tmp_path / "s"),
                    "--scheduler", cluster.scheduler_address, "--quiet"])
     assert rc == 1 and "has no workers" in capsys.readouterr().err
@@ -229,8 +244,7 @@ def test_sweep_refuses_a_scheduler_without_workers(tmp_path: Path,
 def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, host="127.0.0.1",
-                      protocol="tcp", dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, **LOOPBACK) as cluster:
         rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=11.5,22.5", "--set", "duration=0.2",
                    "--set", "contact_time=0.05", "--scheduler", cluster.scheduler_address,
                    "--out", str(tmp_path), "--quiet", "--json"])

@@ -27,6 +27,14 @@ from .plan import PlannedRun, SweepPlan
 
 CONNECT_TIMEOUT = 5.0  # [s] to reach an existing scheduler (the error comes well within 10 s)
 
+#: LocalCluster options that keep every listening socket on 127.0.0.1: TCP on loopback (the
+#: in-process transport would put the HTTP servers on every interface), no dashboard, and the
+#: scheduler's HTTP server (health, metrics) on a free loopback port instead of 8787
+LOOPBACK: dict[str, Any] = {
+    "host": "127.0.0.1", "protocol": "tcp", "dashboard_address": None,
+    "scheduler_kwargs": {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+}
+
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted over the whole plan
 
 
@@ -168,10 +176,8 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
         return
     # a run that kills its worker is retried once on another, then recorded as failed
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-        # threads (tests): in-process transport, nothing listens; processes: TCP on loopback
-        net: dict[str, Any] = {"host": "127.0.0.1", "protocol": "tcp"} if processes else {}
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               dashboard_address=None, silence_logs=logging.ERROR, **net)
+                               **LOOPBACK, silence_logs=logging.ERROR)
         client = Client(cluster, set_as_default=False)
         try:
             yield client
