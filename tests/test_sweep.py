@@ -66,6 +66,17 @@ class Quadratic(Scenario):
         return RunResult(self.name, p, traj, metrics, specs)
 
 
+class Killer(Quadratic):
+    """Kills its worker process at x = 2 (a crash no exception handler sees)."""
+
+    name = "test-killer"
+
+    def execute(self, p: Any, progress: Any = None) -> RunResult:
+        if p.x == 2.0:
+            os._exit(3)
+        return super().execute(p, progress)
+
+
 def test_parse_grid_values() -> None:
     assert parse_grid_values("F_r", "8,11.5,15,22.5") == [8, 11.5, 15, 22.5]
     assert parse_grid_values("b", "true,false") == [True, False]
@@ -177,6 +188,16 @@ def test_sweep_table_failures_and_resume_in_process(tmp_path: Path) -> None:
     assert (s3.skipped, s3.failed) == (n - n_fail, n_fail)
     changed = {p for p in markers if p.stat().st_mtime_ns != markers[p]}
     assert {p.parent.name for p in changed} == set(failed["run_id"])
+
+
+def test_a_run_that_kills_its_worker_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
+    plan = build_plan(Killer(), {"x": [1.0, 2.0, 3.0]})
+    s = run_sweep(plan, tmp_path, workers=2, metric_figures=False)  # worker processes
+    assert (s.done, s.failed) == (2, 1)
+    df = pd.read_parquet(tmp_path / "results.parquet").set_index("x")
+    assert df.loc[2.0, "status"] == "failed" and df.loc[2.0, "error"].startswith("KilledWorker")
+    assert (df.loc[[1.0, 3.0], "status"] == "ok").all()
+    assert_allclose(df.loc[[1.0, 3.0], "y"], 2.0 * np.array([1.0, 9.0]), rtol=RTOL, atol=0)
 
 
 def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
