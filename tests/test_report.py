@@ -237,6 +237,20 @@ def test_report_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "broken.png: not a PNG image" in (d / "report.html").read_text()
 
 
+def test_report_of_a_scenario_unknown_here(runs: dict[str, Path], tmp_path: Path) -> None:
+    d = tmp_path / "foreign"
+    shutil.copytree(runs["free"], d)
+    info = json.loads((d / "run.json").read_text())
+    info["scenario"] = "made-elsewhere"
+    (d / "run.json").write_text(json.dumps(info))
+    assert main(["report", str(d)]) == 0
+    page = parse(d / "report.html")
+    text = (d / "report.html").read_text()
+    assert "scenario &#x27;made-elsewhere&#x27; is not available in this installation" in text
+    assert all(r[3] == "" for r in page.tables["params"][1:])  # no defaults known
+    assert len(page.tables["metrics"]) == len(json.loads((d / "metrics.json").read_text())) + 1
+
+
 def test_si_prefixes() -> None:
     assert si_format(4.079e-10, "m") == "407.9 pm"
     assert si_format(-0.55e-6, "m") == "-550 nm"

@@ -191,13 +191,24 @@ def _human_size(n: int) -> str:
 
 # -- the scenario (optional) and the reading ---------------------------------------------------
 def _scenario_of(folder: RunFolder) -> Any:
-    """The scenario object of the run, or None when it cannot be found here (report still works)."""
+    """The scenario object of the run, or None when it cannot be found here (report still works).
+
+    Scenarios unknown to this installation, or whose code fails to load, give None: the report
+    then has no defaults and no scenario reading, and says so (:func:`scenario_note`)."""
     from ..sweep.resolve import resolve_scenario
 
     try:
         return resolve_scenario(folder.scenario)
-    except (SlidingModesError, ImportError):
+    except Exception:  # a broken scenario module must not prevent the report
         return None
+
+
+def scenario_note(folder: RunFolder, sc: Any) -> str:
+    """One line when the run's scenario is not available here, else ''."""
+    if sc is not None:
+        return ""
+    return (f"(scenario '{folder.scenario}' is not available in this installation: defaults and "
+            "the scenario's own reading are not shown)")
 
 
 def _defaults(sc: Any) -> dict[str, Any]:
@@ -413,6 +424,9 @@ def render_report(folder: RunFolder, *, base: Path | None = None) -> str:
 
     parts.append('<h2 id="reading">Reading</h2>')
     parts.append(_paragraphs(generic_reading(folder, defaults, summary)))
+    note = scenario_note(folder, sc)
+    if note:
+        parts.append(f'<p class="note">{_e(note)}</p>')
     own = scenario_reading(folder, sc)
     if own:
         parts.append('<div id="scenario-reading">' + _paragraphs([own]) + "</div>")
@@ -499,8 +513,8 @@ def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base:
     for lab, f, sc in ((la, a, sc_a), (lb, b, sc_b)):
         texts = generic_reading(f, _defaults(sc), str(getattr(sc, "summary", "")) if sc else "")
         own = scenario_reading(f, sc)
-        cols.append(f"<div><h3>{_e(lab)}</h3>" + _paragraphs([*texts, *([own] if own else [])])
-                    + "</div>")
+        extra = [x for x in (scenario_note(f, sc), own) if x]
+        cols.append(f"<div><h3>{_e(lab)}</h3>" + _paragraphs([*texts, *extra]) + "</div>")
     parts.append('<div class="pair">' + "".join(cols) + "</div>")
 
     parts.append("<h2>Metrics</h2>")
