@@ -73,7 +73,7 @@ def test_finite_time_law_reaches_manifold_at_analytic_time():
     r0, rd0, _ = REF.evaluate(0.0)
     s0 = G * (x0 - r0[0]) + (v0 - rd0[0])
     t_reach = law.reaching_time([s0])
-    traj, e, ed = run(axis(x0, v0), law, ExactModel(), 1.2 * t_reach, h=2e-5)
+    traj, _, _ = run(axis(x0, v0), law, ExactModel(), 1.2 * t_reach, h=2e-5)
     t = traj["t"]
     sigma = traj["sigma_x"]
     v0l = 0.5 * s0 * s0
@@ -95,7 +95,7 @@ def test_joint_disturbance_observer_closed_loop_analytic():
     x0, v0 = 0.5, 0.2
     ax = axis(x0, v0, disturbance=A)
     n0 = known(ax)(np.array([x0]), np.array([v0]))
-    traj, e, ed = run(ax, Linear(D), DisturbanceObserver(g), 0.3, tau_init=n0)
+    traj, _, _ = run(ax, Linear(D), DisturbanceObserver(g), 0.3, tau_init=n0)
     t = traj["t"]
     r0, rd0, _ = REF.evaluate(0.0)
     s0 = G * (x0 - r0[0]) + (v0 - rd0[0])
@@ -106,7 +106,7 @@ def test_joint_disturbance_observer_closed_loop_analytic():
 def test_task_observer_rejects_constant_disturbance():
     """With the task-level observer, a constant unknown force leaves no steady-state error."""
     ax = axis(0.3, 0.0, disturbance=-2.0)
-    traj, e, ed = run(ax, Linear(D), TaskDisturbanceObserver(200.0), 1.0)
+    traj, e, _ = run(ax, Linear(D), TaskDisturbanceObserver(200.0), 1.0)
     late = traj["t"] > 0.7
     assert np.max(np.abs(e[late])) < 1e-6
     early = traj["t"] < 0.05

@@ -85,7 +85,7 @@ def test_discrete_equivalent_control_is_previous_sample_mean():
     st = est.new_state()
     lt = LevelTerms(np.array([0.3]), np.array([0.1]), np.array([[0.5]]), np.zeros(1),
                     np.zeros(1), np.zeros(1))
-    dh, upd = est.level_disturbance(0, lt, st, {}, np.array([2.0]), 1e-3)
+    dh, _ = est.level_disturbance(0, lt, st, {}, np.array([2.0]), 1e-3)
     assert_allclose(dh, [(0.3 - 0.1) / 1e-3 - 0.5 * 2.0])
 
 
