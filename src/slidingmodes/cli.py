@@ -165,6 +165,7 @@ def list_cmd() -> None:
 @click.argument("name")
 def describe_cmd(name: str) -> None:
     """Every parameter of scenario NAME with unit, default and meaning, and its channels."""
+    from rich.markup import escape
     from rich.table import Table
 
     sc = _resolve(name)
@@ -172,13 +173,13 @@ def describe_cmd(name: str) -> None:
     con.print(f"[bold]{sc.name}[/bold]: {sc.summary}")
     doc = (sys.modules[type(sc).__module__].__doc__ or "").strip()
     if doc:
-        con.print(doc.split("\n\n", 1)[-1] if doc.startswith("Scenario") else doc)
+        con.print(doc.split("\n\n", 1)[-1] if doc.startswith("Scenario") else doc, markup=False)
     table = Table(title="parameters (--set NAME=VALUE)")
     for col in ("name", "unit", "default", "allowed", "meaning"):
         table.add_column(col, overflow="fold")
     for row in sc.describe():
-        table.add_row(row["name"], row["unit"], _fmt(row["default"]), row["allowed"],
-                      row["description"])
+        table.add_row(*(escape(str(x)) for x in (row["name"], row["unit"], _fmt(row["default"]),
+                                                 row["allowed"], row["description"])))
     con.print(table)
     ch = sc.channel_docs()
     if ch:
@@ -186,7 +187,7 @@ def describe_cmd(name: str) -> None:
         for col in ("channel", "unit", "meaning"):
             t2.add_column(col, overflow="fold")
         for k, (u, d) in ch.items():
-            t2.add_row(k, u, d)
+            t2.add_row(escape(k), escape(u), escape(d))
         con.print(t2)
 
 

@@ -185,6 +185,16 @@ class SlidingModeController:
         self._ws: _Workspace | None = None
 
     # ------------------------------------------------------------------------------------
+    @property
+    def torque_names(self) -> list[str]:
+        """Channel names of the applied generalized forces."""
+        return list(self._tau_names)
+
+    @property
+    def initial_velocity(self) -> FloatArray:
+        """Velocity estimate used at the first sample when velocities are differenced."""
+        return self._initial_velocity.copy()
+
     def command_names(self, n_u: int) -> list[str]:
         if self._cmd_names is not None:
             return self._cmd_names
@@ -362,8 +372,8 @@ class SlidingModeController:
             ds.append(d)
             updates.update(upd)
         sol = self._solve(ms, sigmas, Js, ds)
-        u_req = self.actuation.command(sol.tau)
-        u, tau_applied, sat = self.actuation.apply(sol.tau)
+        u_req = self.actuation.command(sol.tau, ms)
+        u, tau_applied, sat = self.actuation.apply(sol.tau, ms)
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(tau_applied))):
             return self._fault(ws, 2, f"non-finite command at t = {t:.6g} s (singular model?): "
                                "holding the last valid command")
@@ -416,8 +426,8 @@ class SlidingModeController:
         ms, sigmas, Js, terms, channels = self._continuous_eval(measurement)
         ds = self.estimator.continuous_disturbances(terms, ms, z, self.level_dims)
         sol = self._solve(ms, sigmas, Js, ds)
-        u_req = self.actuation.command(sol.tau)
-        u, tau_applied, sat = self.actuation.apply(sol.tau)
+        u_req = self.actuation.command(sol.tau, ms)
+        u, tau_applied, sat = self.actuation.apply(sol.tau, ms)
         if not np.all(np.isfinite(u)):
             out = self._fault(ws, 2, "non-finite command: holding the last valid command")
             return out.u, np.zeros_like(z), out.channels

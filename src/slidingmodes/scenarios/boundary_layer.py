@@ -36,7 +36,7 @@ from ..analysis.figures import pyplot, save
 from ..analysis.metrics import loglog_slope
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import EquivalentControlEstimate, NoEstimate
-from ..control.reaching import Linear, Relay, SampledLinear
+from ..control.reaching import Linear, ReachingLaw, Relay, SampledLinear
 from ..errors import ParameterError, UnknownNameError
 from ..manifolds.base import ChannelSpec
 from ..manifolds.tracking import JointTask, TrackingManifold
@@ -117,6 +117,7 @@ def build_law(law: str, T: float, p: BoundaryLayerParams) -> dict[str, Any]:
     mass_scale = {"deadbeat_m0.8": 0.8, "deadbeat_m1.2": 1.2}.get(law, 1.0)
     model = ax.nominal_model(mass_scale=mass_scale)
     estimator: Any = EquivalentControlEstimate()  # previous-sample tau_eq, eq. (8)
+    reach: ReachingLaw
     if law == "relay":
         estimator, reach = NoEstimate(), Relay(p.relay_U / p.mass)
     elif law == "relay_eq":

@@ -225,7 +225,7 @@ def _plan(
     cp[K.CP_T] = controller.period
     cp[K.CP_TC] = timing.control_period
     cp[K.CP_H] = timing.integration_step
-    v0 = getattr(controller, "_initial_velocity", None)
+    v0 = controller.initial_velocity
     cp[K.CP_V0] = _scalar(v0, "initial_velocity")
     # manifold
     if type(man) is TrackingManifold:
@@ -327,7 +327,7 @@ def _plan(
     cp[K.CP_TAU0] = 0.0 if tau_init is None else _scalar(tau_init, "tau_init")
     # channels, in the order (and with the overwrite rule) of SlidingModeController.step
     cmd = controller.command_names(world.n_u)[0]
-    tau_names = list(getattr(controller, "_tau_names", []))
+    tau_names = controller.torque_names
     if not tau_names:
         raise _Unsupported("the controller has no torque channel name")
     pairs = [*prefix, (f"sigma_{level.name}", K.CH_SIGMA), (f"rank_loss_{level.name}", K.CH_RANK),
