@@ -46,7 +46,9 @@ class TeleopParams(ScenarioParams):
                                 "gamma x_s' - ... (None: alpha; alpha + gamma != 0)")
     C_x: float = param(20.0, "1/s", "position-manifold slope C_x", gt=0)
     D_x: float = param(100.0, "1/s", "reaching gain of the position manifold D_x", gt=0)
-    D_F: float = param(100.0, "1/s", "reaching gain of the force manifold D_F", gt=0)
+    D_F: float = param(60.0, "1/s", "reaching gain of the force manifold D_F (60: the least "
+                       "damped pole of the sampled force loop is real; notes D.3 use 100, whose "
+                       "157 Hz pole the 0.5 nm slave encoder excites)", gt=0)
     M_v: float = param(1.0, "kg", "virtual tool mass M_v = (1 + gamma/alpha)/K_F "
                        "(>= nominal master mass)", gt=0)
     B_v: float = param(100.0, "N s/m", "virtual tool damping B_v", ge=0)

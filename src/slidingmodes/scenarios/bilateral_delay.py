@@ -1,0 +1,230 @@
+"""Scenario ``bilateral-delay``: how transparency degrades with the link delay, and where the pair
+loses stability (a study over ``bilateral-1dof``).
+
+The 1-DOF pair runs split into a master side and a slave side (two copies of the controller, each
+applying its own device's force; :mod:`slidingmodes.sim.link`) over a link with one-way delay d,
+for each d of ``delays``. For each run the study reports the transparency metrics of
+``bilateral-1dof`` and the *contact oscillation*: the RMS of e_F = F_h - beta F_e in contact after
+removing its slow part (a centred moving average over ``smoothing`` seconds), i.e. the limit cycle
+that appears when the contact loop loses stability, and the same measure in free motion. Each
+delay is classified
+
+* ``transparent``: every threshold of physics notes D.6 (ideal sensors) is met;
+* ``stable``: no contact limit cycle (oscillation < ``oscillation_bound``) and the master never
+  saturates, but some threshold is missed;
+* ``contact-unstable``: a sustained oscillation in contact, free motion still fine;
+* ``unstable``: free motion oscillates too (the same measure over the free samples above the
+  bound) or the master saturates against the operator.
+
+The damping rule of physics notes D.2 with the link's round trip, B_v + B_h > (C_h + beta k_e /
+alpha) (1.5 T + 2 d), predicts the contact boundary d* = ((B_v + B_h)/(C_h + beta k_e/alpha) -
+1.5 T) / 2; the study reports it beside the measured one.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import model_validator
+
+from ..analysis import metrics as mt
+from ..analysis.figures import pyplot, save
+from ..errors import ParameterError
+from ..manifolds.base import ChannelSpec
+from ..manifolds.bilateral import DesignRuleWarning
+from ..sim.link import Link
+from ..sim.trajectory import Trajectory
+from .base import MetricSpec, RunResult, Scenario, param
+from .bilateral_1dof import Bilateral1DofParams, compute_metrics, run_pair
+from .registry import register
+
+STATUSES = ("transparent", "stable", "contact-unstable", "unstable")
+
+
+class BilateralDelayParams(Bilateral1DofParams):
+    """Parameters of ``bilateral-delay``: those of ``bilateral-1dof`` plus the sweep."""
+
+    delays: list[float] = param(
+        [0.0, 1e-3, 2e-3, 3e-3, 5e-3, 10e-3, 20e-3, 30e-3, 50e-3], "s",
+        "one-way link delays to sweep (multiples of T)")
+    duration: float = param(20.0, "s", "simulated time of each run (one stroke)", gt=0)
+    smoothing: float = param(0.2, "s", "window of the moving average removed from e_F to "
+                             "measure the contact oscillation", gt=0)
+    oscillation_bound: float = param(0.05, "N", "contact oscillation above which the contact "
+                                     "loop counts as unstable", gt=0)
+
+    @model_validator(mode="after")
+    def _check_delays(self) -> BilateralDelayParams:
+        if not self.delays:
+            raise ParameterError("delays", [], "at least one delay [s]")
+        for d in self.delays:
+            if not (d >= 0):
+                raise ParameterError("delays", self.delays, "delays >= 0 [s]")
+            Link(d).delay_steps(self.T)
+        return self
+
+
+def contact_oscillation(t: Any, e_F: Any, contact: Any, window: float, start: float) -> float:
+    """RMS of e_F minus its centred moving average over ``window`` [s], in contact, t >= start."""
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    n = max(1, round(window / dt))
+    kernel = np.ones(n) / n
+    smooth = np.convolve(e_F, kernel, mode="same")
+    # the edges of the average are biased: keep samples a half window inside each contact
+    inner = contact.copy()
+    for a, b in mt.segments(contact):
+        inner[a : min(b, a + n // 2)] = False
+        inner[max(a, b - n // 2) : b] = False
+    return mt.rms(e_F - smooth, inner & (t >= start))
+
+
+def classify(m: dict[str, Any], osc: float, osc_free: float, bound: float) -> str:
+    if m["master_saturation"] > 0 or not (osc_free < bound):
+        return "unstable"
+    if not (osc < bound):
+        return "contact-unstable"
+    if all(m["pass"].values()):
+        return "transparent"
+    return "stable"
+
+
+METRIC_SPECS = {
+    "delays": MetricSpec("s", "one-way link delays of the sweep"),
+    "rms_ex_free": MetricSpec("m", "RMS e_x free, per delay"),
+    "rms_ex_contact": MetricSpec("m", "RMS e_x in contact, per delay"),
+    "rms_eF_free": MetricSpec("N", "RMS e_F free, per delay"),
+    "rms_eF_contact": MetricSpec("N", "RMS e_F in contact, per delay"),
+    "max_eF_contact": MetricSpec("N", "max |e_F| in contact, per delay"),
+    "peak_force_ratio": MetricSpec("1", "peak F_h / peak beta F_e, per delay"),
+    "contact_oscillation": MetricSpec("N", "RMS of the fast part of e_F in contact, per delay"),
+    "free_oscillation": MetricSpec("N", "RMS of the fast part of e_F in free motion, per delay"),
+    "master_saturation": MetricSpec("1", "fraction of samples with f_m at its bound, per delay"),
+    "slave_saturation": MetricSpec("1", "fraction of samples with f_s at its bound, per delay"),
+    "status": MetricSpec("1", "transparent / stable / contact-unstable / unstable, per delay"),
+    "max_transparent_delay": MetricSpec("s", "largest delay of the sweep meeting every threshold"),
+    "first_contact_unstable_delay": MetricSpec("s", "smallest delay with a contact limit cycle"),
+    "first_unstable_delay": MetricSpec("s", "smallest delay where free motion fails too"),
+    "predicted_contact_delay": MetricSpec("s", "d* of the damping rule (module docstring)"),
+}
+
+
+@register
+class BilateralDelay(Scenario):
+    name = "bilateral-delay"
+    summary = "bilateral pair over a delayed link: transparency against delay, stability limit"
+    Params = BilateralDelayParams
+
+    def channel_docs(self) -> dict[str, tuple[str, str]]:
+        return {
+            "t": ("s", "time of the control sample"),
+            "x_m, x_s, F_h, F_e, e_x, e_F": ("m, N", "the zero-delay run (split controller)"),
+            "e_F_delay_<ms>ms": ("N", "F_h - beta F_e at each delay of the sweep"),
+            "e_x_delay_<ms>ms": ("m", "x_m/alpha - x_s at each delay of the sweep"),
+        }
+
+    def execute(self, p: Any, progress: Any = None) -> RunResult:
+        base = p.model_dump(exclude={"delays", "smoothing", "oscillation_bound"})
+        rows: list[dict[str, Any]] = []
+        channels: dict[str, Any] = {}
+        specs: dict[str, ChannelSpec] = {}
+        delays = sorted(set(float(d) for d in p.delays))
+        for n, d in enumerate(delays):
+            with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
+                warnings.simplefilter("ignore", DesignRuleWarning)
+                pd = Bilateral1DofParams(**{**base, "delay": d, "split": True})
+
+            def prog(f: float, n: int = n) -> None:
+                if progress is not None:
+                    progress((n + f) / len(delays))
+
+            traj, parts = run_pair(pd, prog, self.name)
+            m = compute_metrics(traj, pd, parts["bounds"])
+            osc = contact_oscillation(traj["t"], traj["e_F"], traj["F_e"] > 0, p.smoothing,
+                                      p.metrics_start)
+            free = (traj["F_e"] <= 0) & (traj["t"] >= p.metrics_start)
+            osc_free = contact_oscillation(traj["t"], traj["e_F"], free, p.smoothing,
+                                           p.metrics_start)
+            m["contact_oscillation"] = osc
+            m["free_oscillation"] = osc_free
+            m["status"] = classify(m, osc, osc_free, p.oscillation_bound)
+            rows.append(m)
+            tag = f"{d * 1e3:g}ms"
+            channels["t"] = traj["t"]
+            channels[f"e_F_delay_{tag}"] = traj["e_F"]
+            channels[f"e_x_delay_{tag}"] = traj["e_x"]
+            specs[f"e_F_delay_{tag}"] = ChannelSpec("N", f"F_h - beta F_e at delay {tag}")
+            specs[f"e_x_delay_{tag}"] = ChannelSpec("m", f"x_m/alpha - x_s at delay {tag}")
+            if n == 0:
+                for k in ("x_m", "x_s", "F_h", "F_e", "e_x", "e_F", "x_h"):
+                    channels[k] = traj[k]
+                    specs[k] = traj.specs.get(k, ChannelSpec("", k))
+        specs["t"] = ChannelSpec("s", "time of the control sample")
+        keys = ["rms_ex_free", "rms_ex_contact", "rms_eF_free", "rms_eF_contact",
+                "max_eF_contact", "peak_force_ratio", "contact_oscillation", "free_oscillation",
+                "master_saturation",
+                "slave_saturation"]
+        metrics: dict[str, Any] = {"delays": delays}
+        for k in keys:
+            metrics[k] = [r[k] for r in rows]
+        status = [r["status"] for r in rows]
+        metrics["status"] = status
+        ok = [d for d, s in zip(delays, status) if s == "transparent"]
+        metrics["max_transparent_delay"] = max(ok) if ok else math.nan
+        cu = [d for d, s in zip(delays, status) if s in ("contact-unstable", "unstable")]
+        metrics["first_contact_unstable_delay"] = min(cu) if cu else math.nan
+        un = [d for d, s in zip(delays, status) if s == "unstable"]
+        metrics["first_unstable_delay"] = min(un) if un else math.nan
+        k_felt = p.C_h + p.beta * p.k_e / p.alpha
+        metrics["predicted_contact_delay"] = max(((p.B_v + p.B_h) / k_felt - 1.5 * p.T) / 2, 0.0)
+        table = Trajectory({"delay": np.asarray(delays),
+                            **{k: np.asarray(metrics[k], dtype=float) for k in keys},
+                            "status": np.asarray([STATUSES.index(s) for s in status], float)},
+                           {"delay": ChannelSpec("s", "one-way link delay"),
+                            "status": ChannelSpec("1", "index into " + ", ".join(STATUSES))})
+        traj = Trajectory(channels, specs, {"scenario": self.name, "delays": delays})
+        return RunResult(self.name, p, traj, metrics, METRIC_SPECS, tables={"sweep": table})
+
+    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
+        plt = pyplot()
+        m = result.metrics
+        p: Any = result.params
+        d_ms = np.asarray(m["delays"]) * 1e3
+        x = np.where(d_ms > 0, d_ms, np.nan)
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5))
+        for key, lab, fac in (("rms_eF_contact", r"RMS $e_F$ contact [N]", 1.0),
+                              ("contact_oscillation", "contact oscillation [N]", 1.0),
+                              ("rms_eF_free", r"RMS $e_F$ free [N]", 1.0),
+                              ("rms_ex_contact", r"RMS $e_x$ contact [µm]", 1e6),
+                              ("rms_ex_free", r"RMS $e_x$ free [µm]", 1e6)):
+            a1.plot(x, np.asarray(m[key], dtype=float) * fac, "o-", ms=4, label=lab)
+        a1.set_xscale("log")
+        a1.set_yscale("log")
+        colors = {"transparent": "tab:green", "stable": "tab:olive",
+                  "contact-unstable": "tab:orange", "unstable": "tab:red"}
+        for dd, st in zip(x, m["status"]):
+            if np.isfinite(dd):
+                a1.axvline(dd, color=colors[st], alpha=0.25, lw=6)
+        pred = m["predicted_contact_delay"] * 1e3
+        if pred > 0:
+            a1.axvline(pred, color="k", ls="--", lw=1, label=f"damping rule d* = {pred:.2g} ms")
+        a1.set_xlabel("one-way link delay [ms] (bands: green transparent, orange contact "
+                      "limit cycle, red unstable)")
+        a1.set_ylabel("error")
+        a1.set_title("transparency against link delay (the zero-delay run is not on the log axis)")
+        a1.legend(fontsize=7)
+        tr = result.trajectory
+        t = tr["t"]
+        for d in m["delays"]:
+            tag = f"{d * 1e3:g}ms"
+            a2.plot(t, tr[f"e_F_delay_{tag}"], lw=0.8, label=f"d = {tag}")
+        a2.set_ylim(-5, 5)
+        a2.set_xlabel("time [s]")
+        a2.set_ylabel(r"$e_F = F_h - \beta F_e$ [N] (clipped at ±5 N)")
+        a2.set_title(f"force error at each delay (wall k_e = {p.k_e:g} N/m)")
+        a2.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        return [save(fig, outdir / "bilateral_delay.png")]

@@ -1,0 +1,130 @@
+"""Scenarios bilateral-1dof and bilateral-delay: the transparency claims of physics notes D.6
+measured on shortened runs, the failing literal manifold, the CLI and the bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from slidingmodes.cli import main
+from slidingmodes.scenarios import registry
+
+# 8 s of the 20 s stroke: free motion, the wall at 6.2 s, 1.8 s of growing contact force
+SHORT = {"duration": 8.0}
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return registry.get("bilateral-1dof").run(SHORT)
+
+
+def test_pair_meets_the_ideal_sensor_thresholds(pair):
+    m = pair.metrics
+    assert m["contact_fraction"] > 0.15
+    assert m["rms_ex_free"] < 1e-6
+    assert m["rms_ex_contact"] < 3e-6
+    assert m["rms_eF_free"] < 0.2
+    assert m["rms_eF_contact"] < 0.05
+    assert m["max_eF_contact"] < 0.3
+    assert abs(m["peak_force_ratio"] - 1.0) < 0.02
+    assert m["master_saturation"] == 0.0
+
+
+def test_metrics_recompute_from_the_channels(pair):
+    tr = pair.trajectory
+    for ch in ("t", "x_m", "x_s", "F_h", "F_e"):
+        assert ch in tr
+    t, alpha = tr["t"], pair.params.alpha
+    e_x = tr["x_m"] / alpha - tr["x_s"]
+    e_F = tr["F_h"] - pair.params.beta * tr["F_e"]
+    free = (t >= 1.0) & (tr["F_e"] <= 0)
+    contact = (t >= 1.0) & (tr["F_e"] > 0)
+    assert_allclose(np.sqrt(np.mean(e_x[free] ** 2)), pair.metrics["rms_ex_free"], rtol=1e-12)
+    assert_allclose(np.sqrt(np.mean(e_F[contact] ** 2)), pair.metrics["rms_eF_contact"],
+                    rtol=1e-12)
+
+
+def test_free_motion_force_error_is_the_virtual_tool_damping(pair):
+    """Physics notes D.4: in free motion e_F is the designed B_v x_m' (M_v x_m'' is ~1e-3 of
+    it on this slow stroke). A least-squares fit of e_F on the true x_m' recovers B_v."""
+    tr = pair.trajectory
+    t = tr["t"]
+    free = (t >= 1.0) & (tr["F_e"] <= 0)
+    v = tr["v_m"][free]
+    B_fit = float(v @ tr["e_F"][free] / (v @ v))
+    assert_allclose(B_fit, pair.params.B_v, rtol=0.02)
+
+
+def test_slave_stops_at_the_wall(pair):
+    tr = pair.trajectory
+    pen = tr["x_s"] - pair.params.x_w
+    c = tr["F_e"] > 0
+    assert np.all(pen[c] > 0) and np.all(pen[~c] <= 0)
+    # the master is held back: the operator's intended path runs ahead of x_m in contact
+    assert np.max(tr["x_h"][c] - tr["x_m"][c]) > 1e-3
+
+
+def test_literal_manifold_fails_the_free_motion_force_bound():
+    r = registry.get("bilateral-1dof").run({**SHORT, "manifold": "literal"})
+    m = r.metrics
+    assert m["rms_eF_free"] > 1.0  # bound 0.2 N; the operator fights the pinned master
+    assert m["contact_fraction"] == 0.0  # the slave never reaches the wall
+    assert m["master_saturation"] > 0.1
+
+
+@pytest.mark.filterwarnings("ignore::slidingmodes.manifolds.bilateral.DesignRuleWarning")
+def test_delay_sweep_finds_the_contact_stability_limit(tmp_path):
+    sc = registry.get("bilateral-delay")
+    r = sc.run({**SHORT, "delays": [0.0, 1e-3, 5e-3]})
+    m = r.metrics
+    assert m["status"][0] == "transparent" and m["status"][1] == "transparent"
+    assert m["status"][2] == "contact-unstable"
+    assert m["contact_oscillation"][2] > 10 * m["contact_oscillation"][0]
+    # the damping rule with the link round trip predicts the boundary between 1 and 5 ms
+    assert 1e-3 <= m["predicted_contact_delay"] < 5e-3
+    figs = sc.figures(r, tmp_path)
+    assert figs and all(f.stat().st_size > 10_000 for f in figs)
+    assert "sweep" in r.tables
+
+
+def test_cli_run_json_and_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["run", "bilateral-1dof", "--json", "--quiet", "--out", str(out),
+               "--set", "duration=2", "--set", "master_resolution=1e-5",
+               "--set", "force_noise=0.02"])
+    assert rc == 0
+    m = json.loads(capsys.readouterr().out)
+    for k in ("rms_ex_free", "rms_ex_contact", "rms_eF_free", "rms_eF_contact",
+              "peak_force_ratio"):
+        assert k in m
+    assert m["rms_ex_free"] < 10e-6 and m["rms_eF_free"] < 0.5  # notes D.6, 10 um / 20 mN row
+    assert json.loads((out / "metrics.json").read_text())["rms_ex_free"] == m["rms_ex_free"]
+    assert (out / "bilateral_1dof.png").stat().st_size > 10_000
+    info = json.loads((out / "run.json").read_text())
+    assert info["param_units"]["k_e"] == "N/m"
+
+
+def test_cli_describe_lists_units(capsys):
+    assert main(["describe", "bilateral-1dof"]) == 0
+    text = capsys.readouterr().out
+    for word in ("alpha", "N s/m", "N/m", "delay", "manifold", "F_h", "x_s"):
+        assert word in text
+
+
+@pytest.mark.parametrize("setting,field", [
+    ("gamma=-6.666666666666667", "gamma"),
+    ("master_mass=0", "master_mass"),
+    ("C_h=-5000", "C_h"),
+    ("B_h=0", "B_h"),
+    ("delay=0.0015", "delay"),
+    ("D_x=300", "D_x"),
+    ("M_v=0.2", "M_v"),
+    ("manifold=printed", "manifold"),
+])
+def test_bad_inputs_fail_before_running(setting, field, capsys):
+    rc = main(["run", "bilateral-1dof", "--json", "--quiet", "--no-figures", "--set", setting])
+    assert rc == 2
+    assert field in capsys.readouterr().err
