@@ -17,7 +17,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -87,9 +87,12 @@ class Scenario(ABC):
         """
         overrides = dict(overrides or {})
         fields = self.Params.model_fields
-        for key in overrides:
+        for key, val in list(overrides.items()):
             if key not in fields:
                 raise UnknownNameError(f"parameter of '{self.name}'", key, fields)
+            # a single value given for a list parameter is a list of one
+            if get_origin(fields[key].annotation) is list and not isinstance(val, (list, tuple)):
+                overrides[key] = [val]
         try:
             return self.Params(**overrides)
         except ValidationError as exc:

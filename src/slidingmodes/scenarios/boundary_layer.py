@@ -17,6 +17,9 @@ Laws (keys of the metrics):
 * ``deadbeat_m0.8`` / ``deadbeat_m1.2`` -- deadbeat with the nominal mass 0.8 m / 1.2 m,
 * ``deadbeat_diff`` -- (optional, a negative test) deadbeat with e' from the backward difference
   of e: expected to be unstable (physics notes B.2).
+* ``finite_time``   -- (optional) previous-sample equivalent control + the finite-time law
+  rho v^delta sigma / (sigma^T sigma) (physics notes A.3): not proportional to sigma, so its layer
+  is not O(T^2) either.
 
 What it shows: the O(T^2) layer holds only when the gain is scaled with the sampling rate
 (D T = c held constant) and tau_eq is estimated from the previous sample; with a fixed D, or a
@@ -26,6 +29,7 @@ relay, the layer is O(T).
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +40,8 @@ from ..analysis.figures import pyplot, save
 from ..analysis.metrics import loglog_slope
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import EquivalentControlEstimate, NoEstimate
-from ..control.reaching import Linear, ReachingLaw, Relay, SampledLinear
-from ..errors import ParameterError, UnknownNameError
+from ..control.reaching import FiniteTime, Linear, ReachingLaw, Relay, SampledLinear
+from ..errors import FaultWarning, ParameterError, UnknownNameError
 from ..manifolds.base import ChannelSpec
 from ..manifolds.tracking import JointTask, TrackingManifold
 from ..plants.axis import Axis1D, axis_nonlinearity
@@ -50,7 +54,7 @@ from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
 from .registry import register
 
 LAWS = ("relay", "relay_eq", "fixed_D", "DT_0.5", "deadbeat", "deadbeat_m0.8", "deadbeat_m1.2")
-OPTIONAL_LAWS = ("deadbeat_diff",)
+OPTIONAL_LAWS = ("deadbeat_diff", "finite_time")
 ALL_LAWS = LAWS + OPTIONAL_LAWS
 
 
@@ -69,6 +73,15 @@ class BoundaryLayerParams(ScenarioParams):
     fixed_D: float = param(50.0, "1/s", "gain of the fixed-D law", gt=0)
     representative_T: float = param(1e-3, "s", "sample time whose sigma(t) goes in the trajectory",
                                     gt=0)
+    ft_rho: float = param(20.0, "(m/s)^(2-2 delta)/s", "gain rho of the finite_time law", gt=0)
+    ft_delta: float = param(0.5, "1", "exponent delta of the finite_time law, 1/2 <= delta < 1")
+
+    @field_validator("ft_delta")
+    @classmethod
+    def _delta(cls, v: float) -> float:
+        if not (0.5 <= v < 1.0):
+            raise ParameterError("ft_delta", v, "1/2 <= delta < 1 (delta = 1 is the linear law)")
+        return v
 
     @field_validator("laws")
     @classmethod
@@ -126,6 +139,8 @@ def build_law(law: str, T: float, p: BoundaryLayerParams) -> dict[str, Any]:
         reach = Linear(p.fixed_D)
     elif law == "DT_0.5":
         reach = SampledLinear(0.5)
+    elif law == "finite_time":
+        reach = FiniteTime(rho=p.ft_rho, delta=p.ft_delta)
     else:
         reach = SampledLinear(1.0)
     uses_velocity = rate == "velocity"
@@ -199,6 +214,8 @@ METRIC_SPECS = {
     "predicted": MetricSpec("m/s", "analytic layer of physics notes B.1 (null where none)"),
     "stable": MetricSpec("1", "false when sup|sigma| grew without bound (diverged or > 1e3)"),
     "max_tau_eq_rate": MetricSpec("N/s", "max |d tau_eq/dt| on the manifold over the window"),
+    "fault_runs": MetricSpec("1", "runs of the law in which a non-finite state made the controller "
+                             "hold its command (a diverged loop)"),
 }
 
 
@@ -226,6 +243,7 @@ class BoundaryLayer(Scenario):
         rep: dict[str, np.ndarray] = {}
         rep_t: np.ndarray | None = None
         rows: list[tuple[float, float, float, float, float]] = []
+        faults: dict[str, int] = {}
         n_runs = len(p.laws) * len(Ts)
         done = 0
         for li, law in enumerate(p.laws):
@@ -233,8 +251,12 @@ class BoundaryLayer(Scenario):
             ok = True
             for T in Ts:
                 parts = build_law(law, T, p)
-                traj = simulate(parts["world"], parts["controller"], parts["sensors"],
-                                parts["timing"], record="integration")
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always", FaultWarning)
+                    traj = simulate(parts["world"], parts["controller"], parts["sensors"],
+                                    parts["timing"], record="integration")
+                faults[law] = faults.get(law, 0) + sum(
+                    1 for w in caught if issubclass(w.category, FaultWarning))
                 s = true_sigma(traj, p.G)
                 win = traj["t"] >= p.window_start
                 per = p.substeps  # rows: t_0, then every substep; samples every `per`
@@ -279,6 +301,7 @@ class BoundaryLayer(Scenario):
             "predicted": pred,
             "stable": stable,
             "max_tau_eq_rate": rate,
+            "fault_runs": {law: faults.get(law, 0) for law in p.laws},
         }
         if rep_t is None:  # pragma: no cover - T_rep is one of Ts
             raise RuntimeError("representative run missing")

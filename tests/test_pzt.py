@@ -1,0 +1,131 @@
+"""The paper's PZT experiment (Sec. II-D, Fig. 1) against the pass criteria of physics notes C.4."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from slidingmodes.errors import FaultWarning
+from slidingmodes.plants.piezo import PiezoStack
+from slidingmodes.scenarios import registry
+from slidingmodes.sim.world import OneDofWorld
+
+UM = 1e-6
+NM = 1e-9
+
+
+def run(**overrides):
+    return registry.get("pzt-force-limit").run(overrides)
+
+
+@pytest.fixture(scope="module")
+def limited():
+    return run()
+
+
+@pytest.fixture(scope="module")
+def unlimited():
+    return run(F_r=22.5)
+
+
+def test_force_limit_11_5(limited):
+    m = limited.metrics
+    assert m["rms_error_free"] < 5 * NM
+    assert m["max_error_free"] < 10 * NM
+    assert m["contact_cycles"] == 2
+    assert m["mode_switches"] == 4  # exactly two per contact cycle
+    assert m["switches_per_cycle"] == 2
+    assert m["rms_force_error_limited"] < 1e-3
+    assert m["force_overshoot"] < 5e-3
+    assert abs(m["max_giveway"] - 0.55 * UM) <= 0.01 * UM
+    assert m["rms_error_position_contact"] < 10 * NM
+    assert m["saturated_samples"] == 0 and m["fault_samples"] == 0
+
+
+def test_force_limit_trajectory_channels(limited):
+    tr = limited.trajectory
+    for ch in ("t", "x", "x_ref", "F_e", "force_mode", "u"):
+        assert ch in tr, ch
+    # the force settles at F_r while limited: the mode flag and the measured force agree
+    fm = tr["force_mode"] > 0.5
+    assert_allclose(tr["F_e"][fm][-100:], 11.5, atol=1e-3)
+    # u stays inside the amplifier range and is finite
+    assert np.all(np.isfinite(tr["u"])) and tr["u"].min() >= -30 and tr["u"].max() <= 150
+
+
+def test_force_limit_22_5_never_limits(unlimited):
+    m = unlimited.metrics
+    assert m["samples_force_mode"] == 0
+    assert abs(m["max_F_e"] - 17.0) <= 0.1  # k_e (21 - 19.3) um
+    assert m["rms_error_position_contact"] < 10 * NM
+    assert m["rms_error_free"] < 5 * NM
+
+
+def test_force_limit_with_sensor_noise():
+    m = run(position_noise=1e-9, force_noise=0.01, seed=3).metrics
+    assert m["mode_switches"] == 4
+    assert m["rms_force_error_limited"] < 20e-3
+    assert m["force_overshoot"] < 0.1
+    assert abs(m["max_giveway"] - 0.55 * UM) <= 0.01 * UM
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{"mass_scale": 0.7}, {"mass_scale": 1.2}, {"amplifier_bandwidth": 5e3},
+     {"T": 20e-6, "D": 2500.0}, {"T": 100e-6}],
+    ids=["m0.7", "m1.2", "amp5k", "T20us", "T100us"],
+)
+def test_robustness(overrides):
+    m = run(**overrides).metrics
+    assert m["rms_error_free"] < 5 * NM
+    assert m["mode_switches"] == 4
+    assert m["rms_force_error_limited"] < 1e-3
+    assert abs(m["max_giveway"] - 0.55 * UM) <= 0.01 * UM
+    assert m["rms_error_position_contact"] < 10 * NM
+
+
+@pytest.mark.parametrize("overrides", [{"k_e": 30e6, "x_e": 21e-6 - 17.0 / 30e6},
+                                       {"stiffness_feedforward": False}],
+                         ids=["k_e=30N/um", "no-feedforward"])
+def test_known_failures_at_50us(overrides):
+    """Physics notes C.3: eta_F D_F k_e T > 0.5, or no stiffness feedforward at 50 us, chatter."""
+    m = run(duration=15.0, **overrides).metrics
+    assert m["mode_switches"] > 20 or m["max_F_e"] > 20.0
+
+
+def test_sensor_fault_holds_command_and_recovers():
+    with pytest.warns(FaultWarning, match="holding the last valid command"):
+        r = run(duration=2.0, fault_start=1.0, fault_duration=0.005)
+    tr = r.trajectory
+    assert r.metrics["fault_samples"] == 100  # 5 ms at 50 us
+    assert np.all(np.isfinite(tr["u"]))
+    f = tr["fault"] > 0
+    held = tr["u"][f]
+    assert np.all(held == held[0])  # the last valid command, held
+    late = tr["t"] > 1.1
+    assert np.max(np.abs(tr["x"][late] - tr["x_ref"][late])) < 10 * NM
+
+
+def test_bouc_wen_loop_width():
+    """Open loop, slow 0 -> 150 -> 0 V: the hysteresis loop is 6.7 um wide (11 % of the stroke)
+    on the full range and 2.6 um on 0-60 V (physics notes C.1)."""
+
+    def width(vmax: float) -> float:
+        pz = PiezoStack(x0=0.0)
+        w = OneDofWorld(pz)
+        y = np.array([0.0, 0.0, 0.0, 0.0])
+        T, n = 1e-3, 2000
+        xs_up, xs_down = [], []
+        for k in range(2 * n):
+            u = vmax * (k / n if k < n else 2 - k / n)
+            y = w.integrate(y, k * T, np.array([u]), 1e-5, 100)
+            (xs_up if k < n else xs_down).append((u, y[0]))
+        up = np.array(xs_up)
+        down = np.array(xs_down)[::-1]
+        grid = np.linspace(0.05 * vmax, 0.95 * vmax, 200)
+        return float(np.max(np.interp(grid, down[:, 0], down[:, 1]) -
+                            np.interp(grid, up[:, 0], up[:, 1])))
+
+    assert abs(width(150.0) - 6.7e-6) < 0.3e-6
+    assert abs(width(60.0) - 2.6e-6) < 0.2e-6
