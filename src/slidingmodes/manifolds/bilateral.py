@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ModelError, ParameterError, SlidingModesWarning
 from .base import ChannelSpec, Context, Manifold, ManifoldEval
+from .tracking import TaskMap
 
 FloatArray = NDArray[np.float64]
 
@@ -95,30 +96,88 @@ def _scalar(ctx: Context, name: str) -> float:
 
 # ---------------------------------------------------------------------------------------------
 # manifolds
-class PositionCoupling(Manifold):
-    """sigma = C zeta + zeta', zeta = a . q (a position coupling between devices, eq. (40) S_x).
+class Coordinate:
+    """A scalar coordinate of the compound plant: c(q) = a . q + w . (x(q) - x_0).
 
-    For the pair, a = [1, -alpha] gives zeta_x = x_m - alpha x_s (master units).
+    ``a`` acts on the generalized coordinates directly (linear axes: x_m, x_s); the optional
+    task term reads a :class:`~slidingmodes.manifolds.tracking.TaskMap` x(q) (the five-bar
+    master's handle point). Its velocity is c' = J v with J = a + w J_x and its acceleration
+    c'' = J q'' + w . (J_x' v).
 
     Args:
-        row: a, shape (nv,) [1] (q and v are vector spaces here: linear axes).
+        row: a, shape (nv,) (zeros where only the task term counts).
+        task: a task map x(q) (k-dimensional) or None.
+        task_row: w, shape (k,), required with ``task``.
+        offset: x_0, shape (k,) [unit of x] (the handle's home point), default zeros.
+    """
+
+    def __init__(self, row: ArrayLike, task: TaskMap | None = None,
+                 task_row: ArrayLike | None = None, offset: ArrayLike | None = None) -> None:
+        self.row = np.atleast_1d(np.asarray(row, dtype=float)).ravel()
+        if not np.all(np.isfinite(self.row)):
+            raise ParameterError("row", self.row.tolist(), "finite coefficients over q")
+        self.task = task
+        if task is not None:
+            if task_row is None:
+                raise ParameterError("task_row", None, f"{task.dim} weights of the task map")
+            w = np.atleast_1d(np.asarray(task_row, dtype=float)).ravel()
+            if w.size != task.dim or not np.all(np.isfinite(w)):
+                raise ParameterError("task_row", w.tolist(), f"{task.dim} finite weights")
+            self.task_row = w
+            self.offset = (np.zeros(task.dim) if offset is None
+                           else np.asarray(offset, dtype=float).reshape(task.dim))
+        elif not np.any(self.row != 0):
+            raise ParameterError("row", self.row.tolist(), "a nonzero row over q (or a task)")
+
+    def at(self, ctx: Context) -> tuple[float, FloatArray, float]:
+        """(c, J (1, nv), J' v) at the sample."""
+        c = float(self.row @ ctx.q)
+        J = self.row[None, :]
+        jdv = 0.0
+        if self.task is not None:
+            te = self.task.compute(ctx)
+            c += float(self.task_row @ (te.x - self.offset))
+            J = J + (self.task_row @ te.J)[None, :]
+            jdv = float(self.task_row @ te.Jdot_v)
+        return c, J, jdv
+
+
+def _coordinate(x: Coordinate | ArrayLike, name: str) -> Coordinate:
+    if isinstance(x, Coordinate):
+        return x
+    r = _row(x, name)
+    return Coordinate(r)
+
+
+class PositionCoupling(Manifold):
+    """sigma = C zeta + zeta', zeta = c(q) (a position coupling between devices, eq. (40) S_x).
+
+    For the pair, c = a . q with a = [1, -alpha] gives zeta_x = x_m - alpha x_s (master units);
+    for the x-y master, c = (P_k(q) - P_k,0) - alpha x_s,k (a :class:`Coordinate` with the
+    handle task). sigma' = J q'' + C zeta' + J' v.
+
+    Args:
+        coordinate: a row a, shape (nv,), or a :class:`Coordinate`.
         C: slope C_x [1/s] > 0 (physics notes D.3: 20).
         name: channel suffix: records ``zeta_<name>`` [m].
     """
 
-    def __init__(self, row: ArrayLike, C: float, *, name: str = "x") -> None:
-        self.row = _row(row, "row")
+    def __init__(self, coordinate: Coordinate | ArrayLike, C: float, *, name: str = "x") -> None:
+        self.coord = _coordinate(coordinate, "row")
         self.C = _positive("C_x", C, "1/s")
-        self.J = self.row[None, :].copy()
         self.name = name
         self.dim = 1
 
+    @property
+    def row(self) -> FloatArray:
+        return self.coord.row
+
     def evaluate(self, ctx: Context, state: Any) -> ManifoldEval:
-        zeta = float(self.row @ ctx.q)
-        zdot = float(self.row @ ctx.v)
+        zeta, J, jdv = self.coord.at(ctx)
+        zdot = float(J[0] @ ctx.v)
         sigma = self.C * zeta + zdot
         return ManifoldEval(
-            np.array([sigma]), self.J, np.array([self.C * zdot]),
+            np.array([sigma]), J, np.array([self.C * zdot + jdv]),
             channels={f"zeta_{self.name}": zeta},
         )
 
@@ -133,12 +192,14 @@ class _ForceState:
 
 
 class ForceCoupling(Manifold):
-    """sigma = c . v - K_F [ Integral( sum_j b_j F_j ) dt - B_v (q_i - q_i(0)) ]  (physics notes D.2).
+    """sigma = c(v) - K_F [ Integral( sum_j b_j F_j ) dt - B_v (m(q) - m(q(0))) ]  (notes D.2).
 
-    The integral of B_v q_i' is written exactly as B_v (q_i - q_i(0)). The force integral is
-    the manifold's state, accumulated at each sample with the control period (rectangle rule
-    on the measured forces, which the sensors already average over the period):
-    I_k = I_{k-1} + T sum_j b_j F_j(k). On sigma = 0: c . q'' = K_F (sum_j b_j F_j - B_v q_i').
+    c(v) = J_c v is the velocity of a :class:`Coordinate` (pair: x_m' + gamma x_s'), m(q) the
+    damped master coordinate (pair: x_m; x-y: the handle's P_k). The integral of B_v m' is
+    written exactly as B_v (m(q) - m(q(0))). The force integral is the manifold's state,
+    accumulated at each sample with the control period (rectangle rule on the measured forces,
+    which the sensors already average over the period): I_k = I_{k-1} + T sum_j b_j F_j(k).
+    On sigma = 0: c'' = K_F (sum_j b_j F_j - B_v m'). sigma' = J_c q'' + J_c' v - K_F (I' - B_v m').
 
     Split over a delayed link, the master side and the slave side each evaluate this manifold,
     and each sees the remote force d samples late: integrating their freshest views, the two
@@ -152,43 +213,53 @@ class ForceCoupling(Manifold):
     (I_k - I_{k-1}) / T, which without a link is sum_j b_j F_j(k).
 
     Args:
-        velocity_row: c, shape (nv,) (pair: [1, gamma]).
+        velocity: c, a row (nv,) (pair: [1, gamma]) or a :class:`Coordinate`.
         forces: (signal name, coefficient b_j) pairs (pair: ("F_h", 1), ("F_e", -beta)).
         K_F: force gain [1/kg] > 0 (pair: (1 + gamma/alpha) / M_v).
-        B_v: virtual tool damping [N s/m] >= 0, acting on coordinate ``damped_index``.
-        damped_index: index of the device whose velocity is damped (the master).
+        B_v: virtual tool damping [N s/m] >= 0, acting on the coordinate ``damped``.
+        damped: the damped master coordinate: an index into q (the master) or a
+            :class:`Coordinate`.
         name: records ``zeta_<name>`` = sum_j b_j F_j [N] (the measured force error).
     """
 
     def __init__(
         self,
-        velocity_row: ArrayLike,
+        velocity: Coordinate | ArrayLike,
         forces: Sequence[tuple[str, float]],
         K_F: float,
         B_v: float,
-        damped_index: int,
+        damped: Coordinate | int,
         *,
         name: str = "F",
     ) -> None:
-        self.row = _row(velocity_row, "velocity_row")
+        self.velocity = _coordinate(velocity, "velocity_row")
         if not forces:
             raise ParameterError("forces", [], "at least one (signal, coefficient) pair")
         self.forces = [(str(s), float(c)) for s, c in forces]
         self.K_F = _positive("K_F", K_F, "1/kg")
         self.B_v = _positive("B_v", B_v, "N s/m", allow_zero=True)
-        if not (0 <= damped_index < self.row.size):
-            raise ParameterError("damped_index", damped_index, f"an index in [0, {self.row.size})")
-        self.i = int(damped_index)
-        self.J = self.row[None, :].copy()
+        if isinstance(damped, Coordinate):
+            self.damped = damped
+        else:
+            nv = self.velocity.row.size
+            if not (0 <= int(damped) < nv):
+                raise ParameterError("damped_index", damped, f"an index in [0, {nv})")
+            e = np.zeros(nv)
+            e[int(damped)] = 1.0
+            self.damped = Coordinate(e)
         self.name = name
         self.dim = 1
+
+    @property
+    def row(self) -> FloatArray:
+        return self.velocity.row
 
     def new_state(self) -> _ForceState:
         return _ForceState()
 
     def reset(self, ctx: Context, state: Any) -> None:
         state.integral = 0.0
-        state.q0 = float(ctx.q[self.i])
+        state.q0 = self.damped.at(ctx)[0]
 
     def force_error(self, ctx: Context) -> float:
         """sum_j b_j F_j of the measured forces [N]."""
@@ -209,12 +280,11 @@ class ForceCoupling(Manifold):
         integral = self._integral(ctx, state, eF, ctx.dt)
         rate = (integral - state.integral) / ctx.dt
         state.integral = integral
-        vi = float(ctx.v[self.i])
-        sigma = float(self.row @ ctx.v) - self.K_F * (
-            integral - self.B_v * (float(ctx.q[self.i]) - state.q0)
-        )
-        drift = -self.K_F * (rate - self.B_v * vi)
-        return ManifoldEval(np.array([sigma]), self.J, np.array([drift]),
+        _, Jc, jdv = self.velocity.at(ctx)
+        m, Jm, _ = self.damped.at(ctx)
+        sigma = float(Jc[0] @ ctx.v) - self.K_F * (integral - self.B_v * (m - state.q0))
+        drift = jdv - self.K_F * (rate - self.B_v * float(Jm[0] @ ctx.v))
+        return ManifoldEval(np.array([sigma]), Jc, np.array([drift]),
                             channels={f"zeta_{self.name}": eF})
 
     def channel_specs(self) -> dict[str, ChannelSpec]:

@@ -14,6 +14,7 @@ controller into a master side and a slave side.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -36,6 +37,7 @@ from .bilateral_common import (
     make_controller,
     make_sensors,
     make_sites,
+    peak,
     saturation_fraction,
     slave_stage,
     transparency_metrics,
@@ -115,13 +117,13 @@ def compute_metrics(traj: Any, p: Bilateral1DofParams, bounds: list[float]) -> d
     contact = traj["F_e"] > 0
     m: dict[str, Any] = transparency_metrics(t, e_x, e_F, contact, contact, p.metrics_start)
     w = t >= p.metrics_start
-    pk_h = float(np.max(traj["F_h"][w]))
-    pk_e = float(np.max(p.beta * traj["F_e"][w]))
+    pk_h = peak(traj["F_h"], w)
+    pk_e = peak(p.beta * traj["F_e"], w)
     m["peak_F_h"] = pk_h
     m["peak_beta_F_e"] = pk_e
-    m["peak_force_ratio"] = pk_h / pk_e if pk_e > 0 else float("nan")
+    m["peak_force_ratio"] = pk_h / pk_e if pk_e > 0 else math.nan
     m["max_penetration"] = float(max(np.max(traj["x_s"] - p.x_w), 0.0))
-    m["contact_fraction"] = float(np.mean(contact[w]))
+    m["contact_fraction"] = float(np.mean(contact[w])) if w.any() else math.nan
     m["master_saturation"] = saturation_fraction(traj, "m", bounds[0])
     m["slave_saturation"] = saturation_fraction(traj, "s", bounds[1])
     m["lost_packets"] = lost_packets(traj)

@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from ..analysis import metrics as mt
-from ..control.actuation import DirectActuation
+from ..control.actuation import Actuation, DirectActuation
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import DisturbanceObserver, EquivalentControlEstimate
-from ..control.model import ConstantInertiaModel
+from ..control.model import ConstantInertiaModel, ControlModel
 from ..control.reaching import Linear
 from ..control.saturation import ClipSaturation
 from ..errors import ParameterError
@@ -37,8 +37,9 @@ from .base import MetricSpec, ScenarioParams, param
 FloatArray = Any
 
 
-class TeleopParams(ScenarioParams):
-    """Fields shared by the teleoperation scenarios (SI units)."""
+class TeleopBase(ScenarioParams):
+    """Fields shared by the teleoperation scenarios (SI units): couplings, slave stage,
+    operator, timing, sensors and link."""
 
     alpha: float = param(20.0 / 3.0, "1", "position scaling x_m / x_s (paper: 20/3)", gt=0)
     beta: float = param(1.0, "1", "force scaling: the operator feels beta F_e (paper: 1)", gt=0)
@@ -52,12 +53,7 @@ class TeleopParams(ScenarioParams):
     M_v: float = param(1.0, "kg", "virtual tool mass M_v = (1 + gamma/alpha)/K_F "
                        "(>= nominal master mass)", gt=0)
     B_v: float = param(100.0, "N s/m", "virtual tool damping B_v", ge=0)
-    master_mass: float = param(0.3, "kg", "master mass m_m", gt=0)
-    master_damping: float = param(0.5, "N s/m", "master viscous friction b_m", ge=0)
-    master_coulomb: float = param(0.2, "N", "master Coulomb friction (tanh)", ge=0)
     coulomb_speed: float = param(1e-4, "m/s", "tanh smoothing speed v_s of Coulomb friction", gt=0)
-    master_force_limit: float = param(20.0, "N", "master actuator bound |f_m|", gt=0)
-    master_mass_scale: float = param(1.0, "1", "nominal / true master mass (model error)", gt=0)
     slave_mass_scale: float = param(1.0, "1", "nominal / true slave mass (model error)", gt=0)
     slave_motor_inertia: float = param(1e-7, "kg m^2", "slave motor + gear inertia J", gt=0)
     slave_gear: float = param(1000.0, "1", "slave gear reduction N (paper: 1:1000)", gt=0)
@@ -68,8 +64,6 @@ class TeleopParams(ScenarioParams):
     slave_torque_limit: float = param(1e-2, "N m", "slave motor torque bound", gt=0)
     slave_encoder_counts: int = param(2048, "1/rev", "slave encoder counts per motor revolution "
                                       "(512 ppr x4; 0: ideal)", ge=0)
-    master_resolution: float = param(0.0, "m", "master encoder step at the handle (0: ideal; "
-                                     "e.g. 10e-6)", ge=0)
     force_noise: float = param(0.0, "N", "RMS noise of the force sensors F_h, F_e (e.g. 0.02)",
                                ge=0)
     C_h: float = param(5000.0, "N/m", "operator stiffness C_h (paper: C_m = 5000)", gt=0)
@@ -91,8 +85,13 @@ class TeleopParams(ScenarioParams):
     def gamma_value(self) -> float:
         return self.alpha if self.gamma is None else float(self.gamma)
 
-    def common_checks(self, k_e_felt: float) -> None:
-        """Timing, link and the design rules (physics notes D.2), before anything runs."""
+    def common_checks(self, k_e_felt: float, m_m_nominal: float) -> None:
+        """Timing, link and the design rules (physics notes D.2), before anything runs.
+
+        Args:
+            k_e_felt: environment stiffness the operator feels through the couplings [N/m].
+            m_m_nominal: the nominal master mass (largest handle inertia in 2-D) [kg].
+        """
         r = self.T / self.sensor_period
         if abs(r - round(r)) > 1e-6 * r or round(r) < 1:
             raise ParameterError("sensor_period", self.sensor_period,
@@ -100,12 +99,29 @@ class TeleopParams(ScenarioParams):
         Link(self.delay, self.loss, self.seed).delay_steps(self.T)
         check_design(T=self.T, n_avg=round(r) if self.average else 1, C_x=self.C_x,
                      D_x=self.D_x, D_F=self.D_F, M_v=self.M_v,
-                     m_m_nominal=self.master_mass * self.master_mass_scale, B_v=self.B_v,
+                     m_m_nominal=m_m_nominal, B_v=self.B_v,
                      B_h=self.B_h, C_h=self.C_h, k_e=k_e_felt, alpha=self.alpha, beta=self.beta,
                      link_delay=self.delay)
 
 
-def slave_stage(p: TeleopParams) -> dict[str, float]:
+class TeleopParams(TeleopBase):
+    """The 1-DOF master axis on top of :class:`TeleopBase` (physics notes D.3)."""
+
+    master_mass: float = param(0.3, "kg", "master mass m_m", gt=0)
+    master_damping: float = param(0.5, "N s/m", "master viscous friction b_m", ge=0)
+    master_coulomb: float = param(0.2, "N", "master Coulomb friction (tanh)", ge=0)
+    coulomb_speed: float = param(1e-4, "m/s", "tanh smoothing speed v_s of Coulomb friction", gt=0)
+    master_force_limit: float = param(20.0, "N", "master actuator bound |f_m|", gt=0)
+    master_mass_scale: float = param(1.0, "1", "nominal / true master mass (model error)", gt=0)
+    master_resolution: float = param(0.0, "m", "master encoder step at the handle (0: ideal; "
+                                     "e.g. 10e-6)", ge=0)
+
+    def common_checks(self, k_e_felt: float, m_m_nominal: float | None = None) -> None:
+        super().common_checks(k_e_felt, self.master_mass * self.master_mass_scale
+                              if m_m_nominal is None else m_m_nominal)
+
+
+def slave_stage(p: TeleopBase) -> dict[str, float]:
     """Reflected slave-stage quantities (module docstring): mass [kg], damping [N s/m],
     coulomb [N], force_limit [N], resolution [m], r [m/rad]."""
     r = p.slave_lead / (2.0 * math.pi * p.slave_gear)
@@ -120,7 +136,7 @@ def slave_stage(p: TeleopParams) -> dict[str, float]:
 
 
 def make_controller(
-    p: TeleopParams,
+    p: TeleopBase,
     manifolds: Sequence[Manifold],
     gains: Sequence[float],
     nominal_masses: Sequence[float],
@@ -128,8 +144,16 @@ def make_controller(
     names: Sequence[str],
     *,
     local_estimate: bool = True,
+    model: ControlModel | None = None,
+    actuation: Actuation | None = None,
+    command_names: Sequence[str] | None = None,
+    torque_names: Sequence[str] | None = None,
 ) -> SlidingModeController:
     """Eq. (8) on one level holding every coupling manifold; per-device clipped forces.
+
+    ``names`` name the devices' forces (``f_<name>``) unless ``command_names`` and
+    ``torque_names`` are given; ``model`` and ``actuation`` replace the constant-inertia model
+    and the clipped direct forces (the x-y master).
 
     The unknown dynamics are estimated per device from the previous sample
     (``local_estimate=True``: the joint-level disturbance observer of eq. (7) with g = inf,
@@ -146,19 +170,19 @@ def make_controller(
     """
     b = np.asarray(bounds, dtype=float)
     return SlidingModeController(
-        ConstantInertiaModel(np.diag(np.asarray(nominal_masses, dtype=float))),
+        model or ConstantInertiaModel(np.diag(np.asarray(nominal_masses, dtype=float))),
         [Level("coupling", list(manifolds), Linear(np.asarray(gains, dtype=float)))],
         estimator=DisturbanceObserver(math.inf) if local_estimate else EquivalentControlEstimate(),
-        actuation=DirectActuation(ClipSaturation(-b, b)),
+        actuation=actuation or DirectActuation(ClipSaturation(-b, b)),
         period=p.T,
         position_signal="q",
-        command_names=[f"f_{n}" for n in names],
-        torque_names=[f"tau_{n}" for n in names],
+        command_names=list(command_names or [f"f_{n}" for n in names]),
+        torque_names=list(torque_names or [f"tau_{n}" for n in names]),
         rank_tol=1e-14,
     )
 
 
-def make_sensors(p: TeleopParams, world: CoupledAxesWorld,
+def make_sensors(p: TeleopBase, world: CoupledAxesWorld,
                  resolutions: Sequence[float]) -> list[Sensor]:
     """Position sensor x_<device> (with its resolution) and force sensor per device, sampled
     every sensor_period and averaged over the control period."""
@@ -172,15 +196,15 @@ def make_sensors(p: TeleopParams, world: CoupledAxesWorld,
     return out
 
 
-def make_sites(p: TeleopParams, world: CoupledAxesWorld,
+def make_sites(p: TeleopBase, world: Any,
                factory: Callable[[], SlidingModeController]) -> tuple[list[Site], Link]:
     """One central site, or master side + slave side when split (or the link is not ideal)."""
     link = Link(p.delay, p.loss, p.seed)
     if p.split or not link.ideal:
-        masters = [i for i, d in enumerate(world.devices) if d.is_master]
-        slaves = [i for i, d in enumerate(world.devices) if not d.is_master]
+        masters = [i for i, nm in enumerate(world.names) if nm.startswith("m")]
+        slaves = [i for i, nm in enumerate(world.names) if nm.startswith("s")]
         return [Site("master", factory(), masters), Site("slave", factory(), slaves)], link
-    return [Site("central", factory(), list(range(world.n)))], link
+    return [Site("central", factory(), list(range(world.n_devices)))], link
 
 
 # ---------------------------------------------------------------------------------------------
@@ -214,6 +238,12 @@ TRANSPARENCY_SPECS = {
     "rms_eF_contact": MetricSpec("N", "RMS e_F in contact"),
     "max_eF_contact": MetricSpec("N", "max |e_F| in contact"),
 }
+
+
+def peak(x: FloatArray, mask: FloatArray) -> float:
+    """max of x over mask; NaN if the mask is empty (a run shorter than metrics_start)."""
+    a = np.asarray(x)[mask]
+    return float(np.max(a)) if a.size else math.nan
 
 
 def saturation_fraction(traj: Any, name: str, bound: float) -> float:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -182,6 +183,22 @@ class CoupledAxesWorld(World):
     def names(self) -> list[str]:
         return [d.name for d in self.devices]
 
+    @property
+    def n_devices(self) -> int:
+        return self.n
+
+    def command_indices(self, device: int) -> list[int]:
+        """The command components of a device: its own force f_i."""
+        return [device]
+
+    def position_labels(self) -> list[str]:
+        """Measurement labels the controller's q is made of: ``x_<device>``."""
+        return [f"x_{nm}" for nm in self.names]
+
+    def measured_q(self, view: dict[str, FloatArray]) -> FloatArray:
+        """q = [x_1 .. x_N] from the measured positions."""
+        return np.array([float(view[f"x_{nm}"][0]) for nm in self.names])
+
     def index(self, name: str) -> int:
         """Position of device ``name`` in q."""
         from ..errors import UnknownNameError
@@ -310,4 +327,176 @@ class CoupledAxesWorld(World):
             else:
                 specs[d.force_signal] = ChannelSpec(
                     "N", f"force of slave '{d.name}' on its wall (true)")
+        return specs
+
+
+class TeleoperatorWorld(World):
+    """The x-y teleoperator (physics notes D.5): a five-bar master held by a 2-D operator and two
+    decoupled geared slave stages (x, y) with a wall.
+
+    The master is a :class:`~slidingmodes.sim.constrained_world.ConstrainedWorld` (the closed
+    chain, eqs. (15)-(16)), the operator's force enters through its handle-force hook; the slaves
+    are a :class:`CoupledAxesWorld` of the devices ``s_x`` and ``s_y``. Master and slaves do not
+    touch each other, so each is integrated by its own integrator over every tick.
+
+    State y = [q (4), v (4), x_s (2), v_s (2)]; command u = [tau_a1, tau_a2 (N m), f_s_x, f_s_y
+    (N)]. Devices: 0 = the master ``m`` (commands 0, 1), 1 = ``s_x`` (2), 2 = ``s_y`` (3).
+
+    Signals (true, SI): the master's handle point relative to its home P_0, ``x_m_x``,
+    ``x_m_y`` [m] (the master position of the bilateral couplings), its velocity ``v_m_x``,
+    ``v_m_y``, the operator's force ``F_h_x``, ``F_h_y`` [N], the intended path ``x_h_x``,
+    ``x_h_y`` (relative to P_0), the absolute handle ``p_handle_x``, ``p_handle_y``, the joint
+    angles ``q_0 .. q_3`` [rad], the encoder angles ``q_a1``, ``q_a2`` (= q_0, q_2), the
+    loop-closure residual ``phi_x``, ``phi_y``; the slaves' ``x_s_x``, ``v_s_x``, ``F_e_x`` and
+    the same with ``_y``.
+    """
+
+    def __init__(self, master: Any, slaves: CoupledAxesWorld, operator: Operator) -> None:
+        from ..plants.rigid_body import _pin
+
+        if operator.dim != 2:
+            raise ParameterError("operator", operator.dim, "a 2-D operator (x-y handle)")
+        if slaves.names != ["s_x", "s_y"]:
+            raise ParameterError("slaves", slaves.names, "the devices ['s_x', 's_y']")
+        self.master = master
+        self.slaves = slaves
+        self.operator = operator
+        master.handle_force = lambda t, p, pd: operator.force(t, p, pd)[0]
+        self._pin = _pin()
+        self._model = master.plant.pin_model
+        self._data = self._model.createData()
+        self._fid = master.plant.frame_id("handle")
+        self.nvm = master.nv
+        self.n_state = 2 * self.nvm + slaves.n_state
+        self.n_u = master.n_u + slaves.n_u
+        q0, v0, _ = master.plant.initial_state()
+        self.home = self.handle(q0, v0)[0]
+        self._owner = {k: 0 for k in ("q_a1", "q_a2", "F_h_x", "F_h_y", "x_m_x", "x_m_y",
+                                      "v_m_x", "v_m_y", "x_h_x", "x_h_y")}
+        for k, i in slaves._owner.items():
+            self._owner[k] = 1 + i
+
+    # -- devices ----------------------------------------------------------------------------
+    @property
+    def n_devices(self) -> int:
+        return 3
+
+    @property
+    def names(self) -> list[str]:
+        return ["m", "s_x", "s_y"]
+
+    def command_indices(self, device: int) -> list[int]:
+        return [0, 1] if device == 0 else [1 + device]
+
+    def signal_owner(self, signal: str) -> int:
+        from ..errors import UnknownNameError
+
+        if signal not in self._owner:
+            raise UnknownNameError("device signal", signal, self._owner)
+        return self._owner[signal]
+
+    def position_labels(self) -> list[str]:
+        return ["q_a1", "q_a2", "x_s_x", "x_s_y"]
+
+    def measured_q(self, view: dict[str, FloatArray]) -> FloatArray:
+        """q = [closed configuration of the measured (q_a1, q_a2) (4), x_s_x, x_s_y]; NaN when
+        the encoders read NaN or the loop cannot close there (the controller then holds)."""
+        from ..errors import ModelError
+        from ..plants.five_bar import closed_configuration
+
+        qa = np.array([float(view["q_a1"][0]), float(view["q_a2"][0])])
+        xs = [float(view["x_s_x"][0]), float(view["x_s_y"][0])]
+        try:
+            qm = (closed_configuration(qa, self.master.plant.geometry) if np.all(np.isfinite(qa))
+                  else np.full(self.nvm, math.nan))
+        except ModelError:
+            qm = np.full(self.nvm, math.nan)
+        return np.concatenate([qm, xs])
+
+    # -- physics ------------------------------------------------------------------------------
+    def handle(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Handle position P [m] and velocity P' [m/s] (world x, y) at joint state (q, v)."""
+        pin = self._pin
+        pin.forwardKinematics(self._model, self._data, q, v)
+        pin.updateFramePlacement(self._model, self._data, self._fid)
+        P = np.array(self._data.oMf[self._fid].translation[:2])
+        Pd = np.array(pin.getFrameVelocity(self._model, self._data, self._fid,
+                                           pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear[:2])
+        return P, Pd
+
+    def initial_state(self) -> FloatArray:
+        return np.concatenate([self.master.initial_state(), self.slaves.initial_state()])
+
+    def derivative(self, t: float, y: FloatArray, u: FloatArray) -> FloatArray:
+        m = 2 * self.nvm
+        return np.concatenate([self.master.derivative(t, y[:m], u[:2]),
+                               self.slaves.derivative(t, y[m:], u[2:])])
+
+    def integrate_ticks(
+        self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int, n_ticks: int
+    ) -> FloatArray:
+        m = 2 * self.nvm
+        out = np.empty((n_ticks, self.n_state))
+        out[:, m:] = self.slaves.integrate_ticks(y[m:], t, u[2:], h, n_sub, n_ticks)
+        ym = y[:m]
+        for j in range(n_ticks):
+            ym = self.master.integrate(ym, t + j * n_sub * h, u[:2], h, n_sub)
+            out[j, :m] = ym
+        return out
+
+    # -- signals --------------------------------------------------------------------------------
+    def _master_tick(self, t: float, ym: FloatArray) -> dict[str, FloatArray]:
+        q, v = ym[: self.nvm], ym[self.nvm :]
+        P, Pd = self.handle(q, v)
+        F = self.operator.force(np.array([t]), P, Pd)[0]
+        xm = P - self.home
+        return {"q_a1": q[0:1].copy(), "q_a2": q[2:3].copy(),
+                "F_h_x": F[0:1], "F_h_y": F[1:2], "x_m_x": xm[0:1], "x_m_y": xm[1:2],
+                "v_m_x": Pd[0:1], "v_m_y": Pd[1:2]}
+
+    def sample(self, t: float, y: FloatArray) -> dict[str, FloatArray]:
+        m = 2 * self.nvm
+        out = self._master_tick(t, y[:m])
+        out.update(self.slaves.sample(t, y[m:]))
+        return out
+
+    def sample_many(self, t: FloatArray, Y: FloatArray) -> list[dict[str, FloatArray]]:
+        m = 2 * self.nvm
+        rows = self.slaves.sample_many(t, Y[:, m:])
+        for r, (ti, yi) in enumerate(zip(t, Y)):
+            rows[r].update(self._master_tick(float(ti), yi[:m]))
+        return rows
+
+    def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
+        Y = np.atleast_2d(Y)
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        m = 2 * self.nvm
+        ms = self.master.signals(t, Y[:, :m])
+        xh = self.operator.path.evaluate(t)[0] - self.home
+        out: dict[str, FloatArray] = {}
+        for k, ax in enumerate("xy"):
+            out[f"x_m_{ax}"] = ms["p_handle"][:, k] - self.home[k]
+            out[f"v_m_{ax}"] = ms["v_handle"][:, k]
+            out[f"F_h_{ax}"] = ms["F_h"][:, k]
+            out[f"x_h_{ax}"] = xh[:, k]
+            out[f"p_handle_{ax}"] = ms["p_handle"][:, k]
+            out[f"phi_{ax}"] = ms["phi"][:, k]
+        for i in range(self.nvm):
+            out[f"q_{i}"] = ms["q"][:, i]
+        out.update(self.slaves.signals(t, Y[:, m:]))
+        return out
+
+    def signal_specs(self) -> dict[str, ChannelSpec]:
+        specs: dict[str, ChannelSpec] = {}
+        for ax in "xy":
+            specs[f"x_m_{ax}"] = ChannelSpec("m", f"master handle point {ax} minus its home P_0 "
+                                             "(true)")
+            specs[f"v_m_{ax}"] = ChannelSpec("m/s", f"master handle velocity {ax} (true)")
+            specs[f"F_h_{ax}"] = ChannelSpec("N", f"operator force on the handle, {ax} (true)")
+            specs[f"x_h_{ax}"] = ChannelSpec("m", f"operator's intended path {ax} minus P_0")
+            specs[f"p_handle_{ax}"] = ChannelSpec("m", f"absolute handle position {ax}")
+            specs[f"phi_{ax}"] = ChannelSpec("m", f"loop-closure residual {ax}")
+        for i, nm in enumerate(("q_1", "e_1", "q_2", "e_2")):
+            specs[f"q_{i}"] = ChannelSpec("rad", f"five-bar joint {nm} (true)")
+        specs.update(self.slaves.signal_specs())
         return specs

@@ -36,7 +36,7 @@ import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,7 +45,6 @@ from ..control.controller import Measurement, SlidingModeController
 from ..errors import ParameterError
 from ..manifolds.base import ChannelSpec
 from ..manifolds.bilateral import INTEGRAL_SUFFIX
-from .bilateral_world import CoupledAxesWorld
 from .sensors import Sensor, SensorBank
 from .simulate import Timing, _sensor_schedule
 from .trajectory import Trajectory
@@ -132,14 +131,37 @@ class _Channel:
         return self.last
 
 
-def _assemble(view: dict[str, FloatArray], pos_labels: list[str]) -> dict[str, FloatArray]:
+class SiteWorld(Protocol):
+    """What :func:`simulate_sites` needs of a world (:class:`~.bilateral_world.CoupledAxesWorld`,
+    :class:`~.bilateral_world.TeleoperatorWorld`): devices that own commands and signals, the
+    controller's generalized positions from the measured signals, and fast integration."""
+
+    n_state: int
+    n_u: int
+
+    @property
+    def n_devices(self) -> int: ...
+    def command_indices(self, device: int) -> list[int]: ...
+    def signal_owner(self, signal: str) -> int: ...
+    def position_labels(self) -> list[str]: ...
+    def measured_q(self, view: dict[str, FloatArray]) -> FloatArray: ...
+    def initial_state(self) -> FloatArray: ...
+    def sample(self, t: float, y: FloatArray) -> dict[str, FloatArray]: ...
+    def sample_many(self, t: FloatArray, Y: FloatArray) -> list[dict[str, FloatArray]]: ...
+    def integrate_ticks(self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int,
+                        n_ticks: int) -> FloatArray: ...
+    def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]: ...
+    def signal_specs(self) -> dict[str, ChannelSpec]: ...
+
+
+def _assemble(view: dict[str, FloatArray], world: SiteWorld) -> dict[str, FloatArray]:
     sig = dict(view)
-    sig["q"] = np.array([float(view[lb][0]) for lb in pos_labels])
+    sig["q"] = world.measured_q(view)
     return sig
 
 
 def simulate_sites(
-    world: CoupledAxesWorld,
+    world: SiteWorld,
     sites: Sequence[Site],
     sensors: Sequence[Sensor],
     timing: Timing,
@@ -155,8 +177,8 @@ def simulate_sites(
     Args:
         world: the compound world of axes, operators and walls.
         sites: the sites; together they own every device exactly once.
-        sensors: one position sensor ``x_<device>`` per device (label) and any force sensors;
-            each belongs to the device of its signal.
+        sensors: the position sensors the world needs (``world.position_labels()``, e.g.
+            ``x_<device>``) and any force sensors; each belongs to the device of its signal.
         timing: control period, integration step, duration.
         link: the link between sites (None: ideal). Ignored with a single site.
         seed: sensor-noise seed.
@@ -165,21 +187,22 @@ def simulate_sites(
 
     Channels: the world's true signals, ``<label>_meas`` (the owning site's fresh
     measurement), the controller channels (with one site unprefixed; with several, prefixed
-    ``<site>_``, except each device's command ``f_<device>`` / ``f_<device>_req``, taken from the
-    site that owns it) and ``lost_<src>_<dst>``.
+    ``<site>_``, except each device's commands (the controller's command names, e.g.
+    ``f_<device>`` / ``f_<device>_req``), taken from the site that owns it) and
+    ``lost_<src>_<dst>``.
     """
     Tc = timing.control_period
     owned = sorted(i for s in sites for i in s.devices)
-    if owned != list(range(world.n)):
+    if owned != list(range(world.n_devices)):
         raise ParameterError("sites", [list(s.devices) for s in sites],
-                             f"sites owning each of the {world.n} devices exactly once")
+                             f"sites owning each of the {world.n_devices} devices exactly once")
     for s in sites:
         if s.controller.period is None or abs(s.controller.period - Tc) > 1e-12 * Tc:
             raise ParameterError(f"sites[{s.name}].controller.period", s.controller.period,
                                  f"the control period {Tc:g} s")
     link = link or Link()
     d = link.delay_steps(Tc)
-    pos_labels = [f"x_{nm}" for nm in world.names]
+    pos_labels = world.position_labels()
     labels = [s.label for s in sensors]
     missing = [lb for lb in pos_labels if lb not in labels]
     if missing:
@@ -204,7 +227,7 @@ def simulate_sites(
     bank.sample(0.0, world.sample(0.0, y), range(len(sensors)))
     meas = bank.read()
     for s in sites:
-        s.controller.reset(Measurement(0.0, _assemble(meas, pos_labels)), tau_init)
+        s.controller.reset(Measurement(0.0, _assemble(meas, world)), tau_init)
     multi = len(sites) > 1
     pairs = [(a, b) for a in range(len(sites)) for b in range(len(sites)) if a != b]
     integ = {lb: np.zeros(1) for lb in labels}
@@ -216,14 +239,16 @@ def simulate_sites(
         for a, b in pairs
     }
     lost_names = {(a, b): f"lost_{sites[a].name}_{sites[b].name}" for a, b in pairs}
-    dev_cmd = {f"f_{world.names[i]}": owner_site[i] for i in range(world.n)}
+    cmd_names = sites[0].controller.command_names(world.n_u)
+    dev_cmd = {cmd_names[c]: owner_site[i] for i in range(world.n_devices)
+               for c in world.command_indices(i)}
 
     Y = np.empty((n_ctrl, world.n_state))
     T = np.empty(n_ctrl)
     meas_rec = np.empty((n_ctrl, len(labels)))
     keys: list[str] | None = None
     C: FloatArray | None = None
-    u = np.zeros(world.n)
+    u = np.zeros(world.n_u)
     report_every = max(1, n_ctrl // 200)
     for k in range(n_ctrl):
         t = k * Tc
@@ -247,13 +272,14 @@ def simulate_sites(
         else:
             views = [meas]
         for si, s in enumerate(sites):
-            out = s.controller.step(Measurement(t, _assemble(views[si], pos_labels)))
+            out = s.controller.step(Measurement(t, _assemble(views[si], world)))
             for i in s.devices:
-                u[i] = out.u[i]
+                for c in world.command_indices(i):
+                    u[c] = out.u[c]
             for key, val in out.channels.items():
-                if key.startswith("tau_"):
-                    continue
                 base = key[:-4] if key.endswith("_req") else key
+                if key.startswith("tau_") and base not in dev_cmd:
+                    continue  # the generalized forces repeat the commands
                 if not multi:
                     channels[key] = val
                 elif base in dev_cmd:

@@ -1,0 +1,402 @@
+"""Scenario ``bilateral-xy``: the paper's x-y experiment (Sec. III-E, Figs. 2-3; physics notes D.5).
+
+Master: the five-bar closed chain (:mod:`slidingmodes.plants.five_bar`, base joints driven
+through a stated transmission, |tau_a| <= 2 N m), its handle held by an isotropic operator
+F_h = C_h (x_h - P) + B_h (x_h' - P') drawing a 4 mm circle. Slave: two decoupled geared
+micro-stages 1:1000 (x and y, the stage of ``bilateral-1dof``) with a frictionless wall normal to
+y at y_s = 1.0 mm (0.2 N/um) that cuts the circle flat. alpha = 20/3, beta = 1.
+
+The controller is the same as in 1-DOF, with the master's position the handle point: per axis
+k = x, y, zeta_x,k = (P_k(q) - P_0,k) - alpha x_s,k and the force coupling
+zeta_F,k = F_h,k - beta F_e,k, four manifolds in ONE level on the compound plant
+q = [q_1, e_1, q_2, e_2, x_s, y_s]. Its model is the five-bar's constrained model
+(P = N_phi M^-1, eq. (16)) next to the stages' masses, so the hierarchy's (J P J^T) f = target
+uses the handle's true operational-space inertia: no scalar nominal master mass is needed (the
+prototype of physics notes D.5 used one, m_hat <= lambda_min(Lambda)). The design rule
+M_v >= master inertia becomes M_v >= the largest eigenvalue of Lambda along the circle
+(0.35 kg; M_v = 0.3 kg diverges, measured), checked before the run. The joint torques follow
+from tau = J^T f through the passive-joint actuation, tau_a = J_r^T F (physics notes E.4).
+
+Master transmission (physics notes D.5): the joints are driven through a reduction
+``master_reduction`` (default 10:1, a Faulhaber 2642 with gearhead) and read by encoders of
+``master_encoder_counts`` counts per motor revolution on the motor side (0: ideal), i.e. a joint
+resolution 2 pi / (counts x reduction). Direct drive with 512 ppr x4 resolves 3 mrad at the joint,
+45-75 um at the slave: velocity differencing at 1 ms then destroys the loop (a design-rule
+warning below a 10:1 reduction).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import model_validator
+
+from ..analysis.figures import decimate, pyplot, save, shade
+from ..control.actuation import Actuation
+from ..control.constrained_actuation import ConstrainedActuation
+from ..control.model import ControlModel, ModelState
+from ..control.saturation import ClipSaturation
+from ..environment.contact import UnilateralSpring
+from ..environment.operator import HarmonicPath, Operator
+from ..manifolds.base import ChannelSpec, Context, Manifold
+from ..manifolds.bilateral import (
+    Coordinate,
+    DesignRuleWarning,
+    ForceCoupling,
+    PositionCoupling,
+    modal_matrix,
+)
+from ..manifolds.tracking import TaskEval, TaskMap
+from ..sim.bilateral_world import AxisDevice, CoupledAxesWorld, TeleoperatorWorld
+from ..sim.link import simulate_sites
+from ..sim.sensors import Sensor
+from ..sim.simulate import Timing
+from .base import MetricSpec, RunResult, Scenario, param
+from .bilateral_common import (
+    TeleopBase,
+    lost_packets,
+    make_controller,
+    make_sites,
+    peak,
+    saturation_fraction,
+    slave_stage,
+    transparency_metrics,
+)
+from .registry import register
+
+FloatArray = Any
+AXES = ("x", "y")
+
+
+class BilateralXYParams(TeleopBase):
+    """Parameters of ``bilateral-xy`` (physics notes D.5; SI units)."""
+
+    master_mass_scale: float = param(1.0, "1", "nominal / true five-bar link inertias", gt=0)
+    master_torque_limit: float = param(2.0, "N m", "joint torque bound |tau_a|", gt=0)
+    master_viscous: float = param(2e-4, "N m s/rad", "joint viscous friction", ge=0)
+    master_coulomb: float = param(5e-3, "N m", "joint Coulomb friction (tanh)", ge=0)
+    master_reduction: float = param(10.0, "1", "master transmission: motor / joint reduction",
+                                    gt=0)
+    master_encoder_counts: int = param(0, "1/rev", "master encoder counts per motor revolution "
+                                       "(0: ideal; 2048 = 512 ppr x4)", ge=0)
+    radius: float = param(4e-3, "m", "radius of the operator's circle", gt=0)
+    y_w: float = param(1.0e-3, "m", "wall position along the slave's y axis")
+    k_e: float = param(2e5, "N/m", "wall stiffness (0.2 N/um)", ge=0)
+    c_e: float = param(0.0, "N s/m", "wall damping", ge=0)
+    baumgarte: float = param(50.0, "1/s", "Baumgarte rate of the five-bar's loop closure", ge=0)
+    substeps: int = param(1, "1", "RK4 steps per sensor period", ge=1)
+    duration: float = param(20.0, "s", "simulated time (one circle)", gt=0)
+
+    @model_validator(mode="after")
+    def _check(self) -> BilateralXYParams:
+        modal_matrix(self.alpha, self.gamma_value)
+        # M_v must exceed the heaviest handle inertia met along the operator's circle
+        lam = handle_inertia_range(self.master_mass_scale, self.radius)
+        self.common_checks(self.k_e, lam[1])
+        if self.master_encoder_counts and self.master_reduction < 10.0:
+            warnings.warn(
+                f"master_reduction = {self.master_reduction:g} with a "
+                f"{self.master_encoder_counts}-count encoder: the handle resolution is too coarse "
+                "for velocity differencing at the control period (physics notes D.5: use 10:1 or "
+                "more)", DesignRuleWarning, stacklevel=2)
+        return self
+
+
+def handle_inertia_range(mass_scale: float = 1.0, radius: float = 0.0,
+                         n: int = 16) -> tuple[float, float]:
+    """Smallest and largest eigenvalue [kg] of the nominal handle inertia
+    Lambda = (J_P N_phi M^-1 J_P^T)^-1 over the operator's circle of ``radius`` [m] from home
+    (n points; radius 0: at home). The handle of the five-bar is heavier across the circle than
+    at home (0.29 -> 0.35 kg for the 4 mm circle)."""
+    from ..plants.five_bar import FiveBarPlant, inverse_kinematics
+
+    plant = FiveBarPlant()
+    model = plant.nominal_model(mass_scale=mass_scale)
+    q0, v0, _ = plant.initial_state()
+    home = plant.handle_position(q0[[0, 2]])
+    lo, hi = math.inf, 0.0
+    for th in np.linspace(0.0, 2.0 * math.pi, n, endpoint=False):
+        P = home + radius * np.array([math.sin(th), 1.0 - math.cos(th)])
+        q = plant.closed_configuration(inverse_kinematics(P))
+        ms = model.evaluate(q, v0)
+        J = model.frame_jacobian(ms, model.frame_id("handle"))[:2]
+        lam = np.linalg.eigvalsh(np.linalg.inv(J @ ms.P @ J.T))
+        lo, hi = min(lo, float(lam[0])), max(hi, float(lam[-1]))
+    return lo, hi
+
+
+class TeleoperatorModel(ControlModel):
+    """The controller's model of the compound plant: the five-bar's constrained model
+    (P = N_phi M^-1, a0 = -J~_phi J_phi' v, eq. (16)) and the stages' masses side by side.
+
+    The returned state shares the five-bar state's Pinocchio ``data`` and ``cache`` (its frame
+    queries stay valid); q = [q_fivebar (4), x_s, y_s].
+    """
+
+    def __init__(self, master: Any, slave_masses: FloatArray) -> None:
+        self.master = master
+        self.ms_ = np.asarray(slave_masses, dtype=float)
+        self.nm = master.nv
+        self.nq = self.nv = self.nm + self.ms_.size
+
+    def evaluate(self, q: FloatArray, v: FloatArray) -> ModelState:
+        nm = self.nm
+        st = self.master.evaluate(q[:nm], v[:nm])
+        n = self.nv
+        M = np.zeros((n, n))
+        P = np.zeros((n, n))
+        M[:nm, :nm] = st.M
+        P[:nm, :nm] = st.P
+        idx = np.arange(nm, n)
+        M[idx, idx] = self.ms_
+        P[idx, idx] = 1.0 / self.ms_
+        z = np.zeros(n - nm)
+        return ModelState(M, P, np.concatenate([st.n, z]), np.concatenate([st.a0, z]), q, v,
+                          data=st.data, cache=st.cache)
+
+
+class HandleTask(TaskMap):
+    """The handle point P(q) (world x, y) [m] of the five-bar inside the compound plant: the
+    five-bar's frame task with its Jacobian padded to the compound nv (zeros on the stages)."""
+
+    unit = "m"
+
+    def __init__(self, master_model: Any, nv: int) -> None:
+        from ..plants.five_bar import PlanarFramePosition
+
+        self.inner = PlanarFramePosition(master_model, "handle")
+        self.nm = master_model.nv
+        self.nv = nv
+        self.dim = 2
+
+    def compute(self, ctx: Context) -> TaskEval:
+        te = self.inner.at(ctx.model)
+        J = np.zeros((2, self.nv))
+        J[:, : self.nm] = te.J
+        return TaskEval(te.x, J, te.Jdot_v)
+
+
+class TeleoperatorActuation(Actuation):
+    """tau (6,) -> u = [tau_a (2) of the five-bar (passive-joint actuation, tau_a = J_r^T F),
+    f_s_x, f_s_y] with a per-command clip."""
+
+    def __init__(self, master: ConstrainedActuation, bounds: FloatArray) -> None:
+        self.master = master
+        self.nm = master.model.nv
+        b = np.asarray(bounds, dtype=float)
+        self.saturation = ClipSaturation(-b, b)
+
+    def command(self, tau: FloatArray, state: object = None) -> FloatArray:
+        return np.concatenate([self.master.command(tau[: self.nm]), tau[self.nm :]])
+
+    def applied_force(self, u: FloatArray, state: object = None) -> FloatArray:
+        na = self.master.n_a
+        return np.concatenate([self.master.applied_force(u[:na]), u[na:]])
+
+
+def xy_manifolds(p: BilateralXYParams, task: HandleTask, home: FloatArray) -> list[Manifold]:
+    """[position x, position y, force x, force y] of the x-y pair (module docstring)."""
+    g = p.gamma_value
+    K_F = (1.0 + g / p.alpha) / p.M_v
+    nv = task.nv
+    pos: list[Manifold] = []
+    force: list[Manifold] = []
+    for k, ax in enumerate(AXES):
+        e_s = np.zeros(nv)
+        e_s[task.nm + k] = 1.0
+        w = np.zeros(2)
+        w[k] = 1.0
+        pos.append(PositionCoupling(Coordinate(-p.alpha * e_s, task, w, home), p.C_x,
+                                    name=f"x_{ax}"))
+        force.append(ForceCoupling(
+            Coordinate(g * e_s, task, w), [(f"F_h_{ax}", 1.0), (f"F_e_{ax}", -p.beta)], K_F,
+            p.B_v, Coordinate(np.zeros(nv), task, w), name=f"F_{ax}"))
+    return pos + force
+
+
+def build(p: BilateralXYParams) -> dict[str, Any]:
+    """World, sites, sensors and timing (inspectable before running)."""
+    from ..plants.five_bar import ACTUATED, ConstrainedRigidBodyModel, FiveBarPlant
+    from ..sim.constrained_world import ConstrainedWorld
+
+    st = slave_stage(p)
+    plant = FiveBarPlant(viscous_friction=p.master_viscous, coulomb_friction=p.master_coulomb,
+                         tau_max=p.master_torque_limit)
+    master = ConstrainedWorld(plant, baumgarte=p.baumgarte)
+    slaves = CoupledAxesWorld([
+        AxisDevice("s_x", st["mass"], st["damping"], st["coulomb"], p.coulomb_speed),
+        AxisDevice("s_y", st["mass"], st["damping"], st["coulomb"], p.coulomb_speed,
+                   wall=UnilateralSpring(p.y_w, p.k_e, p.c_e)),
+    ])
+    q0, _, _ = plant.initial_state()
+    home = plant.handle_position(q0[list(ACTUATED)])
+    op = Operator(p.C_h, p.B_h, HarmonicPath.circle(home, p.radius, p.path_period))
+    world = TeleoperatorWorld(master, slaves, op)
+    bounds = [p.master_torque_limit] * 2 + [st["force_limit"]] * 2
+
+    def factory() -> Any:
+        mm = plant.nominal_model(mass_scale=p.master_mass_scale)
+        if not isinstance(mm, ConstrainedRigidBodyModel):  # pragma: no cover - by construction
+            raise TypeError("the five-bar's nominal model must be constrained")
+        model = TeleoperatorModel(mm, [st["mass"] * p.slave_mass_scale] * 2)
+        task = HandleTask(mm, model.nv)
+        act = TeleoperatorActuation(ConstrainedActuation(mm, ACTUATED, q_ref=q0), bounds)
+        return make_controller(
+            p, xy_manifolds(p, task, home), [p.D_x, p.D_x, p.D_F, p.D_F], [], bounds, [],
+            model=model, actuation=act, command_names=["tau_a1", "tau_a2", "f_s_x", "f_s_y"],
+            torque_names=["tau_q1", "tau_e1", "tau_q2", "tau_e2", "tau_s_x", "tau_s_y"])
+
+    sites, link = make_sites(p, world, factory)
+    joint_res = (2 * math.pi / (p.master_encoder_counts * p.master_reduction)
+                 if p.master_encoder_counts else 0.0)
+    sensors = [Sensor(s, period=p.sensor_period, average=p.average, quantization=joint_res)
+               for s in ("q_a1", "q_a2")]
+    sensors += [Sensor(f"x_s_{ax}", period=p.sensor_period, average=p.average,
+                       quantization=st["resolution"]) for ax in AXES]
+    sensors += [Sensor(f"{f}_{ax}", period=p.sensor_period, average=p.average,
+                       noise_std=p.force_noise) for f in ("F_h", "F_e") for ax in AXES]
+    timing = Timing(p.T, p.sensor_period / p.substeps, p.duration)
+    return {"world": world, "sites": sites, "link": link, "sensors": sensors, "timing": timing,
+            "plant": plant, "home": home, "bounds": bounds, "joint_resolution": joint_res}
+
+
+METRIC_SPECS = {
+    "rms_ex_free": MetricSpec("m", "RMS |e_x|, e_x = x_m/alpha - x_s (2-D, slave units), free, "
+                              "t >= metrics_start"),
+    "rms_ex_contact": MetricSpec("m", "RMS |e_x| in contact (F_e_y > 0)"),
+    "max_ex_free": MetricSpec("m", "max |e_x|, free"),
+    "max_ex_contact": MetricSpec("m", "max |e_x|, in contact"),
+    "rms_eF_free": MetricSpec("N", "RMS |e_F|, e_F = F_h - beta F_e (2-D), free"),
+    "rms_eF_contact": MetricSpec("N", "RMS |e_F| in contact"),
+    "max_eF_contact": MetricSpec("N", "max |e_F| in contact"),
+    "peak_F_h": MetricSpec("N", "peak operator force normal to the wall, F_h_y"),
+    "peak_beta_F_e": MetricSpec("N", "peak beta F_e_y"),
+    "peak_force_ratio": MetricSpec("1", "peak F_h_y over peak beta F_e_y"),
+    "max_penetration": MetricSpec("m", "largest y_s - y_w"),
+    "contact_fraction": MetricSpec("1", "fraction of samples in contact, t >= metrics_start"),
+    "max_tau": MetricSpec("N m", "largest applied joint torque |tau_a|"),
+    "master_saturation": MetricSpec("1", "fraction of samples with a joint torque at its bound"),
+    "slave_saturation": MetricSpec("1", "fraction of samples with a stage force at its bound"),
+    "max_loop_residual": MetricSpec("m", "largest |phi| of the five-bar's loop closure"),
+    "joint_resolution": MetricSpec("rad", "master joint encoder step (0: ideal)"),
+    "lost_packets": MetricSpec("1", "packets lost on the link"),
+    "pass": MetricSpec("1", "thresholds of physics notes D.6, 2-D ideal sensors (true = met)"),
+}
+
+
+def compute_metrics(traj: Any, p: BilateralXYParams, parts: dict[str, Any]) -> dict[str, Any]:
+    t = traj["t"]
+    ex = np.column_stack([traj[f"e_x_{ax}"] for ax in AXES])
+    eF = np.column_stack([traj[f"e_F_{ax}"] for ax in AXES])
+    contact = traj["F_e_y"] > 0
+    m: dict[str, Any] = transparency_metrics(t, np.linalg.norm(ex, axis=1),
+                                             np.linalg.norm(eF, axis=1), contact, contact,
+                                             p.metrics_start)
+    w = t >= p.metrics_start
+    pk_h = peak(traj["F_h_y"], w)
+    pk_e = peak(p.beta * traj["F_e_y"], w)
+    m["peak_F_h"] = pk_h
+    m["peak_beta_F_e"] = pk_e
+    m["peak_force_ratio"] = pk_h / pk_e if pk_e > 0 else math.nan
+    m["max_penetration"] = float(max(np.max(traj["x_s_y"] - p.y_w), 0.0))
+    m["contact_fraction"] = float(np.mean(contact[w])) if w.any() else math.nan
+    m["max_tau"] = float(max(np.max(np.abs(traj["tau_a1"])), np.max(np.abs(traj["tau_a2"]))))
+    b = parts["bounds"]
+    m["master_saturation"] = float(np.mean((np.abs(traj["tau_a1_req"]) > b[0] * (1 + 1e-12))
+                                           | (np.abs(traj["tau_a2_req"]) > b[0] * (1 + 1e-12))))
+    m["slave_saturation"] = max(saturation_fraction(traj, f"s_{ax}", b[2]) for ax in AXES)
+    m["max_loop_residual"] = float(np.max(np.hypot(traj["phi_x"], traj["phi_y"])))
+    m["joint_resolution"] = parts["joint_resolution"]
+    m["lost_packets"] = lost_packets(traj)
+    m["pass"] = {
+        "rms_ex_free < 1 um": bool(m["rms_ex_free"] < 1e-6),
+        "rms_ex_contact < 3 um": bool(m["rms_ex_contact"] < 3e-6),
+        "rms_eF_free < 0.25 N": bool(m["rms_eF_free"] < 0.25),
+        "rms_eF_contact < 0.25 N": bool(m["rms_eF_contact"] < 0.25),
+        "max_eF_contact < 0.3 N": bool(m["max_eF_contact"] < 0.3),
+        "peak_force_ratio within 2 %": bool(abs(m["peak_force_ratio"] - 1.0) < 0.02),
+    }
+    return m
+
+
+CHANNELS = {
+    "t": ("s", "time of the control sample"),
+    "x_m_x, x_m_y": ("m", "master position: the handle point minus its home P_0 (true)"),
+    "x_s_x, x_s_y": ("m", "slave stage positions (true)"),
+    "F_h_x, F_h_y": ("N", "force of the operator on the handle (true)"),
+    "F_e_x, F_e_y": ("N", "force of the slave on the wall (true; x is always 0)"),
+    "x_h_x, x_h_y": ("m", "operator's intended circle minus P_0 (unknown to the controller)"),
+    "v_m_x, v_m_y, v_s_x, v_s_y": ("m/s", "velocities (true)"),
+    "e_x_x, e_x_y": ("m", "x_m/alpha - x_s per axis (slave units)"),
+    "e_F_x, e_F_y": ("N", "F_h - beta F_e per axis"),
+    "q_0 .. q_3": ("rad", "five-bar joints q_1, e_1, q_2, e_2 (true)"),
+    "p_handle_x, p_handle_y": ("m", "absolute handle position"),
+    "phi_x, phi_y": ("m", "loop-closure residual of the five-bar"),
+    "tau_a1, tau_a2": ("N m", "applied joint torques (tau_a1_req, tau_a2_req: requested)"),
+    "f_s_x, f_s_y": ("N", "applied stage forces (f_s_x_req ...: requested)"),
+    "q_a1_meas ... F_e_y_meas": ("rad, m, N", "measurements (averaged, quantized)"),
+    "sigma_coupling_0..3": ("m/s", "sliding variables: position x, y, force x, y"),
+    "zeta_x_x, zeta_x_y, zeta_F_x, zeta_F_y": ("m, N", "measured coupling errors"),
+}
+
+
+@register
+class BilateralXY(Scenario):
+    name = "bilateral-xy"
+    summary = "x-y bilateral control: five-bar master, two geared micro-stages (paper Fig. 3)"
+    Params = BilateralXYParams
+
+    def channel_docs(self) -> dict[str, tuple[str, str]]:
+        return CHANNELS
+
+    def execute(self, p: Any, progress: Any = None) -> RunResult:
+        parts = build(p)
+        traj = simulate_sites(parts["world"], parts["sites"], parts["sensors"], parts["timing"],
+                              link=parts["link"], seed=p.seed, progress=progress,
+                              meta={"scenario": self.name})
+        extra, specs = {}, {}
+        for ax in AXES:
+            extra[f"e_x_{ax}"] = traj[f"x_m_{ax}"] / p.alpha - traj[f"x_s_{ax}"]
+            extra[f"e_F_{ax}"] = traj[f"F_h_{ax}"] - p.beta * traj[f"F_e_{ax}"]
+            specs[f"e_x_{ax}"] = ChannelSpec("m", f"x_m_{ax}/alpha - x_s_{ax} (true)")
+            specs[f"e_F_{ax}"] = ChannelSpec("N", f"F_h_{ax} - beta F_e_{ax} (true)")
+        traj = traj.with_channels(extra, specs)
+        return RunResult(self.name, p, traj, compute_metrics(traj, p, parts), METRIC_SPECS,
+                         extra={"home": parts["home"].tolist()})
+
+    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
+        plt = pyplot()
+        p: Any = result.params
+        tr = result.trajectory
+        s = decimate(tr.n)
+        a = p.alpha
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.5),
+                                     gridspec_kw={"width_ratios": [1, 1.4]})
+        a1.plot(tr["x_h_x"][s] / a * 1e3, tr["x_h_y"][s] / a * 1e3, color="0.6", ls=":", lw=1,
+                label=r"intended $x_h/\alpha$")
+        a1.plot(tr["x_m_x"][s] / a * 1e3, tr["x_m_y"][s] / a * 1e3, "tab:blue", lw=1.4,
+                label=r"scaled master $x_m/\alpha$")
+        a1.plot(tr["x_s_x"][s] * 1e3, tr["x_s_y"][s] * 1e3, "tab:red", ls="--", lw=1.2,
+                label="slave $x_s$")
+        a1.axhline(p.y_w * 1e3, color="k", lw=0.8, label="wall")
+        a1.set_aspect("equal")
+        a1.set_xlabel("x [mm, slave units]")
+        a1.set_ylabel("y [mm, slave units]")
+        a1.set_title("position tracking in the x-y plane (cf. paper Fig. 3)")
+        a1.legend(fontsize=8, loc="lower right")
+        t = tr["t"][s]
+        c = tr["F_e_y"][s] > 0
+        a2.plot(t, tr["F_h_x"][s], "tab:cyan", lw=1.0, label="$F_{h,x}$")
+        a2.plot(t, tr["F_h_y"][s], "tab:blue", lw=1.2, label="$F_{h,y}$")
+        a2.plot(t, p.beta * tr["F_e_y"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_{e,y}$")
+        shade(a2, t, c, label="contact")
+        a2.set_xlabel("time [s]")
+        a2.set_ylabel("force [N]")
+        a2.set_title("operator and environment forces")
+        a2.legend(fontsize=8, loc="upper left")
+        fig.tight_layout()
+        return [save(fig, outdir / "fig3_bilateral_xy.png")]
