@@ -136,9 +136,10 @@ class _Progress:
 
 
 def _resolve(name: str) -> Any:
-    from .scenarios import registry
+    """A built-in scenario by name, or the scenario of a TOML file."""
+    from .sweep.resolve import resolve_scenario
 
-    return registry.get(name)
+    return resolve_scenario(name)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -191,6 +192,24 @@ def describe_cmd(name: str) -> None:
         con.print(t2)
 
 
+@cli.command("export")
+@click.argument("name")
+@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
+              help="Write the file here (default: print it).")
+def export_cmd(name: str, out: Path | None) -> None:
+    """Write built-in scenario NAME as a TOML scenario file (runs with `slidingmodes run FILE`)."""
+    from .experiment.files import ExperimentScenario, study_file
+
+    sc = _resolve(name)
+    text = sc.to_toml() if isinstance(sc, ExperimentScenario) else study_file(sc)
+    if out is None:
+        click.echo(text, nl=False)
+        return
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    click.echo(f"wrote {out}", err=True)
+
+
 @cli.command("run")
 @click.argument("name", required=False, default=DEFAULT_SCENARIO)
 @click.option("--set", "sets", multiple=True, metavar="PARAM=VALUE",
@@ -203,7 +222,8 @@ def describe_cmd(name: str) -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
             no_figures: bool, quiet: bool) -> None:
-    """Run scenario NAME (default: pzt-force-limit) and write its run folder."""
+    """Run scenario NAME (a built-in or a TOML file; default: pzt-force-limit) and write its run
+    folder."""
     from .runs import _jsonable, new_run_dir, write_run
 
     sc = _resolve(name)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import ConfigError
 from ..scenarios.base import Scenario
 
 
@@ -26,14 +25,13 @@ def resolve_scenario(name_or_path: str | Path) -> Scenario:
 
     Raises:
         UnknownNameError: an unknown built-in name (valid names listed, nearest first).
-        ConfigError: a scenario file (their loader is not plugged in yet).
+        ConfigError: a scenario file that cannot be read or does not validate.
     """
     ref = str(name_or_path)
     if is_scenario_file(ref):
-        raise ConfigError(
-            f"TOML scenario files: not available yet ('{ref}'); use a built-in scenario name "
-            "(slidingmodes list)"
-        )
+        from ..experiment.files import load_scenario
+
+        return load_scenario(Path(ref))
     from ..scenarios import registry
 
     return registry.get(ref)

@@ -1,0 +1,429 @@
+"""From an :class:`~slidingmodes.experiment.schema.Experiment` to objects, and running it.
+
+:func:`build_experiment` is the inspectable build step (plant, world, model, controller, sensors,
+timing, the force held before t = 0); :func:`run_experiment` simulates it. Built-in scenarios that
+are single experiments are written as experiments and built here, so that a scenario and the file
+``slidingmodes export`` writes for it are the same thing.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control.actuation import Actuation
+from ..control.actuation import DirectActuation as DirectAct
+from ..control.actuation import GainActuation as GainAct
+from ..control.controller import Level, SlidingModeController
+from ..control.estimators import (
+    DisturbanceObserver,
+    EquivalentControlEstimate,
+    Estimator,
+    ExactModel,
+    NoEstimate,
+    TaskDisturbanceObserver,
+)
+from ..control.reaching import (
+    BoundaryLayerRelay,
+    FiniteTime,
+    Linear,
+    ReachingLaw,
+    Relay,
+    SampledLinear,
+)
+from ..control.saturation import ClipSaturation, NormSaturation, NoSaturation, Saturation
+from ..environment.contact import UnilateralSpring
+from ..errors import ConfigError, ModelError, ParameterError
+from ..manifolds.base import Manifold
+from ..manifolds.force_limit import ForceLimitedTracking
+from ..manifolds.tracking import JointTask, TaskMap, TrackingManifold
+from ..references import Circle, Constant, Ramp, Reference, Sinusoid, SumReference, Waypoints
+from ..sim.sensors import Sensor
+from ..sim.simulate import ProgressFn, Timing, simulate
+from ..sim.trajectory import Trajectory
+from . import schema as s
+
+
+def reference(spec: Any) -> Reference:
+    if isinstance(spec, s.ConstantRef):
+        return Constant(spec.value)
+    if isinstance(spec, s.SinusoidRef):
+        return Sinusoid(spec.offset, spec.amplitude, spec.omega, spec.phase)
+    if isinstance(spec, s.CircleRef):
+        return Circle(spec.center, spec.radius, spec.omega, phase=spec.phase, u=spec.u, w=spec.w)
+    if isinstance(spec, s.WaypointsRef):
+        return Waypoints(spec.times, spec.points)
+    if isinstance(spec, s.RampRef):
+        return Ramp(spec.start, spec.end, spec.t0, spec.duration)
+    if isinstance(spec, s.SumRef):
+        return SumReference(tuple(reference(p) for p in spec.parts))
+    raise ConfigError(f"unknown reference {spec!r}")  # pragma: no cover - schema-checked
+
+
+def plant(spec: Any, base_dir: Path) -> Any:
+    if isinstance(spec, s.AxisPlant):
+        from ..plants.axis import Axis1D
+
+        return Axis1D(spec.mass, damping=spec.damping, stiffness=spec.stiffness,
+                      sin_gain=spec.sin_gain, coulomb=spec.coulomb,
+                      coulomb_speed=spec.coulomb_speed, disturbances=spec.disturbances,
+                      x0=spec.x0, v0=spec.v0)
+    if isinstance(spec, s.PiezoPlant):
+        from ..plants.piezo import PiezoStack
+
+        return PiezoStack(stroke=spec.stroke, blocking_force=spec.blocking_force,
+                          v_max=spec.v_max, mass=spec.mass, damping_ratio=spec.damping_ratio,
+                          hysteresis=spec.hysteresis, amplifier_bandwidth=spec.amplifier_bandwidth,
+                          x0=spec.x0)
+    if isinstance(spec, s.RobotPlant):
+        from ..plants.rigid_body import RigidBodyPlant
+
+        kw: dict[str, Any] = {"viscous_friction": spec.viscous_friction}
+        if spec.q0 is not None:
+            kw["q0"] = spec.q0
+        if spec.v0 is not None:
+            kw["v0"] = spec.v0
+        return RigidBodyPlant.from_robot(spec.name, **kw)
+    if isinstance(spec, s.UrdfPlant):
+        from ..plants.rigid_body import RigidBodyPlant
+
+        path = Path(spec.path)
+        if not path.is_absolute():
+            path = base_dir / path
+        if not path.is_file():
+            raise ModelError(f"plant.path: URDF file not found: {path}")
+        return RigidBodyPlant.from_urdf(path, lock_joints=spec.lock_joints, q0=spec.q0,
+                                        v0=spec.v0, viscous_friction=spec.viscous_friction)
+    if isinstance(spec, s.FiveBarPlantSpec):
+        from ..plants.five_bar import FiveBarPlant
+
+        return FiveBarPlant(gravity=spec.gravity, viscous_friction=spec.viscous_friction,
+                            coulomb_friction=spec.coulomb_friction,
+                            coulomb_velocity=spec.coulomb_velocity, q_a0=spec.q_a0,
+                            tau_max=spec.tau_max)
+    raise ConfigError(f"unknown plant {spec!r}")  # pragma: no cover - schema-checked
+
+
+def model(exp: s.Experiment, pl: Any) -> Any:
+    m = exp.controller.model
+    if isinstance(exp.plant, s.PiezoPlant):
+        return pl.nominal_model(mass_scale=m.mass_scale,
+                                stiffness_feedforward=m.stiffness_feedforward)
+    if isinstance(exp.plant, s.AxisPlant):
+        return pl.nominal_model(mass_scale=m.mass_scale)
+    return pl.nominal_model(mass_scale=m.mass_scale, feedforward=m.feedforward)
+
+
+def _is_one_dof(exp: s.Experiment) -> bool:
+    return isinstance(exp.plant, (s.AxisPlant, s.PiezoPlant))
+
+
+def task(spec: Any, mdl: Any, nv: int, one_dof: bool) -> TaskMap:
+    if isinstance(spec, s.JointTaskSpec):
+        idx = list(range(nv)) if spec.indices == "all" else spec.indices
+        unit = spec.unit or ("m" if one_dof else "rad")
+        return JointTask(idx, nv, unit=unit)
+    if one_dof:
+        raise ConfigError(f"task type '{spec.type}' needs a rigid-body plant (robot, urdf, "
+                          "five_bar); a 1-DOF plant has only 'joint' tasks")
+    if isinstance(spec, s.FramePositionSpec):
+        from ..manifolds.frame import FramePosition
+
+        return FramePosition(mdl, spec.frame, directions=spec.directions)
+    if isinstance(spec, s.FrameOrientationSpec):
+        from ..manifolds.frame import FrameOrientation
+
+        return FrameOrientation(mdl, spec.frame, base_rotation=spec.base_rotation)
+    if isinstance(spec, s.FramePoseSpec):
+        from ..manifolds.frame import FramePose
+
+        return FramePose(mdl, spec.frame, base_rotation=spec.base_rotation)
+    if isinstance(spec, s.PointOnPlaneSpec):
+        from ..manifolds.virtual_constraint import PointOnPlane
+
+        return PointOnPlane(mdl, spec.frame, point=spec.point, normal=spec.normal)
+    if isinstance(spec, s.FrameDistanceSpec):
+        from ..manifolds.virtual_constraint import FrameDistance
+
+        return FrameDistance(mdl, spec.frame_a, spec.frame_b, distance=spec.distance)
+    if isinstance(spec, s.AxisAlignmentSpec):
+        from ..manifolds.virtual_constraint import AxisAlignment
+
+        return AxisAlignment(mdl, spec.frame, axis=spec.axis, direction=spec.direction)
+    if isinstance(spec, s.PlanarFramePositionSpec):
+        from ..plants.five_bar import PlanarFramePosition
+
+        return PlanarFramePosition(mdl, spec.frame)
+    raise ConfigError(f"unknown task {spec!r}")  # pragma: no cover - schema-checked
+
+
+def objective(spec: Any, mdl: Any, nv: int, one_dof: bool) -> Manifold:
+    tk = task(spec.task, mdl, nv, one_dof)
+    if isinstance(spec, s.TrackingSpec):
+        return TrackingManifold(tk, reference(spec.reference), spec.G,
+                                error_rate=spec.error_rate, name=spec.name)
+    if isinstance(spec, s.VirtualConstraintSpec):
+        return TrackingManifold(tk, Constant(np.zeros(tk.dim)), spec.G,
+                                error_rate=spec.error_rate, name=spec.name)
+    if isinstance(spec, s.ForceLimitedSpec):
+        return ForceLimitedTracking(tk, reference(spec.reference), spec.G,
+                                    force_signal=spec.force_signal, F_r=spec.F_r,
+                                    eta_F=spec.eta_F, D_F=spec.D_F, delta_x=spec.delta_x,
+                                    error_rate=spec.error_rate, name=spec.name)
+    if isinstance(spec, s.InteractionSpec):
+        from ..manifolds.interaction import (
+            CompliantForceTracking,
+            CompliantMotion,
+            ContactSwitch,
+            ForceTracking,
+        )
+
+        sw = ContactSwitch(spec.switch.f_on, spec.switch.f_off, spec.switch.lost_time)
+        fr: Any = spec.force_reference
+        if fr is not None and not isinstance(fr, (int, float)):
+            fr = reference(fr)
+        common: dict[str, Any] = {"force_signal": spec.force_signal, "force_map": spec.force_map,
+                                  "error_rate": spec.error_rate, "name": spec.name}
+        ref = reference(spec.reference)
+        if spec.type == "compliance":
+            if spec.compliance is None:
+                raise ConfigError(f"objective '{spec.name}': compliance needs 'compliance'")
+            return CompliantMotion(tk, ref, spec.G, compliance=spec.compliance, **common)
+        if fr is None or spec.admittance is None or not spec.force_axes:
+            raise ConfigError(f"objective '{spec.name}': {spec.type} needs force_axes, "
+                              "force_reference and admittance")
+        if spec.type == "force_tracking":
+            return ForceTracking(tk, ref, spec.G, force_axes=spec.force_axes,
+                                 force_reference=fr, admittance=spec.admittance,
+                                 contact_stiffness=spec.contact_stiffness, switch=sw, **common)
+        if spec.compliance is None:
+            raise ConfigError(f"objective '{spec.name}': compliant_force_tracking needs "
+                              "'compliance'")
+        return CompliantForceTracking(tk, ref, spec.G, compliance=spec.compliance,
+                                      force_axes=spec.force_axes, force_reference=fr,
+                                      admittance=spec.admittance,
+                                      contact_stiffness=spec.contact_stiffness, switch=sw,
+                                      **common)
+    raise ConfigError(f"unknown objective {spec!r}")  # pragma: no cover - schema-checked
+
+
+def law(spec: Any) -> ReachingLaw:
+    if isinstance(spec, s.LinearLaw):
+        return Linear(spec.D)
+    if isinstance(spec, s.SampledLaw):
+        return SampledLinear(spec.c)
+    if isinstance(spec, s.FiniteTimeLaw):
+        return FiniteTime(rho=spec.rho, delta=spec.delta)
+    if isinstance(spec, s.RelayLaw):
+        return Relay(spec.K)
+    if isinstance(spec, s.BoundaryLayerLaw):
+        return BoundaryLayerRelay(spec.K, spec.phi)
+    raise ConfigError(f"unknown law {spec!r}")  # pragma: no cover - schema-checked
+
+
+def estimator(spec: Any) -> Estimator:
+    if isinstance(spec, s.ExactSpec):
+        return ExactModel()
+    if isinstance(spec, s.NoEstimateSpec):
+        return NoEstimate()
+    if isinstance(spec, s.EqControlSpec):
+        return EquivalentControlEstimate(g=spec.g, feedforward=spec.feedforward,
+                                         include_drift=spec.include_drift)
+    if isinstance(spec, s.TaskObserverSpec):
+        return TaskDisturbanceObserver(spec.g, feedforward=spec.feedforward)
+    if isinstance(spec, s.DobSpec):
+        return DisturbanceObserver(spec.g, feedforward=spec.feedforward)
+    raise ConfigError(f"unknown estimator {spec!r}")  # pragma: no cover - schema-checked
+
+
+def saturation(spec: Any, pl: Any) -> Saturation:
+    if isinstance(spec, s.NoSat):
+        return NoSaturation()
+    if isinstance(spec, s.NormSat):
+        return NormSaturation(spec.bound)
+    if isinstance(spec, s.ClipSat):
+        return ClipSaturation(spec.lower, spec.upper)
+    if isinstance(spec, s.EffortSat):
+        lim = getattr(pl, "effort_limit", None)
+        if lim is None:
+            lim = getattr(pl, "tau_max", None)
+        if lim is None:
+            raise ConfigError("controller.actuation.saturation: 'effort' needs a robot plant "
+                              "with effort limits")
+        b = np.broadcast_to(np.asarray(lim, dtype=float), (pl.n_u,))
+        return ClipSaturation(-b, b)
+    raise ConfigError(f"unknown saturation {spec!r}")  # pragma: no cover - schema-checked
+
+
+def actuation(spec: Any, pl: Any, mdl: Any) -> Actuation:
+    sat = saturation(spec.saturation, pl)
+    if isinstance(spec, s.DirectActuation):
+        return DirectAct(sat)
+    if isinstance(spec, s.GainActuation):
+        gain: Any = spec.gain
+        if gain == "plant":
+            gain = getattr(pl, "k_u", None)
+            if gain is None:
+                raise ConfigError("controller.actuation.gain: 'plant' needs a plant with an "
+                                  "input gain (piezo); give the gain")
+        return GainAct(gain, sat)
+    if isinstance(spec, s.ConstrainedActuationSpec):
+        from ..control.constrained_actuation import ConstrainedActuation
+
+        actuated = getattr(pl, "actuated", None)
+        if actuated is None:
+            raise ConfigError("controller.actuation: 'constrained' needs a closed-chain plant")
+        return ConstrainedActuation(mdl, actuated, sat, q_ref=pl.q0)
+    raise ConfigError(f"unknown actuation {spec!r}")  # pragma: no cover - schema-checked
+
+
+def world(exp: s.Experiment, pl: Any, h: float, tau_hold: np.ndarray) -> Any:
+    env = exp.environment
+    springs = [e for e in env if isinstance(e, s.SpringContact)]
+    tables = [e for e in env if isinstance(e, s.TableSpec)]
+    pushes = [e for e in env if isinstance(e, s.PushSpec)]
+    if _is_one_dof(exp):
+        from ..sim.world import OneDofWorld
+
+        if tables or pushes:
+            raise ConfigError("environment: a 1-DOF plant takes 'spring_contact' only")
+        if len(springs) > 1:
+            raise ConfigError("environment: at most one 'spring_contact' on a 1-DOF plant")
+        c = springs[0] if springs else None
+        contact = UnilateralSpring(c.x_e, c.k_e, c.c_e, t_on=c.t_on) if c else None
+        return OneDofWorld(pl, contact)
+    if springs:
+        raise ConfigError("environment: 'spring_contact' is for 1-DOF plants; robots touch a "
+                          "'table'")
+    if isinstance(exp.plant, s.FiveBarPlantSpec):
+        from ..sim.constrained_world import ConstrainedWorld
+
+        if tables or pushes:
+            raise ConfigError("environment: the five-bar world has no table or push")
+        return ConstrainedWorld(pl, baumgarte=exp.simulation.baumgarte,
+                                projection=exp.simulation.projection)
+    from ..environment.frame_contact import Table
+
+    if len(tables) > 1 or len(pushes) > 1:
+        raise ConfigError("environment: at most one table and one push")
+    frame = exp.simulation.contact_frame
+    if frame is None:
+        raise ConfigError("simulation.contact_frame: name the robot frame that touches the "
+                          "table and is reported as p_ee (e.g. 'panda_hand_tcp')")
+    tb = tables[0] if tables else None
+    table = (Table(tb.point, tb.normal, stiffness=tb.stiffness, damping=tb.damping,
+                   tangential_damping=tb.tangential_damping, friction=tb.friction)
+             if tb else None)
+    push: Any = None
+    if pushes:
+        from ..sim.multibody_world import Push
+
+        ps = pushes[0]
+        push = Push(ps.frame, tuple(ps.force), ps.start, ps.duration,  # type: ignore[arg-type]
+                    profile=ps.profile)
+    if exp.simulation.backend == "mujoco":
+        try:
+            from ..sim.mujoco_backend import MujocoPandaWorld
+        except ImportError as exc:
+            raise ModelError(f"simulation.backend 'mujoco' is not available ({exc}); install "
+                             "slidingmodes[mujoco] or use backend = 'analytic'") from exc
+        return MujocoPandaWorld(pl, table, contact_frame=frame, timestep=h,
+                                initial_command=tau_hold, push=push)
+    from ..sim.multibody_world import MultibodyWorld
+
+    return MultibodyWorld(pl, table, contact_frame=frame, push=push)
+
+
+def hold_force(pl: Any) -> np.ndarray:
+    """The generalized force that holds the plant still at its initial state (b + g + ...)."""
+    q0, v0, z0 = pl.initial_state()
+    return np.asarray(pl.bias(q0, v0, z0, 0.0), dtype=float)
+
+
+def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[str, Any]:
+    """Every object of the experiment, ready to simulate (nothing has run)."""
+    base = Path(base_dir) if base_dir is not None else Path.cwd()
+    pl = plant(exp.plant, base)
+    mdl = model(exp, pl)
+    one_dof = _is_one_dof(exp)
+    nv = pl.nv
+    levels = [Level(lv.name, [objective(o, mdl, nv, one_dof) for o in lv.objectives],
+                    law(lv.law)) for lv in exp.levels]
+    c = exp.controller
+    act = actuation(c.actuation, pl, mdl)
+    _, v0, _ = pl.initial_state()
+    controller = SlidingModeController(
+        mdl, levels, estimator=estimator(c.estimator), actuation=act,
+        period=exp.timing.control_period, position_signal=c.position_signal,
+        velocity_signal=c.velocity_signal, command_names=c.command_names,
+        torque_names=c.torque_names, rank_tol=c.rank_tol, damping=c.damping,
+        initial_velocity=v0 if c.velocity_signal is None else None,
+    )
+    sensors = [Sensor(x.signal, name=x.name, period=x.period, quantization=x.quantization,
+                      noise_std=x.noise_std, average=x.average, faults=tuple(x.faults))
+               for x in exp.sensors]
+    T = exp.timing.control_period
+    periods = [x.period if x.period is not None else T for x in exp.sensors]
+    h = min(periods) / exp.timing.substeps
+    timing = Timing(T, h, exp.timing.duration)
+    if c.initial_force == "hold":
+        tau_init = hold_force(pl)
+    elif c.initial_force == "zero":
+        tau_init = np.zeros(nv)
+    else:
+        tau_init = np.asarray(c.initial_force, dtype=float)
+        if tau_init.shape != (nv,):
+            raise ParameterError("controller.initial_force", c.initial_force,
+                                 f"'hold', 'zero' or {nv} values [N or N m]")
+    w = world(exp, pl, h, tau_init)
+    return {"plant": pl, "model": mdl, "world": w, "controller": controller, "actuation": act,
+            "sensors": sensors, "timing": timing, "tau_init": tau_init, "levels": levels}
+
+
+def run_experiment(
+    exp: s.Experiment,
+    base_dir: Path | None = None,
+    *,
+    progress: ProgressFn | None = None,
+    parts: dict[str, Any] | None = None,
+) -> tuple[Trajectory, dict[str, Any]]:
+    """Build (unless ``parts`` are given) and simulate; returns the trajectory and the parts."""
+    parts = parts if parts is not None else build_experiment(exp, base_dir)
+    traj = simulate(parts["world"], parts["controller"], parts["sensors"], parts["timing"],
+                    seed=exp.seed, tau_init=parts["tau_init"], record=exp.timing.record,
+                    progress=progress, engine=exp.simulation.engine,
+                    meta={"scenario": exp.name})
+    return traj, parts
+
+
+def generic_metrics(traj: Trajectory, defs: list[s.MetricDef]) -> dict[str, float]:
+    """The ``[[metrics]]`` of a file: each a statistic of one channel (or of the norm of
+    several) over a time window."""
+    out: dict[str, float] = {}
+    t = traj["t"]
+    for d in defs:
+        arrs = [traj[c] for c in d.channels]
+        x = arrs[0] if len(arrs) == 1 else np.sqrt(np.sum([a * a for a in arrs], axis=0))
+        win = (t >= d.t_from) & (t <= d.t_to)
+        xs = x[win]
+        if xs.size == 0:
+            out[d.name] = math.nan
+            continue
+        if d.kind == "rms":
+            out[d.name] = float(np.sqrt(np.mean(xs * xs)))
+        elif d.kind == "max_abs":
+            out[d.name] = float(np.max(np.abs(xs)))
+        elif d.kind == "max":
+            out[d.name] = float(np.max(xs))
+        elif d.kind == "min":
+            out[d.name] = float(np.min(xs))
+        elif d.kind == "mean":
+            out[d.name] = float(np.mean(xs))
+        elif d.kind == "final":
+            out[d.name] = float(xs[-1])
+        else:  # transitions
+            out[d.name] = float(np.count_nonzero(xs[1:] != xs[:-1]))
+    return out

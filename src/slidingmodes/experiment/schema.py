@@ -1,0 +1,529 @@
+"""The schema of experiment files (TOML), validated with pydantic; unknown keys are rejected.
+
+An experiment is the plant, its environment, the sensors, the timing, the controller (model,
+estimator, actuation and bounds) and the objectives level by level, plus the metrics. Every
+component table has a ``type`` key choosing its kind; every number is SI (the unit of each field
+is in its description, and schema errors quote it). See ``examples/*.toml`` for commented files.
+
+The same models describe built-in scenarios: ``slidingmodes export NAME`` writes them out.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Vec = float | list[float]
+
+
+def f(default: Any, unit: str, description: str, **kw: Any) -> Any:
+    """A field with its unit (quoted in errors and in ``describe``)."""
+    return Field(default, description=description, json_schema_extra={"unit": unit}, **kw)
+
+
+class Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# --------------------------------------------------------------------------------- references
+class ConstantRef(Spec):
+    type: Literal["constant"]
+    value: Vec = f(..., "unit of the task", "the constant value")
+
+
+class SinusoidRef(Spec):
+    """offset + amplitude cos(omega t + phase), componentwise."""
+
+    type: Literal["sinusoid"]
+    offset: Vec = f(0.0, "unit of the task", "offset")
+    amplitude: Vec = f(..., "unit of the task", "amplitude")
+    omega: Vec = f(..., "rad/s", "angular frequency")
+    phase: Vec = f(0.0, "rad", "phase")
+
+
+class CircleRef(Spec):
+    """center + radius (cos(omega t + phase) u + sin(omega t + phase) w)."""
+
+    type: Literal["circle"]
+    center: list[float] = f(..., "m", "centre (2-D or 3-D)")
+    radius: float = f(..., "m", "radius", ge=0)
+    omega: float = f(..., "rad/s", "angular rate")
+    phase: float = f(0.0, "rad", "phase")
+    u: list[float] | None = f(None, "1", "first in-plane direction (default x)")
+    w: list[float] | None = f(None, "1", "second in-plane direction (default y)")
+
+
+class WaypointsRef(Spec):
+    """C2 cubic spline through waypoints, zero end velocities."""
+
+    type: Literal["waypoints"]
+    times: list[float] = f(..., "s", "strictly increasing times")
+    points: list[list[float]] | list[float] = f(..., "unit of the task", "one waypoint per time")
+
+
+class RampRef(Spec):
+    """Quintic transition from start to end over [t0, t0 + duration]."""
+
+    type: Literal["ramp"]
+    start: Vec = f(..., "unit of the task", "value before t0")
+    end: Vec = f(..., "unit of the task", "value after t0 + duration")
+    t0: float = f(0.0, "s", "start time")
+    duration: float = f(..., "s", "transition time", gt=0)
+
+
+class SumRef(Spec):
+    type: Literal["sum"]
+    parts: list[RefSpec] = f(..., "1", "references added together")
+
+
+RefSpec = Annotated[
+    ConstantRef | SinusoidRef | CircleRef | WaypointsRef | RampRef | SumRef,
+    Field(discriminator="type"),
+]
+SumRef.model_rebuild()
+
+
+# ------------------------------------------------------------------------------------- plants
+class AxisPlant(Spec):
+    """m x'' + b x' + k x + a_s sin x + F_c tanh(x'/v_s) + sum A sin(w t + phi) = f."""
+
+    type: Literal["axis"]
+    mass: float = f(..., "kg", "mass m", gt=0)
+    damping: float = f(0.0, "N s/m", "viscous damping b", ge=0)
+    stiffness: float = f(0.0, "N/m", "stiffness k", ge=0)
+    sin_gain: float = f(0.0, "N", "a_s of the a_s sin(x) term")
+    coulomb: float = f(0.0, "N", "Coulomb friction F_c", ge=0)
+    coulomb_speed: float = f(1e-4, "m/s", "tanh smoothing speed v_s", gt=0)
+    disturbances: list[tuple[float, float, float]] = f(
+        [], "N, rad/s, rad", "up to 4 terms [A, w, phi] of A sin(w t + phi)")
+    x0: float = f(0.0, "m", "initial position")
+    v0: float = f(0.0, "m/s", "initial velocity")
+
+
+class PiezoPlant(Spec):
+    """PZT stack with amplifier lag and Bouc-Wen hysteresis (physics notes C.1)."""
+
+    type: Literal["piezo"]
+    stroke: float = f(60e-6, "m", "stroke at v_max", gt=0)
+    blocking_force: float = f(800.0, "N", "blocking force", gt=0)
+    v_max: float = f(150.0, "V", "voltage of the full stroke", gt=0)
+    mass: float = f(0.05, "kg", "effective mass", gt=0)
+    damping_ratio: float = f(0.1, "1", "damping ratio", ge=0)
+    hysteresis: tuple[float, float, float] = f((0.25, 0.015, 0.005), "1, 1/V, 1/V",
+                                               "Bouc-Wen [a, beta, gamma]")
+    amplifier_bandwidth: float = f(20e3, "Hz", "amplifier bandwidth", gt=0)
+    x0: float = f(21e-6, "m", "initial elongation (at rest)")
+
+
+class RobotPlant(Spec):
+    """A robot of example-robot-data by name (panda, ur5, double_pendulum)."""
+
+    type: Literal["robot"]
+    name: str = f(..., "1", "robot name")
+    q0: list[float] | None = f(None, "rad", "initial configuration (default: home)")
+    v0: list[float] | None = f(None, "rad/s", "initial velocity (default: zero)")
+    viscous_friction: Vec = f(0.0, "N m s/rad", "joint viscous friction (unknown to the model)")
+
+
+class UrdfPlant(Spec):
+    """A robot from a URDF file (path relative to the scenario file)."""
+
+    type: Literal["urdf"]
+    path: str = f(..., "1", "URDF file")
+    lock_joints: list[str] = f([], "1", "joints to lock at their neutral position")
+    q0: list[float] | None = f(None, "rad", "initial configuration (default: neutral)")
+    v0: list[float] | None = f(None, "rad/s", "initial velocity")
+    viscous_friction: Vec = f(0.0, "N m s/rad", "joint viscous friction")
+
+
+class FiveBarPlantSpec(Spec):
+    """The five-bar closed chain of physics notes D.5 (x-y master of Sec. III-E)."""
+
+    type: Literal["five_bar"]
+    gravity: list[float] = f([0.0, 0.0, -9.81], "m/s^2", "gravity vector (x-y is the plane)")
+    viscous_friction: float = f(2e-4, "N m s/rad", "viscous friction of the base joints", ge=0)
+    coulomb_friction: float = f(5e-3, "N m", "Coulomb friction of the base joints", ge=0)
+    coulomb_velocity: float = f(1e-2, "rad/s", "tanh smoothing speed", gt=0)
+    q_a0: list[float] | None = f(None, "rad", "initial base angles (default home 110, 70 deg)")
+    tau_max: float = f(2.0, "N m", "motor torque bound", gt=0)
+
+
+PlantSpec = Annotated[
+    AxisPlant | PiezoPlant | RobotPlant | UrdfPlant | FiveBarPlantSpec,
+    Field(discriminator="type"),
+]
+
+
+# -------------------------------------------------------------------------------- environment
+class SpringContact(Spec):
+    """Unilateral spring-damper on a 1-DOF coordinate (a load cell, a wall): contact x > x_e."""
+
+    type: Literal["spring_contact"]
+    x_e: float = f(..., "m", "contact position")
+    k_e: float = f(..., "N/m", "stiffness", ge=0)
+    c_e: float = f(0.0, "N s/m", "damping", ge=0)
+    t_on: float = f(0.0, "s", "time from which the contact exists", ge=0)
+
+
+class TableSpec(Spec):
+    """A flat unilateral surface touched by the contact frame (``simulation.contact_frame``)."""
+
+    type: Literal["table"]
+    point: list[float] = f(..., "m", "a point of the surface (3,)")
+    normal: list[float] = f([0.0, 0.0, 1.0], "1", "outward normal (3,)")
+    stiffness: float = f(..., "N/m", "normal stiffness K_P", gt=0)
+    damping: float = f(0.0, "N s/m", "normal damping K_D", ge=0)
+    tangential_damping: float = f(0.0, "N s/m", "viscous friction along the surface", ge=0)
+    friction: float = f(0.0, "1", "Coulomb friction coefficient (MuJoCo backend)", ge=0)
+
+
+class PushSpec(Spec):
+    """An external force on a frame over a time window (unknown to the controller)."""
+
+    type: Literal["push"]
+    frame: str = f(..., "1", "frame the force acts on")
+    force: list[float] = f(..., "N", "peak force, world axes (3,)")
+    start: float = f(..., "s", "start time", ge=0)
+    duration: float = f(..., "s", "duration", gt=0)
+    profile: Literal["half_sine", "constant"] = f("half_sine", "1", "time profile")
+
+
+EnvSpec = Annotated[SpringContact | TableSpec | PushSpec, Field(discriminator="type")]
+
+
+# -------------------------------------------------------------------------------- task maps
+class JointTaskSpec(Spec):
+    type: Literal["joint"]
+    indices: list[int] | Literal["all"] = f("all", "1", "joint (velocity) indices")
+    unit: str = f("", "1", "unit of the joint coordinates (default: m for 1-DOF, rad else)")
+
+
+class FramePositionSpec(Spec):
+    type: Literal["frame_position"]
+    frame: str = f(..., "1", "frame name")
+    directions: list[list[float]] | None = f(None, "1", "rows: world directions to track")
+
+
+class FrameOrientationSpec(Spec):
+    type: Literal["frame_orientation"]
+    frame: str = f(..., "1", "frame name")
+    base_rotation: list[list[float]] = f([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], "1",
+                                         "R_0 of the error log(R R_0^T)")
+
+
+class FramePoseSpec(Spec):
+    type: Literal["frame_pose"]
+    frame: str = f(..., "1", "frame name")
+    base_rotation: list[list[float]] = f([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], "1",
+                                         "R_0 of the orientation error")
+
+
+class PointOnPlaneSpec(Spec):
+    type: Literal["point_on_plane"]
+    frame: str = f(..., "1", "frame name")
+    point: list[float] = f(..., "m", "a point of the plane")
+    normal: list[float] = f(..., "1", "plane normal")
+
+
+class FrameDistanceSpec(Spec):
+    type: Literal["frame_distance"]
+    frame_a: str = f(..., "1", "first frame")
+    frame_b: str = f(..., "1", "second frame")
+    distance: float = f(..., "m", "distance to keep", ge=0)
+
+
+class AxisAlignmentSpec(Spec):
+    type: Literal["axis_alignment"]
+    frame: str = f(..., "1", "frame name")
+    axis: list[float] = f(..., "1", "axis in the frame")
+    direction: list[float] = f(..., "1", "world direction it is kept along")
+
+
+class PlanarFramePositionSpec(Spec):
+    type: Literal["planar_frame_position"]
+    frame: str = f("handle", "1", "frame whose x-y position is the task")
+
+
+TaskSpec = Annotated[
+    JointTaskSpec | FramePositionSpec | FrameOrientationSpec | FramePoseSpec | PointOnPlaneSpec
+    | FrameDistanceSpec | AxisAlignmentSpec | PlanarFramePositionSpec,
+    Field(discriminator="type"),
+]
+
+
+# -------------------------------------------------------------------------------- objectives
+class TrackingSpec(Spec):
+    """sigma = G e + e', e = x(q) - x_ref (eqs. (2), (25))."""
+
+    type: Literal["tracking"]
+    name: str = f("task", "1", "channel prefix")
+    task: TaskSpec
+    reference: RefSpec
+    G: Vec = f(..., "1/s", "manifold slope")
+    error_rate: Literal["velocity", "difference"] = f("velocity", "1", "how e' is obtained")
+
+
+class VirtualConstraintSpec(Spec):
+    """sigma_phi = G_phi phi + phi' for phi(q) = the task's coordinates (eqs. (17)-(24))."""
+
+    type: Literal["virtual_constraint"]
+    name: str = f("constraint", "1", "channel prefix")
+    task: TaskSpec
+    G: Vec = f(..., "1/s", "manifold slope G_phi")
+    error_rate: Literal["velocity", "difference"] = f("velocity", "1", "how phi' is obtained")
+
+
+class ForceLimitedSpec(Spec):
+    """Position tracking with a force limit (Sec. II-D, physics notes C.2)."""
+
+    type: Literal["force_limited"]
+    name: str = f("x", "1", "channel prefix")
+    task: TaskSpec
+    reference: RefSpec
+    G: float = f(..., "1/s", "position-manifold slope C", gt=0)
+    force_signal: str = f("F_e", "1", "measured force signal")
+    F_r: float = f(..., "N", "force limit", gt=0)
+    eta_F: float = f(..., "m/N", "force-manifold compliance", gt=0)
+    D_F: float = f(..., "1/s", "force-manifold gain", gt=0)
+    delta_x: float = f(20e-9, "m", "mode-switch hysteresis", ge=0)
+    error_rate: Literal["velocity", "difference"] = f("difference", "1", "how e' is obtained")
+
+
+class SwitchSpec(Spec):
+    f_on: float = f(1.0, "N", "contact detection threshold", gt=0)
+    f_off: float = f(0.0, "N", "contact lost at or below this force", ge=0)
+    lost_time: float = f(0.1, "s", "lost this long -> free motion", ge=0)
+
+
+class InteractionSpec(Spec):
+    """Motion modified by interaction (eq. (12)): compliance, force tracking or both."""
+
+    type: Literal["compliance", "force_tracking", "compliant_force_tracking"]
+    name: str = f("contact", "1", "channel prefix")
+    task: TaskSpec
+    reference: RefSpec
+    G: Vec = f(..., "1/s", "manifold slope")
+    force_signal: str = f("F_e", "1", "measured force (3,) world axes")
+    force_map: list[list[float]] | None = f(None, "1", "(k, 3) map from force to task axes")
+    compliance: Vec | None = f(None, "(m/s)/N", "compliance Gamma per task axis")
+    force_axes: list[int] = f([], "1", "task axes under force tracking in contact")
+    force_reference: RefSpec | float | None = f(None, "N", "force reference f_ref(t)")
+    admittance: Vec | None = f(None, "m/(N s)", "eta_F D_F per force axis")
+    contact_stiffness: Vec | None = f(None, "N/m", "force-rate model stiffness per axis")
+    switch: SwitchSpec = Field(default_factory=SwitchSpec)
+    error_rate: Literal["velocity", "difference"] = f("velocity", "1", "how e' is obtained")
+
+
+ObjectiveSpec = Annotated[
+    TrackingSpec | VirtualConstraintSpec | ForceLimitedSpec | InteractionSpec,
+    Field(discriminator="type"),
+]
+
+
+# ------------------------------------------------------------------------------------- laws
+class LinearLaw(Spec):
+    type: Literal["linear"]
+    D: Vec = f(..., "1/s", "gain, Psi = D sigma (D T < 2 in discrete time)")
+
+
+class SampledLaw(Spec):
+    type: Literal["sampled"]
+    c: float = f(1.0, "1", "D = c / T, 0 < c < 2 (1: deadbeat)", gt=0, lt=2)
+
+
+class FiniteTimeLaw(Spec):
+    type: Literal["finite_time"]
+    rho: float = f(..., "(unit of sigma)^(2-2 delta)/s", "gain rho", gt=0)
+    delta: float = f(0.5, "1", "exponent, 1/2 <= delta < 1", ge=0.5, lt=1.0)
+
+
+class RelayLaw(Spec):
+    type: Literal["relay"]
+    K: Vec = f(..., "unit of sigma / s", "relay gain")
+
+
+class BoundaryLayerLaw(Spec):
+    type: Literal["boundary_layer"]
+    K: Vec = f(..., "unit of sigma / s", "relay gain")
+    phi: Vec = f(..., "unit of sigma", "layer half-width")
+
+
+LawSpec = Annotated[
+    LinearLaw | SampledLaw | FiniteTimeLaw | RelayLaw | BoundaryLayerLaw,
+    Field(discriminator="type"),
+]
+
+
+class LevelSpec(Spec):
+    """One priority level: objectives stacked into one sigma, one reaching law."""
+
+    name: str = f(..., "1", "level name (channels sigma_<name>, rank_loss_<name>)")
+    law: LawSpec
+    objectives: list[ObjectiveSpec] = f(..., "1", "the manifolds of the level", min_length=1)
+
+
+# ------------------------------------------------------------------------- controller parts
+class ExactSpec(Spec):
+    type: Literal["exact"]
+
+
+class NoEstimateSpec(Spec):
+    type: Literal["none"]
+
+
+class EqControlSpec(Spec):
+    """Low-pass equivalent-control estimate (A.6); g = inf is the previous-sample eq. (8)."""
+
+    type: Literal["equivalent_control"]
+    g: float = f(math.inf, "rad/s", "bandwidth (inf: eq. (8))", gt=0)
+    feedforward: bool = f(True, "1", "use the model's known forces")
+    include_drift: bool = f(False, "1", "feed the known drift forward (task observer)")
+
+
+class TaskObserverSpec(Spec):
+    type: Literal["task_observer"]
+    g: float = f(..., "rad/s", "bandwidth", gt=0)
+    feedforward: bool = f(True, "1", "use the model's known forces")
+
+
+class DobSpec(Spec):
+    """Joint-level disturbance observer, eq. (7)."""
+
+    type: Literal["disturbance_observer"]
+    g: float = f(..., "rad/s", "bandwidth", gt=0)
+    feedforward: bool = f(True, "1", "use the model's known forces")
+
+
+EstimatorSpec = Annotated[
+    ExactSpec | NoEstimateSpec | EqControlSpec | TaskObserverSpec | DobSpec,
+    Field(discriminator="type"),
+]
+
+
+class NoSat(Spec):
+    type: Literal["none"]
+
+
+class NormSat(Spec):
+    type: Literal["norm"]
+    bound: float = f(..., "unit of the command", "norm bound, eq. (6)", gt=0)
+
+
+class ClipSat(Spec):
+    type: Literal["clip"]
+    lower: Vec = f(..., "unit of the command", "lower bounds")
+    upper: Vec = f(..., "unit of the command", "upper bounds")
+
+
+class EffortSat(Spec):
+    """Clip to the robot's URDF effort limits."""
+
+    type: Literal["effort"]
+
+
+SatSpec = Annotated[NoSat | NormSat | ClipSat | EffortSat, Field(discriminator="type")]
+
+
+class DirectActuation(Spec):
+    type: Literal["direct"]
+    saturation: SatSpec = Field(default_factory=lambda: NoSat(type="none"))
+
+
+class GainActuation(Spec):
+    type: Literal["gain"]
+    gain: Vec | Literal["plant"] = f("plant", "unit of tau per unit of u",
+                                     "input gain (plant: the plant's nominal gain)")
+    saturation: SatSpec = Field(default_factory=lambda: NoSat(type="none"))
+
+
+class ConstrainedActuationSpec(Spec):
+    """Only the actuated joints of a closed chain (physics notes E.4)."""
+
+    type: Literal["constrained"]
+    saturation: SatSpec = Field(default_factory=lambda: NoSat(type="none"))
+
+
+ActuationSpec = Annotated[
+    DirectActuation | GainActuation | ConstrainedActuationSpec, Field(discriminator="type")
+]
+
+
+class ModelSpec(Spec):
+    mass_scale: float = f(1.0, "1", "nominal inertia / true inertia", gt=0)
+    feedforward: Literal["full", "gravity", "none"] = f(
+        "full", "1", "rigid bodies: known forces fed forward")
+    stiffness_feedforward: bool = f(True, "1", "PZT: feed the nominal stiffness forward")
+
+
+class ControllerSpec(Spec):
+    model: ModelSpec = Field(default_factory=ModelSpec)
+    estimator: EstimatorSpec = Field(default_factory=lambda: EqControlSpec(
+        type="equivalent_control"))
+    actuation: ActuationSpec = Field(default_factory=lambda: DirectActuation(type="direct"))
+    position_signal: str = f("q", "1", "measured positions")
+    velocity_signal: str | None = f(None, "1", "measured velocity (none: differenced)")
+    command_names: list[str] | None = f(None, "1", "channel names of the commands")
+    torque_names: list[str] | None = f(None, "1", "channel names of the applied forces")
+    initial_force: Literal["hold", "zero"] | list[float] = f(
+        "hold", "N or N m", "force applied before t = 0 (hold: what holds the plant still)")
+    rank_tol: float = f(1e-8, "1", "rank-loss threshold (relative)", gt=0)
+    damping: float = f(1e-4, "1", "damping of a rank-deficient level (relative)", gt=0)
+
+
+class SensorSpec(Spec):
+    signal: str = f(..., "1", "true signal read (x, F_e, q, v ...)")
+    name: str | None = f(None, "1", "measurement name (default: the signal)")
+    period: float | None = f(None, "s", "sampling period (default: the control period)", gt=0)
+    quantization: float = f(0.0, "unit of the signal", "resolution", ge=0)
+    noise_std: float = f(0.0, "unit of the signal", "white-noise RMS", ge=0)
+    average: bool = f(False, "1", "average over the control period")
+    faults: list[tuple[float, float]] = f([], "s", "intervals [t0, t1) reading NaN")
+
+
+class TimingSpec(Spec):
+    control_period: float = f(..., "s", "control period T", gt=0)
+    substeps: int = f(10, "1", "RK4 steps per smallest sensor period", ge=1)
+    duration: float = f(..., "s", "simulated time", gt=0)
+    record: Literal["control", "integration"] = f("control", "1", "recording rate")
+
+
+class SimulationSpec(Spec):
+    backend: Literal["analytic", "mujoco"] = f("analytic", "1", "contact physics of robots")
+    engine: Literal["auto", "reference", "compiled"] = f("auto", "1", "1-DOF loop engine")
+    contact_frame: str | None = f(None, "1", "robot frame touching the table / read as p_ee")
+    baumgarte: float = f(50.0, "1/s", "closed chains: Baumgarte rate", ge=0)
+    projection: bool = f(False, "1", "closed chains: project positions after each step")
+
+
+class MetricDef(Spec):
+    """A metric computed from the trajectory: kind(channel(s)) over [t_from, t_to]."""
+
+    name: str = f(..., "1", "metric name")
+    kind: Literal["rms", "max_abs", "max", "min", "mean", "final", "transitions"] = f(
+        "rms", "1", "statistic")
+    channels: list[str] = f(..., "1", "channel(s); several: their Euclidean norm", min_length=1)
+    t_from: float = f(0.0, "s", "window start")
+    t_to: float = f(math.inf, "s", "window end")
+    unit: str = f("", "1", "unit of the result")
+    description: str = f("", "1", "meaning")
+
+
+class Experiment(Spec):
+    """A whole experiment (module docstring)."""
+
+    kind: Literal["experiment"] = "experiment"
+    name: str = f("experiment", "1", "name of the run")
+    description: str = f("", "1", "what it is")
+    seed: int = f(0, "1", "seed of the sensor noise")
+    plant: PlantSpec
+    environment: list[EnvSpec] = f([], "1", "contacts, tables, pushes")
+    sensors: list[SensorSpec] = f(..., "1", "what the controller measures", min_length=1)
+    timing: TimingSpec
+    controller: ControllerSpec = Field(default_factory=ControllerSpec)
+    levels: list[LevelSpec] = f(..., "1", "priority levels, highest first", min_length=1)
+    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
+    metrics: list[MetricDef] = f([], "1", "metrics computed from the trajectory")
+    preset: str | None = f(None, "1", "a built-in post-processing: its metrics and figures")
+    preset_options: dict[str, Any] = f({}, "1", "options of the preset")
