@@ -365,6 +365,12 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[st
     sensors = [Sensor(x.signal, name=x.name, period=x.period, quantization=x.quantization,
                       noise_std=x.noise_std, average=x.average, faults=tuple(x.faults))
                for x in exp.sensors]
+    measured = [x.label for x in sensors]
+    for field, sig in (("controller.position_signal", c.position_signal),
+                       ("controller.velocity_signal", c.velocity_signal)):
+        if sig is not None and sig not in measured:
+            raise ConfigError(f"{field} = '{sig}' is not measured by any sensor; measured: "
+                              f"{', '.join(measured)} (add a [[sensors]] table)")
     T = exp.timing.control_period
     periods = [x.period if x.period is not None else T for x in exp.sensors]
     h = min(periods) / exp.timing.substeps

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 Vec = float | list[float]
 
@@ -470,6 +470,11 @@ class ControllerSpec(Spec):
         "hold", "N or N m", "force applied before t = 0 (hold: what holds the plant still)")
     rank_tol: float = f(1e-8, "1", "rank-loss threshold (relative)", gt=0)
     damping: float = f(1e-4, "1", "damping of a rank-deficient level (relative)", gt=0)
+
+    @field_validator("velocity_signal")
+    @classmethod
+    def _none(cls, v: str | None) -> str | None:
+        return v or None  # TOML has no null: "" means none
 
 
 class SensorSpec(Spec):
