@@ -214,8 +214,8 @@ def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "--seeds" in capsys.readouterr().err
     assert main([*base, "--grid", "F_r=8", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
-    assert main(["sweep", "study.toml", "--out", str(out), "--grid", "F_r=8"]) == 2
-    assert "TOML scenario files: not available yet" in capsys.readouterr().err
+    assert main(["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--grid", "F_r=8"]) == 2
+    assert "study.toml" in capsys.readouterr().err
     assert not out.exists()  # nothing started
     with pytest.raises(ConfigError):
         resolve_scenario(tmp_path / "x.toml")
@@ -279,6 +279,22 @@ def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFi
     assert lim["samples_force_mode"] > 0 and lim["rms_force_error_limited"] < 0.1
     assert free["samples_force_mode"] == 0
     assert_allclose(free["max_F_e"], 17.0, rtol=0.01, atol=0)
+
+
+def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    example = Path(__file__).resolve().parents[1] / "examples" / "pzt_force_limit.toml"
+    if not example.is_file():
+        pytest.skip(f"{example} is not in this checkout")
+    rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.2",
+               "--set", "contact_time=0.05", "--workers", "1", "--out", str(tmp_path), "--quiet",
+               "--json"])  # the file's scenario object travels to a worker process
+    assert rc == 0, capsys.readouterr().err
+    df = pd.read_parquet(tmp_path / "results.parquet").set_index("F_r")
+    assert (df["status"] == "ok").all() and len(df) == 2
+    assert df.loc[11.5, "samples_force_mode"] > 0 and df.loc[22.5, "samples_force_mode"] == 0
+    assert_allclose(df.loc[22.5, "max_F_e"], 17.0, rtol=0.01, atol=0)  # k_e (x_r - x_e)
+    plan = json.loads((tmp_path / "sweep.json").read_text())
+    assert plan["scenario_ref"] == str(example)
 
 
 def _sweep_cmd(out: Path, duration: float) -> list[str]:

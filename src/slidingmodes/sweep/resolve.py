@@ -1,7 +1,8 @@
 """One place where a scenario reference (a built-in name or a scenario file) becomes a Scenario.
 
-Every lookup of the sweep and report code goes through :func:`resolve_scenario`, so that scenario
-files need one change here when their loader exists.
+Every lookup of the sweep and report code goes through :func:`resolve_scenario`: a path ending in
+``.toml`` is loaded by :func:`slidingmodes.experiment.files.load_scenario`, anything else is a
+built-in name.
 """
 
 from __future__ import annotations
