@@ -1,8 +1,11 @@
 """The command line: a thin layer over the scenario API.
 
     slidingmodes list                         the built-in scenarios
-    slidingmodes describe NAME                every parameter (unit, default, meaning) and channel
-    slidingmodes run [NAME] [--set P=V ...] [--out DIR] [--json]
+    slidingmodes describe NAME|FILE           every parameter (unit, default, meaning) and channel
+    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR] [--json]
+    slidingmodes export NAME [--out FILE]     a built-in as a TOML scenario file
+    slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
+    slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
 
 Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
 range: nothing has run), 1 for a failure during a run. Errors are one-line messages on stderr,
@@ -238,6 +241,8 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
     print_metrics(result)
     click.echo(f"wall time: {result.wall_time:.2f} s")
     click.echo(f"run folder: {outdir}")
+    if "report" in paths:
+        click.echo(f"report: {paths['report']}")
     for role, p in paths.items():
         if role.startswith("figure"):
             click.echo(f"figure: {p}")

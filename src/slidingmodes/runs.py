@@ -54,6 +54,20 @@ def new_run_dir(base: Path, scenario: str) -> Path:
     return d
 
 
+def _animation(result: RunResult, outdir: Path, spec: dict[str, Any]) -> Path | None:
+    """A short MuJoCo replay of a multibody run (``result.extra["animation"]``: robot and
+    optionally table_point / table_normal)."""
+    from .analysis.animation import write_animation
+    from .environment.frame_contact import Table
+
+    tp = spec.get("table_point")
+    table = None
+    if tp is not None:  # the stiffness only matters for simulation, not for drawing
+        table = Table(tp, spec.get("table_normal", (0.0, 0.0, 1.0)), stiffness=1.0)
+    return write_animation(result.trajectory, outdir, robot=str(spec.get("robot", "panda")),
+                           table=table)
+
+
 def write_run(
     scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True,
     trajectory: bool = True, report: bool = True,
@@ -69,6 +83,7 @@ def write_run(
     paths["metrics"] = m
     info = {
         "scenario": result.scenario,
+        "source": getattr(scenario, "source", None),
         "params": _jsonable(result.params.model_dump()),
         "param_units": {r["name"]: r["unit"] for r in scenario.describe()},
         "metric_specs": {
@@ -95,6 +110,11 @@ def write_run(
     if figures:
         for i, f in enumerate(scenario.figures(result, outdir)):
             paths[f"figure{i}"] = f
+        anim = result.extra.get("animation")
+        if isinstance(anim, dict):
+            a = _animation(result, outdir, anim)
+            if a is not None:
+                paths["animation"] = a
     if report:
         from .analysis.report import write_report
 

@@ -198,6 +198,9 @@ def _scenario_of(folder: RunFolder) -> Any:
     from ..sweep.resolve import resolve_scenario
 
     try:
+        source = folder.info.get("source")
+        if isinstance(source, str) and Path(source).is_file():
+            return resolve_scenario(source)
         return resolve_scenario(folder.scenario)
     except Exception:  # a broken scenario module must not prevent the report
         return None

@@ -189,6 +189,8 @@ class ExperimentScenario(Scenario):
         self.where = where
         self.base_dir = base_dir
         self.raw = raw
+        #: the file a user scenario came from (None for a built-in), kept in run.json
+        self.source: str | None = None
         self.template = {k: v for k, v in raw.items() if k not in ("parameters", "__text__")}
         self.Params = params_model(table, where)  # type: ignore[misc]
         defaults = self.Params().model_dump()
@@ -240,6 +242,15 @@ class ExperimentScenario(Scenario):
                                              f"{', '.join(d.channels)}") for d in exp.metrics})
         res = RunResult(self.name, p, traj, metrics, specs)
         res.extra["experiment"] = exp.name
+        from . import schema as sch
+
+        if isinstance(exp.plant, sch.RobotPlant) and exp.plant.name == "panda" and "q_6" in traj:
+            anim: dict[str, Any] = {"robot": "panda"}
+            tables = [e for e in exp.environment if isinstance(e, sch.TableSpec)]
+            if tables:
+                anim["table_point"] = list(tables[0].point)
+                anim["table_normal"] = list(tables[0].normal)
+            res.extra["animation"] = anim
         return res
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
@@ -283,6 +294,7 @@ class StudyScenario(Scenario):
         self.name = self.base.name  # type: ignore[misc]
         self.summary = self.base.summary  # type: ignore[misc]
         self.raw = raw
+        self.source: str | None = None
 
     def parameters(self, overrides: Any = None) -> ScenarioParams:
         return self.base.parameters({**self.defaults, **dict(overrides or {})})
@@ -311,16 +323,19 @@ def load_scenario(path: str | Path) -> Scenario:
     kind = raw.get("kind", "experiment")
     where = str(p)
     try:
+        sc: ExperimentScenario | StudyScenario
         if kind == "study":
-            return StudyScenario(raw, where=where)
-        if kind == "experiment":
-            return ExperimentScenario({k: v for k, v in raw.items()}, where=where,
-                                      base_dir=p.resolve().parent)
+            sc = StudyScenario(raw, where=where)
+        elif kind == "experiment":
+            sc = ExperimentScenario(dict(raw), where=where, base_dir=p.resolve().parent)
+        else:
+            raise ConfigError(f"{where}: kind = '{kind}' is not 'experiment' or 'study'")
+        sc.source = str(p.resolve())
+        return sc
     except SlidingModesError as exc:
         if isinstance(exc, ConfigError) and str(exc).startswith(where):
             raise
         raise ConfigError(f"{where}: {exc}") from None
-    raise ConfigError(f"{where}: kind = '{kind}' is not 'experiment' or 'study'")
 
 
 def packaged_file(name: str) -> Path:
