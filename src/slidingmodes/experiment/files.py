@@ -125,6 +125,15 @@ def _tag(model: type[BaseModel]) -> Any:
     return args if args else None
 
 
+_BRANCHES = ("float", "int", "str", "bool", "list", "dict", "tuple", "none", "literal")
+
+
+def _is_branch_name(key: str) -> bool:
+    """True for pydantic's names of union branches in error locations (float, list[float] ...)."""
+    k = key.lower()
+    return "[" in k or "(" in k or k in _BRANCHES or k.startswith("function-")
+
+
 def describe_location(loc: tuple[Any, ...], root: type[BaseModel] = Experiment) -> tuple[str, str]:
     """(dotted path, unit) of a pydantic error location in the experiment schema."""
     path = ""
@@ -139,7 +148,9 @@ def describe_location(loc: tuple[Any, ...], root: type[BaseModel] = Experiment) 
             tagged = [m for m in models if _tag(m) and key in _tag(m)]
             if tagged:
                 models = tagged
-            continue  # a union branch name (float, list[float] ...)
+            elif not _is_branch_name(str(key)):
+                path = f"{path}.{key}" if path else str(key)  # e.g. an unknown key
+            continue
         m = match[0]
         info = m.model_fields[key]
         path = f"{path}.{key}" if path else str(key)
@@ -331,6 +342,7 @@ def load_scenario(path: str | Path) -> Scenario:
         else:
             raise ConfigError(f"{where}: kind = '{kind}' is not 'experiment' or 'study'")
         sc.source = str(p.resolve())
+        sc.parameters({})  # build once: robots, frames and files are checked at load time
         return sc
     except SlidingModesError as exc:
         if isinstance(exc, ConfigError) and str(exc).startswith(where):
