@@ -121,7 +121,7 @@ def test_cli_describe_lists_units(capsys):
     ("B_h=0", "B_h"),
     ("delay=0.0015", "delay"),
     ("D_x=300", "D_x"),
-    ("M_v=0.2", "M_v"),
+    ("M_v=0.3", "M_v"),  # = the master mass: marginal, refused
     ("manifold=printed", "manifold"),
 ])
 def test_bad_inputs_fail_before_running(setting, field, capsys):

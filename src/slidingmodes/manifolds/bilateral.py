@@ -34,7 +34,10 @@ Design rules (physics notes D.2), checked before a run by :func:`check_design`:
   positions, eq. (8) on a mode with slope C and gain D is stable only for D below a bound that
   :func:`sampled_loop_radius` / :func:`max_stable_gain` compute exactly (about D T < 0.63 for
   C T = 0.02 without averaging, physics notes B.2);
-* M_v >= the nominal master mass (M_v = 0.2 kg with a 0.3 kg master is unstable);
+* M_v > the nominal master mass (M_v = 0.2 kg with a 0.3 kg master is unstable, 0.3 kg
+  marginal: measured 2.5 um RMS e_x in free motion against 0.09 um at 1 kg);
+* a nominal mass above the true one shrinks the stable range further (with the defaults, a
+  ratio above 1.08 destabilizes the position loop): a :class:`DesignRuleWarning`;
 * B_v + B_h > (C_h + beta k_e / alpha) tau_delay, tau_delay ~ 1.5 T (+ the link round trip):
   a margin, not a hard bound; violated, it is a :class:`DesignRuleWarning` (the delay sweep
   runs such cases on purpose).
@@ -410,10 +413,11 @@ def bilateral_pair(
 
 # ---------------------------------------------------------------------------------------------
 # design rules
-def _loop_matrix(C: float, D: float, T: float, n_avg: int) -> FloatArray:
+def _loop_matrix(C: float, D: float, T: float, n_avg: int, r: float = 1.0) -> FloatArray:
     """The sampled modal loop of eq. (8), velocity from differences of averaged positions.
 
-    A mode zeta'' = a (a held over each period, exact model). The controller reads the mean of
+    A mode zeta'' = r a (a held over each period; r = nominal / true mass, 1 for an exact
+    model: the actuator applies m_hat a). The controller reads the mean of
     n_avg samples at t_{k-1} + j T / n_avg (j = 1..n_avg), differences it for the velocity,
     forms sigma_k = C zbar_k + v_k and applies a_k = a_{k-1} - (sigma_k - sigma_{k-1})/T -
     D sigma_k. State [zeta, zeta', zbar, sigma, a] after step k (C > 0); for C = 0 the absolute
@@ -423,9 +427,9 @@ def _loop_matrix(C: float, D: float, T: float, n_avg: int) -> FloatArray:
     t1 = float(np.mean(tau))
     t2 = float(np.mean(tau * tau)) / 2.0
     # zeta+, zeta'+ and zbar+ as rows over [zeta, zeta', zbar, sigma, a]
-    z_n = np.array([1.0, T, 0.0, 0.0, T * T / 2.0])
-    zd_n = np.array([0.0, 1.0, 0.0, 0.0, T])
-    zb_n = np.array([1.0, t1, 0.0, 0.0, t2])
+    z_n = np.array([1.0, T, 0.0, 0.0, r * T * T / 2.0])
+    zd_n = np.array([0.0, 1.0, 0.0, 0.0, r * T])
+    zb_n = np.array([1.0, t1, 0.0, 0.0, r * t2])
     v_n = (zb_n - np.array([0.0, 0.0, 1.0, 0.0, 0.0])) / T
     s_n = C * zb_n + v_n
     a_n = np.array([0, 0, 0, 0, 1.0]) - (s_n - np.array([0, 0, 0, 1.0, 0])) / T - D * s_n
@@ -439,17 +443,37 @@ def _loop_matrix(C: float, D: float, T: float, n_avg: int) -> FloatArray:
     return np.asarray(S @ Phi @ Sinv, dtype=float)
 
 
-def sampled_loop_radius(C: float, D: float, T: float, n_avg: int = 1) -> float:
+def sampled_loop_radius(C: float, D: float, T: float, n_avg: int = 1,
+                        mass_ratio: float = 1.0) -> float:
     """Spectral radius of the sampled modal loop (see :func:`_loop_matrix`); < 1 is stable.
 
     Args:
         C: manifold slope [1/s] >= 0 (0 for the force mode, whose sigma is a velocity).
         D: reaching-law gain [1/s] > 0. T: control period [s] > 0.
         n_avg: sensor samples averaged per control period (1: the sample at t_k).
+        mass_ratio: nominal / true mass of the mode [1] (model error; 1: exact).
     """
     if n_avg < 1:
         raise ParameterError("n_avg", n_avg, "n_avg >= 1 samples per control period")
-    return float(np.max(np.abs(np.linalg.eigvals(_loop_matrix(C, D, T, n_avg)))))
+    M = _loop_matrix(C, D, T, n_avg, mass_ratio)
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def max_stable_mass_ratio(C: float, D: float, T: float, n_avg: int = 1) -> float:
+    """The largest nominal / true mass ratio above 1 with a stable sampled loop (bisection;
+    0 if even the exact model is unstable)."""
+    lo, hi = 1.0, 10.0
+    if sampled_loop_radius(C, D, T, n_avg, lo) >= 1.0:
+        return 0.0
+    if sampled_loop_radius(C, D, T, n_avg, hi) < 1.0:
+        return hi
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if sampled_loop_radius(C, D, T, n_avg, mid) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def max_stable_gain(C: float, T: float, n_avg: int = 1) -> float:
@@ -482,12 +506,15 @@ def check_design(
     alpha: float,
     beta: float,
     link_delay: float = 0.0,
+    mass_ratio: float = 1.0,
 ) -> dict[str, float]:
     """Check the design rules of the module docstring before a run.
 
     Raises :class:`ParameterError` for an unstable sampled loop (D_x or D_F) and for
-    M_v < m_m_nominal; warns (:class:`DesignRuleWarning`) when the damping margin
-    B_v + B_h > (C_h + beta k_e/alpha)(1.5 T + 2 link_delay) is not met. Returns the margins.
+    M_v <= m_m_nominal; warns (:class:`DesignRuleWarning`) when the damping margin
+    B_v + B_h > (C_h + beta k_e/alpha)(1.5 T + 2 link_delay) is not met, and when the
+    model's mass error (``mass_ratio`` = nominal / true, the largest over the devices) makes a
+    sampled loop unstable. Returns the margins.
     """
     out: dict[str, float] = {}
     for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
@@ -499,10 +526,21 @@ def check_design(
                 name, D, f"{name} < {dmax:.4g} 1/s: the sampled loop (T = {T:g} s, velocity from "
                 f"differences of {n_avg}-sample averages) has spectral radius {rho:.3f} >= 1",
                 hint="physics notes D.2 recommend D T ~ 0.1")
-    if M_v < m_m_nominal:
+    if mass_ratio != 1.0:
+        for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
+            rho = sampled_loop_radius(C, D, T, n_avg, mass_ratio)
+            out[f"radius_{name}_mass_error"] = rho
+            if rho >= 1.0:
+                rmax = max_stable_mass_ratio(C, D, T, n_avg)
+                warnings.warn(
+                    f"a nominal / true mass ratio of {mass_ratio:g} makes the sampled {name} loop "
+                    f"unstable (spectral radius {rho:.3f}; stable below {rmax:.3g}): expect a "
+                    "limit cycle held by the actuator bounds", DesignRuleWarning, stacklevel=2)
+    if M_v <= m_m_nominal:
         raise ParameterError(
-            "M_v", M_v, f"M_v >= the nominal master mass {m_m_nominal:g} kg (a lighter virtual "
-            "tool needs positive force feedback through the sampling delay: unstable)")
+            "M_v", M_v, f"M_v > the nominal master mass {m_m_nominal:.4g} kg (a virtual tool "
+            "lighter than the master needs positive force feedback through the sampling delay: "
+            "unstable; equal to it, marginal)")
     tau_delay = 1.5 * T + 2.0 * link_delay
     need = (C_h + beta * k_e / alpha) * tau_delay
     out["damping_margin"] = (B_v + B_h) / need if need > 0 else math.inf

@@ -66,7 +66,7 @@ class Bilateral1DofParams(TeleopParams):
         # the link and the sampled gains
         bilateral_pair(self.alpha, self.beta, gamma=self.gamma_value, C_x=self.C_x, M_v=self.M_v,
                        B_v=self.B_v, manifold=self.manifold, C_m=self.C_m, Q_m=self.Q_m)
-        self.common_checks(self.k_e)
+        self.axis_checks(self.k_e)
         return self
 
 

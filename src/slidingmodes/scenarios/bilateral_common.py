@@ -51,7 +51,7 @@ class TeleopBase(ScenarioParams):
                        "damped pole of the sampled force loop is real; notes D.3 use 100, whose "
                        "157 Hz pole the 0.5 nm slave encoder excites)", gt=0)
     M_v: float = param(1.0, "kg", "virtual tool mass M_v = (1 + gamma/alpha)/K_F "
-                       "(>= nominal master mass)", gt=0)
+                       "(> nominal master mass)", gt=0)
     B_v: float = param(100.0, "N s/m", "virtual tool damping B_v", ge=0)
     coulomb_speed: float = param(1e-4, "m/s", "tanh smoothing speed v_s of Coulomb friction", gt=0)
     slave_mass_scale: float = param(1.0, "1", "nominal / true slave mass (model error)", gt=0)
@@ -85,7 +85,8 @@ class TeleopBase(ScenarioParams):
     def gamma_value(self) -> float:
         return self.alpha if self.gamma is None else float(self.gamma)
 
-    def common_checks(self, k_e_felt: float, m_m_nominal: float) -> None:
+    def common_checks(self, k_e_felt: float, m_m_nominal: float,
+                      master_mass_scale: float = 1.0) -> None:
         """Timing, link and the design rules (physics notes D.2), before anything runs.
 
         Args:
@@ -101,7 +102,8 @@ class TeleopBase(ScenarioParams):
                      D_x=self.D_x, D_F=self.D_F, M_v=self.M_v,
                      m_m_nominal=m_m_nominal, B_v=self.B_v,
                      B_h=self.B_h, C_h=self.C_h, k_e=k_e_felt, alpha=self.alpha, beta=self.beta,
-                     link_delay=self.delay)
+                     link_delay=self.delay,
+                     mass_ratio=max(master_mass_scale, self.slave_mass_scale))
 
 
 class TeleopParams(TeleopBase):
@@ -116,9 +118,10 @@ class TeleopParams(TeleopBase):
     master_resolution: float = param(0.0, "m", "master encoder step at the handle (0: ideal; "
                                      "e.g. 10e-6)", ge=0)
 
-    def common_checks(self, k_e_felt: float, m_m_nominal: float | None = None) -> None:
-        super().common_checks(k_e_felt, self.master_mass * self.master_mass_scale
-                              if m_m_nominal is None else m_m_nominal)
+    def axis_checks(self, k_e_felt: float) -> None:
+        """:meth:`common_checks` with the 1-DOF master's nominal mass and mass error."""
+        self.common_checks(k_e_felt, self.master_mass * self.master_mass_scale,
+                           self.master_mass_scale)
 
 
 def slave_stage(p: TeleopBase) -> dict[str, float]:

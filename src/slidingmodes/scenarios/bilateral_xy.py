@@ -13,7 +13,7 @@ q = [q_1, e_1, q_2, e_2, x_s, y_s]. Its model is the five-bar's constrained mode
 (P = N_phi M^-1, eq. (16)) next to the stages' masses, so the hierarchy's (J P J^T) f = target
 uses the handle's true operational-space inertia: no scalar nominal master mass is needed (the
 prototype of physics notes D.5 used one, m_hat <= lambda_min(Lambda)). The design rule
-M_v >= master inertia becomes M_v >= the largest eigenvalue of Lambda along the circle
+M_v > master inertia becomes M_v > the largest eigenvalue of Lambda along the circle
 (0.35 kg; M_v = 0.3 kg diverges, measured), checked before the run. The joint torques follow
 from tau = J^T f through the passive-joint actuation, tau_a = J_r^T F (physics notes E.4).
 
@@ -96,7 +96,7 @@ class BilateralXYParams(TeleopBase):
         modal_matrix(self.alpha, self.gamma_value)
         # M_v must exceed the heaviest handle inertia met along the operator's circle
         lam = handle_inertia_range(self.master_mass_scale, self.radius)
-        self.common_checks(self.k_e, lam[1])
+        self.common_checks(self.k_e, lam[1], self.master_mass_scale)
         if self.master_encoder_counts and self.master_reduction < 10.0:
             warnings.warn(
                 f"master_reduction = {self.master_reduction:g} with a "

@@ -87,7 +87,7 @@ class MultilateralParams(TeleopParams):
             coupled_manifolds(top, self.alpha, self.beta, gamma=self.gamma_value, C_x=self.C_x,
                               M_v=self.M_v, B_v=self.B_v)
         k_felt = max(self.k_e_1, self.k_e_1 + self.k_e_2 if "dual-slave" in self.kinds else 0.0)
-        self.common_checks(k_felt)
+        self.axis_checks(k_felt)
         return self
 
     @property
