@@ -191,7 +191,6 @@ class BilateralDelay(Scenario):
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         plt = pyplot()
         m = result.metrics
-        p: Any = result.params
         d_ms = np.asarray(m["delays"]) * 1e3
         x = np.where(d_ms > 0, d_ms, np.nan)
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5))
@@ -218,13 +217,18 @@ class BilateralDelay(Scenario):
         a1.legend(fontsize=7)
         tr = result.trajectory
         t = tr["t"]
-        for d in m["delays"]:
+        # one second in the middle of the contact, the delays that are not fully unstable,
+        # largest first so that the small errors stay visible
+        c = np.flatnonzero(tr["F_e"] > 0)
+        mid = t[c[c.size // 2]] if c.size else 0.5 * t[-1]
+        win = (t >= mid - 0.5) & (t < mid + 0.5)
+        shown = [(d, st) for d, st in zip(m["delays"], m["status"]) if st != "unstable"]
+        for d, st in reversed(shown):
             tag = f"{d * 1e3:g}ms"
-            a2.plot(t, tr[f"e_F_delay_{tag}"], lw=0.8, label=f"d = {tag}")
-        a2.set_ylim(-5, 5)
+            a2.plot(t[win], tr[f"e_F_delay_{tag}"][win], lw=0.9, label=f"d = {tag} ({st})")
         a2.set_xlabel("time [s]")
-        a2.set_ylabel(r"$e_F = F_h - \beta F_e$ [N] (clipped at ±5 N)")
-        a2.set_title(f"force error at each delay (wall k_e = {p.k_e:g} N/m)")
-        a2.legend(fontsize=7, ncol=2)
+        a2.set_ylabel(r"$e_F = F_h - \beta F_e$ [N]")
+        a2.set_title("force error in contact (1 s around mid-contact; unstable delays omitted)")
+        a2.legend(fontsize=7)
         fig.tight_layout()
         return [save(fig, outdir / "bilateral_delay.png")]
