@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ValidationError
 
 from ..control.actuation import Actuation
 from ..control.actuation import DirectActuation as DirectAct
@@ -47,19 +48,36 @@ from ..sim.trajectory import Trajectory
 from . import schema as s
 
 
-def reference(spec: Any) -> Reference:
+def reference(spec: Any, offset: np.ndarray | None = None, *, where: str = "reference"
+              ) -> Reference:
+    """The reference of ``spec``, plus ``offset`` (its dim,) when given (``reference_origin =
+    "initial"``). The offset is folded into the parameters of the reference (a constant's value,
+    a sinusoid's offset, a circle's centre, a ramp's ends, waypoints; the first term of a sum),
+    so the values are exactly those of the same reference written with absolute numbers."""
+
+    def sh(v: Any) -> Any:
+        if offset is None:
+            return v
+        a = np.asarray(v, dtype=float)
+        if a.ndim > 0 and a.shape[-1] not in (1, offset.size):
+            raise ConfigError(f"{where}: {a.shape[-1]} components, but the task has "
+                              f"{offset.size} (reference_origin = 'initial' adds x(q_0))")
+        return a + offset
+
     if isinstance(spec, s.ConstantRef):
-        return Constant(spec.value)
+        return Constant(sh(spec.value))
     if isinstance(spec, s.SinusoidRef):
-        return Sinusoid(spec.offset, spec.amplitude, spec.omega, spec.phase)
+        return Sinusoid(sh(spec.offset), spec.amplitude, spec.omega, spec.phase)
     if isinstance(spec, s.CircleRef):
-        return Circle(spec.center, spec.radius, spec.omega, phase=spec.phase, u=spec.u, w=spec.w)
+        return Circle(sh(spec.center), spec.radius, spec.omega, phase=spec.phase, u=spec.u,
+                      w=spec.w)
     if isinstance(spec, s.WaypointsRef):
-        return Waypoints(spec.times, spec.points)
+        return Waypoints(spec.times, sh(spec.points))
     if isinstance(spec, s.RampRef):
-        return Ramp(spec.start, spec.end, spec.t0, spec.duration)
+        return Ramp(sh(spec.start), sh(spec.end), spec.t0, spec.duration)
     if isinstance(spec, s.SumRef):
-        return SumReference(tuple(reference(p) for p in spec.parts))
+        return SumReference(tuple(reference(p, offset if i == 0 else None, where=where)
+                                  for i, p in enumerate(spec.parts)))
     raise ConfigError(f"unknown reference {spec!r}")  # pragma: no cover - schema-checked
 
 
@@ -121,7 +139,32 @@ def _is_one_dof(exp: s.Experiment) -> bool:
     return isinstance(exp.plant, (s.AxisPlant, s.PiezoPlant))
 
 
-def task(spec: Any, mdl: Any, nv: int, one_dof: bool) -> TaskMap:
+class InitialState:
+    """Where the plant starts: frame poses (true kinematics) and task values (the controller's
+    model) at its initial configuration q_0 -- what ``"initial"`` means in a file."""
+
+    def __init__(self, pl: Any, mdl: Any, period: float) -> None:
+        self.plant, self.model, self.period = pl, mdl, period
+        self.q0, self.v0, _ = pl.initial_state()
+
+    def frame_position(self, frame: str) -> np.ndarray:
+        """The frame's origin at q_0 [m], world axes, (3,)."""
+        return np.asarray(self.plant.frame_position(self.q0, self.plant.frame_id(frame)))
+
+    def frame_rotation(self, frame: str) -> np.ndarray:
+        """The frame's rotation at q_0 (world <- frame), (3, 3)."""
+        return np.asarray(self.plant.frame_rotation(self.q0, self.plant.frame_id(frame)))
+
+    def task_value(self, tk: TaskMap) -> np.ndarray:
+        """x(q_0) of a task map, (dim,), from the controller's model."""
+        from ..manifolds.base import Context
+
+        ms = self.model.evaluate(self.q0, self.v0)
+        ctx = Context(0.0, self.period, self.q0, self.v0, {}, ms)
+        return np.array(tk.compute(ctx).x, dtype=float)
+
+
+def task(spec: Any, mdl: Any, nv: int, one_dof: bool, start: InitialState) -> TaskMap:
     if isinstance(spec, s.JointTaskSpec):
         idx = list(range(nv)) if spec.indices == "all" else spec.indices
         unit = spec.unit or ("m" if one_dof else "rad")
@@ -136,15 +179,16 @@ def task(spec: Any, mdl: Any, nv: int, one_dof: bool) -> TaskMap:
     if isinstance(spec, s.FrameOrientationSpec):
         from ..manifolds.frame import FrameOrientation
 
-        return FrameOrientation(mdl, spec.frame, base_rotation=spec.base_rotation)
+        return FrameOrientation(mdl, spec.frame, base_rotation=_rotation(spec, start))
     if isinstance(spec, s.FramePoseSpec):
         from ..manifolds.frame import FramePose
 
-        return FramePose(mdl, spec.frame, base_rotation=spec.base_rotation)
+        return FramePose(mdl, spec.frame, base_rotation=_rotation(spec, start))
     if isinstance(spec, s.PointOnPlaneSpec):
         from ..manifolds.virtual_constraint import PointOnPlane
 
-        return PointOnPlane(mdl, spec.frame, point=spec.point, normal=spec.normal)
+        point = (start.frame_position(spec.frame) if spec.point == "initial" else spec.point)
+        return PointOnPlane(mdl, spec.frame, point=point, normal=spec.normal)
     if isinstance(spec, s.FrameDistanceSpec):
         from ..manifolds.virtual_constraint import FrameDistance
 
@@ -160,16 +204,30 @@ def task(spec: Any, mdl: Any, nv: int, one_dof: bool) -> TaskMap:
     raise ConfigError(f"unknown task {spec!r}")  # pragma: no cover - schema-checked
 
 
-def objective(spec: Any, mdl: Any, nv: int, one_dof: bool) -> Manifold:
-    tk = task(spec.task, mdl, nv, one_dof)
+def _rotation(spec: Any, start: InitialState) -> Any:
+    if spec.base_rotation == "initial":
+        return start.frame_rotation(spec.frame)
+    return spec.base_rotation
+
+
+def objective(spec: Any, mdl: Any, nv: int, one_dof: bool, start: InitialState,
+              where: str = "objective") -> Manifold:
+    tk = task(spec.task, mdl, nv, one_dof, start)
+    offset = None
+    if getattr(spec, "reference_origin", "absolute") == "initial":
+        offset = start.task_value(tk)
+
+    def reference_of(r: Any) -> Reference:
+        return reference(r, offset, where=f"{where}.reference")
+
     if isinstance(spec, s.TrackingSpec):
-        return TrackingManifold(tk, reference(spec.reference), spec.G,
+        return TrackingManifold(tk, reference_of(spec.reference), spec.G,
                                 error_rate=spec.error_rate, name=spec.name)
     if isinstance(spec, s.VirtualConstraintSpec):
         return TrackingManifold(tk, Constant(np.zeros(tk.dim)), spec.G,
                                 error_rate=spec.error_rate, name=spec.name)
     if isinstance(spec, s.ForceLimitedSpec):
-        return ForceLimitedTracking(tk, reference(spec.reference), spec.G,
+        return ForceLimitedTracking(tk, reference_of(spec.reference), spec.G,
                                     force_signal=spec.force_signal, F_r=spec.F_r,
                                     eta_F=spec.eta_F, D_F=spec.D_F, delta_x=spec.delta_x,
                                     error_rate=spec.error_rate, name=spec.name)
@@ -187,7 +245,7 @@ def objective(spec: Any, mdl: Any, nv: int, one_dof: bool) -> Manifold:
             fr = reference(fr)
         common: dict[str, Any] = {"force_signal": spec.force_signal, "force_map": spec.force_map,
                                   "error_rate": spec.error_rate, "name": spec.name}
-        ref = reference(spec.reference)
+        ref = reference_of(spec.reference)
         if spec.type == "compliance":
             if spec.compliance is None:
                 raise ConfigError(f"objective '{spec.name}': compliance needs 'compliance'")
@@ -225,6 +283,8 @@ def law(spec: Any) -> ReachingLaw:
 
 
 def estimator(spec: Any) -> Estimator:
+    if isinstance(spec, s.SelectEstimatorSpec):
+        return estimator(spec.options[spec.choice])
     if isinstance(spec, s.ExactSpec):
         return ExactModel()
     if isinstance(spec, s.NoEstimateSpec):
@@ -240,6 +300,8 @@ def estimator(spec: Any) -> Estimator:
 
 
 def saturation(spec: Any, pl: Any) -> Saturation:
+    if isinstance(spec, s.SelectSatSpec):
+        return saturation(spec.options[spec.choice], pl)
     if isinstance(spec, s.NoSat):
         return NoSaturation()
     if isinstance(spec, s.NormSat):
@@ -247,9 +309,9 @@ def saturation(spec: Any, pl: Any) -> Saturation:
     if isinstance(spec, s.ClipSat):
         return ClipSaturation(spec.lower, spec.upper)
     if isinstance(spec, s.EffortSat):
-        lim = getattr(pl, "effort_limit", None)
+        lim = getattr(pl, "tau_max", None)  # a closed chain's motor bound (its URDF has none)
         if lim is None:
-            lim = getattr(pl, "tau_max", None)
+            lim = getattr(pl, "effort_limit", None)
         if lim is None:
             raise ConfigError("controller.actuation.saturation: 'effort' needs a robot plant "
                               "with effort limits")
@@ -280,11 +342,32 @@ def actuation(spec: Any, pl: Any, mdl: Any) -> Actuation:
     raise ConfigError(f"unknown actuation {spec!r}")  # pragma: no cover - schema-checked
 
 
-def world(exp: s.Experiment, pl: Any, h: float, tau_hold: np.ndarray) -> Any:
+def table(exp: s.Experiment, start: InitialState) -> Any:
+    """The experiment's :class:`~slidingmodes.environment.frame_contact.Table`, or None; a point
+    given relative to the contact frame is made absolute here."""
+    from ..environment.frame_contact import Table
+
+    tables = [e for e in exp.environment if isinstance(e, s.TableSpec)]
+    if not tables:
+        return None
+    tb = tables[0]
+    point = np.asarray(tb.point, dtype=float)
+    if tb.origin == "contact_frame":
+        frame = exp.simulation.contact_frame
+        if frame is None:
+            raise ConfigError("environment: a table with origin = 'contact_frame' needs "
+                              "simulation.contact_frame")
+        point = point + start.frame_position(frame)
+    return Table(point, tb.normal, stiffness=tb.stiffness, damping=tb.damping,
+                 tangential_damping=tb.tangential_damping, friction=tb.friction)
+
+
+def world(exp: s.Experiment, pl: Any, h: float, tau_hold: np.ndarray, tb: Any = None) -> Any:
+    """The simulated world; ``tb``: the table of :func:`table` (robots)."""
     env = exp.environment
     springs = [e for e in env if isinstance(e, s.SpringContact)]
     tables = [e for e in env if isinstance(e, s.TableSpec)]
-    pushes = [e for e in env if isinstance(e, s.PushSpec)]
+    pushes = [e for e in env if isinstance(e, s.PushSpec) and any(x != 0.0 for x in e.force)]
     if _is_one_dof(exp):
         from ..sim.world import OneDofWorld
 
@@ -304,19 +387,14 @@ def world(exp: s.Experiment, pl: Any, h: float, tau_hold: np.ndarray) -> Any:
         if tables or pushes:
             raise ConfigError("environment: the five-bar world has no table or push")
         return ConstrainedWorld(pl, baumgarte=exp.simulation.baumgarte,
-                                projection=exp.simulation.projection)
-    from ..environment.frame_contact import Table
-
+                                projection=exp.simulation.projection,
+                                projection_tol=exp.simulation.projection_tol)
     if len(tables) > 1 or len(pushes) > 1:
         raise ConfigError("environment: at most one table and one push")
     frame = exp.simulation.contact_frame
     if frame is None:
         raise ConfigError("simulation.contact_frame: name the robot frame that touches the "
                           "table and is reported as p_ee (e.g. 'panda_hand_tcp')")
-    tb = tables[0] if tables else None
-    table = (Table(tb.point, tb.normal, stiffness=tb.stiffness, damping=tb.damping,
-                   tangential_damping=tb.tangential_damping, friction=tb.friction)
-             if tb else None)
     push: Any = None
     if pushes:
         from ..sim.multibody_world import Push
@@ -330,11 +408,11 @@ def world(exp: s.Experiment, pl: Any, h: float, tau_hold: np.ndarray) -> Any:
         except ImportError as exc:
             raise ModelError(f"simulation.backend 'mujoco' is not available ({exc}); install "
                              "slidingmodes[mujoco] or use backend = 'analytic'") from exc
-        return MujocoPandaWorld(pl, table, contact_frame=frame, timestep=h,
+        return MujocoPandaWorld(pl, tb, contact_frame=frame, timestep=h,
                                 initial_command=tau_hold, push=push)
     from ..sim.multibody_world import MultibodyWorld
 
-    return MultibodyWorld(pl, table, contact_frame=frame, push=push)
+    return MultibodyWorld(pl, tb, contact_frame=frame, push=push)
 
 
 def hold_force(pl: Any) -> np.ndarray:
@@ -343,15 +421,94 @@ def hold_force(pl: Any) -> np.ndarray:
     return np.asarray(pl.bias(q0, v0, z0, 0.0), dtype=float)
 
 
+def check_parameters(exp: s.Experiment) -> None:
+    """The file's ``[[checks]]``: a false condition is a ParameterError naming its parameter."""
+    for chk in exp.checks:
+        if not chk.condition:
+            raise ParameterError(chk.parameter, chk.value, chk.allowed)
+
+
+#: smallest singular value [m/rad] of the five-bar's J_r allowed along a handle reference
+FIVE_BAR_MIN_SINGULAR = 0.02
+
+
+def check_five_bar_workspace(pl: Any, ref: Reference, duration: float, where: str) -> None:
+    """A five-bar handle reference must stay in the workspace of the home assembly mode, away
+    from singular postures (J_r's smallest singular value >= FIVE_BAR_MIN_SINGULAR). A circle is
+    checked all round (73 points), any other reference at 201 instants of [0, duration]."""
+    if isinstance(ref, Circle):
+        field = f"{where}.radius"
+        given: Any = ref.radius
+        th = np.linspace(0.0, 2.0 * math.pi, 73)
+        pts = ref.center + ref.radius * np.column_stack([np.cos(th), np.sin(th)])
+    else:
+        field, given = where, "the reference"
+        pts = ref.sample(np.linspace(0.0, duration, 201))
+    for P in pts:
+        try:
+            q = pl.closed_configuration(pl.inverse_kinematics(P))
+            smin = float(np.linalg.svd(pl.handle_jacobian(q), compute_uv=False)[-1])
+            P_fk = pl.handle_position(q[list(pl.actuated)])
+        except ModelError as exc:
+            raise ParameterError(field, given, "a handle path inside the five-bar's workspace "
+                                 f"[m] ({exc})") from None
+        if not np.allclose(P_fk, P, rtol=0.0, atol=1e-9):
+            raise ParameterError(field, given, "a handle path inside the home assembly mode [m] "
+                                 f"(the upper-elbow closure does not reach P = "
+                                 f"{P.round(4).tolist()} m)")
+        if smin < FIVE_BAR_MIN_SINGULAR:
+            raise ParameterError(field, given, "a handle path away from singular postures [m] "
+                                 f"(J_r's smallest singular value {smin:.3g} m/rad at "
+                                 f"P = {P.round(4).tolist()} m)")
+
+
+def initial_force(exp: s.Experiment, pl: Any, mdl: Any, start: InitialState) -> np.ndarray:
+    """The generalized force applied before t = 0 (``controller.initial_force``), (nv,)."""
+    c = exp.controller
+    nv = pl.nv
+    if c.initial_force == "hold":
+        return hold_force(pl)
+    if c.initial_force == "zero":
+        return np.zeros(nv)
+    if c.initial_force == "model":
+        return np.array(mdl.evaluate(start.q0, start.v0).n, dtype=float)
+    tau = np.asarray(c.initial_force, dtype=float)
+    if tau.shape != (nv,):
+        raise ParameterError("controller.initial_force", c.initial_force,
+                             f"'hold', 'zero', 'model' or {nv} values [N or N m]")
+    return tau
+
+
 def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[str, Any]:
-    """Every object of the experiment, ready to simulate (nothing has run)."""
+    """Every object of the experiment, ready to simulate (nothing has run).
+
+    Returns a dict: plant, model, world, controller, actuation, sensors, timing, tau_init,
+    levels, table (or None), base_dir. The ``[[checks]]`` run first and the preset's name is
+    looked up, so a bad file fails here, before any work."""
+    check_parameters(exp)
+    if exp.preset is not None:
+        from .presets import get_preset
+
+        get_preset(exp.preset)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     pl = plant(exp.plant, base)
     mdl = model(exp, pl)
     one_dof = _is_one_dof(exp)
     nv = pl.nv
-    levels = [Level(lv.name, [objective(o, mdl, nv, one_dof) for o in lv.objectives],
-                    law(lv.law)) for lv in exp.levels]
+    start = InitialState(pl, mdl, exp.timing.control_period)
+    levels = [Level(lv.name, [objective(o, mdl, nv, one_dof, start,
+                                        where=f"levels[{i}].objectives[{j}]")
+                              for j, o in enumerate(lv.objectives)], law(lv.law))
+              for i, lv in enumerate(exp.levels)]
+    if isinstance(exp.plant, s.FiveBarPlantSpec):
+        for i, lv in enumerate(exp.levels):
+            for j, o in enumerate(lv.objectives):
+                ref = getattr(levels[i].manifolds[j], "reference", None)
+                if (isinstance(o.task, s.PlanarFramePositionSpec) and o.task.frame == "handle"
+                        and isinstance(ref, Reference)
+                        and not isinstance(o, s.VirtualConstraintSpec)):
+                    check_five_bar_workspace(pl, ref, exp.timing.duration,
+                                             f"levels[{i}].objectives[{j}].reference")
     c = exp.controller
     act = actuation(c.actuation, pl, mdl)
     _, v0, _ = pl.initial_state()
@@ -375,18 +532,12 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[st
     periods = [x.period if x.period is not None else T for x in exp.sensors]
     h = min(periods) / exp.timing.substeps
     timing = Timing(T, h, exp.timing.duration)
-    if c.initial_force == "hold":
-        tau_init = hold_force(pl)
-    elif c.initial_force == "zero":
-        tau_init = np.zeros(nv)
-    else:
-        tau_init = np.asarray(c.initial_force, dtype=float)
-        if tau_init.shape != (nv,):
-            raise ParameterError("controller.initial_force", c.initial_force,
-                                 f"'hold', 'zero' or {nv} values [N or N m]")
-    w = world(exp, pl, h, tau_init)
+    tau_init = initial_force(exp, pl, mdl, start)
+    tb = None if one_dof or isinstance(exp.plant, s.FiveBarPlantSpec) else table(exp, start)
+    w = world(exp, pl, h, tau_init, tb)
     return {"plant": pl, "model": mdl, "world": w, "controller": controller, "actuation": act,
-            "sensors": sensors, "timing": timing, "tau_init": tau_init, "levels": levels}
+            "sensors": sensors, "timing": timing, "tau_init": tau_init, "levels": levels,
+            "table": tb, "base_dir": base}
 
 
 def run_experiment(
@@ -403,6 +554,18 @@ def run_experiment(
                     progress=progress, engine=exp.simulation.engine,
                     meta={"scenario": exp.name})
     return traj, parts
+
+
+def preset_options(kind: type[BaseModel], preset: str, options: dict[str, Any]) -> Any:
+    """A preset's ``preset_options`` validated by the pydantic model ``kind`` (unknown or
+    missing keys are a ConfigError naming the preset and what it takes)."""
+    try:
+        return kind(**options)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(x) for x in err.get("loc", ()))
+        raise ConfigError(f"preset_options.{loc}: {err.get('msg')} (preset '{preset}' takes "
+                          f"{', '.join(kind.model_fields)})") from None
 
 
 def generic_metrics(traj: Trajectory, defs: list[s.MetricDef]) -> dict[str, float]:

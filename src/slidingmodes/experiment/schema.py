@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
 
 Vec = float | list[float]
 
@@ -25,6 +25,17 @@ def f(default: Any, unit: str, description: str, **kw: Any) -> Any:
 
 class Spec(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+def origin_field() -> Any:
+    """``reference_origin`` of an objective (see :class:`TrackingSpec`)."""
+    return f("absolute", "1",
+             "'initial': the reference gives offsets from the task coordinates at the plant's "
+             "initial configuration, x_ref(t) = x(q_0) + r(t) (a path that starts where the "
+             "robot is); 'absolute': x_ref(t) = r(t)")
+
+
+Initial = Literal["initial"]
 
 
 # --------------------------------------------------------------------------------- references
@@ -177,10 +188,14 @@ class TableSpec(Spec):
     damping: float = f(0.0, "N s/m", "normal damping K_D", ge=0)
     tangential_damping: float = f(0.0, "N s/m", "viscous friction along the surface", ge=0)
     friction: float = f(0.0, "1", "Coulomb friction coefficient (MuJoCo backend)", ge=0)
+    origin: Literal["world", "contact_frame"] = f(
+        "world", "1", "'contact_frame': 'point' is an offset (world axes) from the contact "
+        "frame's position at the plant's initial configuration; 'world': 'point' is absolute")
 
 
 class PushSpec(Spec):
-    """An external force on a frame over a time window (unknown to the controller)."""
+    """An external force on a frame over a time window (unknown to the controller); a zero
+    force is no push (the world gets none)."""
 
     type: Literal["push"]
     frame: str = f(..., "1", "frame the force acts on")
@@ -209,22 +224,27 @@ class FramePositionSpec(Spec):
 class FrameOrientationSpec(Spec):
     type: Literal["frame_orientation"]
     frame: str = f(..., "1", "frame name")
-    base_rotation: list[list[float]] = f([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], "1",
-                                         "R_0 of the error log(R R_0^T)")
+    base_rotation: list[list[float]] | Initial = f(
+        [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], "1",
+        "R_0 of the error log(R R_0^T), 3 x 3 (world <- frame); 'initial': the frame's rotation "
+        "at the plant's initial configuration")
 
 
 class FramePoseSpec(Spec):
     type: Literal["frame_pose"]
     frame: str = f(..., "1", "frame name")
-    base_rotation: list[list[float]] = f([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], "1",
-                                         "R_0 of the orientation error")
+    base_rotation: list[list[float]] | Initial = f(
+        [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], "1",
+        "R_0 of the orientation error, 3 x 3; 'initial': the frame's initial rotation")
 
 
 class PointOnPlaneSpec(Spec):
     type: Literal["point_on_plane"]
     frame: str = f(..., "1", "frame name")
-    point: list[float] = f(..., "m", "a point of the plane")
-    normal: list[float] = f(..., "1", "plane normal")
+    point: list[float] | Initial = f(
+        ..., "m", "a point of the plane (3,), world axes; 'initial': the frame's position at the "
+        "plant's initial configuration")
+    normal: list[float] = f(..., "1", "plane normal (3,), world axes (normalized)")
 
 
 class FrameDistanceSpec(Spec):
@@ -255,7 +275,11 @@ TaskSpec = Annotated[
 
 # -------------------------------------------------------------------------------- objectives
 class TrackingSpec(Spec):
-    """sigma = G e + e', e = x(q) - x_ref (eqs. (2), (25))."""
+    """sigma = G e + e', e = x(q) - x_ref (eqs. (2), (25)).
+
+    With ``reference_origin = "initial"`` the reference is written relative to where the task
+    starts: x_ref(t) = x(q_0) + r(t), x(q_0) evaluated with the controller's model at the plant's
+    initial configuration (so a file need not carry numbers computed from the robot)."""
 
     type: Literal["tracking"]
     name: str = f("task", "1", "channel prefix")
@@ -263,6 +287,7 @@ class TrackingSpec(Spec):
     reference: RefSpec
     G: Vec = f(..., "1/s", "manifold slope")
     error_rate: Literal["velocity", "difference"] = f("velocity", "1", "how e' is obtained")
+    reference_origin: Literal["absolute", "initial"] = origin_field()
 
 
 class VirtualConstraintSpec(Spec):
@@ -289,6 +314,7 @@ class ForceLimitedSpec(Spec):
     D_F: float = f(..., "1/s", "force-manifold gain", gt=0)
     delta_x: float = f(20e-9, "m", "mode-switch hysteresis", ge=0)
     error_rate: Literal["velocity", "difference"] = f("difference", "1", "how e' is obtained")
+    reference_origin: Literal["absolute", "initial"] = origin_field()
 
 
 class SwitchSpec(Spec):
@@ -314,6 +340,7 @@ class InteractionSpec(Spec):
     contact_stiffness: Vec | None = f(None, "N/m", "force-rate model stiffness per axis")
     switch: SwitchSpec = Field(default_factory=SwitchSpec)
     error_rate: Literal["velocity", "difference"] = f("velocity", "1", "how e' is obtained")
+    reference_origin: Literal["absolute", "initial"] = origin_field()
 
 
 ObjectiveSpec = Annotated[
@@ -396,10 +423,31 @@ class DobSpec(Spec):
     feedforward: bool = f(True, "1", "use the model's known forces")
 
 
+def _chosen(choice: str, options: dict[str, Any]) -> None:
+    if choice not in options:
+        raise ValueError(f"choice '{choice}' is not one of the options "
+                         f"({', '.join(sorted(options)) or 'none given'})")
+
+
+class SelectEstimatorSpec(Spec):
+    """One of several estimators, chosen by key (``choice = "${estimator}"`` lets one string
+    parameter switch between tables with different fields)."""
+
+    type: Literal["select"]
+    choice: str = f(..., "1", "the key of the option to use")
+    options: dict[str, EstimatorSpec] = f(..., "1", "the estimators to choose from, by key")
+
+    @model_validator(mode="after")
+    def _known(self) -> SelectEstimatorSpec:
+        _chosen(self.choice, self.options)
+        return self
+
+
 EstimatorSpec = Annotated[
-    ExactSpec | NoEstimateSpec | EqControlSpec | TaskObserverSpec | DobSpec,
+    ExactSpec | NoEstimateSpec | EqControlSpec | TaskObserverSpec | DobSpec | SelectEstimatorSpec,
     Field(discriminator="type"),
 ]
+SelectEstimatorSpec.model_rebuild()
 
 
 class NoSat(Spec):
@@ -418,12 +466,28 @@ class ClipSat(Spec):
 
 
 class EffortSat(Spec):
-    """Clip to the robot's URDF effort limits."""
+    """Clip to the plant's actuator bounds: a closed chain's ``tau_max`` (five-bar), else the
+    robot's URDF effort limits."""
 
     type: Literal["effort"]
 
 
-SatSpec = Annotated[NoSat | NormSat | ClipSat | EffortSat, Field(discriminator="type")]
+class SelectSatSpec(Spec):
+    """One of several saturations, chosen by key (as :class:`SelectEstimatorSpec`)."""
+
+    type: Literal["select"]
+    choice: str = f(..., "1", "the key of the option to use")
+    options: dict[str, SatSpec] = f(..., "1", "the saturations to choose from, by key")
+
+    @model_validator(mode="after")
+    def _known(self) -> SelectSatSpec:
+        _chosen(self.choice, self.options)
+        return self
+
+
+SatSpec = Annotated[NoSat | NormSat | ClipSat | EffortSat | SelectSatSpec,
+                    Field(discriminator="type")]
+SelectSatSpec.model_rebuild()
 
 
 class DirectActuation(Spec):
@@ -466,8 +530,9 @@ class ControllerSpec(Spec):
     velocity_signal: str | None = f(None, "1", "measured velocity (none: differenced)")
     command_names: list[str] | None = f(None, "1", "channel names of the commands")
     torque_names: list[str] | None = f(None, "1", "channel names of the applied forces")
-    initial_force: Literal["hold", "zero"] | list[float] = f(
-        "hold", "N or N m", "force applied before t = 0 (hold: what holds the plant still)")
+    initial_force: Literal["hold", "zero", "model"] | list[float] = f(
+        "hold", "N or N m", "generalized force applied before t = 0 (hold: what holds the true "
+        "plant still; model: the controller model's known forces n(q_0, v_0); zero)")
     rank_tol: float = f(1e-8, "1", "rank-loss threshold (relative)", gt=0)
     damping: float = f(1e-4, "1", "damping of a rank-deficient level (relative)", gt=0)
 
@@ -500,6 +565,8 @@ class SimulationSpec(Spec):
     contact_frame: str | None = f(None, "1", "robot frame touching the table / read as p_ee")
     baumgarte: float = f(50.0, "1/s", "closed chains: Baumgarte rate", ge=0)
     projection: bool = f(False, "1", "closed chains: project positions after each step")
+    projection_tol: float = f(1e-12, "m", "closed chains: residual |phi| above which the "
+                              "projection acts", gt=0)
 
 
 class MetricDef(Spec):
@@ -513,6 +580,17 @@ class MetricDef(Spec):
     t_to: float = f(math.inf, "s", "window end")
     unit: str = f("", "1", "unit of the result")
     description: str = f("", "1", "meaning")
+
+
+class CheckSpec(Spec):
+    """A condition on the parameters that must hold before anything is built (e.g.
+    ``condition = "${D * T < 2}"``); when it does not, the run stops with a ParameterError
+    naming ``parameter``, its ``value`` and what is ``allowed``."""
+
+    condition: StrictBool = f(..., "1", "must be true (a ${...} comparison)")
+    parameter: str = f(..., "1", "the parameter blamed when the condition fails")
+    value: float | int | str | bool | list[Any] | None = f(None, "1", "its value (for the message)")
+    allowed: str = f(..., "1", "what is allowed, with unit")
 
 
 class Experiment(Spec):
@@ -530,5 +608,6 @@ class Experiment(Spec):
     levels: list[LevelSpec] = f(..., "1", "priority levels, highest first", min_length=1)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     metrics: list[MetricDef] = f([], "1", "metrics computed from the trajectory")
+    checks: list[CheckSpec] = f([], "1", "conditions on the parameters, checked before building")
     preset: str | None = f(None, "1", "a built-in post-processing: its metrics and figures")
     preset_options: dict[str, Any] = f({}, "1", "options of the preset")
