@@ -1,6 +1,10 @@
 """Scenario ``panda-contact``: the hand comes down onto a table, presses with a force that follows a
 reference and slides along a line (Sec. II-C at task level, Sec. III-C/D for the priorities).
 
+The experiment itself is the file ``scenarios/files/panda-contact.toml`` (what
+``slidingmodes export panda-contact`` writes); this module adds its preset: the channels, the
+metrics and the figure.
+
 The 7-DOF Panda (fingers locked) runs at T = 1 ms with three strict priority levels:
 
 1. ``contact`` -- the TCP position in the axes (x, y, -n) (the third axis points into the table) as a
@@ -17,12 +21,12 @@ The 7-DOF Panda (fingers locked) runs at T = 1 ms with three strict priority lev
 Controller: eq. (8) with the previous-sample equivalent-control estimate (it measures the contact
 force's rate and the friction), joint torques clipped at the Panda's effort limits.
 
-``backend``: ``"analytic"`` simulates the table as the unilateral spring-damper of
-:class:`~slidingmodes.sim.multibody_world.MultibodyWorld` (tau_r = J^T F, viscous tangential
-friction); ``"mujoco"`` runs the *same controller object* on MuJoCo's contact physics
-(:class:`~slidingmodes.sim.mujoco_backend.MujocoPandaWorld`, imported inside the run). Both give
-the signals ``q``, ``v``, ``F_e``, ``p_ee``; the metrics use only those and the controller's
-channels.
+``backend`` (``simulation.backend`` of the file): ``"analytic"`` simulates the table as the
+unilateral spring-damper of :class:`~slidingmodes.sim.multibody_world.MultibodyWorld`
+(tau_r = J^T F, viscous tangential friction); ``"mujoco"`` runs the *same controller object* on
+MuJoCo's contact physics (:class:`~slidingmodes.sim.mujoco_backend.MujocoPandaWorld`, imported
+when the world is built). Both give the signals ``q``, ``v``, ``F_e``, ``p_ee``; the metrics use
+only those and the controller's channels.
 
 Metrics after the contact transient (from first contact + ``settle_time``): the RMS normal-force
 error (relative to the mean force reference), the tangential tracking error (x and y) and
@@ -38,165 +42,64 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import model_validator
+from pydantic import BaseModel, ConfigDict
 
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save, shade
-from ..control.actuation import DirectActuation
-from ..control.controller import Level, SlidingModeController
-from ..control.estimators import EquivalentControlEstimate
-from ..control.reaching import Linear
-from ..control.saturation import symmetric_clip
-from ..errors import ModelError, ParameterError, RankLossWarning
+from ..errors import ConfigError, RankLossWarning
+from ..experiment.build import build_experiment, preset_options
+from ..experiment.build import world as build_world
+from ..experiment.files import ExperimentScenario, packaged_file, read_toml
+from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
-from ..references import Constant, Ramp, Sinusoid, SumReference
-from ..sim.sensors import Sensor
-from ..sim.simulate import Timing, simulate
 from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
-from .panda_plane import capture_rank_warnings, multibody_channels, panda_parts, posture_level, reemit
+from .base import MetricSpec, RunResult
+from .panda_plane import capture_rank_warnings, multibody_channels, reemit
 from .registry import register
 
 FloatArray = Any
 
+FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")
 
 
-class PandaContactParams(ScenarioParams):
-    """Parameters of ``panda-contact`` (SI units)."""
-
-    backend: Literal["analytic", "mujoco"] = param(
-        "analytic", "1", "contact physics: 'analytic' spring-damper or 'mujoco'")
-    T: float = param(1e-3, "s", "control (and sensor) period T", gt=0)
-    substeps: int = param(4, "1", "integration steps per control period (h = T / substeps)", ge=1)
-    duration: float = param(5.0, "s", "simulated time", gt=0)
-    frame: str = param("panda_hand_tcp", "1", "the frame touching the table")
-    table_gap: float = param(0.03, "m", "height of the TCP above the table at home", gt=0, le=0.2)
-    stiffness: float = param(2e4, "N/m", "table stiffness K_P", gt=0)
-    damping: float = param(50.0, "N s/m", "table damping K_D", ge=0)
-    tangential_damping: float = param(20.0, "N s/m", "viscous friction along the table", ge=0)
-    friction: float = param(0.0, "1", "Coulomb friction coefficient (MuJoCo backend only)", ge=0)
-    approach_time: float = param(1.5, "s", "duration of the approach ramp", gt=0)
-    approach_depth: float = param(0.005, "m", "approach target below the surface (ensures contact)",
-                                  gt=0, le=0.05)
-    force_ref: float = param(10.0, "N", "mean normal-force reference", gt=0)
-    force_amplitude: float = param(2.0, "N", "amplitude of the force reference's sine", ge=0)
-    force_frequency: float = param(0.5, "Hz", "frequency of the force reference's sine", ge=0)
-    slide_length: float = param(0.10, "m", "length of the slide along world x", ge=-0.3, le=0.3)
-    slide_start: float = param(2.0, "s", "start of the slide", ge=0)
-    slide_duration: float = param(2.0, "s", "duration of the slide (quintic ramp)", gt=0)
-    G: float = param(20.0, "1/s", "contact-task manifold slope G (all axes)", gt=0)
-    D: float = param(60.0, "1/s", "contact-task reaching gain D", gt=0)
-    admittance: float = param(0.005, "m/(N s)", "force manifold eta_F D_F (keep K_P eta_F D_F T "
-                              "<~ 0.5)", gt=0)
-    compliance: float = param(2e-3, "(m/s)/N", "compliance Gamma along the line (x)", ge=0)
-    f_on: float = param(1.0, "N", "contact-detection threshold", gt=0)
-    lost_time: float = param(0.1, "s", "contact lost this long -> free motion", ge=0)
-    G_orientation: float = param(20.0, "1/s", "orientation manifold slope", gt=0)
-    D_orientation: float = param(60.0, "1/s", "orientation reaching gain", gt=0)
-    G_posture: float = param(5.0, "1/s", "posture manifold slope", gt=0)
-    D_posture: float = param(20.0, "1/s", "posture reaching gain", gt=0)
-    settle_time: float = param(0.5, "s", "contact transient excluded from the metrics", ge=0)
-    force_noise: float = param(0.0, "N", "force-sensor noise RMS", ge=0)
-    seed: int = param(0, "1", "seed of the sensor noise")
-    joint_friction: float = param(0.0, "N m s/rad", "viscous joint friction (unknown)", ge=0)
-    mass_scale: float = param(1.0, "1", "nominal inertia / true inertia (model error)", gt=0)
-
-    @model_validator(mode="after")
-    def _check(self) -> PandaContactParams:
-        for name in ("D", "D_orientation", "D_posture"):
-            if getattr(self, name) * self.T >= 2.0:
-                raise ParameterError(name, getattr(self, name),
-                                     f"D T < 2 (T = {self.T:g} s: D < {2 / self.T:g} 1/s)")
-        if self.force_amplitude >= self.force_ref:
-            raise ParameterError("force_amplitude", self.force_amplitude,
-                                 f"< force_ref = {self.force_ref:g} N (the reference stays > 0)")
-        if self.f_on >= self.force_ref - self.force_amplitude:
-            raise ParameterError("f_on", self.f_on, "below the smallest force reference "
-                                 f"{self.force_ref - self.force_amplitude:g} N")
-        if self.duration < self.T:
-            raise ParameterError("duration", self.duration, f"duration >= T = {self.T:g} s")
-        return self
+def _load() -> dict[str, Any]:
+    path = packaged_file(FILE)
+    raw = read_toml(path)
+    raw["__text__"] = path.read_text()
+    return raw
 
 
-def build_controller(p: PandaContactParams, parts: dict[str, Any]) -> dict[str, Any]:
-    """The controller and its references (independent of the backend)."""
-    from ..manifolds.frame import FrameOrientation, FramePosition
-    from ..manifolds.interaction import CompliantForceTracking, ContactSwitch
-    from ..manifolds.tracking import TrackingManifold
-
-    plant, model, p0, R0 = parts["plant"], parts["model"], parts["p0"], parts["R0"]
-    S = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
-    task = FramePosition(model, p.frame, directions=S)
-    x0 = S @ p0
-    approach = Ramp(x0, x0 + np.array([0.0, 0.0, p.table_gap + p.approach_depth]), 0.0,
-                    p.approach_time)
-    slide = Ramp(np.zeros(3), np.array([p.slide_length, 0.0, 0.0]), p.slide_start,
-                 p.slide_duration)
-    path = SumReference((approach, slide))
-    fref = Sinusoid([p.force_ref], [p.force_amplitude], [2.0 * math.pi * p.force_frequency],
-                    -0.5 * math.pi)
-    contact = CompliantForceTracking(
-        task, path, p.G,
-        compliance=[p.compliance, 0.0, 0.0],
-        force_axes=[2],
-        force_reference=fref,
-        admittance=p.admittance,
-        switch=ContactSwitch(f_on=p.f_on, lost_time=p.lost_time),
-        name="contact",
-    )
-    ori = FrameOrientation(model, p.frame, base_rotation=R0)
-    levels = [
-        Level("contact", [contact], Linear(p.D)),
-        Level("orientation", [TrackingManifold(ori, Constant(np.zeros(3)), p.G_orientation,
-                                               name="orientation")], Linear(p.D_orientation)),
-        posture_level(model, parts["q0"], p.G_posture, p.D_posture),
-    ]
-    controller = SlidingModeController(
-        model,
-        levels,
-        estimator=EquivalentControlEstimate(),  # previous-sample estimate, eq. (8)
-        actuation=DirectActuation(symmetric_clip(plant.effort_limit)),
-        period=p.T,
-        velocity_signal="v",
-    )
-    return {"controller": controller, "path": path, "force_reference": fref, "directions": S}
+_RAW = _load()
 
 
-def build(p: PandaContactParams) -> dict[str, Any]:
-    """Plant, table, controller, sensors, timing; the world is made by :func:`make_world`."""
-    from ..environment.frame_contact import Table
-
-    parts = panda_parts(p.frame, p.joint_friction, p.mass_scale)
-    table = Table(
-        parts["p0"] - np.array([0.0, 0.0, p.table_gap]),
-        (0.0, 0.0, 1.0),
-        stiffness=p.stiffness,
-        damping=p.damping,
-        tangential_damping=p.tangential_damping,
-        friction=p.friction,
-    )
-    ctrl = build_controller(p, parts)
-    sensors = [Sensor("q"), Sensor("v"), Sensor("F_e", noise_std=p.force_noise)]
-    return {**parts, **ctrl, "table": table, "sensors": sensors,
-            "timing": Timing(p.T, p.T / p.substeps, p.duration)}
+def build(p: Any) -> dict[str, Any]:
+    """Plant, model, table, world, controller, sensors, timing (inspectable before running): the
+    experiment of ``scenarios/files/panda-contact.toml`` for parameters ``p``; ``experiment``
+    is the validated experiment."""
+    sc = PandaContact()
+    exp = sc.experiment(p)
+    parts = build_experiment(exp, sc.base_dir)
+    parts["experiment"] = exp
+    return parts
 
 
-def make_world(p: PandaContactParams, parts: dict[str, Any]) -> Any:
-    """The world of the chosen backend (the controller is the same object for both)."""
-    if p.backend == "analytic":
-        from ..sim.multibody_world import MultibodyWorld
+def make_world(p: Any, parts: dict[str, Any]) -> Any:
+    """A world of the backend of ``p`` for the plant and table of ``parts`` (the controller is
+    the same object for both backends)."""
+    exp = PandaContact().experiment(p)
+    return build_world(exp, parts["plant"], parts["timing"].integration_step, parts["tau_init"],
+                       parts["table"])
 
-        return MultibodyWorld(parts["plant"], parts["table"], contact_frame=p.frame)
-    try:
-        from ..sim.mujoco_backend import MujocoPandaWorld
-    except ImportError as exc:
-        raise ModelError(
-            f"backend 'mujoco' is not available ({exc}); install it with "
-            "pip install 'slidingmodes[mujoco]', or run with --set backend=analytic"
-        ) from exc
-    return MujocoPandaWorld(parts["plant"], parts["table"], contact_frame=p.frame,
-                            timestep=p.T / p.substeps, initial_command=parts["tau_hold"])
+
+class ContactOptions(BaseModel):
+    """``preset_options`` of the ``panda-contact`` preset (names and units of the parameters)."""
+
+    model_config = ConfigDict(extra="forbid")
+    settle_time: float = 0.5
+    G: float = 20.0
+    compliance: float = 2e-3
+    backend: Literal["analytic", "mujoco"] = "analytic"
 
 
 METRIC_SPECS = {
@@ -237,7 +140,9 @@ def designed_compliance(t: FloatArray, g: FloatArray, G: float, gamma: float,
     return e
 
 
-def compute_metrics(tr: Trajectory, p: PandaContactParams, normal: FloatArray) -> dict[str, Any]:
+def compute_metrics(tr: Trajectory, p: Any, normal: FloatArray) -> dict[str, Any]:
+    """The metrics of the module docstring; ``p``: settle_time [s], G [1/s], compliance
+    [(m/s)/N] (the parameters or :class:`ContactOptions`); ``normal``: the table normal (3,)."""
     t = tr.t
     mode = tr["contact_contact"]
     fn = -(tr.stack("F_e") @ normal)
@@ -296,42 +201,68 @@ def channel_docs(nv: int = 7) -> dict[str, tuple[str, str]]:
     return ch
 
 
+CHANNELS = channel_docs()
+
+
+def _finish(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]):
+    """Channel documentation and the metrics; the table and backend are kept in the
+    trajectory's meta (for the figure)."""
+    o = preset_options(ContactOptions, "panda-contact", options)
+    tb = parts.get("table")
+    if tb is None:
+        raise ConfigError("preset 'panda-contact' needs a table in [[environment]]")
+    traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in traj})
+    traj.meta.update({"backend": o.backend, "table_point": tb.point.tolist(),
+                      "table_normal": tb.normal.tolist(), "G": o.G, "compliance": o.compliance})
+    metrics = compute_metrics(traj, o, tb.normal)
+    return traj, metrics, dict(METRIC_SPECS)
+
+
+def _figures(result: RunResult, outdir: Path) -> list[Path]:
+    return PandaContact.draw(result, outdir)
+
+
+register_preset(Preset("panda-contact", _finish, _figures, CHANNELS))
+
+
 @register
-class PandaContact(Scenario):
+class PandaContact(ExperimentScenario):
+    """The built-in: the experiment file shipped in the package."""
+
     name = "panda-contact"
     summary = "Panda: approach a table, track a normal force while sliding along a line"
-    Params = PandaContactParams
 
-    def channel_docs(self) -> dict[str, tuple[str, str]]:
-        return channel_docs()
+    def __init__(self) -> None:
+        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def execute(self, p: Any, progress: Any = None) -> RunResult:
-        parts = build(p)
-        world = make_world(p, parts)
+        """The file's run; every rank-loss warning is recorded (``extra["warnings"]``) and
+        re-issued."""
         with capture_rank_warnings() as rec:
             warnings.simplefilter("always", RankLossWarning)
-            tr = simulate(
-                world,
-                parts["controller"],
-                parts["sensors"],
-                parts["timing"],
-                seed=p.seed,
-                tau_init=parts["tau_hold"],
-                progress=progress,
-                meta={"scenario": self.name, "backend": p.backend},
-            )
-        msgs = reemit(rec)
-        tr.specs.update({k: ChannelSpec(u, d) for k, (u, d) in self.channel_docs().items()
-                         if k in tr})
-        metrics = compute_metrics(tr, p, parts["table"].normal)
-        return RunResult(self.name, p, tr, metrics, METRIC_SPECS,
-                         extra={"warnings": msgs, "backend": p.backend,
-                                "table_point": parts["table"].point.tolist()})
+            res = super().execute(p, progress)
+        res.extra["warnings"] = reemit(rec)
+        meta = res.trajectory.meta
+        res.extra["backend"] = meta.get("backend")
+        res.extra["table_point"] = meta.get("table_point")
+        anim = res.extra.get("animation")
+        if isinstance(anim, dict) and "table_point" in meta:  # the table as simulated
+            anim["table_point"] = meta["table_point"]
+        return res
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
+        return self.draw(result, outdir)
+
+    @staticmethod
+    def draw(result: RunResult, outdir: Path) -> list[Path]:
+        """Normal force and its reference, tangential errors against the compliance design, TCP
+        height against the table."""
         plt = pyplot()
-        p: Any = result.params
         tr = result.trajectory
+        meta = tr.meta
+        backend = meta.get("backend", "analytic")
+        G = float(meta.get("G", 20.0))
+        gamma = float(meta.get("compliance", 0.0))
         s = decimate(tr.n)
         t = tr.t[s]
         mode = tr["contact_contact"][s] > 0.5
@@ -342,16 +273,16 @@ class PandaContact(Scenario):
                 label="$f_{ref}$ (in contact)")
         shade(a1, t, mode, label="contact mode")
         a1.set_ylabel("force [N]")
-        a1.set_title(f"panda-contact ({p.backend}): force tracking, compliant slide, posture")
+        a1.set_title(f"panda-contact ({backend}): force tracking, compliant slide, posture")
         a1.legend(loc="lower right", fontsize=8)
         a2.plot(t, tr["e_contact_0"][s] * 1e3, "tab:blue", lw=1.2, label="$e_x$ (compliant)")
-        a2.plot(t, -p.compliance * tr["g_contact_0"][s] / p.G * 1e3, "k:", lw=1,
+        a2.plot(t, -gamma * tr["g_contact_0"][s] / G * 1e3, "k:", lw=1,
                 label=r"$-\Gamma g_x / G$ (quasi-static design)")
         a2.plot(t, tr["e_contact_1"][s] * 1e3, "tab:orange", lw=1.2, label="$e_y$ (cross-track)")
         a2.set_ylabel("tangential error [mm]")
         a2.legend(loc="lower right", fontsize=8)
         a3.plot(t, tr["p_ee_2"][s] * 1e3, "tab:green", lw=1.2, label="TCP height")
-        surf = float(result.extra.get("table_point", [0, 0, 0])[2]) * 1e3
+        surf = float((meta.get("table_point") or [0.0, 0.0, 0.0])[2]) * 1e3
         a3.axhline(surf, color="k", lw=0.8, label="table surface")
         a3.set_ylabel("[mm]")
         a3.set_xlabel("time [s]")

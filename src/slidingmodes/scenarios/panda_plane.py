@@ -1,5 +1,9 @@
 """Scenario ``panda-plane``: a virtual plane constraint above a hand task and a posture (Sec. III-D).
 
+The experiment itself is the file ``scenarios/files/panda-plane.toml`` (what
+``slidingmodes export panda-plane`` writes); this module adds its preset: the channels, the
+metrics (for which it runs the experiment a second time without the observer) and the figures.
+
 The 7-DOF Panda (example-robot-data, fingers locked) runs three strict priority levels at
 T = 1 ms, like the paper's rig:
 
@@ -17,8 +21,8 @@ directions (``rank_loss_posture`` = 3, structural). While the path leaves the pl
 way along the normal and the plane holds. A push (``push_force`` along the normal, half-sine over
 ``push_duration``, unknown to the controller) moves the hand off the plane; the run is made twice,
 with the joint-level disturbance observer of eq. (7) (previous-sample form for
-``observer_bandwidth = inf``) and without it (exact nominal model, no estimate), and
-``push_peak_error`` reports both.
+``observer_bandwidth = inf``) and, by the preset, without it (the file's experiment with its
+estimator replaced by the exact nominal model, no estimate), and ``push_peak_error`` reports both.
 
 Metrics (from the true states): ``max_constraint_error`` (m) is the largest |phi| of the
 observer run outside the push window, from push_start to push_start + push_duration + recovery_window;
@@ -30,29 +34,29 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
+from contextvars import ContextVar
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import model_validator
+from pydantic import BaseModel, ConfigDict
 
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save, shade
-from ..control.actuation import DirectActuation
-from ..control.controller import Level, SlidingModeController
-from ..control.estimators import DisturbanceObserver, Estimator, ExactModel
-from ..control.reaching import Linear
-from ..control.saturation import symmetric_clip
-from ..errors import ParameterError, RankLossWarning
+from ..errors import RankLossWarning
+from ..experiment import schema as sch
+from ..experiment.build import build_experiment, preset_options, run_experiment
+from ..experiment.files import ExperimentScenario, packaged_file, read_toml
+from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
-from ..references import Circle, Constant, Ramp, SumReference
-from ..sim.sensors import Sensor
-from ..sim.simulate import Timing, simulate
 from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
+from .base import MetricSpec, RunResult
 from .registry import register
 
 FloatArray = Any
+
+FILE = "panda-plane"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -68,33 +72,6 @@ def designed_error(e0: float, ed0: float, G: float, D: float, t: FloatArray) -> 
 def sampled_rate(D: float, T: float) -> float:
     """D' = -ln(1 - D T) / T, the continuous rate of the sampled law sigma_{k+1} = (1 - DT) sigma_k."""
     return -math.log(1.0 - D * T) / T
-
-
-def panda_parts(frame: str, joint_friction: float, mass_scale: float) -> dict[str, Any]:
-    """The Panda plant (at home, at rest), the controller's model and the frame's home pose."""
-    from ..plants.rigid_body import RigidBodyPlant
-
-    plant = RigidBodyPlant.from_robot("panda", viscous_friction=joint_friction)
-    fid = plant.frame_id(frame)  # UnknownNameError listing the frames, before anything runs
-    model = plant.nominal_model(mass_scale=mass_scale)
-    q0 = plant.q0
-    return {
-        "plant": plant,
-        "model": model,
-        "q0": q0,
-        "p0": plant.frame_position(q0, fid),
-        "R0": plant.frame_rotation(q0, fid),
-        "tau_hold": model.evaluate(q0, np.zeros(plant.nv)).n.copy(),
-    }
-
-
-def posture_level(model: Any, q0: FloatArray, G: float, D: float) -> Level:
-    """The lowest level: every joint toward q0 (uses whatever null space is left)."""
-    from ..manifolds.tracking import JointTask, TrackingManifold
-
-    nv = model.nv
-    m = TrackingManifold(JointTask(range(nv), nv, unit="rad"), Constant(q0), G, name="posture")
-    return Level("posture", [m], Linear(D))
 
 
 def multibody_channels(nv: int) -> dict[str, tuple[str, str]]:
@@ -130,116 +107,54 @@ def reemit(records: list[Any]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------
-class PandaPlaneParams(ScenarioParams):
-    """Parameters of ``panda-plane`` (SI units)."""
-
-    T: float = param(1e-3, "s", "control (and sensor) period T (the paper's rig: 1 ms)", gt=0)
-    substeps: int = param(2, "1", "RK4 integration steps per control period", ge=1)
-    duration: float = param(6.5, "s", "simulated time", gt=0)
-    frame: str = param("panda_hand_tcp", "1", "the hand frame kept on the plane")
-    plane_tilt: float = param(0.349066, "rad", "plane tilt about the world x axis (20 deg)",
-                              ge=-1.2, le=1.2)
-    G_plane: float = param(20.0, "1/s", "plane manifold slope G_phi", gt=0)
-    D_plane: float = param(100.0, "1/s", "plane reaching gain D_phi (D T < 2)", gt=0)
-    G_hand: float = param(10.0, "1/s", "hand manifold slope G_T", gt=0)
-    D_hand: float = param(50.0, "1/s", "hand reaching gain D_T", gt=0)
-    G_posture: float = param(5.0, "1/s", "posture manifold slope", gt=0)
-    D_posture: float = param(20.0, "1/s", "posture reaching gain", gt=0)
-    path_radius: float = param(0.05, "m", "radius of the in-plane circle", ge=0, le=0.2)
-    path_period: float = param(4.0, "s", "period of the circle", gt=0)
-    start_offset: float = param(0.02, "m", "in-plane offset of the path start from the hand "
-                                "(along t_1): the designed transient", ge=-0.1, le=0.1)
-    leave_height: float = param(0.02, "m", "how far the path leaves the plane (along n)",
-                                ge=-0.1, le=0.1)
-    leave_start: float = param(4.0, "s", "start of the ramp off the plane", ge=0)
-    leave_ramp: float = param(0.5, "s", "duration of each ramp (off and back)", gt=0)
-    leave_end: float = param(5.0, "s", "start of the ramp back onto the plane", ge=0)
-    push_force: float = param(30.0, "N", "peak push force along the plane normal (0: none)")
-    push_start: float = param(2.5, "s", "start of the push", ge=0)
-    push_duration: float = param(0.2, "s", "duration of the push", gt=0)
-    push_profile: Literal["half_sine", "constant"] = param("half_sine", "1", "push profile")
-    recovery_window: float = param(0.5, "s", "time after the push excluded from "
-                                   "max_constraint_error (recovery, about 10 / G_plane)", ge=0)
-    observer_bandwidth: float = param(math.inf, "rad/s", "disturbance-observer bandwidth g "
-                                      "(inf: previous-sample estimate)", gt=0)
-    compare_without_observer: bool = param(True, "1", "also run without the observer "
-                                           "(push_peak_error.without_observer)")
-    transient_window: float = param(1.0, "s", "window of the in-plane transient comparison", gt=0)
-    joint_friction: float = param(0.0, "N m s/rad", "viscous joint friction (unknown to the "
-                                  "model)", ge=0)
-    mass_scale: float = param(1.0, "1", "nominal inertia / true inertia (model error)", gt=0)
-
-    @model_validator(mode="after")
-    def _check(self) -> PandaPlaneParams:
-        for name in ("D_plane", "D_hand", "D_posture"):
-            if getattr(self, name) * self.T >= 2.0:
-                raise ParameterError(name, getattr(self, name),
-                                     f"D T < 2 (T = {self.T:g} s: D < {2 / self.T:g} 1/s)")
-        if self.leave_end < self.leave_start + self.leave_ramp:
-            raise ParameterError("leave_end", self.leave_end,
-                                 f">= leave_start + leave_ramp = {self.leave_start + self.leave_ramp:g} s")
-        if self.duration < self.T:
-            raise ParameterError("duration", self.duration, f"duration >= T = {self.T:g} s")
-        return self
+def _load() -> dict[str, Any]:
+    path = packaged_file(FILE)
+    raw = read_toml(path)
+    raw["__text__"] = path.read_text()
+    return raw
 
 
-def plane_axes(tilt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(t_1, t_2, n): plane tangents and normal for a plane tilted by ``tilt`` about world x."""
-    n = np.array([0.0, -math.sin(tilt), math.cos(tilt)])
-    t1 = np.array([1.0, 0.0, 0.0])
-    return t1, np.cross(n, t1), n
+_RAW = _load()
 
 
-def build(p: PandaPlaneParams, *, observer: bool = True) -> dict[str, Any]:
-    """Plant, world, controller, sensors and timing (inspectable before running)."""
-    from ..manifolds.frame import FramePosition
-    from ..manifolds.tracking import TrackingManifold
-    from ..manifolds.virtual_constraint import PointOnPlane, virtual_constraint
-    from ..sim.multibody_world import MultibodyWorld, Push
+def without_observer(exp: sch.Experiment) -> sch.Experiment:
+    """The same experiment with the estimator replaced by the exact nominal model (no
+    estimate): the comparison run of ``push_peak_error``."""
+    ctrl = exp.controller.model_copy(update={"estimator": sch.ExactSpec(type="exact")})
+    return exp.model_copy(update={"controller": ctrl})
 
-    parts = panda_parts(p.frame, p.joint_friction, p.mass_scale)
-    plant, model, p0 = parts["plant"], parts["model"], parts["p0"]
-    t1, t2, n = plane_axes(p.plane_tilt)
-    S = np.vstack([t1, t2, n])
-    plane = PointOnPlane(model, p.frame, point=p0, normal=n)
-    hand = FramePosition(model, p.frame, directions=S)
-    x0 = S @ p0
-    w = 2.0 * math.pi / p.path_period
-    a = p.path_radius
-    # at t = 0 the path is start_offset along t_1 from the hand, moving along t_2 at a w
-    circle = Circle(x0 + np.array([p.start_offset - a, 0.0, 0.0]), a, w)
-    up = Ramp([0.0, 0.0, 0.0], [0.0, 0.0, p.leave_height], p.leave_start, p.leave_ramp)
-    down = Ramp([0.0, 0.0, 0.0], [0.0, 0.0, -p.leave_height], p.leave_end, p.leave_ramp)
-    path = SumReference((circle, up, down))
-    levels = [
-        Level("plane", [virtual_constraint(plane, p.G_plane, name="plane")], Linear(p.D_plane)),
-        Level("hand", [TrackingManifold(hand, path, p.G_hand, name="hand")], Linear(p.D_hand)),
-        posture_level(model, parts["q0"], p.G_posture, p.D_posture),
-    ]
-    estimator: Estimator = DisturbanceObserver(g=p.observer_bandwidth) if observer else ExactModel()
-    controller = SlidingModeController(
-        model,
-        levels,
-        estimator=estimator,
-        actuation=DirectActuation(symmetric_clip(plant.effort_limit)),
-        period=p.T,
-        velocity_signal="v",
-    )
-    push = None
-    if p.push_force != 0.0:
-        f = p.push_force * n
-        push = Push(p.frame, (float(f[0]), float(f[1]), float(f[2])), p.push_start,
-                    p.push_duration, p.push_profile)
-    world = MultibodyWorld(plant, None, contact_frame=p.frame, push=push)
-    return {
-        **parts,
-        "world": world,
-        "controller": controller,
-        "sensors": [Sensor("q"), Sensor("v")],
-        "timing": Timing(p.T, p.T / p.substeps, p.duration),
-        "path": path,
-        "axes": (t1, t2, n),
-    }
+
+def build(p: Any, *, observer: bool = True) -> dict[str, Any]:
+    """Plant, model, world, controller, sensors, timing (inspectable before running): the
+    experiment of ``scenarios/files/panda-plane.toml`` for parameters ``p`` (``observer=False``:
+    its comparison run without the observer)."""
+    sc = PandaPlane()
+    exp = sc.experiment(p)
+    if not observer:
+        exp = without_observer(exp)
+    parts = build_experiment(exp, sc.base_dir)
+    parts["experiment"] = exp
+    return parts
+
+
+class PlaneOptions(BaseModel):
+    """``preset_options`` of the ``panda-plane`` preset (names and units of the parameters)."""
+
+    model_config = ConfigDict(extra="forbid")
+    T: float
+    G_plane: float
+    D_plane: float
+    G_hand: float
+    D_hand: float
+    push_force: float
+    push_start: float
+    push_duration: float
+    recovery_window: float
+    leave_start: float
+    leave_end: float
+    leave_ramp: float
+    transient_window: float
+    compare_without_observer: bool = True
 
 
 METRIC_SPECS = {
@@ -269,7 +184,7 @@ METRIC_SPECS = {
 }
 
 
-def _windows(p: PandaPlaneParams, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _windows(p: Any, t: FloatArray) -> tuple[FloatArray, FloatArray]:
     push = (t >= p.push_start) & (t < p.push_start + p.push_duration + p.recovery_window)
     if p.push_force == 0.0:
         push = np.zeros_like(t, dtype=bool)
@@ -277,7 +192,7 @@ def _windows(p: PandaPlaneParams, t: FloatArray) -> tuple[FloatArray, FloatArray
     return push, leave
 
 
-def _recovery_deviation(tr: Trajectory, p: PandaPlaneParams) -> float:
+def _recovery_deviation(tr: Trajectory, p: Any) -> float:
     t = tr.t
     t_end = p.push_start + p.push_duration
     k = int(np.searchsorted(t, t_end))
@@ -292,8 +207,9 @@ def _recovery_deviation(tr: Trajectory, p: PandaPlaneParams) -> float:
     return float(np.max(np.abs(phi[mask] - des)) / scale) if scale > 0 else math.nan
 
 
-def compute_metrics(tr: Trajectory, p: PandaPlaneParams, other: Trajectory | None) -> dict[str, Any]:
-    """The metrics of the module docstring (``tr``: observer run, ``other``: without)."""
+def compute_metrics(tr: Trajectory, p: Any, other: Trajectory | None) -> dict[str, Any]:
+    """The metrics of the module docstring (``tr``: observer run, ``other``: without; ``p``: the
+    gains, windows and push of :class:`PlaneOptions`, SI units)."""
     t = tr.t
     push, leave = _windows(p, t)
     phi = tr["e_plane_0"]
@@ -340,7 +256,7 @@ def compute_metrics(tr: Trajectory, p: PandaPlaneParams, other: Trajectory | Non
     return m
 
 
-def designed_in_plane(tr: Trajectory, p: PandaPlaneParams) -> FloatArray:
+def designed_in_plane(tr: Trajectory, p: Any) -> FloatArray:
     """The designed in-plane transient (n, 2) for the whole run (for figures)."""
     t = tr.t
     Dh = sampled_rate(p.D_hand, p.T)
@@ -365,68 +281,92 @@ def channel_docs(nv: int = 7) -> dict[str, tuple[str, str]]:
         "sigma_hand_0": ("m/s", "hand sliding variable, axis t_1 (likewise _1, _2)"),
         "rank_loss_hand": ("1", "directions lost by the hand level (1: the plane's normal)"),
         "F_push_0": ("N", "push force, world x (likewise _1, _2)"),
+        "e_plane_0_without_observer": ("m", "plane error phi of the run without the observer"),
     })
     return ch
 
 
+CHANNELS = channel_docs()
+
+#: side outputs of the preset for the built-in's run: "progress" (in: the callback of the second
+#: run) and "tables" (out: the trajectory without the observer)
+_SIDE: ContextVar[dict[str, Any] | None] = ContextVar("panda_plane_side", default=None)
+
+
+def _finish(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]):
+    """The comparison run without the observer (the same experiment, estimator replaced), the
+    channel documentation and the metrics of both runs."""
+    o = preset_options(PlaneOptions, "panda-plane", options)
+    side = _SIDE.get()
+    other: Trajectory | None = None
+    if o.compare_without_observer:
+        prog: Callable[[float], None] | None = side.get("progress") if side else None
+        other, _ = run_experiment(without_observer(exp), parts.get("base_dir"), progress=prog)
+        other.meta["observer"] = False
+        other.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in other})
+        traj = traj.with_channels({"e_plane_0_without_observer": other["e_plane_0"]})
+        if side is not None:
+            side["tables"] = {"without_observer": other}
+    traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in traj})
+    traj.meta["observer"] = True
+    traj.meta["preset_options"] = o.model_dump()
+    metrics = compute_metrics(traj, o, other)
+    return traj, metrics, dict(METRIC_SPECS)
+
+
+def _figures(result: RunResult, outdir: Path) -> list[Path]:
+    return PandaPlane.draw(result, outdir)
+
+
+register_preset(Preset("panda-plane", _finish, _figures, CHANNELS))
+
+
 @register
-class PandaPlane(Scenario):
+class PandaPlane(ExperimentScenario):
+    """The built-in: the experiment file shipped in the package."""
+
     name = "panda-plane"
     summary = "Panda: virtual tilted plane above a hand path and a posture; push, DOB on/off"
-    Params = PandaPlaneParams
 
-    def channel_docs(self) -> dict[str, tuple[str, str]]:
-        return channel_docs()
-
-    def _run(self, p: PandaPlaneParams, observer: bool, progress: Any) -> tuple[Trajectory, Any]:
-        parts = build(p, observer=observer)
-        tr = simulate(
-            parts["world"],
-            parts["controller"],
-            parts["sensors"],
-            parts["timing"],
-            tau_init=parts["tau_hold"],
-            progress=progress,
-            meta={"scenario": self.name, "observer": observer},
-        )
-        return tr, parts
+    def __init__(self) -> None:
+        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def execute(self, p: Any, progress: Any = None) -> RunResult:
-        def prog(share: float, offset: float) -> Any:
-            if progress is None:
-                return None
-            return lambda f: progress(offset + share * f)
-
+        """The file's run (the preset adds the run without the observer, kept as the table
+        ``without_observer``); every rank-loss warning is recorded (``extra["warnings"]``) and
+        re-issued."""
         share = 0.5 if p.compare_without_observer else 1.0
-        with capture_rank_warnings() as rec:
-            warnings.simplefilter("always", RankLossWarning)
-            tr, _ = self._run(p, True, prog(share, 0.0))
-            other = None
-            if p.compare_without_observer:
-                other, _ = self._run(p, False, prog(share, share))
-        msgs = reemit(rec)
-        docs = self.channel_docs()
-        tr.specs.update({k: ChannelSpec(u, d) for k, (u, d) in docs.items() if k in tr})
-        tables = {}
-        if other is not None:
-            other.specs.update({k: ChannelSpec(u, d) for k, (u, d) in docs.items() if k in other})
-            tables["without_observer"] = other
-        metrics = compute_metrics(tr, p, other)
-        return RunResult(self.name, p, tr, metrics, METRIC_SPECS, tables=tables,
-                         extra={"warnings": msgs})
+        first = None if progress is None else (lambda f: progress(share * f))
+        side: dict[str, Any] = {
+            "progress": None if progress is None else (lambda f: progress(share + share * f))}
+        token = _SIDE.set(side)
+        try:
+            with capture_rank_warnings() as rec:
+                warnings.simplefilter("always", RankLossWarning)
+                res = super().execute(p, first)
+        finally:
+            _SIDE.reset(token)
+        res.extra["warnings"] = reemit(rec)
+        res.tables.update(side.get("tables", {}))
+        return res
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
+        return self.draw(result, outdir)
+
+    @staticmethod
+    def draw(result: RunResult, outdir: Path) -> list[Path]:
+        """|phi| with and without the observer; the hand's in-plane error against its designed
+        transient, its normal error and the rank report."""
         plt = pyplot()
-        p: Any = result.params
         tr = result.trajectory
-        other = result.tables.get("without_observer")
+        p = PlaneOptions(**tr.meta["preset_options"])
         s = decimate(tr.n)
         t = tr.t[s]
         push, leave = _windows(p, tr.t)
         fig, ax = plt.subplots(figsize=(9, 4.5))
         ax.semilogy(t, np.abs(tr["e_plane_0"][s]) + 1e-12, "tab:blue", lw=1, label="with observer")
-        if other is not None:
-            ax.semilogy(t, np.abs(other["e_plane_0"][s]) + 1e-12, "tab:red", lw=1,
+        if "e_plane_0_without_observer" in tr:
+            ax.semilogy(t, np.abs(tr["e_plane_0_without_observer"][s]) + 1e-12, "tab:red", lw=1,
                         label="without observer")
         ax.axhline(1e-5, color="k", ls="--", lw=0.8, label="1e-5 m")
         shade(ax, t, push[s], label="push window")
