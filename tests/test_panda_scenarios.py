@@ -125,7 +125,7 @@ def test_backend_switch_uses_the_same_controller(monkeypatch: pytest.MonkeyPatch
     world = make_world(p, parts)
     assert {"q", "v", "F_e", "p_ee"} <= set(world.sample(0.0, world.initial_state()))
     # without the MuJoCo backend the run stops with a clear error, before simulating
-    monkeypatch.setitem(sys.modules, "slidingmodes.sim.mujoco_backend", None)
     pm = sc.parameters({"duration": 0.01, "backend": "mujoco"})
+    monkeypatch.setitem(sys.modules, "slidingmodes.sim.mujoco_backend", None)
     with pytest.raises(ModelError, match="backend 'mujoco' is not available"):
         make_world(pm, parts)
