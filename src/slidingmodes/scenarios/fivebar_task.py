@@ -170,6 +170,15 @@ class FiveBarTask(ExperimentScenario):
     def __init__(self) -> None:
         super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
+    def execute(self, p: Any, progress: Any = None) -> RunResult:
+        """The file's run; the actuation and the circle's centre (computed from the home
+        handle position) are also reported in ``extra`` (run.json)."""
+        res = super().execute(p, progress)
+        for key in ("actuation", "reference_center"):
+            if key in res.trajectory.meta:
+                res.extra[key] = res.trajectory.meta[key]
+        return res
+
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         return self.draw(result, outdir)
 
