@@ -25,6 +25,7 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, Union
 
+import numpy as np
 from pydantic import BaseModel, Field, ValidationError, create_model
 
 from ..errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
@@ -255,12 +256,14 @@ class ExperimentScenario(Scenario):
         res.extra["experiment"] = exp.name
         from . import schema as sch
 
+        res.tables.update(parts.get("tables", {}))
+        res.extra.update(parts.get("extra", {}))
         if isinstance(exp.plant, sch.RobotPlant) and exp.plant.name == "panda" and "q_6" in traj:
             anim: dict[str, Any] = {"robot": "panda"}
-            tables = [e for e in exp.environment if isinstance(e, sch.TableSpec)]
-            if tables:
-                anim["table_point"] = list(tables[0].point)
-                anim["table_normal"] = list(tables[0].normal)
+            tb = parts.get("table")  # the built table (its point may be relative in the file)
+            if tb is not None:
+                anim["table_point"] = np.asarray(tb.point, dtype=float).tolist()
+                anim["table_normal"] = np.asarray(tb.normal, dtype=float).tolist()
             res.extra["animation"] = anim
         return res
 
