@@ -8,12 +8,10 @@ are single experiments are written as experiments and built here, so that a scen
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ValidationError
 
 from ..control.actuation import Actuation
 from ..control.actuation import DirectActuation as DirectAct
@@ -46,6 +44,17 @@ from ..sim.sensors import Sensor
 from ..sim.simulate import ProgressFn, Timing, simulate
 from ..sim.trajectory import Trajectory
 from . import schema as s
+from .build_checks import (
+    FIVE_BAR_MIN_SINGULAR,
+    check_five_bar_workspace,
+    generic_metrics,
+    preset_options,
+)
+
+__all__ = [
+    "FIVE_BAR_MIN_SINGULAR", "InitialState", "build_experiment", "check_five_bar_workspace",
+    "generic_metrics", "preset_options", "reference", "run_experiment",
+]
 
 
 def reference(spec: Any, offset: np.ndarray | None = None, *, where: str = "reference"
@@ -127,6 +136,9 @@ def plant(spec: Any, base_dir: Path) -> Any:
 
 def model(exp: s.Experiment, pl: Any) -> Any:
     m = exp.controller.model
+    if isinstance(m.mass_scale, dict):
+        raise ConfigError("controller.model.mass_scale: a table of devices is for compound "
+                          "plants; give one number")
     if isinstance(exp.plant, s.PiezoPlant):
         return pl.nominal_model(mass_scale=m.mass_scale,
                                 stiffness_feedforward=m.stiffness_feedforward)
@@ -212,6 +224,9 @@ def _rotation(spec: Any, start: InitialState) -> Any:
 
 def objective(spec: Any, mdl: Any, nv: int, one_dof: bool, start: InitialState,
               where: str = "objective") -> Manifold:
+    if not hasattr(spec, "task"):
+        raise ConfigError(f"{where}: objective type '{spec.type}' needs a compound plant "
+                          "(plant.type = 'compound')")
     tk = task(spec.task, mdl, nv, one_dof, start)
     offset = None
     if getattr(spec, "reference_origin", "absolute") == "initial":
@@ -265,7 +280,8 @@ def objective(spec: Any, mdl: Any, nv: int, one_dof: bool, start: InitialState,
                                       admittance=spec.admittance,
                                       contact_stiffness=spec.contact_stiffness, switch=sw,
                                       **common)
-    raise ConfigError(f"unknown objective {spec!r}")  # pragma: no cover - schema-checked
+    raise ConfigError(f"{where}: objective type '{spec.type}' needs a compound plant "
+                      "(plant.type = 'compound')")
 
 
 def law(spec: Any) -> ReachingLaw:
@@ -428,40 +444,6 @@ def check_parameters(exp: s.Experiment) -> None:
             raise ParameterError(chk.parameter, chk.value, chk.allowed)
 
 
-#: smallest singular value [m/rad] of the five-bar's J_r allowed along a handle reference
-FIVE_BAR_MIN_SINGULAR = 0.02
-
-
-def check_five_bar_workspace(pl: Any, ref: Reference, duration: float, where: str) -> None:
-    """A five-bar handle reference must stay in the workspace of the home assembly mode, away
-    from singular postures (J_r's smallest singular value >= FIVE_BAR_MIN_SINGULAR). A circle is
-    checked all round (73 points), any other reference at 201 instants of [0, duration]."""
-    if isinstance(ref, Circle):
-        field = f"{where}.radius"
-        given: Any = ref.radius
-        th = np.linspace(0.0, 2.0 * math.pi, 73)
-        pts = ref.center + ref.radius * np.column_stack([np.cos(th), np.sin(th)])
-    else:
-        field, given = where, "the reference"
-        pts = ref.sample(np.linspace(0.0, duration, 201))
-    for P in pts:
-        try:
-            q = pl.closed_configuration(pl.inverse_kinematics(P))
-            smin = float(np.linalg.svd(pl.handle_jacobian(q), compute_uv=False)[-1])
-            P_fk = pl.handle_position(q[list(pl.actuated)])
-        except ModelError as exc:
-            raise ParameterError(field, given, "a handle path inside the five-bar's workspace "
-                                 f"[m] ({exc})") from None
-        if not np.allclose(P_fk, P, rtol=0.0, atol=1e-9):
-            raise ParameterError(field, given, "a handle path inside the home assembly mode [m] "
-                                 f"(the upper-elbow closure does not reach P = "
-                                 f"{P.round(4).tolist()} m)")
-        if smin < FIVE_BAR_MIN_SINGULAR:
-            raise ParameterError(field, given, "a handle path away from singular postures [m] "
-                                 f"(J_r's smallest singular value {smin:.3g} m/rad at "
-                                 f"P = {P.round(4).tolist()} m)")
-
-
 def initial_force(exp: s.Experiment, pl: Any, mdl: Any, start: InitialState) -> np.ndarray:
     """The generalized force applied before t = 0 (``controller.initial_force``), (nv,)."""
     c = exp.controller
@@ -479,18 +461,61 @@ def initial_force(exp: s.Experiment, pl: Any, mdl: Any, start: InitialState) -> 
     return tau
 
 
+def _single_plant_only(exp: s.Experiment) -> None:
+    """Teleoperation parts given to a plant that is not compound: a clear error."""
+    if exp.simulation.link != s.LinkSpec():
+        raise ConfigError("simulation.link: a link splits the controller of a compound plant "
+                          "(plant.type = 'compound') into a master and a slave side")
+    for k, e in enumerate(exp.environment):
+        if isinstance(e, s.OperatorSpec) or (isinstance(e, s.SpringContact)
+                                             and e.device is not None):
+            raise ConfigError(f"environment[{k}]: operators and walls on a device are for "
+                              "compound plants (plant.type = 'compound')")
+    for k, x in enumerate(exp.sensors):
+        if x.quantization == "encoder":
+            raise ConfigError(f"sensors[{k}].quantization = 'encoder' reads a device of a "
+                              "compound plant; give the resolution")
+
+
 def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[str, Any]:
     """Every object of the experiment, ready to simulate (nothing has run).
 
     Returns a dict: plant, model, world, controller, actuation, sensors, timing, tau_init,
     levels, table (or None), base_dir. The ``[[checks]]`` run first and the preset's name is
-    looked up, so a bad file fails here, before any work."""
+    looked up, so a bad file fails here, before any work.
+
+    A compound plant (teleoperation, :mod:`.build_bilateral`) adds ``sites`` and ``link`` (the
+    run goes through :func:`~slidingmodes.sim.link.simulate_sites`), ``couplings``,
+    ``operators``, ``walls`` and ``bounds``. An experiment with ``[[cases]]`` returns
+    ``{"cases": [{"name", "prefix", "experiment", "parts"}, ...], "base_dir"}``, one entry per
+    enabled case, every case built."""
     check_parameters(exp)
     if exp.preset is not None:
         from .presets import get_preset
 
         get_preset(exp.preset)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
+    if exp.cases:
+        cases = []
+        for case, sub in exp.case_experiments():
+            if case is None:  # pragma: no cover - an experiment with cases has named ones
+                raise ConfigError("cases: a case without a name")
+            try:
+                built = build_experiment(sub, base)
+            except ConfigError as exc:
+                raise ConfigError(f"case '{case.name}': {exc}") from None
+            cases.append({"name": case.name, "prefix": case.channel_prefix, "experiment": sub,
+                          "parts": built})
+        return {"cases": cases, "base_dir": base}
+    if isinstance(exp.plant, s.CompoundPlantSpec):
+        import sys
+
+        from .build_bilateral import build_compound
+
+        parts = build_compound(exp, exp.plant, sys.modules[__name__])
+        parts["base_dir"] = base
+        return parts
+    _single_plant_only(exp)
     pl = plant(exp.plant, base)
     mdl = model(exp, pl)
     one_dof = _is_one_dof(exp)
@@ -504,7 +529,8 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[st
         for i, lv in enumerate(exp.levels):
             for j, o in enumerate(lv.objectives):
                 ref = getattr(levels[i].manifolds[j], "reference", None)
-                if (isinstance(o.task, s.PlanarFramePositionSpec) and o.task.frame == "handle"
+                tk = getattr(o, "task", None)
+                if (isinstance(tk, s.PlanarFramePositionSpec) and tk.frame == "handle"
                         and isinstance(ref, Reference)
                         and not isinstance(o, s.VirtualConstraintSpec)):
                     check_five_bar_workspace(pl, ref, exp.timing.duration,
@@ -519,8 +545,9 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[st
         torque_names=c.torque_names, rank_tol=c.rank_tol, damping=c.damping,
         initial_velocity=v0 if c.velocity_signal is None else None,
     )
-    sensors = [Sensor(x.signal, name=x.name, period=x.period, quantization=x.quantization,
-                      noise_std=x.noise_std, average=x.average, faults=tuple(x.faults))
+    sensors = [Sensor(x.signal, name=x.name, period=x.period,
+                      quantization=float(x.quantization), noise_std=x.noise_std,
+                      average=x.average, faults=tuple(x.faults))
                for x in exp.sensors]
     measured = [x.label for x in sensors]
     for field, sig in (("controller.position_signal", c.position_signal),
@@ -547,52 +574,50 @@ def run_experiment(
     progress: ProgressFn | None = None,
     parts: dict[str, Any] | None = None,
 ) -> tuple[Trajectory, dict[str, Any]]:
-    """Build (unless ``parts`` are given) and simulate; returns the trajectory and the parts."""
+    """Build (unless ``parts`` are given) and simulate; returns the trajectory and the parts.
+
+    Several enabled ``[[cases]]`` run one after the other; their channels (all but ``t``) are
+    prefixed with each case's prefix in one trajectory (one case: unprefixed)."""
     parts = parts if parts is not None else build_experiment(exp, base_dir)
-    traj = simulate(parts["world"], parts["controller"], parts["sensors"], parts["timing"],
+    if "cases" not in parts:
+        return _run_one(exp, parts, progress), parts
+    cases = parts["cases"]
+    n = len(cases)
+    channels: dict[str, Any] = {}
+    specs: dict[str, Any] = {}
+    meta: dict[str, Any] = {"scenario": exp.name, "cases": [c["name"] for c in cases]}
+    for i, c in enumerate(cases):
+
+        def prog(f: float, i: int = i) -> None:
+            if progress is not None:
+                progress((i + f) / n)
+
+        traj = _run_one(c["experiment"], c["parts"], prog if progress is not None else None)
+        c["trajectory"] = traj
+        pre = c["prefix"] if n > 1 else ""
+        if "t" in channels and not np.array_equal(channels["t"], traj["t"]):
+            raise ConfigError(f"case '{c['name']}': its samples differ from the first case's "
+                              "(the cases share the timing)")
+        channels["t"] = traj["t"]
+        specs["t"] = traj.specs["t"]
+        for k in traj:
+            if k != "t":
+                channels[pre + k] = traj[k]
+                if k in traj.specs:
+                    specs[pre + k] = traj.specs[k]
+        meta.update({k: v for k, v in traj.meta.items() if k != "scenario"})
+    return Trajectory(channels, specs, meta), parts
+
+
+def _run_one(exp: s.Experiment, parts: dict[str, Any], progress: ProgressFn | None
+             ) -> Trajectory:
+    if "sites" in parts:
+        from ..sim.link import simulate_sites
+
+        return simulate_sites(parts["world"], parts["sites"], parts["sensors"], parts["timing"],
+                              link=parts["link"], seed=exp.seed, tau_init=parts["tau_init"],
+                              progress=progress, meta={"scenario": exp.name})
+    return simulate(parts["world"], parts["controller"], parts["sensors"], parts["timing"],
                     seed=exp.seed, tau_init=parts["tau_init"], record=exp.timing.record,
                     progress=progress, engine=exp.simulation.engine,
                     meta={"scenario": exp.name})
-    return traj, parts
-
-
-def preset_options(kind: type[BaseModel], preset: str, options: dict[str, Any]) -> Any:
-    """A preset's ``preset_options`` validated by the pydantic model ``kind`` (unknown or
-    missing keys are a ConfigError naming the preset and what it takes)."""
-    try:
-        return kind(**options)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(x) for x in err.get("loc", ()))
-        raise ConfigError(f"preset_options.{loc}: {err.get('msg')} (preset '{preset}' takes "
-                          f"{', '.join(kind.model_fields)})") from None
-
-
-def generic_metrics(traj: Trajectory, defs: list[s.MetricDef]) -> dict[str, float]:
-    """The ``[[metrics]]`` of a file: each a statistic of one channel (or of the norm of
-    several) over a time window."""
-    out: dict[str, float] = {}
-    t = traj["t"]
-    for d in defs:
-        arrs = [traj[c] for c in d.channels]
-        x = arrs[0] if len(arrs) == 1 else np.sqrt(np.sum([a * a for a in arrs], axis=0))
-        win = (t >= d.t_from) & (t <= d.t_to)
-        xs = x[win]
-        if xs.size == 0:
-            out[d.name] = math.nan
-            continue
-        if d.kind == "rms":
-            out[d.name] = float(np.sqrt(np.mean(xs * xs)))
-        elif d.kind == "max_abs":
-            out[d.name] = float(np.max(np.abs(xs)))
-        elif d.kind == "max":
-            out[d.name] = float(np.max(xs))
-        elif d.kind == "min":
-            out[d.name] = float(np.min(xs))
-        elif d.kind == "mean":
-            out[d.name] = float(np.mean(xs))
-        elif d.kind == "final":
-            out[d.name] = float(xs[-1])
-        else:  # transitions
-            out[d.name] = float(np.count_nonzero(xs[1:] != xs[:-1]))
-    return out

@@ -13,18 +13,48 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
+from pydantic import Field, StrictBool, field_validator, model_validator
 
-Vec = float | list[float]
+from .schema_base import Spec, Vec, f
+from .schema_bilateral import (
+    CompoundPlantSpec,
+    ForceCouplingSpec,
+    LinkSpec,
+    LiteralForceSpec,
+    OperatorSpec,
+    PositionCouplingSpec,
+    TeleoperationSpec,
+)
+from .schema_controller import (
+    ActuationSpec,
+    ClipSat,
+    ConstrainedActuationSpec,
+    ControllerSpec,
+    DirectActuation,
+    DobSpec,
+    EffortSat,
+    EqControlSpec,
+    EstimatorSpec,
+    ExactSpec,
+    GainActuation,
+    ModelSpec,
+    NoEstimateSpec,
+    NormSat,
+    NoSat,
+    SatSpec,
+    SelectEstimatorSpec,
+    SelectSatSpec,
+    TaskObserverSpec,
+)
 
-
-def f(default: Any, unit: str, description: str, **kw: Any) -> Any:
-    """A field with its unit (quoted in errors and in ``describe``)."""
-    return Field(default, description=description, json_schema_extra={"unit": unit}, **kw)
-
-
-class Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+__all__ = [
+    "ActuationSpec", "ClipSat", "CompoundPlantSpec", "ConstrainedActuationSpec", "ControllerSpec",
+    "DirectActuation", "DobSpec", "EffortSat", "EqControlSpec", "EstimatorSpec", "ExactSpec",
+    "Experiment", "ForceCouplingSpec", "GainActuation", "LinkSpec", "LiteralForceSpec",
+    "ModelSpec", "NoEstimateSpec", "NoSat", "NormSat", "OperatorSpec", "PositionCouplingSpec",
+    "SatSpec", "SelectEstimatorSpec", "SelectSatSpec", "Spec", "TaskObserverSpec",
+    "TeleoperationSpec", "Vec", "f",
+]
 
 
 def origin_field() -> Any:
@@ -162,7 +192,7 @@ class FiveBarPlantSpec(Spec):
 
 
 PlantSpec = Annotated[
-    AxisPlant | PiezoPlant | RobotPlant | UrdfPlant | FiveBarPlantSpec,
+    AxisPlant | PiezoPlant | RobotPlant | UrdfPlant | FiveBarPlantSpec | CompoundPlantSpec,
     Field(discriminator="type"),
 ]
 
@@ -176,6 +206,8 @@ class SpringContact(Spec):
     k_e: float = f(..., "N/m", "stiffness", ge=0)
     c_e: float = f(0.0, "N s/m", "damping", ge=0)
     t_on: float = f(0.0, "s", "time from which the contact exists", ge=0)
+    device: str | None = f(None, "1", "compound plants: the slave device whose position x "
+                           "touches it (a wall at x_e)")
 
 
 class TableSpec(Spec):
@@ -205,7 +237,8 @@ class PushSpec(Spec):
     profile: Literal["half_sine", "constant"] = f("half_sine", "1", "time profile")
 
 
-EnvSpec = Annotated[SpringContact | TableSpec | PushSpec, Field(discriminator="type")]
+EnvSpec = Annotated[SpringContact | TableSpec | PushSpec | OperatorSpec,
+                    Field(discriminator="type")]
 
 
 # -------------------------------------------------------------------------------- task maps
@@ -344,7 +377,8 @@ class InteractionSpec(Spec):
 
 
 ObjectiveSpec = Annotated[
-    TrackingSpec | VirtualConstraintSpec | ForceLimitedSpec | InteractionSpec,
+    TrackingSpec | VirtualConstraintSpec | ForceLimitedSpec | InteractionSpec | TeleoperationSpec
+    | PositionCouplingSpec | ForceCouplingSpec | LiteralForceSpec,
     Field(discriminator="type"),
 ]
 
@@ -391,165 +425,23 @@ class LevelSpec(Spec):
     objectives: list[ObjectiveSpec] = f(..., "1", "the manifolds of the level", min_length=1)
 
 
-# ------------------------------------------------------------------------- controller parts
-class ExactSpec(Spec):
-    type: Literal["exact"]
-
-
-class NoEstimateSpec(Spec):
-    type: Literal["none"]
-
-
-class EqControlSpec(Spec):
-    """Low-pass equivalent-control estimate (A.6); g = inf is the previous-sample eq. (8)."""
-
-    type: Literal["equivalent_control"]
-    g: float = f(math.inf, "rad/s", "bandwidth (inf: eq. (8))", gt=0)
-    feedforward: bool = f(True, "1", "use the model's known forces")
-    include_drift: bool = f(False, "1", "feed the known drift forward (task observer)")
-
-
-class TaskObserverSpec(Spec):
-    type: Literal["task_observer"]
-    g: float = f(..., "rad/s", "bandwidth", gt=0)
-    feedforward: bool = f(True, "1", "use the model's known forces")
-
-
-class DobSpec(Spec):
-    """Joint-level disturbance observer, eq. (7)."""
-
-    type: Literal["disturbance_observer"]
-    g: float = f(..., "rad/s", "bandwidth", gt=0)
-    feedforward: bool = f(True, "1", "use the model's known forces")
-
-
-def _chosen(choice: str, options: dict[str, Any]) -> None:
-    if choice not in options:
-        raise ValueError(f"choice '{choice}' is not one of the options "
-                         f"({', '.join(sorted(options)) or 'none given'})")
-
-
-class SelectEstimatorSpec(Spec):
-    """One of several estimators, chosen by key (``choice = "${estimator}"`` lets one string
-    parameter switch between tables with different fields)."""
-
-    type: Literal["select"]
-    choice: str = f(..., "1", "the key of the option to use")
-    options: dict[str, EstimatorSpec] = f(..., "1", "the estimators to choose from, by key")
-
-    @model_validator(mode="after")
-    def _known(self) -> SelectEstimatorSpec:
-        _chosen(self.choice, self.options)
-        return self
-
-
-EstimatorSpec = Annotated[
-    ExactSpec | NoEstimateSpec | EqControlSpec | TaskObserverSpec | DobSpec | SelectEstimatorSpec,
-    Field(discriminator="type"),
-]
-SelectEstimatorSpec.model_rebuild()
-
-
-class NoSat(Spec):
-    type: Literal["none"]
-
-
-class NormSat(Spec):
-    type: Literal["norm"]
-    bound: float = f(..., "unit of the command", "norm bound, eq. (6)", gt=0)
-
-
-class ClipSat(Spec):
-    type: Literal["clip"]
-    lower: Vec = f(..., "unit of the command", "lower bounds")
-    upper: Vec = f(..., "unit of the command", "upper bounds")
-
-
-class EffortSat(Spec):
-    """Clip to the plant's actuator bounds: a closed chain's ``tau_max`` (five-bar), else the
-    robot's URDF effort limits."""
-
-    type: Literal["effort"]
-
-
-class SelectSatSpec(Spec):
-    """One of several saturations, chosen by key (as :class:`SelectEstimatorSpec`)."""
-
-    type: Literal["select"]
-    choice: str = f(..., "1", "the key of the option to use")
-    options: dict[str, SatSpec] = f(..., "1", "the saturations to choose from, by key")
-
-    @model_validator(mode="after")
-    def _known(self) -> SelectSatSpec:
-        _chosen(self.choice, self.options)
-        return self
-
-
-SatSpec = Annotated[NoSat | NormSat | ClipSat | EffortSat | SelectSatSpec,
-                    Field(discriminator="type")]
-SelectSatSpec.model_rebuild()
-
-
-class DirectActuation(Spec):
-    type: Literal["direct"]
-    saturation: SatSpec = Field(default_factory=lambda: NoSat(type="none"))
-
-
-class GainActuation(Spec):
-    type: Literal["gain"]
-    gain: Vec | Literal["plant"] = f("plant", "unit of tau per unit of u",
-                                     "input gain (plant: the plant's nominal gain)")
-    saturation: SatSpec = Field(default_factory=lambda: NoSat(type="none"))
-
-
-class ConstrainedActuationSpec(Spec):
-    """Only the actuated joints of a closed chain (physics notes E.4)."""
-
-    type: Literal["constrained"]
-    saturation: SatSpec = Field(default_factory=lambda: NoSat(type="none"))
-
-
-ActuationSpec = Annotated[
-    DirectActuation | GainActuation | ConstrainedActuationSpec, Field(discriminator="type")
-]
-
-
-class ModelSpec(Spec):
-    mass_scale: float = f(1.0, "1", "nominal inertia / true inertia", gt=0)
-    feedforward: Literal["full", "gravity", "none"] = f(
-        "full", "1", "rigid bodies: known forces fed forward")
-    stiffness_feedforward: bool = f(True, "1", "PZT: feed the nominal stiffness forward")
-
-
-class ControllerSpec(Spec):
-    model: ModelSpec = Field(default_factory=ModelSpec)
-    estimator: EstimatorSpec = Field(default_factory=lambda: EqControlSpec(
-        type="equivalent_control"))
-    actuation: ActuationSpec = Field(default_factory=lambda: DirectActuation(type="direct"))
-    position_signal: str = f("q", "1", "measured positions")
-    velocity_signal: str | None = f(None, "1", "measured velocity (none: differenced)")
-    command_names: list[str] | None = f(None, "1", "channel names of the commands")
-    torque_names: list[str] | None = f(None, "1", "channel names of the applied forces")
-    initial_force: Literal["hold", "zero", "model"] | list[float] = f(
-        "hold", "N or N m", "generalized force applied before t = 0 (hold: what holds the true "
-        "plant still; model: the controller model's known forces n(q_0, v_0); zero)")
-    rank_tol: float = f(1e-8, "1", "rank-loss threshold (relative)", gt=0)
-    damping: float = f(1e-4, "1", "damping of a rank-deficient level (relative)", gt=0)
-
-    @field_validator("velocity_signal")
-    @classmethod
-    def _none(cls, v: str | None) -> str | None:
-        return v or None  # TOML has no null: "" means none
-
-
 class SensorSpec(Spec):
     signal: str = f(..., "1", "true signal read (x, F_e, q, v ...)")
     name: str | None = f(None, "1", "measurement name (default: the signal)")
     period: float | None = f(None, "s", "sampling period (default: the control period)", gt=0)
-    quantization: float = f(0.0, "unit of the signal", "resolution", ge=0)
+    quantization: float | Literal["encoder"] = f(
+        0.0, "unit of the signal", "resolution (>= 0); 'encoder': the resolution of the device "
+        "whose position x_<device> the sensor reads (compound plants)")
     noise_std: float = f(0.0, "unit of the signal", "white-noise RMS", ge=0)
     average: bool = f(False, "1", "average over the control period")
     faults: list[tuple[float, float]] = f([], "s", "intervals [t0, t1) reading NaN")
+
+    @field_validator("quantization")
+    @classmethod
+    def _step(cls, v: float | str) -> float | str:
+        if isinstance(v, float) and not v >= 0:
+            raise ValueError("a resolution >= 0 or 'encoder'")
+        return v
 
 
 class TimingSpec(Spec):
@@ -567,6 +459,7 @@ class SimulationSpec(Spec):
     projection: bool = f(False, "1", "closed chains: project positions after each step")
     projection_tol: float = f(1e-12, "m", "closed chains: residual |phi| above which the "
                               "projection acts", gt=0)
+    link: LinkSpec = Field(default_factory=LinkSpec)
 
 
 class MetricDef(Spec):
@@ -593,6 +486,27 @@ class CheckSpec(Spec):
     allowed: str = f(..., "1", "what is allowed, with unit")
 
 
+class CaseSpec(Spec):
+    """One case of an experiment that runs several (e.g. two topologies side by side): the
+    experiment with some of its tables replaced. With more than one enabled case, every channel
+    but ``t`` is prefixed with the case's ``prefix``; the cases share the timing."""
+
+    name: str = f(..., "1", "case name (the preset's metrics are keyed by it)")
+    prefix: str | None = f(None, "1", "channel prefix (default '<name>_')")
+    enabled: StrictBool = f(True, "1", "run this case (e.g. \"${topology != 'dual-slave'}\")")
+    description: str = f("", "1", "what it is")
+    plant: PlantSpec | None = None
+    environment: list[EnvSpec] | None = f(None, "1", "replaces the experiment's environment")
+    sensors: list[SensorSpec] | None = f(None, "1", "replaces the experiment's sensors")
+    controller: ControllerSpec | None = None
+    levels: list[LevelSpec] | None = f(None, "1", "replaces the experiment's levels")
+    simulation: SimulationSpec | None = None
+
+    @property
+    def channel_prefix(self) -> str:
+        return f"{self.name}_" if self.prefix is None else self.prefix
+
+
 class Experiment(Spec):
     """A whole experiment (module docstring)."""
 
@@ -611,3 +525,29 @@ class Experiment(Spec):
     checks: list[CheckSpec] = f([], "1", "conditions on the parameters, checked before building")
     preset: str | None = f(None, "1", "a built-in post-processing: its metrics and figures")
     preset_options: dict[str, Any] = f({}, "1", "options of the preset")
+    cases: list[CaseSpec] = f([], "1", "several runs of the experiment, each replacing some of "
+                              "its tables (none: one run)")
+
+    @model_validator(mode="after")
+    def _cases(self) -> Experiment:
+        if self.cases:
+            names = [c.name for c in self.cases]
+            if len(set(names)) != len(names):
+                raise ValueError(f"case names must be distinct (given {names})")
+            if not any(c.enabled for c in self.cases):
+                raise ValueError("at least one case must be enabled")
+        return self
+
+    def case_experiments(self) -> list[tuple[CaseSpec | None, Experiment]]:
+        """The enabled cases, each as a whole experiment (its tables replacing the experiment's,
+        no cases of its own); without cases, [(None, self)]."""
+        if not self.cases:
+            return [(None, self)]
+        out: list[tuple[CaseSpec | None, Experiment]] = []
+        keys = ("plant", "environment", "sensors", "controller", "levels", "simulation")
+        for c in self.cases:
+            if c.enabled:
+                upd = {k: getattr(c, k) for k in keys if getattr(c, k) is not None}
+                upd["cases"] = []
+                out.append((c, self.model_copy(update=upd)))
+        return out

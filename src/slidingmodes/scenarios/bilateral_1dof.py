@@ -10,89 +10,66 @@ level of eq. (8); the 2x2 modal map is the hierarchy's (J P J^T) f = target. Sen
 the output is held (ZOH) for 1 ms. ``manifold=literal`` uses the paper's printed force manifold
 (40) instead, which fails (docs/bilateral.md). A link with delay and packet loss can split the
 controller into a master side and a slave side.
+
+The experiment itself is the file ``scenarios/files/bilateral-1dof.toml`` (what
+``slidingmodes export bilateral-1dof`` writes: a compound plant of an axis and a geared stage,
+an operator, a wall, a ``teleoperation`` objective, the link); this module adds its preset: the
+channels e_x and e_F, the metrics of physics notes D.6 and the figure.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import model_validator
+from pydantic import BaseModel, ConfigDict
 
 from ..analysis.figures import decimate, pyplot, save, shade
-from ..environment.contact import UnilateralSpring
-from ..environment.operator import HarmonicPath, Operator
+from ..errors import ConfigError
+from ..experiment.build import build_experiment, preset_options
+from ..experiment.files import ExperimentScenario, packaged_file, params_model, read_toml
+from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
-from ..manifolds.bilateral import bilateral_pair
-from ..sim.bilateral_world import AxisDevice, CoupledAxesWorld
-from ..sim.link import simulate_sites
-from ..sim.simulate import Timing
-from .base import MetricSpec, RunResult, Scenario, param
+from ..sim.trajectory import Trajectory
+from .base import MetricSpec, RunResult
 from .bilateral_common import (
     TRANSPARENCY_SPECS,
-    TeleopParams,
     lost_packets,
-    make_controller,
-    make_sensors,
-    make_sites,
     peak,
     saturation_fraction,
-    slave_stage,
     transparency_metrics,
 )
 from .registry import register
 
-
-class Bilateral1DofParams(TeleopParams):
-    """Parameters of ``bilateral-1dof`` (physics notes D.3)."""
-
-    manifold: Literal["consistent", "literal"] = param(
-        "consistent", "1", "force manifold: 'consistent' (physics notes D.2) or 'literal' (the "
-        "paper's (40), fails)")
-    C_m: float = param(5000.0, "N/m", "C_m of the literal manifold Z_m x_m + beta F_e", gt=0)
-    Q_m: float = param(25.0, "N s/m", "Q_m of the literal manifold", gt=0)
-    stroke: float = param(4e-3, "m", "amplitude of x_h = stroke (1 - cos(2 pi t / path_period))",
-                          gt=0)
-    x_w: float = param(0.8e-3, "m", "wall position at the slave")
-    k_e: float = param(2e5, "N/m", "wall stiffness (0.2 N/um)", ge=0)
-    c_e: float = param(0.0, "N s/m", "wall damping", ge=0)
-    duration: float = param(40.0, "s", "simulated time", gt=0)
-
-    @model_validator(mode="after")
-    def _check(self) -> Bilateral1DofParams:
-        # the pair's builder validates alpha + gamma != 0 and M_v; the common checks the timing,
-        # the link and the sampled gains
-        bilateral_pair(self.alpha, self.beta, gamma=self.gamma_value, C_x=self.C_x, M_v=self.M_v,
-                       B_v=self.B_v, manifold=self.manifold, C_m=self.C_m, Q_m=self.Q_m)
-        self.axis_checks(self.k_e)
-        return self
+FILE = "bilateral-1dof"
 
 
-def build(p: Bilateral1DofParams) -> dict[str, Any]:
-    """World, sites, sensors and timing (inspectable before running)."""
-    st = slave_stage(p)
-    op = Operator(p.C_h, p.B_h, HarmonicPath.stroke(p.stroke, p.path_period))
-    world = CoupledAxesWorld([
-        AxisDevice("m", p.master_mass, p.master_damping, p.master_coulomb, p.coulomb_speed,
-                   operator=op),
-        AxisDevice("s", st["mass"], st["damping"], st["coulomb"], p.coulomb_speed,
-                   wall=UnilateralSpring(p.x_w, p.k_e, p.c_e)),
-    ])
-    nominal = [p.master_mass * p.master_mass_scale, st["mass"] * p.slave_mass_scale]
-    bounds = [p.master_force_limit, st["force_limit"]]
+def _load() -> dict[str, Any]:
+    path = packaged_file(FILE)
+    raw = read_toml(path)
+    raw["__text__"] = path.read_text()
+    return raw
 
-    def factory() -> Any:
-        mans = bilateral_pair(p.alpha, p.beta, gamma=p.gamma_value, C_x=p.C_x, M_v=p.M_v,
-                              B_v=p.B_v, manifold=p.manifold, C_m=p.C_m, Q_m=p.Q_m)
-        return make_controller(p, mans, [p.D_x, p.D_F], nominal, bounds, world.names)
 
-    sites, link = make_sites(p, world, factory)
-    sensors = make_sensors(p, world, [p.master_resolution, st["resolution"]])
-    timing = Timing(p.T, p.sensor_period / p.substeps, p.duration)
-    return {"world": world, "sites": sites, "link": link, "sensors": sensors, "timing": timing,
-            "stage": st, "bounds": bounds}
+_RAW = _load()
+#: the parameter model of the scenario (the ``[parameters]`` table of its file)
+Bilateral1DofParams = params_model(_RAW["parameters"], f"{FILE}.toml")
+
+
+def build(p: Any) -> dict[str, Any]:
+    """World, sites, link, sensors, timing and the rest of the parts (inspectable before
+    running): the experiment of ``scenarios/files/bilateral-1dof.toml`` for parameters ``p``."""
+    sc = Bilateral1Dof()
+    return build_experiment(sc.experiment(p), sc.base_dir)
+
+
+class PairOptions(BaseModel):
+    """``preset_options`` of the ``bilateral-1dof`` preset."""
+
+    model_config = ConfigDict(extra="forbid")
+    metrics_start: float = 1.0
 
 
 METRIC_SPECS: dict[str, MetricSpec] = {
@@ -109,23 +86,26 @@ METRIC_SPECS: dict[str, MetricSpec] = {
 }
 
 
-def compute_metrics(traj: Any, p: Bilateral1DofParams, bounds: list[float]) -> dict[str, Any]:
-    """The metrics of the issue / physics notes D.6 from the true signals of the trajectory."""
+def compute_metrics(traj: Any, beta: float, x_w: float, metrics_start: float,
+                    bounds: list[float], names: tuple[str, str] = ("m", "s")) -> dict[str, Any]:
+    """The metrics of physics notes D.6 from the true signals of the trajectory (channels e_x,
+    e_F, F_h, F_e, x_s, f_<m>_req, f_<s>_req): force scaling ``beta`` [1], wall ``x_w`` [m],
+    window t >= ``metrics_start`` [s], the devices' force ``bounds`` [N] and ``names``."""
     t = traj["t"]
     e_x = traj["e_x"]
     e_F = traj["e_F"]
     contact = traj["F_e"] > 0
-    m: dict[str, Any] = transparency_metrics(t, e_x, e_F, contact, contact, p.metrics_start)
-    w = t >= p.metrics_start
+    m: dict[str, Any] = transparency_metrics(t, e_x, e_F, contact, contact, metrics_start)
+    w = t >= metrics_start
     pk_h = peak(traj["F_h"], w)
-    pk_e = peak(p.beta * traj["F_e"], w)
+    pk_e = peak(beta * traj["F_e"], w)
     m["peak_F_h"] = pk_h
     m["peak_beta_F_e"] = pk_e
     m["peak_force_ratio"] = pk_h / pk_e if pk_e > 0 else math.nan
-    m["max_penetration"] = float(max(np.max(traj["x_s"] - p.x_w), 0.0))
+    m["max_penetration"] = float(max(np.max(traj[f"x_{names[1]}"] - x_w), 0.0))
     m["contact_fraction"] = float(np.mean(contact[w])) if w.any() else math.nan
-    m["master_saturation"] = saturation_fraction(traj, "m", bounds[0])
-    m["slave_saturation"] = saturation_fraction(traj, "s", bounds[1])
+    m["master_saturation"] = saturation_fraction(traj, names[0], bounds[0])
+    m["slave_saturation"] = saturation_fraction(traj, names[1], bounds[1])
     m["lost_packets"] = lost_packets(traj)
     ratio = m["peak_force_ratio"]
     m["pass"] = {
@@ -169,59 +149,91 @@ CHANNELS = {
 }
 
 
-def run_pair(p: Bilateral1DofParams, progress: Any = None, name: str = "bilateral-1dof") -> Any:
-    """Build and simulate; returns (trajectory with e_x and e_F, parts)."""
-    parts = build(p)
-    traj = simulate_sites(parts["world"], parts["sites"], parts["sensors"], parts["timing"],
-                          link=parts["link"], seed=p.seed, progress=progress,
-                          meta={"scenario": name})
-    e_x = traj["x_m"] / p.alpha - traj["x_s"]
-    e_F = traj["F_h"] - p.beta * traj["F_e"]
-    traj = traj.with_channels({"e_x": e_x, "e_F": e_F}, {
+def pair_of(parts: dict[str, Any]) -> Any:
+    """The experiment's single master/slave coupling (a ``teleoperation`` objective)."""
+    cps = parts.get("couplings") or []
+    if len(cps) != 1 or cps[0].n_masters != 1 or cps[0].n_slaves != 1:
+        raise ConfigError("preset 'bilateral-1dof' needs one teleoperation objective with one "
+                          "master and one slave")
+    return cps[0]
+
+
+def add_errors(traj: Trajectory, cp: Any) -> Trajectory:
+    """The true e_x = x_m/alpha - x_s [m] and e_F = F_h - beta F_e [N] of a pair."""
+    m, s = cp.masters[0], cp.slaves[0]
+    e_x = traj[f"x_{m}"] / cp.alpha - traj[f"x_{s}"]
+    e_F = traj[cp.master_forces[0]] - cp.beta * traj[cp.slave_forces[0]]
+    return traj.with_channels({"e_x": e_x, "e_F": e_F}, {
         "e_x": ChannelSpec("m", "x_m/alpha - x_s (slave units, true)"),
         "e_F": ChannelSpec("N", "F_h - beta F_e (true)")})
-    return traj, parts
+
+
+def finish_pair(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]
+                ) -> tuple[Trajectory, dict[str, Any], dict[str, MetricSpec]]:
+    """e_x, e_F and the metrics of physics notes D.6; the figure's data in ``meta``."""
+    o = preset_options(PairOptions, FILE, options)
+    cp = pair_of(parts)
+    traj = add_errors(traj, cp)
+    wall = parts["walls"].get(cp.slaves[0])
+    x_w = wall.x_e if wall is not None else math.inf
+    link = parts["link"]
+    traj.meta["teleoperation"] = {"alpha": cp.alpha, "beta": cp.beta, "x_w": x_w,
+                                  "manifold": cp.force_manifold, "delay": link.delay}
+    metrics = compute_metrics(traj, cp.beta, x_w, o.metrics_start, parts["bounds"],
+                              (cp.masters[0], cp.slaves[0]))
+    return traj, metrics, dict(METRIC_SPECS)
+
+
+def _figures(result: RunResult, outdir: Path) -> list[Path]:
+    return Bilateral1Dof.draw(result, outdir)
+
+
+register_preset(Preset(FILE, finish_pair, _figures, CHANNELS))
 
 
 @register
-class Bilateral1Dof(Scenario):
+class Bilateral1Dof(ExperimentScenario):
+    """The built-in: the experiment file shipped in the package."""
+
     name = "bilateral-1dof"
     summary = "1-DOF bilateral master/slave with a wall: position and force transparency"
-    Params = Bilateral1DofParams
 
-    def channel_docs(self) -> dict[str, tuple[str, str]]:
-        return CHANNELS
-
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        traj, parts = run_pair(p, progress, self.name)
-        return RunResult(self.name, p, traj, compute_metrics(traj, p, parts["bounds"]),
-                         METRIC_SPECS)
+    def __init__(self) -> None:
+        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        p: Any = result.params
-        return [pair_figure(result.trajectory, p, outdir / "bilateral_1dof.png",
-                            f"1-DOF bilateral control ({p.manifold} manifold, "
-                            f"delay {p.delay * 1e3:g} ms)")]
+        return self.draw(result, outdir)
+
+    @staticmethod
+    def draw(result: RunResult, outdir: Path) -> list[Path]:
+        info = result.trajectory.meta.get("teleoperation", {})
+        return [pair_figure(result.trajectory, info, outdir / "bilateral_1dof.png",
+                            f"1-DOF bilateral control ({info.get('manifold', '?')} manifold, "
+                            f"delay {float(info.get('delay', 0.0)) * 1e3:g} ms)")]
 
 
-def pair_figure(tr: Any, p: Any, path: Path, title: str) -> Path:
-    """Positions (slave units), forces and errors against time."""
+def pair_figure(tr: Any, info: dict[str, Any], path: Path, title: str) -> Path:
+    """Positions (slave units), forces and errors against time; ``info``: alpha, beta and the
+    wall x_w of the pair (the trajectory's ``meta["teleoperation"]``)."""
+    alpha, beta = float(info.get("alpha", 1.0)), float(info.get("beta", 1.0))
+    x_w = float(info.get("x_w", math.inf))
     plt = pyplot()
     s = decimate(tr.n)
     t = tr["t"][s]
     c = tr["F_e"][s] > 0
     fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    a1.plot(t, tr["x_h"][s] / p.alpha * 1e3, color="0.6", ls=":", lw=1,
+    a1.plot(t, tr["x_h"][s] / alpha * 1e3, color="0.6", ls=":", lw=1,
             label=r"intended $x_h/\alpha$")
-    a1.plot(t, tr["x_m"][s] / p.alpha * 1e3, "tab:blue", lw=1.2, label=r"master $x_m/\alpha$")
+    a1.plot(t, tr["x_m"][s] / alpha * 1e3, "tab:blue", lw=1.2, label=r"master $x_m/\alpha$")
     a1.plot(t, tr["x_s"][s] * 1e3, "tab:red", ls="--", lw=1.2, label="slave $x_s$")
-    a1.axhline(p.x_w * 1e3, color="k", lw=0.8, label="wall")
+    if math.isfinite(x_w):
+        a1.axhline(x_w * 1e3, color="k", lw=0.8, label="wall")
     shade(a1, t, c, label="contact")
     a1.set_ylabel("position [mm, slave units]")
     a1.legend(loc="upper right", fontsize=8)
     a1.set_title(title)
     a2.plot(t, tr["F_h"][s], "tab:blue", lw=1.2, label="operator $F_h$")
-    a2.plot(t, p.beta * tr["F_e"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_e$")
+    a2.plot(t, beta * tr["F_e"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_e$")
     shade(a2, t, c)
     a2.set_ylabel("force [N]")
     a2.legend(loc="upper right", fontsize=8)

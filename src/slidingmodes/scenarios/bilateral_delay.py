@@ -19,6 +19,10 @@ delay is classified
 The damping rule of physics notes D.2 with the link's round trip, B_v + B_h > (C_h + beta k_e /
 alpha) (1.5 T + 2 d), predicts the contact boundary d* = ((B_v + B_h)/(C_h + beta k_e/alpha) -
 1.5 T) / 2; the study reports it beside the measured one.
+
+Each run is the experiment of ``bilateral-1dof`` (its packaged file) built and run by the same
+builder (:func:`~slidingmodes.experiment.build.run_experiment`) with ``delay = d`` and
+``split = true``; every delay's experiment is built (and so checked) before the first run.
 """
 
 from __future__ import annotations
@@ -34,18 +38,19 @@ from pydantic import model_validator
 from ..analysis import metrics as mt
 from ..analysis.figures import pyplot, save
 from ..errors import ParameterError
+from ..experiment.build import build_experiment, run_experiment
 from ..manifolds.base import ChannelSpec
 from ..manifolds.bilateral import DesignRuleWarning
 from ..sim.link import Link
 from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult, Scenario, param
-from .bilateral_1dof import Bilateral1DofParams, compute_metrics, run_pair
+from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
+from .bilateral_1dof import Bilateral1Dof, Bilateral1DofParams, finish_pair
 from .registry import register
 
 STATUSES = ("transparent", "stable", "contact-unstable", "unstable")
 
 
-class BilateralDelayParams(Bilateral1DofParams):
+class BilateralDelayParams(Bilateral1DofParams):  # type: ignore[misc,valid-type]
     """Parameters of ``bilateral-delay``: those of ``bilateral-1dof`` plus the sweep."""
 
     delays: list[float] = param(
@@ -126,23 +131,38 @@ class BilateralDelay(Scenario):
             "e_x_delay_<ms>ms": ("m", "x_m/alpha - x_s at each delay of the sweep"),
         }
 
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
+    def _run_params(self, p: Any, d: float) -> Any:
         base = p.model_dump(exclude={"delays", "smoothing", "oscillation_bound"})
+        return Bilateral1DofParams(**{**base, "delay": d, "split": True})
+
+    def parameters(self, overrides: Any = None) -> ScenarioParams:
+        """The study's parameters; the experiment of every delay is built (checked) here."""
+        p = super().parameters(overrides)
+        pair = Bilateral1Dof()
+        with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
+            warnings.simplefilter("ignore", DesignRuleWarning)
+            for d in p.delays:  # type: ignore[attr-defined]
+                build_experiment(pair.experiment(self._run_params(p, float(d))), pair.base_dir)
+        return p
+
+    def execute(self, p: Any, progress: Any = None) -> RunResult:
+        pair = Bilateral1Dof()
         rows: list[dict[str, Any]] = []
         channels: dict[str, Any] = {}
         specs: dict[str, ChannelSpec] = {}
         delays = sorted(set(float(d) for d in p.delays))
         for n, d in enumerate(delays):
-            with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
-                warnings.simplefilter("ignore", DesignRuleWarning)
-                pd = Bilateral1DofParams(**{**base, "delay": d, "split": True})
+            pd = self._run_params(p, d)
+            exp = pair.experiment(pd)
 
             def prog(f: float, n: int = n) -> None:
                 if progress is not None:
                     progress((n + f) / len(delays))
 
-            traj, parts = run_pair(pd, prog, self.name)
-            m = compute_metrics(traj, pd, parts["bounds"])
+            with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
+                warnings.simplefilter("ignore", DesignRuleWarning)
+                traj, parts = run_experiment(exp, pair.base_dir, progress=prog)
+            traj, m, _ = finish_pair(traj, exp, parts, dict(exp.preset_options))
             osc = contact_oscillation(traj["t"], traj["e_F"], traj["F_e"] > 0, p.smoothing,
                                       p.metrics_start)
             free = (traj["F_e"] <= 0) & (traj["t"] >= p.metrics_start)

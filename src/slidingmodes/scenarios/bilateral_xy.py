@@ -39,9 +39,10 @@ from ..analysis.figures import decimate, pyplot, save, shade
 from ..control.actuation import Actuation
 from ..control.constrained_actuation import ConstrainedActuation
 from ..control.model import ControlModel, ModelState
-from ..control.saturation import ClipSaturation
+from ..control.saturation import ClipSaturation, Saturation
 from ..environment.contact import UnilateralSpring
 from ..environment.operator import HarmonicPath, Operator
+from ..errors import ParameterError
 from ..manifolds.base import ChannelSpec, Context, Manifold
 from ..manifolds.bilateral import (
     Coordinate,
@@ -182,13 +183,19 @@ class HandleTask(TaskMap):
 
 class TeleoperatorActuation(Actuation):
     """tau (6,) -> u = [tau_a (2) of the five-bar (passive-joint actuation, tau_a = J_r^T F),
-    f_s_x, f_s_y] with a per-command clip."""
+    f_s_x, f_s_y] with a per-command bound: a symmetric clip to ``bounds`` (4,) [N m, N m, N, N]
+    or the given ``saturation``."""
 
-    def __init__(self, master: ConstrainedActuation, bounds: FloatArray) -> None:
+    def __init__(self, master: ConstrainedActuation, bounds: FloatArray | None = None, *,
+                 saturation: Saturation | None = None) -> None:
         self.master = master
         self.nm = master.model.nv
-        b = np.asarray(bounds, dtype=float)
-        self.saturation = ClipSaturation(-b, b)
+        if saturation is None:
+            if bounds is None:
+                raise ParameterError("bounds", None, "the command bounds (4,) or a saturation")
+            b = np.asarray(bounds, dtype=float)
+            saturation = ClipSaturation(-b, b)
+        self.saturation = saturation
 
     def command(self, tau: FloatArray, state: object = None) -> FloatArray:
         return np.concatenate([self.master.command(tau[: self.nm]), tau[self.nm :]])

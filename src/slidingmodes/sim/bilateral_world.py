@@ -157,6 +157,55 @@ class AxisDevice:
         return p
 
 
+@dataclass(frozen=True)
+class GearedStage:
+    """A motor on a gear and a lead screw, reflected to the stage it drives (physics notes D.3).
+
+    The stage moves r = lead / (2 pi gear) per motor radian [m/rad]; seen at the stage, the
+    mass is m = J / r^2 [kg], the viscous friction b_mot / r^2 [N s/m], the Coulomb friction
+    tau_c / r [N], the force bound tau_max / r [N], and an encoder of n counts per motor
+    revolution resolves 2 pi r / n [m] (0: ideal). The paper's PI M-232.17 with a 1:1000 gear:
+    J = 1e-7 kg m^2, lead 1 mm -> m = 3.95e6 kg, 0.5 nm with 2048 counts.
+
+    Args:
+        motor_inertia: J [kg m^2] > 0. gear: N [1] > 0. lead: l [m] > 0.
+        motor_damping: b_mot [N m s/rad]. motor_coulomb: tau_c [N m].
+        torque_limit: tau_max [N m]. encoder_counts: n [1/rev] (0: ideal).
+    """
+
+    motor_inertia: float
+    gear: float
+    lead: float
+    motor_damping: float = 0.0
+    motor_coulomb: float = 0.0
+    torque_limit: float = math.inf
+    encoder_counts: int = 0
+
+    @property
+    def r(self) -> float:
+        return self.lead / (2.0 * math.pi * self.gear)
+
+    @property
+    def mass(self) -> float:
+        return self.motor_inertia / self.r**2
+
+    @property
+    def damping(self) -> float:
+        return self.motor_damping / self.r**2
+
+    @property
+    def coulomb(self) -> float:
+        return self.motor_coulomb / self.r
+
+    @property
+    def force_limit(self) -> float:
+        return self.torque_limit / self.r
+
+    @property
+    def resolution(self) -> float:
+        return 2.0 * math.pi * self.r / self.encoder_counts if self.encoder_counts else 0.0
+
+
 class CoupledAxesWorld(World):
     """N axes with operators and walls (module docstring)."""
 
