@@ -13,6 +13,7 @@ side over the link (``simulation.link``), each with its own copy of the controll
 
 from __future__ import annotations
 
+import fnmatch
 import math
 import warnings
 from collections.abc import Callable, Sequence
@@ -200,13 +201,19 @@ class CompoundPlant:
                           f"{', '.join(self.names)})")
 
     def mass_scales(self, spec: Any, where: str) -> dict[str, float]:
-        """Nominal / true inertia per device from ``controller.model.mass_scale``."""
-        if isinstance(spec, dict):
-            unknown = set(spec) - set(self.names)
-            if unknown:
-                raise UnknownNameError(f"device in {where}", sorted(unknown)[0], self.names)
-            return {n: float(spec.get(n, 1.0)) for n in self.names}
-        return {n: float(spec) for n in self.names}
+        """Nominal / true inertia per device from ``controller.model.mass_scale``: one number,
+        or a table whose keys are device names or patterns (``"m*"``, ``"s*"``); a device takes
+        the value of its name, else of the first pattern it matches, else 1."""
+        if not isinstance(spec, dict):
+            return {n: float(spec) for n in self.names}
+        out: dict[str, float] = {}
+        for n in self.names:
+            keys = [n] if n in spec else [k for k in spec if fnmatch.fnmatchcase(n, k)]
+            out[n] = float(spec[keys[0]]) if keys else 1.0
+        for k in spec:
+            if not any(fnmatch.fnmatchcase(n, k) for n in self.names):
+                raise UnknownNameError(f"device (or pattern) in {where}", k, self.names)
+        return out
 
 
 # ---------------------------------------------------------------------------------- coordinates

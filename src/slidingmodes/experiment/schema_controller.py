@@ -135,8 +135,8 @@ ActuationSpec = Annotated[
 
 class ModelSpec(Spec):
     mass_scale: PositiveFloat | dict[str, PositiveFloat] = f(
-        1.0, "1", "nominal inertia / true inertia; a compound plant may give it per device "
-        "({ m = 1.0, s = 1.0 }, 1 for a device not named)")
+        1.0, "1", "nominal inertia / true inertia; a compound plant may give it per device, "
+        "by name or pattern ({ m = 1.0, \"s*\" = 1.0 }; 1 for a device not matched)")
     feedforward: Literal["full", "gravity", "none"] = f(
         "full", "1", "rigid bodies: known forces fed forward")
     stiffness_feedforward: bool = f(True, "1", "PZT: feed the nominal stiffness forward")
