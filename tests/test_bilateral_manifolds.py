@@ -29,7 +29,7 @@ from slidingmodes.manifolds.bilateral import (
     modal_matrix,
     sampled_loop_radius,
 )
-from slidingmodes.scenarios.bilateral_common import TeleopParams, make_controller
+from slidingmodes.scenarios.bilateral_common import make_controller
 from slidingmodes.sim.bilateral_world import AxisDevice, CoupledAxesWorld
 from slidingmodes.sim.link import Site, simulate_sites
 from slidingmodes.sim.sensors import Sensor
@@ -254,9 +254,8 @@ def test_master_becomes_the_virtual_tool_and_the_slave_follows():
     world = CoupledAxesWorld([AxisDevice("m", 0.3, operator=op), AxisDevice("s", 1.0)])
     errors = []
     for T in (1e-4, 5e-5):  # gains scaled with the rate: D T = 0.1, C_x T = 0.02
-        p = TeleopParams(T=T, sensor_period=T)
         mans = bilateral_pair(ALPHA, 1.0, C_x=0.02 / T, M_v=M_v, B_v=B_v)
-        ctrl = make_controller(p, mans, [0.1 / T, 0.1 / T], [0.3, 1.0], [1e3, 1e3], ["m", "s"])
+        ctrl = make_controller(T, mans, [0.1 / T, 0.1 / T], [0.3, 1.0], [1e3, 1e3], ["m", "s"])
         sensors = [Sensor("x_m"), Sensor("x_s"), Sensor("F_h"), Sensor("F_e")]
         tr = simulate_sites(world, [Site("c", ctrl, [0, 1])], sensors, Timing(T, T / 4, 0.4))
         ref = _analytic_virtual_tool(tr["t"], x_hold, M_v, B_v + B_h, C_h)

@@ -23,88 +23,61 @@ Master transmission (physics notes D.5): the joints are driven through a reducti
 resolution 2 pi / (counts x reduction). Direct drive with 512 ppr x4 resolves 3 mrad at the joint,
 45-75 um at the slave: velocity differencing at 1 ms then destroys the loop (a design-rule
 warning below a 10:1 reduction).
+
+The experiment itself is the file ``scenarios/files/bilateral-xy.toml`` (what
+``slidingmodes export bilateral-xy`` writes: a compound plant of a five-bar and two geared stages,
+the operator on the handle, the wall on ``s_y``, a ``teleoperation`` objective of per-axis pairs
+``m.x``-``s_x``, ``m.y``-``s_y``). The builder
+(:mod:`slidingmodes.experiment.build_bilateral`) assembles it from the compound model, handle task
+and actuation defined here; this module adds its preset: e_x, e_F per axis, the metrics of
+physics notes D.6 (2-D) and Fig. 3.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import model_validator
+from pydantic import BaseModel, ConfigDict
 
 from ..analysis.figures import decimate, pyplot, save, shade
 from ..control.actuation import Actuation
 from ..control.constrained_actuation import ConstrainedActuation
 from ..control.model import ControlModel, ModelState
 from ..control.saturation import ClipSaturation, Saturation
-from ..environment.contact import UnilateralSpring
-from ..environment.operator import HarmonicPath, Operator
-from ..errors import ParameterError
+from ..errors import ConfigError, ParameterError
+from ..experiment.build import build_experiment, preset_options
+from ..experiment.files import ExperimentScenario, packaged_file, params_model, read_toml
+from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec, Context, Manifold
-from ..manifolds.bilateral import (
-    Coordinate,
-    DesignRuleWarning,
-    ForceCoupling,
-    PositionCoupling,
-    modal_matrix,
-)
 from ..manifolds.tracking import TaskEval, TaskMap
-from ..sim.bilateral_world import AxisDevice, CoupledAxesWorld, TeleoperatorWorld
-from ..sim.link import simulate_sites
-from ..sim.sensors import Sensor
-from ..sim.simulate import Timing
-from .base import MetricSpec, RunResult, Scenario, param
+from ..sim.trajectory import Trajectory
+from .base import MetricSpec, RunResult
 from .bilateral_common import (
-    TeleopBase,
     lost_packets,
-    make_controller,
-    make_sites,
     peak,
     saturation_fraction,
-    slave_stage,
     transparency_metrics,
 )
 from .registry import register
 
 FloatArray = Any
 AXES = ("x", "y")
+FILE = "bilateral-xy"
 
 
-class BilateralXYParams(TeleopBase):
-    """Parameters of ``bilateral-xy`` (physics notes D.5; SI units)."""
+def _load() -> dict[str, Any]:
+    path = packaged_file(FILE)
+    raw = read_toml(path)
+    raw["__text__"] = path.read_text()
+    return raw
 
-    master_mass_scale: float = param(1.0, "1", "nominal / true five-bar link inertias", gt=0)
-    master_torque_limit: float = param(2.0, "N m", "joint torque bound |tau_a|", gt=0)
-    master_viscous: float = param(2e-4, "N m s/rad", "joint viscous friction", ge=0)
-    master_coulomb: float = param(5e-3, "N m", "joint Coulomb friction (tanh)", ge=0)
-    master_reduction: float = param(10.0, "1", "master transmission: motor / joint reduction",
-                                    gt=0)
-    master_encoder_counts: int = param(0, "1/rev", "master encoder counts per motor revolution "
-                                       "(0: ideal; 2048 = 512 ppr x4)", ge=0)
-    radius: float = param(4e-3, "m", "radius of the operator's circle", gt=0)
-    y_w: float = param(1.0e-3, "m", "wall position along the slave's y axis")
-    k_e: float = param(2e5, "N/m", "wall stiffness (0.2 N/um)", ge=0)
-    c_e: float = param(0.0, "N s/m", "wall damping", ge=0)
-    baumgarte: float = param(50.0, "1/s", "Baumgarte rate of the five-bar's loop closure", ge=0)
-    substeps: int = param(1, "1", "RK4 steps per sensor period", ge=1)
-    duration: float = param(20.0, "s", "simulated time (one circle)", gt=0)
 
-    @model_validator(mode="after")
-    def _check(self) -> BilateralXYParams:
-        modal_matrix(self.alpha, self.gamma_value)
-        # M_v must exceed the heaviest handle inertia met along the operator's circle
-        lam = handle_inertia_range(self.master_mass_scale, self.radius)
-        self.common_checks(self.k_e, lam[1], self.master_mass_scale)
-        if self.master_encoder_counts and self.master_reduction < 10.0:
-            warnings.warn(
-                f"master_reduction = {self.master_reduction:g} with a "
-                f"{self.master_encoder_counts}-count encoder: the handle resolution is too coarse "
-                "for velocity differencing at the control period (physics notes D.5: use 10:1 or "
-                "more)", DesignRuleWarning, stacklevel=2)
-        return self
+_RAW = _load()
+#: the parameter model of the scenario (the ``[parameters]`` table of its file)
+BilateralXYParams = params_model(_RAW["parameters"], f"{FILE}.toml")
 
 
 def handle_inertia_range(mass_scale: float = 1.0, radius: float = 0.0,
@@ -205,70 +178,35 @@ class TeleoperatorActuation(Actuation):
         return np.concatenate([self.master.applied_force(u[:na]), u[na:]])
 
 
-def xy_manifolds(p: BilateralXYParams, task: HandleTask, home: FloatArray) -> list[Manifold]:
-    """[position x, position y, force x, force y] of the x-y pair (module docstring)."""
-    g = p.gamma_value
-    K_F = (1.0 + g / p.alpha) / p.M_v
-    nv = task.nv
-    pos: list[Manifold] = []
-    force: list[Manifold] = []
-    for k, ax in enumerate(AXES):
-        e_s = np.zeros(nv)
-        e_s[task.nm + k] = 1.0
-        w = np.zeros(2)
-        w[k] = 1.0
-        pos.append(PositionCoupling(Coordinate(-p.alpha * e_s, task, w, home), p.C_x,
-                                    name=f"x_{ax}"))
-        force.append(ForceCoupling(
-            Coordinate(g * e_s, task, w), [(f"F_h_{ax}", 1.0), (f"F_e_{ax}", -p.beta)], K_F,
-            p.B_v, Coordinate(np.zeros(nv), task, w), name=f"F_{ax}"))
-    return pos + force
+def xy_manifolds(p: Any, task: HandleTask, home: FloatArray) -> list[Manifold]:
+    """[position x, position y, force x, force y] of the file's ``teleoperation`` objective for
+    parameters ``p`` (the builder's), on the handle task ``task``; ``home`` [m] (2,): the
+    handle's initial position, from which the position couplings measure it."""
+    from ..experiment.build_bilateral import CompoundPlant, CouplingContext, teleoperation
+
+    exp = BilateralXY().experiment(p)
+    plant = CompoundPlant(exp.plant)  # type: ignore[arg-type]
+    if plant.five_bar is None:  # pragma: no cover - the file's plant
+        raise ConfigError("bilateral-xy: the plant has no five-bar")
+    plant.five_bar.home = np.asarray(home, dtype=float)
+    spec = exp.levels[0].objectives[0]
+    mans, _ = teleoperation(spec, CouplingContext(plant, task),  # type: ignore[arg-type]
+                            "levels[0].objectives[0]")
+    return mans
 
 
-def build(p: BilateralXYParams) -> dict[str, Any]:
-    """World, sites, sensors and timing (inspectable before running)."""
-    from ..plants.five_bar import ACTUATED, ConstrainedRigidBodyModel, FiveBarPlant
-    from ..sim.constrained_world import ConstrainedWorld
+def build(p: Any) -> dict[str, Any]:
+    """World, sites, link, sensors, timing and the rest of the parts (inspectable before
+    running): the experiment of ``scenarios/files/bilateral-xy.toml`` for parameters ``p``."""
+    sc = BilateralXY()
+    return build_experiment(sc.experiment(p), sc.base_dir)
 
-    st = slave_stage(p)
-    plant = FiveBarPlant(viscous_friction=p.master_viscous, coulomb_friction=p.master_coulomb,
-                         tau_max=p.master_torque_limit)
-    master = ConstrainedWorld(plant, baumgarte=p.baumgarte)
-    slaves = CoupledAxesWorld([
-        AxisDevice("s_x", st["mass"], st["damping"], st["coulomb"], p.coulomb_speed),
-        AxisDevice("s_y", st["mass"], st["damping"], st["coulomb"], p.coulomb_speed,
-                   wall=UnilateralSpring(p.y_w, p.k_e, p.c_e)),
-    ])
-    q0, _, _ = plant.initial_state()
-    home = plant.handle_position(q0[list(ACTUATED)])
-    op = Operator(p.C_h, p.B_h, HarmonicPath.circle(home, p.radius, p.path_period))
-    world = TeleoperatorWorld(master, slaves, op)
-    bounds = [p.master_torque_limit] * 2 + [st["force_limit"]] * 2
 
-    def factory() -> Any:
-        mm = plant.nominal_model(mass_scale=p.master_mass_scale)
-        if not isinstance(mm, ConstrainedRigidBodyModel):  # pragma: no cover - by construction
-            raise TypeError("the five-bar's nominal model must be constrained")
-        model = TeleoperatorModel(mm, [st["mass"] * p.slave_mass_scale] * 2)
-        task = HandleTask(mm, model.nv)
-        act = TeleoperatorActuation(ConstrainedActuation(mm, ACTUATED, q_ref=q0), bounds)
-        return make_controller(
-            p, xy_manifolds(p, task, home), [p.D_x, p.D_x, p.D_F, p.D_F], [], bounds, [],
-            model=model, actuation=act, command_names=["tau_a1", "tau_a2", "f_s_x", "f_s_y"],
-            torque_names=["tau_q1", "tau_e1", "tau_q2", "tau_e2", "tau_s_x", "tau_s_y"])
+class XYOptions(BaseModel):
+    """``preset_options`` of the ``bilateral-xy`` preset."""
 
-    sites, link = make_sites(p, world, factory)
-    joint_res = (2 * math.pi / (p.master_encoder_counts * p.master_reduction)
-                 if p.master_encoder_counts else 0.0)
-    sensors = [Sensor(s, period=p.sensor_period, average=p.average, quantization=joint_res)
-               for s in ("q_a1", "q_a2")]
-    sensors += [Sensor(f"x_s_{ax}", period=p.sensor_period, average=p.average,
-                       quantization=st["resolution"]) for ax in AXES]
-    sensors += [Sensor(f"{f}_{ax}", period=p.sensor_period, average=p.average,
-                       noise_std=p.force_noise) for f in ("F_h", "F_e") for ax in AXES]
-    timing = Timing(p.T, p.sensor_period / p.substeps, p.duration)
-    return {"world": world, "sites": sites, "link": link, "sensors": sensors, "timing": timing,
-            "plant": plant, "home": home, "bounds": bounds, "joint_resolution": joint_res}
+    model_config = ConfigDict(extra="forbid")
+    metrics_start: float = 1.0
 
 
 METRIC_SPECS = {
@@ -295,29 +233,33 @@ METRIC_SPECS = {
 }
 
 
-def compute_metrics(traj: Any, p: BilateralXYParams, parts: dict[str, Any]) -> dict[str, Any]:
+def compute_metrics(traj: Any, beta: float, y_w: float, metrics_start: float,
+                    bounds: list[float], joint_resolution: float) -> dict[str, Any]:
+    """The metrics of physics notes D.6 (2-D) from the true signals: force scaling ``beta``,
+    wall ``y_w`` [m], window t >= ``metrics_start`` [s], the command ``bounds`` [N m, N m, N, N]
+    and the master's ``joint_resolution`` [rad]."""
     t = traj["t"]
     ex = np.column_stack([traj[f"e_x_{ax}"] for ax in AXES])
     eF = np.column_stack([traj[f"e_F_{ax}"] for ax in AXES])
     contact = traj["F_e_y"] > 0
     m: dict[str, Any] = transparency_metrics(t, np.linalg.norm(ex, axis=1),
                                              np.linalg.norm(eF, axis=1), contact, contact,
-                                             p.metrics_start)
-    w = t >= p.metrics_start
+                                             metrics_start)
+    w = t >= metrics_start
     pk_h = peak(traj["F_h_y"], w)
-    pk_e = peak(p.beta * traj["F_e_y"], w)
+    pk_e = peak(beta * traj["F_e_y"], w)
     m["peak_F_h"] = pk_h
     m["peak_beta_F_e"] = pk_e
     m["peak_force_ratio"] = pk_h / pk_e if pk_e > 0 else math.nan
-    m["max_penetration"] = float(max(np.max(traj["x_s_y"] - p.y_w), 0.0))
+    m["max_penetration"] = float(max(np.max(traj["x_s_y"] - y_w), 0.0))
     m["contact_fraction"] = float(np.mean(contact[w])) if w.any() else math.nan
     m["max_tau"] = float(max(np.max(np.abs(traj["tau_a1"])), np.max(np.abs(traj["tau_a2"]))))
-    b = parts["bounds"]
+    b = bounds
     m["master_saturation"] = float(np.mean((np.abs(traj["tau_a1_req"]) > b[0] * (1 + 1e-12))
                                            | (np.abs(traj["tau_a2_req"]) > b[0] * (1 + 1e-12))))
     m["slave_saturation"] = max(saturation_fraction(traj, f"s_{ax}", b[2]) for ax in AXES)
     m["max_loop_residual"] = float(np.max(np.hypot(traj["phi_x"], traj["phi_y"])))
-    m["joint_resolution"] = parts["joint_resolution"]
+    m["joint_resolution"] = joint_resolution
     m["lost_packets"] = lost_packets(traj)
     m["pass"] = {
         "rms_ex_free < 1 um": bool(m["rms_ex_free"] < 1e-6),
@@ -351,36 +293,62 @@ CHANNELS = {
 }
 
 
+def finish_xy(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]
+              ) -> tuple[Trajectory, dict[str, Any], dict[str, MetricSpec]]:
+    """e_x, e_F per axis, the metrics, the figure's data in ``meta`` and the home point in the
+    run's extra."""
+    o = preset_options(XYOptions, FILE, options)
+    cps = parts.get("couplings") or []
+    fb = parts["plant"].five_bar if "plant" in parts else None
+    if len(cps) != 1 or fb is None or cps[0].slaves != ["s_x", "s_y"]:
+        raise ConfigError("preset 'bilateral-xy' needs a five-bar master and one teleoperation "
+                          "objective coupling m.x, m.y with s_x, s_y")
+    cp = cps[0]
+    extra, specs = {}, {}
+    for ax in AXES:
+        extra[f"e_x_{ax}"] = traj[f"x_m_{ax}"] / cp.alpha - traj[f"x_s_{ax}"]
+        extra[f"e_F_{ax}"] = traj[f"F_h_{ax}"] - cp.beta * traj[f"F_e_{ax}"]
+        specs[f"e_x_{ax}"] = ChannelSpec("m", f"x_m_{ax}/alpha - x_s_{ax} (true)")
+        specs[f"e_F_{ax}"] = ChannelSpec("N", f"F_h_{ax} - beta F_e_{ax} (true)")
+    traj = traj.with_channels(extra, specs)
+    wall = parts["walls"].get("s_y")
+    y_w = wall.x_e if wall is not None else math.inf
+    traj.meta["teleoperation"] = {"alpha": cp.alpha, "beta": cp.beta, "y_w": y_w}
+    parts.setdefault("extra", {})["home"] = np.asarray(fb.home).tolist()
+    metrics = compute_metrics(traj, cp.beta, y_w, o.metrics_start, parts["bounds"],
+                              fb.resolution)
+    return traj, metrics, dict(METRIC_SPECS)
+
+
+def _figures(result: RunResult, outdir: Path) -> list[Path]:
+    return BilateralXY.draw(result, outdir)
+
+
+register_preset(Preset(FILE, finish_xy, _figures, CHANNELS))
+
+
 @register
-class BilateralXY(Scenario):
+class BilateralXY(ExperimentScenario):
+    """The built-in: the experiment file shipped in the package."""
+
     name = "bilateral-xy"
     summary = "x-y bilateral control: five-bar master, two geared micro-stages (paper Fig. 3)"
-    Params = BilateralXYParams
 
-    def channel_docs(self) -> dict[str, tuple[str, str]]:
-        return CHANNELS
-
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        parts = build(p)
-        traj = simulate_sites(parts["world"], parts["sites"], parts["sensors"], parts["timing"],
-                              link=parts["link"], seed=p.seed, progress=progress,
-                              meta={"scenario": self.name})
-        extra, specs = {}, {}
-        for ax in AXES:
-            extra[f"e_x_{ax}"] = traj[f"x_m_{ax}"] / p.alpha - traj[f"x_s_{ax}"]
-            extra[f"e_F_{ax}"] = traj[f"F_h_{ax}"] - p.beta * traj[f"F_e_{ax}"]
-            specs[f"e_x_{ax}"] = ChannelSpec("m", f"x_m_{ax}/alpha - x_s_{ax} (true)")
-            specs[f"e_F_{ax}"] = ChannelSpec("N", f"F_h_{ax} - beta F_e_{ax} (true)")
-        traj = traj.with_channels(extra, specs)
-        return RunResult(self.name, p, traj, compute_metrics(traj, p, parts), METRIC_SPECS,
-                         extra={"home": parts["home"].tolist()})
+    def __init__(self) -> None:
+        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
+        return self.draw(result, outdir)
+
+    @staticmethod
+    def draw(result: RunResult, outdir: Path) -> list[Path]:
+        """The x-y paths (slave units) and the forces against time (paper Fig. 3)."""
         plt = pyplot()
-        p: Any = result.params
         tr = result.trajectory
+        info = tr.meta.get("teleoperation", {})
+        beta, y_w = float(info.get("beta", 1.0)), float(info.get("y_w", math.inf))
         s = decimate(tr.n)
-        a = p.alpha
+        a = float(info.get("alpha", 1.0))
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.5),
                                      gridspec_kw={"width_ratios": [1, 1.4]})
         a1.plot(tr["x_h_x"][s] / a * 1e3, tr["x_h_y"][s] / a * 1e3, color="0.6", ls=":", lw=1,
@@ -389,7 +357,8 @@ class BilateralXY(Scenario):
                 label=r"scaled master $x_m/\alpha$")
         a1.plot(tr["x_s_x"][s] * 1e3, tr["x_s_y"][s] * 1e3, "tab:red", ls="--", lw=1.2,
                 label="slave $x_s$")
-        a1.axhline(p.y_w * 1e3, color="k", lw=0.8, label="wall")
+        if math.isfinite(y_w):
+            a1.axhline(y_w * 1e3, color="k", lw=0.8, label="wall")
         a1.set_aspect("equal")
         a1.set_xlabel("x [mm, slave units]")
         a1.set_ylabel("y [mm, slave units]")
@@ -399,7 +368,7 @@ class BilateralXY(Scenario):
         c = tr["F_e_y"][s] > 0
         a2.plot(t, tr["F_h_x"][s], "tab:cyan", lw=1.0, label="$F_{h,x}$")
         a2.plot(t, tr["F_h_y"][s], "tab:blue", lw=1.2, label="$F_{h,y}$")
-        a2.plot(t, p.beta * tr["F_e_y"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_{e,y}$")
+        a2.plot(t, beta * tr["F_e_y"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_{e,y}$")
         shade(a2, t, c, label="contact")
         a2.set_xlabel("time [s]")
         a2.set_ylabel("force [N]")
