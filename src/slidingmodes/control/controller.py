@@ -19,6 +19,12 @@ Faults (defined behaviour, never a NaN command): if any measured signal is NaN o
 controller holds its last valid command, leaves its estimates untouched and reports ``fault = 1``;
 if the computed command is not finite (a singular model), it holds the last command and reports
 ``fault = 2``. Each kind of fault is also announced once with a :class:`FaultWarning`.
+
+Engines (``engine=``): :meth:`SlidingModeController.step` below is the reference. With
+``"auto"`` (default) a discrete controller on a rigid-body model whose parts are all supported
+runs each step as one compiled kernel built from the same manifold objects at ``reset``
+(:mod:`.fast_step`: same commands and channels to rounding); ``"compiled"`` requires it (a
+:class:`ParameterError` names the unsupported part); ``"reference"`` always runs the Python step.
 """
 
 from __future__ import annotations
@@ -106,6 +112,9 @@ def _finite(signals: Mapping[str, FloatArray]) -> bool:
     return True
 
 
+ENGINES = ("auto", "compiled", "reference")
+
+
 class SlidingModeController:
     """Sliding-mode controller over priority levels (see module docstring).
 
@@ -119,6 +128,7 @@ class SlidingModeController:
         velocity_signal: name of a measured velocity; None: backward difference of positions.
         command_names: channel names of the command components (default ``u_0 ...``).
         rank_tol, damping: rank-loss threshold and damping of the hierarchy (relative).
+        engine: ``"auto"``, ``"compiled"`` or ``"reference"`` (module docstring).
     """
 
     def __init__(
@@ -136,7 +146,10 @@ class SlidingModeController:
         rank_tol: float = 1e-8,
         damping: float = 1e-4,
         initial_velocity: ArrayLike | None = None,
+        engine: str = "auto",
     ) -> None:
+        if engine not in ENGINES:
+            raise ParameterError("engine", engine, f"one of {ENGINES}")
         if period is not None and (not (period > 0) or not math.isfinite(period)):
             raise ParameterError("T", period, "a control period T > 0 [s]")
         if not levels:
@@ -183,6 +196,12 @@ class SlidingModeController:
             else:
                 self._sigma_names.append([f"sigma_{lv.name}_{i}" for i in range(k)])
         self._ws: _Workspace | None = None
+        self.engine = engine
+        self._fast: Any = None  # the compiled step of this run (fast_step.FastStep) or None
+        if engine == "compiled":
+            from .fast_step import require_supported
+
+            require_supported(self)
 
     # ------------------------------------------------------------------------------------
     @property
@@ -246,6 +265,15 @@ class SlidingModeController:
         for lv, sts in zip(self.levels, self._ws.manifold_states):
             for m, st in zip(lv.manifolds, sts):
                 m.reset(ctx, st)
+        self._fast = None
+        if self.engine != "reference":
+            from .fast_step import compile_step
+
+            fast = compile_step(self, tau_init=self._ws.tau_prev,
+                                required=self.engine == "compiled")
+            if fast is not None:
+                fast.reset(self._ws.tau_prev, self._ws.u_prev)
+                self._fast = fast
 
     @property
     def workspace(self) -> _Workspace:
@@ -349,6 +377,8 @@ class SlidingModeController:
     # ------------------------------------------------------------------------------------
     def step(self, measurement: Measurement) -> ControlOutput:
         """One discrete-time control step at the sample ``measurement`` (period T)."""
+        if self._fast is not None:
+            return self._fast.step(measurement)  # the compiled step of this run
         ws = self.workspace
         T = self.period
         if T is None:

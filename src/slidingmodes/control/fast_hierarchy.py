@@ -1,0 +1,291 @@
+"""The strict hierarchy of the compiled step (control.hierarchy.solve_hierarchy, eqs. (23), (29),
+(36)): the dynamically consistent pseudo-inverse level by level, with the reference's rank-loss
+rule (directions whose eigenvalue of the projected A_i = J_i P C_i is at most ``rank_tol`` times
+the trace of the unprojected J_i P J_i^T are lost; a level with a loss takes the damped
+solution U diag(s / (s^2 + mu^2)) U^T r, mu = ``damping`` x that trace).
+
+How each level is solved (:func:`solve_level`), all giving the reference's numbers to rounding:
+
+* a level whose A - rank_tol*scale*I has a Cholesky factor has every eigenvalue above the
+  threshold: f = A^-1 r (Cholesky), and A^-1 for the projector;
+* the lowest level otherwise: A = Q T Q^T (Householder), the number of lost directions by a
+  Sturm count on T, and the damped solution through T as Re (T - i mu I)^-1 (no eigenvectors,
+  no squared condition number);
+* a rank-deficient level above the lowest: the eigen-decomposition (cyclic Jacobi), as the
+  reference does, for the damped f and the inverse on the kept directions.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .fast_layout import (
+    F_DAMPING,
+    F_RANK_TOL,
+    H_F_A,
+    H_F_AINV,
+    H_F_C,
+    H_F_M,
+    H_F_NT,
+    H_F_VK,
+    H_F_X,
+    H_F_Y,
+    H_KMAX,
+    H_NLEV,
+    H_O_LEVELS,
+    LV_DIM,
+    LV_F_ASTORE,
+    LV_F_D,
+    LV_F_J,
+    LV_F_JP,
+    LV_F_RATIO,
+    LV_I_SEL,
+    LV_LOST,
+    LV_SEL,
+    LV_W,
+)
+from .fast_linalg import (
+    cholesky,
+    cholesky_inverse,
+    cholesky_solve,
+    jacobi_eigh,
+    reflect,
+    sturm_count,
+    tridiagonal_solve,
+    tridiagonalize,
+)
+
+
+@njit(cache=True)
+def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: no cover
+    """f (at ov + k) of one level from A (k x k at oA, symmetrized) and r (at ov), the kept
+    inverse Ainv (oAinv) if not the lowest level, and the lost rank (solve_hierarchy's rule:
+    eigenvalues <= rank_tol * scale are lost; with a loss, f = U diag(s / (s^2 + mu^2)) U^T r).
+
+    ``free``: directions the levels above left; a level with more rows surely loses rank.
+    """
+    tol = fw[F_RANK_TOL]
+    mu = fw[F_DAMPING] * scale
+    thr = tol * scale
+    oL = oA + k * k
+    oW = oL + k * k
+    oV = oW + k * k
+    km = iw[H_KMAX]
+    orr = ov
+    of = ov + km
+    os_ = ov + 2 * km
+    od = ov + 3 * km
+    oe = ov + 4 * km
+    otmp = ov + 5 * km
+    ob = ov + 6 * km
+    oz = ov + 7 * km
+    ol = ov + 8 * km  # 3 km
+    if k == 1:
+        a = fw[oA]
+        fw[iw[lrow + LV_F_RATIO]] = a / scale
+        if a <= thr:
+            fw[of] = fw[orr] * (a / (a * a + mu * mu)) if a > 0 else 0.0
+            fw[oAinv] = 0.0
+            return 1
+        fw[of] = fw[orr] / a
+        fw[oAinv] = 1.0 / a
+        return 0
+    if k <= free and cholesky(fw, oA, k, thr, oL) and cholesky(fw, oA, k, 0.0, oL):
+        cholesky_solve(fw, oL, k, orr, of)  # every eigenvalue above the threshold: A^-1 r
+        if not last:
+            cholesky_inverse(fw, oL, k, oW, oAinv)
+        return 0
+    if last:
+        # A = Q T Q^T: count the lost directions on T, solve through T (no eigenvectors)
+        tridiagonalize(fw, oA, k, oW, od, oe, ob)
+        lost = sturm_count(fw, od, oe, k, thr)
+        for i in range(k):
+            fw[oz + i] = fw[orr + i]
+        reflect(fw, oW, k, ob, oz, True)
+        if not tridiagonal_solve(fw, od, oe, k, mu if lost > 0 else 0.0, oz, of, ol):
+            if lost == 0 and tridiagonal_solve(fw, od, oe, k, mu, oz, of, ol):
+                lost = 0  # at the threshold: the damped solution
+            else:  # not for finite A: the command is refused as non-finite (fault 2)
+                for i in range(k):
+                    fw[of + i] = math.nan
+                return lost
+        reflect(fw, oW, k, ob, of, False)
+        return lost
+    jacobi_eigh(fw, oA, k, oW, os_, oV)
+    lost = 0
+    for i in range(k):
+        if not (fw[os_ + i] > thr):
+            lost += 1
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += fw[oV + j * k + i] * fw[orr + j]
+        si = fw[os_ + i]
+        if lost == 0:
+            fw[otmp + i] = acc / si
+        else:
+            sp = max(si, 0.0)
+            fw[otmp + i] = acc * sp / (sp * sp + mu * mu)
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += fw[oV + i * k + j] * fw[otmp + j]
+        fw[of + i] = acc
+    for i in range(k):
+        for j in range(k):
+            acc = 0.0
+            for c in range(k):
+                sc_ = fw[os_ + c]
+                if sc_ > thr:
+                    acc += fw[oV + i * k + c] / sc_ * fw[oV + j * k + c]
+            fw[oAinv + i * k + j] = acc
+    return lost
+
+
+
+@njit(cache=True)
+def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
+    """control.hierarchy.solve_hierarchy(P, Js, targets, projector=False): tau at ``otau``.
+
+    Written with PN = P N_{<i}^T (symmetric, since P N^T = N P N^T) in place of N_{<i}^T: the
+    torque columns C_i = N_{<i}^T J_i^T give P C_i = PN J_i^T =: PC, hence A_i = J_i P C_i =
+    J_i PC, tau_i = C_i f_i = M (PC f_i) (J_i^T f_i at the first level) and
+    P N_{<=i}^T = PN - PC A_i^+ PC^T: the reference's quantities in fewer products. PC is
+    kept transposed (k x nv) so that every inner loop runs over contiguous rows.
+    """
+    nlev = iw[H_NLEV]
+    km = iw[H_KMAX]
+    for i in range(nv):
+        fw[otau + i] = 0.0
+    oPN = iw[H_F_NT]  # nv x nv
+    oPCt = iw[H_F_C]  # k x nv
+    oYt = iw[H_F_Y]  # k x nv
+    oA = iw[H_F_A]
+    oAinv = iw[H_F_AINV]
+    ov = iw[H_F_VK]
+    oM = iw[H_F_M]
+    og = iw[H_F_X]  # nv: PC f
+    for i in range(nv * nv):
+        fw[oPN + i] = fw[oP + i]
+    free = nv
+    for li in range(nlev):
+        lrow = iw[H_O_LEVELS] + li * LV_W
+        k = iw[lrow + LV_DIM]
+        last = li == nlev - 1
+        oJ = iw[lrow + LV_F_J]
+        oJP = iw[lrow + LV_F_JP]
+        otg = iw[lrow + LV_F_D]
+        sel = iw[lrow + LV_SEL] == 1
+        osel = iw[lrow + LV_I_SEL]
+        # PC^T = J PN (PN symmetric); A = J PC
+        if sel:
+            for j in range(k):
+                rs = oPN + iw[osel + j] * nv
+                rd = oPCt + j * nv
+                for c in range(nv):
+                    fw[rd + c] = fw[rs + c]
+            for i in range(k):
+                jj = iw[osel + i]
+                for j in range(k):
+                    fw[oA + i * k + j] = fw[oPCt + j * nv + jj]
+        else:
+            for j in range(k):
+                rd = oPCt + j * nv
+                rj = oJ + j * nv
+                for c in range(nv):
+                    fw[rd + c] = 0.0
+                for b in range(nv):
+                    x = fw[rj + b]
+                    if x != 0.0:
+                        rs = oPN + b * nv
+                        for c in range(nv):
+                            fw[rd + c] += x * fw[rs + c]
+            for i in range(k):
+                ri = oJ + i * nv
+                for j in range(k):
+                    rj = oPCt + j * nv
+                    acc = 0.0
+                    for c in range(nv):
+                        acc += fw[ri + c] * fw[rj + c]
+                    fw[oA + i * k + j] = acc
+        # reference scale: trace of the unprojected J P J^T; r = target - J P tau
+        scale = 0.0
+        for i in range(k):
+            ri = oJP + i * nv
+            if sel:
+                scale += fw[ri + iw[osel + i]]
+            else:
+                rj = oJ + i * nv
+                acc = 0.0
+                for c in range(nv):
+                    acc += fw[ri + c] * fw[rj + c]
+                scale += acc
+            acc = 0.0
+            for c in range(nv):
+                acc += fw[ri + c] * fw[otau + c]
+            fw[ov + i] = fw[otg + i] - acc
+        scale = max(scale, 1e-300)
+        for i in range(k):
+            for j in range(i + 1, k):
+                m = 0.5 * (fw[oA + i * k + j] + fw[oA + j * k + i])
+                fw[oA + i * k + j] = m
+                fw[oA + j * k + i] = m
+        oas = iw[lrow + LV_F_ASTORE]
+        for i in range(k * k):
+            fw[oas + i] = fw[oA + i]
+        fw[oas + k * k] = scale
+        of = ov + km
+        if not math.isfinite(scale):  # a non-finite model: the command is refused (fault 2)
+            lost = 0
+            for i in range(k):
+                fw[of + i] = math.nan
+        else:
+            lost = solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov)
+        free -= k - lost
+        iw[lrow + LV_LOST] = lost
+        if li == 0:  # C = J^T
+            for j in range(k):
+                fj = fw[of + j]
+                rj = oJ + j * nv
+                for c in range(nv):
+                    fw[otau + c] += fw[rj + c] * fj
+        else:  # C f = M (PC f)
+            for c in range(nv):
+                fw[og + c] = 0.0
+            for j in range(k):
+                fj = fw[of + j]
+                rj = oPCt + j * nv
+                for c in range(nv):
+                    fw[og + c] += fw[rj + c] * fj
+            for a in range(nv):
+                ra = oM + a * nv
+                acc = 0.0
+                for c in range(nv):
+                    acc += fw[ra + c] * fw[og + c]
+                fw[otau + a] += acc
+        if last:
+            break
+        # PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update
+        for i in range(k):
+            ry = oYt + i * nv
+            for c in range(nv):
+                fw[ry + c] = 0.0
+            for j in range(k):
+                x = fw[oAinv + i * k + j]
+                if x != 0.0:
+                    rj = oPCt + j * nv
+                    for c in range(nv):
+                        fw[ry + c] += x * fw[rj + c]
+        for i in range(k):
+            rp = oPCt + i * nv
+            ry = oYt + i * nv
+            for a in range(nv):
+                x = fw[rp + a]
+                ra = oPN + a * nv
+                for c in range(a, nv):
+                    fw[ra + c] -= x * fw[ry + c]
+        for a in range(nv):
+            for c in range(a + 1, nv):
+                fw[oPN + c * nv + a] = fw[oPN + a * nv + c]

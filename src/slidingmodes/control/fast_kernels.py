@@ -1,0 +1,488 @@
+"""The compiled controller step: one numba kernel for eq. (8) over a strict hierarchy of levels.
+
+:func:`step_kernel` does, for a controller that :mod:`.fast_step` encoded into an integer program
+``iw`` and a float workspace ``fw``, exactly what :meth:`SlidingModeController.step
+<slidingmodes.control.controller.SlidingModeController.step>` does after the Pinocchio call
+``computeAllTerms(q, v)``, in the same order:
+
+1. fault check of the measured signals (fault 1: return, nothing touched), the effective
+   dt = max(t - t_prev, T);
+2. the model: M from the upper triangle of ``data.M``, P = M^-1 (Cholesky), n = b + g, g or 0;
+3. frame kinematics and every manifold of every level (tracking and interaction manifolds,
+   their per-run state, their channels), the stacked sigma, J, drift and the sigma_{k-1} override
+   of a mode switch;
+4. JP = J P, J P n, the estimator (exact model, none, equivalent-control estimate eq. (8) /
+   physics notes A.6, joint-level disturbance observer eq. (7) / A.7), targets -d - Psi(sigma)
+   with the reaching law of each level;
+5. the strict hierarchy of :func:`~slidingmodes.control.hierarchy.solve_hierarchy` (eqs. (23),
+   (29), (36)) with its rank-loss rule;
+6. the actuation map and its bound (eq. (6) or a clip), fault 2 on a non-finite command (the
+   estimates are not committed), the rank report, the channels, and the commit.
+
+Two numerical shortcuts give the same torques as the reference to rounding (see
+``docs/performance.md``): a level is recognized as full rank when A - rank_tol*scale*I has a
+Cholesky factor (all eigenvalues above the threshold), and the lowest level, when it loses rank,
+counts its lost directions with a Sturm sequence and takes the damped solution in the form
+(A^2 + mu^2 I)^-1 A r (the same as the reference's U diag(s / (s^2 + mu^2)) U^T r). Rank-deficient
+levels above the lowest use the eigen-decomposition (:func:`~.fast_linalg.jacobi_eigh`) as the
+reference does.
+
+Return value: 0 (ok, possibly with ``RANK_CHANGED`` added), ``FAULT_MEASUREMENT``,
+``FAULT_COMMAND``, or ``TASK_ERROR`` + the task status (details in the header slots).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .fast_hierarchy import hierarchy
+from .fast_kinematics import borrowed_f64, borrowed_i64, eval_frames, peek
+from .fast_layout import (
+    ACT_GAIN,
+    EST_DOB,
+    EST_EQUIVALENT,
+    EST_EXACT,
+    EST_NONE,
+    F_DT,
+    F_EST_G,
+    F_NORM_BOUND,
+    F_T,
+    F_T_PREV,
+    FAULT_COMMAND,
+    FAULT_MEASUREMENT,
+    FF_FULL,
+    FF_GRAVITY,
+    H_ACT,
+    H_ADDR_G,
+    H_ADDR_J,
+    H_ADDR_M,
+    H_ADDR_NLE,
+    H_CH_CMD,
+    H_CH_FAULT,
+    H_CH_SAT,
+    H_CH_TAU,
+    H_DOB_HAS_N,
+    H_DOB_HAS_V,
+    H_DOB_HAS_Z,
+    H_EST,
+    H_EST_DRIFT,
+    H_EST_FF,
+    H_F_CH,
+    H_F_CLIP,
+    H_F_DOB,
+    H_F_GAIN,
+    H_F_L,
+    H_F_M,
+    H_F_N,
+    H_F_P,
+    H_F_TAU,
+    H_F_TAU_APP,
+    H_F_TAU_PREV,
+    H_F_U,
+    H_F_U_PREV,
+    H_F_UREQ,
+    H_F_V,
+    H_F_VK,
+    H_F_W,
+    H_FF,
+    H_FIRST,
+    H_FORCE_USED,
+    H_HAS_TPREV,
+    H_KMAX,
+    H_NFRAMES,
+    H_NLEV,
+    H_NQ,
+    H_NU,
+    H_NV,
+    H_O_FRAMES,
+    H_O_JOINTS,
+    H_O_LEVELS,
+    H_O_MANS,
+    H_SAT,
+    H_SATURATED,
+    LV_CH_RANK,
+    LV_CH_SIGMA,
+    LV_DIM,
+    LV_F_D,
+    LV_F_DRIFT,
+    LV_F_EST,
+    LV_F_J,
+    LV_F_JP,
+    LV_F_OVR,
+    LV_F_SIGMA,
+    LV_F_SPREV,
+    LV_HAS_DU,
+    LV_HAS_FF,
+    LV_HAS_SPREV,
+    LV_I_SEL,
+    LV_KNOWN,
+    LV_LOST,
+    LV_MAN0,
+    LV_NMAN,
+    LV_RANK,
+    LV_SEL,
+    LV_W,
+    MN_DIM,
+    MN_OVR_VALID,
+    MN_ROW,
+    MN_W,
+    OK,
+    RANK_CHANGED,
+    SAT_CLIP,
+    SAT_NORM,
+    TASK_ERROR,
+    TASK_OK,
+)
+from .fast_linalg import cholesky, cholesky_inverse
+from .fast_manifolds import eval_manifold, reaching_law
+
+
+@njit(cache=True)
+def _commit(iw, fw, t):  # pragma: no cover - compiled
+    """Command channels and the commit of a successful step (estimates, holds, sigma_{k-1})."""
+    nv = iw[H_NV]
+    nu = iw[H_NU]
+    nlev = iw[H_NLEV]
+    est = iw[H_EST]
+    ch = iw[H_F_CH]
+    ou = iw[H_F_U]
+    oureq = iw[H_F_UREQ]
+    otapp = iw[H_F_TAU_APP]
+    ocmd = iw[H_CH_CMD]
+    for i in range(iw[ocmd]):
+        fw[ch + iw[ocmd + 1 + 2 * i]] = fw[ou + i]
+        fw[ch + iw[ocmd + 2 + 2 * i]] = fw[oureq + i]
+    otau = iw[H_CH_TAU]
+    for i in range(iw[otau]):
+        fw[ch + iw[otau + 1 + i]] = fw[otapp + i]
+    fw[ch + iw[H_CH_SAT]] = 1.0 if iw[H_SATURATED] == 1 else 0.0
+    fw[ch + iw[H_CH_FAULT]] = 0.0
+    if est == EST_DOB:
+        odob = iw[H_F_DOB]
+        ovel = iw[H_F_V]
+        for i in range(nv):
+            fw[odob + i] = fw[odob + 4 * nv + i]
+            fw[odob + nv + i] = fw[ovel + i]
+            fw[odob + 2 * nv + i] = fw[odob + 5 * nv + i]
+        iw[H_DOB_HAS_Z] = 1
+        iw[H_DOB_HAS_V] = 1
+        iw[H_DOB_HAS_N] = 1
+    for li in range(nlev):
+        lrow = iw[H_O_LEVELS] + li * LV_W
+        k = iw[lrow + LV_DIM]
+        osg = iw[lrow + LV_F_SIGMA]
+        osp = iw[lrow + LV_F_SPREV]
+        for i in range(k):
+            fw[osp + i] = fw[osg + i]
+        iw[lrow + LV_HAS_SPREV] = 1
+        if est == EST_EQUIVALENT:
+            oest = iw[lrow + LV_F_EST]
+            for i in range(k):
+                fw[oest + i] = fw[oest + 2 * k + i]
+                fw[oest + k + i] = fw[oest + 3 * k + i]
+            iw[lrow + LV_HAS_FF] = 1
+            iw[lrow + LV_HAS_DU] = 1
+    otp = iw[H_F_TAU_PREV]
+    for i in range(nv):
+        fw[otp + i] = fw[otapp + i]
+    oup = iw[H_F_U_PREV]
+    for i in range(nu):
+        fw[oup + i] = fw[ou + i]
+    fw[F_T_PREV] = t
+    iw[H_HAS_TPREV] = 1
+    iw[H_FIRST] = 0
+
+
+@njit("void(float64, int64[::1], float64[::1])", cache=True)
+def commit_kernel(t, iw, fw):  # pragma: no cover - compiled
+    """The commit of a step that returned ``RANK_CHANGED`` (after the Python rank report)."""
+    _commit(borrowed_i64(iw), borrowed_f64(fw), t)
+
+
+@njit(cache=True)
+def _model(iw, fw, nv):  # pragma: no cover - compiled
+    """M (symmetric, from the upper triangle of data.M), P = M^-1 (Cholesky), n."""
+    aM = iw[H_ADDR_M]  # column-major: M[i, j] at i + nv j
+    oM = iw[H_F_M]
+    oP = iw[H_F_P]
+    for j in range(nv):
+        for i in range(j + 1):
+            x = peek(aM, i + nv * j)
+            fw[oM + i * nv + j] = x
+            fw[oM + j * nv + i] = x
+    if cholesky(fw, oM, nv, 0.0, iw[H_F_L]):
+        cholesky_inverse(fw, iw[H_F_L], nv, iw[H_F_W], oP)
+    else:
+        for i in range(nv * nv):
+            fw[oP + i] = math.nan
+    on = iw[H_F_N]
+    ff = iw[H_FF]
+    for i in range(nv):
+        if ff == FF_FULL:
+            fw[on + i] = peek(iw[H_ADDR_NLE], i)
+        elif ff == FF_GRAVITY:
+            fw[on + i] = peek(iw[H_ADDR_G], i)
+        else:
+            fw[on + i] = 0.0
+
+
+@njit(cache=True)
+def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
+    """Every manifold, the stacked sigma / J / drift and sigma_{k-1} of every level, J P and
+    J P n, the sigma channels. Returns TASK_OK or a task status."""
+    oP = iw[H_F_P]
+    on = iw[H_F_N]
+    ch = iw[H_F_CH]
+    for li in range(iw[H_NLEV]):
+        lrow = iw[H_O_LEVELS] + li * LV_W
+        k = iw[lrow + LV_DIM]
+        osig = iw[lrow + LV_F_SIGMA]
+        oJl = iw[lrow + LV_F_J]
+        odr = iw[lrow + LV_F_DRIFT]
+        oovr = iw[lrow + LV_F_OVR]
+        m0 = iw[lrow + LV_MAN0]
+        nm = iw[lrow + LV_NMAN]
+        any_ovr = False
+        for mi in range(m0, m0 + nm):
+            mrow = iw[H_O_MANS] + mi * MN_W
+            st = eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr)
+            if st != TASK_OK:
+                return st
+            if iw[mrow + MN_OVR_VALID] == 1:
+                any_ovr = True
+        # sigma_{k-1} under the current definition (controller._evaluate_levels)
+        osp = iw[lrow + LV_F_SPREV]
+        has_stored = iw[lrow + LV_HAS_SPREV] == 1
+        known = has_stored
+        if any_ovr:
+            known = True
+            if nm > 1:
+                for mi in range(m0, m0 + nm):
+                    mrow = iw[H_O_MANS] + mi * MN_W
+                    if iw[mrow + MN_OVR_VALID] == 1:
+                        continue
+                    r0 = iw[mrow + MN_ROW]
+                    for i in range(r0, r0 + iw[mrow + MN_DIM]):
+                        fw[oovr + i] = fw[osp + i] if has_stored else fw[osig + i]
+        elif has_stored:
+            for i in range(k):
+                fw[oovr + i] = fw[osp + i]
+        iw[lrow + LV_KNOWN] = 1 if known else 0
+        cs = iw[lrow + LV_CH_SIGMA]
+        for i in range(k):
+            fw[ch + iw[cs + i]] = fw[osig + i]
+        # J P and J P n
+        oJP = iw[lrow + LV_F_JP]
+        ojpn = iw[lrow + LV_F_EST] + 4 * k
+        sel = iw[lrow + LV_SEL] == 1
+        osel = iw[lrow + LV_I_SEL]
+        for i in range(k):
+            ri = oJP + i * nv
+            if sel:
+                rp = oP + iw[osel + i] * nv
+                for c in range(nv):
+                    fw[ri + c] = fw[rp + c]
+            else:
+                rj = oJl + i * nv
+                for c in range(nv):
+                    fw[ri + c] = 0.0
+                for b in range(nv):
+                    x = fw[rj + b]
+                    if x != 0.0:
+                        rp = oP + b * nv
+                        for c in range(nv):
+                            fw[ri + c] += x * fw[rp + c]
+            acc = 0.0
+            for c in range(nv):
+                acc += fw[ri + c] * fw[on + c]
+            fw[ojpn + i] = acc
+    return TASK_OK
+
+
+@njit(cache=True)
+def _estimate(iw, fw, nv, dt):  # pragma: no cover - compiled
+    """Each level's d (estimator) and target -d - Psi(sigma), written at LV_F_D."""
+    est = iw[H_EST]
+    g = fw[F_EST_G]
+    a_filt = 1.0 if math.isinf(g) else 1.0 - math.exp(-g * dt)
+    otp = iw[H_F_TAU_PREV]
+    odob = iw[H_F_DOB]
+    ovel = iw[H_F_V]
+    on = iw[H_F_N]
+    oM = iw[H_F_M]
+    if est == EST_DOB:  # joint-level disturbance observer, eq. (7) (estimators.DisturbanceObserver)
+        use_acc = iw[H_FIRST] == 0 and iw[H_DOB_HAS_V] == 1
+        for i in range(nv):
+            fw[odob + 5 * nv + i] = fw[on + i] if iw[H_EST_FF] == 1 else 0.0
+        for i in range(nv):
+            macc = 0.0
+            if use_acc:
+                for c in range(nv):
+                    macc += fw[oM + i * nv + c] * ((fw[ovel + c] - fw[odob + nv + c]) / dt)
+            nff = fw[odob + 5 * nv + i]
+            npv = fw[odob + 2 * nv + i] if iw[H_DOB_HAS_N] == 1 else nff
+            raw = fw[otp + i] - npv - macc
+            if iw[H_DOB_HAS_Z] == 0 or math.isinf(g):
+                zn = raw
+            else:
+                zn = fw[odob + i] + a_filt * (raw - fw[odob + i])
+            fw[odob + 4 * nv + i] = zn
+            fw[odob + 3 * nv + i] = nff + zn
+    ops = iw[H_F_VK] + 11 * iw[H_KMAX]
+    for li in range(iw[H_NLEV]):
+        lrow = iw[H_O_LEVELS] + li * LV_W
+        k = iw[lrow + LV_DIM]
+        osig = iw[lrow + LV_F_SIGMA]
+        odr = iw[lrow + LV_F_DRIFT]
+        oJP = iw[lrow + LV_F_JP]
+        od = iw[lrow + LV_F_D]
+        oovr = iw[lrow + LV_F_OVR]
+        oest = iw[lrow + LV_F_EST]
+        ojpn = oest + 4 * k
+        if est == EST_EXACT:
+            for i in range(k):
+                fw[od + i] = -fw[ojpn + i] + fw[odr + i]
+        elif est == EST_NONE:
+            for i in range(k):
+                fw[od + i] = 0.0
+        elif est == EST_DOB:
+            for i in range(k):
+                acc = 0.0
+                ri = oJP + i * nv
+                for c in range(nv):
+                    acc += fw[ri + c] * fw[odob + 3 * nv + c]
+                fw[od + i] = -acc + fw[odr + i]
+        else:  # equivalent-control estimate (estimators.EquivalentControlEstimate)
+            known = iw[lrow + LV_KNOWN] == 1
+            for i in range(k):
+                x = -fw[ojpn + i] if iw[H_EST_FF] == 1 else 0.0
+                if iw[H_EST_DRIFT] == 1:
+                    x = x + fw[odr + i]
+                fw[oest + 2 * k + i] = x
+            for i in range(k):
+                ffn = fw[oest + 2 * k + i]
+                ffp = fw[oest + i] if iw[lrow + LV_HAS_FF] == 1 else ffn
+                dsig = (fw[osig + i] - fw[oovr + i]) / dt if known else 0.0
+                acc = 0.0
+                ri = oJP + i * nv
+                for c in range(nv):
+                    acc += fw[ri + c] * fw[otp + c]
+                raw = dsig - acc - ffp
+                if iw[lrow + LV_HAS_DU] == 0 or math.isinf(g):
+                    dun = raw
+                else:
+                    dun = fw[oest + k + i] + a_filt * (raw - fw[oest + k + i])
+                fw[oest + 3 * k + i] = dun
+                fw[od + i] = ffn + dun
+        reaching_law(iw, fw, lrow, k, osig, ops)
+        for i in range(k):
+            fw[od + i] = -fw[od + i] - fw[ops + i]
+
+
+@njit(cache=True)
+def _actuate(iw, fw, nv):  # pragma: no cover - compiled
+    """u_req, the bound (eq. (6) or a clip), applied force; False when not finite (fault 2)."""
+    nu = iw[H_NU]
+    otau = iw[H_F_TAU]
+    ou = iw[H_F_U]
+    oureq = iw[H_F_UREQ]
+    otapp = iw[H_F_TAU_APP]
+    og = iw[H_F_GAIN]
+    gain = iw[H_ACT] == ACT_GAIN
+    for i in range(nu):
+        fw[oureq + i] = fw[otau + i] / fw[og + i] if gain else fw[otau + i]
+    sat = iw[H_SAT]
+    active = False
+    if sat == SAT_NORM:
+        ss = 0.0
+        for i in range(nu):
+            ss += fw[oureq + i] * fw[oureq + i]
+        nrm = math.sqrt(ss)
+        bound = fw[F_NORM_BOUND]
+        if nrm <= bound:
+            for i in range(nu):
+                fw[ou + i] = fw[oureq + i]
+        else:
+            active = True
+            for i in range(nu):
+                fw[ou + i] = fw[oureq + i] * (bound / nrm)
+    elif sat == SAT_CLIP:
+        oc = iw[H_F_CLIP]
+        for i in range(nu):
+            x = fw[oureq + i]
+            y = x
+            if y < fw[oc + i]:
+                y = fw[oc + i]
+            if y > fw[oc + nu + i]:
+                y = fw[oc + nu + i]
+            if y != x:
+                active = True
+            fw[ou + i] = y
+    else:
+        for i in range(nu):
+            fw[ou + i] = fw[oureq + i]
+    for i in range(nv):
+        fw[otapp + i] = fw[ou + i] * fw[og + i] if gain else fw[ou + i]
+    iw[H_SATURATED] = 1 if active else 0
+    for i in range(nu):
+        if not math.isfinite(fw[ou + i]):
+            return False
+    for i in range(nv):
+        if not math.isfinite(fw[otapp + i]):
+            return False
+    return True
+
+
+@njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
+      cache=True)
+def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
+    """One discrete step (module docstring); ``v`` is the velocity estimate of this sample."""
+    iw = borrowed_i64(iw_)
+    fw = borrowed_f64(fw_)
+    q = borrowed_f64(q_)
+    v = borrowed_f64(v_)
+    F = borrowed_f64(F_)
+    nv = iw[H_NV]
+    for i in range(iw[H_NQ]):
+        if not math.isfinite(q[i]):
+            return FAULT_MEASUREMENT
+    for i in range(nv):
+        if not math.isfinite(v[i]):
+            return FAULT_MEASUREMENT
+    if iw[H_FORCE_USED] == 1:
+        for i in range(F.size):
+            if not math.isfinite(F[i]):
+                return FAULT_MEASUREMENT
+    T = fw[F_T]
+    dt = T if iw[H_HAS_TPREV] == 0 else max(t - fw[F_T_PREV], T)
+    fw[F_DT] = dt
+    ovel = iw[H_F_V]
+    for i in range(nv):
+        fw[ovel + i] = v[i]
+    _model(iw, fw, nv)
+    eval_frames(iw, fw, iw[H_O_FRAMES], iw[H_NFRAMES], iw[H_O_JOINTS], iw[H_ADDR_J], nv)
+    st = _levels(iw, fw, t, q, v, F, nv)
+    if st != TASK_OK:
+        return TASK_ERROR + st
+    _estimate(iw, fw, nv, dt)
+    hierarchy(iw, fw, nv, iw[H_F_P], iw[H_F_TAU])
+    if not _actuate(iw, fw, nv):
+        return FAULT_COMMAND
+    # rank report (a change to a loss goes through Python for the warning), then commit
+    ch = iw[H_F_CH]
+    report = False
+    for li in range(iw[H_NLEV]):
+        lrow = iw[H_O_LEVELS] + li * LV_W
+        lost = iw[lrow + LV_LOST]
+        fw[ch + iw[lrow + LV_CH_RANK]] = float(lost)
+        if lost != iw[lrow + LV_RANK] and lost > 0:
+            report = True
+    if report:
+        return RANK_CHANGED
+    for li in range(iw[H_NLEV]):
+        lrow = iw[H_O_LEVELS] + li * LV_W
+        iw[lrow + LV_RANK] = iw[lrow + LV_LOST]
+    _commit(iw, fw, t)
+    return OK

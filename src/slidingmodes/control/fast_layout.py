@@ -1,0 +1,256 @@
+"""Layout of the compiled controller step: the tables of the integer program ``iw`` and the
+float workspace ``fw`` that :mod:`.fast_step` writes and the kernels read.
+
+``iw`` (int64) starts with a header (``H_*`` slots: sizes, table offsets, flags, run state and
+the fw offsets ``H_F_*`` of the work arrays), then the tables, one row of fixed width per item:
+frames (``FR_*``), parent joints (``JA_*``: addresses of Pinocchio's buffers), task maps
+(``TK_*``), reference terms (``RT_*``), levels (``LV_*``) and manifolds (``MN_*``). ``fw``
+(float64) starts with the float header (``F_*``), then parameters, per-run state, scratch and
+the outputs (command, channels). Matrices are row-major.
+
+numba keys its on-disk cache of a module's kernels on that module's source file alone, while
+these kernels inline each other across the ``fast_*`` modules and freeze these constants:
+importing this module drops every cached ``fast_*`` kernel older than any of those files
+(:func:`drop_stale_caches`), so an edit never runs with stale compiled code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: the modules whose numba kernels form the compiled step (and this layout)
+KERNEL_MODULES = ("fast_layout", "fast_linalg", "fast_kinematics", "fast_manifolds",
+                  "fast_hierarchy", "fast_kernels")
+
+
+def drop_stale_caches() -> int:
+    """Remove the cached kernels of :data:`KERNEL_MODULES` that are older than one of their
+    sources (default cache folder ``__pycache__`` beside them); returns how many were removed."""
+    here = Path(__file__).parent
+    removed = 0
+    try:
+        newest = max((here / f"{m}.py").stat().st_mtime for m in KERNEL_MODULES)
+        for m in KERNEL_MODULES:
+            for f in (here / "__pycache__").glob(f"{m}.*.nb[ic]"):
+                if f.stat().st_mtime < newest:
+                    f.unlink(missing_ok=True)
+                    removed += 1
+    except OSError:  # a read-only installation, or a concurrent removal: nothing to do
+        pass
+    return removed
+
+
+drop_stale_caches()
+
+# ---- frame table (one row of FR_W ints per frame used by a task) ------------------------------
+FR_JOINT = 0  # row of the joint address table (parent joint of the frame)
+FR_COLS = 1  # iw offset of nv ints: 1 where the column is in the frame's support
+FR_PLACE = 2  # fw offset of iMf: rotation (9, row-major) then translation (3)
+FR_OUT = 3  # fw offset of the outputs: p (3), R (9, row-major), J6 (6 x nv, row-major), a6 (6)
+FR_W = 4
+# ---- joint address table (one row per parent joint) ----------------------------------------------
+JA_R = 0  # address of oMi[i].rotation (3 x 3, column-major)
+JA_P = 1  # address of oMi[i].translation (3,)
+JA_V = 2  # address of data.v[i].vector ([linear; angular], joint frame)
+JA_A = 3  # address of data.a[i].vector
+JA_W = 4
+# ---- task table ---------------------------------------------------------------------------------
+TK_TYPE = 0
+TK_DIM = 1
+TK_FA = 2  # frame row (or -1)
+TK_FB = 3  # second frame row (FrameDistance) or -1
+TK_PF = 4  # fw offset of float parameters
+TK_PI = 5  # iw offset of int parameters
+TK_W = 6
+T_JOINT = 0  # int params: the joint indices (dim)
+T_POSITION = 1  # float params: S (dim x 3, row-major)
+T_ORIENTATION = 2  # float params: R_0 (9, row-major)
+T_POSE = 3  # float params: R_0
+T_PLANE = 4  # float params: normal (3), point (3)
+T_DISTANCE = 5  # float params: distance
+T_AXIS = 6  # float params: axis (3), B (2 x 3, row-major)
+# ---- reference term table --------------------------------------------------------------------------
+RT_TYPE = 0
+RT_DIM = 1
+RT_PF = 2  # fw offset of float parameters
+RT_N = 3  # number of breakpoints (splines) else 0
+RT_W = 4
+R_CONSTANT = 0  # value (dim)
+R_SINUSOID = 1  # offset, amplitude, omega, phase (dim each)
+R_CIRCLE = 2  # center (dim), radius, omega, phase, u (dim), w (dim)
+R_RAMP = 3  # start (dim), end (dim), t0, duration
+R_SPLINE = 4  # times (m), first point (dim), last point (dim), coefficients (4, m - 1, dim)
+# ---- task status codes (returned; the Python side raises the matching error) ----------------------
+TASK_OK = 0
+TASK_NEAR_PI = 1  # FrameOrientation: the SO(3) chart is singular
+TASK_COINCIDE = 2  # FrameDistance: the two origins coincide
+
+# ---- integer header iw[0:H_SIZE] ---------------------------------------------------------------
+H_NV = 0
+H_NQ = 1
+H_NLEV = 2
+H_NFRAMES = 3
+H_O_FRAMES = 4
+H_O_JOINTS = 5
+H_O_TASKS = 6
+H_O_TERMS = 7
+H_O_LEVELS = 8
+H_O_MANS = 9
+H_ADDR_M = 10
+H_ADDR_NLE = 11
+H_ADDR_J = 12
+H_ADDR_G = 13
+H_FF = 14  # FF_FULL, FF_GRAVITY, FF_NONE
+H_VEL_MEASURED = 15
+H_EST = 16
+H_EST_FF = 17
+H_EST_DRIFT = 18
+H_ACT = 19
+H_SAT = 20
+H_NU = 21
+H_FORCE_USED = 22
+H_KMAX = 23
+H_NCH = 24
+H_CH_CMD = 25  # iw offset: n_cmd, then (slot u, slot u_req) pairs
+H_CH_TAU = 26  # iw offset: n_tau, then slots
+H_CH_SAT = 27
+H_CH_FAULT = 28
+# mutable state and step outputs
+H_FIRST = 29
+H_HAS_TPREV = 30
+H_DOB_HAS_V = 31
+H_DOB_HAS_Z = 32
+H_DOB_HAS_N = 33
+H_ERR_TASK = 34  # task row that failed (TASK_ERROR)
+H_SATURATED = 35
+H_SIZE = 36
+# ---- float header fw[0:F_SIZE] and fw offsets kept in the int header --------------------------
+F_T = 0
+F_RANK_TOL = 1
+F_DAMPING = 2
+F_EST_G = 3
+F_T_PREV = 4
+F_NORM_BOUND = 5
+F_DT = 6
+F_ERR_VALUE = 7  # the angle of a FrameOrientation near pi
+F_SIZE = 8
+H_F_M = H_SIZE + 0
+H_F_P = H_SIZE + 1
+H_F_N = H_SIZE + 2
+H_F_L = H_SIZE + 3  # nv x nv scratch
+H_F_W = H_SIZE + 4  # nv x nv scratch
+H_F_V = H_SIZE + 5  # velocity estimate of this step
+H_F_TAU_PREV = H_SIZE + 6
+H_F_U_PREV = H_SIZE + 7
+H_F_TAU = H_SIZE + 8
+H_F_NT = H_SIZE + 9  # two nv x nv buffers (current and next projector)
+H_F_C = H_SIZE + 10  # nv x kmax
+H_F_X = H_SIZE + 11  # kmax x nv
+H_F_Y = H_SIZE + 12  # kmax x nv
+H_F_A = H_SIZE + 13  # kmax x kmax (and three more: L, W, V)
+H_F_VK = H_SIZE + 14  # 12 vectors of kmax (r, f, eigenvalues, d, e, tmp, b, z, 3 x band)
+H_F_U = H_SIZE + 15
+H_F_UREQ = H_SIZE + 16
+H_F_TAU_APP = H_SIZE + 17
+H_F_CH = H_SIZE + 18
+H_F_SC = H_SIZE + 19  # 64 floats of task scratch
+H_F_DOB = H_SIZE + 20  # z, v_prev, n_prev, tau_dis, z_new, n_ff (nv each)
+H_F_GAIN = H_SIZE + 21  # GainActuation gains (nv)
+H_F_CLIP = H_SIZE + 22  # lower (n_u), upper (n_u)
+H_F_AINV = H_SIZE + 23  # kmax x kmax
+H_SIZE_ALL = H_SIZE + 24
+# ---- enums ---------------------------------------------------------------------------------------
+FF_FULL = 0
+FF_GRAVITY = 1
+FF_NONE = 2
+EST_EXACT = 0
+EST_NONE = 1
+EST_EQUIVALENT = 2
+EST_DOB = 3
+ACT_DIRECT = 0
+ACT_GAIN = 1
+SAT_NONE = 0
+SAT_NORM = 1
+SAT_CLIP = 2
+LAW_LINEAR = 0
+LAW_RELAY = 1
+LAW_BOUNDARY = 2
+LAW_FINITE = 3
+MK_TRACKING = 0
+MK_INTERACTION = 1
+RATE_VELOCITY = 0
+RATE_DIFFERENCE = 1
+# ---- level table ---------------------------------------------------------------------------------
+LV_DIM = 0
+LV_MAN0 = 1
+LV_NMAN = 2
+LV_LAW = 3
+LV_F_LAW = 4  # D (k) | K (k) | K (k), phi (k) | rho, delta
+LV_F_SIGMA = 5  # k
+LV_F_J = 6  # k x nv
+LV_F_DRIFT = 7  # k
+LV_F_JP = 8  # k x nv
+LV_F_D = 9  # k: disturbance, then target
+LV_F_SPREV = 10  # k: sigma_{k-1} committed
+LV_HAS_SPREV = 11
+LV_F_OVR = 12  # k: sigma_{k-1} used this step
+LV_F_EST = 13  # ff (k), du (k), ff_new (k), du_new (k), JPn (k)
+LV_HAS_FF = 14
+LV_HAS_DU = 15
+LV_CH_SIGMA = 16  # iw offset of k slots
+LV_CH_RANK = 17
+LV_RANK = 18  # committed rank loss (for the change report)
+LV_LOST = 19  # this step
+LV_CHANGED = 20
+LV_F_RATIO = 21  # fw slot: a / scale of a scalar level (the Python side recomputes others)
+LV_F_ASTORE = 22  # k x k: A of this step (for the warning's eigenvalue ratio), then scale
+LV_KNOWN = 23  # this step: sigma_{k-1} is known (stored or given by a manifold)
+LV_SEL = 24  # 1: J is a selection of joints (JointTask rows), indices at LV_I_SEL
+LV_I_SEL = 25
+LV_W = 26
+# ---- manifold table ------------------------------------------------------------------------------
+MN_KIND = 0
+MN_TASK = 1  # task row index
+MN_DIM = 2
+MN_ROW = 3  # first row in the level
+MN_REF0 = 4
+MN_NREF = 5
+MN_F_G = 6
+MN_RATE = 7
+MN_F_S = 8  # per-manifold floats: x, jdv, r, rd, rdd, e, ed, e_prev, g, sigma_pos, sigma_force,
+#             spos_prev, sforce_prev (k each), fr, frd, frdd (nf each), lost_since
+MN_HAS_EPREV = 9
+MN_CH_E = 10  # iw offset of k slots
+MN_CH_REF = 11
+MN_CH_G = 12
+MN_CH_FREF = 13  # iw offset of nf slots
+MN_CH_CONTACT = 14
+MN_F_FMAP = 15  # k x 3
+MN_F_COMPL = 16  # k
+MN_NF = 17
+MN_I_FAXES = 18  # iw offset of nf ints
+MN_FREF0 = 19
+MN_NFREF = 20
+MN_F_ADM = 21  # nf
+MN_HAS_KS = 22
+MN_F_KS = 23  # k
+MN_F_SW = 24  # f_on, f_off, lost_time
+MN_MODE = 25
+MN_HAS_LOST = 26
+MN_HAS_SPOS = 27
+MN_HAS_SFORCE = 28
+MN_OVR_VALID = 29
+MN_W = 30
+# ---- return codes ------------------------------------------------------------------------------
+OK = 0
+FAULT_MEASUREMENT = 1
+FAULT_COMMAND = 2
+TASK_ERROR = 16  # + the task status (fast_kinematics.TASK_*)
+RANK_CHANGED = 64  # added to OK when a level's rank loss changed
+
+
+
+
+def manifold_scratch_size(k: int, nf: int) -> int:
+    """Floats of per-manifold scratch and state at ``MN_F_S`` (k task rows, nf force axes)."""
+    return 13 * k + 3 * nf + 1

@@ -1,0 +1,329 @@
+"""Small dense symmetric linear algebra for the compiled controller step (numba kernels).
+
+The controller's matrices are tiny (n <= a few tens: the robot's nv, a level's k). LAPACK called
+from numba costs microseconds of overhead per call on such sizes, and so do numpy array views
+(every slice or reshape in compiled code takes and releases a reference count). These kernels
+therefore work in place on one flat float64 buffer ``a``: a matrix is n x n, row-major, at an
+offset (``oA``: entry (i, j) is ``a[oA + i * n + j]``), a vector is n contiguous entries. Nothing
+is allocated. They are the building blocks of :mod:`.fast_kernels`; ``tests/test_fast_step.py``
+checks them against numpy/LAPACK.
+
+* :func:`cholesky` -- A - s I = L L^T (lower L), failure reported instead of NaN.
+* :func:`cholesky_solve`, :func:`cholesky_inverse` -- solves and the symmetric inverse from L.
+* :func:`jacobi_eigh` -- eigenvalues (ascending) and orthonormal eigenvectors by cyclic Jacobi.
+* :func:`tridiagonalize`, :func:`sturm_count`, :func:`reflect`, :func:`tridiagonal_solve` --
+  A = Q T Q^T by Householder reflections, the number of eigenvalues below a threshold by a
+  Sturm sequence (Sylvester's law of inertia), and solves with A or the damped (A^2 + mu^2 I)
+  through T, without eigenvectors; :func:`count_below` combines the first two.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from . import fast_layout  # noqa: F401  (drops stale cached kernels before these compile)
+
+#: cyclic Jacobi stops when the off-diagonal mass is below this fraction of the diagonal's
+JACOBI_TOL = 1e-32
+#: sweeps after which Jacobi gives up (it converges quadratically: 6-8 sweeps for n = 7)
+JACOBI_SWEEPS = 60
+
+
+@njit(cache=True)
+def cholesky(a, oA, n, shift, oL):  # pragma: no cover - compiled
+    """Factor A - shift I = L L^T for symmetric A (only entries (i, j), j <= i, are read).
+
+    Writes L (lower triangle, zeros above) at ``oL`` (must not overlap A). Returns False,
+    leaving L partly written, when a pivot is not positive (A - shift I not positive definite)
+    or not finite.
+    """
+    for j in range(n):
+        rj = oL + j * n
+        s = a[oA + j * n + j] - shift
+        for k in range(j):
+            s -= a[rj + k] * a[rj + k]
+        if not (s > 0.0) or not math.isfinite(s):
+            return False
+        d = math.sqrt(s)
+        a[rj + j] = d
+        for i in range(j + 1, n):
+            ri = oL + i * n
+            t = a[oA + i * n + j]
+            for k in range(j):
+                t -= a[ri + k] * a[rj + k]
+            a[ri + j] = t / d
+        for i in range(j + 1, n):
+            a[rj + i] = 0.0
+    return True
+
+
+@njit(cache=True)
+def cholesky_solve(a, oL, n, ob, ox):  # pragma: no cover - compiled
+    """x = (L L^T)^-1 b for the lower factor L at ``oL``; ``ox`` may equal ``ob``."""
+    for i in range(n):
+        ri = oL + i * n
+        s = a[ob + i]
+        for k in range(i):
+            s -= a[ri + k] * a[ox + k]
+        a[ox + i] = s / a[ri + i]
+    for i in range(n - 1, -1, -1):
+        s = a[ox + i]
+        for k in range(i + 1, n):
+            s -= a[oL + k * n + i] * a[ox + k]
+        a[ox + i] = s / a[oL + i * n + i]
+
+
+@njit(cache=True)
+def cholesky_inverse(a, oL, n, oW, oI):  # pragma: no cover - compiled
+    """(L L^T)^-1, full symmetric, at ``oI``; ``oW`` (n x n) is scratch for L^-1."""
+    for j in range(n):  # W = L^-1 (lower), column by column
+        for i in range(j):
+            a[oW + i * n + j] = 0.0
+        a[oW + j * n + j] = 1.0 / a[oL + j * n + j]
+        for i in range(j + 1, n):
+            s = 0.0
+            ri = oL + i * n
+            for k in range(j, i):
+                s -= a[ri + k] * a[oW + k * n + j]
+            a[oW + i * n + j] = s / a[ri + i]
+    for i in range(n):  # inverse = W^T W
+        for j in range(i, n):
+            s = 0.0
+            for k in range(j, n):
+                s += a[oW + k * n + i] * a[oW + k * n + j]
+            a[oI + i * n + j] = s
+            a[oI + j * n + i] = s
+
+
+@njit(cache=True)
+def jacobi_eigh(a, oA, n, oW, ow, oV):  # pragma: no cover - compiled
+    """Eigen-decomposition of symmetric A (fully read): A = V diag(w) V^T.
+
+    Eigenvalues ascending at ``ow`` (n,), orthonormal eigenvectors as the columns of V (n x n)
+    at ``oV``; ``oW`` (n x n) is scratch. Cyclic Jacobi rotations: eigenvalues to about machine
+    precision relative to ||A||. Returns the number of sweeps (``JACOBI_SWEEPS`` + 1 if it did
+    not converge, which does not happen for finite A).
+    """
+    for i in range(n * n):
+        a[oW + i] = a[oA + i]
+        a[oV + i] = 0.0
+    for i in range(n):
+        a[oV + i * n + i] = 1.0
+    sweeps = JACOBI_SWEEPS + 1
+    for sweep in range(JACOBI_SWEEPS):
+        off = 0.0
+        diag = 0.0
+        for p in range(n):
+            diag += a[oW + p * n + p] * a[oW + p * n + p]
+            for q in range(p + 1, n):
+                off += a[oW + p * n + q] * a[oW + p * n + q]
+        if off <= JACOBI_TOL * diag or off == 0.0:
+            sweeps = sweep
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = a[oW + p * n + q]
+                if apq == 0.0:
+                    continue
+                app = a[oW + p * n + p]
+                aqq = a[oW + q * n + q]
+                if abs(apq) * 1e18 < abs(app) and abs(apq) * 1e18 < abs(aqq):
+                    a[oW + p * n + q] = 0.0  # below the rounding of both diagonal entries
+                    a[oW + q * n + p] = 0.0
+                    continue
+                theta = (aqq - app) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # columns p, q
+                    rk = oW + k * n
+                    akp = a[rk + p]
+                    akq = a[rk + q]
+                    a[rk + p] = c * akp - s * akq
+                    a[rk + q] = s * akp + c * akq
+                rp = oW + p * n
+                rq = oW + q * n
+                for k in range(n):  # rows p, q
+                    apk = a[rp + k]
+                    aqk = a[rq + k]
+                    a[rp + k] = c * apk - s * aqk
+                    a[rq + k] = s * apk + c * aqk
+                for k in range(n):
+                    rk = oV + k * n
+                    vkp = a[rk + p]
+                    vkq = a[rk + q]
+                    a[rk + p] = c * vkp - s * vkq
+                    a[rk + q] = s * vkp + c * vkq
+    for i in range(n):
+        a[ow + i] = a[oW + i * n + i]
+    for i in range(1, n):  # insertion sort, ascending, columns of V alongside
+        j = i
+        while j > 0 and a[ow + j - 1] > a[ow + j]:
+            tmp = a[ow + j - 1]
+            a[ow + j - 1] = a[ow + j]
+            a[ow + j] = tmp
+            for k in range(n):
+                rk = oV + k * n
+                tv = a[rk + j - 1]
+                a[rk + j - 1] = a[rk + j]
+                a[rk + j] = tv
+            j -= 1
+    return sweeps
+
+
+@njit(cache=True)
+def tridiagonalize(a, oA, n, oW, od, oe, ob):  # pragma: no cover - compiled
+    """Householder reduction A = Q T Q^T of symmetric A (fully read), Q = H_0 H_1 ... H_{n-3}.
+
+    T: diagonal at ``od`` (n), off-diagonal at ``oe`` (n - 1 used). The reflectors
+    H_k = I - b_k v_k v_k^T are kept for :func:`reflect`: v_k in column k of the scratch matrix
+    at ``oW`` (n x n) below the subdiagonal, b_k at ``ob`` (n; 0 for an identity reflector).
+    Backward stable.
+    """
+    for i in range(n * n):
+        a[oW + i] = a[oA + i]
+    for k in range(n):
+        a[ob + k] = 0.0
+    for k in range(n - 2):
+        nrm2 = 0.0
+        for i in range(k + 1, n):
+            nrm2 += a[oW + i * n + k] * a[oW + i * n + k]
+        if nrm2 == 0.0:
+            a[oe + k] = 0.0
+            continue
+        nrm = math.sqrt(nrm2)
+        x0 = a[oW + (k + 1) * n + k]
+        alpha = -nrm if x0 >= 0.0 else nrm
+        # v = x - alpha e_1, kept in column k below the diagonal
+        a[oW + (k + 1) * n + k] = x0 - alpha
+        vtv = nrm2 - x0 * x0 + (x0 - alpha) * (x0 - alpha)
+        beta = 2.0 / vtv
+        a[ob + k] = beta
+        for i in range(k + 1, n):  # p = beta W_sub v, kept in d[k+1:]
+            s = 0.0
+            ri = oW + i * n
+            for j in range(k + 1, n):
+                s += a[ri + j] * a[oW + j * n + k]
+            a[od + i] = beta * s
+        kk = 0.0
+        for i in range(k + 1, n):
+            kk += a[od + i] * a[oW + i * n + k]
+        kk *= 0.5 * beta
+        for i in range(k + 1, n):  # w = p - K v
+            a[od + i] -= kk * a[oW + i * n + k]
+        for i in range(k + 1, n):  # W_sub -= v w^T + w v^T
+            vi = a[oW + i * n + k]
+            wi = a[od + i]
+            ri = oW + i * n
+            for j in range(k + 1, n):
+                a[ri + j] -= vi * a[od + j] + wi * a[oW + j * n + k]
+        a[oe + k] = alpha
+    for k in range(n):
+        a[od + k] = a[oW + k * n + k]
+    if n >= 2:
+        a[oe + n - 2] = a[oW + (n - 1) * n + n - 2]
+
+
+@njit(cache=True)
+def sturm_count(a, od, oe, n, x):  # pragma: no cover - compiled
+    """Number of eigenvalues < x of the symmetric tridiagonal T (diagonal od, off-diagonal oe):
+    the negative pivots of T - x I = L D L^T (Sylvester's law of inertia)."""
+    count = 0
+    q = a[od] - x
+    if q < 0.0:
+        count += 1
+    for i in range(1, n):
+        if q == 0.0:
+            q = 1e-300
+        q = a[od + i] - x - a[oe + i - 1] * a[oe + i - 1] / q
+        if q < 0.0:
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def reflect(a, oW, n, ob, ox, transpose):  # pragma: no cover - compiled
+    """x <- Q^T x (``transpose``) or Q x, with the reflectors of :func:`tridiagonalize`."""
+    for step in range(n - 2):
+        k = step if transpose else n - 3 - step
+        beta = a[ob + k]
+        if beta == 0.0:
+            continue
+        s = 0.0
+        for i in range(k + 1, n):
+            s += a[oW + i * n + k] * a[ox + i]
+        s *= beta
+        for i in range(k + 1, n):
+            a[ox + i] -= s * a[oW + i * n + k]
+
+
+@njit(cache=True)
+def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compiled
+    """y = T^-1 z (``mu`` = 0, T positive definite) or the damped y = (T^2 + mu^2 I)^-1 T z.
+
+    T tridiagonal (od, oe). The damped solution is computed without squaring T:
+    (T^2 + mu^2 I)^-1 T = Re (T - i mu I)^-1, one complex tridiagonal elimination whose
+    condition number is |s|_max / mu (the Hermitian part of i (T - i mu I) is mu I > 0, so no
+    pivoting is needed). ``ol``: 3 n scratch; ``oy`` may not overlap ``oz``. Returns False if a
+    pivot vanishes (then y is not meaningful).
+    """
+    l0 = ol
+    l1 = ol + n
+    l2 = ol + 2 * n
+    if mu == 0.0:  # T = L D L^T, L unit lower bidiagonal (l1), D at l0
+        for i in range(n):
+            di = a[od + i]
+            if i > 0:
+                m = a[oe + i - 1] / a[l0 + i - 1]
+                a[l1 + i] = m
+                di -= m * a[oe + i - 1]
+            if not (di > 0.0):
+                return False
+            a[l0 + i] = di
+        for i in range(n):
+            yi = a[oz + i]
+            if i > 0:
+                yi -= a[l1 + i] * a[oy + i - 1]
+            a[oy + i] = yi
+        for i in range(n):
+            a[oy + i] /= a[l0 + i]
+        for i in range(n - 2, -1, -1):
+            a[oy + i] -= a[l1 + i + 1] * a[oy + i + 1]
+        return True
+    # (T - i mu) x = z: pivots (l0 + i l1), right-hand side and x (oy + i l2)
+    piv = complex(a[od], -mu)
+    a[l0] = piv.real
+    a[l1] = piv.imag
+    a[oy] = a[oz]
+    a[l2] = 0.0
+    for i in range(1, n):
+        e = a[oe + i - 1]
+        m = e / complex(a[l0 + i - 1], a[l1 + i - 1])
+        piv = complex(a[od + i], -mu) - m * e
+        if piv == 0:
+            return False
+        a[l0 + i] = piv.real
+        a[l1 + i] = piv.imag
+        rhs = a[oz + i] - m * complex(a[oy + i - 1], a[l2 + i - 1])
+        a[oy + i] = rhs.real
+        a[l2 + i] = rhs.imag
+    for i in range(n - 1, -1, -1):
+        x = complex(a[oy + i], a[l2 + i])
+        if i < n - 1:
+            x -= a[oe + i] * complex(a[oy + i + 1], a[l2 + i + 1])
+        x /= complex(a[l0 + i], a[l1 + i])
+        a[oy + i] = x.real
+        a[l2 + i] = x.imag
+    return True
+
+
+@njit(cache=True)
+def count_below(a, oA, n, x, oW, od, oe, ob):  # pragma: no cover - compiled
+    """Number of eigenvalues of symmetric A (fully read) that are < x (:func:`tridiagonalize`
+    then :func:`sturm_count`; scratch W n x n, d, e, b n each)."""
+    tridiagonalize(a, oA, n, oW, od, oe, ob)
+    return sturm_count(a, od, oe, n, x)

@@ -1,0 +1,366 @@
+"""The compiled controller step for rigid-body models: the same controller, one kernel per sample.
+
+:class:`~slidingmodes.control.controller.SlidingModeController` stays composed from manifold
+objects. When every part of a discrete-time controller is of a type listed below, the controller's
+``reset`` compiles it here into a :class:`FastStep`: each manifold, task map, reference, reaching
+law, estimator and actuation bound is *encoded* (its parameters written into an integer program
+and a float workspace, once per run) and one numba kernel (:mod:`.fast_kernels`) evaluates them
+at every sample, after one Pinocchio call ``computeAllTerms(q, v)`` whose results (M, b + g, the
+joint Jacobians and the joints' placements, velocities and bias accelerations) the kernel reads in
+place. ``step`` then gives the same command and the same channels as the Python reference
+:meth:`SlidingModeController.step <slidingmodes.control.controller.SlidingModeController.step>`
+(to rounding, ~1e-13 relative), with the same fault handling (fault 1 and 2, held commands, one
+:class:`~slidingmodes.errors.FaultWarning` per kind), the same rank-loss report (channels and
+:class:`~slidingmodes.errors.RankLossWarning` with the same text) and the same errors
+(:class:`~slidingmodes.errors.ModelError` for an orientation chart at pi or coincident frames).
+
+Supported (exact types; a subclass may override behaviour and stays on the reference):
+
+* model: :class:`~slidingmodes.plants.rigid_body.RigidBodyModel` (feedforward ``full``,
+  ``gravity`` or ``none``); velocity measured, or differenced when nq = nv;
+* manifolds: ``TrackingManifold`` (incl. ``virtual_constraint``), ``InteractionManifold``,
+  ``CompliantMotion``, ``ForceTracking``, ``CompliantForceTracking`` (one force signal);
+* task maps: ``JointTask``, ``FramePosition``, ``FrameOrientation``, ``FramePose``,
+  ``PointOnPlane``, ``FrameDistance``, ``AxisAlignment`` (built on the controller's model);
+* references: ``Constant``, ``Sinusoid``, ``Circle``, ``Ramp``, ``Waypoints`` and
+  ``SumReference`` of these; reaching laws ``Linear`` (and a bound ``SampledLinear``),
+  ``Relay``, ``BoundaryLayerRelay``, ``FiniteTime``;
+* estimators: ``ExactModel``, ``NoEstimate``, ``EquivalentControlEstimate`` (any g, feedforward,
+  include_drift), ``DisturbanceObserver``; actuation ``DirectActuation`` or ``GainActuation`` with
+  ``NoSaturation``, ``NormSaturation`` or ``ClipSaturation``.
+
+Anything else (``ConstraintFunction``, bilateral manifolds, a constrained model...) runs on the
+reference; :func:`unsupported_reason` says why. Defined differences: during a compiled run the
+controller's Python workspace is not advanced except ``last_channels`` and ``warned`` (the kernel
+keeps the estimator, manifold and hold state), and the Pinocchio ``Data`` holds the kinematics of
+the last sample even after a fault-1 sample (the reference leaves it untouched).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import FaultWarning, ModelError, ParameterError, RankLossWarning
+from .fast_support import unsupported_reason
+
+if TYPE_CHECKING:
+    from .controller import ControlOutput, Measurement, SlidingModeController
+
+FloatArray = NDArray[np.float64]
+
+_F64 = np.dtype(np.float64)
+
+
+def _address(arr: Any, shape: tuple[int, ...], what: str) -> int:
+    """The address of a Pinocchio Eigen buffer seen as a numpy view (column-major)."""
+    a = arr if isinstance(arr, np.ndarray) else np.asarray(arr)
+    if a.dtype != _F64 or a.shape != shape or a.flags.owndata:
+        raise ModelError(f"Pinocchio data {what} is not a float64 view of shape {shape}")
+    strides = [8]
+    for s in shape[:-1]:
+        strides.append(strides[-1] * s)
+    if list(a.strides) != strides[: len(shape)]:
+        raise ModelError(f"Pinocchio data {what} is not column-major contiguous")
+    return int(a.__array_interface__["data"][0])
+
+
+class FastStep:
+    """A compiled controller step (module docstring); built by :func:`compile_step`.
+
+    Attributes:
+        keys: channel names, in the order of the reference's channel dict.
+        iw, fw: the program and workspace of :mod:`.fast_layout` (read-only for users).
+    """
+
+    def __init__(self, controller: SlidingModeController) -> None:
+        from . import fast_kernels
+        from . import fast_layout as K
+        from .controller import ControlOutput
+        from .fast_program import encode
+
+        self._K = K
+        self._kernels = fast_kernels
+        self._output = ControlOutput
+        self.controller = controller
+        model: Any = controller.model  # a RigidBodyModel (checked by unsupported_reason)
+        self.model = model
+        self._pin = model._pin
+        self._pm = model.pin_model
+        self._pd = model.data
+        self.nv, self.nq = model.nv, model.nq
+        self.n_u = model.nv
+        prog = encode(controller)
+        self.iw, self.fw = prog.iw, prog.fw
+        self.keys = prog.keys
+        self.force_signal = prog.force_signal
+        self._names_err = prog.task_names
+        self._frame_order = prog.frames
+        self._joints = prog.joints
+        iw, fw = self.iw, self.fw
+        self._level_names = [lv.name for lv in controller.levels]
+        self._level_dims = list(controller.level_dims)
+        self._lv_off = [int(iw[K.H_O_LEVELS]) + li * K.LV_W for li in range(len(self._level_dims))]
+        self._n_man = sum(len(lv.manifolds) for lv in controller.levels)
+        self._u = fw[iw[K.H_F_U]:iw[K.H_F_U] + self.n_u]
+        self._u_prev = fw[iw[K.H_F_U_PREV]:iw[K.H_F_U_PREV] + self.n_u]
+        self._tau_prev = fw[iw[K.H_F_TAU_PREV]:iw[K.H_F_TAU_PREV] + self.nv]
+        self._ch = fw[iw[K.H_F_CH]:iw[K.H_F_CH] + len(self.keys)]
+        self._pos = controller.position_signal
+        self._vel = controller.velocity_signal
+        used = {self._pos}
+        if self._vel is not None:
+            used.add(self._vel)
+        if self.force_signal is not None:
+            used.add(self.force_signal)
+        self._used = used
+        self._dummy_force = np.zeros(3)
+        self._gravity = model.feedforward == "gravity"
+        self._q_prev: FloatArray | None = None
+        self._ws: Any = None
+        self._bind()
+
+    # ---- Pinocchio data ---------------------------------------------------------------------
+    def _bind(self) -> None:
+        """Write the addresses of the Data buffers the kernel reads (checked views)."""
+        K = KK = self._K
+        d = self._pd
+        nv = self.nv
+        iw = self.iw
+        iw[K.H_ADDR_M] = _address(d.M, (nv, nv), "M")
+        iw[K.H_ADDR_NLE] = _address(d.nle, (nv,), "nle")
+        iw[K.H_ADDR_J] = _address(d.J, (6, nv), "J")
+        iw[K.H_ADDR_G] = _address(d.g, (nv,), "g")
+        o = int(iw[K.H_O_JOINTS])
+        for r, jid in enumerate(self._joints):
+            base = o + r * KK.JA_W
+            iw[base + KK.JA_R] = _address(d.oMi[jid].rotation, (3, 3), f"oMi[{jid}].rotation")
+            iw[base + KK.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
+            iw[base + KK.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
+            iw[base + KK.JA_A] = _address(d.a[jid].vector, (6,), f"a[{jid}]")
+        self._bound_data = d
+
+    def check_binding(self, q: FloatArray, v: FloatArray) -> float:
+        """Largest difference between the kernel's frame kinematics at (q, v) and Pinocchio's
+        own ``updateFramePlacement``/``getFrameJacobian``/``getFrameClassicalAcceleration``
+        (LOCAL_WORLD_ALIGNED). Leaves the Data evaluated at (q, v)."""
+        from .fast_kinematics import eval_frames
+
+        K = KK = self._K
+        pin = self._pin
+        m, d = self._pm, self._pd
+        pin.computeAllTerms(m, d, q, v)
+        iw, fw = self.iw, self.fw
+        eval_frames(iw, fw, int(iw[K.H_O_FRAMES]), int(iw[K.H_NFRAMES]),
+                       int(iw[K.H_O_JOINTS]), int(iw[K.H_ADDR_J]), self.nv)
+        err = 0.0
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for r, fid in enumerate(self._frame_order):
+            out = int(iw[int(iw[K.H_O_FRAMES]) + r * KK.FR_W + KK.FR_OUT])
+            p = fw[out:out + 3]
+            R = fw[out + 3:out + 12].reshape(3, 3)
+            J6 = fw[out + 12:out + 12 + 6 * self.nv].reshape(6, self.nv)
+            a6 = fw[out + 12 + 6 * self.nv:out + 18 + 6 * self.nv]
+            oMf = pin.updateFramePlacement(m, d, fid)
+            acc = pin.getFrameClassicalAcceleration(m, d, fid, lwa)
+            ref = [(p, oMf.translation), (R, oMf.rotation),
+                   (J6, pin.getFrameJacobian(m, d, fid, lwa)),
+                   (a6, np.concatenate([acc.linear, acc.angular]))]
+            for a, b in ref:
+                err = max(err, float(np.max(np.abs(np.asarray(a) - np.asarray(b)))))
+        return err
+
+    # ---- run --------------------------------------------------------------------------------
+    def reset(self, tau0: FloatArray, u0: FloatArray) -> None:
+        """Start a run: tau_{-1} = tau0 (applied before the first sample), u_prev = u0."""
+        K = self._K
+        iw = self.iw
+        iw[K.H_FIRST] = 1
+        iw[K.H_HAS_TPREV] = 0
+        iw[K.H_DOB_HAS_V] = 0
+        iw[K.H_DOB_HAS_Z] = 0
+        iw[K.H_DOB_HAS_N] = 0
+        for off in self._lv_off:
+            for col in (K.LV_HAS_SPREV, K.LV_HAS_FF, K.LV_HAS_DU, K.LV_RANK, K.LV_LOST,
+                        K.LV_CHANGED, K.LV_KNOWN):
+                iw[off + col] = 0
+        o = int(iw[K.H_O_MANS])
+        for mi in range(self._n_man):
+            for col in (K.MN_HAS_EPREV, K.MN_MODE, K.MN_HAS_LOST, K.MN_HAS_SPOS,
+                        K.MN_HAS_SFORCE, K.MN_OVR_VALID):
+                iw[o + mi * K.MN_W + col] = 0
+        self._tau_prev[:] = tau0
+        self._u_prev[:] = u0
+        self._q_prev = None
+        self._ws = self.controller.workspace
+
+    def _velocity(self, q: FloatArray, t: float) -> FloatArray:
+        """The backward difference (q - q_prev) / dt, as the reference's ``_velocity``."""
+        K = self._K
+        if self._q_prev is None:
+            return self.controller._initial_velocity
+        T = float(self.fw[K.F_T])
+        dt = T if self.iw[K.H_HAS_TPREV] == 0 else max(t - float(self.fw[K.F_T_PREV]), T)
+        return np.asarray((q - self._q_prev) / dt, dtype=float)
+
+    def compute(self, t: float, q: FloatArray, v: FloatArray,
+                force: FloatArray | None = None) -> int:
+        """The control law on arrays (no Measurement, no channel dict): Pinocchio's
+        ``computeAllTerms(q, v)`` then the kernel. ``q`` (nq,), ``v`` (nv,) the velocity
+        estimate, ``force`` (3,) the interaction force signal [N] if the controller reads one.
+        Returns the kernel code (0: ok; see :mod:`.fast_kernels`); the command is :attr:`u`,
+        the channel values :attr:`channel_values` (order :attr:`keys`)."""
+        if self.model.data is not self._bound_data:
+            self._pd = self.model.data
+            self._bind()
+        F = self._dummy_force if force is None else force
+        self._pin.computeAllTerms(self._pm, self._pd, q, v)
+        if self._gravity:
+            self._pin.computeGeneralizedGravity(self._pm, self._pd, q)
+        K = self._K
+        try:
+            code = self._kernels.step_kernel(t, q, v, F, self.iw, self.fw)
+        except TypeError:
+            q, v, F = (np.ascontiguousarray(x, dtype=float) for x in (q, v, F))
+            code = self._kernels.step_kernel(float(t), q, v, F, self.iw, self.fw)
+        if code == K.RANK_CHANGED:
+            self._report_rank(stacklevel=4)
+            self._kernels.commit_kernel(float(t), self.iw, self.fw)
+            code = K.OK
+        return int(code)
+
+    @property
+    def u(self) -> FloatArray:
+        """The command of the last successful step (a view: copy it to keep it)."""
+        return self._u
+
+    @property
+    def channel_values(self) -> FloatArray:
+        """The channel values of the last successful step, in the order of :attr:`keys`."""
+        return self._ch
+
+    def step(self, measurement: Measurement) -> ControlOutput:
+        """``SlidingModeController.step`` for this controller (module docstring)."""
+        sig = measurement.signals
+        t = measurement.t
+        if len(sig) != len(self._used):
+            others = {k: np.asarray(val) for k, val in sig.items() if k not in self._used}
+            if not all(np.isfinite(x).all() for x in others.values()):
+                return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
+                                   "holding the last valid command")
+        q = sig[self._pos]
+        if type(q) is not np.ndarray or q.dtype is not _F64:
+            q = np.asarray(q, dtype=float)
+        if self._vel is None:
+            if not np.isfinite(q).all():
+                return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
+                                   "holding the last valid command")
+            v = self._velocity(q, t)
+        else:
+            v = sig[self._vel]
+            if type(v) is not np.ndarray or v.dtype is not _F64:
+                v = np.asarray(v, dtype=float)
+        F = None
+        if self.force_signal is not None:
+            F = sig[self.force_signal]
+            if type(F) is not np.ndarray or F.dtype is not _F64 or F.shape != (3,):
+                F = np.asarray(F, dtype=float).reshape(3)
+        code = self.compute(t, q, v, F)
+        K = self._K
+        if code == K.OK:
+            if self._vel is None:
+                self._q_prev = q
+            ch = dict(zip(self.keys, self._ch.tolist()))
+            self._ws.last_channels = ch
+            return self._output(self._u.copy(), ch)
+        if code == K.FAULT_MEASUREMENT:
+            return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
+                               "holding the last valid command")
+        if code == K.FAULT_COMMAND:
+            return self._fault(2, f"non-finite command at t = {t:.6g} s (singular model?): "
+                               "holding the last valid command")
+        self._raise_task_error(code)
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    # ---- reports --------------------------------------------------------------------------------
+    def _fault(self, kind: int, message: str) -> ControlOutput:
+        ws = self._ws
+        key = f"fault{kind}"
+        if key not in ws.warned:
+            warnings.warn(message, FaultWarning, stacklevel=4)
+            ws.warned.add(key)
+        ch = dict(ws.last_channels)
+        ch["fault"] = float(kind)
+        return self._output(self._u_prev.copy(), ch)
+
+    def _report_rank(self, stacklevel: int) -> None:
+        """The reference's ``_report_rank`` for the levels whose rank loss changed."""
+        K = self._K
+        iw, fw = self.iw, self.fw
+        for li, off in enumerate(self._lv_off):
+            lost = int(iw[off + K.LV_LOST])
+            if lost == int(iw[off + K.LV_RANK]):
+                continue
+            if lost > 0:
+                k = self._level_dims[li]
+                if k == 1:
+                    ratio = float(fw[int(iw[off + K.LV_F_RATIO])])
+                else:
+                    o = int(iw[off + K.LV_F_ASTORE])
+                    A = fw[o:o + k * k].reshape(k, k)
+                    ratio = float(np.linalg.eigvalsh(A)[0] / fw[o + k * k])
+                warnings.warn(
+                    f"level '{self._level_names[li]}' lost {lost} of {k} directions "
+                    f"(eigenvalue ratio {ratio:.2e}); solved with a damped inverse, "
+                    "higher levels unaffected",
+                    RankLossWarning,
+                    stacklevel=stacklevel + 1,
+                )
+            iw[off + K.LV_RANK] = lost
+
+    def _raise_task_error(self, code: int) -> None:
+        K = KK = self._K
+        status = code - K.TASK_ERROR
+        names = self._names_err[int(self.iw[K.H_ERR_TASK])]
+        if status == KK.TASK_NEAR_PI:
+            theta = float(self.fw[K.F_ERR_VALUE])
+            raise ModelError(
+                f"frame '{names[0]}' is {theta:.4f} rad from the orientation chart origin "
+                "base_rotation; the SO(3) log chart is singular at pi rad: choose a base_rotation "
+                "close to the orientations the task visits"
+            )
+        if status == KK.TASK_COINCIDE:
+            raise ModelError(
+                f"frames '{names[0]}' and '{names[1]}' coincide: the distance "
+                "constraint has no gradient there"
+            )
+        raise ModelError(f"compiled controller step failed with code {code}")  # pragma: no cover
+
+
+def require_supported(controller: SlidingModeController, why: str | None = None) -> None:
+    """Raise a :class:`ParameterError` naming the part the compiled step does not support."""
+    why = unsupported_reason(controller) if why is None else why
+    if why is not None:
+        raise ParameterError("engine", "compiled", "a controller the compiled step supports",
+                             hint=f"not supported: {why}; use engine='auto' or 'reference'")
+
+
+def compile_step(controller: SlidingModeController, *, tau_init: Any = None,
+                 required: bool = False) -> FastStep | None:
+    """The compiled step of ``controller`` (state not yet reset), or None when a part is not
+    supported (with ``required=True``: a :class:`ParameterError` naming that part).
+    ``tau_init``: the run's initial generalized force, which must have shape (nv,)."""
+    why = unsupported_reason(controller)
+    if why is None and tau_init is not None and np.shape(tau_init) != (controller.nv,):
+        why = f"tau_init of shape {np.shape(tau_init)} (expected ({controller.nv},))"
+    if why is None:
+        try:
+            return FastStep(controller)
+        except ModelError as exc:  # Pinocchio data not exposed as views (another version)
+            why = str(exc)
+    if required:
+        require_supported(controller, why)
+    return None
