@@ -508,11 +508,9 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[st
                           "parts": built})
         return {"cases": cases, "base_dir": base}
     if isinstance(exp.plant, s.CompoundPlantSpec):
-        import sys
-
         from .build_bilateral import build_compound
 
-        parts = build_compound(exp, exp.plant, sys.modules[__name__])
+        parts = build_compound(exp, exp.plant)
         parts["base_dir"] = base
         return parts
     _single_plant_only(exp)

@@ -41,9 +41,10 @@ COUPLINGS = (sb.TeleoperationSpec, sb.PositionCouplingSpec, sb.ForceCouplingSpec
              sb.LiteralForceSpec)
 
 
-def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, tools: Any) -> dict[str, Any]:
-    """Every object of a compound-plant experiment (see :func:`.build.build_experiment`);
-    ``tools``: the builder module (laws, estimators, saturations, joint-task objectives)."""
+def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, Any]:
+    """Every object of a compound-plant experiment (see :func:`.build.build_experiment`); the
+    laws, estimators, saturations and joint-task objectives are the builder's own."""
+    from . import build as tools
     plant = CompoundPlant(pspec)
     c = exp.controller
     if c.position_signal != "q" or c.velocity_signal is not None:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..environment.contact import UnilateralSpring
 from ..environment.operator import HarmonicPath, Operator
-from ..errors import ConfigError, ModelError, ParameterError, UnknownNameError
+from ..errors import ConfigError, ModelError, ParameterError
 from ..manifolds.base import Manifold
 from ..manifolds.bilateral import (
     Coordinate,
@@ -29,7 +29,7 @@ from ..manifolds.multilateral import Topology
 from ..manifolds.multilateral import modal_matrix as multi_modal_matrix
 from . import schema as s
 from . import schema_bilateral as sb
-from .build_devices import BuiltDevice, CompoundPlant
+from .build_devices import BuiltDevice, CompoundPlant, unknown_device
 
 FloatArray = NDArray[np.float64]
 
@@ -51,7 +51,7 @@ def resolve(plant: CompoundPlant, name: str, where: str) -> Coord:
     dev, _, ax = name.partition(".")
     d = plant.device(dev) if dev in plant.names else None
     if d is None:
-        raise UnknownNameError(f"coordinate of {where}", name, plant.names)
+        raise unknown_device(where, name, plant.names, "coordinate (device or '<five-bar>.x')")
     if d.is_five_bar:
         if ax not in ("x", "y"):
             raise ConfigError(f"{where}: the five-bar '{dev}' has the coordinates '{dev}.x' and "

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..environment.contact import UnilateralSpring
 from ..environment.operator import HarmonicPath, Operator
-from ..errors import ConfigError, UnknownNameError
+from ..errors import ConfigError, UnknownNameError, nearest_first
 from ..manifolds.bilateral import DesignRuleWarning
 from ..sim.bilateral_world import AxisDevice, CoupledAxesWorld, GearedStage
 from . import schema as s
@@ -25,6 +25,13 @@ FloatArray = NDArray[np.float64]
 
 #: the five-bar's joint velocities in q (base 1, elbow 1, base 2, elbow 2), actuated 0 and 2
 FIVE_BAR_NQ = 4
+
+
+def unknown_device(where: str, name: str, names: list[str], kind: str = "device") -> ConfigError:
+    """A name that is no device of the plant: the field, the name and the devices (nearest
+    first)."""
+    return ConfigError(f"{where}: unknown {kind} '{name}'; devices: "
+                       f"{', '.join(nearest_first(name, names))}")
 
 
 # ------------------------------------------------------------------------------------ devices
@@ -187,7 +194,7 @@ class CompoundPlant:
             out[n] = float(spec[keys[0]]) if keys else 1.0
         for k in spec:
             if not any(fnmatch.fnmatchcase(n, k) for n in self.names):
-                raise UnknownNameError(f"device (or pattern) in {where}", k, self.names)
+                raise unknown_device(f"{where}.{k}", k, self.names, "device or pattern")
         return out
 
 
@@ -225,7 +232,7 @@ def environment(exp: s.Experiment, plant: CompoundPlant) -> tuple[dict[str, Oper
         if isinstance(e, sb.OperatorSpec):
             d = plant.device(e.device) if e.device in plant.names else None
             if d is None:
-                raise UnknownNameError(f"device of {where}", e.device, plant.names)
+                raise unknown_device(f"{where}.device", e.device, plant.names)
             if not d.is_master or e.device in ops:
                 raise ConfigError(f"{where}: one operator per master device ('{e.device}' "
                                   f"{'is not a master' if not d.is_master else 'has one'})")
@@ -237,8 +244,8 @@ def environment(exp: s.Experiment, plant: CompoundPlant) -> tuple[dict[str, Oper
             ops[e.device] = Operator(e.stiffness, e.damping, path)
         elif isinstance(e, s.SpringContact):
             if e.device is None or e.device not in plant.names:
-                raise UnknownNameError(f"device of {where} (a wall on a compound plant names "
-                                       "the slave it stops)", str(e.device), plant.names)
+                raise unknown_device(f"{where}.device", str(e.device), plant.names,
+                                     "device (a wall on a compound plant names its slave)")
             if plant.device(e.device).is_master or e.device in walls:
                 raise ConfigError(f"{where}: one wall per slave device ('{e.device}')")
             walls[e.device] = UnilateralSpring(e.x_e, e.k_e, e.c_e, t_on=e.t_on)
