@@ -191,3 +191,20 @@ def test_cli_reports_file_errors_without_traceback(capsys, tmp_path):
     assert not (tmp_path / "never").exists()
     code = main(["run", str(tmp_path / "nope.toml")])
     assert code == 2 and "not found" in capsys.readouterr().err
+
+
+def test_expressions_are_safe_and_complete():
+    from slidingmodes.experiment.expressions import evaluate, substitute
+
+    names = {"a": 2.0, "g": math.nan, "xs": [1, 2, 3]}
+    assert evaluate("2 * a + sin(0) - abs(-1)", names) == 3.0
+    assert evaluate("isnan(g) and a > 1", names) is True
+    assert evaluate("3 in xs and not 5 in xs", names) is True
+    assert evaluate("xs[1] if a == 2 else 0", names) == 2
+    assert substitute({"v": "${a}", "s": "run-${a}", "l": ["${xs[0]}"]}, names) == \
+        {"v": 2.0, "s": "run-2.0", "l": [1]}
+    for bad in ("__import__('os')", "a.real", "open('x')", "(lambda: 1)()"):
+        with pytest.raises(ConfigError):
+            evaluate(bad, names)
+    with pytest.raises(ConfigError, match="unknown name 'b'"):
+        evaluate("b + 1", names)

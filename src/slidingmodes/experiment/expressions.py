@@ -3,9 +3,9 @@
 A string value that is exactly ``"${expr}"`` is replaced by the value of ``expr``; a string that
 contains ``${expr}`` parts is interpolated (``"run-${F_r}"``). Expressions may use numbers, the
 file's parameters, ``pi``, ``e``, ``inf``, ``+ - * / // % **``, unary minus, lists and indexing,
-comparisons and ``a if c else b``, and the functions ``sin cos tan asin acos atan atan2 sqrt exp
-log log10 abs min max radians degrees``. Nothing else (no attributes, no imports, no calls of
-anything not listed) is evaluated.
+comparisons (``in`` too), ``and``/``or``/``not``, ``a if c else b``, and the functions ``sin cos
+tan asin acos atan atan2 sqrt exp log log10 abs min max radians degrees isnan isfinite len``.
+Nothing else (no attributes, no imports, no calls of anything not listed) is evaluated.
 """
 
 from __future__ import annotations
@@ -27,14 +27,16 @@ _FUNCS: dict[str, Any] = {
     for name in ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sqrt", "exp", "log",
                  "log10", "radians", "degrees")
 }
-_FUNCS.update({"abs": abs, "min": min, "max": max, "float": float, "int": int})
+_FUNCS.update({"abs": abs, "min": min, "max": max, "float": float, "int": int,
+               "isnan": math.isnan, "isfinite": math.isfinite, "len": len})
 _CONSTS = {"pi": math.pi, "e": math.e, "inf": math.inf, "true": True, "false": False,
            "True": True, "False": False}
 _BIN = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
         ast.Div: operator.truediv, ast.FloorDiv: operator.floordiv, ast.Mod: operator.mod,
         ast.Pow: operator.pow}
 _CMP = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
-        ast.Eq: operator.eq, ast.NotEq: operator.ne}
+        ast.Eq: operator.eq, ast.NotEq: operator.ne,
+        ast.In: lambda a, b: a in b, ast.NotIn: lambda a, b: a not in b}
 
 
 def evaluate(expr: str, names: Mapping[str, Any], *, where: str = "") -> Any:
@@ -75,6 +77,20 @@ def evaluate(expr: str, names: Mapping[str, Any], *, where: str = "") -> Any:
                     return False
                 left = right
             return True
+        if isinstance(node, ast.BoolOp):
+            if isinstance(node.op, ast.And):
+                val: Any = True
+                for x in node.values:
+                    val = ev(x)
+                    if not val:
+                        return val
+                return val
+            val = False
+            for x in node.values:
+                val = ev(x)
+                if val:
+                    return val
+            return val
         if isinstance(node, ast.IfExp):
             return ev(node.body) if ev(node.test) else ev(node.orelse)
         if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
