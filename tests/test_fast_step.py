@@ -445,7 +445,10 @@ def test_model_errors_are_the_same(panda: RigidBodyPlant) -> None:
 
 
 def test_support_and_engine_choice(panda: RigidBodyPlant) -> None:
+    from slidingmodes.control import fast_layout, fast_step
     from slidingmodes.control.fast_support import unsupported_reason
+
+    assert fast_step._RANK_CHANGED == fast_layout.RANK_CHANGED
 
     model = panda.nominal_model()
     m0 = Measurement(0.0, {"q": panda.q0.copy(), "v": np.zeros(7)})

@@ -56,9 +56,10 @@ from .fast_linalg import (
     tridiagonal_solve,
     tridiagonalize,
 )
+from .fast_memory import ld, st
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: no cover
     """f (at ov + k) of one level from A (k x k at oA, symmetrized) and r (at ov), the kept
     inverse Ainv (oAinv) if not the lowest level, and the lost rank (solve_hierarchy's rule:
@@ -66,13 +67,13 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
 
     ``free``: directions the levels above left; a level with more rows surely loses rank.
     """
-    tol = fw[F_RANK_TOL]
-    mu = fw[F_DAMPING] * scale
+    tol = ld(fw, F_RANK_TOL)
+    mu = ld(fw, F_DAMPING) * scale
     thr = tol * scale
     oL = oA + k * k
     oW = oL + k * k
     oV = oW + k * k
-    km = iw[H_KMAX]
+    km = ld(iw, H_KMAX)
     orr = ov
     of = ov + km
     os_ = ov + 2 * km
@@ -83,14 +84,14 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
     oz = ov + 7 * km
     ol = ov + 8 * km  # 3 km
     if k == 1:
-        a = fw[oA]
-        fw[iw[lrow + LV_F_RATIO]] = a / scale
+        a = ld(fw, oA)
+        st(fw, ld(iw, lrow + LV_F_RATIO), a / scale)
         if a <= thr:
-            fw[of] = fw[orr] * (a / (a * a + mu * mu)) if a > 0 else 0.0
-            fw[oAinv] = 0.0
+            st(fw, of, ld(fw, orr) * (a / (a * a + mu * mu)) if a > 0 else 0.0)
+            st(fw, oAinv, 0.0)
             return 1
-        fw[of] = fw[orr] / a
-        fw[oAinv] = 1.0 / a
+        st(fw, of, ld(fw, orr) / a)
+        st(fw, oAinv, 1.0 / a)
         return 0
     if k <= free and cholesky(fw, oA, k, thr, oL) and cholesky(fw, oA, k, 0.0, oL):
         cholesky_solve(fw, oL, k, orr, of)  # every eigenvalue above the threshold: A^-1 r
@@ -102,50 +103,50 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
         tridiagonalize(fw, oA, k, oW, od, oe, ob)
         lost = sturm_count(fw, od, oe, k, thr)
         for i in range(k):
-            fw[oz + i] = fw[orr + i]
+            st(fw, oz + i, ld(fw, orr + i))
         reflect(fw, oW, k, ob, oz, True)
         if not tridiagonal_solve(fw, od, oe, k, mu if lost > 0 else 0.0, oz, of, ol):
             if lost == 0 and tridiagonal_solve(fw, od, oe, k, mu, oz, of, ol):
                 lost = 0  # at the threshold: the damped solution
             else:  # not for finite A: the command is refused as non-finite (fault 2)
                 for i in range(k):
-                    fw[of + i] = math.nan
+                    st(fw, of + i, math.nan)
                 return lost
         reflect(fw, oW, k, ob, of, False)
         return lost
     jacobi_eigh(fw, oA, k, oW, os_, oV)
     lost = 0
     for i in range(k):
-        if not (fw[os_ + i] > thr):
+        if not (ld(fw, os_ + i) > thr):
             lost += 1
     for i in range(k):
         acc = 0.0
         for j in range(k):
-            acc += fw[oV + j * k + i] * fw[orr + j]
-        si = fw[os_ + i]
+            acc += ld(fw, oV + j * k + i) * ld(fw, orr + j)
+        si = ld(fw, os_ + i)
         if lost == 0:
-            fw[otmp + i] = acc / si
+            st(fw, otmp + i, acc / si)
         else:
             sp = max(si, 0.0)
-            fw[otmp + i] = acc * sp / (sp * sp + mu * mu)
+            st(fw, otmp + i, acc * sp / (sp * sp + mu * mu))
     for i in range(k):
         acc = 0.0
         for j in range(k):
-            acc += fw[oV + i * k + j] * fw[otmp + j]
-        fw[of + i] = acc
+            acc += ld(fw, oV + i * k + j) * ld(fw, otmp + j)
+        st(fw, of + i, acc)
     for i in range(k):
         for j in range(k):
             acc = 0.0
             for c in range(k):
-                sc_ = fw[os_ + c]
+                sc_ = ld(fw, os_ + c)
                 if sc_ > thr:
-                    acc += fw[oV + i * k + c] / sc_ * fw[oV + j * k + c]
-            fw[oAinv + i * k + j] = acc
+                    acc += ld(fw, oV + i * k + c) / sc_ * ld(fw, oV + j * k + c)
+            st(fw, oAinv + i * k + j, acc)
     return lost
 
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     """control.hierarchy.solve_hierarchy(P, Js, targets, projector=False): tau at ``otau``.
 
@@ -155,137 +156,137 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     P N_{<=i}^T = PN - PC A_i^+ PC^T: the reference's quantities in fewer products. PC is
     kept transposed (k x nv) so that every inner loop runs over contiguous rows.
     """
-    nlev = iw[H_NLEV]
-    km = iw[H_KMAX]
+    nlev = ld(iw, H_NLEV)
+    km = ld(iw, H_KMAX)
     for i in range(nv):
-        fw[otau + i] = 0.0
-    oPN = iw[H_F_NT]  # nv x nv
-    oPCt = iw[H_F_C]  # k x nv
-    oYt = iw[H_F_Y]  # k x nv
-    oA = iw[H_F_A]
-    oAinv = iw[H_F_AINV]
-    ov = iw[H_F_VK]
-    oM = iw[H_F_M]
-    og = iw[H_F_X]  # nv: PC f
+        st(fw, otau + i, 0.0)
+    oPN = ld(iw, H_F_NT)  # nv x nv
+    oPCt = ld(iw, H_F_C)  # k x nv
+    oYt = ld(iw, H_F_Y)  # k x nv
+    oA = ld(iw, H_F_A)
+    oAinv = ld(iw, H_F_AINV)
+    ov = ld(iw, H_F_VK)
+    oM = ld(iw, H_F_M)
+    og = ld(iw, H_F_X)  # nv: PC f
     for i in range(nv * nv):
-        fw[oPN + i] = fw[oP + i]
+        st(fw, oPN + i, ld(fw, oP + i))
     free = nv
     for li in range(nlev):
-        lrow = iw[H_O_LEVELS] + li * LV_W
-        k = iw[lrow + LV_DIM]
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        k = ld(iw, lrow + LV_DIM)
         last = li == nlev - 1
-        oJ = iw[lrow + LV_F_J]
-        oJP = iw[lrow + LV_F_JP]
-        otg = iw[lrow + LV_F_D]
-        sel = iw[lrow + LV_SEL] == 1
-        osel = iw[lrow + LV_I_SEL]
+        oJ = ld(iw, lrow + LV_F_J)
+        oJP = ld(iw, lrow + LV_F_JP)
+        otg = ld(iw, lrow + LV_F_D)
+        sel = ld(iw, lrow + LV_SEL) == 1
+        osel = ld(iw, lrow + LV_I_SEL)
         # PC^T = J PN (PN symmetric); A = J PC
         if sel:
             for j in range(k):
-                rs = oPN + iw[osel + j] * nv
+                rs = oPN + ld(iw, osel + j) * nv
                 rd = oPCt + j * nv
                 for c in range(nv):
-                    fw[rd + c] = fw[rs + c]
+                    st(fw, rd + c, ld(fw, rs + c))
             for i in range(k):
-                jj = iw[osel + i]
+                jj = ld(iw, osel + i)
                 for j in range(k):
-                    fw[oA + i * k + j] = fw[oPCt + j * nv + jj]
+                    st(fw, oA + i * k + j, ld(fw, oPCt + j * nv + jj))
         else:
             for j in range(k):
                 rd = oPCt + j * nv
                 rj = oJ + j * nv
                 for c in range(nv):
-                    fw[rd + c] = 0.0
+                    st(fw, rd + c, 0.0)
                 for b in range(nv):
-                    x = fw[rj + b]
+                    x = ld(fw, rj + b)
                     if x != 0.0:
                         rs = oPN + b * nv
                         for c in range(nv):
-                            fw[rd + c] += x * fw[rs + c]
+                            st(fw, rd + c, ld(fw, rd + c) + (x * ld(fw, rs + c)))
             for i in range(k):
                 ri = oJ + i * nv
                 for j in range(k):
                     rj = oPCt + j * nv
                     acc = 0.0
                     for c in range(nv):
-                        acc += fw[ri + c] * fw[rj + c]
-                    fw[oA + i * k + j] = acc
+                        acc += ld(fw, ri + c) * ld(fw, rj + c)
+                    st(fw, oA + i * k + j, acc)
         # reference scale: trace of the unprojected J P J^T; r = target - J P tau
         scale = 0.0
         for i in range(k):
             ri = oJP + i * nv
             if sel:
-                scale += fw[ri + iw[osel + i]]
+                scale += ld(fw, ri + ld(iw, osel + i))
             else:
                 rj = oJ + i * nv
                 acc = 0.0
                 for c in range(nv):
-                    acc += fw[ri + c] * fw[rj + c]
+                    acc += ld(fw, ri + c) * ld(fw, rj + c)
                 scale += acc
             acc = 0.0
             for c in range(nv):
-                acc += fw[ri + c] * fw[otau + c]
-            fw[ov + i] = fw[otg + i] - acc
+                acc += ld(fw, ri + c) * ld(fw, otau + c)
+            st(fw, ov + i, ld(fw, otg + i) - acc)
         scale = max(scale, 1e-300)
         for i in range(k):
             for j in range(i + 1, k):
-                m = 0.5 * (fw[oA + i * k + j] + fw[oA + j * k + i])
-                fw[oA + i * k + j] = m
-                fw[oA + j * k + i] = m
-        oas = iw[lrow + LV_F_ASTORE]
+                m = 0.5 * (ld(fw, oA + i * k + j) + ld(fw, oA + j * k + i))
+                st(fw, oA + i * k + j, m)
+                st(fw, oA + j * k + i, m)
+        oas = ld(iw, lrow + LV_F_ASTORE)
         for i in range(k * k):
-            fw[oas + i] = fw[oA + i]
-        fw[oas + k * k] = scale
+            st(fw, oas + i, ld(fw, oA + i))
+        st(fw, oas + k * k, scale)
         of = ov + km
         if not math.isfinite(scale):  # a non-finite model: the command is refused (fault 2)
             lost = 0
             for i in range(k):
-                fw[of + i] = math.nan
+                st(fw, of + i, math.nan)
         else:
             lost = solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov)
         free -= k - lost
-        iw[lrow + LV_LOST] = lost
+        st(iw, lrow + LV_LOST, lost)
         if li == 0:  # C = J^T
             for j in range(k):
-                fj = fw[of + j]
+                fj = ld(fw, of + j)
                 rj = oJ + j * nv
                 for c in range(nv):
-                    fw[otau + c] += fw[rj + c] * fj
+                    st(fw, otau + c, ld(fw, otau + c) + (ld(fw, rj + c) * fj))
         else:  # C f = M (PC f)
             for c in range(nv):
-                fw[og + c] = 0.0
+                st(fw, og + c, 0.0)
             for j in range(k):
-                fj = fw[of + j]
+                fj = ld(fw, of + j)
                 rj = oPCt + j * nv
                 for c in range(nv):
-                    fw[og + c] += fw[rj + c] * fj
+                    st(fw, og + c, ld(fw, og + c) + (ld(fw, rj + c) * fj))
             for a in range(nv):
                 ra = oM + a * nv
                 acc = 0.0
                 for c in range(nv):
-                    acc += fw[ra + c] * fw[og + c]
-                fw[otau + a] += acc
+                    acc += ld(fw, ra + c) * ld(fw, og + c)
+                st(fw, otau + a, ld(fw, otau + a) + (acc))
         if last:
             break
         # PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update
         for i in range(k):
             ry = oYt + i * nv
             for c in range(nv):
-                fw[ry + c] = 0.0
+                st(fw, ry + c, 0.0)
             for j in range(k):
-                x = fw[oAinv + i * k + j]
+                x = ld(fw, oAinv + i * k + j)
                 if x != 0.0:
                     rj = oPCt + j * nv
                     for c in range(nv):
-                        fw[ry + c] += x * fw[rj + c]
+                        st(fw, ry + c, ld(fw, ry + c) + (x * ld(fw, rj + c)))
         for i in range(k):
             rp = oPCt + i * nv
             ry = oYt + i * nv
             for a in range(nv):
-                x = fw[rp + a]
+                x = ld(fw, rp + a)
                 ra = oPN + a * nv
                 for c in range(a, nv):
-                    fw[ra + c] -= x * fw[ry + c]
+                    st(fw, ra + c, ld(fw, ra + c) - (x * ld(fw, ry + c)))
         for a in range(nv):
             for c in range(a + 1, nv):
-                fw[oPN + c * nv + a] = fw[oPN + a * nv + c]
+                st(fw, oPN + c * nv + a, ld(fw, oPN + a * nv + c))

@@ -38,7 +38,7 @@ import math
 from numba import njit
 
 from .fast_hierarchy import hierarchy
-from .fast_kinematics import borrowed_f64, borrowed_i64, eval_frames, peek
+from .fast_kinematics import eval_frames
 from .fast_layout import (
     ACT_GAIN,
     EST_DOB,
@@ -137,306 +137,307 @@ from .fast_layout import (
 )
 from .fast_linalg import cholesky, cholesky_inverse
 from .fast_manifolds import eval_manifold, reaching_law
+from .fast_memory import borrowed_f64, borrowed_i64, ld, peek, st
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _commit(iw, fw, t):  # pragma: no cover - compiled
     """Command channels and the commit of a successful step (estimates, holds, sigma_{k-1})."""
-    nv = iw[H_NV]
-    nu = iw[H_NU]
-    nlev = iw[H_NLEV]
-    est = iw[H_EST]
-    ch = iw[H_F_CH]
-    ou = iw[H_F_U]
-    oureq = iw[H_F_UREQ]
-    otapp = iw[H_F_TAU_APP]
-    ocmd = iw[H_CH_CMD]
-    for i in range(iw[ocmd]):
-        fw[ch + iw[ocmd + 1 + 2 * i]] = fw[ou + i]
-        fw[ch + iw[ocmd + 2 + 2 * i]] = fw[oureq + i]
-    otau = iw[H_CH_TAU]
-    for i in range(iw[otau]):
-        fw[ch + iw[otau + 1 + i]] = fw[otapp + i]
-    fw[ch + iw[H_CH_SAT]] = 1.0 if iw[H_SATURATED] == 1 else 0.0
-    fw[ch + iw[H_CH_FAULT]] = 0.0
+    nv = ld(iw, H_NV)
+    nu = ld(iw, H_NU)
+    nlev = ld(iw, H_NLEV)
+    est = ld(iw, H_EST)
+    ch = ld(iw, H_F_CH)
+    ou = ld(iw, H_F_U)
+    oureq = ld(iw, H_F_UREQ)
+    otapp = ld(iw, H_F_TAU_APP)
+    ocmd = ld(iw, H_CH_CMD)
+    for i in range(ld(iw, ocmd)):
+        st(fw, ch + ld(iw, ocmd + 1 + 2 * i), ld(fw, ou + i))
+        st(fw, ch + ld(iw, ocmd + 2 + 2 * i), ld(fw, oureq + i))
+    otau = ld(iw, H_CH_TAU)
+    for i in range(ld(iw, otau)):
+        st(fw, ch + ld(iw, otau + 1 + i), ld(fw, otapp + i))
+    st(fw, ch + ld(iw, H_CH_SAT), 1.0 if ld(iw, H_SATURATED) == 1 else 0.0)
+    st(fw, ch + ld(iw, H_CH_FAULT), 0.0)
     if est == EST_DOB:
-        odob = iw[H_F_DOB]
-        ovel = iw[H_F_V]
+        odob = ld(iw, H_F_DOB)
+        ovel = ld(iw, H_F_V)
         for i in range(nv):
-            fw[odob + i] = fw[odob + 4 * nv + i]
-            fw[odob + nv + i] = fw[ovel + i]
-            fw[odob + 2 * nv + i] = fw[odob + 5 * nv + i]
-        iw[H_DOB_HAS_Z] = 1
-        iw[H_DOB_HAS_V] = 1
-        iw[H_DOB_HAS_N] = 1
+            st(fw, odob + i, ld(fw, odob + 4 * nv + i))
+            st(fw, odob + nv + i, ld(fw, ovel + i))
+            st(fw, odob + 2 * nv + i, ld(fw, odob + 5 * nv + i))
+        st(iw, H_DOB_HAS_Z, 1)
+        st(iw, H_DOB_HAS_V, 1)
+        st(iw, H_DOB_HAS_N, 1)
     for li in range(nlev):
-        lrow = iw[H_O_LEVELS] + li * LV_W
-        k = iw[lrow + LV_DIM]
-        osg = iw[lrow + LV_F_SIGMA]
-        osp = iw[lrow + LV_F_SPREV]
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        k = ld(iw, lrow + LV_DIM)
+        osg = ld(iw, lrow + LV_F_SIGMA)
+        osp = ld(iw, lrow + LV_F_SPREV)
         for i in range(k):
-            fw[osp + i] = fw[osg + i]
-        iw[lrow + LV_HAS_SPREV] = 1
+            st(fw, osp + i, ld(fw, osg + i))
+        st(iw, lrow + LV_HAS_SPREV, 1)
         if est == EST_EQUIVALENT:
-            oest = iw[lrow + LV_F_EST]
+            oest = ld(iw, lrow + LV_F_EST)
             for i in range(k):
-                fw[oest + i] = fw[oest + 2 * k + i]
-                fw[oest + k + i] = fw[oest + 3 * k + i]
-            iw[lrow + LV_HAS_FF] = 1
-            iw[lrow + LV_HAS_DU] = 1
-    otp = iw[H_F_TAU_PREV]
+                st(fw, oest + i, ld(fw, oest + 2 * k + i))
+                st(fw, oest + k + i, ld(fw, oest + 3 * k + i))
+            st(iw, lrow + LV_HAS_FF, 1)
+            st(iw, lrow + LV_HAS_DU, 1)
+    otp = ld(iw, H_F_TAU_PREV)
     for i in range(nv):
-        fw[otp + i] = fw[otapp + i]
-    oup = iw[H_F_U_PREV]
+        st(fw, otp + i, ld(fw, otapp + i))
+    oup = ld(iw, H_F_U_PREV)
     for i in range(nu):
-        fw[oup + i] = fw[ou + i]
-    fw[F_T_PREV] = t
-    iw[H_HAS_TPREV] = 1
-    iw[H_FIRST] = 0
+        st(fw, oup + i, ld(fw, ou + i))
+    st(fw, F_T_PREV, t)
+    st(iw, H_HAS_TPREV, 1)
+    st(iw, H_FIRST, 0)
 
 
-@njit("void(float64, int64[::1], float64[::1])", cache=True)
+@njit("void(float64, int64[::1], float64[::1])", cache=True, error_model="numpy")
 def commit_kernel(t, iw, fw):  # pragma: no cover - compiled
     """The commit of a step that returned ``RANK_CHANGED`` (after the Python rank report)."""
     _commit(borrowed_i64(iw), borrowed_f64(fw), t)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _model(iw, fw, nv):  # pragma: no cover - compiled
     """M (symmetric, from the upper triangle of data.M), P = M^-1 (Cholesky), n."""
-    aM = iw[H_ADDR_M]  # column-major: M[i, j] at i + nv j
-    oM = iw[H_F_M]
-    oP = iw[H_F_P]
+    aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
+    oM = ld(iw, H_F_M)
+    oP = ld(iw, H_F_P)
     for j in range(nv):
         for i in range(j + 1):
             x = peek(aM, i + nv * j)
-            fw[oM + i * nv + j] = x
-            fw[oM + j * nv + i] = x
-    if cholesky(fw, oM, nv, 0.0, iw[H_F_L]):
-        cholesky_inverse(fw, iw[H_F_L], nv, iw[H_F_W], oP)
+            st(fw, oM + i * nv + j, x)
+            st(fw, oM + j * nv + i, x)
+    if cholesky(fw, oM, nv, 0.0, ld(iw, H_F_L)):
+        cholesky_inverse(fw, ld(iw, H_F_L), nv, ld(iw, H_F_W), oP)
     else:
         for i in range(nv * nv):
-            fw[oP + i] = math.nan
-    on = iw[H_F_N]
-    ff = iw[H_FF]
+            st(fw, oP + i, math.nan)
+    on = ld(iw, H_F_N)
+    ff = ld(iw, H_FF)
     for i in range(nv):
         if ff == FF_FULL:
-            fw[on + i] = peek(iw[H_ADDR_NLE], i)
+            st(fw, on + i, peek(ld(iw, H_ADDR_NLE), i))
         elif ff == FF_GRAVITY:
-            fw[on + i] = peek(iw[H_ADDR_G], i)
+            st(fw, on + i, peek(ld(iw, H_ADDR_G), i))
         else:
-            fw[on + i] = 0.0
+            st(fw, on + i, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
     """Every manifold, the stacked sigma / J / drift and sigma_{k-1} of every level, J P and
     J P n, the sigma channels. Returns TASK_OK or a task status."""
-    oP = iw[H_F_P]
-    on = iw[H_F_N]
-    ch = iw[H_F_CH]
-    for li in range(iw[H_NLEV]):
-        lrow = iw[H_O_LEVELS] + li * LV_W
-        k = iw[lrow + LV_DIM]
-        osig = iw[lrow + LV_F_SIGMA]
-        oJl = iw[lrow + LV_F_J]
-        odr = iw[lrow + LV_F_DRIFT]
-        oovr = iw[lrow + LV_F_OVR]
-        m0 = iw[lrow + LV_MAN0]
-        nm = iw[lrow + LV_NMAN]
+    oP = ld(iw, H_F_P)
+    on = ld(iw, H_F_N)
+    ch = ld(iw, H_F_CH)
+    for li in range(ld(iw, H_NLEV)):
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        k = ld(iw, lrow + LV_DIM)
+        osig = ld(iw, lrow + LV_F_SIGMA)
+        oJl = ld(iw, lrow + LV_F_J)
+        odr = ld(iw, lrow + LV_F_DRIFT)
+        oovr = ld(iw, lrow + LV_F_OVR)
+        m0 = ld(iw, lrow + LV_MAN0)
+        nm = ld(iw, lrow + LV_NMAN)
         any_ovr = False
         for mi in range(m0, m0 + nm):
-            mrow = iw[H_O_MANS] + mi * MN_W
-            st = eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr)
-            if st != TASK_OK:
-                return st
-            if iw[mrow + MN_OVR_VALID] == 1:
+            mrow = ld(iw, H_O_MANS) + mi * MN_W
+            status = eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr)
+            if status != TASK_OK:
+                return status
+            if ld(iw, mrow + MN_OVR_VALID) == 1:
                 any_ovr = True
         # sigma_{k-1} under the current definition (controller._evaluate_levels)
-        osp = iw[lrow + LV_F_SPREV]
-        has_stored = iw[lrow + LV_HAS_SPREV] == 1
+        osp = ld(iw, lrow + LV_F_SPREV)
+        has_stored = ld(iw, lrow + LV_HAS_SPREV) == 1
         known = has_stored
         if any_ovr:
             known = True
             if nm > 1:
                 for mi in range(m0, m0 + nm):
-                    mrow = iw[H_O_MANS] + mi * MN_W
-                    if iw[mrow + MN_OVR_VALID] == 1:
+                    mrow = ld(iw, H_O_MANS) + mi * MN_W
+                    if ld(iw, mrow + MN_OVR_VALID) == 1:
                         continue
-                    r0 = iw[mrow + MN_ROW]
-                    for i in range(r0, r0 + iw[mrow + MN_DIM]):
-                        fw[oovr + i] = fw[osp + i] if has_stored else fw[osig + i]
+                    r0 = ld(iw, mrow + MN_ROW)
+                    for i in range(r0, r0 + ld(iw, mrow + MN_DIM)):
+                        st(fw, oovr + i, ld(fw, osp + i) if has_stored else ld(fw, osig + i))
         elif has_stored:
             for i in range(k):
-                fw[oovr + i] = fw[osp + i]
-        iw[lrow + LV_KNOWN] = 1 if known else 0
-        cs = iw[lrow + LV_CH_SIGMA]
+                st(fw, oovr + i, ld(fw, osp + i))
+        st(iw, lrow + LV_KNOWN, 1 if known else 0)
+        cs = ld(iw, lrow + LV_CH_SIGMA)
         for i in range(k):
-            fw[ch + iw[cs + i]] = fw[osig + i]
+            st(fw, ch + ld(iw, cs + i), ld(fw, osig + i))
         # J P and J P n
-        oJP = iw[lrow + LV_F_JP]
-        ojpn = iw[lrow + LV_F_EST] + 4 * k
-        sel = iw[lrow + LV_SEL] == 1
-        osel = iw[lrow + LV_I_SEL]
+        oJP = ld(iw, lrow + LV_F_JP)
+        ojpn = ld(iw, lrow + LV_F_EST) + 4 * k
+        sel = ld(iw, lrow + LV_SEL) == 1
+        osel = ld(iw, lrow + LV_I_SEL)
         for i in range(k):
             ri = oJP + i * nv
             if sel:
-                rp = oP + iw[osel + i] * nv
+                rp = oP + ld(iw, osel + i) * nv
                 for c in range(nv):
-                    fw[ri + c] = fw[rp + c]
+                    st(fw, ri + c, ld(fw, rp + c))
             else:
                 rj = oJl + i * nv
                 for c in range(nv):
-                    fw[ri + c] = 0.0
+                    st(fw, ri + c, 0.0)
                 for b in range(nv):
-                    x = fw[rj + b]
+                    x = ld(fw, rj + b)
                     if x != 0.0:
                         rp = oP + b * nv
                         for c in range(nv):
-                            fw[ri + c] += x * fw[rp + c]
+                            st(fw, ri + c, ld(fw, ri + c) + (x * ld(fw, rp + c)))
             acc = 0.0
             for c in range(nv):
-                acc += fw[ri + c] * fw[on + c]
-            fw[ojpn + i] = acc
+                acc += ld(fw, ri + c) * ld(fw, on + c)
+            st(fw, ojpn + i, acc)
     return TASK_OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _estimate(iw, fw, nv, dt):  # pragma: no cover - compiled
     """Each level's d (estimator) and target -d - Psi(sigma), written at LV_F_D."""
-    est = iw[H_EST]
-    g = fw[F_EST_G]
+    est = ld(iw, H_EST)
+    g = ld(fw, F_EST_G)
     a_filt = 1.0 if math.isinf(g) else 1.0 - math.exp(-g * dt)
-    otp = iw[H_F_TAU_PREV]
-    odob = iw[H_F_DOB]
-    ovel = iw[H_F_V]
-    on = iw[H_F_N]
-    oM = iw[H_F_M]
+    otp = ld(iw, H_F_TAU_PREV)
+    odob = ld(iw, H_F_DOB)
+    ovel = ld(iw, H_F_V)
+    on = ld(iw, H_F_N)
+    oM = ld(iw, H_F_M)
     if est == EST_DOB:  # joint-level disturbance observer, eq. (7) (estimators.DisturbanceObserver)
-        use_acc = iw[H_FIRST] == 0 and iw[H_DOB_HAS_V] == 1
+        use_acc = ld(iw, H_FIRST) == 0 and ld(iw, H_DOB_HAS_V) == 1
         for i in range(nv):
-            fw[odob + 5 * nv + i] = fw[on + i] if iw[H_EST_FF] == 1 else 0.0
+            st(fw, odob + 5 * nv + i, ld(fw, on + i) if ld(iw, H_EST_FF) == 1 else 0.0)
         for i in range(nv):
             macc = 0.0
             if use_acc:
                 for c in range(nv):
-                    macc += fw[oM + i * nv + c] * ((fw[ovel + c] - fw[odob + nv + c]) / dt)
-            nff = fw[odob + 5 * nv + i]
-            npv = fw[odob + 2 * nv + i] if iw[H_DOB_HAS_N] == 1 else nff
-            raw = fw[otp + i] - npv - macc
-            if iw[H_DOB_HAS_Z] == 0 or math.isinf(g):
+                    macc += ld(fw, oM + i * nv + c) * ((ld(fw, ovel + c) - ld(fw, odob + nv + c)) / dt)
+            nff = ld(fw, odob + 5 * nv + i)
+            npv = ld(fw, odob + 2 * nv + i) if ld(iw, H_DOB_HAS_N) == 1 else nff
+            raw = ld(fw, otp + i) - npv - macc
+            if ld(iw, H_DOB_HAS_Z) == 0 or math.isinf(g):
                 zn = raw
             else:
-                zn = fw[odob + i] + a_filt * (raw - fw[odob + i])
-            fw[odob + 4 * nv + i] = zn
-            fw[odob + 3 * nv + i] = nff + zn
-    ops = iw[H_F_VK] + 11 * iw[H_KMAX]
-    for li in range(iw[H_NLEV]):
-        lrow = iw[H_O_LEVELS] + li * LV_W
-        k = iw[lrow + LV_DIM]
-        osig = iw[lrow + LV_F_SIGMA]
-        odr = iw[lrow + LV_F_DRIFT]
-        oJP = iw[lrow + LV_F_JP]
-        od = iw[lrow + LV_F_D]
-        oovr = iw[lrow + LV_F_OVR]
-        oest = iw[lrow + LV_F_EST]
+                zn = ld(fw, odob + i) + a_filt * (raw - ld(fw, odob + i))
+            st(fw, odob + 4 * nv + i, zn)
+            st(fw, odob + 3 * nv + i, nff + zn)
+    ops = ld(iw, H_F_VK) + 11 * ld(iw, H_KMAX)
+    for li in range(ld(iw, H_NLEV)):
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        k = ld(iw, lrow + LV_DIM)
+        osig = ld(iw, lrow + LV_F_SIGMA)
+        odr = ld(iw, lrow + LV_F_DRIFT)
+        oJP = ld(iw, lrow + LV_F_JP)
+        od = ld(iw, lrow + LV_F_D)
+        oovr = ld(iw, lrow + LV_F_OVR)
+        oest = ld(iw, lrow + LV_F_EST)
         ojpn = oest + 4 * k
         if est == EST_EXACT:
             for i in range(k):
-                fw[od + i] = -fw[ojpn + i] + fw[odr + i]
+                st(fw, od + i, -ld(fw, ojpn + i) + ld(fw, odr + i))
         elif est == EST_NONE:
             for i in range(k):
-                fw[od + i] = 0.0
+                st(fw, od + i, 0.0)
         elif est == EST_DOB:
             for i in range(k):
                 acc = 0.0
                 ri = oJP + i * nv
                 for c in range(nv):
-                    acc += fw[ri + c] * fw[odob + 3 * nv + c]
-                fw[od + i] = -acc + fw[odr + i]
+                    acc += ld(fw, ri + c) * ld(fw, odob + 3 * nv + c)
+                st(fw, od + i, -acc + ld(fw, odr + i))
         else:  # equivalent-control estimate (estimators.EquivalentControlEstimate)
-            known = iw[lrow + LV_KNOWN] == 1
+            known = ld(iw, lrow + LV_KNOWN) == 1
             for i in range(k):
-                x = -fw[ojpn + i] if iw[H_EST_FF] == 1 else 0.0
-                if iw[H_EST_DRIFT] == 1:
-                    x = x + fw[odr + i]
-                fw[oest + 2 * k + i] = x
+                x = -ld(fw, ojpn + i) if ld(iw, H_EST_FF) == 1 else 0.0
+                if ld(iw, H_EST_DRIFT) == 1:
+                    x = x + ld(fw, odr + i)
+                st(fw, oest + 2 * k + i, x)
             for i in range(k):
-                ffn = fw[oest + 2 * k + i]
-                ffp = fw[oest + i] if iw[lrow + LV_HAS_FF] == 1 else ffn
-                dsig = (fw[osig + i] - fw[oovr + i]) / dt if known else 0.0
+                ffn = ld(fw, oest + 2 * k + i)
+                ffp = ld(fw, oest + i) if ld(iw, lrow + LV_HAS_FF) == 1 else ffn
+                dsig = (ld(fw, osig + i) - ld(fw, oovr + i)) / dt if known else 0.0
                 acc = 0.0
                 ri = oJP + i * nv
                 for c in range(nv):
-                    acc += fw[ri + c] * fw[otp + c]
+                    acc += ld(fw, ri + c) * ld(fw, otp + c)
                 raw = dsig - acc - ffp
-                if iw[lrow + LV_HAS_DU] == 0 or math.isinf(g):
+                if ld(iw, lrow + LV_HAS_DU) == 0 or math.isinf(g):
                     dun = raw
                 else:
-                    dun = fw[oest + k + i] + a_filt * (raw - fw[oest + k + i])
-                fw[oest + 3 * k + i] = dun
-                fw[od + i] = ffn + dun
+                    dun = ld(fw, oest + k + i) + a_filt * (raw - ld(fw, oest + k + i))
+                st(fw, oest + 3 * k + i, dun)
+                st(fw, od + i, ffn + dun)
         reaching_law(iw, fw, lrow, k, osig, ops)
         for i in range(k):
-            fw[od + i] = -fw[od + i] - fw[ops + i]
+            st(fw, od + i, -ld(fw, od + i) - ld(fw, ops + i))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     """u_req, the bound (eq. (6) or a clip), applied force; False when not finite (fault 2)."""
-    nu = iw[H_NU]
-    otau = iw[H_F_TAU]
-    ou = iw[H_F_U]
-    oureq = iw[H_F_UREQ]
-    otapp = iw[H_F_TAU_APP]
-    og = iw[H_F_GAIN]
-    gain = iw[H_ACT] == ACT_GAIN
+    nu = ld(iw, H_NU)
+    otau = ld(iw, H_F_TAU)
+    ou = ld(iw, H_F_U)
+    oureq = ld(iw, H_F_UREQ)
+    otapp = ld(iw, H_F_TAU_APP)
+    og = ld(iw, H_F_GAIN)
+    gain = ld(iw, H_ACT) == ACT_GAIN
     for i in range(nu):
-        fw[oureq + i] = fw[otau + i] / fw[og + i] if gain else fw[otau + i]
-    sat = iw[H_SAT]
+        st(fw, oureq + i, ld(fw, otau + i) / ld(fw, og + i) if gain else ld(fw, otau + i))
+    sat = ld(iw, H_SAT)
     active = False
     if sat == SAT_NORM:
         ss = 0.0
         for i in range(nu):
-            ss += fw[oureq + i] * fw[oureq + i]
+            ss += ld(fw, oureq + i) * ld(fw, oureq + i)
         nrm = math.sqrt(ss)
-        bound = fw[F_NORM_BOUND]
+        bound = ld(fw, F_NORM_BOUND)
         if nrm <= bound:
             for i in range(nu):
-                fw[ou + i] = fw[oureq + i]
+                st(fw, ou + i, ld(fw, oureq + i))
         else:
             active = True
             for i in range(nu):
-                fw[ou + i] = fw[oureq + i] * (bound / nrm)
+                st(fw, ou + i, ld(fw, oureq + i) * (bound / nrm))
     elif sat == SAT_CLIP:
-        oc = iw[H_F_CLIP]
+        oc = ld(iw, H_F_CLIP)
         for i in range(nu):
-            x = fw[oureq + i]
+            x = ld(fw, oureq + i)
             y = x
-            if y < fw[oc + i]:
-                y = fw[oc + i]
-            if y > fw[oc + nu + i]:
-                y = fw[oc + nu + i]
+            if y < ld(fw, oc + i):
+                y = ld(fw, oc + i)
+            if y > ld(fw, oc + nu + i):
+                y = ld(fw, oc + nu + i)
             if y != x:
                 active = True
-            fw[ou + i] = y
+            st(fw, ou + i, y)
     else:
         for i in range(nu):
-            fw[ou + i] = fw[oureq + i]
+            st(fw, ou + i, ld(fw, oureq + i))
     for i in range(nv):
-        fw[otapp + i] = fw[ou + i] * fw[og + i] if gain else fw[ou + i]
-    iw[H_SATURATED] = 1 if active else 0
+        st(fw, otapp + i, ld(fw, ou + i) * ld(fw, og + i) if gain else ld(fw, ou + i))
+    st(iw, H_SATURATED, 1 if active else 0)
     for i in range(nu):
-        if not math.isfinite(fw[ou + i]):
+        if not math.isfinite(ld(fw, ou + i)):
             return False
     for i in range(nv):
-        if not math.isfinite(fw[otapp + i]):
+        if not math.isfinite(ld(fw, otapp + i)):
             return False
     return True
 
 
 @njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
-      cache=True)
+      cache=True, error_model="numpy")
 def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
     """One discrete step (module docstring); ``v`` is the velocity estimate of this sample."""
     iw = borrowed_i64(iw_)
@@ -444,45 +445,45 @@ def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
     q = borrowed_f64(q_)
     v = borrowed_f64(v_)
     F = borrowed_f64(F_)
-    nv = iw[H_NV]
-    for i in range(iw[H_NQ]):
-        if not math.isfinite(q[i]):
+    nv = ld(iw, H_NV)
+    for i in range(ld(iw, H_NQ)):
+        if not math.isfinite(ld(q, i)):
             return FAULT_MEASUREMENT
     for i in range(nv):
-        if not math.isfinite(v[i]):
+        if not math.isfinite(ld(v, i)):
             return FAULT_MEASUREMENT
-    if iw[H_FORCE_USED] == 1:
+    if ld(iw, H_FORCE_USED) == 1:
         for i in range(F.size):
-            if not math.isfinite(F[i]):
+            if not math.isfinite(ld(F, i)):
                 return FAULT_MEASUREMENT
-    T = fw[F_T]
-    dt = T if iw[H_HAS_TPREV] == 0 else max(t - fw[F_T_PREV], T)
-    fw[F_DT] = dt
-    ovel = iw[H_F_V]
+    T = ld(fw, F_T)
+    dt = T if ld(iw, H_HAS_TPREV) == 0 else max(t - ld(fw, F_T_PREV), T)
+    st(fw, F_DT, dt)
+    ovel = ld(iw, H_F_V)
     for i in range(nv):
-        fw[ovel + i] = v[i]
+        st(fw, ovel + i, ld(v, i))
     _model(iw, fw, nv)
-    eval_frames(iw, fw, iw[H_O_FRAMES], iw[H_NFRAMES], iw[H_O_JOINTS], iw[H_ADDR_J], nv)
-    st = _levels(iw, fw, t, q, v, F, nv)
-    if st != TASK_OK:
-        return TASK_ERROR + st
+    eval_frames(iw, fw, ld(iw, H_O_FRAMES), ld(iw, H_NFRAMES), ld(iw, H_O_JOINTS), ld(iw, H_ADDR_J), nv)
+    status = _levels(iw, fw, t, q, v, F, nv)
+    if status != TASK_OK:
+        return TASK_ERROR + status
     _estimate(iw, fw, nv, dt)
-    hierarchy(iw, fw, nv, iw[H_F_P], iw[H_F_TAU])
+    hierarchy(iw, fw, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
     if not _actuate(iw, fw, nv):
         return FAULT_COMMAND
     # rank report (a change to a loss goes through Python for the warning), then commit
-    ch = iw[H_F_CH]
+    ch = ld(iw, H_F_CH)
     report = False
-    for li in range(iw[H_NLEV]):
-        lrow = iw[H_O_LEVELS] + li * LV_W
-        lost = iw[lrow + LV_LOST]
-        fw[ch + iw[lrow + LV_CH_RANK]] = float(lost)
-        if lost != iw[lrow + LV_RANK] and lost > 0:
+    for li in range(ld(iw, H_NLEV)):
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        lost = ld(iw, lrow + LV_LOST)
+        st(fw, ch + ld(iw, lrow + LV_CH_RANK), float(lost))
+        if lost != ld(iw, lrow + LV_RANK) and lost > 0:
             report = True
     if report:
         return RANK_CHANGED
-    for li in range(iw[H_NLEV]):
-        lrow = iw[H_O_LEVELS] + li * LV_W
-        iw[lrow + LV_RANK] = iw[lrow + LV_LOST]
+    for li in range(ld(iw, H_NLEV)):
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        st(iw, lrow + LV_RANK, ld(iw, lrow + LV_LOST))
     _commit(iw, fw, t)
     return OK

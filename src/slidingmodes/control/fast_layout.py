@@ -19,8 +19,8 @@ from __future__ import annotations
 from pathlib import Path
 
 #: the modules whose numba kernels form the compiled step (and this layout)
-KERNEL_MODULES = ("fast_layout", "fast_linalg", "fast_kinematics", "fast_manifolds",
-                  "fast_hierarchy", "fast_kernels")
+KERNEL_MODULES = ("fast_layout", "fast_memory", "fast_linalg", "fast_kinematics",
+                  "fast_manifolds", "fast_hierarchy", "fast_kernels")
 
 
 def drop_stale_caches() -> int:

@@ -23,7 +23,7 @@ import math
 
 from numba import njit
 
-from . import fast_layout  # noqa: F401  (drops stale cached kernels before these compile)
+from .fast_memory import ld, st
 
 #: cyclic Jacobi stops when the off-diagonal mass is below this fraction of the diagonal's
 JACOBI_TOL = 1e-32
@@ -31,7 +31,7 @@ JACOBI_TOL = 1e-32
 JACOBI_SWEEPS = 60
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cholesky(a, oA, n, shift, oL):  # pragma: no cover - compiled
     """Factor A - shift I = L L^T for symmetric A (only entries (i, j), j <= i, are read).
 
@@ -41,63 +41,63 @@ def cholesky(a, oA, n, shift, oL):  # pragma: no cover - compiled
     """
     for j in range(n):
         rj = oL + j * n
-        s = a[oA + j * n + j] - shift
+        s = ld(a, oA + j * n + j) - shift
         for k in range(j):
-            s -= a[rj + k] * a[rj + k]
+            s -= ld(a, rj + k) * ld(a, rj + k)
         if not (s > 0.0) or not math.isfinite(s):
             return False
         d = math.sqrt(s)
-        a[rj + j] = d
+        st(a, rj + j, d)
         for i in range(j + 1, n):
             ri = oL + i * n
-            t = a[oA + i * n + j]
+            t = ld(a, oA + i * n + j)
             for k in range(j):
-                t -= a[ri + k] * a[rj + k]
-            a[ri + j] = t / d
+                t -= ld(a, ri + k) * ld(a, rj + k)
+            st(a, ri + j, t / d)
         for i in range(j + 1, n):
-            a[rj + i] = 0.0
+            st(a, rj + i, 0.0)
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cholesky_solve(a, oL, n, ob, ox):  # pragma: no cover - compiled
     """x = (L L^T)^-1 b for the lower factor L at ``oL``; ``ox`` may equal ``ob``."""
     for i in range(n):
         ri = oL + i * n
-        s = a[ob + i]
+        s = ld(a, ob + i)
         for k in range(i):
-            s -= a[ri + k] * a[ox + k]
-        a[ox + i] = s / a[ri + i]
+            s -= ld(a, ri + k) * ld(a, ox + k)
+        st(a, ox + i, s / ld(a, ri + i))
     for i in range(n - 1, -1, -1):
-        s = a[ox + i]
+        s = ld(a, ox + i)
         for k in range(i + 1, n):
-            s -= a[oL + k * n + i] * a[ox + k]
-        a[ox + i] = s / a[oL + i * n + i]
+            s -= ld(a, oL + k * n + i) * ld(a, ox + k)
+        st(a, ox + i, s / ld(a, oL + i * n + i))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cholesky_inverse(a, oL, n, oW, oI):  # pragma: no cover - compiled
     """(L L^T)^-1, full symmetric, at ``oI``; ``oW`` (n x n) is scratch for L^-1."""
     for j in range(n):  # W = L^-1 (lower), column by column
         for i in range(j):
-            a[oW + i * n + j] = 0.0
-        a[oW + j * n + j] = 1.0 / a[oL + j * n + j]
+            st(a, oW + i * n + j, 0.0)
+        st(a, oW + j * n + j, 1.0 / ld(a, oL + j * n + j))
         for i in range(j + 1, n):
             s = 0.0
             ri = oL + i * n
             for k in range(j, i):
-                s -= a[ri + k] * a[oW + k * n + j]
-            a[oW + i * n + j] = s / a[ri + i]
+                s -= ld(a, ri + k) * ld(a, oW + k * n + j)
+            st(a, oW + i * n + j, s / ld(a, ri + i))
     for i in range(n):  # inverse = W^T W
         for j in range(i, n):
             s = 0.0
             for k in range(j, n):
-                s += a[oW + k * n + i] * a[oW + k * n + j]
-            a[oI + i * n + j] = s
-            a[oI + j * n + i] = s
+                s += ld(a, oW + k * n + i) * ld(a, oW + k * n + j)
+            st(a, oI + i * n + j, s)
+            st(a, oI + j * n + i, s)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobi_eigh(a, oA, n, oW, ow, oV):  # pragma: no cover - compiled
     """Eigen-decomposition of symmetric A (fully read): A = V diag(w) V^T.
 
@@ -107,31 +107,31 @@ def jacobi_eigh(a, oA, n, oW, ow, oV):  # pragma: no cover - compiled
     not converge, which does not happen for finite A).
     """
     for i in range(n * n):
-        a[oW + i] = a[oA + i]
-        a[oV + i] = 0.0
+        st(a, oW + i, ld(a, oA + i))
+        st(a, oV + i, 0.0)
     for i in range(n):
-        a[oV + i * n + i] = 1.0
+        st(a, oV + i * n + i, 1.0)
     sweeps = JACOBI_SWEEPS + 1
     for sweep in range(JACOBI_SWEEPS):
         off = 0.0
         diag = 0.0
         for p in range(n):
-            diag += a[oW + p * n + p] * a[oW + p * n + p]
+            diag += ld(a, oW + p * n + p) * ld(a, oW + p * n + p)
             for q in range(p + 1, n):
-                off += a[oW + p * n + q] * a[oW + p * n + q]
+                off += ld(a, oW + p * n + q) * ld(a, oW + p * n + q)
         if off <= JACOBI_TOL * diag or off == 0.0:
             sweeps = sweep
             break
         for p in range(n - 1):
             for q in range(p + 1, n):
-                apq = a[oW + p * n + q]
+                apq = ld(a, oW + p * n + q)
                 if apq == 0.0:
                     continue
-                app = a[oW + p * n + p]
-                aqq = a[oW + q * n + q]
+                app = ld(a, oW + p * n + p)
+                aqq = ld(a, oW + q * n + q)
                 if abs(apq) * 1e18 < abs(app) and abs(apq) * 1e18 < abs(aqq):
-                    a[oW + p * n + q] = 0.0  # below the rounding of both diagonal entries
-                    a[oW + q * n + p] = 0.0
+                    st(a, oW + p * n + q, 0.0)  # below the rounding of both diagonal entries
+                    st(a, oW + q * n + p, 0.0)
                     continue
                 theta = (aqq - app) / (2.0 * apq)
                 t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
@@ -141,41 +141,41 @@ def jacobi_eigh(a, oA, n, oW, ow, oV):  # pragma: no cover - compiled
                 s = t * c
                 for k in range(n):  # columns p, q
                     rk = oW + k * n
-                    akp = a[rk + p]
-                    akq = a[rk + q]
-                    a[rk + p] = c * akp - s * akq
-                    a[rk + q] = s * akp + c * akq
+                    akp = ld(a, rk + p)
+                    akq = ld(a, rk + q)
+                    st(a, rk + p, c * akp - s * akq)
+                    st(a, rk + q, s * akp + c * akq)
                 rp = oW + p * n
                 rq = oW + q * n
                 for k in range(n):  # rows p, q
-                    apk = a[rp + k]
-                    aqk = a[rq + k]
-                    a[rp + k] = c * apk - s * aqk
-                    a[rq + k] = s * apk + c * aqk
+                    apk = ld(a, rp + k)
+                    aqk = ld(a, rq + k)
+                    st(a, rp + k, c * apk - s * aqk)
+                    st(a, rq + k, s * apk + c * aqk)
                 for k in range(n):
                     rk = oV + k * n
-                    vkp = a[rk + p]
-                    vkq = a[rk + q]
-                    a[rk + p] = c * vkp - s * vkq
-                    a[rk + q] = s * vkp + c * vkq
+                    vkp = ld(a, rk + p)
+                    vkq = ld(a, rk + q)
+                    st(a, rk + p, c * vkp - s * vkq)
+                    st(a, rk + q, s * vkp + c * vkq)
     for i in range(n):
-        a[ow + i] = a[oW + i * n + i]
+        st(a, ow + i, ld(a, oW + i * n + i))
     for i in range(1, n):  # insertion sort, ascending, columns of V alongside
         j = i
-        while j > 0 and a[ow + j - 1] > a[ow + j]:
-            tmp = a[ow + j - 1]
-            a[ow + j - 1] = a[ow + j]
-            a[ow + j] = tmp
+        while j > 0 and ld(a, ow + j - 1) > ld(a, ow + j):
+            tmp = ld(a, ow + j - 1)
+            st(a, ow + j - 1, ld(a, ow + j))
+            st(a, ow + j, tmp)
             for k in range(n):
                 rk = oV + k * n
-                tv = a[rk + j - 1]
-                a[rk + j - 1] = a[rk + j]
-                a[rk + j] = tv
+                tv = ld(a, rk + j - 1)
+                st(a, rk + j - 1, ld(a, rk + j))
+                st(a, rk + j, tv)
             j -= 1
     return sweeps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tridiagonalize(a, oA, n, oW, od, oe, ob):  # pragma: no cover - compiled
     """Householder reduction A = Q T Q^T of symmetric A (fully read), Q = H_0 H_1 ... H_{n-3}.
 
@@ -185,83 +185,83 @@ def tridiagonalize(a, oA, n, oW, od, oe, ob):  # pragma: no cover - compiled
     Backward stable.
     """
     for i in range(n * n):
-        a[oW + i] = a[oA + i]
+        st(a, oW + i, ld(a, oA + i))
     for k in range(n):
-        a[ob + k] = 0.0
+        st(a, ob + k, 0.0)
     for k in range(n - 2):
         nrm2 = 0.0
         for i in range(k + 1, n):
-            nrm2 += a[oW + i * n + k] * a[oW + i * n + k]
+            nrm2 += ld(a, oW + i * n + k) * ld(a, oW + i * n + k)
         if nrm2 == 0.0:
-            a[oe + k] = 0.0
+            st(a, oe + k, 0.0)
             continue
         nrm = math.sqrt(nrm2)
-        x0 = a[oW + (k + 1) * n + k]
+        x0 = ld(a, oW + (k + 1) * n + k)
         alpha = -nrm if x0 >= 0.0 else nrm
         # v = x - alpha e_1, kept in column k below the diagonal
-        a[oW + (k + 1) * n + k] = x0 - alpha
+        st(a, oW + (k + 1) * n + k, x0 - alpha)
         vtv = nrm2 - x0 * x0 + (x0 - alpha) * (x0 - alpha)
         beta = 2.0 / vtv
-        a[ob + k] = beta
+        st(a, ob + k, beta)
         for i in range(k + 1, n):  # p = beta W_sub v, kept in d[k+1:]
             s = 0.0
             ri = oW + i * n
             for j in range(k + 1, n):
-                s += a[ri + j] * a[oW + j * n + k]
-            a[od + i] = beta * s
+                s += ld(a, ri + j) * ld(a, oW + j * n + k)
+            st(a, od + i, beta * s)
         kk = 0.0
         for i in range(k + 1, n):
-            kk += a[od + i] * a[oW + i * n + k]
+            kk += ld(a, od + i) * ld(a, oW + i * n + k)
         kk *= 0.5 * beta
         for i in range(k + 1, n):  # w = p - K v
-            a[od + i] -= kk * a[oW + i * n + k]
+            st(a, od + i, ld(a, od + i) - (kk * ld(a, oW + i * n + k)))
         for i in range(k + 1, n):  # W_sub -= v w^T + w v^T
-            vi = a[oW + i * n + k]
-            wi = a[od + i]
+            vi = ld(a, oW + i * n + k)
+            wi = ld(a, od + i)
             ri = oW + i * n
             for j in range(k + 1, n):
-                a[ri + j] -= vi * a[od + j] + wi * a[oW + j * n + k]
-        a[oe + k] = alpha
+                st(a, ri + j, ld(a, ri + j) - (vi * ld(a, od + j) + wi * ld(a, oW + j * n + k)))
+        st(a, oe + k, alpha)
     for k in range(n):
-        a[od + k] = a[oW + k * n + k]
+        st(a, od + k, ld(a, oW + k * n + k))
     if n >= 2:
-        a[oe + n - 2] = a[oW + (n - 1) * n + n - 2]
+        st(a, oe + n - 2, ld(a, oW + (n - 1) * n + n - 2))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sturm_count(a, od, oe, n, x):  # pragma: no cover - compiled
     """Number of eigenvalues < x of the symmetric tridiagonal T (diagonal od, off-diagonal oe):
     the negative pivots of T - x I = L D L^T (Sylvester's law of inertia)."""
     count = 0
-    q = a[od] - x
+    q = ld(a, od) - x
     if q < 0.0:
         count += 1
     for i in range(1, n):
         if q == 0.0:
             q = 1e-300
-        q = a[od + i] - x - a[oe + i - 1] * a[oe + i - 1] / q
+        q = ld(a, od + i) - x - ld(a, oe + i - 1) * ld(a, oe + i - 1) / q
         if q < 0.0:
             count += 1
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reflect(a, oW, n, ob, ox, transpose):  # pragma: no cover - compiled
     """x <- Q^T x (``transpose``) or Q x, with the reflectors of :func:`tridiagonalize`."""
     for step in range(n - 2):
         k = step if transpose else n - 3 - step
-        beta = a[ob + k]
+        beta = ld(a, ob + k)
         if beta == 0.0:
             continue
         s = 0.0
         for i in range(k + 1, n):
-            s += a[oW + i * n + k] * a[ox + i]
+            s += ld(a, oW + i * n + k) * ld(a, ox + i)
         s *= beta
         for i in range(k + 1, n):
-            a[ox + i] -= s * a[oW + i * n + k]
+            st(a, ox + i, ld(a, ox + i) - (s * ld(a, oW + i * n + k)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compiled
     """y = T^-1 z (``mu`` = 0, T positive definite) or the damped y = (T^2 + mu^2 I)^-1 T z.
 
@@ -276,52 +276,52 @@ def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compi
     l2 = ol + 2 * n
     if mu == 0.0:  # T = L D L^T, L unit lower bidiagonal (l1), D at l0
         for i in range(n):
-            di = a[od + i]
+            di = ld(a, od + i)
             if i > 0:
-                m = a[oe + i - 1] / a[l0 + i - 1]
-                a[l1 + i] = m
-                di -= m * a[oe + i - 1]
+                m = ld(a, oe + i - 1) / ld(a, l0 + i - 1)
+                st(a, l1 + i, m)
+                di -= m * ld(a, oe + i - 1)
             if not (di > 0.0):
                 return False
-            a[l0 + i] = di
+            st(a, l0 + i, di)
         for i in range(n):
-            yi = a[oz + i]
+            yi = ld(a, oz + i)
             if i > 0:
-                yi -= a[l1 + i] * a[oy + i - 1]
-            a[oy + i] = yi
+                yi -= ld(a, l1 + i) * ld(a, oy + i - 1)
+            st(a, oy + i, yi)
         for i in range(n):
-            a[oy + i] /= a[l0 + i]
+            st(a, oy + i, ld(a, oy + i) / (ld(a, l0 + i)))
         for i in range(n - 2, -1, -1):
-            a[oy + i] -= a[l1 + i + 1] * a[oy + i + 1]
+            st(a, oy + i, ld(a, oy + i) - (ld(a, l1 + i + 1) * ld(a, oy + i + 1)))
         return True
     # (T - i mu) x = z: pivots (l0 + i l1), right-hand side and x (oy + i l2)
-    piv = complex(a[od], -mu)
-    a[l0] = piv.real
-    a[l1] = piv.imag
-    a[oy] = a[oz]
-    a[l2] = 0.0
+    piv = complex(ld(a, od), -mu)
+    st(a, l0, piv.real)
+    st(a, l1, piv.imag)
+    st(a, oy, ld(a, oz))
+    st(a, l2, 0.0)
     for i in range(1, n):
-        e = a[oe + i - 1]
-        m = e / complex(a[l0 + i - 1], a[l1 + i - 1])
-        piv = complex(a[od + i], -mu) - m * e
+        e = ld(a, oe + i - 1)
+        m = e / complex(ld(a, l0 + i - 1), ld(a, l1 + i - 1))
+        piv = complex(ld(a, od + i), -mu) - m * e
         if piv == 0:
             return False
-        a[l0 + i] = piv.real
-        a[l1 + i] = piv.imag
-        rhs = a[oz + i] - m * complex(a[oy + i - 1], a[l2 + i - 1])
-        a[oy + i] = rhs.real
-        a[l2 + i] = rhs.imag
+        st(a, l0 + i, piv.real)
+        st(a, l1 + i, piv.imag)
+        rhs = ld(a, oz + i) - m * complex(ld(a, oy + i - 1), ld(a, l2 + i - 1))
+        st(a, oy + i, rhs.real)
+        st(a, l2 + i, rhs.imag)
     for i in range(n - 1, -1, -1):
-        x = complex(a[oy + i], a[l2 + i])
+        x = complex(ld(a, oy + i), ld(a, l2 + i))
         if i < n - 1:
-            x -= a[oe + i] * complex(a[oy + i + 1], a[l2 + i + 1])
-        x /= complex(a[l0 + i], a[l1 + i])
-        a[oy + i] = x.real
-        a[l2 + i] = x.imag
+            x -= ld(a, oe + i) * complex(ld(a, oy + i + 1), ld(a, l2 + i + 1))
+        x /= complex(ld(a, l0 + i), ld(a, l1 + i))
+        st(a, oy + i, x.real)
+        st(a, l2 + i, x.imag)
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def count_below(a, oA, n, x, oW, od, oe, ob):  # pragma: no cover - compiled
     """Number of eigenvalues of symmetric A (fully read) that are < x (:func:`tridiagonalize`
     then :func:`sturm_count`; scratch W n x n, d, e, b n each)."""

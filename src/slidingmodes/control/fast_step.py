@@ -53,6 +53,7 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 _F64 = np.dtype(np.float64)
+_RANK_CHANGED = 64  # fast_layout.RANK_CHANGED (kept here: fast_layout is imported lazily)
 
 
 def _address(arr: Any, shape: tuple[int, ...], what: str) -> int:
@@ -119,6 +120,8 @@ class FastStep:
         self._used = used
         self._dummy_force = np.zeros(3)
         self._gravity = model.feedforward == "gravity"
+        self._cat = self._pin.computeAllTerms
+        self._kernel = fast_kernels.step_kernel
         self._q_prev: FloatArray | None = None
         self._ws: Any = None
         self._bind()
@@ -209,27 +212,28 @@ class FastStep:
     def compute(self, t: float, q: FloatArray, v: FloatArray,
                 force: FloatArray | None = None) -> int:
         """The control law on arrays (no Measurement, no channel dict): Pinocchio's
-        ``computeAllTerms(q, v)`` then the kernel. ``q`` (nq,), ``v`` (nv,) the velocity
-        estimate, ``force`` (3,) the interaction force signal [N] if the controller reads one.
-        Returns the kernel code (0: ok; see :mod:`.fast_kernels`); the command is :attr:`u`,
-        the channel values :attr:`channel_values` (order :attr:`keys`)."""
-        if self.model.data is not self._bound_data:
+        ``computeAllTerms(q, v)`` then the kernel. ``q`` (nq,) [rad or m], ``v`` (nv,) the
+        velocity estimate, ``force`` (3,) the interaction force signal [N] if the controller
+        reads one, all float64. Returns the kernel code (0: ok, 1: fault 1, 2: fault 2; see
+        :mod:`.fast_layout`); the command is :attr:`u`, the channel values
+        :attr:`channel_values` (in the order of :attr:`keys`)."""
+        if self.model.data is not self._bound_data:  # the model's Data was replaced: rebind
             self._pd = self.model.data
             self._bind()
-        F = self._dummy_force if force is None else force
-        self._pin.computeAllTerms(self._pm, self._pd, q, v)
+        if force is None:
+            force = self._dummy_force
+        self._cat(self._pm, self._pd, q, v)
         if self._gravity:
             self._pin.computeGeneralizedGravity(self._pm, self._pd, q)
-        K = self._K
         try:
-            code = self._kernels.step_kernel(t, q, v, F, self.iw, self.fw)
-        except TypeError:
-            q, v, F = (np.ascontiguousarray(x, dtype=float) for x in (q, v, F))
-            code = self._kernels.step_kernel(float(t), q, v, F, self.iw, self.fw)
-        if code == K.RANK_CHANGED:
+            code = self._kernel(t, q, v, force, self.iw, self.fw)
+        except TypeError:  # not float64 contiguous arrays (or t not a float): convert once
+            q, v, force = (np.ascontiguousarray(x, dtype=float) for x in (q, v, force))
+            code = self._kernel(float(t), q, v, force, self.iw, self.fw)
+        if code == _RANK_CHANGED:
             self._report_rank(stacklevel=4)
             self._kernels.commit_kernel(float(t), self.iw, self.fw)
-            code = K.OK
+            code = 0
         return int(code)
 
     @property
@@ -269,13 +273,13 @@ class FastStep:
             if type(F) is not np.ndarray or F.dtype is not _F64 or F.shape != (3,):
                 F = np.asarray(F, dtype=float).reshape(3)
         code = self.compute(t, q, v, F)
-        K = self._K
-        if code == K.OK:
+        if code == 0:
             if self._vel is None:
                 self._q_prev = q
             ch = dict(zip(self.keys, self._ch.tolist()))
             self._ws.last_channels = ch
             return self._output(self._u.copy(), ch)
+        K = self._K
         if code == K.FAULT_MEASUREMENT:
             return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
                                "holding the last valid command")
