@@ -147,34 +147,59 @@ class FastStep:
         self._bound_data = d
 
     def check_binding(self, q: FloatArray, v: FloatArray) -> float:
-        """Largest difference between the kernel's frame kinematics at (q, v) and Pinocchio's
-        own ``updateFramePlacement``/``getFrameJacobian``/``getFrameClassicalAcceleration``
-        (LOCAL_WORLD_ALIGNED). Leaves the Data evaluated at (q, v)."""
+        """Largest difference between what the kernel reads and derives from the Data at
+        (q, v) and Pinocchio's own answers: M (upper triangle), b + g (``nle``), and for every
+        frame ``updateFramePlacement``, ``getFrameJacobian`` and
+        ``getFrameClassicalAcceleration`` (LOCAL_WORLD_ALIGNED). Leaves the Data at (q, v)."""
+        from .fast_kernels import _model
         from .fast_kinematics import eval_frames
 
-        K = KK = self._K
+        K = self._K
         pin = self._pin
         m, d = self._pm, self._pd
+        nv = self.nv
         pin.computeAllTerms(m, d, q, v)
         iw, fw = self.iw, self.fw
         eval_frames(iw, fw, int(iw[K.H_O_FRAMES]), int(iw[K.H_NFRAMES]),
-                       int(iw[K.H_O_JOINTS]), int(iw[K.H_ADDR_J]), self.nv)
-        err = 0.0
+                    int(iw[K.H_O_JOINTS]), int(iw[K.H_ADDR_J]), nv)
+        saved = fw.copy()  # _model writes M, P, n of the run's workspace: put them back after
+        _model(iw, fw, nv)
+        Mk = fw[iw[K.H_F_M]:iw[K.H_F_M] + nv * nv].reshape(nv, nv)
+        nk = fw[iw[K.H_F_N]:iw[K.H_F_N] + nv]
+        Md = np.triu(d.M) + np.triu(d.M, 1).T
+        pairs: list[tuple[Any, Any]] = [(Mk, Md)]
+        if self.model.feedforward == "full":
+            pairs.append((nk, d.nle))
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         for r, fid in enumerate(self._frame_order):
-            out = int(iw[int(iw[K.H_O_FRAMES]) + r * KK.FR_W + KK.FR_OUT])
-            p = fw[out:out + 3]
-            R = fw[out + 3:out + 12].reshape(3, 3)
-            J6 = fw[out + 12:out + 12 + 6 * self.nv].reshape(6, self.nv)
-            a6 = fw[out + 12 + 6 * self.nv:out + 18 + 6 * self.nv]
+            out = int(iw[int(iw[K.H_O_FRAMES]) + r * K.FR_W + K.FR_OUT])
             oMf = pin.updateFramePlacement(m, d, fid)
             acc = pin.getFrameClassicalAcceleration(m, d, fid, lwa)
-            ref = [(p, oMf.translation), (R, oMf.rotation),
-                   (J6, pin.getFrameJacobian(m, d, fid, lwa)),
-                   (a6, np.concatenate([acc.linear, acc.angular]))]
-            for a, b in ref:
-                err = max(err, float(np.max(np.abs(np.asarray(a) - np.asarray(b)))))
+            pairs += [(fw[out:out + 3], oMf.translation),
+                      (fw[out + 3:out + 12].reshape(3, 3), oMf.rotation),
+                      (fw[out + 12:out + 12 + 6 * nv].reshape(6, nv),
+                       pin.getFrameJacobian(m, d, fid, lwa)),
+                      (fw[out + 12 + 6 * nv:out + 18 + 6 * nv],
+                       np.concatenate([acc.linear, acc.angular]))]
+        err = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in pairs)
+        fw[:] = saved
         return err
+
+    def verify_binding(self) -> str | None:
+        """Check, once per run, that the addresses the kernel reads are Pinocchio's live
+        buffers: the kernel's and Pinocchio's answers at a configuration other than the one
+        the Data held when the addresses were taken must agree (a stale copy would not).
+        Returns None, or why the compiled step must not be used."""
+        pm = self._pm
+        q = np.asarray(self._pin.neutral(pm), dtype=float)
+        q = np.asarray(self._pin.integrate(pm, q, np.linspace(0.3, -0.2, self.nv)), dtype=float)
+        v = np.linspace(-0.5, 0.4, self.nv)
+        err = self.check_binding(q, v)
+        scale = 1.0 + float(np.max(np.abs(self._pd.M)))  # the Data is now at (q, v)
+        if not err <= 1e-9 * scale:
+            return (f"the Pinocchio Data buffers read in place disagree with Pinocchio by {err:.3g} "
+                    "(a pin/eigenpy version that does not expose them as views)")
+        return None
 
     # ---- run --------------------------------------------------------------------------------
     def reset(self, tau0: FloatArray, u0: FloatArray) -> None:
@@ -362,9 +387,13 @@ def compile_step(controller: SlidingModeController, *, tau_init: Any = None,
         why = f"tau_init of shape {np.shape(tau_init)} (expected ({controller.nv},))"
     if why is None:
         try:
-            return FastStep(controller)
+            fast = FastStep(controller)
         except ModelError as exc:  # Pinocchio data not exposed as views (another version)
             why = str(exc)
+        else:
+            why = fast.verify_binding()
+            if why is None:
+                return fast
     if required:
         require_supported(controller, why)
     return None
