@@ -394,6 +394,24 @@ def test_faults_hold_the_command_and_warn_once(rng: np.random.Generator,
     assert sorted(msgs[::2]) == sorted(msgs[1::2])  # the same texts from both engines
 
 
+def test_replaced_pinocchio_data_is_rebound(rng: np.random.Generator,
+                                            panda: RigidBodyPlant) -> None:
+    model = panda.nominal_model()
+    ref, fast = pair(model, panda_plane_levels(model, panda), estimator=ExactModel(),
+                     velocity_signal="v")
+    meas = random_states(rng, panda.q0, 12, dq=0.05, dv=0.2)
+    ref.reset(meas[0])
+    fast.reset(meas[0])
+    outs = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankLossWarning)
+        for k, m in enumerate(meas):
+            if k == 6:  # the model gets a new Data: the compiled step must read the new buffers
+                model.data = model.pin_model.createData()
+            outs.append((ref.step(m), fast.step(m)))
+    assert_same(outs)
+
+
 def test_rank_warning_and_warnings_as_errors(rng: np.random.Generator,
                                              panda: RigidBodyPlant) -> None:
     model = panda.nominal_model()

@@ -118,6 +118,7 @@ class FastStep:
         if self.force_signal is not None:
             used.add(self.force_signal)
         self._used = used
+        self._n_used = len(used)
         self._dummy_force = np.zeros(3)
         self._gravity = model.feedforward == "gravity"
         self._cat = self._pin.computeAllTerms
@@ -144,7 +145,6 @@ class FastStep:
             iw[base + KK.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
             iw[base + KK.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
             iw[base + KK.JA_A] = _address(d.a[jid].vector, (6,), f"a[{jid}]")
-        self._bound_data = d
 
     def check_binding(self, q: FloatArray, v: FloatArray) -> float:
         """Largest difference between what the kernel reads and derives from the Data at
@@ -239,17 +239,19 @@ class FastStep:
         """The control law on arrays (no Measurement, no channel dict): Pinocchio's
         ``computeAllTerms(q, v)`` then the kernel. ``q`` (nq,) [rad or m], ``v`` (nv,) the
         velocity estimate, ``force`` (3,) the interaction force signal [N] if the controller
-        reads one, all float64. Returns the kernel code (0: ok, 1: fault 1, 2: fault 2; see
-        :mod:`.fast_layout`); the command is :attr:`u`, the channel values
-        :attr:`channel_values` (in the order of :attr:`keys`)."""
-        if self.model.data is not self._bound_data:  # the model's Data was replaced: rebind
-            self._pd = self.model.data
+        reads one, all float64. Returns the kernel code: 0 ok (the command is :attr:`u`, the
+        channel values :attr:`channel_values`, in the order of :attr:`keys`), 1 or 2 a fault
+        (nothing committed; :meth:`step` holds the last command), 16 + a task status for an
+        orientation chart at pi or coincident frames (:meth:`step` raises the ModelError)."""
+        d = self._pd
+        if self.model.data is not d:  # the model's Data was replaced: rebind
+            self._pd = d = self.model.data
             self._bind()
         if force is None:
             force = self._dummy_force
-        self._cat(self._pm, self._pd, q, v)
+        self._cat(self._pm, d, q, v)
         if self._gravity:
-            self._pin.computeGeneralizedGravity(self._pm, self._pd, q)
+            self._pin.computeGeneralizedGravity(self._pm, d, q)
         try:
             code = self._kernel(t, q, v, force, self.iw, self.fw)
         except TypeError:  # not float64 contiguous arrays (or t not a float): convert once
@@ -259,7 +261,7 @@ class FastStep:
             self._report_rank(stacklevel=4)
             self._kernels.commit_kernel(float(t), self.iw, self.fw)
             code = 0
-        return int(code)
+        return code
 
     @property
     def u(self) -> FloatArray:
@@ -275,40 +277,40 @@ class FastStep:
         """``SlidingModeController.step`` for this controller (module docstring)."""
         sig = measurement.signals
         t = measurement.t
-        if len(sig) != len(self._used):
+        if len(sig) != self._n_used:
             others = {k: np.asarray(val) for k, val in sig.items() if k not in self._used}
             if not all(np.isfinite(x).all() for x in others.values()):
                 return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
                                    "holding the last valid command")
         q = sig[self._pos]
-        if type(q) is not np.ndarray or q.dtype is not _F64:
+        if q.__class__ is not np.ndarray or q.dtype is not _F64:
             q = np.asarray(q, dtype=float)
-        if self._vel is None:
+        vel = self._vel
+        if vel is None:
             if not np.isfinite(q).all():
                 return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
                                    "holding the last valid command")
             v = self._velocity(q, t)
         else:
-            v = sig[self._vel]
-            if type(v) is not np.ndarray or v.dtype is not _F64:
+            v = sig[vel]
+            if v.__class__ is not np.ndarray or v.dtype is not _F64:
                 v = np.asarray(v, dtype=float)
         F = None
         if self.force_signal is not None:
             F = sig[self.force_signal]
-            if type(F) is not np.ndarray or F.dtype is not _F64 or F.shape != (3,):
+            if F.__class__ is not np.ndarray or F.dtype is not _F64 or F.shape != (3,):
                 F = np.asarray(F, dtype=float).reshape(3)
         code = self.compute(t, q, v, F)
         if code == 0:
-            if self._vel is None:
+            if vel is None:
                 self._q_prev = q
             ch = dict(zip(self.keys, self._ch.tolist()))
             self._ws.last_channels = ch
             return self._output(self._u.copy(), ch)
-        K = self._K
-        if code == K.FAULT_MEASUREMENT:
+        if code == 1:  # fast_layout.FAULT_MEASUREMENT
             return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
                                "holding the last valid command")
-        if code == K.FAULT_COMMAND:
+        if code == 2:  # fast_layout.FAULT_COMMAND
             return self._fault(2, f"non-finite command at t = {t:.6g} s (singular model?): "
                                "holding the last valid command")
         self._raise_task_error(code)
