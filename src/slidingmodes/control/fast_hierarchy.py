@@ -191,6 +191,9 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
                 jj = ld(iw, osel + i)
                 for j in range(k):
                     st(fw, oA + i * k + j, ld(fw, oPCt + j * nv + jj))
+        elif li == 0:  # PN = P: PC^T = J P, already formed by the level (LV_F_JP)
+            for i in range(k * nv):
+                st(fw, oPCt + i, ld(fw, oJP + i))
         else:
             for j in range(k):
                 rd = oPCt + j * nv
@@ -203,6 +206,7 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
                         rs = oPN + b * nv
                         for c in range(nv):
                             st(fw, rd + c, ld(fw, rd + c) + (x * ld(fw, rs + c)))
+        if not sel:
             for i in range(k):
                 ri = oJ + i * nv
                 for j in range(k):

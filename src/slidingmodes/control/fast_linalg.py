@@ -294,20 +294,21 @@ def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compi
         for i in range(n - 2, -1, -1):
             st(a, oy + i, ld(a, oy + i) - (ld(a, l1 + i + 1) * ld(a, oy + i + 1)))
         return True
-    # (T - i mu) x = z: pivots (l0 + i l1), right-hand side and x (oy + i l2)
-    piv = complex(ld(a, od), -mu)
-    st(a, l0, piv.real)
-    st(a, l1, piv.imag)
+    # (T - i mu) x = z: reciprocal pivots (l0 + i l1), right-hand side and x (oy + i l2)
+    rp = 1.0 / complex(ld(a, od), -mu)
+    st(a, l0, rp.real)
+    st(a, l1, rp.imag)
     st(a, oy, ld(a, oz))
     st(a, l2, 0.0)
     for i in range(1, n):
         e = ld(a, oe + i - 1)
-        m = e / complex(ld(a, l0 + i - 1), ld(a, l1 + i - 1))
+        m = e * complex(ld(a, l0 + i - 1), ld(a, l1 + i - 1))
         piv = complex(ld(a, od + i), -mu) - m * e
         if piv == 0:
             return False
-        st(a, l0 + i, piv.real)
-        st(a, l1 + i, piv.imag)
+        rp = 1.0 / piv
+        st(a, l0 + i, rp.real)
+        st(a, l1 + i, rp.imag)
         rhs = ld(a, oz + i) - m * complex(ld(a, oy + i - 1), ld(a, l2 + i - 1))
         st(a, oy + i, rhs.real)
         st(a, l2 + i, rhs.imag)
@@ -315,7 +316,7 @@ def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compi
         x = complex(ld(a, oy + i), ld(a, l2 + i))
         if i < n - 1:
             x -= ld(a, oe + i) * complex(ld(a, oy + i + 1), ld(a, l2 + i + 1))
-        x /= complex(ld(a, l0 + i), ld(a, l1 + i))
+        x *= complex(ld(a, l0 + i), ld(a, l1 + i))
         st(a, oy + i, x.real)
         st(a, l2 + i, x.imag)
     return True
