@@ -384,7 +384,11 @@ def test_faults_hold_the_command_and_warn_once(rng: np.random.Generator,
         warnings.simplefilter("always")
         outs = run_pair(ref, fast, meas)
     assert_same(outs[1:])
-    assert outs[0][0].channels == outs[0][1].channels == {"fault": 1.0}
+    # a fault at the very first sample: the initial command is held, and recorded as such
+    assert outs[0][0].channels == outs[0][1].channels
+    first = outs[0][0]
+    assert first.channels["fault"] == 1.0
+    assert_allclose([first.channels[f"u_{i}"] for i in range(first.u.size)], first.u, rtol=0)
     assert_allclose(outs[0][1].u, outs[0][0].u, rtol=0, atol=0)
     for k, kind in ((8, 1.0), (12, 1.0), (17, 2.0), (18, 2.0)):
         assert outs[k][1].channels["fault"] == kind

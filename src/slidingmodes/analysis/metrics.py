@@ -47,8 +47,10 @@ def segments(mask: BoolArray) -> list[tuple[int, int]]:
 
 
 def transitions(x: FloatArray) -> int:
-    """Number of changes of value of a piecewise-constant channel (a mode)."""
+    """Number of changes of value of a piecewise-constant channel (a mode); samples without a
+    value (NaN, e.g. while a fault held the command) are skipped."""
     a = np.asarray(x)
+    a = a[~np.isnan(a)] if a.dtype.kind == "f" else a
     return int(np.count_nonzero(a[1:] != a[:-1])) if a.size > 1 else 0
 
 

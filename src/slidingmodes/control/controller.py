@@ -57,12 +57,37 @@ class Measurement:
     signals: dict[str, FloatArray]
 
 
-@dataclass
 class ControlOutput:
-    """The command for the actuators (held by the ZOH) and the channels to record."""
+    """The command for the actuators (held by the ZOH) and the channels to record.
 
-    u: FloatArray
-    channels: dict[str, float]
+    ``channels`` maps channel names to values. A compiled step gives them as ``keys`` (the same
+    tuple object at every step of a run) and ``values`` (an array in that order) and builds the
+    dictionary only when asked, so that a recorder can copy ``values`` as they are.
+    """
+
+    __slots__ = ("_channels", "keys", "u", "values")
+
+    def __init__(
+        self,
+        u: FloatArray,
+        channels: dict[str, float] | None = None,
+        *,
+        keys: tuple[str, ...] | None = None,
+        values: FloatArray | None = None,
+    ) -> None:
+        if channels is None and (keys is None or values is None):
+            raise ValueError("ControlOutput needs channels, or keys and values")
+        self.u = u
+        self._channels = channels
+        self.keys = keys
+        self.values = values
+
+    @property
+    def channels(self) -> dict[str, float]:
+        if self._channels is None:
+            self._channels = dict(zip(self.keys or (), (self.values if self.values is not None
+                                                        else np.zeros(0)).tolist()))
+        return self._channels
 
 
 @dataclass
@@ -360,9 +385,16 @@ class SlidingModeController:
         if key not in ws.warned:
             warnings.warn(message, FaultWarning, stacklevel=3)
             ws.warned.add(key)
+        return ControlOutput(ws.u_prev.copy(), self.held_channels(ws, kind))
+
+    def held_channels(self, ws: _Workspace, kind: int) -> dict[str, float]:
+        """Channels of a faulty step: those of the last valid step (at the first step: the held
+        initial command), with ``fault`` set."""
         ch = dict(ws.last_channels)
+        if not ch:
+            self._command_channels(ch, ws.u_prev, ws.u_prev, ws.tau_prev, False)
         ch["fault"] = float(kind)
-        return ControlOutput(ws.u_prev.copy(), ch)
+        return ch
 
     def _command_channels(
         self, channels: dict[str, float], u_req: FloatArray, u: FloatArray, tau: FloatArray, sat: bool

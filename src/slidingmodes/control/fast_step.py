@@ -96,7 +96,8 @@ class FastStep:
         self.n_u = model.nv
         prog = encode(controller)
         self.iw, self.fw = prog.iw, prog.fw
-        self.keys = prog.keys
+        self.keys = tuple(prog.keys)
+        self._last_ch: FloatArray | None = None
         self.force_signal = prog.force_signal
         self._names_err = prog.task_names
         self._frame_order = prog.frames
@@ -304,9 +305,8 @@ class FastStep:
         if code == 0:
             if vel is None:
                 self._q_prev = q
-            ch = dict(zip(self.keys, self._ch.tolist()))
-            self._ws.last_channels = ch
-            return self._output(self._u.copy(), ch)
+            self._last_ch = self._ch.copy()
+            return self._output(self._u.copy(), keys=self.keys, values=self._last_ch)
         if code == 1:  # fast_layout.FAULT_MEASUREMENT
             return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
                                "holding the last valid command")
@@ -314,7 +314,7 @@ class FastStep:
             return self._fault(2, f"non-finite command at t = {t:.6g} s (singular model?): "
                                "holding the last valid command")
         self._raise_task_error(code)
-        raise AssertionError("unreachable")  # pragma: no cover
+        raise RuntimeError(f"compiled step returned an unknown code {code}")  # pragma: no cover
 
     # ---- reports --------------------------------------------------------------------------------
     def _fault(self, kind: int, message: str) -> ControlOutput:
@@ -323,9 +323,10 @@ class FastStep:
         if key not in ws.warned:
             warnings.warn(message, FaultWarning, stacklevel=4)
             ws.warned.add(key)
-        ch = dict(ws.last_channels)
-        ch["fault"] = float(kind)
-        return self._output(self._u_prev.copy(), ch)
+        if self._last_ch is not None:  # the channels of the last successful step
+            ws.last_channels = dict(zip(self.keys, self._last_ch.tolist()))
+            self._last_ch = None
+        return self._output(self._u_prev.copy(), self.controller.held_channels(ws, kind))
 
     def _report_rank(self, stacklevel: int) -> None:
         """The reference's ``_report_rank`` for the levels whose rank loss changed."""

@@ -187,6 +187,7 @@ def simulate(
     controller.reset(meas0, tau_init)
 
     keys: list[str] | None = None
+    value_keys: tuple[str, ...] | None = None
     C: FloatArray | None = None
     meas_names = [s.label for s in sensors]
     meas_buf: dict[str, FloatArray] = {}
@@ -198,12 +199,18 @@ def simulate(
         t = k * Tc
         out = controller.step(Measurement(t, meas_signals))
         if keys is None:
+            # every documented channel, even if the first step was a fault (then only 'fault')
             keys = list(out.channels)
+            keys += [c for c in controller.channel_specs(world.n_u) if c not in out.channels]
+            value_keys = out.keys  # a compiled step's channel order (same tuple every step)
             C = np.full((n_ctrl, len(keys)), np.nan)
             for nm in meas_names:
                 meas_buf[nm] = np.full((n_ctrl, np.asarray(meas_signals[nm]).size), np.nan)
-        ch = out.channels
-        C[k] = [ch.get(key, math.nan) for key in keys]  # type: ignore[index]
+        if out.values is not None and out.keys is value_keys:
+            C[k, : out.values.size] = out.values  # type: ignore[index]
+        else:
+            ch = out.channels
+            C[k] = [ch.get(key, math.nan) for key in keys]  # type: ignore[index]
         for nm in meas_names:
             meas_buf[nm][k] = meas_signals[nm]
         if not fine:
