@@ -208,3 +208,15 @@ def test_expressions_are_safe_and_complete():
             evaluate(bad, names)
     with pytest.raises(ConfigError, match="unknown name 'b'"):
         evaluate("b + 1", names)
+
+
+def test_controller_engine_key_compiled_matches_reference(tmp_path):
+    """controller.engine chooses the compiled or the Python step; both give the same run."""
+    src = (EXAMPLES / "ur5_pose_tracking.toml").read_text()
+    runs = {}
+    for engine in ("reference", "compiled"):
+        p = tmp_path / f"{engine}.toml"
+        p.write_text(src.replace("[controller]\n", f'[controller]\nengine = "{engine}"\n', 1))
+        runs[engine] = load_scenario(p).run({"duration": 0.5}).metrics
+    for k, v in runs["reference"].items():
+        assert runs["compiled"][k] == pytest.approx(v, rel=1e-7, abs=1e-12), k

@@ -541,7 +541,7 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> dict[st
         period=exp.timing.control_period, position_signal=c.position_signal,
         velocity_signal=c.velocity_signal, command_names=c.command_names,
         torque_names=c.torque_names, rank_tol=c.rank_tol, damping=c.damping,
-        initial_velocity=v0 if c.velocity_signal is None else None,
+        initial_velocity=v0 if c.velocity_signal is None else None, engine=c.engine,
     )
     sensors = [Sensor(x.signal, name=x.name, period=x.period,
                       quantization=float(x.quantization), noise_std=x.noise_std,

@@ -97,7 +97,8 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, 
         ctrl = SlidingModeController(
             mdl, levels, estimator=tools.estimator(c.estimator), actuation=act, period=T,
             position_signal="q", command_names=c.command_names or cmd_default,
-            torque_names=c.torque_names or tau_default, rank_tol=c.rank_tol, damping=c.damping)
+            torque_names=c.torque_names or tau_default, rank_tol=c.rank_tol, damping=c.damping,
+            engine=c.engine)
         return ctrl, act, levels, mdl
 
     controller, act, levels, mdl = factory(first=True)

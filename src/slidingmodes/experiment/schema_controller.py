@@ -156,6 +156,8 @@ class ControllerSpec(Spec):
         "plant still; model: the controller model's known forces n(q_0, v_0); zero)")
     rank_tol: float = f(1e-8, "1", "rank-loss threshold (relative)", gt=0)
     damping: float = f(1e-4, "1", "damping of a rank-deficient level (relative)", gt=0)
+    engine: Literal["auto", "compiled", "reference"] = f(
+        "auto", "1", "controller step: compiled when supported (auto), required, or Python")
 
     @field_validator("velocity_signal")
     @classmethod
