@@ -217,6 +217,6 @@ def test_controller_engine_key_compiled_matches_reference(tmp_path):
     for engine in ("reference", "compiled"):
         p = tmp_path / f"{engine}.toml"
         p.write_text(src.replace("[controller]\n", f'[controller]\nengine = "{engine}"\n', 1))
-        runs[engine] = load_scenario(p).run({"duration": 0.5}).metrics
+        runs[engine] = load_scenario(p).run({"duration": 1.5}).metrics
     for k, v in runs["reference"].items():
         assert runs["compiled"][k] == pytest.approx(v, rel=1e-7, abs=1e-12), k
