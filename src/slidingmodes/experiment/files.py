@@ -357,6 +357,33 @@ def packaged_file(name: str) -> Path:
     return Path(__file__).resolve().parent.parent / "scenarios" / "files" / f"{name}.toml"
 
 
+_PACKAGED: dict[str, dict[str, Any]] = {}
+
+
+def packaged_raw(name: str) -> dict[str, Any]:
+    """The tables (and text) of the packaged scenario file ``scenarios/files/<name>.toml``,
+    read once per process."""
+    raw = _PACKAGED.get(name)
+    if raw is None:
+        path = packaged_file(name)
+        raw = read_toml(path)
+        raw["__text__"] = path.read_text()
+        _PACKAGED[name] = raw
+    return raw
+
+
+class PackagedScenario(ExperimentScenario):
+    """A built-in scenario that is its packaged experiment file ``scenarios/files/<name>.toml``.
+
+    Subclasses set ``name`` and ``summary`` (and register themselves); the file's preset gives
+    the metrics, channels and figures.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(dict(packaged_raw(self.name)), where=f"{self.name}.toml",
+                         base_dir=packaged_file(self.name).parent)
+
+
 # ------------------------------------------------------------------------------- writing TOML
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):

@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict
 from ..analysis.figures import decimate, pyplot, save, shade
 from ..errors import ConfigError
 from ..experiment.build import build_experiment, preset_options
-from ..experiment.files import ExperimentScenario, packaged_file, params_model, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
 from ..sim.trajectory import Trajectory
@@ -46,14 +46,7 @@ from .registry import register
 FILE = "bilateral-1dof"
 
 
-def _load() -> dict[str, Any]:
-    path = packaged_file(FILE)
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw(FILE)
 #: the parameter model of the scenario (the ``[parameters]`` table of its file)
 Bilateral1DofParams = params_model(_RAW["parameters"], f"{FILE}.toml")
 
@@ -192,17 +185,11 @@ register_preset(Preset(FILE, finish_pair, _figures, CHANNELS))
 
 
 @register
-class Bilateral1Dof(ExperimentScenario):
+class Bilateral1Dof(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "bilateral-1dof"
     summary = "1-DOF bilateral master/slave with a wall: position and force transparency"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:

@@ -49,7 +49,7 @@ from ..control.model import ControlModel, ModelState
 from ..control.saturation import ClipSaturation, Saturation
 from ..errors import ConfigError, ParameterError
 from ..experiment.build import build_experiment, preset_options
-from ..experiment.files import ExperimentScenario, packaged_file, params_model, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec, Context, Manifold
 from ..manifolds.tracking import TaskEval, TaskMap
@@ -68,14 +68,7 @@ AXES = ("x", "y")
 FILE = "bilateral-xy"
 
 
-def _load() -> dict[str, Any]:
-    path = packaged_file(FILE)
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw(FILE)
 #: the parameter model of the scenario (the ``[parameters]`` table of its file)
 BilateralXYParams = params_model(_RAW["parameters"], f"{FILE}.toml")
 
@@ -328,17 +321,11 @@ register_preset(Preset(FILE, finish_xy, _figures, CHANNELS))
 
 
 @register
-class BilateralXY(ExperimentScenario):
+class BilateralXY(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "bilateral-xy"
     summary = "x-y bilateral control: five-bar master, two geared micro-stages (paper Fig. 3)"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:

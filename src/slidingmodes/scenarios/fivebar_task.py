@@ -34,7 +34,7 @@ from pydantic import BaseModel, ConfigDict
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save
 from ..experiment.build import build_experiment, preset_options
-from ..experiment.files import ExperimentScenario, packaged_file, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw
 from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
 from ..sim.trajectory import Trajectory
@@ -44,14 +44,7 @@ from .registry import register
 FILE = "fivebar-task"
 
 
-def _load() -> dict[str, Any]:
-    path = packaged_file(FILE)
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw(FILE)
 
 
 def build(p: Any) -> dict[str, Any]:
@@ -161,14 +154,11 @@ register_preset(Preset("fivebar-task", _finish, _figures, CHANNELS))
 
 
 @register
-class FiveBarTask(ExperimentScenario):
+class FiveBarTask(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "fivebar-task"
     summary = "five-bar closed chain (x-y master): the handle tracks a circle, loop closure held"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def execute(self, p: Any, progress: Any = None) -> RunResult:
         """The file's run; the actuation and the circle's centre (computed from the home
@@ -178,9 +168,6 @@ class FiveBarTask(ExperimentScenario):
             if key in res.trajectory.meta:
                 res.extra[key] = res.trajectory.meta[key]
         return res
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:

@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict
 from ..analysis.figures import decimate, pyplot, save, shade
 from ..errors import ConfigError
 from ..experiment.build import preset_options
-from ..experiment.files import ExperimentScenario, packaged_file, params_model, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
 from ..sim.trajectory import Trajectory
 from .base import MetricSpec, RunResult
@@ -57,14 +57,7 @@ BOUNDS = {
 }
 
 
-def _load() -> dict[str, Any]:
-    path = packaged_file(FILE)
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw(FILE)
 #: the parameter model of the scenario (the ``[parameters]`` table of its file)
 MultilateralParams = params_model(_RAW["parameters"], f"{FILE}.toml")
 
@@ -206,17 +199,11 @@ register_preset(Preset(FILE, finish_multi, _figures, CHANNELS))
 
 
 @register
-class Multilateral(ExperimentScenario):
+class Multilateral(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "multilateral"
     summary = "multilateral control: two masters sharing a slave, one master driving two slaves"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:

@@ -49,7 +49,7 @@ from ..analysis.figures import decimate, pyplot, save, shade
 from ..errors import ConfigError, RankLossWarning
 from ..experiment.build import build_experiment, preset_options
 from ..experiment.build import world as build_world
-from ..experiment.files import ExperimentScenario, packaged_file, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw
 from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
 from ..sim.trajectory import Trajectory
@@ -63,14 +63,7 @@ FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")
 
 
-def _load() -> dict[str, Any]:
-    path = packaged_file(FILE)
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw(FILE)
 
 
 def build(p: Any) -> dict[str, Any]:
@@ -226,14 +219,11 @@ register_preset(Preset("panda-contact", _finish, _figures, CHANNELS))
 
 
 @register
-class PandaContact(ExperimentScenario):
+class PandaContact(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "panda-contact"
     summary = "Panda: approach a table, track a normal force while sliding along a line"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def execute(self, p: Any, progress: Any = None) -> RunResult:
         """The file's run; every rank-loss warning is recorded (``extra["warnings"]``) and
@@ -249,9 +239,6 @@ class PandaContact(ExperimentScenario):
         if isinstance(anim, dict) and "table_point" in meta:  # the table as simulated
             anim["table_point"] = meta["table_point"]
         return res
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:

@@ -47,7 +47,7 @@ from ..analysis.figures import decimate, pyplot, save, shade
 from ..errors import RankLossWarning
 from ..experiment import schema as sch
 from ..experiment.build import build_experiment, preset_options, run_experiment
-from ..experiment.files import ExperimentScenario, packaged_file, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw
 from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
 from ..sim.trajectory import Trajectory
@@ -107,14 +107,7 @@ def reemit(records: list[Any]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------
-def _load() -> dict[str, Any]:
-    path = packaged_file(FILE)
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw(FILE)
 
 
 def without_observer(exp: sch.Experiment) -> sch.Experiment:
@@ -322,14 +315,11 @@ register_preset(Preset("panda-plane", _finish, _figures, CHANNELS))
 
 
 @register
-class PandaPlane(ExperimentScenario):
+class PandaPlane(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "panda-plane"
     summary = "Panda: virtual tilted plane above a hand path and a posture; push, DOB on/off"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where=f"{FILE}.toml", base_dir=packaged_file(FILE).parent)
 
     def execute(self, p: Any, progress: Any = None) -> RunResult:
         """The file's run (the preset adds the run without the observer, kept as the table
@@ -349,9 +339,6 @@ class PandaPlane(ExperimentScenario):
         res.extra["warnings"] = reemit(rec)
         res.tables.update(side.get("tables", {}))
         return res
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:

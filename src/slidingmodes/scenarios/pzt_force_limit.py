@@ -24,7 +24,7 @@ import numpy as np
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save, shade
 from ..experiment.build import build_experiment, reference
-from ..experiment.files import ExperimentScenario, packaged_file, params_model, read_toml
+from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
 from ..manifolds.base import ChannelSpec
 from ..sim.trajectory import Trajectory
@@ -34,14 +34,7 @@ from .registry import register
 TWO_PI = 2.0 * math.pi
 
 
-def _load() -> dict[str, Any]:
-    path = packaged_file("pzt-force-limit")
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
-    return raw
-
-
-_RAW = _load()
+_RAW = packaged_raw("pzt-force-limit")
 #: the parameter model of the scenario (from the ``[parameters]`` table of its file)
 PztParams = params_model(_RAW["parameters"], "pzt-force-limit.toml")
 
@@ -158,18 +151,11 @@ register_preset(Preset("pzt-force-limit", _finish, _figures, CHANNELS))
 
 
 @register
-class PztForceLimit(ExperimentScenario):
+class PztForceLimit(PackagedScenario):
     """The built-in: the experiment file shipped in the package."""
 
     name = "pzt-force-limit"
     summary = "PZT stack: position tracking with a force limit on a load cell (paper Fig. 1)"
-
-    def __init__(self) -> None:
-        super().__init__(dict(_RAW), where="pzt-force-limit.toml",
-                         base_dir=packaged_file("pzt-force-limit").parent)
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        return self.draw(result, outdir)
 
     @staticmethod
     def draw(result: RunResult, outdir: Path) -> list[Path]:
