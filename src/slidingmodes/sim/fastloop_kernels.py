@@ -23,7 +23,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .integrators import compiled_rhs
+from .integrators import rk4_steps
 
 # ---- ci: integer configuration ---------------------------------------------------------
 CI_MANIFOLD = 0  # MAN_TRACKING or MAN_FORCE_LIMIT
@@ -485,34 +485,6 @@ def control_step(t, meas, ci, cp, ref_kind, ref_par, fr_kind, fr_par, st, row, l
 
 
 @nb.njit(cache=True)
-def _rk4(kind, y, t, u, h, n, p, work, Y, row0, do_record):
-    """n RK4 steps in place, the arithmetic of integrators.rk4_compiled; records Y[row0 + i]."""
-    m = y.size
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    tmp = work[4]
-    for i in range(n):
-        compiled_rhs(kind, t, y, u, p, k1)
-        for j in range(m):
-            tmp[j] = y[j] + 0.5 * h * k1[j]
-        compiled_rhs(kind, t + 0.5 * h, tmp, u, p, k2)
-        for j in range(m):
-            tmp[j] = y[j] + 0.5 * h * k2[j]
-        compiled_rhs(kind, t + 0.5 * h, tmp, u, p, k3)
-        for j in range(m):
-            tmp[j] = y[j] + h * k3[j]
-        compiled_rhs(kind, t + h, tmp, u, p, k4)
-        for j in range(m):
-            y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        t = t + h
-        if do_record:
-            for j in range(m):
-                Y[row0 + i, j] = y[j]
-
-
-@nb.njit(cache=True)
 def loop_init(ci, cp, sens_sig, sens_par, faults, noise, noise_off, y, st, ss, meas, T, Y):
     """Sample every sensor at t = 0, read, and reset the controller (SlidingModeController.reset)."""
     for i in range(ci[CI_NSENS]):
@@ -570,11 +542,11 @@ def loop_run(
         for j in range(n_ticks):
             if fine:
                 r0 = 1 + k * per_ctrl + j * n_sub
-                _rk4(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, r0, True)
+                rk4_steps(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, r0, True)
                 for i in range(n_sub):
                     T[r0 + i] = tj + h * float(i + 1)
             else:
-                _rk4(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, 0, False)
+                rk4_steps(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, 0, False)
             tj = t + (j + 1) * n_sub * h
             for i in range(n_sens):
                 if due[j, i] != 0:

@@ -64,15 +64,15 @@ def compiled_rhs(kind, t, y, u, p, dy):
 
 
 @nb.njit(cache=True)
-def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):
-    """Compiled twin of :func:`rk4_reference` for the rhs with identifier ``kind``."""
+def rk4_steps(kind, y, t, u, h, n, p, work, record, row0, do_record):
+    """n RK4 steps of the rhs ``kind`` in place on ``y``; ``work`` is (5, size) scratch;
+    with ``do_record`` the state after step i goes to ``record[row0 + i]``."""
     m = y.size
-    y = y.copy()
-    k1 = np.empty(m)
-    k2 = np.empty(m)
-    k3 = np.empty(m)
-    k4 = np.empty(m)
-    tmp = np.empty(m)
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    tmp = work[4]
     for i in range(n):
         compiled_rhs(kind, t, y, u, p, k1)
         for j in range(m):
@@ -89,5 +89,13 @@ def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):
         t = t + h
         if do_record:
             for j in range(m):
-                record[i, j] = y[j]
+                record[row0 + i, j] = y[j]
+
+
+@nb.njit(cache=True)
+def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):
+    """Compiled twin of :func:`rk4_reference` for the rhs with identifier ``kind``."""
+    y = y.copy()
+    work = np.empty((5, y.size))
+    rk4_steps(kind, y, t, u, h, n, p, work, record, 0, do_record)
     return y
