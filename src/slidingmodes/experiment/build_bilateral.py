@@ -135,8 +135,8 @@ def _model(plant: CompoundPlant, scales: dict[str, float]) -> tuple[Any, Any, An
 
         masses = [d.mass * scales[d.name] for d in plant.devices]
         return ConstantInertiaModel(np.diag(np.asarray(masses, dtype=float))), None, None
+    from ..plants.compound import HandleTask, TeleoperatorModel
     from ..plants.five_bar import ConstrainedRigidBodyModel
-    from ..scenarios.bilateral_xy import HandleTask, TeleoperatorModel
 
     mm = fb.plant.nominal_model(mass_scale=scales[fb.name])
     if not isinstance(mm, ConstrainedRigidBodyModel):  # pragma: no cover - by construction
@@ -157,8 +157,8 @@ def _actuation(spec: Any, plant: CompoundPlant, mdl: Any, master_model: Any, too
         raise ConfigError("controller.actuation: a five-bar master takes 'constrained' (its base "
                           "torques tau_a = J_r^T F; the stages' forces directly)")
     from ..control.constrained_actuation import ConstrainedActuation
+    from ..plants.compound import TeleoperatorActuation
     from ..plants.five_bar import ACTUATED
-    from ..scenarios.bilateral_xy import TeleoperatorActuation
 
     q0, _, _ = fb.plant.initial_state()
     return TeleoperatorActuation(ConstrainedActuation(master_model, ACTUATED, q_ref=q0),

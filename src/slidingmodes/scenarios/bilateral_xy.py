@@ -43,16 +43,17 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from ..analysis.figures import decimate, pyplot, save, shade
-from ..control.actuation import Actuation
-from ..control.constrained_actuation import ConstrainedActuation
-from ..control.model import ControlModel, ModelState
-from ..control.saturation import ClipSaturation, Saturation
-from ..errors import ConfigError, ParameterError
+from ..errors import ConfigError
 from ..experiment.build import build_experiment, preset_options
 from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec, Context, Manifold
-from ..manifolds.tracking import TaskEval, TaskMap
+from ..manifolds.base import ChannelSpec, Manifold
+from ..plants.compound import (  # noqa: F401 - re-exported: the builder and tests use them here
+    HandleTask,
+    TeleoperatorActuation,
+    TeleoperatorModel,
+    handle_inertia_range,
+)
 from ..sim.trajectory import Trajectory
 from .base import MetricSpec, RunResult
 from .bilateral_common import (
@@ -71,104 +72,6 @@ FILE = "bilateral-xy"
 _RAW = packaged_raw(FILE)
 #: the parameter model of the scenario (the ``[parameters]`` table of its file)
 BilateralXYParams = params_model(_RAW["parameters"], f"{FILE}.toml")
-
-
-def handle_inertia_range(mass_scale: float = 1.0, radius: float = 0.0,
-                         n: int = 16) -> tuple[float, float]:
-    """Smallest and largest eigenvalue [kg] of the nominal handle inertia
-    Lambda = (J_P N_phi M^-1 J_P^T)^-1 over the operator's circle of ``radius`` [m] from home
-    (n points; radius 0: at home). The handle of the five-bar is heavier across the circle than
-    at home (0.29 -> 0.35 kg for the 4 mm circle)."""
-    from ..plants.five_bar import FiveBarPlant, inverse_kinematics
-
-    plant = FiveBarPlant()
-    model = plant.nominal_model(mass_scale=mass_scale)
-    q0, v0, _ = plant.initial_state()
-    home = plant.handle_position(q0[[0, 2]])
-    lo, hi = math.inf, 0.0
-    for th in np.linspace(0.0, 2.0 * math.pi, n, endpoint=False):
-        P = home + radius * np.array([math.sin(th), 1.0 - math.cos(th)])
-        q = plant.closed_configuration(inverse_kinematics(P))
-        ms = model.evaluate(q, v0)
-        J = model.frame_jacobian(ms, model.frame_id("handle"))[:2]
-        lam = np.linalg.eigvalsh(np.linalg.inv(J @ ms.P @ J.T))
-        lo, hi = min(lo, float(lam[0])), max(hi, float(lam[-1]))
-    return lo, hi
-
-
-class TeleoperatorModel(ControlModel):
-    """The controller's model of the compound plant: the five-bar's constrained model
-    (P = N_phi M^-1, a0 = -J~_phi J_phi' v, eq. (16)) and the stages' masses side by side.
-
-    The returned state shares the five-bar state's Pinocchio ``data`` and ``cache`` (its frame
-    queries stay valid); q = [q_fivebar (4), x_s, y_s].
-    """
-
-    def __init__(self, master: Any, slave_masses: FloatArray) -> None:
-        self.master = master
-        self.ms_ = np.asarray(slave_masses, dtype=float)
-        self.nm = master.nv
-        self.nq = self.nv = self.nm + self.ms_.size
-
-    def evaluate(self, q: FloatArray, v: FloatArray) -> ModelState:
-        nm = self.nm
-        st = self.master.evaluate(q[:nm], v[:nm])
-        n = self.nv
-        M = np.zeros((n, n))
-        P = np.zeros((n, n))
-        M[:nm, :nm] = st.M
-        P[:nm, :nm] = st.P
-        idx = np.arange(nm, n)
-        M[idx, idx] = self.ms_
-        P[idx, idx] = 1.0 / self.ms_
-        z = np.zeros(n - nm)
-        return ModelState(M, P, np.concatenate([st.n, z]), np.concatenate([st.a0, z]), q, v,
-                          data=st.data, cache=st.cache)
-
-
-class HandleTask(TaskMap):
-    """The handle point P(q) (world x, y) [m] of the five-bar inside the compound plant: the
-    five-bar's frame task with its Jacobian padded to the compound nv (zeros on the stages)."""
-
-    unit = "m"
-
-    def __init__(self, master_model: Any, nv: int) -> None:
-        from ..plants.five_bar import PlanarFramePosition
-
-        self.inner = PlanarFramePosition(master_model, "handle")
-        self.nm = master_model.nv
-        self.nv = nv
-        self.dim = 2
-
-    def compute(self, ctx: Context) -> TaskEval:
-        te = self.inner.at(ctx.model)
-        J = np.zeros((2, self.nv))
-        J[:, : self.nm] = te.J
-        return TaskEval(te.x, J, te.Jdot_v)
-
-
-class TeleoperatorActuation(Actuation):
-    """tau (6,) -> u = [tau_a (2) of the five-bar (passive-joint actuation, tau_a = J_r^T F),
-    f_s_x, f_s_y] with a per-command bound: a symmetric clip to ``bounds`` (4,) [N m, N m, N, N]
-    or the given ``saturation``."""
-
-    def __init__(self, master: ConstrainedActuation, bounds: FloatArray | None = None, *,
-                 saturation: Saturation | None = None) -> None:
-        self.master = master
-        self.nm = master.model.nv
-        if saturation is None:
-            if bounds is None:
-                raise ParameterError("bounds", None, "the command bounds (4,) or a saturation")
-            b = np.asarray(bounds, dtype=float)
-            saturation = ClipSaturation(-b, b)
-        self.saturation = saturation
-
-    def command(self, tau: FloatArray, state: object = None) -> FloatArray:
-        return np.concatenate([self.master.command(tau[: self.nm]), tau[self.nm :]])
-
-    def applied_force(self, u: FloatArray, state: object = None) -> FloatArray:
-        na = self.master.n_a
-        return np.concatenate([self.master.applied_force(u[:na]), u[na:]])
 
 
 def xy_manifolds(p: Any, task: HandleTask, home: FloatArray) -> list[Manifold]:
