@@ -2,7 +2,7 @@
 
 Not collected by default. Run with::
 
-    .venv/bin/pytest tests/bench_loops.py --benchmark-enable --benchmark-columns=median,min,rounds
+    .venv/bin/pytest tests/bench_loops.py --benchmark-columns=median,min,rounds
 
 Each benchmark stores ``us_per_step`` (median wall time of one run / control steps) in its
 ``extra_info``; the ratio of the two is the speed-up of ``engine="compiled"``.

@@ -2,7 +2,7 @@
 
 Not collected by default. Run with::
 
-    .venv/bin/pytest tests/bench_sweep.py --benchmark-enable --benchmark-columns=min,rounds -s
+    .venv/bin/pytest tests/bench_sweep.py --benchmark-columns=min,rounds -s
 
 Each benchmark is one whole sweep as ``slidingmodes sweep`` runs it (cluster start, the 12 runs
 F_r in {8, 11.5, 15, 22.5} N x 3 seeds at the scenario's full duration, the table and the metric
