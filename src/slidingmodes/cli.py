@@ -343,11 +343,14 @@ class _SweepProgress:
 @click.option("--figures", is_flag=True, help="Draw each run's figures (off: faster).")
 @click.option("--trajectories", is_flag=True, help="Keep each run's trajectory.parquet.")
 @click.option("--retry-failed", is_flag=True, help="Run again the runs recorded as failed.")
+@click.option("--extend", is_flag=True,
+              help="Add new --grid values or more --seeds to the sweep stored in --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: int | None,
               workers: int | None, scheduler: str | None, out: Path, figures: bool,
-              trajectories: bool, retry_failed: bool, as_json: bool, quiet: bool) -> None:
+              trajectories: bool, retry_failed: bool, extend: bool, as_json: bool,
+              quiet: bool) -> None:
     """Run scenario NAME (or a scenario FILE) for every combination of the --grid values.
 
     Exit status 2 when the sweep is invalid (nothing has run), 1 when a run failed (the others
@@ -375,7 +378,7 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
         with _SweepProgress(f"sweep {sc.name}", len(plan.runs), enabled=not quiet) as prog:
             summary = run_sweep(plan, out, workers=2 if workers is None else workers,
                                 scheduler=scheduler, figures=figures, trajectories=trajectories,
-                                retry_failed=retry_failed, progress=prog)
+                                retry_failed=retry_failed, extend=extend, progress=prog)
     except KeyboardInterrupt:
         raise _SweepInterrupted(f"sweep interrupted; the finished runs are kept in {out}/runs: "
                                 "run the same command again to do the rest") from None

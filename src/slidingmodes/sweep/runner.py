@@ -23,7 +23,7 @@ from typing import Any
 from ..errors import ParameterError, SlidingModesError
 from ..scenarios.base import Scenario
 from . import store
-from .plan import PlannedRun, SweepPlan
+from .plan import PlannedRun, SweepPlan, build_plan
 
 CONNECT_TIMEOUT = 5.0  # [s] to reach an existing scheduler (the error comes well within 10 s)
 
@@ -40,6 +40,37 @@ ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted ov
 
 class SchedulerError(SlidingModesError, ConnectionError):
     """The Dask scheduler named by ``--scheduler`` cannot be reached or used."""
+
+
+#: prefix of the temporary folder in which a worker writes a run (``<prefix><pid>-<random>``)
+TEMP_PREFIX = "slidingmodes-run-"
+
+
+def _pid_alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temp_folders(base: str | Path | None = None) -> int:
+    """Remove the temporary run folders of worker processes that no longer exist (a worker
+    killed while writing a run cannot remove its own); returns how many were removed."""
+    import shutil
+    import tempfile
+
+    removed = 0
+    for d in Path(base or tempfile.gettempdir()).glob(f"{TEMP_PREFIX}*-*"):
+        pid_text = d.name[len(TEMP_PREFIX):].split("-", 1)[0]
+        if d.is_dir() and pid_text.isdigit() and not _pid_alive(int(pid_text)):
+            shutil.rmtree(d, ignore_errors=True)
+            removed += 1
+    return removed
 
 
 def _now() -> str:
@@ -63,13 +94,14 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     from ..runs import write_run
 
     started, t0 = _now(), time.perf_counter()
+    remove_stale_temp_folders()
     files: dict[str, bytes] = {}
     status, error, tb = "ok", "", ""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             result = scenario.run(overrides)
-            with tempfile.TemporaryDirectory(prefix="slidingmodes-run-") as tmp:
+            with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
                 write_run(scenario, result, Path(tmp), figures=figures, trajectory=trajectory,
                           report=True)
                 files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
@@ -217,6 +249,7 @@ def run_sweep(
     figures: bool = False,
     trajectories: bool = False,
     retry_failed: bool = False,
+    extend: bool = False,
     metric_figures: bool = True,
     processes: bool = True,
     progress: ProgressFn | None = None,
@@ -231,27 +264,60 @@ def run_sweep(
         client: an existing ``distributed.Client`` to use as it is (benchmarks, tests).
         figures: draw each run's figures. trajectories: keep each run's trajectory.parquet.
         retry_failed: run again the runs recorded as failed (by default they count as done).
+        extend: add this plan's new grid values and seeds to the plan stored in ``out``
+            (:func:`.store.merged_grid`); without it another plan is refused.
         metric_figures: draw one figure per metric when the table is written.
         processes: local cluster of processes (True) or of threads in this process (tests).
         progress: called with (done, failed, left) at the start and after each run.
 
     Returns the :class:`SweepSummary`; the table is ``out/results.parquet``.
     """
-    from .results import write_results
 
     out = Path(out)
     t0 = time.perf_counter()
-    store.check(out, plan)  # before connecting: a wrong folder fails fast
+    if extend:
+        grid, seeds = store.merged_grid(out, plan.grid, plan.fixed, plan.seeds)
+        plan = build_plan(plan.scenario, grid, fixed=plan.fixed, seeds=seeds,
+                          scenario_ref=plan.scenario_ref)
+    store.check(out, plan, extended=extend)  # before connecting: a wrong folder fails fast
+    todo, _, _ = _pending(plan, out, retry_failed)
+    ctx: Any = contextlib.nullcontext(client)
+    if todo and client is None:
+        ctx = connect(workers=workers, scheduler=scheduler, processes=processes)
+    with ctx as cl:  # a scheduler that cannot be reached fails here, nothing written yet
+        with store.locked(out):
+            store.check(out, plan, extended=extend)  # again under the lock
+            summary = _run_locked(cl, plan, out, figures, trajectories, retry_failed, extend,
+                                  metric_figures, progress)
+        if client is None and scheduler is None:  # a local cluster: its workers are gone
+            remove_stale_temp_folders()
+    summary.wall_time = time.perf_counter() - t0
+    return summary
+
+
+def _pending(plan: SweepPlan, out: Path,
+             retry_failed: bool) -> tuple[list[PlannedRun], int, int]:
+    """The runs still to do, the runs done before (skipped) and how many of those failed."""
     todo: list[PlannedRun] = []
-    summary = SweepSummary(total=len(plan.runs))
-    prior_failed = 0
+    skipped = prior_failed = 0
     for r in plan.runs:
         m = store.read_marker(store.run_dir(out, r.run_id))
         if m is None or (retry_failed and m["status"] == "failed"):
             todo.append(r)
         else:
-            summary.skipped += 1
+            skipped += 1
             prior_failed += m["status"] == "failed"
+    return todo, skipped, prior_failed
+
+
+def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajectories: bool,
+                retry_failed: bool, extend: bool, metric_figures: bool,
+                progress: ProgressFn | None) -> SweepSummary:
+    """Run the pending runs of ``plan`` (the folder's lock held) and write the table."""
+    from .results import write_results
+
+    todo, skipped, prior_failed = _pending(plan, out, retry_failed)  # under the lock
+    summary = SweepSummary(total=len(plan.runs), skipped=skipped)
 
     def report() -> None:
         if progress is not None:
@@ -259,19 +325,14 @@ def run_sweep(
             progress(ok_total, prior_failed + summary.failed, len(todo) - summary.done
                      - summary.failed)
 
-    ctx: Any = contextlib.nullcontext(client)
-    if todo and client is None:
-        ctx = connect(workers=workers, scheduler=scheduler, processes=processes)
-    with ctx as cl:  # a scheduler that cannot be reached fails here, nothing written yet
-        store.prepare(out, plan)
-        report()
-        try:
-            if todo:
-                _execute(cl, plan, todo, out, figures, trajectories, summary, report)
-        finally:
-            summary.failed_total = prior_failed + summary.failed
-            summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
-            summary.wall_time = time.perf_counter() - t0
+    store.prepare(out, plan, extended=extend)
+    report()
+    try:
+        if todo and client is not None:  # (None: nothing was pending before the lock)
+            _execute(client, plan, todo, out, figures, trajectories, summary, report)
+    finally:
+        summary.failed_total = prior_failed + summary.failed
+        summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
     return summary
 
 
