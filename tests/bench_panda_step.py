@@ -33,7 +33,7 @@ import pytest
 
 pin = pytest.importorskip("pinocchio")
 
-from slidingmodes.control.controller import Measurement  # noqa: E402
+from slidingmodes.core.types import Measurement  # noqa: E402
 from slidingmodes.scenarios import registry  # noqa: E402
 from slidingmodes.scenarios.panda_plane import build  # noqa: E402
 

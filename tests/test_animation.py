@@ -14,9 +14,9 @@ from slidingmodes.analysis.animation import (
     render_frames,
     write_animation,
 )
+from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.environment.frame_contact import Table
 from slidingmodes.errors import ParameterError, UnknownNameError
-from slidingmodes.sim.trajectory import Trajectory
 
 HOME = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
 TABLE = Table(point=[0.45, 0.0, 0.3], stiffness=1e4)

@@ -13,12 +13,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from slidingmodes.control.model import ModelState
+from slidingmodes.core.model import Context, ModelState
 from slidingmodes.errors import ConfigError, ParameterError
 from slidingmodes.experiment.build import build_experiment, run_experiment
 from slidingmodes.experiment.files import dump_toml, load_scenario
 from slidingmodes.experiment.schema import Experiment
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.bilateral import DesignRuleWarning, bilateral_pair
 from slidingmodes.manifolds.multilateral import Topology, modal_matrix
 from slidingmodes.scenarios import registry

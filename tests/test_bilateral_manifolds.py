@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import ExactModel
 from slidingmodes.control.hierarchy import solve_hierarchy
-from slidingmodes.control.model import ConstantInertiaModel, ModelState
 from slidingmodes.control.reaching import Linear
+from slidingmodes.core.model import Context, ModelState
+from slidingmodes.core.types import Measurement
 from slidingmodes.environment.operator import HarmonicPath, Operator
 from slidingmodes.errors import ModelError, ParameterError
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.bilateral import (
     DesignRuleWarning,
     ForceCoupling,
@@ -29,6 +29,7 @@ from slidingmodes.manifolds.bilateral import (
     modal_matrix,
     sampled_loop_radius,
 )
+from slidingmodes.plants.models import ConstantInertiaModel
 from slidingmodes.scenarios.bilateral_common import make_controller
 from slidingmodes.sim.bilateral_world import AxisDevice, CoupledAxesWorld
 from slidingmodes.sim.link import Site, simulate_sites

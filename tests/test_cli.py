@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from slidingmodes.cli import main, parse_value
+from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.scenarios import registry
-from slidingmodes.sim.trajectory import Trajectory
 
 
 def call(capsys, *argv: str) -> tuple[int, str, str]:

@@ -13,10 +13,10 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import DisturbanceObserver, ExactModel, TaskDisturbanceObserver
-from slidingmodes.control.model import ConstantInertiaModel
 from slidingmodes.control.reaching import FiniteTime, Linear
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
+from slidingmodes.plants.models import ConstantInertiaModel
 from slidingmodes.references import Sinusoid
 from slidingmodes.sim.simulate import simulate_continuous
 from slidingmodes.sim.world import OneDofWorld

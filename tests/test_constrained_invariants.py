@@ -18,10 +18,11 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.control.constrained_actuation import ConstrainedActuation
-from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import ExactModel
 from slidingmodes.control.reaching import Linear
-from slidingmodes.manifolds.base import Context
+from slidingmodes.core.model import Context
+from slidingmodes.core.types import Measurement
 from slidingmodes.manifolds.tracking import TrackingManifold
 from slidingmodes.plants.five_bar import (
     ACTUATED,

@@ -135,7 +135,7 @@ def test_initial_plane_point_rotation_and_table_offset() -> None:
     assert_allclose(parts["table"].point, p0 + np.array([0.0, 0.0, -0.03]), rtol=0, atol=0)
     assert parts["world"].table is parts["table"]
     # at home the plane error and the orientation error are zero; elsewhere they are not
-    from slidingmodes.manifolds.base import Context
+    from slidingmodes.core.model import Context
 
     plane, ori = (m.task for m in parts["levels"][0].manifolds)
     for q, zero in ((pl.q0, True), (pl.q0 + 0.05, False)):

@@ -21,7 +21,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.control.actuation import DirectActuation, GainActuation
-from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import (
     DisturbanceObserver,
     EquivalentControlEstimate,
@@ -29,9 +29,9 @@ from slidingmodes.control.estimators import (
     NoEstimate,
     TaskDisturbanceObserver,
 )
-from slidingmodes.control.model import ConstantInertiaModel
 from slidingmodes.control.reaching import BoundaryLayerRelay, FiniteTime, Linear, Relay
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, symmetric_clip
+from slidingmodes.core.types import Measurement
 from slidingmodes.errors import FaultWarning, ModelError, ParameterError, RankLossWarning
 from slidingmodes.manifolds.frame import FrameOrientation, FramePose, FramePosition
 from slidingmodes.manifolds.interaction import CompliantForceTracking, ContactSwitch
@@ -43,6 +43,7 @@ from slidingmodes.manifolds.virtual_constraint import (
     PointOnPlane,
     virtual_constraint,
 )
+from slidingmodes.plants.models import ConstantInertiaModel
 from slidingmodes.plants.rigid_body import RigidBodyPlant
 from slidingmodes.references import Circle, Constant, Ramp, Sinusoid, SumReference, Waypoints
 

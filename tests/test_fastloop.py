@@ -24,7 +24,6 @@ from slidingmodes.control.estimators import (
     NoEstimate,
     TaskDisturbanceObserver,
 )
-from slidingmodes.control.model import ConstantInertiaModel, LinearForce
 from slidingmodes.control.reaching import (
     BoundaryLayerRelay,
     FiniteTime,
@@ -37,6 +36,7 @@ from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.errors import FaultWarning, ParameterError
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
+from slidingmodes.plants.models import ConstantInertiaModel, LinearForce
 from slidingmodes.references import Constant, Ramp, Sinusoid, SumReference
 from slidingmodes.scenarios.pzt_force_limit import PztParams, build
 from slidingmodes.sim.fastloop import compile_loop, unsupported_reason

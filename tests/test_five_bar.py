@@ -12,8 +12,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.control.constrained_actuation import ConstrainedActuation
-from slidingmodes.control.model import ModelState
 from slidingmodes.control.saturation import symmetric_clip
+from slidingmodes.core.model import ModelState
 from slidingmodes.errors import ModelError, ParameterError, UnknownNameError
 from slidingmodes.plants.five_bar import (
     ACTUATED,
@@ -302,9 +302,10 @@ def test_loop_closure_singularity_is_a_defined_fault():
     """Both chains folded onto the x axis (tips at the origin): J_phi loses rank. The model's
     P is NaN, so the discrete controller holds its command (fault = 2, FaultWarning); the
     world refuses to integrate with a ModelError naming the state."""
-    from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+    from slidingmodes.control.controller import Level, SlidingModeController
     from slidingmodes.control.estimators import EquivalentControlEstimate
     from slidingmodes.control.reaching import Linear
+    from slidingmodes.core.types import Measurement
     from slidingmodes.errors import FaultWarning
     from slidingmodes.manifolds.tracking import TrackingManifold
     from slidingmodes.references import Constant

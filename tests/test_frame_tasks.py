@@ -10,8 +10,8 @@ import pinocchio as pin
 import pytest
 from numpy.testing import assert_allclose
 
+from slidingmodes.core.model import Context
 from slidingmodes.errors import ModelError, ParameterError, UnknownNameError
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.frame import (
     FrameOrientation,
     FramePose,

@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import ExactModel
 from slidingmodes.control.hierarchy import solve_hierarchy
 from slidingmodes.control.reaching import Linear
+from slidingmodes.core.model import Context
+from slidingmodes.core.types import Measurement
 from slidingmodes.errors import ParameterError, RankLossWarning
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.frame import FrameOrientation, FramePose, FramePosition
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.manifolds.virtual_constraint import PointOnPlane, virtual_constraint

@@ -13,11 +13,10 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import ExactModel
-from slidingmodes.control.model import ConstantInertiaModel, ControlModel, ModelState
 from slidingmodes.control.reaching import Linear
+from slidingmodes.core.model import Context, ControlModel, ModelState
 from slidingmodes.environment.frame_contact import Table
 from slidingmodes.errors import ParameterError, RankLossWarning
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.frame import FrameOrientation, FramePosition
 from slidingmodes.manifolds.interaction import (
     CompliantForceTracking,
@@ -27,6 +26,7 @@ from slidingmodes.manifolds.interaction import (
     InteractionManifold,
 )
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
+from slidingmodes.plants.models import ConstantInertiaModel
 from slidingmodes.plants.rigid_body import RigidBodyModel, RigidBodyPlant
 from slidingmodes.references import Constant, Ramp
 from slidingmodes.sim.multibody_world import MultibodyWorld, Push, table_force

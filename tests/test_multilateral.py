@@ -8,9 +8,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.control.hierarchy import solve_hierarchy
-from slidingmodes.control.model import ModelState
+from slidingmodes.core.model import Context, ModelState
 from slidingmodes.errors import ParameterError
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.multilateral import Topology, coupled_manifolds, modal_matrix
 from slidingmodes.scenarios import registry
 from slidingmodes.scenarios.multilateral import BOUNDS

@@ -14,8 +14,8 @@ from slidingmodes.control.estimators import (
     EquivalentControlEstimate,
     LevelTerms,
 )
-from slidingmodes.control.model import ConstantInertiaModel
 from slidingmodes.errors import ParameterError
+from slidingmodes.plants.models import ConstantInertiaModel
 
 m, d, g = 2.0, 3.0, 80.0
 

@@ -11,8 +11,9 @@ import pinocchio as pin
 import pytest
 from numpy.testing import assert_allclose
 
-from slidingmodes.control.controller import Level, Measurement, SlidingModeController
+from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.reaching import Linear
+from slidingmodes.core.types import Measurement
 from slidingmodes.errors import FaultWarning, ModelError, ParameterError, UnknownNameError
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.rigid_body import (

@@ -26,9 +26,11 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.cli import main
+from slidingmodes.core.results import RunResult, ScenarioParams
+from slidingmodes.core.trajectory import Trajectory
+from slidingmodes.core.types import MetricSpec
 from slidingmodes.errors import ConfigError, ParameterError, UnknownNameError
-from slidingmodes.scenarios.base import MetricSpec, RunResult, Scenario, ScenarioParams, param
-from slidingmodes.sim.trajectory import Trajectory
+from slidingmodes.scenarios.base import Scenario, param
 from slidingmodes.sweep.plan import build_plan, parse_grid, parse_grid_values
 from slidingmodes.sweep.resolve import resolve_scenario
 from slidingmodes.sweep.results import flatten_numeric

@@ -13,8 +13,8 @@ from numpy.testing import assert_allclose
 from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import ExactModel
 from slidingmodes.control.reaching import Linear
+from slidingmodes.core.model import Context
 from slidingmodes.errors import ModelError, ParameterError
-from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.frame import FramePosition
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.manifolds.virtual_constraint import (

@@ -17,7 +17,7 @@ them all (Sabanovic, "Sliding Modes in Constrained Systems Control"). The public
 """
 
 from .control.actuation import Actuation, DirectActuation, GainActuation
-from .control.controller import ControlOutput, Level, Measurement, SlidingModeController
+from .control.controller import ControlOutput, Level, SlidingModeController
 from .control.estimators import (
     DisturbanceObserver,
     EquivalentControlEstimate,
@@ -26,7 +26,6 @@ from .control.estimators import (
     TaskDisturbanceObserver,
 )
 from .control.hierarchy import solve_hierarchy
-from .control.model import ConstantInertiaModel, ControlModel, LinearForce, ModelState
 from .control.reaching import (
     BoundaryLayerRelay,
     FiniteTime,
@@ -36,6 +35,9 @@ from .control.reaching import (
     SampledLinear,
 )
 from .control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from .core.model import Context, ControlModel, ModelState, TaskMap
+from .core.trajectory import Trajectory
+from .core.types import Measurement
 from .environment.contact import UnilateralSpring
 from .environment.frame_contact import Table
 from .errors import (
@@ -47,11 +49,12 @@ from .errors import (
     SlidingModesError,
     UnknownNameError,
 )
-from .manifolds.base import Context, Manifold, ManifoldEval
+from .manifolds.base import Manifold, ManifoldEval
 from .manifolds.force_limit import ForceLimitedTracking
-from .manifolds.tracking import JointTask, TaskMap, TrackingManifold
+from .manifolds.tracking import JointTask, TrackingManifold
 from .plants.axis import Axis1D
 from .plants.base import Plant
+from .plants.models import ConstantInertiaModel, LinearForce
 from .plants.piezo import PiezoStack
 from .plants.rigid_body import RigidBodyModel, RigidBodyPlant, load_robot, load_urdf
 from .references import Circle, Constant, Ramp, Reference, Sinusoid, Waypoints
@@ -59,7 +62,6 @@ from .scenarios.registry import get as get_scenario
 from .scenarios.registry import names as scenario_names
 from .sim.sensors import Sensor
 from .sim.simulate import Timing, simulate, simulate_continuous
-from .sim.trajectory import Trajectory
 from .sim.world import OneDofWorld, World
 
 __version__ = "0.1.0"

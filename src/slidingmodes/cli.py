@@ -227,7 +227,8 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
             no_figures: bool, quiet: bool) -> None:
     """Run scenario NAME (a built-in or a TOML file; default: pzt-force-limit) and write its run
     folder."""
-    from .runs import _jsonable, new_run_dir, write_run
+    from .core.types import jsonable
+    from .runs import new_run_dir, write_run
 
     sc = _resolve(name)
     params = sc.parameters(parse_sets(sets))  # validated before anything runs
@@ -236,7 +237,7 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
         result = sc.run(params.model_dump(), progress=prog)
     paths = write_run(sc, result, outdir, figures=not no_figures)
     if as_json:
-        click.echo(json.dumps(_jsonable(result.metrics)))
+        click.echo(json.dumps(jsonable(result.metrics)))
         return
     print_metrics(result)
     click.echo(f"wall time: {result.wall_time:.2f} s")

@@ -13,11 +13,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from .core.types import FloatArray
 from .errors import ParameterError
-
-FloatArray = NDArray[np.float64]
 
 
 class Reference(ABC):

@@ -10,24 +10,13 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 import platform
 from pathlib import Path
 from typing import Any
 
-from .scenarios.base import RunResult, Scenario
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if hasattr(x, "item") and callable(x.item):  # numpy scalars
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+from .core.results import RunResult
+from .core.types import jsonable
+from .scenarios.base import Scenario
 
 
 def versions() -> dict[str, str]:
@@ -79,22 +68,22 @@ def write_run(
     outdir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
     m = outdir / "metrics.json"
-    m.write_text(json.dumps(_jsonable(result.metrics), indent=2, sort_keys=False) + "\n")
+    m.write_text(json.dumps(jsonable(result.metrics), indent=2, sort_keys=False) + "\n")
     paths["metrics"] = m
     info = {
         "scenario": result.scenario,
         "source": getattr(scenario, "source", None),
-        "params": _jsonable(result.params.model_dump()),
+        "params": jsonable(result.params.model_dump()),
         "param_units": {r["name"]: r["unit"] for r in scenario.describe()},
         "metric_specs": {
             k: {"unit": s.unit, "description": s.description}
             for k, s in result.metric_specs.items()
         },
         "versions": versions(),
-        "seed": _jsonable(getattr(result.params, "seed", None)),
+        "seed": jsonable(getattr(result.params, "seed", None)),
         "wall_time_s": result.wall_time,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "extra": _jsonable(result.extra),
+        "extra": jsonable(result.extra),
     }
     r = outdir / "run.json"
     r.write_text(json.dumps(info, indent=2) + "\n")

@@ -29,11 +29,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.trajectory import Trajectory
+from ..core.types import FloatArray
 from ..environment.frame_contact import Table
 from ..errors import ParameterError, SlidingModesWarning, UnknownNameError
-from ..sim.trajectory import Trajectory
-
-FloatArray = NDArray[np.float64]
 
 ROBOTS = ("panda",)
 #: default camera: point looked at [m], distance [m], azimuth and elevation [deg]

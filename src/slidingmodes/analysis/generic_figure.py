@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..scenarios.base import RunResult
+from ..core.results import RunResult
 from .figures import decimate, pyplot, save
 
 

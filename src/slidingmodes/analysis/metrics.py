@@ -10,7 +10,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from ..core.types import FloatArray
+
 BoolArray = NDArray[np.bool_]
 
 

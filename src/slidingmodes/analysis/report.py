@@ -217,9 +217,9 @@ def scenario_note(folder: RunFolder, sc: Any) -> str:
 def _defaults(sc: Any) -> dict[str, Any]:
     if sc is None:
         return {}
-    from ..runs import _jsonable
+    from ..core.types import jsonable
 
-    return {row["name"]: _jsonable(row["default"]) for row in sc.describe()}
+    return {row["name"]: jsonable(row["default"]) for row in sc.describe()}
 
 
 def changed_params(folder: RunFolder, defaults: dict[str, Any]) -> list[str]:

@@ -11,12 +11,11 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.types import FloatArray
 from ..errors import ParameterError
 from .saturation import NoSaturation, Saturation
-
-FloatArray = NDArray[np.float64]
 
 
 class Actuation(ABC):

@@ -26,8 +26,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import ModelState
+from ..core.types import FloatArray
 from ..errors import ParameterError
 from ..plants.five_bar import (
     ConstrainedRigidBodyModel,
@@ -35,10 +37,7 @@ from ..plants.five_bar import (
     constraint_terms,
 )
 from .actuation import Actuation
-from .model import ModelState
-from .saturation import NoSaturation, Saturation
-
-FloatArray = NDArray[np.float64]
+from .saturation import ClipSaturation, NoSaturation, Saturation
 
 
 class ConstrainedActuation(Actuation):
@@ -133,3 +132,27 @@ class ConstrainedActuation(Actuation):
     def describe(self) -> dict[str, Any]:
         return {"actuated": list(self.actuated), "passive": list(self.passive),
                 "saturation": type(self.saturation).__name__}
+
+
+class TeleoperatorActuation(Actuation):
+    """tau (6,) -> u = [tau_a (2) of the five-bar (passive-joint actuation, tau_a = J_r^T F),
+    f_s_x, f_s_y] with a per-command bound: a symmetric clip to ``bounds`` (4,) [N m, N m, N, N]
+    or the given ``saturation``."""
+
+    def __init__(self, master: ConstrainedActuation, bounds: FloatArray | None = None, *,
+                 saturation: Saturation | None = None) -> None:
+        self.master = master
+        self.nm = master.model.nv
+        if saturation is None:
+            if bounds is None:
+                raise ParameterError("bounds", None, "the command bounds (4,) or a saturation")
+            b = np.asarray(bounds, dtype=float)
+            saturation = ClipSaturation(-b, b)
+        self.saturation = saturation
+
+    def command(self, tau: FloatArray, state: object = None) -> FloatArray:
+        return np.concatenate([self.master.command(tau[: self.nm]), tau[self.nm :]])
+
+    def applied_force(self, u: FloatArray, state: object = None) -> FloatArray:
+        na = self.master.n_a
+        return np.concatenate([self.master.applied_force(u[:na]), u[na:]])

@@ -36,25 +36,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, ControlModel, ModelState
+from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import FaultWarning, ParameterError, RankLossWarning
-from ..manifolds.base import ChannelSpec, Context, Manifold, ManifoldEval
+from ..manifolds.base import Manifold, ManifoldEval
 from .actuation import Actuation, DirectActuation
 from .estimators import Estimator, ExactModel, LevelTerms
 from .hierarchy import HierarchySolution, solve_hierarchy
-from .model import ControlModel, ModelState
 from .reaching import ReachingLaw
-
-FloatArray = NDArray[np.float64]
-
-
-@dataclass
-class Measurement:
-    """One sample as the controller receives it: time [s] and every sensor signal by name."""
-
-    t: float
-    signals: dict[str, FloatArray]
 
 
 class ControlOutput:

@@ -23,11 +23,10 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.types import FloatArray
 from ..errors import ParameterError
-
-FloatArray = NDArray[np.float64]
 
 #: parameter slots of one operator axis in a compiled kernel: [C_h, B_h, omega, c, a, b]
 OPERATOR_PARAMS = 6

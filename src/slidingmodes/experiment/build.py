@@ -34,11 +34,12 @@ from ..control.reaching import (
     SampledLinear,
 )
 from ..control.saturation import ClipSaturation, NormSaturation, NoSaturation, Saturation
+from ..core.model import TaskMap
 from ..environment.contact import UnilateralSpring
 from ..errors import ConfigError, ModelError, ParameterError
 from ..manifolds.base import Manifold
 from ..manifolds.force_limit import ForceLimitedTracking
-from ..manifolds.tracking import JointTask, TaskMap, TrackingManifold
+from ..manifolds.tracking import JointTask, TrackingManifold
 from ..references import Circle, Constant, Ramp, Reference, Sinusoid, SumReference, Waypoints
 from ..sim.sensors import Sensor
 from ..sim.simulate import Timing
@@ -169,7 +170,7 @@ class InitialState:
 
     def task_value(self, tk: TaskMap) -> np.ndarray:
         """x(q_0) of a task map, (dim,), from the controller's model."""
-        from ..manifolds.base import Context
+        from ..core.model import Context
 
         ms = self.model.evaluate(self.q0, self.v0)
         ctx = Context(0.0, self.period, self.q0, self.v0, {}, ms)

@@ -20,9 +20,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ..control.controller import Level, SlidingModeController
+from ..core.types import FloatArray
 from ..errors import ConfigError, ParameterError
 from ..manifolds.base import Manifold
 from ..sim.link import Link, Site
@@ -32,9 +32,6 @@ from . import schema as s
 from . import schema_bilateral as sb
 from .build_couplings import Coupling, CouplingContext, coupling_objective, design_checks, teleoperation
 from .build_devices import CompoundPlant, environment, world
-
-FloatArray = NDArray[np.float64]
-
 
 # ------------------------------------------------------------------------------------ building
 COUPLINGS = (sb.TeleoperationSpec, sb.PositionCouplingSpec, sb.ForceCouplingSpec,
@@ -131,7 +128,7 @@ def _model(plant: CompoundPlant, scales: dict[str, float]) -> tuple[Any, Any, An
     """(controller model, handle task or None, five-bar nominal model or None): a fresh copy."""
     fb = plant.five_bar
     if fb is None:
-        from ..control.model import ConstantInertiaModel
+        from ..plants.models import ConstantInertiaModel
 
         masses = [d.mass * scales[d.name] for d in plant.devices]
         return ConstantInertiaModel(np.diag(np.asarray(masses, dtype=float))), None, None
@@ -156,8 +153,7 @@ def _actuation(spec: Any, plant: CompoundPlant, mdl: Any, master_model: Any, too
     if not isinstance(spec, s.ConstrainedActuationSpec):
         raise ConfigError("controller.actuation: a five-bar master takes 'constrained' (its base "
                           "torques tau_a = J_r^T F; the stages' forces directly)")
-    from ..control.constrained_actuation import ConstrainedActuation
-    from ..plants.compound import TeleoperatorActuation
+    from ..control.constrained_actuation import ConstrainedActuation, TeleoperatorActuation
     from ..plants.five_bar import ACTUATED
 
     q0, _, _ = fb.plant.initial_state()

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
+from ..core.trajectory import Trajectory
 from ..errors import ConfigError, ModelError, ParameterError
 from ..references import Circle, Reference
-from ..sim.trajectory import Trajectory
 from . import schema as s
 
 #: smallest singular value [m/rad] of the five-bar's J_r allowed along a handle reference

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import FloatArray
 from ..environment.contact import UnilateralSpring
 from ..environment.operator import HarmonicPath, Operator
 from ..errors import ConfigError, ModelError, ParameterError
@@ -30,8 +30,6 @@ from ..manifolds.multilateral import modal_matrix as multi_modal_matrix
 from . import schema as s
 from . import schema_bilateral as sb
 from .build_devices import BuiltDevice, CompoundPlant, unknown_device
-
-FloatArray = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------------------- coordinates

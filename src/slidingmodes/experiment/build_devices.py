@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import FloatArray
 from ..environment.contact import UnilateralSpring
 from ..environment.operator import HarmonicPath, Operator
 from ..errors import ConfigError, UnknownNameError, nearest_first
@@ -20,8 +20,6 @@ from ..manifolds.bilateral import DesignRuleWarning
 from ..sim.bilateral_world import AxisDevice, CoupledAxesWorld, GearedStage
 from . import schema as s
 from . import schema_bilateral as sb
-
-FloatArray = NDArray[np.float64]
 
 #: the five-bar's joint velocities in q (base 1, elbow 1, base 2, elbow 2), actuated 0 and 2
 FIVE_BAR_NQ = 4

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core.trajectory import Trajectory
 from ..errors import ConfigError
 from ..sim.simulate import ProgressFn, simulate
-from ..sim.trajectory import Trajectory
 from . import schema as s
 
 

@@ -28,8 +28,9 @@ from typing import Any, Literal, Union
 import numpy as np
 from pydantic import BaseModel, Field, ValidationError, create_model
 
+from ..core.results import RunResult, ScenarioParams
 from ..errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
-from ..scenarios.base import RunResult, Scenario, ScenarioParams
+from ..scenarios.base import Scenario
 from .expressions import substitute
 from .schema import Experiment
 
@@ -247,7 +248,7 @@ class ExperimentScenario(Scenario):
         else:
             metrics, specs = {}, {}
         if exp.metrics:
-            from ..scenarios.base import MetricSpec
+            from ..core.types import MetricSpec
 
             metrics.update(generic_metrics(traj, exp.metrics))
             specs.update({d.name: MetricSpec(d.unit, d.description or f"{d.kind} of "
@@ -441,9 +442,9 @@ def dump_toml(data: dict[str, Any], comments: dict[str, str] | None = None) -> s
 
 def study_file(scenario: Scenario) -> str:
     """A ``kind = "study"`` file with every parameter of the built-in and its unit."""
-    from ..runs import _jsonable
+    from ..core.types import jsonable
 
-    values = _jsonable(scenario.parameters({}).model_dump())
+    values = jsonable(scenario.parameters({}).model_dump())
     rows = {r["name"]: r for r in scenario.describe()}
     head = [
         f"# slidingmodes scenario file: the built-in study '{scenario.name}'.",

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import MetricSpec
 from ..errors import UnknownNameError
-from ..scenarios.base import MetricSpec, RunResult
-from ..sim.trajectory import Trajectory
 
 Finish = Callable[[Trajectory, Any, dict[str, Any], dict[str, Any]],
                   tuple[Trajectory, dict[str, Any], dict[str, MetricSpec]]]

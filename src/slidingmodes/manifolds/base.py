@@ -16,45 +16,13 @@ run (a force/position mode, the previous error for a difference) lives in the ob
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ..control.model import ModelState
-
-FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class ChannelSpec:
-    """Documentation of a trajectory channel: unit and meaning."""
-
-    unit: str
-    description: str
-
-
-@dataclass
-class Context:
-    """What the controller knows at one sample.
-
-    Attributes:
-        t: sample time [s].
-        dt: control period [s], or None in continuous time.
-        q: measured generalized positions, shape (nq,).
-        v: velocity estimate, shape (nv,).
-        signals: every measured signal by name (forces [N], ...), each an array.
-        model: the controller's model evaluated at (q, v).
-    """
-
-    t: float
-    dt: float | None
-    q: FloatArray
-    v: FloatArray
-    signals: Mapping[str, FloatArray]
-    model: ModelState
+from ..core.model import Context
+from ..core.types import ChannelSpec, FloatArray
 
 
 @dataclass

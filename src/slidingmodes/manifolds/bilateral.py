@@ -52,13 +52,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, TaskMap
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError, SlidingModesWarning
-from .base import ChannelSpec, Context, Manifold, ManifoldEval
-from .tracking import TaskMap
-
-FloatArray = NDArray[np.float64]
+from .base import Manifold, ManifoldEval
 
 MANIFOLD_KINDS = ("consistent", "literal")
 

@@ -23,14 +23,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.model import Context, TaskMap
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ParameterError
 from ..references import Constant, Reference
-from .base import ChannelSpec, Context, Manifold, ManifoldEval, error_rate
-from .tracking import ERROR_RATES, TaskMap
-
-FloatArray = NDArray[np.float64]
+from .base import Manifold, ManifoldEval, error_rate
+from .tracking import ERROR_RATES
 
 
 @dataclass

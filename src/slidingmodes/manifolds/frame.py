@@ -31,13 +31,11 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, TaskEval, TaskMap
+from ..core.types import FloatArray
 from ..errors import ModelError, ParameterError
-from .base import Context
-from .tracking import TaskEval, TaskMap
-
-FloatArray = NDArray[np.float64]
 
 #: distance [rad] from the chart singularity |x| = pi at which FrameOrientation refuses to work
 PI_MARGIN = 1e-3

@@ -47,14 +47,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, TaskMap
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ParameterError
 from ..references import Constant, Reference
-from .base import ChannelSpec, Context, Manifold, ManifoldEval, error_rate
-from .tracking import ERROR_RATES, TaskMap, _gain_vector
-
-FloatArray = NDArray[np.float64]
+from .base import Manifold, ManifoldEval, error_rate
+from .tracking import ERROR_RATES, _gain_vector
 
 
 @dataclass(frozen=True)

@@ -31,13 +31,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.types import FloatArray
 from ..errors import ParameterError
 from .base import Manifold
 from .bilateral import ForceCoupling, PositionCoupling
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -8,45 +8,20 @@ and its drift G e' + J' v - x_ref''. Joint tracking is the task map x = q[idx].
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, TaskEval, TaskMap
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ParameterError
 from ..references import Reference
-from .base import ChannelSpec, Context, Manifold, ManifoldEval, error_rate
-
-FloatArray = NDArray[np.float64]
+from .base import Manifold, ManifoldEval, error_rate
 
 ERROR_RATES = ("velocity", "difference")
-
-
-@dataclass
-class TaskEval:
-    """Task coordinates at one sample: x (k,), J (k, nv), Jdot_v = J' v (k,)."""
-
-    x: FloatArray
-    J: FloatArray
-    Jdot_v: FloatArray
-
-
-class TaskMap(ABC):
-    """Task coordinates x(q) in R^dim (joint subset, frame position, orientation ...)."""
-
-    dim: int
-    unit: str = "m"
-
-    @abstractmethod
-    def compute(self, ctx: Context) -> TaskEval:
-        """x, J and J' v at the sample (use ``ctx.model.data`` for kinematics caches)."""
-
-    def error(self, x: FloatArray, r: FloatArray) -> FloatArray:
-        """Task error e = x - x_ref (overridden by orientation tasks: the SO(3) log)."""
-        return x - r
 
 
 class JointTask(TaskMap):

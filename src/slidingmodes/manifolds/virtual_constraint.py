@@ -28,15 +28,14 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, TaskEval, TaskMap
+from ..core.types import FloatArray
 from ..errors import ModelError, ParameterError
 from ..references import Constant
-from .base import Context
 from .frame import skew
-from .tracking import TaskEval, TaskMap, TrackingManifold
-
-FloatArray = NDArray[np.float64]
+from .tracking import TrackingManifold
 
 #: step [rad or m] along the unit velocity direction of the central difference for J' v
 FD_STEP = 6e-6

@@ -15,12 +15,9 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ..control.model import ControlModel
-from ..manifolds.base import ChannelSpec
-
-FloatArray = NDArray[np.float64]
+from ..core.model import ControlModel
+from ..core.types import ChannelSpec, FloatArray
 
 
 class Plant(ABC):

@@ -1,28 +1,22 @@
 """A five-bar master and geared stages as one compound plant (eq. (13)): the controller's model,
-the handle task and the actuation of the x-y teleoperator of Sec. III-E (``bilateral-xy``).
+the handle task of the x-y teleoperator of Sec. III-E (``bilateral-xy``); its actuation is
+:class:`~slidingmodes.control.constrained_actuation.TeleoperatorActuation`.
 
 The compound plant's coordinates are q = [q_fivebar (4), x_s, y_s]: the five-bar's constrained
 model (P = N_phi M^-1, eq. (16)) and the stages' masses side by side, the handle point P(q) as a
-task, and the passive-joint actuation of the five-bar (tau_a = J_r^T F, physics notes E.4) next
-to the stages' forces.
+task.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..control.actuation import Actuation
-from ..control.constrained_actuation import ConstrainedActuation
-from ..control.model import ControlModel, ModelState
-from ..control.saturation import ClipSaturation, Saturation
-from ..errors import ParameterError
-from ..manifolds.base import Context
-from ..manifolds.tracking import TaskEval, TaskMap
-
-FloatArray = Any
+from ..core.model import Context, ControlModel, ModelState, TaskEval, TaskMap
+from ..core.types import FloatArray
+from .five_bar import ConstrainedRigidBodyModel, FiveBarPlant, PlanarFramePosition, inverse_kinematics
 
 
 def handle_inertia_range(mass_scale: float = 1.0, radius: float = 0.0,
@@ -31,8 +25,6 @@ def handle_inertia_range(mass_scale: float = 1.0, radius: float = 0.0,
     Lambda = (J_P N_phi M^-1 J_P^T)^-1 over the operator's circle of ``radius`` [m] from home
     (n points; radius 0: at home). The handle of the five-bar is heavier across the circle than
     at home (0.29 -> 0.35 kg for the 4 mm circle)."""
-    from ..plants.five_bar import FiveBarPlant, inverse_kinematics
-
     plant = FiveBarPlant()
     model = plant.nominal_model(mass_scale=mass_scale)
     q0, v0, _ = plant.initial_state()
@@ -56,7 +48,7 @@ class TeleoperatorModel(ControlModel):
     queries stay valid); q = [q_fivebar (4), x_s, y_s].
     """
 
-    def __init__(self, master: Any, slave_masses: FloatArray) -> None:
+    def __init__(self, master: ConstrainedRigidBodyModel, slave_masses: ArrayLike) -> None:
         self.master = master
         self.ms_ = np.asarray(slave_masses, dtype=float)
         self.nm = master.nv
@@ -84,9 +76,7 @@ class HandleTask(TaskMap):
 
     unit = "m"
 
-    def __init__(self, master_model: Any, nv: int) -> None:
-        from ..plants.five_bar import PlanarFramePosition
-
+    def __init__(self, master_model: ConstrainedRigidBodyModel, nv: int) -> None:
         self.inner = PlanarFramePosition(master_model, "handle")
         self.nm = master_model.nv
         self.nv = nv
@@ -97,27 +87,3 @@ class HandleTask(TaskMap):
         J = np.zeros((2, self.nv))
         J[:, : self.nm] = te.J
         return TaskEval(te.x, J, te.Jdot_v)
-
-
-class TeleoperatorActuation(Actuation):
-    """tau (6,) -> u = [tau_a (2) of the five-bar (passive-joint actuation, tau_a = J_r^T F),
-    f_s_x, f_s_y] with a per-command bound: a symmetric clip to ``bounds`` (4,) [N m, N m, N, N]
-    or the given ``saturation``."""
-
-    def __init__(self, master: ConstrainedActuation, bounds: FloatArray | None = None, *,
-                 saturation: Saturation | None = None) -> None:
-        self.master = master
-        self.nm = master.model.nv
-        if saturation is None:
-            if bounds is None:
-                raise ParameterError("bounds", None, "the command bounds (4,) or a saturation")
-            b = np.asarray(bounds, dtype=float)
-            saturation = ClipSaturation(-b, b)
-        self.saturation = saturation
-
-    def command(self, tau: FloatArray, state: object = None) -> FloatArray:
-        return np.concatenate([self.master.command(tau[: self.nm]), tau[self.nm :]])
-
-    def applied_force(self, u: FloatArray, state: object = None) -> FloatArray:
-        na = self.master.n_a
-        return np.concatenate([self.master.applied_force(u[:na]), u[na:]])

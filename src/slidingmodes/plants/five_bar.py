@@ -33,15 +33,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.model import ModelState
+from ..core.model import Context, ModelState, TaskEval, TaskMap
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError
-from ..manifolds.base import ChannelSpec, Context
-from ..manifolds.tracking import TaskEval, TaskMap
 from .rigid_body import RigidBodyModel, RigidBodyPlant, _pin
-
-FloatArray = NDArray[np.float64]
 
 #: velocity indices of the actuated base joints q_1, q_2 and of the passive elbows e_1, e_2
 ACTUATED = (0, 2)

@@ -18,15 +18,13 @@ from typing import Any
 
 import numba as nb
 import numpy as np
-from numpy.typing import NDArray
 
-from ..control.model import ConstantInertiaModel, ControlModel, LinearForce
+from ..core.model import ControlModel
+from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import CONTACT_PARAMS, contact_force
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
 from .base import Plant
-
-FloatArray = NDArray[np.float64]
+from .models import ConstantInertiaModel, LinearForce
 
 #: parameter layout after the contact slots: m, b, k, k_u, a, beta, gamma, d, tau_a
 PZT_PARAMS = 9

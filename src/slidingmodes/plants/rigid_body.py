@@ -28,14 +28,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.model import ControlModel, ModelState
+from ..core.model import ControlModel, ModelState
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError, UnknownNameError
-from ..manifolds.base import ChannelSpec
 from .base import Plant
-
-FloatArray = NDArray[np.float64]
 
 
 def _pin() -> Any:

@@ -11,18 +11,16 @@ declare them.
 
 from __future__ import annotations
 
-import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 
+from ..core.results import RunResult, ScenarioParams
 from ..errors import ParameterError, UnknownNameError
-from ..sim.trajectory import Trajectory
 
 ProgressFn = Callable[[float], None]
 
@@ -32,43 +30,6 @@ def param(default: Any, unit: str, description: str, **constraints: Any) -> Any:
 
     ``constraints`` are pydantic's (``gt``, ``ge``, ``lt``, ``le`` ...)."""
     return Field(default, description=description, json_schema_extra={"unit": unit}, **constraints)
-
-
-class ScenarioParams(BaseModel):
-    """Base of every scenario's parameter model: strict about unknown names."""
-
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
-
-
-@dataclass(frozen=True)
-class MetricSpec:
-    """Unit and meaning of a metric."""
-
-    unit: str
-    description: str
-
-
-@dataclass
-class RunResult:
-    """What a scenario run produces.
-
-    Attributes:
-        scenario: scenario name. params: the validated parameters.
-        trajectory: the run's trajectory (for studies: their representative time series).
-        metrics: JSON-serializable metrics (floats, ints, bools, lists, nested dicts).
-        metric_specs: unit and meaning of each top-level metric.
-        tables: extra tables (name -> Trajectory-like column dict), written as parquet.
-        wall_time: seconds spent in the run.
-    """
-
-    scenario: str
-    params: ScenarioParams
-    trajectory: Trajectory
-    metrics: dict[str, Any]
-    metric_specs: dict[str, MetricSpec]
-    tables: dict[str, Trajectory] = field(default_factory=dict)
-    extra: dict[str, Any] = field(default_factory=dict)
-    wall_time: float = 0.0
 
 
 class Scenario(ABC):
@@ -159,7 +120,3 @@ def _parameter_error(exc: ValidationError, model: type[BaseModel]) -> ParameterE
         allowed += f" [{unit}]"
     return ParameterError(loc, err.get("input"), allowed)
 
-
-def finite_or_none(x: float) -> float | None:
-    """JSON-friendly float (NaN and inf become None)."""
-    return float(x) if math.isfinite(x) else None

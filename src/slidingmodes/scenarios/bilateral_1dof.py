@@ -27,13 +27,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from ..analysis.figures import decimate, pyplot, save, shade
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, MetricSpec
 from ..errors import ConfigError
 from ..experiment.build import build_experiment, preset_options
 from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
 from .bilateral_common import (
     TRANSPARENCY_SPECS,
     lost_packets,

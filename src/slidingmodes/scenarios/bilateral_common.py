@@ -26,11 +26,12 @@ from ..analysis import metrics as mt
 from ..control.actuation import Actuation, DirectActuation
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import DisturbanceObserver, EquivalentControlEstimate
-from ..control.model import ConstantInertiaModel, ControlModel
 from ..control.reaching import Linear
 from ..control.saturation import ClipSaturation
+from ..core.model import ControlModel
+from ..core.types import MetricSpec
 from ..manifolds.base import Manifold
-from .base import MetricSpec
+from ..plants.models import ConstantInertiaModel
 
 FloatArray = Any
 

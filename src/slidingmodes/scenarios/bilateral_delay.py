@@ -37,13 +37,14 @@ from pydantic import model_validator
 
 from ..analysis import metrics as mt
 from ..analysis.figures import pyplot, save
+from ..core.results import RunResult, ScenarioParams
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, MetricSpec
 from ..errors import ParameterError
 from ..experiment.build import build_experiment, run_experiment
-from ..manifolds.base import ChannelSpec
 from ..manifolds.bilateral import DesignRuleWarning
 from ..sim.link import Link
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
+from .base import Scenario, param
 from .bilateral_1dof import Bilateral1Dof, Bilateral1DofParams, finish_pair
 from .registry import register
 

@@ -43,19 +43,15 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from ..analysis.figures import decimate, pyplot, save, shade
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, FloatArray, MetricSpec
 from ..errors import ConfigError
 from ..experiment.build import build_experiment, preset_options
 from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec, Manifold
-from ..plants.compound import (  # noqa: F401 - re-exported: the builder and tests use them here
-    HandleTask,
-    TeleoperatorActuation,
-    TeleoperatorModel,
-    handle_inertia_range,
-)
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
+from ..manifolds.base import Manifold
+from ..plants.compound import HandleTask
 from .bilateral_common import (
     lost_packets,
     peak,
@@ -64,7 +60,6 @@ from .bilateral_common import (
 )
 from .registry import register
 
-FloatArray = Any
 AXES = ("x", "y")
 FILE = "bilateral-xy"
 

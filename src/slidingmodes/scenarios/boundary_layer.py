@@ -41,16 +41,17 @@ from ..analysis.metrics import loglog_slope
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import EquivalentControlEstimate, NoEstimate
 from ..control.reaching import FiniteTime, Linear, ReachingLaw, Relay, SampledLinear
+from ..core.results import RunResult, ScenarioParams
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, MetricSpec
 from ..errors import FaultWarning, ParameterError, UnknownNameError
-from ..manifolds.base import ChannelSpec
 from ..manifolds.tracking import JointTask, TrackingManifold
 from ..plants.axis import Axis1D, axis_nonlinearity
 from ..references import Reference, Sinusoid, SumReference
 from ..sim.sensors import Sensor
 from ..sim.simulate import Timing, simulate
-from ..sim.trajectory import Trajectory
 from ..sim.world import OneDofWorld
-from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
+from .base import Scenario, param
 from .registry import register
 
 LAWS = ("relay", "relay_eq", "fixed_D", "DT_0.5", "deadbeat", "deadbeat_m0.8", "deadbeat_m1.2")

@@ -33,12 +33,12 @@ from pydantic import BaseModel, ConfigDict
 
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, MetricSpec
 from ..experiment.build import build_experiment, preset_options
 from ..experiment.files import PackagedScenario, packaged_raw
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
 from .registry import register
 
 FILE = "fivebar-task"

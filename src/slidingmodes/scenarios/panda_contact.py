@@ -46,18 +46,16 @@ from pydantic import BaseModel, ConfigDict
 
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save, shade
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, FloatArray, MetricSpec
 from ..errors import ConfigError, RankLossWarning
 from ..experiment.build import build_experiment, preset_options
 from ..experiment.build import world as build_world
 from ..experiment.files import PackagedScenario, packaged_raw
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
 from .panda_plane import capture_rank_warnings, multibody_channels, reemit
 from .registry import register
-
-FloatArray = Any
 
 FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")

@@ -44,14 +44,14 @@ from pydantic import BaseModel, ConfigDict
 
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save, shade
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, MetricSpec
 from ..errors import RankLossWarning
 from ..experiment import schema as sch
 from ..experiment.build import build_experiment, preset_options, run_experiment
 from ..experiment.files import PackagedScenario, packaged_raw
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
 from .registry import register
 
 FloatArray = Any

@@ -23,12 +23,12 @@ import numpy as np
 
 from ..analysis import metrics as mt
 from ..analysis.figures import decimate, pyplot, save, shade
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, MetricSpec
 from ..experiment.build import build_experiment, reference
 from ..experiment.files import PackagedScenario, packaged_raw, params_model
 from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
 from .registry import register
 
 TWO_PI = 2.0 * math.pi

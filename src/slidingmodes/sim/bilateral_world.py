@@ -30,16 +30,13 @@ from typing import Any
 
 import numba as nb
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import CONTACT_PARAMS, UnilateralSpring, contact_force
 from ..environment.operator import OPERATOR_PARAMS, Operator, operator_force
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
 from .integrators import rk4_reference
 from .world import World
-
-FloatArray = NDArray[np.float64]
 
 #: parameter slots per device: [m, b, F_c, v_s, has_operator, operator (6), contact (5)]
 DEVICE_PARAMS = 5 + OPERATOR_PARAMS + CONTACT_PARAMS

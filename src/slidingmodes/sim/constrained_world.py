@@ -46,11 +46,11 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.model import ModelState
+from ..core.model import ModelState
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError
-from ..manifolds.base import ChannelSpec
 from ..plants.five_bar import (
     ConstrainedRigidBodyModel,
     ConstraintTerms,
@@ -59,8 +59,6 @@ from ..plants.five_bar import (
     constraint_terms,
 )
 from .world import World
-
-FloatArray = NDArray[np.float64]
 
 HandleForce = Callable[[float, FloatArray, FloatArray], ArrayLike]
 

@@ -13,12 +13,10 @@ from collections.abc import Callable
 
 import numba as nb
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import FloatArray
 from ..plants.axis import axis_rhs
 from ..plants.piezo import pzt_rhs
-
-FloatArray = NDArray[np.float64]
 
 
 def rk4_reference(

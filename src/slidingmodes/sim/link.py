@@ -39,17 +39,16 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.controller import Measurement, SlidingModeController
+from ..control.controller import SlidingModeController
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
 from ..manifolds.bilateral import INTEGRAL_SUFFIX
 from .sensors import Sensor, SensorBank
 from .simulate import Timing, _sensor_schedule
-from .trajectory import Trajectory
 
-FloatArray = NDArray[np.float64]
 Packet = dict[str, FloatArray]
 
 

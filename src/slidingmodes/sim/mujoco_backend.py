@@ -49,15 +49,13 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.types import ChannelSpec, FloatArray
 from ..environment.frame_contact import Table
 from ..errors import ModelError, ParameterError
-from ..manifolds.base import ChannelSpec
 from ..plants.rigid_body import RigidBodyPlant, robots_dir
 from .world import World
-
-FloatArray = NDArray[np.float64]
 
 #: the 7 arm joints, in the order of Pinocchio's reduced model (and of q, v)
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))

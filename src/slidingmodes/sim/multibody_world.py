@@ -35,15 +35,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import ChannelSpec, FloatArray
 from ..environment.frame_contact import Table
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
 from ..plants.rigid_body import RigidBodyPlant
 from .world import World
-
-FloatArray = NDArray[np.float64]
 
 PUSH_PROFILES = ("half_sine", "constant")
 

@@ -31,16 +31,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.controller import Measurement, SlidingModeController
+from ..control.controller import SlidingModeController
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
 from .sensors import Sensor, SensorBank
-from .trajectory import Trajectory
 from .world import World
-
-FloatArray = NDArray[np.float64]
 
 ProgressFn = Callable[[float], None]
 

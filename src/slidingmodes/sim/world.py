@@ -10,17 +10,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import UnilateralSpring, no_contact_params
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
 from ..plants.axis import Axis1D
 from ..plants.base import Plant
 from ..plants.piezo import PiezoStack
 from .integrators import RHS_AXIS, RHS_PZT, compiled_rhs, rk4_compiled, rk4_reference
-
-FloatArray = NDArray[np.float64]
 
 
 class World(ABC):

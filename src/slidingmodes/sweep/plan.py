@@ -68,13 +68,13 @@ class SweepPlan:
 
     def describe(self) -> dict[str, Any]:
         """JSON description (stored as ``sweep.json`` and in the results' metadata)."""
-        from ..runs import _jsonable
+        from ..core.types import jsonable
 
         return {
             "scenario": self.scenario.name,
             "scenario_ref": self.scenario_ref,
-            "grid": _jsonable(self.grid),
-            "fixed": _jsonable(self.fixed),
+            "grid": jsonable(self.grid),
+            "fixed": jsonable(self.fixed),
             "seeds": self.seeds,
             "runs": len(self.runs),
         }
@@ -194,7 +194,7 @@ def build_plan(
     seed_values: list[int | None] = list(range(seeds)) if seeds is not None else [None]
     runs: list[PlannedRun] = []
     seen: dict[str, dict[str, Any]] = {}
-    from ..runs import _jsonable
+    from ..core.types import jsonable
 
     for combo in itertools.product(*value_lists):
         for seed in seed_values:
@@ -202,7 +202,7 @@ def build_plan(
             if seed is not None:
                 overrides[SEED] = seed
             p = scenario.parameters(overrides)  # ParameterError / UnknownNameError, field named
-            params = _jsonable(p.model_dump())
+            params = jsonable(p.model_dump())
             swept = {n: params[n] for n in names}
             if seed is not None:
                 swept[SEED] = seed
@@ -212,7 +212,7 @@ def build_plan(
                     "--grid", swept, f"distinct values: {swept} and {seen[rid]} are the same run "
                     "after validation")
             seen[rid] = dict(zip(names, combo))
-            runs.append(PlannedRun(rid, _jsonable(overrides), params, swept))
+            runs.append(PlannedRun(rid, jsonable(overrides), params, swept))
     return SweepPlan(scenario, scenario_ref or scenario.name,
-                     {n: list(v) for n, v in zip(names, value_lists)}, _jsonable(fixed),
+                     {n: list(v) for n, v in zip(names, value_lists)}, jsonable(fixed),
                      seeds, tuple(runs))
