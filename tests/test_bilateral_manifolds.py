@@ -33,8 +33,8 @@ from slidingmodes.plants.models import ConstantInertiaModel
 from slidingmodes.scenarios.bilateral_common import make_controller
 from slidingmodes.sim.bilateral_world import AxisDevice, CoupledAxesWorld
 from slidingmodes.sim.link import Site, simulate_sites
+from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing
 
 ALPHA = 20.0 / 3.0
 M_M, M_S = 0.3, 3.95e6  # physics notes D.3

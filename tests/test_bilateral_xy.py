@@ -12,9 +12,9 @@ from numpy.testing import assert_allclose
 from slidingmodes.cli import main
 from slidingmodes.control.constrained_actuation import ConstrainedActuation, TeleoperatorActuation
 from slidingmodes.core.model import Context
+from slidingmodes.plants.compound import HandleTask, TeleoperatorModel, handle_inertia_range
 from slidingmodes.plants.five_bar import ACTUATED, FiveBarPlant, inverse_kinematics
 from slidingmodes.scenarios import registry
-from slidingmodes.plants.compound import HandleTask, TeleoperatorModel, handle_inertia_range
 from slidingmodes.scenarios.bilateral_xy import BilateralXYParams, xy_manifolds
 
 ALPHA = 20.0 / 3.0

@@ -40,8 +40,9 @@ from slidingmodes.plants.models import ConstantInertiaModel, LinearForce
 from slidingmodes.references import Constant, Ramp, Sinusoid, SumReference
 from slidingmodes.scenarios.pzt_force_limit import PztParams, build
 from slidingmodes.sim.fastloop import compile_loop, unsupported_reason
+from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.simulate import simulate
 from slidingmodes.sim.world import OneDofWorld
 
 #: relative agreement of every channel; the absolute floor is this times the channel's scale

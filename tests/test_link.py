@@ -14,8 +14,9 @@ from slidingmodes.errors import ParameterError
 from slidingmodes.scenarios import registry
 from slidingmodes.scenarios.bilateral_1dof import Bilateral1DofParams, build
 from slidingmodes.sim.link import Link, Site, simulate_sites
+from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.simulate import simulate
 
 ALPHA = 20.0 / 3.0
 

@@ -18,8 +18,9 @@ from slidingmodes.plants.rigid_body import RigidBodyPlant
 from slidingmodes.references import Sinusoid
 from slidingmodes.sim.integrators import rk4_reference
 from slidingmodes.sim.mujoco_backend import MujocoPandaWorld
+from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.simulate import simulate
 
 FRAME = "panda_hand_tcp"
 

@@ -16,8 +16,9 @@ from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
 from slidingmodes.plants.piezo import PiezoStack
 from slidingmodes.references import Sinusoid
+from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.simulate import simulate
 from slidingmodes.sim.world import OneDofWorld
 
 

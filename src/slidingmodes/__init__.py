@@ -60,8 +60,9 @@ from .plants.rigid_body import RigidBodyModel, RigidBodyPlant, load_robot, load_
 from .references import Circle, Constant, Ramp, Reference, Sinusoid, Waypoints
 from .scenarios.registry import get as get_scenario
 from .scenarios.registry import names as scenario_names
+from .sim.sampling import Timing
 from .sim.sensors import Sensor
-from .sim.simulate import Timing, simulate, simulate_continuous
+from .sim.simulate import simulate, simulate_continuous
 from .sim.world import OneDofWorld, World
 
 __version__ = "0.1.0"

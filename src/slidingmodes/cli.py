@@ -19,11 +19,18 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from .errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
+
+if TYPE_CHECKING:  # the CLI imports its parts when a command runs (a fast start)
+    from rich.console import Console
+
+    from .analysis.report import RunFolder
+    from .core.results import RunResult
+    from .scenarios.base import Scenario
 
 DEFAULT_SCENARIO = "pzt-force-limit"
 
@@ -82,13 +89,13 @@ def _flatten(prefix: str, v: Any) -> list[tuple[str, Any]]:
     return [(prefix, v)]
 
 
-def _console(stderr: bool = False) -> Any:
+def _console(stderr: bool = False) -> Console:
     from rich.console import Console
 
     return Console(stderr=stderr, highlight=False, soft_wrap=False, width=160)
 
 
-def print_metrics(result: Any) -> None:
+def print_metrics(result: RunResult) -> None:
     from rich.table import Table
 
     table = Table(title=f"{result.scenario}: metrics", show_lines=False)
@@ -138,11 +145,19 @@ class _Progress:
             self._p.__exit__(*exc)
 
 
-def _resolve(name: str) -> Any:
+def _resolve(name: str) -> Scenario:
     """A built-in scenario by name, or the scenario of a TOML file."""
     from .sweep.resolve import resolve_scenario
 
     return resolve_scenario(name)
+
+
+def _run_scenario(folder: RunFolder) -> Scenario:
+    """The scenario of a run folder: its scenario file when it is still there, else its name."""
+    source = folder.info.get("source")
+    if isinstance(source, str) and Path(source).is_file():
+        return _resolve(source)
+    return _resolve(folder.scenario)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -273,7 +288,7 @@ def report_cmd(run_dir: Path, other: Path | None, out: Path | None, labels: str 
     elif other is None:
         if labels is not None:
             raise UsageFailure("--labels applies to --compare only")
-        path = write_report(run_dir, out)
+        path = write_report(run_dir, out, lookup=_run_scenario)
     else:
         lab = None
         if labels is not None:
@@ -281,7 +296,7 @@ def report_cmd(run_dir: Path, other: Path | None, out: Path | None, labels: str 
             if len(parts) != 2 or not all(parts):
                 raise UsageFailure(f"--labels expects two names 'A,B', got '{labels}'")
             lab = (parts[0], parts[1])
-        path = write_compare(run_dir, other, out, labels=lab)
+        path = write_compare(run_dir, other, out, labels=lab, lookup=_run_scenario)
     click.echo(f"report: {path}")
 
 

@@ -18,22 +18,21 @@ figures paired by file name.
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
-import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-from urllib.parse import quote
+from typing import Any, Protocol
 
+from pydantic import BaseModel
+
+from ..core.types import jsonable
 from ..errors import ConfigError, ParameterError, SlidingModesError
+from .html import atomic_write, escape, figure_html, html_page, html_table, relative_href
 
 REPORT_NAME = "report.html"
 COMPARE_NAME = "compare.html"
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _OWN_FILES = {"metrics.json", "run.json", REPORT_NAME, COMPARE_NAME}
 _VIDEO = {".mp4", ".webm"}
 _ANIMATION = _VIDEO | {".gif"}
@@ -172,14 +171,6 @@ def flatten(prefix: str, v: Any) -> list[tuple[str, Any]]:
     return [(prefix, v)]
 
 
-def _e(x: Any) -> str:
-    return html.escape(str(x), quote=True)
-
-
-def _href(target: Path, base: Path) -> str:
-    return quote(os.path.relpath(target, base).replace(os.sep, "/"))
-
-
 def _human_size(n: int) -> str:
     size = float(n)
     for unit in ("B", "kB", "MB", "GB"):
@@ -190,23 +181,37 @@ def _human_size(n: int) -> str:
 
 
 # -- the scenario (optional) and the reading ---------------------------------------------------
-def _scenario_of(folder: RunFolder) -> Any:
+class ReportScenario(Protocol):
+    """What a report reads from the run's scenario (a scenario object of
+    :mod:`slidingmodes.scenarios`): its summary, its parameter rows and its parameter model."""
+
+    @property
+    def summary(self) -> str: ...
+
+    def describe(self) -> list[dict[str, Any]]: ...
+
+    def parameters(self, overrides: Mapping[str, Any] | None = None) -> BaseModel: ...
+
+
+#: Finds the scenario of a run folder (or None). The report code does not know where scenarios
+#: live; the caller (the CLI, :func:`slidingmodes.runs.write_run`) passes this.
+ScenarioLookup = Callable[[RunFolder], ReportScenario | None]
+
+
+def _scenario_of(folder: RunFolder, lookup: ScenarioLookup | None) -> ReportScenario | None:
     """The scenario object of the run, or None when it cannot be found here (report still works).
 
     Scenarios unknown to this installation, or whose code fails to load, give None: the report
     then has no defaults and no scenario reading, and says so (:func:`scenario_note`)."""
-    from ..sweep.resolve import resolve_scenario
-
+    if lookup is None:
+        return None
     try:
-        source = folder.info.get("source")
-        if isinstance(source, str) and Path(source).is_file():
-            return resolve_scenario(source)
-        return resolve_scenario(folder.scenario)
+        return lookup(folder)
     except Exception:  # a broken scenario module must not prevent the report
         return None
 
 
-def scenario_note(folder: RunFolder, sc: Any) -> str:
+def scenario_note(folder: RunFolder, sc: ReportScenario | None) -> str:
     """One line when the run's scenario is not available here, else ''."""
     if sc is not None:
         return ""
@@ -214,11 +219,9 @@ def scenario_note(folder: RunFolder, sc: Any) -> str:
             "the scenario's own reading are not shown)")
 
 
-def _defaults(sc: Any) -> dict[str, Any]:
+def _defaults(sc: ReportScenario | None) -> dict[str, Any]:
     if sc is None:
         return {}
-    from ..core.types import jsonable
-
     return {row["name"]: jsonable(row["default"]) for row in sc.describe()}
 
 
@@ -282,12 +285,14 @@ def generic_reading(folder: RunFolder, defaults: dict[str, Any], summary: str = 
     return out
 
 
-def scenario_reading(folder: RunFolder, sc: Any) -> str | None:
+def scenario_reading(folder: RunFolder, sc: ReportScenario | None) -> str | None:
     """The scenario's own reading (its ``reading(metrics, params)`` method), if it has one.
 
     A hook that cannot run (parameters no longer valid, an exception in the hook) yields a
     one-line note saying so instead of silently nothing."""
-    hook = getattr(sc, "reading", None) if sc is not None else None
+    if sc is None:
+        return None
+    hook = getattr(sc, "reading", None)
     if not callable(hook):
         return None
     try:
@@ -306,59 +311,8 @@ def _paragraphs(texts: Iterable[str]) -> str:
     for t in texts:
         for para in str(t).split("\n\n"):
             if para.strip():
-                out.append(f"<p>{_e(para.strip())}</p>")
+                out.append(f"<p>{escape(para.strip())}</p>")
     return "\n".join(out)
-
-
-# -- HTML pieces ---------------------------------------------------------------------------------
-_CSS = """
-body { font-family: "DejaVu Sans", Helvetica, Arial, sans-serif; color: #222; margin: 0 auto;
-       max-width: 1180px; padding: 12px 20px 40px; line-height: 1.4; }
-h1 { font-size: 22px; margin: 8px 0 4px; } h2 { font-size: 18px; margin: 22px 0 8px;
-     border-bottom: 1px solid #ddd; }
-.sub { color: #555; margin: 0 0 10px; }
-table { border-collapse: collapse; font-size: 13px; margin: 4px 0 8px; }
-th, td { border: 1px solid #ccc; padding: 2px 8px; vertical-align: top; text-align: left; }
-th { background: #eef1f5; }
-td.num { text-align: right; font-family: "DejaVu Sans Mono", monospace; white-space: nowrap; }
-tr.changed td { background: #fff4cc; }
-figure { margin: 10px 0 18px; } figcaption { color: #555; font-size: 13px; }
-img, video { max-width: 100%; height: auto; }
-.pair { display: grid; grid-template-columns: 1fr 1fr; gap: 14px; }
-.note { color: #8a4b00; }
-"""
-
-
-def _page(title: str, body: str) -> str:
-    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n{body}\n"
-            "</body>\n</html>\n")
-
-
-def _table(headers: list[str], rows: list[list[str]], *, table_id: str = "",
-           row_classes: list[str] | None = None, num_cols: Iterable[int] = ()) -> str:
-    """An HTML table; cells are already-escaped HTML."""
-    nums = set(num_cols)
-    tid = f' id="{table_id}"' if table_id else ""
-    h = "".join(f"<th>{_e(x)}</th>" for x in headers)
-    body = []
-    for i, r in enumerate(rows):
-        cls = f' class="{row_classes[i]}"' if row_classes and row_classes[i] else ""
-        cells = "".join(f'<td class="num">{c}</td>' if j in nums else f"<td>{c}</td>"
-                        for j, c in enumerate(r))
-        body.append(f"<tr{cls}>{cells}</tr>")
-    return f"<table{tid}>\n<thead><tr>{h}</tr></thead>\n<tbody>\n" + "\n".join(body) + \
-        "\n</tbody>\n</table>"
-
-
-def _figure_html(png: Path) -> str:
-    data = png.read_bytes()
-    if not data.startswith(_PNG_SIGNATURE):
-        return (f'<figure><p class="note">{_e(png.name)}: not a PNG image '
-                f"({len(data)} bytes), not shown.</p></figure>")
-    b64 = base64.b64encode(data).decode("ascii")
-    return (f'<figure><img alt="{_e(png.name)}" src="data:image/png;base64,{b64}">'
-            f"<figcaption>{_e(png.name)}</figcaption></figure>")
 
 
 def _files_html(folder: RunFolder, base: Path) -> str:
@@ -366,8 +320,8 @@ def _files_html(folder: RunFolder, base: Path) -> str:
         return "<p>No other files.</p>"
     items = []
     for f in folder.files:
-        href = _href(f, base)
-        items.append(f'<li><a href="{href}">{_e(f.name)}</a> ({_human_size(f.stat().st_size)})</li>')
+        href = relative_href(f, base)
+        items.append(f'<li><a href="{href}">{escape(f.name)}</a> ({_human_size(f.stat().st_size)})</li>')
     return "<ul>" + "".join(items) + "</ul>"
 
 
@@ -377,19 +331,19 @@ def _animations_html(folder: RunFolder, base: Path) -> str:
         ext = f.suffix.lower()
         if ext not in _ANIMATION:
             continue
-        href = _href(f, base)
+        href = relative_href(f, base)
         if ext in _VIDEO:
             media = f'<video controls preload="metadata" src="{href}"></video>'
         else:
-            media = f'<img alt="{_e(f.name)}" src="{href}">'
-        out.append(f'<figure>{media}<figcaption><a href="{href}">{_e(f.name)}</a> '
+            media = f'<img alt="{escape(f.name)}" src="{href}">'
+        out.append(f'<figure>{media}<figcaption><a href="{href}">{escape(f.name)}</a> '
                    "(file of this folder)</figcaption></figure>")
     return "\n".join(out)
 
 
 def _metric_rows(folder: RunFolder) -> list[list[str]]:
-    return [[_e(k), _e(format_value(v)), _e(folder.metric_unit(k)), _e(folder.metric_meaning(k))]
-            for k, v in flatten("", folder.metrics)]
+    return [[escape(k), escape(format_value(v)), escape(folder.metric_unit(k)),
+             escape(folder.metric_meaning(k))] for k, v in flatten("", folder.metrics)]
 
 
 def _param_table(folder: RunFolder, defaults: dict[str, Any]) -> str:
@@ -397,10 +351,10 @@ def _param_table(folder: RunFolder, defaults: dict[str, Any]) -> str:
     rows, classes = [], []
     for k, v in folder.params.items():
         d = defaults.get(k, None)
-        rows.append([_e(k), _e(format_value(v)), _e(units.get(k, "")),
-                     _e(format_value(d)) if k in defaults else ""])
+        rows.append([escape(k), escape(format_value(v)), escape(units.get(k, "")),
+                     escape(format_value(d)) if k in defaults else ""])
         classes.append("changed" if k in defaults and d != v else "")
-    return _table(["parameter", "value", "unit", "default"], rows, table_id="params",
+    return html_table(["parameter", "value", "unit", "default"], rows, table_id="params",
                   row_classes=classes, num_cols=(1, 3))
 
 
@@ -408,38 +362,40 @@ def _versions_table(info: dict[str, Any]) -> str:
     v = info.get("versions")
     if not isinstance(v, dict) or not v:
         return "<p>No versions recorded.</p>"
-    return _table(["package", "version"], [[_e(k), _e(x)] for k, x in v.items()],
+    return html_table(["package", "version"], [[escape(k), escape(x)] for k, x in v.items()],
                   table_id="versions")
 
 
 # -- the single report ---------------------------------------------------------------------------
-def render_report(folder: RunFolder, *, base: Path | None = None) -> str:
-    """The HTML text of a run folder's report; links are relative to ``base`` (the folder)."""
+def render_report(folder: RunFolder, *, base: Path | None = None,
+                  lookup: ScenarioLookup | None = None) -> str:
+    """The HTML text of a run folder's report; links are relative to ``base`` (the folder).
+    ``lookup`` finds the run's scenario (defaults, reading); without it the report says so."""
     base = folder.path if base is None else base
-    sc = _scenario_of(folder)
+    sc = _scenario_of(folder, lookup)
     defaults = _defaults(sc)
     summary = str(getattr(sc, "summary", "")) if sc is not None else ""
     info = folder.info
-    parts = [f"<h1>{_e(folder.scenario)}</h1>"]
+    parts = [f"<h1>{escape(folder.scenario)}</h1>"]
     sub = [x for x in (summary, f"run folder {folder.path.name}",
                        f"created {info['created']}" if info.get("created") else "") if x]
-    parts.append(f'<p class="sub">{_e(" · ".join(sub))}</p>')
+    parts.append(f'<p class="sub">{escape(" · ".join(sub))}</p>')
 
     parts.append('<h2 id="reading">Reading</h2>')
     parts.append(_paragraphs(generic_reading(folder, defaults, summary)))
     note = scenario_note(folder, sc)
     if note:
-        parts.append(f'<p class="note">{_e(note)}</p>')
+        parts.append(f'<p class="note">{escape(note)}</p>')
     own = scenario_reading(folder, sc)
     if own:
         parts.append('<div id="scenario-reading">' + _paragraphs([own]) + "</div>")
 
     parts.append('<h2>Metrics</h2>')
-    parts.append(_table(["metric", "value", "unit", "meaning"], _metric_rows(folder),
+    parts.append(html_table(["metric", "value", "unit", "meaning"], _metric_rows(folder),
                         table_id="metrics", num_cols=(1,)))
 
     parts.append(f"<h2>Figures ({len(folder.figures)})</h2>")
-    parts.append("\n".join(_figure_html(f) for f in folder.figures) or "<p>No figures in this run "
+    parts.append("\n".join(figure_html(f) for f in folder.figures) or "<p>No figures in this run "
                  "folder (runs written with --no-figures, or a sweep run without --figures).</p>")
     anim = _animations_html(folder, base)
     if anim:
@@ -452,38 +408,33 @@ def render_report(folder: RunFolder, *, base: Path | None = None) -> str:
     parts.append(_param_table(folder, defaults))
 
     parts.append("<h2>Run</h2>")
-    run_rows = [[_e("scenario"), _e(folder.scenario)],
-                [_e("seed"), _e(format_value(info.get("seed")))],
-                [_e("wall time"), _e(f"{info['wall_time_s']:.3f} s"
+    run_rows = [[escape("scenario"), escape(folder.scenario)],
+                [escape("seed"), escape(format_value(info.get("seed")))],
+                [escape("wall time"), escape(f"{info['wall_time_s']:.3f} s"
                                      if isinstance(info.get("wall_time_s"), (int, float)) else "?")],
-                [_e("created (UTC)"), _e(info.get("created", "?"))]]
-    parts.append(_table(["", ""], run_rows, table_id="run"))
+                [escape("created (UTC)"), escape(info.get("created", "?"))]]
+    parts.append(html_table(["", ""], run_rows, table_id="run"))
     parts.append("<h3>Versions</h3>")
     parts.append(_versions_table(info))
     extra = info.get("extra")
     if isinstance(extra, dict) and extra:
         parts.append("<details><summary>extra (run.json)</summary><pre>"
-                     + _e(json.dumps(extra, indent=2)) + "</pre></details>")
+                     + escape(json.dumps(extra, indent=2)) + "</pre></details>")
 
     parts.append("<h2>Files</h2>")
     parts.append(_files_html(folder, base))
-    return _page(f"{folder.scenario}: {folder.path.name}", "\n".join(parts))
+    return html_page(f"{folder.scenario}: {folder.path.name}", "\n".join(parts))
 
 
-def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
-    """Write ``report.html`` of a run folder (or to ``out``); returns its path."""
+def write_report(run_dir: str | Path, out: str | Path | None = None, *,
+                 lookup: ScenarioLookup | None = None) -> Path:
+    """Write ``report.html`` of a run folder (or to ``out``); returns its path. ``lookup``: as
+    in :func:`render_report`."""
     folder = load_run_folder(run_dir)
     path = folder.path / REPORT_NAME if out is None else Path(out)
-    text = render_report(folder, base=path.parent)
-    _atomic_write(path, text)
+    text = render_report(folder, base=path.parent, lookup=lookup)
+    atomic_write(path, text)
     return path
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 # -- two folders side by side --------------------------------------------------------------------
@@ -496,18 +447,20 @@ def _difference(a: Any, b: Any) -> tuple[str, str]:
     return f"{fb - fa:+.6g}", rel
 
 
-def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base: Path) -> str:
-    """HTML putting two run folders side by side; links relative to ``base``."""
+def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base: Path,
+                   lookup: ScenarioLookup | None = None) -> str:
+    """HTML putting two run folders side by side; links relative to ``base``; ``lookup`` as in
+    :func:`render_report`."""
     la, lb = labels
-    sc_a, sc_b = _scenario_of(a), _scenario_of(b)
-    parts = [f"<h1>{_e(la)} vs {_e(lb)}</h1>"]
-    parts.append('<p class="sub">' + _e(f"{la}: {a.scenario} ({a.path.name}) · "
+    sc_a, sc_b = _scenario_of(a, lookup), _scenario_of(b, lookup)
+    parts = [f"<h1>{escape(la)} vs {escape(lb)}</h1>"]
+    parts.append('<p class="sub">' + escape(f"{la}: {a.scenario} ({a.path.name}) · "
                                         f"{lb}: {b.scenario} ({b.path.name})") + "</p>")
     links = []
     for lab, f in ((la, a), (lb, b)):
         rep = f.path / REPORT_NAME
         if rep.is_file():
-            links.append(f'<a href="{_href(rep, base)}">report of {_e(lab)}</a>')
+            links.append(f'<a href="{relative_href(rep, base)}">report of {escape(lab)}</a>')
     if links:
         parts.append("<p>" + " · ".join(links) + "</p>")
 
@@ -517,7 +470,7 @@ def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base:
         texts = generic_reading(f, _defaults(sc), str(getattr(sc, "summary", "")) if sc else "")
         own = scenario_reading(f, sc)
         extra = [x for x in (scenario_note(f, sc), own) if x]
-        cols.append(f"<div><h3>{_e(lab)}</h3>" + _paragraphs([*texts, *extra]) + "</div>")
+        cols.append(f"<div><h3>{escape(lab)}</h3>" + _paragraphs([*texts, *extra]) + "</div>")
     parts.append('<div class="pair">' + "".join(cols) + "</div>")
 
     parts.append("<h2>Metrics</h2>")
@@ -529,10 +482,10 @@ def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base:
         diff, rel = _difference(va, vb)
         unit = a.metric_unit(k) or b.metric_unit(k)
         meaning = a.metric_meaning(k) or b.metric_meaning(k)
-        rows.append([_e(k), _e(format_value(va) if k in ma else "—"),
-                     _e(format_value(vb) if k in mb else "—"), _e(diff), _e(rel), _e(unit),
-                     _e(meaning)])
-    parts.append(_table(["metric", la, lb, f"{lb} − {la}", "relative", "unit", "meaning"], rows,
+        rows.append([escape(k), escape(format_value(va) if k in ma else "—"),
+                     escape(format_value(vb) if k in mb else "—"), escape(diff), escape(rel), escape(unit),
+                     escape(meaning)])
+    parts.append(html_table(["metric", la, lb, f"{lb} − {la}", "relative", "unit", "meaning"], rows,
                         table_id="metrics", num_cols=(1, 2, 3, 4)))
 
     parts.append("<h2>Parameters that differ</h2>")
@@ -542,16 +495,16 @@ def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base:
     differ = [k for k in pkeys if pa.get(k, "—") != pb.get(k, "—")]
     same = [k for k in pkeys if k not in differ]
     if differ:
-        parts.append(_table(["parameter", la, lb, "unit"],
-                            [[_e(k), _e(format_value(pa.get(k, "—"))),
-                              _e(format_value(pb.get(k, "—"))), _e(units.get(k, ""))]
+        parts.append(html_table(["parameter", la, lb, "unit"],
+                            [[escape(k), escape(format_value(pa.get(k, "—"))),
+                              escape(format_value(pb.get(k, "—"))), escape(units.get(k, ""))]
                              for k in differ], table_id="params-differ", num_cols=(1, 2)))
     else:
         parts.append("<p>None: both runs have the same parameters.</p>")
     if same:
         parts.append(f"<details><summary>{len(same)} equal parameters</summary>"
-                     + _table(["parameter", "value", "unit"],
-                              [[_e(k), _e(format_value(pa[k])), _e(units.get(k, ""))]
+                     + html_table(["parameter", "value", "unit"],
+                              [[escape(k), escape(format_value(pa[k])), escape(units.get(k, ""))]
                                for k in same], num_cols=(1,)) + "</details>")
 
     parts.append("<h2>Figures</h2>")
@@ -560,9 +513,9 @@ def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base:
     by_b = {f.name: f for f in b.figures}
     if not names:
         parts.append("<p>No figures in either folder.</p>")
-    parts.append(f'<div class="pair"><h3>{_e(la)}</h3><h3>{_e(lb)}</h3></div>' if names else "")
+    parts.append(f'<div class="pair"><h3>{escape(la)}</h3><h3>{escape(lb)}</h3></div>' if names else "")
     for n in names:
-        cells = [(_figure_html(by[n]) if n in by else f'<p class="note">no {_e(n)} here</p>')
+        cells = [(figure_html(by[n]) if n in by else f'<p class="note">no {escape(n)} here</p>')
                  for by in (by_a, by_b)]
         parts.append('<div class="pair">' + "".join(f"<div>{c}</div>" for c in cells) + "</div>")
     anims = [_animations_html(a, base), _animations_html(b, base)]
@@ -572,22 +525,24 @@ def render_compare(a: RunFolder, b: RunFolder, labels: tuple[str, str], *, base:
 
     parts.append("<h2>Versions</h2>")
     parts.append('<div class="pair">' + "".join(
-        f"<div><h3>{_e(lab)}</h3>{_versions_table(f.info)}</div>" for lab, f in ((la, a), (lb, b)))
+        f"<div><h3>{escape(lab)}</h3>{_versions_table(f.info)}</div>" for lab, f in ((la, a), (lb, b)))
         + "</div>")
     parts.append("<h2>Files</h2>")
     parts.append('<div class="pair">' + "".join(
-        f"<div><h3>{_e(lab)}</h3>{_files_html(f, base)}</div>" for lab, f in ((la, a), (lb, b)))
+        f"<div><h3>{escape(lab)}</h3>{_files_html(f, base)}</div>" for lab, f in ((la, a), (lb, b)))
         + "</div>")
-    return _page(f"{la} vs {lb}", "\n".join(parts))
+    return html_page(f"{la} vs {lb}", "\n".join(parts))
 
 
 def write_compare(run_dir: str | Path, other_dir: str | Path, out: str | Path | None = None, *,
-                  labels: tuple[str, str] | None = None) -> Path:
+                  labels: tuple[str, str] | None = None,
+                  lookup: ScenarioLookup | None = None) -> Path:
     """Write the side-by-side page of two run folders (default ``run_dir/compare.html``).
 
     Args:
         run_dir, other_dir: the two run folders (left, right).
         out: the HTML file to write. labels: column titles (default: the folder names).
+        lookup: finds each run's scenario (as in :func:`render_report`).
     """
     a, b = load_run_folder(run_dir), load_run_folder(other_dir)
     if labels is None:
@@ -597,5 +552,6 @@ def write_compare(run_dir: str | Path, other_dir: str | Path, out: str | Path | 
     elif len(labels) != 2 or not all(str(x).strip() for x in labels):
         raise ParameterError("labels", labels, "two non-empty labels, e.g. 'analytic,mujoco'")
     path = a.path / COMPARE_NAME if out is None else Path(out)
-    _atomic_write(path, render_compare(a, b, (str(labels[0]), str(labels[1])), base=path.parent))
+    atomic_write(path, render_compare(a, b, (str(labels[0]), str(labels[1])), base=path.parent,
+                                      lookup=lookup))
     return path

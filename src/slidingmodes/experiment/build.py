@@ -41,8 +41,8 @@ from ..manifolds.base import Manifold
 from ..manifolds.force_limit import ForceLimitedTracking
 from ..manifolds.tracking import JointTask, TrackingManifold
 from ..references import Circle, Constant, Ramp, Reference, Sinusoid, SumReference, Waypoints
+from ..sim.sampling import Timing
 from ..sim.sensors import Sensor
-from ..sim.simulate import Timing
 from . import schema as s
 from .build_checks import (
     FIVE_BAR_MIN_SINGULAR,

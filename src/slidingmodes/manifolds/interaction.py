@@ -54,7 +54,7 @@ from ..core.types import ChannelSpec, FloatArray
 from ..errors import ParameterError
 from ..references import Constant, Reference
 from .base import Manifold, ManifoldEval, error_rate
-from .tracking import ERROR_RATES, _gain_vector
+from .tracking import ERROR_RATES, gain_vector
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,7 @@ class InteractionManifold(Manifold):
             raise ParameterError("error_rate", error_rate, f"one of {ERROR_RATES}")
         self.task = task
         self.reference = reference
-        self.G = _gain_vector(G, k, "G")
+        self.G = gain_vector(G, k, "G")
         self.force_signal = force_signal
         if force_map is None:
             dirs = getattr(task, "directions", None)
@@ -181,7 +181,7 @@ class InteractionManifold(Manifold):
                                      f"a force reference of dimension {nf} (one per force axis)")
             if admittance is None:
                 raise ParameterError("admittance", None, "eta_F D_F > 0 [m/(N s)] per force axis")
-            self.admittance = _gain_vector(admittance, nf, "admittance")
+            self.admittance = gain_vector(admittance, nf, "admittance")
         else:
             self.force_reference = None
             self.admittance = np.zeros(0)

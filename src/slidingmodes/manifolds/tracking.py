@@ -53,7 +53,9 @@ class _TrackingState:
     e_prev: FloatArray | None = None
 
 
-def _gain_vector(G: ArrayLike, dim: int, name: str) -> FloatArray:
+def gain_vector(G: ArrayLike, dim: int, name: str) -> FloatArray:
+    """``G`` as ``dim`` finite gains > 0 [1/s] (a scalar is repeated); :class:`ParameterError`
+    naming the parameter ``name`` otherwise."""
     g = np.atleast_1d(np.asarray(G, dtype=float)).ravel()
     if g.size == 1:
         g = np.full(dim, g[0])
@@ -91,7 +93,7 @@ class TrackingManifold(Manifold):
             raise ParameterError("error_rate", error_rate, f"one of {ERROR_RATES}")
         self.task = task
         self.reference = reference
-        self.G = _gain_vector(G, task.dim, "G")
+        self.G = gain_vector(G, task.dim, "G")
         self.error_rate = error_rate
         self.name = name
         self.dim = task.dim

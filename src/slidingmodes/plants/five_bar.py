@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 from ..core.model import Context, ModelState, TaskEval, TaskMap
 from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError
-from .rigid_body import RigidBodyModel, RigidBodyPlant, _pin
+from .rigid_body import RigidBodyModel, RigidBodyPlant, load_pinocchio
 
 #: velocity indices of the actuated base joints q_1, q_2 and of the passive elbows e_1, e_2
 ACTUATED = (0, 2)
@@ -106,7 +106,7 @@ def build_five_bar_model(geometry: FiveBarGeometry | None = None, *,
             the default (0, 0, -9.81) (a horizontal plane, the bilateral master) has no effect;
             (0, -9.81, 0) is the vertical-plane reference example of §E.5.
     """
-    pin = _pin()
+    pin = load_pinocchio()
     geo = geometry or FiveBarGeometry()
     g = _gravity_vector(gravity)
     l1, l2 = geo.proximal_length, geo.distal_length

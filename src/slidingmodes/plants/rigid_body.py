@@ -25,6 +25,7 @@ import sysconfig
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,8 @@ from ..errors import ModelError, ParameterError, UnknownNameError
 from .base import Plant
 
 
-def _pin() -> Any:
+def load_pinocchio() -> ModuleType:
+    """The ``pinocchio`` module (:class:`ModelError` with the install command if it is missing)."""
     try:
         import pinocchio as pin
     except ImportError as exc:  # pragma: no cover - pin is a dependency
@@ -96,7 +98,7 @@ def load_urdf(
     used, since the dynamics need no meshes. Errors: :class:`ModelError` for a missing or
     unparsable file, :class:`UnknownNameError` (listing the joints) for an unknown joint to lock.
     """
-    pin = _pin()
+    pin = load_pinocchio()
     del package_dirs  # meshes are not needed for dynamics
     p = Path(path)
     if not p.is_file():
@@ -129,7 +131,7 @@ def home_configuration(name: str, model: Any) -> FloatArray:
     spec = ROBOTS.get(name)
     if spec is not None and spec.home is not None:
         return np.array(spec.home, dtype=float)
-    return np.asarray(_pin().neutral(model), dtype=float)
+    return np.asarray(load_pinocchio().neutral(model), dtype=float)
 
 
 def frame_names(model: Any) -> list[str]:
@@ -153,7 +155,7 @@ class RigidBodyModel(ControlModel):
     """
 
     def __init__(self, model: Any, *, feedforward: str = "full") -> None:
-        pin = _pin()
+        pin = load_pinocchio()
         if feedforward not in ("full", "gravity", "none"):
             raise ParameterError("feedforward", feedforward, "'full', 'gravity' or 'none'")
         self.pin_model = model.copy()
@@ -243,7 +245,7 @@ class RigidBodyPlant(Plant):
         urdf_path: str | os.PathLike[str] | None = None,
         locked_joints: Sequence[str] = (),
     ) -> None:
-        pin = _pin()
+        pin = load_pinocchio()
         self._pin = pin
         self.pin_model = model.copy()
         self.data = self.pin_model.createData()

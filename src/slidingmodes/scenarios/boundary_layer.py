@@ -48,8 +48,9 @@ from ..errors import FaultWarning, ParameterError, UnknownNameError
 from ..manifolds.tracking import JointTask, TrackingManifold
 from ..plants.axis import Axis1D, axis_nonlinearity
 from ..references import Reference, Sinusoid, SumReference
+from ..sim.sampling import Timing
 from ..sim.sensors import Sensor
-from ..sim.simulate import Timing, simulate
+from ..sim.simulate import simulate
 from ..sim.world import OneDofWorld
 from .base import Scenario, param
 from .registry import register

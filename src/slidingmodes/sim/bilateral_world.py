@@ -398,7 +398,7 @@ class TeleoperatorWorld(World):
     """
 
     def __init__(self, master: Any, slaves: CoupledAxesWorld, operator: Operator) -> None:
-        from ..plants.rigid_body import _pin
+        from ..plants.rigid_body import load_pinocchio
 
         if operator.dim != 2:
             raise ParameterError("operator", operator.dim, "a 2-D operator (x-y handle)")
@@ -408,7 +408,7 @@ class TeleoperatorWorld(World):
         self.slaves = slaves
         self.operator = operator
         master.handle_force = lambda t, p, pd: operator.force(t, p, pd)[0]
-        self._pin = _pin()
+        self._pin = load_pinocchio()
         self._model = master.plant.pin_model
         self._data = self._model.createData()
         self._fid = master.plant.frame_id("handle")

@@ -46,8 +46,8 @@ from ..core.trajectory import Trajectory
 from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import ParameterError
 from ..manifolds.bilateral import INTEGRAL_SUFFIX
+from .sampling import Timing, sensor_schedule
 from .sensors import Sensor, SensorBank
-from .simulate import Timing, _sensor_schedule
 
 Packet = dict[str, FloatArray]
 
@@ -214,7 +214,7 @@ def simulate_sites(
     site_labels = [[lb for lb, ss in zip(labels, sensor_site) if ss == si]
                    for si in range(len(sites))]
 
-    n_sub, due = _sensor_schedule(sensors, timing)
+    n_sub, due = sensor_schedule(sensors, timing)
     n_ticks = len(due)
     h = timing.integration_step
     n_ctrl = math.floor(timing.duration / Tc + 1e-9)

@@ -13,20 +13,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..analysis.report import (
-    REPORT_NAME,
-    _atomic_write,
-    _e,
-    _figure_html,
-    _href,
-    _page,
-    _table,
-    format_value,
-    si_format,
-)
+from ..analysis.html import atomic_write, escape, figure_html, html_page, html_table, relative_href
+from ..analysis.report import REPORT_NAME, format_value, si_format
 from ..errors import ConfigError
 from . import store
-from .results import FIGURES, RESULTS, figure_name
+from .store import FIGURES, RESULTS, figure_name
 
 
 def is_sweep_folder(path: str | Path) -> bool:
@@ -55,19 +46,19 @@ def render_sweep_report(out: Path, *, base: Path | None = None) -> str:
     name = str(plan.get("scenario", "?"))
     base = out if base is None else base
 
-    parts = [f"<h1>sweep of {_e(name)}</h1>"]
+    parts = [f"<h1>sweep of {escape(name)}</h1>"]
     counts = df["status"].value_counts().to_dict() if len(df) else {}
-    parts.append('<p class="sub">' + _e(" · ".join(
+    parts.append('<p class="sub">' + escape(" · ".join(
         [f"{len(df)} runs"] + [f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "pending")
                                if counts.get(s, 0)])) + "</p>")
 
     parts.append("<h2>Plan</h2>")
-    rows = [[_e(k), _e(format_value(v)), _e(units.get(k, ""))] for k, v in grid.items()]
+    rows = [[escape(k), escape(format_value(v)), escape(units.get(k, ""))] for k, v in grid.items()]
     if plan.get("seeds"):
-        rows.append([_e("seed"), _e(f"0 .. {plan['seeds'] - 1}"), "1"])
-    rows += [[_e(k), _e(format_value(v)) + " (fixed)", _e(units.get(k, ""))]
+        rows.append([escape("seed"), escape(f"0 .. {plan['seeds'] - 1}"), "1"])
+    rows += [[escape(k), escape(format_value(v)) + " (fixed)", escape(units.get(k, ""))]
              for k, v in plan.get("fixed", {}).items()]
-    parts.append(_table(["parameter", "values", "unit"], rows, table_id="plan"))
+    parts.append(html_table(["parameter", "values", "unit"], rows, table_id="plan"))
 
     parts.append("<h2>Metrics over the finished runs</h2>")
     ok = df[df["status"] == "ok"] if len(df) else df
@@ -78,16 +69,16 @@ def render_sweep_report(out: Path, *, base: Path | None = None) -> str:
         u = munits.get(m, "")
         cells = [si_format(f(vals), u) if vals else "undefined"
                  for f in (min, lambda v: sum(v) / len(v), max)]
-        mrows.append([_e(m), *(_e(c) for c in cells), _e(f"{len(vals)}/{len(ok)}"), _e(u),
-                      _e(meanings.get(m, ""))])
-    parts.append(_table(["metric", "min", "mean", "max", "defined", "unit", "meaning"], mrows,
+        mrows.append([escape(m), *(escape(c) for c in cells), escape(f"{len(vals)}/{len(ok)}"), escape(u),
+                      escape(meanings.get(m, ""))])
+    parts.append(html_table(["metric", "min", "mean", "max", "defined", "unit", "meaning"], mrows,
                         table_id="metric-ranges", num_cols=(1, 2, 3, 4)))
 
     fig_dir = out / FIGURES
     figs = [fig_dir / figure_name(m) for m in meta.get("metric_columns", [])
             if (fig_dir / figure_name(m)).is_file()]
     parts.append(f"<h2>Figures ({len(figs)})</h2>")
-    parts.append('<div class="pair">' + "".join(f"<div>{_figure_html(f)}</div>" for f in figs)
+    parts.append('<div class="pair">' + "".join(f"<div>{figure_html(f)}</div>" for f in figs)
                  + "</div>" if figs else "<p>No metric figures.</p>")
 
     parts.append("<h2>Runs</h2>")
@@ -95,13 +86,13 @@ def render_sweep_report(out: Path, *, base: Path | None = None) -> str:
     for rec in df.to_dict("records"):
         rid = str(rec["run_id"])
         rep = store.run_dir(out, rid) / REPORT_NAME
-        link = f'<a href="{_href(rep, base)}">{_e(rid)}</a>' if rep.is_file() else _e(rid)
-        rrows.append([link, *(_e(format_value(_plain(rec.get(k)))) for k in swept),
-                      _e(rec["status"]), _e(rec.get("error", ""))])
-    parts.append(_table(["run", *swept, "status", "error"], rrows, table_id="runs"))
+        link = f'<a href="{relative_href(rep, base)}">{escape(rid)}</a>' if rep.is_file() else escape(rid)
+        rrows.append([link, *(escape(format_value(_plain(rec.get(k)))) for k in swept),
+                      escape(rec["status"]), escape(rec.get("error", ""))])
+    parts.append(html_table(["run", *swept, "status", "error"], rrows, table_id="runs"))
     parts.append(f'<p>Table of every run with all parameters and metrics: '
-                 f'<a href="{_href(out / RESULTS, base)}">{RESULTS}</a>.</p>')
-    return _page(f"sweep of {name}", "\n".join(parts))
+                 f'<a href="{relative_href(out / RESULTS, base)}">{RESULTS}</a>.</p>')
+    return html_page(f"sweep of {name}", "\n".join(parts))
 
 
 def _plain(v: Any) -> Any:
@@ -112,5 +103,5 @@ def write_sweep_report(out: str | Path, path: str | Path | None = None) -> Path:
     """Write the sweep page (default ``out/report.html``); returns its path."""
     out = Path(out)
     target = out / REPORT_NAME if path is None else Path(path)
-    _atomic_write(target, render_sweep_report(out, base=target.parent))
+    atomic_write(target, render_sweep_report(out, base=target.parent))
     return target

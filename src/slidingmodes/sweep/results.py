@@ -22,16 +22,14 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import textwrap
 from pathlib import Path
 from typing import Any
 
 from . import store
 from .plan import SEED, SweepPlan
+from .store import FIGURES, RESULTS, figure_name
 
-RESULTS = "results.parquet"
-FIGURES = "figures"
 _MAX_LIST = 32  # longer list metrics stay in the run's metrics.json only
 
 
@@ -150,28 +148,16 @@ def write_table(df: Any, meta: dict[str, Any], path: Path) -> Path:
 
 
 def write_results(plan: SweepPlan, out: Path, *, figures: bool = True) -> tuple[Path, list[Path]]:
-    """Write ``results.parquet``, (``figures``) one figure per numeric metric, and the sweep's
-    ``report.html`` (:mod:`.report`)."""
-    from .report import write_sweep_report
-
+    """Write ``results.parquet`` and (``figures``) one figure per numeric metric; the sweep's
+    ``report.html`` is :func:`.report.write_sweep_report`, written from these files."""
     df, meta = collect(plan, out)
     path = write_table(df, meta, out / RESULTS)
     figs = plot_metrics(df, plan, meta, out / FIGURES) if figures else []
-    write_sweep_report(out)
     return path, figs
 
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def figure_name(metric: str) -> str:
-    """File name of a metric's figure under ``figures/``."""
-    return f"{_file_name(metric)}.png"
-
-
-def _file_name(metric: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._=+-]+", "-", metric).strip("-") or "metric"
 
 
 def plot_metrics(df: Any, plan: SweepPlan, meta: dict[str, Any], outdir: Path) -> list[Path]:

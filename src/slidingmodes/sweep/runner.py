@@ -237,6 +237,7 @@ def run_sweep(
 
     Returns the :class:`SweepSummary`; the table is ``out/results.parquet``.
     """
+    from .report import write_sweep_report
     from .results import write_results
 
     out = Path(out)
@@ -271,6 +272,7 @@ def run_sweep(
         finally:
             summary.failed_total = prior_failed + summary.failed
             summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
+            write_sweep_report(out)
             summary.wall_time = time.perf_counter() - t0
     return summary
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,13 @@ from .plan import SweepPlan
 MARKER = "done.json"
 PLAN_FILE = "sweep.json"
 RUNS = "runs"
+RESULTS = "results.parquet"
+FIGURES = "figures"
+
+
+def figure_name(metric: str) -> str:
+    """File name of a metric's figure under ``figures/``."""
+    return (re.sub(r"[^A-Za-z0-9._=+-]+", "-", metric).strip("-") or "metric") + ".png"
 
 
 def run_dir(out: Path, run_id: str) -> Path:
