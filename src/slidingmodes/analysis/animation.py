@@ -2,7 +2,7 @@
 
 :func:`write_animation` replays the joint positions ``q_0 ... q_{n-1}`` of a
 :class:`~slidingmodes.sim.trajectory.Trajectory` on the MuJoCo model of the robot (the Panda of
-:func:`~slidingmodes.sim.mujoco_backend.panda_spec`, drawn with its collision meshes since MuJoCo
+:func:`~slidingmodes.sim.mujoco_model.panda_spec`, drawn with its collision meshes since MuJoCo
 cannot read the URDF's Collada visuals), with the table if one is given, and writes a short MP4
 (H.264 through imageio-ffmpeg) or, when no MP4 encoder is available, a GIF. When the trajectory has
 the contact-frame position ``p_ee_*`` and the contact force ``F_e_*`` (the force on the table), an
@@ -79,7 +79,7 @@ class SceneRenderer:
         size: tuple[int, int] = (512, 384),
         camera: dict[str, Any] | None = None,
     ) -> None:
-        from ..sim.mujoco_backend import import_mujoco, panda_spec
+        from ..sim.mujoco_model import import_mujoco, panda_spec
 
         w, h = int(size[0]), int(size[1])
         if w < 16 or h < 16 or w > 4096 or h > 4096:

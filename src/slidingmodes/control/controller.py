@@ -447,9 +447,6 @@ class SlidingModeController:
 
     # ------------------------------------------------------------------------------------
     # continuous time
-    def continuous_state_size(self) -> int:
-        return self.estimator.continuous_size(self.level_dims, self.nv)
-
     def _continuous_eval(self, measurement: Measurement):
         ws = self.workspace
         sig = measurement.signals

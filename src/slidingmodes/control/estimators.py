@@ -84,9 +84,6 @@ class Estimator(ABC):
         """Return ``(d_hat, updates)`` for level ``i``."""
 
     # ---- continuous time -----------------------------------------------------------------
-    def continuous_size(self, level_dims: list[int], nv: int) -> int:
-        return 0
-
     def continuous_init(
         self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
@@ -209,9 +206,6 @@ class EquivalentControlEstimate(Estimator):
         return ff + du, {("ff", i): ff, ("du", i): du}
 
     # continuous: d_u = g (sigma - z1) - z2,  z1' = g (sigma - z1),  z2' = g (J P tau + ff - z2)
-    def continuous_size(self, level_dims: list[int], nv: int) -> int:
-        return 2 * sum(level_dims)
-
     def _split(self, z: FloatArray, level_dims: list[int]) -> list[tuple[FloatArray, FloatArray]]:
         out = []
         o = 0
@@ -299,9 +293,6 @@ class DisturbanceObserver(Estimator):
         dt: float,
     ) -> tuple[FloatArray, dict[Any, Any]]:
         return -lt.JP @ joint["tau_dis"] + lt.Ja0 + lt.drift, {}
-
-    def continuous_size(self, level_dims: list[int], nv: int) -> int:
-        return nv
 
     def continuous_init(
         self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]

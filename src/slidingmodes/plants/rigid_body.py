@@ -345,10 +345,6 @@ class RigidBodyPlant(Plant):
             dtype=float,
         )
 
-    def integrate_configuration(self, q: FloatArray, dq: FloatArray) -> FloatArray:
-        """q (+) dq on the configuration manifold."""
-        return np.asarray(self._pin.integrate(self.pin_model, q, dq), dtype=float)
-
     def initial_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         return self.q0.copy(), self.v0.copy(), np.zeros(0)
 

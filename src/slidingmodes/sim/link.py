@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -46,7 +46,7 @@ from ..core.trajectory import Trajectory
 from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import ParameterError
 from ..manifolds.bilateral import INTEGRAL_SUFFIX
-from .sampling import Timing, sensor_schedule
+from .sampling import Timing, control_steps, sensor_schedule
 from .sensors import Sensor, SensorBank
 
 Packet = dict[str, FloatArray]
@@ -159,6 +159,95 @@ def _assemble(view: dict[str, FloatArray], world: SiteWorld) -> dict[str, FloatA
     return sig
 
 
+def _owners(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor],
+            Tc: float) -> dict[int, int]:
+    """The site owning each device (checked: each device owned once, every controller at the
+    control period ``Tc`` [s], a position sensor for each device)."""
+    owned = sorted(i for s in sites for i in s.devices)
+    if owned != list(range(world.n_devices)):
+        raise ParameterError("sites", [list(s.devices) for s in sites],
+                             f"sites owning each of the {world.n_devices} devices exactly once")
+    for s in sites:
+        if s.controller.period is None or abs(s.controller.period - Tc) > 1e-12 * Tc:
+            raise ParameterError(f"sites[{s.name}].controller.period", s.controller.period,
+                                 f"the control period {Tc:g} s")
+    labels = [s.label for s in sensors]
+    missing = [lb for lb in world.position_labels() if lb not in labels]
+    if missing:
+        raise ParameterError("sensors", labels, f"a position sensor for each device ({missing})")
+    owner_site = {}
+    for si, s in enumerate(sites):
+        for i in s.devices:
+            owner_site[i] = si
+    return owner_site
+
+
+def _site_channels(channels: dict[str, float], site_channels: Mapping[str, float], si: int,
+                   name: str, multi: bool, dev_cmd: dict[str, int]) -> None:
+    """Add the channels of site ``si`` (``name``) to ``channels`` (see :func:`simulate_sites`:
+    each device's commands from its owner, the rest prefixed with the site when ``multi``)."""
+    for key, val in site_channels.items():
+        base = key[:-4] if key.endswith("_req") else key
+        if key.startswith("tau_") and base not in dev_cmd:
+            continue  # the generalized forces repeat the commands
+        if not multi:
+            channels[key] = val
+        elif base in dev_cmd:
+            if dev_cmd[base] == si:
+                channels[key] = val
+        else:
+            channels[f"{name}_{key}"] = val
+
+
+def _advance(world: SiteWorld, bank: SensorBank, y: FloatArray, t: float, u: FloatArray, h: float,
+             n_sub: int, due: list[list[int]]) -> tuple[FloatArray, dict[str, FloatArray]]:
+    """One control period of the world under the held command ``u`` with the sensors sampling
+    at their ticks; the new state and the measurements the controllers read next."""
+    n_ticks = len(due)
+    states = world.integrate_ticks(y, t, u, h, n_sub, n_ticks)
+    tick_t = np.asarray(t + h * n_sub * np.arange(1, n_ticks + 1), dtype=float)
+    rows = world.sample_many(tick_t, states)
+    for j in range(n_ticks):
+        if due[j]:
+            bank.sample(float(tick_t[j]), rows[j], due[j])
+    return states[-1].copy(), bank.read()
+
+
+def _channels(world: SiteWorld, T: FloatArray, Y: FloatArray, labels: list[str],
+              meas_rec: FloatArray, recorded: dict[str, FloatArray]) -> dict[str, FloatArray]:
+    """The recorded channels: time, the world's signals, the measurements, the controllers'."""
+    out_ch: dict[str, FloatArray] = {"t": T}
+    out_ch.update(world.signals(T, Y))
+    for j, lb in enumerate(labels):
+        out_ch[f"{lb}_meas"] = meas_rec[:, j]
+    out_ch.update(recorded)
+    return out_ch
+
+
+def _specs(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor], multi: bool,
+           dev_cmd: dict[str, int], lost_names: dict[tuple[int, int], str]
+           ) -> dict[str, ChannelSpec]:
+    """Units and meanings of the channels :func:`simulate_sites` records."""
+    specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time of the control sample")}
+    specs.update(world.signal_specs())
+    for sn in sensors:
+        bspec = specs.get(sn.signal)
+        specs[f"{sn.label}_meas"] = ChannelSpec(bspec.unit if bspec else "",
+                                                f"measured {sn.signal} (fresh, on its own side)")
+    for s in sites:
+        for key, spec in s.controller.channel_specs(world.n_u, "N").items():
+            base = key[:-4] if key.endswith("_req") else key
+            if not multi or base in dev_cmd:
+                specs[key] = spec
+            else:
+                specs[f"{s.name}_{key}"] = ChannelSpec(spec.unit, f"{spec.description} "
+                                                       f"(site '{s.name}')")
+    for (a, b), nm in lost_names.items():
+        specs[nm] = ChannelSpec("1", f"1 when the packet from '{sites[a].name}' to "
+                                f"'{sites[b].name}' was lost (the last value is held)")
+    return specs
+
+
 def simulate_sites(
     world: SiteWorld,
     sites: Sequence[Site],
@@ -191,35 +280,17 @@ def simulate_sites(
     ``lost_<src>_<dst>``.
     """
     Tc = timing.control_period
-    owned = sorted(i for s in sites for i in s.devices)
-    if owned != list(range(world.n_devices)):
-        raise ParameterError("sites", [list(s.devices) for s in sites],
-                             f"sites owning each of the {world.n_devices} devices exactly once")
-    for s in sites:
-        if s.controller.period is None or abs(s.controller.period - Tc) > 1e-12 * Tc:
-            raise ParameterError(f"sites[{s.name}].controller.period", s.controller.period,
-                                 f"the control period {Tc:g} s")
+    owner_site = _owners(world, sites, sensors, Tc)
     link = link or Link()
     d = link.delay_steps(Tc)
-    pos_labels = world.position_labels()
     labels = [s.label for s in sensors]
-    missing = [lb for lb in pos_labels if lb not in labels]
-    if missing:
-        raise ParameterError("sensors", labels, f"a position sensor for each device ({missing})")
-    owner_site = {}
-    for si, s in enumerate(sites):
-        for i in s.devices:
-            owner_site[i] = si
     sensor_site = [owner_site[world.signal_owner(s.signal)] for s in sensors]
     site_labels = [[lb for lb, ss in zip(labels, sensor_site) if ss == si]
                    for si in range(len(sites))]
 
     n_sub, due = sensor_schedule(sensors, timing)
-    n_ticks = len(due)
     h = timing.integration_step
-    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
-    if n_ctrl < 1:
-        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    n_ctrl = control_steps(timing)
     bank = SensorBank(sensors, seed)
     rng = np.random.default_rng([int(link.seed), 104729])
     y = world.initial_state()
@@ -275,17 +346,7 @@ def simulate_sites(
             for i in s.devices:
                 for c in world.command_indices(i):
                     u[c] = out.u[c]
-            for key, val in out.channels.items():
-                base = key[:-4] if key.endswith("_req") else key
-                if key.startswith("tau_") and base not in dev_cmd:
-                    continue  # the generalized forces repeat the commands
-                if not multi:
-                    channels[key] = val
-                elif base in dev_cmd:
-                    if dev_cmd[base] == si:
-                        channels[key] = val
-                else:
-                    channels[f"{s.name}_{key}"] = val
+            _site_channels(channels, out.channels, si, s.name, multi, dev_cmd)
         if keys is None:
             keys = list(channels)
             C = np.full((n_ctrl, len(keys)), np.nan)
@@ -293,43 +354,15 @@ def simulate_sites(
         meas_rec[k] = [float(meas[lb][0]) for lb in labels]
         Y[k] = y
         T[k] = t
-        states = world.integrate_ticks(y, t, u, h, n_sub, n_ticks)
-        tick_t = np.asarray(t + h * n_sub * np.arange(1, n_ticks + 1), dtype=float)
-        rows = world.sample_many(tick_t, states)
-        for j in range(n_ticks):
-            if due[j]:
-                bank.sample(float(tick_t[j]), rows[j], due[j])
-        y = states[-1].copy()
-        meas = bank.read()
+        y, meas = _advance(world, bank, y, t, u, h, n_sub, due)
         if progress is not None and (k % report_every == 0 or k == n_ctrl - 1):
             progress((k + 1) / n_ctrl)
     if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked
         raise RuntimeError("no control step was taken")
-    out_ch: dict[str, FloatArray] = {"t": T}
-    out_ch.update(world.signals(T, Y))
-    for j, lb in enumerate(labels):
-        out_ch[f"{lb}_meas"] = meas_rec[:, j]
-    for j, key in enumerate(keys):
-        out_ch[key] = C[:, j]
-    specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time of the control sample")}
-    specs.update(world.signal_specs())
-    for lb, sn in zip(labels, sensors):
-        bspec = specs.get(sn.signal)
-        specs[f"{lb}_meas"] = ChannelSpec(bspec.unit if bspec else "",
-                                          f"measured {sn.signal} (fresh, on its own side)")
-    for s in sites:
-        for key, spec in s.controller.channel_specs(world.n_u, "N").items():
-            base = key[:-4] if key.endswith("_req") else key
-            if not multi or base in dev_cmd:
-                specs[key] = spec
-            else:
-                specs[f"{s.name}_{key}"] = ChannelSpec(spec.unit, f"{spec.description} "
-                                                       f"(site '{s.name}')")
-    for (a, b), nm in lost_names.items():
-        specs[nm] = ChannelSpec("1", f"1 when the packet from '{sites[a].name}' to "
-                                f"'{sites[b].name}' was lost (the last value is held)")
     m = dict(meta or {})
     m.update({"control_period": Tc, "integration_step": h, "duration": n_ctrl * Tc,
               "seed": seed, "link_delay": link.delay if multi else 0.0,
               "link_loss": link.loss if multi else 0.0, "sites": [s.name for s in sites]})
-    return Trajectory(out_ch, specs, m)
+    recorded = dict(zip(keys, C.T))
+    return Trajectory(_channels(world, T, Y, labels, meas_rec, recorded),
+                      _specs(world, sites, sensors, multi, dev_cmd, lost_names), m)

@@ -64,3 +64,13 @@ def sensor_schedule(sensors: Sequence[Sensor], timing: Timing) -> tuple[int, lis
             if (j + 1) % every == 0:
                 due[j].append(i)
     return n_sub, due
+
+
+def control_steps(timing: Timing) -> int:
+    """Control periods in ``timing.duration`` (rounded down); :class:`ParameterError` when the
+    duration is shorter than one control period."""
+    Tc = timing.control_period
+    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
+    if n_ctrl < 1:
+        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    return n_ctrl

@@ -36,7 +36,7 @@ from ..control.controller import SlidingModeController
 from ..core.trajectory import Trajectory
 from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import ParameterError
-from .sampling import Timing, sensor_schedule
+from .sampling import Timing, control_steps, sensor_schedule
 from .sensors import Sensor, SensorBank
 from .world import World
 
@@ -94,25 +94,11 @@ def simulate(
         raise ParameterError("engine", engine, f"one of {ENGINES}")
     n_ctrl, n_sub, due = _check_run(controller, sensors, timing, record)
     if engine != "reference":
-        from .fastloop import compile_loop, unsupported_reason
-
-        loop = None
-        if compiled:
-            loop = compile_loop(
-                world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
-            )
-        if loop is not None:
-            return loop.run(progress=progress, meta=meta)
-        if engine == "compiled":
-            reason = (
-                unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
-                if compiled
-                else "compiled=False asks for the reference integrator"
-            )
-            raise ParameterError(
-                "engine", engine, "a configuration the compiled loop supports",
-                hint=f"not supported: {reason}; use engine='auto' or 'reference'",
-            )
+        traj = _compiled_run(world, controller, sensors, timing, engine=engine, compiled=compiled,
+                             seed=seed, tau_init=tau_init, record=record, progress=progress,
+                             meta=meta)
+        if traj is not None:
+            return traj
     Tc = timing.control_period
     n_ticks = len(due)
     h = timing.integration_step
@@ -189,6 +175,44 @@ def simulate(
 ENGINES = ("auto", "compiled", "reference")
 
 
+def _compiled_run(
+    world: World,
+    controller: SlidingModeController,
+    sensors: Sequence[Sensor],
+    timing: Timing,
+    *,
+    engine: str,
+    compiled: bool,
+    seed: int,
+    tau_init: ArrayLike | None,
+    record: str,
+    progress: ProgressFn | None,
+    meta: dict[str, Any] | None,
+) -> Trajectory | None:
+    """The run on the compiled loop of :mod:`.fastloop`, or None when it does not support the
+    configuration and ``engine="auto"`` (``"compiled"``: a ParameterError naming the part)."""
+    from .fastloop import compile_loop, unsupported_reason
+
+    loop = None
+    if compiled:
+        loop = compile_loop(
+            world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
+        )
+    if loop is not None:
+        return loop.run(progress=progress, meta=meta)
+    if engine == "compiled":
+        reason = (
+            unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
+            if compiled
+            else "compiled=False asks for the reference integrator"
+        )
+        raise ParameterError(
+            "engine", engine, "a configuration the compiled loop supports",
+            hint=f"not supported: {reason}; use engine='auto' or 'reference'",
+        )
+    return None
+
+
 def _check_run(
     controller: SlidingModeController, sensors: Sequence[Sensor], timing: Timing, record: str
 ) -> tuple[int, int, list[list[int]]]:
@@ -206,9 +230,7 @@ def _check_run(
             "control_period", Tc, f"the controller's period ({controller.period:g} s)"
         )
     n_sub, due = sensor_schedule(sensors, timing)
-    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
-    if n_ctrl < 1:
-        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    n_ctrl = control_steps(timing)
     return n_ctrl, n_sub, due
 
 
