@@ -1,7 +1,7 @@
 """Animations of multibody runs: the robot replayed from a trajectory, rendered offscreen by MuJoCo.
 
 :func:`write_animation` replays the joint positions ``q_0 ... q_{n-1}`` of a
-:class:`~slidingmodes.sim.trajectory.Trajectory` on the MuJoCo model of the robot (the Panda of
+:class:`~slidingmodes.core.trajectory.Trajectory` on the MuJoCo model of the robot (the Panda of
 :func:`~slidingmodes.sim.mujoco_model.panda_spec`, drawn with its collision meshes since MuJoCo
 cannot read the URDF's Collada visuals), with the table if one is given, and writes a short MP4
 (H.264 through imageio-ffmpeg) or, when no MP4 encoder is available, a GIF. When the trajectory has

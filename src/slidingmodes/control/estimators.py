@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.model import ModelState
 from ..core.types import FloatArray
 from ..errors import ParameterError
 
@@ -66,7 +67,7 @@ class Estimator(ABC):
 
     # ---- discrete time -------------------------------------------------------------------
     def joint_update(
-        self, state: dict[Any, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
+        self, state: dict[Any, Any], ms: ModelState, tau_prev: FloatArray, dt: float, first: bool
     ) -> dict[Any, Any]:
         """Joint-level work at the start of a step; returns state updates (not yet applied)."""
         return {}
@@ -85,19 +86,19 @@ class Estimator(ABC):
 
     # ---- continuous time -----------------------------------------------------------------
     def continuous_init(
-        self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
         return np.zeros(0)
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         raise NotImplementedError(f"{type(self).__name__} has no continuous-time form")
 
     def continuous_derivative(
         self,
         level_terms: list[LevelTerms],
-        ms: Any,
+        ms: ModelState,
         z: FloatArray,
         tau: FloatArray,
         level_dims: list[int],
@@ -133,7 +134,7 @@ class ExactModel(Estimator):
         return -lt.JPn + lt.Ja0 + lt.drift, {}
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         return [-lt.JPn + lt.Ja0 + lt.drift for lt in level_terms]
 
@@ -154,7 +155,7 @@ class NoEstimate(Estimator):
         return np.zeros_like(lt.sigma), {}
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         return [np.zeros_like(lt.sigma) for lt in level_terms]
 
@@ -215,7 +216,7 @@ class EquivalentControlEstimate(Estimator):
         return out
 
     def continuous_init(
-        self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
         parts = []
         for lt in level_terms:
@@ -223,7 +224,7 @@ class EquivalentControlEstimate(Estimator):
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         out = []
         for lt, (z1, z2) in zip(level_terms, self._split(z, level_dims)):
@@ -233,7 +234,7 @@ class EquivalentControlEstimate(Estimator):
     def continuous_derivative(
         self,
         level_terms: list[LevelTerms],
-        ms: Any,
+        ms: ModelState,
         z: FloatArray,
         tau: FloatArray,
         level_dims: list[int],
@@ -270,7 +271,7 @@ class DisturbanceObserver(Estimator):
         _check_gain(self.g, period)
 
     def joint_update(
-        self, state: dict[Any, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
+        self, state: dict[Any, Any], ms: ModelState, tau_prev: FloatArray, dt: float, first: bool
     ) -> dict[str, Any]:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         v_prev = state.get("v_prev")
@@ -295,17 +296,17 @@ class DisturbanceObserver(Estimator):
         return -lt.JP @ joint["tau_dis"] + lt.Ja0 + lt.drift, {}
 
     def continuous_init(
-        self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         return np.asarray(tau0 - n_ff + self.g * (ms.M @ ms.v), dtype=float)
 
-    def _tau_dis(self, ms: Any, z: FloatArray) -> FloatArray:
+    def _tau_dis(self, ms: ModelState, z: FloatArray) -> FloatArray:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         return np.asarray(n_ff + z - self.g * (ms.M @ ms.v), dtype=float)
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         td = self._tau_dis(ms, z)
         return [-lt.JP @ td + lt.Ja0 + lt.drift for lt in level_terms]
@@ -313,7 +314,7 @@ class DisturbanceObserver(Estimator):
     def continuous_derivative(
         self,
         level_terms: list[LevelTerms],
-        ms: Any,
+        ms: ModelState,
         z: FloatArray,
         tau: FloatArray,
         level_dims: list[int],
@@ -321,6 +322,6 @@ class DisturbanceObserver(Estimator):
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         return np.asarray(self.g * (tau - n_ff + self.g * (ms.M @ ms.v) - z), dtype=float)
 
-    def estimate(self, ms: Any, z: FloatArray) -> FloatArray:
+    def estimate(self, ms: ModelState, z: FloatArray) -> FloatArray:
         """tau_dis_hat for continuous state ``z`` (for inspection and tests)."""
         return self._tau_dis(ms, z)

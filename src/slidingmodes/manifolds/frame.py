@@ -28,7 +28,6 @@ is singular at |x| = pi; a configuration within ``PI_MARGIN`` of it raises :clas
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -36,6 +35,7 @@ from numpy.typing import ArrayLike
 from ..core.model import Context, TaskEval, TaskMap
 from ..core.types import FloatArray
 from ..errors import ModelError, ParameterError
+from ..plants.rigid_body import RigidBodyModel
 
 #: distance [rad] from the chart singularity |x| = pi at which FrameOrientation refuses to work
 PI_MARGIN = 1e-3
@@ -113,7 +113,7 @@ class FramePosition(TaskMap):
 
     unit = "m"
 
-    def __init__(self, model: Any, frame: str, *, directions: ArrayLike | None = None) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, directions: ArrayLike | None = None) -> None:
         self.model = model
         self.frame = frame
         self.fid = model.frame_id(frame)
@@ -144,7 +144,7 @@ class FrameOrientation(TaskMap):
     unit = "rad"
     dim = 3
 
-    def __init__(self, model: Any, frame: str, *, base_rotation: ArrayLike) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, base_rotation: ArrayLike) -> None:
         self.model = model
         self.frame = frame
         self.fid = model.frame_id(frame)
@@ -186,7 +186,7 @@ class FramePose(TaskMap):
     unit = "m, rad"
     dim = 6
 
-    def __init__(self, model: Any, frame: str, *, base_rotation: ArrayLike) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, base_rotation: ArrayLike) -> None:
         self.position = FramePosition(model, frame)
         self.orientation = FrameOrientation(model, frame, base_rotation=base_rotation)
         self.frame = frame

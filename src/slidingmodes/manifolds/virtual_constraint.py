@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -33,6 +32,7 @@ from numpy.typing import ArrayLike
 from ..core.model import Context, TaskEval, TaskMap
 from ..core.types import FloatArray
 from ..errors import ModelError, ParameterError
+from ..plants.rigid_body import RigidBodyModel
 from ..references import Constant
 from .frame import skew
 from .tracking import TrackingManifold
@@ -79,7 +79,7 @@ class PointOnPlane(TaskMap):
     unit = "m"
     dim = 1
 
-    def __init__(self, model: Any, frame: str, *, point: ArrayLike, normal: ArrayLike) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, point: ArrayLike, normal: ArrayLike) -> None:
         self.model = model
         self.frame = frame
         self.fid = model.frame_id(frame)
@@ -110,7 +110,7 @@ class FrameDistance(TaskMap):
     unit = "m"
     dim = 1
 
-    def __init__(self, model: Any, frame_a: str, frame_b: str, *, distance: float) -> None:
+    def __init__(self, model: RigidBodyModel, frame_a: str, frame_b: str, *, distance: float) -> None:
         if frame_a == frame_b:
             raise ParameterError("frame_b", frame_b, f"a frame other than frame_a = '{frame_a}'")
         if not (distance > 0) or not math.isfinite(distance):
@@ -157,7 +157,7 @@ class AxisAlignment(TaskMap):
     unit = "1"
     dim = 2
 
-    def __init__(self, model: Any, frame: str, *, axis: ArrayLike, direction: ArrayLike) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, axis: ArrayLike, direction: ArrayLike) -> None:
         self.model = model
         self.frame = frame
         self.fid = model.frame_id(frame)

@@ -5,7 +5,7 @@
 A :class:`Plant` is a constant description. Besides q and v it may carry internal states z
 (amplifier lag, hysteresis) and its actuators may not accept torques directly (the PZT takes
 volts): ``actuator_force(u, z)`` is the generalized force the actuators apply. The controller never
-sees a plant; it has its own :class:`~slidingmodes.control.model.ControlModel`, which
+sees a plant; it has its own :class:`~slidingmodes.core.model.ControlModel`, which
 ``nominal_model()`` builds (optionally with parameter errors).
 """
 

@@ -21,7 +21,7 @@ are the Lagrange multipliers of eqs. (15)-(16)) and, on the open chain, a virtua
 (a :class:`~slidingmodes.manifolds.tracking.TrackingManifold` with a zero reference, eq. (23)).
 
 :class:`ConstrainedRigidBodyModel` is the controller's model of the closed chain: its
-:class:`~slidingmodes.control.model.ModelState` has P = N_phi M^-1 and a0 = -J~_phi J_phi' v
+:class:`~slidingmodes.core.model.ModelState` has P = N_phi M^-1 and a0 = -J~_phi J_phi' v
 (eq. (16), physics notes §E.1), so the controller and the hierarchy realize eq. (36) with
 J_T = J_xT N_phi without any change.
 """
