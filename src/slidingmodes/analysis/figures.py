@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..core.types import FloatArray
 
+if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
-def pyplot() -> Any:
+
+def pyplot() -> ModuleType:
     """matplotlib.pyplot with the non-interactive Agg backend."""
     import matplotlib
 
@@ -27,7 +32,7 @@ def decimate(n: int, max_points: int = 20000) -> slice:
     return slice(None, None, step)
 
 
-def shade(ax: Any, t: FloatArray, mask: NDArray[np.bool_], *, color: str = "tab:orange",
+def shade(ax: Axes, t: FloatArray, mask: NDArray[np.bool_], *, color: str = "tab:orange",
           alpha: float = 0.15, label: str | None = None) -> None:
     """Shade the time intervals where ``mask`` holds."""
     from .metrics import segments
@@ -39,7 +44,8 @@ def shade(ax: Any, t: FloatArray, mask: NDArray[np.bool_], *, color: str = "tab:
         first = False
 
 
-def save(fig: Any, path: Path) -> Path:
+def save(fig: Figure, path: Path) -> Path:
+    """Write ``fig`` as a PNG to ``path`` and close it; returns ``path``."""
     fig.savefig(path, dpi=110, bbox_inches="tight")
     pyplot().close(fig)
     return path

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numba as nb
 import numpy as np
@@ -35,6 +34,7 @@ from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import CONTACT_PARAMS, UnilateralSpring, contact_force
 from ..environment.operator import OPERATOR_PARAMS, Operator, operator_force
 from ..errors import ParameterError
+from .constrained_world import ConstrainedWorld
 from .integrators import rk4_reference
 from .world import World
 
@@ -397,7 +397,7 @@ class TeleoperatorWorld(World):
     the same with ``_y``.
     """
 
-    def __init__(self, master: Any, slaves: CoupledAxesWorld, operator: Operator) -> None:
+    def __init__(self, master: ConstrainedWorld, slaves: CoupledAxesWorld, operator: Operator) -> None:
         from ..plants.rigid_body import load_pinocchio
 
         if operator.dim != 2:
