@@ -13,7 +13,7 @@ import pytest
 from slidingmodes.cli import main
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
-from check_golden import differences, load  # noqa: E402
+from check_golden import differences, load
 
 #: the scenarios whose full default run takes seconds (the others: tests/golden/check_golden.py)
 QUICK = ("pzt-force-limit", "panda-plane", "panda-contact")

@@ -34,11 +34,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.model import ModelState
+from ..core.types import FloatArray
 from ..errors import ParameterError
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass
@@ -68,7 +67,7 @@ class Estimator(ABC):
 
     # ---- discrete time -------------------------------------------------------------------
     def joint_update(
-        self, state: dict[Any, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
+        self, state: dict[Any, Any], ms: ModelState, tau_prev: FloatArray, dt: float, first: bool
     ) -> dict[Any, Any]:
         """Joint-level work at the start of a step; returns state updates (not yet applied)."""
         return {}
@@ -86,23 +85,20 @@ class Estimator(ABC):
         """Return ``(d_hat, updates)`` for level ``i``."""
 
     # ---- continuous time -----------------------------------------------------------------
-    def continuous_size(self, level_dims: list[int], nv: int) -> int:
-        return 0
-
     def continuous_init(
-        self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
         return np.zeros(0)
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         raise NotImplementedError(f"{type(self).__name__} has no continuous-time form")
 
     def continuous_derivative(
         self,
         level_terms: list[LevelTerms],
-        ms: Any,
+        ms: ModelState,
         z: FloatArray,
         tau: FloatArray,
         level_dims: list[int],
@@ -138,7 +134,7 @@ class ExactModel(Estimator):
         return -lt.JPn + lt.Ja0 + lt.drift, {}
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         return [-lt.JPn + lt.Ja0 + lt.drift for lt in level_terms]
 
@@ -159,7 +155,7 @@ class NoEstimate(Estimator):
         return np.zeros_like(lt.sigma), {}
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         return [np.zeros_like(lt.sigma) for lt in level_terms]
 
@@ -211,9 +207,6 @@ class EquivalentControlEstimate(Estimator):
         return ff + du, {("ff", i): ff, ("du", i): du}
 
     # continuous: d_u = g (sigma - z1) - z2,  z1' = g (sigma - z1),  z2' = g (J P tau + ff - z2)
-    def continuous_size(self, level_dims: list[int], nv: int) -> int:
-        return 2 * sum(level_dims)
-
     def _split(self, z: FloatArray, level_dims: list[int]) -> list[tuple[FloatArray, FloatArray]]:
         out = []
         o = 0
@@ -223,7 +216,7 @@ class EquivalentControlEstimate(Estimator):
         return out
 
     def continuous_init(
-        self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
         parts = []
         for lt in level_terms:
@@ -231,7 +224,7 @@ class EquivalentControlEstimate(Estimator):
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         out = []
         for lt, (z1, z2) in zip(level_terms, self._split(z, level_dims)):
@@ -241,7 +234,7 @@ class EquivalentControlEstimate(Estimator):
     def continuous_derivative(
         self,
         level_terms: list[LevelTerms],
-        ms: Any,
+        ms: ModelState,
         z: FloatArray,
         tau: FloatArray,
         level_dims: list[int],
@@ -278,7 +271,7 @@ class DisturbanceObserver(Estimator):
         _check_gain(self.g, period)
 
     def joint_update(
-        self, state: dict[Any, Any], ms: Any, tau_prev: FloatArray, dt: float, first: bool
+        self, state: dict[Any, Any], ms: ModelState, tau_prev: FloatArray, dt: float, first: bool
     ) -> dict[str, Any]:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         v_prev = state.get("v_prev")
@@ -302,21 +295,18 @@ class DisturbanceObserver(Estimator):
     ) -> tuple[FloatArray, dict[Any, Any]]:
         return -lt.JP @ joint["tau_dis"] + lt.Ja0 + lt.drift, {}
 
-    def continuous_size(self, level_dims: list[int], nv: int) -> int:
-        return nv
-
     def continuous_init(
-        self, level_terms: list[LevelTerms], ms: Any, tau0: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, tau0: FloatArray, level_dims: list[int]
     ) -> FloatArray:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         return np.asarray(tau0 - n_ff + self.g * (ms.M @ ms.v), dtype=float)
 
-    def _tau_dis(self, ms: Any, z: FloatArray) -> FloatArray:
+    def _tau_dis(self, ms: ModelState, z: FloatArray) -> FloatArray:
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         return np.asarray(n_ff + z - self.g * (ms.M @ ms.v), dtype=float)
 
     def continuous_disturbances(
-        self, level_terms: list[LevelTerms], ms: Any, z: FloatArray, level_dims: list[int]
+        self, level_terms: list[LevelTerms], ms: ModelState, z: FloatArray, level_dims: list[int]
     ) -> list[FloatArray]:
         td = self._tau_dis(ms, z)
         return [-lt.JP @ td + lt.Ja0 + lt.drift for lt in level_terms]
@@ -324,7 +314,7 @@ class DisturbanceObserver(Estimator):
     def continuous_derivative(
         self,
         level_terms: list[LevelTerms],
-        ms: Any,
+        ms: ModelState,
         z: FloatArray,
         tau: FloatArray,
         level_dims: list[int],
@@ -332,6 +322,6 @@ class DisturbanceObserver(Estimator):
         n_ff = ms.n if self.feedforward else np.zeros_like(ms.n)
         return np.asarray(self.g * (tau - n_ff + self.g * (ms.M @ ms.v) - z), dtype=float)
 
-    def estimate(self, ms: Any, z: FloatArray) -> FloatArray:
+    def estimate(self, ms: ModelState, z: FloatArray) -> FloatArray:
         """tau_dis_hat for continuous state ``z`` (for inspection and tests)."""
         return self._tau_dis(ms, z)

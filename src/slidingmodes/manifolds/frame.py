@@ -28,16 +28,14 @@ is singular at |x| = pi; a configuration within ``PI_MARGIN`` of it raises :clas
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.model import Context, TaskEval, TaskMap
+from ..core.types import FloatArray
 from ..errors import ModelError, ParameterError
-from .base import Context
-from .tracking import TaskEval, TaskMap
-
-FloatArray = NDArray[np.float64]
+from ..plants.rigid_body import RigidBodyModel
 
 #: distance [rad] from the chart singularity |x| = pi at which FrameOrientation refuses to work
 PI_MARGIN = 1e-3
@@ -115,7 +113,7 @@ class FramePosition(TaskMap):
 
     unit = "m"
 
-    def __init__(self, model: Any, frame: str, *, directions: ArrayLike | None = None) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, directions: ArrayLike | None = None) -> None:
         self.model = model
         self.frame = frame
         self.fid = model.frame_id(frame)
@@ -146,7 +144,7 @@ class FrameOrientation(TaskMap):
     unit = "rad"
     dim = 3
 
-    def __init__(self, model: Any, frame: str, *, base_rotation: ArrayLike) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, base_rotation: ArrayLike) -> None:
         self.model = model
         self.frame = frame
         self.fid = model.frame_id(frame)
@@ -188,7 +186,7 @@ class FramePose(TaskMap):
     unit = "m, rad"
     dim = 6
 
-    def __init__(self, model: Any, frame: str, *, base_rotation: ArrayLike) -> None:
+    def __init__(self, model: RigidBodyModel, frame: str, *, base_rotation: ArrayLike) -> None:
         self.position = FramePosition(model, frame)
         self.orientation = FrameOrientation(model, frame, base_rotation=base_rotation)
         self.frame = frame

@@ -21,7 +21,7 @@ are the Lagrange multipliers of eqs. (15)-(16)) and, on the open chain, a virtua
 (a :class:`~slidingmodes.manifolds.tracking.TrackingManifold` with a zero reference, eq. (23)).
 
 :class:`ConstrainedRigidBodyModel` is the controller's model of the closed chain: its
-:class:`~slidingmodes.control.model.ModelState` has P = N_phi M^-1 and a0 = -J~_phi J_phi' v
+:class:`~slidingmodes.core.model.ModelState` has P = N_phi M^-1 and a0 = -J~_phi J_phi' v
 (eq. (16), physics notes §E.1), so the controller and the hierarchy realize eq. (36) with
 J_T = J_xT N_phi without any change.
 """
@@ -33,15 +33,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.model import ModelState
+from ..core.model import Context, ModelState, TaskEval, TaskMap
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError
-from ..manifolds.base import ChannelSpec, Context
-from ..manifolds.tracking import TaskEval, TaskMap
-from .rigid_body import RigidBodyModel, RigidBodyPlant, _pin
-
-FloatArray = NDArray[np.float64]
+from .rigid_body import RigidBodyModel, RigidBodyPlant, load_pinocchio
 
 #: velocity indices of the actuated base joints q_1, q_2 and of the passive elbows e_1, e_2
 ACTUATED = (0, 2)
@@ -109,7 +106,7 @@ def build_five_bar_model(geometry: FiveBarGeometry | None = None, *,
             the default (0, 0, -9.81) (a horizontal plane, the bilateral master) has no effect;
             (0, -9.81, 0) is the vertical-plane reference example of §E.5.
     """
-    pin = _pin()
+    pin = load_pinocchio()
     geo = geometry or FiveBarGeometry()
     g = _gravity_vector(gravity)
     l1, l2 = geo.proximal_length, geo.distal_length

@@ -25,20 +25,20 @@ import sysconfig
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.model import ControlModel, ModelState
+from ..core.model import ControlModel, ModelState
+from ..core.types import ChannelSpec, FloatArray
 from ..errors import ModelError, ParameterError, UnknownNameError
-from ..manifolds.base import ChannelSpec
 from .base import Plant
 
-FloatArray = NDArray[np.float64]
 
-
-def _pin() -> Any:
+def load_pinocchio() -> ModuleType:
+    """The ``pinocchio`` module (:class:`ModelError` with the install command if it is missing)."""
     try:
         import pinocchio as pin
     except ImportError as exc:  # pragma: no cover - pin is a dependency
@@ -98,7 +98,7 @@ def load_urdf(
     used, since the dynamics need no meshes. Errors: :class:`ModelError` for a missing or
     unparsable file, :class:`UnknownNameError` (listing the joints) for an unknown joint to lock.
     """
-    pin = _pin()
+    pin = load_pinocchio()
     del package_dirs  # meshes are not needed for dynamics
     p = Path(path)
     if not p.is_file():
@@ -131,7 +131,7 @@ def home_configuration(name: str, model: Any) -> FloatArray:
     spec = ROBOTS.get(name)
     if spec is not None and spec.home is not None:
         return np.array(spec.home, dtype=float)
-    return np.asarray(_pin().neutral(model), dtype=float)
+    return np.asarray(load_pinocchio().neutral(model), dtype=float)
 
 
 def frame_names(model: Any) -> list[str]:
@@ -155,7 +155,7 @@ class RigidBodyModel(ControlModel):
     """
 
     def __init__(self, model: Any, *, feedforward: str = "full") -> None:
-        pin = _pin()
+        pin = load_pinocchio()
         if feedforward not in ("full", "gravity", "none"):
             raise ParameterError("feedforward", feedforward, "'full', 'gravity' or 'none'")
         self.pin_model = model.copy()
@@ -245,7 +245,7 @@ class RigidBodyPlant(Plant):
         urdf_path: str | os.PathLike[str] | None = None,
         locked_joints: Sequence[str] = (),
     ) -> None:
-        pin = _pin()
+        pin = load_pinocchio()
         self._pin = pin
         self.pin_model = model.copy()
         self.data = self.pin_model.createData()
@@ -344,10 +344,6 @@ class RigidBodyPlant(Plant):
             self._pin.aba(self.pin_model, self.data, q, v, tau - self.viscous_friction * v),
             dtype=float,
         )
-
-    def integrate_configuration(self, q: FloatArray, dq: FloatArray) -> FloatArray:
-        """q (+) dq on the configuration manifold."""
-        return np.asarray(self._pin.integrate(self.pin_model, q, dq), dtype=float)
 
     def initial_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         return self.q0.copy(), self.v0.copy(), np.zeros(0)

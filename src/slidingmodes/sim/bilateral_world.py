@@ -26,20 +26,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numba as nb
 import numpy as np
-from numpy.typing import NDArray
 
+from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import CONTACT_PARAMS, UnilateralSpring, contact_force
 from ..environment.operator import OPERATOR_PARAMS, Operator, operator_force
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
+from .constrained_world import ConstrainedWorld
 from .integrators import rk4_reference
 from .world import World
-
-FloatArray = NDArray[np.float64]
 
 #: parameter slots per device: [m, b, F_c, v_s, has_operator, operator (6), contact (5)]
 DEVICE_PARAMS = 5 + OPERATOR_PARAMS + CONTACT_PARAMS
@@ -400,8 +397,8 @@ class TeleoperatorWorld(World):
     the same with ``_y``.
     """
 
-    def __init__(self, master: Any, slaves: CoupledAxesWorld, operator: Operator) -> None:
-        from ..plants.rigid_body import _pin
+    def __init__(self, master: ConstrainedWorld, slaves: CoupledAxesWorld, operator: Operator) -> None:
+        from ..plants.rigid_body import load_pinocchio
 
         if operator.dim != 2:
             raise ParameterError("operator", operator.dim, "a 2-D operator (x-y handle)")
@@ -411,7 +408,7 @@ class TeleoperatorWorld(World):
         self.slaves = slaves
         self.operator = operator
         master.handle_force = lambda t, p, pd: operator.force(t, p, pd)[0]
-        self._pin = _pin()
+        self._pin = load_pinocchio()
         self._model = master.plant.pin_model
         self._data = self._model.createData()
         self._fid = master.plant.frame_id("handle")

@@ -27,74 +27,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ..control.controller import Measurement, SlidingModeController
+from ..control.controller import SlidingModeController
+from ..core.trajectory import Trajectory
+from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import ParameterError
-from ..manifolds.base import ChannelSpec
+from .sampling import Timing, control_steps, sensor_schedule
 from .sensors import Sensor, SensorBank
-from .trajectory import Trajectory
 from .world import World
 
-FloatArray = NDArray[np.float64]
-
 ProgressFn = Callable[[float], None]
-
-
-def _ratio(big: float, small: float, what: str, field: str) -> int:
-    r = big / small
-    n = round(r)
-    if n < 1 or abs(r - n) > 1e-6 * max(1.0, r):
-        raise ParameterError(
-            field, small, f"a period that divides the {what} ({big:g} s) an integer number of times"
-        )
-    return int(n)
-
-
-@dataclass(frozen=True)
-class Timing:
-    """The periods of a sampled-data run (validated).
-
-    Args:
-        control_period: T_c [s].
-        integration_step: h [s]; must divide every sensor period.
-        duration: simulated time [s]; rounded down to whole control periods.
-    """
-
-    control_period: float
-    integration_step: float
-    duration: float
-
-    def __post_init__(self) -> None:
-        for field, val in (
-            ("control_period", self.control_period),
-            ("integration_step", self.integration_step),
-            ("duration", self.duration),
-        ):
-            if not (val > 0) or not math.isfinite(val):
-                raise ParameterError(field, val, f"{field} > 0 [s]")
-
-
-def _sensor_schedule(sensors: Sequence[Sensor], timing: Timing) -> tuple[int, list[list[int]]]:
-    """Integration steps per base tick, and for each base tick in a control period the sensors
-    that sample."""
-    Tc = timing.control_period
-    periods = [s.period if s.period is not None else Tc for s in sensors]
-    base = min(periods) if periods else Tc
-    n_ticks = _ratio(Tc, base, "control period", "sensor period")
-    n_sub = _ratio(base, timing.integration_step, "sensor period", "integration_step")
-    due: list[list[int]] = [[] for _ in range(n_ticks)]
-    for i, (s, p) in enumerate(zip(sensors, periods)):
-        every = _ratio(p, base, "smallest sensor period", f"sensors[{s.label}].period")
-        _ratio(Tc, p, "control period", f"sensors[{s.label}].period")
-        for j in range(n_ticks):
-            if (j + 1) % every == 0:
-                due[j].append(i)
-    return n_sub, due
 
 
 def _measured_specs(sensors: Sequence[Sensor], world_specs: dict[str, ChannelSpec]):
@@ -148,25 +94,11 @@ def simulate(
         raise ParameterError("engine", engine, f"one of {ENGINES}")
     n_ctrl, n_sub, due = _check_run(controller, sensors, timing, record)
     if engine != "reference":
-        from .fastloop import compile_loop, unsupported_reason
-
-        loop = None
-        if compiled:
-            loop = compile_loop(
-                world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
-            )
-        if loop is not None:
-            return loop.run(progress=progress, meta=meta)
-        if engine == "compiled":
-            reason = (
-                unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
-                if compiled
-                else "compiled=False asks for the reference integrator"
-            )
-            raise ParameterError(
-                "engine", engine, "a configuration the compiled loop supports",
-                hint=f"not supported: {reason}; use engine='auto' or 'reference'",
-            )
+        traj = _compiled_run(world, controller, sensors, timing, engine=engine, compiled=compiled,
+                             seed=seed, tau_init=tau_init, record=record, progress=progress,
+                             meta=meta)
+        if traj is not None:
+            return traj
     Tc = timing.control_period
     n_ticks = len(due)
     h = timing.integration_step
@@ -243,6 +175,44 @@ def simulate(
 ENGINES = ("auto", "compiled", "reference")
 
 
+def _compiled_run(
+    world: World,
+    controller: SlidingModeController,
+    sensors: Sequence[Sensor],
+    timing: Timing,
+    *,
+    engine: str,
+    compiled: bool,
+    seed: int,
+    tau_init: ArrayLike | None,
+    record: str,
+    progress: ProgressFn | None,
+    meta: dict[str, Any] | None,
+) -> Trajectory | None:
+    """The run on the compiled loop of :mod:`.fastloop`, or None when it does not support the
+    configuration and ``engine="auto"`` (``"compiled"``: a ParameterError naming the part)."""
+    from .fastloop import compile_loop, unsupported_reason
+
+    loop = None
+    if compiled:
+        loop = compile_loop(
+            world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
+        )
+    if loop is not None:
+        return loop.run(progress=progress, meta=meta)
+    if engine == "compiled":
+        reason = (
+            unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
+            if compiled
+            else "compiled=False asks for the reference integrator"
+        )
+        raise ParameterError(
+            "engine", engine, "a configuration the compiled loop supports",
+            hint=f"not supported: {reason}; use engine='auto' or 'reference'",
+        )
+    return None
+
+
 def _check_run(
     controller: SlidingModeController, sensors: Sequence[Sensor], timing: Timing, record: str
 ) -> tuple[int, int, list[list[int]]]:
@@ -259,10 +229,8 @@ def _check_run(
         raise ParameterError(
             "control_period", Tc, f"the controller's period ({controller.period:g} s)"
         )
-    n_sub, due = _sensor_schedule(sensors, timing)
-    n_ctrl = math.floor(timing.duration / Tc + 1e-9)
-    if n_ctrl < 1:
-        raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
+    n_sub, due = sensor_schedule(sensors, timing)
+    n_ctrl = control_steps(timing)
     return n_ctrl, n_sub, due
 
 

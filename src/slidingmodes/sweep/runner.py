@@ -314,6 +314,7 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
                 retry_failed: bool, extend: bool, metric_figures: bool,
                 progress: ProgressFn | None) -> SweepSummary:
     """Run the pending runs of ``plan`` (the folder's lock held) and write the table."""
+    from .report import write_sweep_report
     from .results import write_results
 
     todo, skipped, prior_failed = _pending(plan, out, retry_failed)  # under the lock
@@ -333,6 +334,7 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
     finally:
         summary.failed_total = prior_failed + summary.failed
         summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
+        write_sweep_report(out)
     return summary
 
 

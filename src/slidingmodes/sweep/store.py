@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -35,6 +36,13 @@ PLAN_FILE = "sweep.json"
 RUNS = "runs"
 LOCK = ".sweep.lock"
 METRICS = "metrics.json"
+RESULTS = "results.parquet"
+FIGURES = "figures"
+
+
+def figure_name(metric: str) -> str:
+    """File name of a metric's figure under ``figures/``."""
+    return (re.sub(r"[^A-Za-z0-9._=+-]+", "-", metric).strip("-") or "metric") + ".png"
 
 
 def run_dir(out: Path, run_id: str) -> Path:
