@@ -23,7 +23,14 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from .errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
+from .errors import (
+    ConfigError,
+    MissingExtraError,
+    ParameterError,
+    SlidingModesError,
+    UnknownNameError,
+    require_extra,
+)
 
 if TYPE_CHECKING:  # the CLI imports its parts when a command runs (a fast start)
     from rich.console import Console
@@ -373,6 +380,8 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
     ran; the table records the errors)."""
     import signal
 
+    require_extra("distributed", extra="sweep", feature="slidingmodes sweep (Dask)")
+    require_extra("pandas", extra="sweep", feature="slidingmodes sweep (its results table)")
     from .sweep.plan import build_plan, parse_grid
     from .sweep.resolve import resolve_scenario
     from .sweep.runner import run_sweep, scheduler_address
@@ -434,7 +443,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 1
-    except (UnknownNameError, ParameterError, ConfigError) as e:
+    except (UnknownNameError, ParameterError, ConfigError, MissingExtraError) as e:
         if debug:
             raise
         click.echo(f"error: {e}", err=True)

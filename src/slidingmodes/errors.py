@@ -61,6 +61,30 @@ class ConfigError(SlidingModesError, ValueError):
     """A scenario description (file or dictionary) is invalid."""
 
 
+class MissingExtraError(SlidingModesError, ImportError):
+    """An optional part of slidingmodes is used without its optional dependency installed.
+
+    The message names the install command (``pip install 'slidingmodes[EXTRA]'``)."""
+
+    def __init__(self, feature: str, module: str, extra: str) -> None:
+        self.feature, self.module, self.extra = feature, module, extra
+        super().__init__(f"{feature} needs the optional package '{module}', which is not "
+                         f"installed: pip install 'slidingmodes[{extra}]'")
+
+
+def require_extra(module: str, *, extra: str, feature: str) -> None:
+    """Raise :class:`MissingExtraError` unless ``module`` can be imported (checked without
+    importing it)."""
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent package missing, or a broken entry
+        found = False
+    if not found:
+        raise MissingExtraError(feature, module, extra)
+
+
 class SlidingModesWarning(UserWarning):
     """Base category of the warnings of slidingmodes."""
 

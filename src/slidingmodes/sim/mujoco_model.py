@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 
 from ..core.types import FloatArray
 from ..environment.frame_contact import Table
-from ..errors import ModelError, ParameterError
+from ..errors import MissingExtraError, ModelError, ParameterError
 from ..plants.rigid_body import RigidBodyPlant, robots_dir
 
 #: the 7 arm joints, in the order of Pinocchio's reduced model (and of q, v)
@@ -30,8 +30,8 @@ def import_mujoco() -> Any:
         os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
-    except ImportError as exc:  # pragma: no cover - mujoco is a dependency
-        raise ModelError("MuJoCo is needed for this backend: pip install mujoco==4.0.1") from exc
+    except ImportError:
+        raise MissingExtraError("the MuJoCo backend", "mujoco", "mujoco") from None
     return mujoco
 
 
