@@ -26,7 +26,7 @@ trajectory; ``engine="auto"`` (the default) picks it whenever the configuration 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -43,13 +43,24 @@ from .world import World
 ProgressFn = Callable[[float], None]
 
 
-def _measured_specs(sensors: Sequence[Sensor], world_specs: dict[str, ChannelSpec]):
-    specs = {}
+def _measured_specs(sensors: Sequence[Sensor], specs: dict[str, ChannelSpec],
+                    channels: Mapping[str, FloatArray]) -> dict[str, ChannelSpec]:
+    """Unit and meaning of every measured channel ``<label>_meas`` (and ``<label>_meas_<i>`` of
+    a vector signal), from the true signal's own spec."""
+    out = {}
     for s in sensors:
-        base = world_specs.get(s.signal) or world_specs.get(f"{s.signal}_0")
-        unit = base.unit if base else ""
-        specs[f"{s.label}_meas"] = ChannelSpec(unit, f"measured {s.signal} (as the controller saw it)")
-    return specs
+        prefix = f"{s.label}_meas"
+        for key in channels:
+            if key != prefix and not (key.startswith(prefix + "_")
+                                      and key[len(prefix) + 1:].isdigit()):
+                continue
+            suffix = key[len(prefix):]  # "" or "_<i>"
+            base = specs.get(s.signal + suffix) or specs.get(s.signal) or specs.get(f"{s.signal}_0")
+            what = base.description.replace(" (true)", "") if base else s.signal
+            component = f", component {suffix[1:]}" if suffix and base is None else ""
+            out[key] = ChannelSpec(base.unit if base else "",
+                                   f"measured {what}{component} (as the controller saw it)")
+    return out
 
 
 def _flatten(prefix: str, arr: FloatArray) -> dict[str, FloatArray]:
@@ -270,7 +281,7 @@ def _assemble(
         channels[key] = C[idx, j]
     specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time")}
     specs.update(world.signal_specs())
-    specs.update(_measured_specs(sensors, specs))
+    specs.update(_measured_specs(sensors, specs, channels))
     specs.update(controller.channel_specs(world.n_u))
     m = dict(meta or {})
     m.update(
