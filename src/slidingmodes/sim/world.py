@@ -47,6 +47,11 @@ class World(ABC):
         """(identifier of a compiled rhs in :mod:`.integrators`, its parameters), or None."""
         return None
 
+    def probe_states(self) -> list[tuple[str, float, FloatArray]]:
+        """States ``(where, t, y)`` at which the world's fastest modes live, for the check of
+        the integration step (:mod:`.stability`): by default the initial state."""
+        return [("the initial state", 0.0, self.initial_state())]
+
     def sample(self, t: float, y: FloatArray) -> dict[str, FloatArray]:
         """True signals at one instant (what sensors read); override for speed."""
         return {k: v[0] for k, v in self.signals(np.array([t]), y[None, :]).items()}
@@ -97,6 +102,18 @@ class OneDofWorld(World):
 
     def compiled_kernel(self) -> tuple[int, FloatArray] | None:
         return (self._kind, self._p) if self._compiled else None
+
+    def probe_states(self) -> list[tuple[str, float, FloatArray]]:
+        """The initial state and, with a contact, the state just inside it (its stiffness
+        over the mass is the fastest mode of a stiff load cell)."""
+        out = super().probe_states()
+        c = self.contact
+        if c is not None:
+            y = self.initial_state()
+            y[0] = c.x_e + 1e-4 * max(abs(c.x_e), 1e-6)
+            y[1] = 0.0
+            out.append(("in contact", max(c.t_on, 0.0), y))
+        return out
 
     def contact_force(self, t: FloatArray, x: FloatArray, v: FloatArray) -> FloatArray:
         if self.contact is None:
