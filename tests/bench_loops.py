@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import pytest
 
-from slidingmodes.scenarios.pzt_force_limit import PztParams, build
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.sim.fastloop import compile_loop
 from slidingmodes.sim.simulate import simulate
 
@@ -22,20 +22,21 @@ DURATIONS = {"reference": 0.1, "compiled": 3.0}
 
 def _parts(engine: str):
     # contact from t = 0 and a faster reference: contact, force mode and free motion all occur
-    return build(PztParams(duration=DURATIONS[engine], contact_time=0.0, x_r_omega=20.0))
+    return load_builtin("pzt-force-limit").build(
+        {"duration": DURATIONS[engine], "contact_time": 0.0, "x_r_omega": 20.0})
 
 
 @pytest.mark.parametrize("engine", ["reference", "compiled"])
 def test_pzt_loop_per_step(benchmark, engine):
     parts = _parts(engine)
-    args = (parts["world"], parts["controller"], parts["sensors"], parts["timing"])
-    loop = compile_loop(*args, tau_init=parts["tau_init"])
+    args = (parts.world, parts.controller, parts.sensors, parts.timing)
+    loop = compile_loop(*args, tau_init=parts.tau_init)
     assert loop is not None, "the PZT loop must be supported by the compiled engine"
     n_steps = loop.n_steps
-    simulate(*args, tau_init=parts["tau_init"], engine=engine)  # warm-up (numba cache load)
+    simulate(*args, tau_init=parts.tau_init, engine=engine)  # warm-up (numba cache load)
 
     def run():
-        return simulate(*args, tau_init=parts["tau_init"], engine=engine)
+        return simulate(*args, tau_init=parts.tau_init, engine=engine)
 
     traj = benchmark.pedantic(run, rounds=5 if engine == "reference" else 10, iterations=1)
     assert traj.n == n_steps

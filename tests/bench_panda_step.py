@@ -34,8 +34,7 @@ import pytest
 pin = pytest.importorskip("pinocchio")
 
 from slidingmodes.control.controller import Measurement  # noqa: E402
-from slidingmodes.scenarios import registry  # noqa: E402
-from slidingmodes.scenarios.panda_plane import build  # noqa: E402
+from slidingmodes.experiment.files import load_builtin  # noqa: E402
 
 ROUNDS = 40
 ITERATIONS = 250
@@ -43,15 +42,15 @@ ITERATIONS = 250
 
 def _controller(engine: str) -> dict[str, Any]:
     """The panda-plane controller at its configuration: home, reset, one step taken."""
-    parts = build(registry.get("panda-plane").parameters({}))
-    c = parts["controller"]
+    parts = load_builtin("panda-plane").build({})
+    c = parts.controller
     c.engine = engine
-    q0 = parts["plant"].q0.copy()
+    q0 = parts.plant.q0.copy()
     v0 = np.zeros(q0.size)
     m0 = Measurement(0.0, {"q": q0, "v": v0})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        c.reset(m0, parts["tau_init"])
+        c.reset(m0, parts.tau_init)
         c.step(m0)  # first step: rank-loss warnings, caches
     return {"controller": c, "q": q0, "v": v0 + 0.01, "model": c.model}
 

@@ -15,13 +15,13 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.control.model import ModelState
 from slidingmodes.errors import ConfigError, ParameterError
-from slidingmodes.experiment.build import build_experiment, run_experiment
-from slidingmodes.experiment.files import dump_toml, load_scenario
+from slidingmodes.experiment.build import build_experiment
+from slidingmodes.experiment.build_run import run_experiment
+from slidingmodes.experiment.files import dump_toml, load_builtin, load_scenario
 from slidingmodes.experiment.schema import Experiment
 from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.bilateral import DesignRuleWarning, bilateral_pair
 from slidingmodes.manifolds.multilateral import Topology, modal_matrix
-from slidingmodes.scenarios import registry
 
 ALPHA = 20.0 / 3.0
 
@@ -80,16 +80,16 @@ def test_geared_stage_is_the_reflected_micro_stage_of_the_notes():
         "encoder_counts": 2048}
     raw["sensors"][1]["quantization"] = "encoder"
     parts = build(raw)
-    d = parts["plant"].device("s")
+    d = parts.plant.device("s")
     r = 1e-3 / (2 * math.pi * 1000)
     assert_allclose([d.mass, d.damping, d.coulomb, d.force_limit, d.resolution],
                     [1e-7 / r**2, 1e-7 / r**2, 2e-4 / r, 1e-2 / r, 2 * math.pi * r / 2048],
                     rtol=1e-15)
     assert_allclose([d.mass, d.coulomb, d.force_limit, d.resolution],
                     [3.95e6, 1257.0, 6.3e4, 0.49e-9], rtol=0.01)
-    assert parts["sensors"][1].quantization == d.resolution
-    assert parts["bounds"] == [20.0, d.force_limit]
-    assert_allclose(parts["model"].M, np.diag([0.3, d.mass]), rtol=0)
+    assert parts.sensors[1].quantization == d.resolution
+    assert parts.bounds == [20.0, d.force_limit]
+    assert_allclose(parts.model.M, np.diag([0.3, d.mass]), rtol=0)
 
 
 @pytest.mark.parametrize("path,expected", [
@@ -104,7 +104,7 @@ def test_geared_stage_is_the_reflected_micro_stage_of_the_notes():
 def test_operator_paths_are_the_stated_curves(path, expected, rng):
     raw = pair()
     raw["environment"][0]["path"] = path
-    op = build(raw)["operators"]["m"]
+    op = build(raw).operators["m"]
     t = rng.uniform(0.0, 10.0, 40)
     assert_allclose(op.path.evaluate(t)[0][:, 0], expected(t), rtol=1e-12, atol=1e-17)
     assert (op.stiffness, op.damping) == (5000.0, 25.0)
@@ -117,15 +117,15 @@ def test_mass_scale_by_device_and_pattern_and_the_hold_force():
     raw["environment"][0]["path"]["start"] = 1e-3  # the operator pulls at t = 0
     raw["plant"]["devices"][1]["x0"] = 0.3e-3  # and the slave sits 0.2 mm in the wall
     parts = build(raw)
-    assert_allclose(parts["model"].M, np.diag([0.3 * 1.2, 1.0 * 0.8]), rtol=1e-15)
+    assert_allclose(parts.model.M, np.diag([0.3 * 1.2, 1.0 * 0.8]), rtol=1e-15)
     # what holds both still: -F_h on the master, +F_e on the slave
-    assert_allclose(parts["tau_init"], [-5000.0 * 1e-3, 2e5 * 0.2e-3], rtol=1e-12)
+    assert_allclose(parts.tau_init, [-5000.0 * 1e-3, 2e5 * 0.2e-3], rtol=1e-12)
 
 
 # -------------------------------------------------------------------------------- couplings
 def test_pair_objective_is_the_bilateral_pair():
     parts = build(pair())
-    mans = parts["levels"][0].manifolds
+    mans = parts.levels[0].manifolds
     ref = bilateral_pair(ALPHA, 1.0, C_x=20.0, M_v=1.0, B_v=100.0)
     sig = ["F_h", "F_e"]
     assert_allclose(jacobian(mans, 2, sig), jacobian(ref, 2, sig), rtol=0, atol=0)
@@ -155,9 +155,9 @@ def test_multilateral_rows_are_the_modal_matrix_on_any_device_order(masters, sla
     A = modal_matrix(top, ALPHA, 0.0)  # columns: masters, then slaves
     order = [names.index(n) for n in masters + slaves]
     sig = ["F_h" + m[1:] for m in masters] + ["F_e" + s[1:] for s in slaves]
-    J = jacobian(parts["levels"][0].manifolds, len(names), sig)
+    J = jacobian(parts.levels[0].manifolds, len(names), sig)
     assert_allclose(J[:, order], A, rtol=0, atol=0)
-    cp = parts["couplings"][0]
+    cp = parts.couplings[0]
     assert cp.master_forces == ["F_h" + m[1:] for m in masters]
     assert cp.slave_forces == ["F_e" + s[1:] for s in slaves]
 
@@ -181,37 +181,37 @@ def test_lower_level_objectives_give_the_teleoperation_run():
 def test_literal_force_objective_is_the_papers_manifold():
     raw = pair()
     raw["levels"][0]["objectives"][0]["force_manifold"] = "literal"
-    mans = build(raw)["levels"][0].manifolds
+    mans = build(raw).levels[0].manifolds
     assert_allclose(jacobian(mans, 2, ["F_e"])[1], [25.0, 0.0], rtol=0)
     raw["levels"][0]["objectives"] = [
         {"type": "position_coupling", "terms": {"m": 1.0, "s": -ALPHA}, "C": 20.0},
         {"type": "literal_force", "master": "m", "beta": 1.0, "C_m": 4000.0, "Q_m": 30.0}]
-    mans = build(raw)["levels"][0].manifolds
+    mans = build(raw).levels[0].manifolds
     assert_allclose(jacobian(mans, 2, ["F_e"])[1], [30.0, 0.0], rtol=0)
 
 
 def test_split_over_an_ideal_link_gives_two_sites():
     raw = pair(simulation={"link": {"split": True}})
     parts = build(raw)
-    assert [s.name for s in parts["sites"]] == ["master", "slave"]
-    assert [list(s.devices) for s in parts["sites"]] == [[0], [1]]
-    assert parts["sites"][0].controller is not parts["sites"][1].controller
-    assert [s.name for s in build(pair())["sites"]] == ["central"]
+    assert [s.name for s in parts.sites] == ["master", "slave"]
+    assert [list(s.devices) for s in parts.sites] == [[0], [1]]
+    assert parts.sites[0].controller is not parts.sites[1].controller
+    assert [s.name for s in build(pair()).sites] == ["central"]
 
 
 def test_five_bar_device_home_encoder_and_its_warning():
     from slidingmodes.plants.five_bar import ACTUATED, FiveBarPlant
 
-    sc = registry.get("bilateral-xy")
+    sc = load_builtin("bilateral-xy")
     exp = sc.experiment(sc.parameters({"master_encoder_counts": 2048, "duration": 0.01}))
     parts = build_experiment(exp)
-    fb = parts["plant"].five_bar
+    fb = parts.plant.five_bar
     plant = FiveBarPlant()
     q0, _, _ = plant.initial_state()
     assert_allclose(fb.home, plant.handle_position(q0[list(ACTUATED)]), rtol=0, atol=0)
-    assert parts["sensors"][0].quantization == 2 * math.pi / (2048 * 10.0)
+    assert parts.sensors[0].quantization == 2 * math.pi / (2048 * 10.0)
     # the circle starts at the handle's home
-    assert_allclose(parts["operators"]["m"].path.evaluate([0.0])[0][0], fb.home, atol=1e-15)
+    assert_allclose(parts.operators["m"].path.evaluate([0.0])[0][0], fb.home, atol=1e-15)
     with pytest.warns(DesignRuleWarning, match="reduction"):
         sc.parameters({"master_encoder_counts": 2048, "master_reduction": 5.0})
 
@@ -221,7 +221,7 @@ def test_cases_prefix_their_channels_and_one_case_does_not(tmp_path):
     raw = pair(cases=[{"name": "a", "prefix": "a_"},
                       {"name": "b", "prefix": "b_", "environment": []}])
     tr, parts = run_experiment(Experiment.model_validate(raw))
-    assert [c["name"] for c in parts["cases"]] == ["a", "b"]
+    assert [c.name for c in parts.cases] == ["a", "b"]
     assert {"t", "a_F_e", "b_F_e"} <= set(tr) and "F_e" not in tr
     assert np.max(tr["a_F_e"]) > 0 and np.max(tr["b_F_e"]) == 0  # b has no wall
     raw["cases"][1]["enabled"] = False
@@ -231,7 +231,7 @@ def test_cases_prefix_their_channels_and_one_case_does_not(tmp_path):
 
 
 def test_multilateral_topology_runs_one_case(tmp_path):
-    sc = registry.get("multilateral")
+    sc = load_builtin("multilateral")
     r = sc.run({"topology": "dual-slave", "duration": 1.2})
     assert set(r.metrics) == {"dual-slave", "all_pass"}
     assert "x_s1" in r.trajectory and "dual_x_s1" not in r.trajectory
@@ -322,9 +322,9 @@ def test_teleoperation_parts_on_a_single_plant_are_refused(change, match, tmp_pa
 
 def test_design_margin_warns_and_the_builtin_errors_name_their_parameter():
     with pytest.warns(DesignRuleWarning, match="B_v"):
-        registry.get("bilateral-1dof").parameters({"delay": 5e-3})
+        load_builtin("bilateral-1dof").parameters({"delay": 5e-3})
     with pytest.raises(ParameterError, match="sensor_period") as ei:
-        registry.get("bilateral-1dof").parameters({"sensor_period": 3e-4})
+        load_builtin("bilateral-1dof").parameters({"sensor_period": 3e-4})
     assert ei.value.field == "sensor_period"
     with pytest.raises(ParameterError, match="M_v"):
-        registry.get("bilateral-xy").parameters({"M_v": 0.3})  # < the handle inertia 0.35 kg
+        load_builtin("bilateral-xy").parameters({"M_v": 0.3})  # < the handle inertia 0.35 kg

@@ -4,19 +4,22 @@ closed loop on the manifolds against its analytic solution, and the sampled desi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from slidingmodes.control.actuation import Actuation, DirectActuation
 from slidingmodes.control.controller import Level, Measurement, SlidingModeController
-from slidingmodes.control.estimators import ExactModel
+from slidingmodes.control.estimators import DisturbanceObserver, EquivalentControlEstimate, ExactModel
 from slidingmodes.control.hierarchy import solve_hierarchy
-from slidingmodes.control.model import ConstantInertiaModel, ModelState
+from slidingmodes.control.model import ConstantInertiaModel, ControlModel, ModelState
 from slidingmodes.control.reaching import Linear
+from slidingmodes.control.saturation import ClipSaturation
 from slidingmodes.environment.operator import HarmonicPath, Operator
 from slidingmodes.errors import ModelError, ParameterError
-from slidingmodes.manifolds.base import Context
+from slidingmodes.manifolds.base import Context, Manifold
 from slidingmodes.manifolds.bilateral import (
     DesignRuleWarning,
     ForceCoupling,
@@ -29,11 +32,63 @@ from slidingmodes.manifolds.bilateral import (
     modal_matrix,
     sampled_loop_radius,
 )
-from slidingmodes.scenarios.bilateral_common import make_controller
 from slidingmodes.sim.bilateral_world import AxisDevice, CoupledAxesWorld
 from slidingmodes.sim.link import Site, simulate_sites
 from slidingmodes.sim.sensors import Sensor
 from slidingmodes.sim.simulate import Timing
+
+
+def make_controller(  # the bilateral controller, built here in Python
+    period: float,
+    manifolds: Sequence[Manifold],
+    gains: Sequence[float],
+    nominal_masses: Sequence[float],
+    bounds: Sequence[float],
+    names: Sequence[str],
+    *,
+    local_estimate: bool = True,
+    model: ControlModel | None = None,
+    actuation: Actuation | None = None,
+    command_names: Sequence[str] | None = None,
+    torque_names: Sequence[str] | None = None,
+) -> SlidingModeController:
+    """Eq. (8) on one level holding every coupling manifold; per-device clipped forces.
+
+    Args:
+        period: control period T [s]. manifolds: the coupling manifolds (one level).
+        gains: D per manifold row [1/s]. nominal_masses: the devices' m_hat [kg] (the model
+            M_n = diag, unless ``model`` is given). bounds: |f| per device [N].
+
+    ``names`` name the devices' forces (``f_<name>``) unless ``command_names`` and
+    ``torque_names`` are given; ``model`` and ``actuation`` replace the constant-inertia model
+    and the clipped direct forces (the x-y master).
+
+    The unknown dynamics are estimated per device from the previous sample
+    (``local_estimate=True``: the joint-level disturbance observer of eq. (7) with g = inf,
+    tau_dis(k) = tau_{k-1} - M_n (v_k - v_{k-1})/T). With velocities from position differences
+    and the couplings' drifts (C_x zeta_x' and -K_F (zeta_F - B_v x_m')) this is algebraically
+    the same law as the modal estimate of eq. (8), d(k) = (sigma_k - sigma_{k-1})/T -
+    J P tau_{k-1} (``local_estimate=False``), but each device's command then needs only its own
+    disturbance estimate: tau = tau_dis + M_n A^-1 (-drift - D sigma). That is what lets the
+    controller be split over a link into a master side and a slave side.
+
+    The compound plant's masses differ by ~1e7 (0.3 kg against 3.95e6 kg), so the relative
+    eigenvalues of J P J^T are ~1e-6 to 1e-9 although the modal matrix is well conditioned:
+    the rank tolerance is set far below them (the modal map is exact, not damped).
+    """
+    b = np.asarray(bounds, dtype=float)
+    return SlidingModeController(
+        model or ConstantInertiaModel(np.diag(np.asarray(nominal_masses, dtype=float))),
+        [Level("coupling", list(manifolds), Linear(np.asarray(gains, dtype=float)))],
+        estimator=DisturbanceObserver(math.inf) if local_estimate else EquivalentControlEstimate(),
+        actuation=actuation or DirectActuation(ClipSaturation(-b, b)),
+        period=period,
+        position_signal="q",
+        command_names=list(command_names or [f"f_{n}" for n in names]),
+        torque_names=list(torque_names or [f"tau_{n}" for n in names]),
+        rank_tol=1e-14,
+    )
+
 
 ALPHA = 20.0 / 3.0
 M_M, M_S = 0.3, 3.95e6  # physics notes D.3

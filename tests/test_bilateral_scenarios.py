@@ -10,7 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.cli import main
-from slidingmodes.scenarios import registry
+from slidingmodes.experiment.files import load_builtin
 
 # 8 s of the 20 s stroke: free motion, the wall at 6.2 s, 1.8 s of growing contact force
 SHORT = {"duration": 8.0}
@@ -18,7 +18,7 @@ SHORT = {"duration": 8.0}
 
 @pytest.fixture(scope="module")
 def pair():
-    return registry.get("bilateral-1dof").run(SHORT)
+    return load_builtin("bilateral-1dof").run(SHORT)
 
 
 def test_pair_meets_the_ideal_sensor_thresholds(pair):
@@ -68,7 +68,7 @@ def test_slave_stops_at_the_wall(pair):
 
 
 def test_literal_manifold_fails_the_free_motion_force_bound():
-    r = registry.get("bilateral-1dof").run({**SHORT, "manifold": "literal"})
+    r = load_builtin("bilateral-1dof").run({**SHORT, "manifold": "literal"})
     m = r.metrics
     assert m["rms_eF_free"] > 1.0  # bound 0.2 N; the operator fights the pinned master
     assert m["contact_fraction"] == 0.0  # the slave never reaches the wall
@@ -77,7 +77,7 @@ def test_literal_manifold_fails_the_free_motion_force_bound():
 
 @pytest.mark.filterwarnings("ignore::slidingmodes.manifolds.bilateral.DesignRuleWarning")
 def test_delay_sweep_finds_the_contact_stability_limit(tmp_path):
-    sc = registry.get("bilateral-delay")
+    sc = load_builtin("bilateral-delay")
     r = sc.run({**SHORT, "delays": [0.0, 1e-3, 5e-3]})
     m = r.metrics
     assert m["status"][0] == "transparent" and m["status"][1] == "transparent"

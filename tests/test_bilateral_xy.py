@@ -11,17 +11,17 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.cli import main
 from slidingmodes.control.constrained_actuation import ConstrainedActuation
+from slidingmodes.experiment.build_couplings import CouplingContext, teleoperation
+from slidingmodes.experiment.build_devices import CompoundPlant
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.manifolds.base import Context
-from slidingmodes.plants.five_bar import ACTUATED, FiveBarPlant, inverse_kinematics
-from slidingmodes.scenarios import registry
-from slidingmodes.scenarios.bilateral_xy import (
-    BilateralXYParams,
+from slidingmodes.plants.compound import (
     HandleTask,
     TeleoperatorActuation,
     TeleoperatorModel,
     handle_inertia_range,
-    xy_manifolds,
 )
+from slidingmodes.plants.five_bar import ACTUATED, FiveBarPlant, inverse_kinematics
 
 ALPHA = 20.0 / 3.0
 
@@ -99,8 +99,13 @@ def test_actuation_is_the_transposed_handle_jacobian(parts, rng):
 
 def test_xy_manifold_jacobians(parts, rng):
     plant, _, model, task, home = parts
-    p = BilateralXYParams()
-    mans = xy_manifolds(p, task, home)
+    # the coupling manifolds of the built-in's teleoperation objective, built on this task
+    sc = load_builtin("bilateral-xy")
+    exp = sc.experiment(sc.Params())
+    compound = CompoundPlant(exp.plant)
+    compound.five_bar.home = np.asarray(home, dtype=float)
+    mans, _ = teleoperation(exp.levels[0].objectives[0], CouplingContext(compound, task),
+                            "levels[0].objectives[0]")
     q, _ = _state(plant, rng)
     ms = model.evaluate(np.concatenate([q, [1e-4, 2e-4]]), np.zeros(6))
     sig = {f"{f}_{a}": np.zeros(1) for f in ("F_h", "F_e") for a in "xy"}
@@ -120,7 +125,7 @@ def test_xy_manifold_jacobians(parts, rng):
 @pytest.fixture(scope="module")
 def short_run():
     # the wall moved to y_s = 0.1 mm so that 3 s of the circle include 1.1 s of contact
-    return registry.get("bilateral-xy").run({"duration": 3.0, "y_w": 1e-4})
+    return load_builtin("bilateral-xy").run({"duration": 3.0, "y_w": 1e-4})
 
 
 def test_xy_meets_the_ideal_sensor_thresholds(short_run):
@@ -146,7 +151,7 @@ def test_xy_free_force_error_is_the_virtual_damping(short_run):
 
 
 def test_xy_figure_and_channels(short_run, tmp_path):
-    figs = registry.get("bilateral-xy").figures(short_run, tmp_path)
+    figs = load_builtin("bilateral-xy").figures(short_run, tmp_path)
     assert figs[0].name == "fig3_bilateral_xy.png" and figs[0].stat().st_size > 20_000
     for ch in ("t", "x_m_x", "x_m_y", "x_s_x", "x_s_y", "F_h_x", "F_h_y", "F_e_x", "F_e_y"):
         assert ch in short_run.trajectory

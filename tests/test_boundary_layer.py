@@ -6,12 +6,12 @@ import math
 
 import pytest
 
-from slidingmodes.scenarios import registry
+from slidingmodes.experiment.files import load_builtin
 
 
 @pytest.fixture(scope="module")
 def study():
-    return registry.get("boundary-layer").run()
+    return load_builtin("boundary-layer").run()
 
 
 def test_slopes(study):
@@ -45,7 +45,7 @@ def test_layer_thickness_against_analytic_prediction(study):
 
 
 def test_deadbeat_with_differenced_velocity_is_unstable():
-    r = registry.get("boundary-layer").run({"laws": ["deadbeat_diff", "DT_0.5"],
+    r = load_builtin("boundary-layer").run({"laws": ["deadbeat_diff", "DT_0.5"],
                                             "T_values": [1e-3, 2e-3], "duration": 3.0})
     assert r.metrics["stable"]["deadbeat_diff"] is False
     assert r.metrics["stable"]["DT_0.5"] is True

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from slidingmodes.cli import main, parse_value
-from slidingmodes.scenarios import registry
+from slidingmodes.experiment.files import builtin_names, load_builtin
 from slidingmodes.sim.trajectory import Trajectory
 
 
@@ -24,7 +24,7 @@ def test_list_one_line_per_scenario(capsys):
     code, out, _ = call(capsys, "list")
     assert code == 0
     lines = out.strip().splitlines()
-    names = registry.names()
+    names = builtin_names()
     assert len(lines) == len(names)
     for name, line in zip(names, lines):
         assert line.startswith(name)
@@ -34,7 +34,7 @@ def test_list_one_line_per_scenario(capsys):
 def test_describe_lists_every_parameter_with_unit(capsys):
     code, out, _ = call(capsys, "describe", "pzt-force-limit")
     assert code == 0
-    sc = registry.get("pzt-force-limit")
+    sc = load_builtin("pzt-force-limit")
     for row in sc.describe():
         assert row["name"] in out
         assert row["unit"], f"parameter {row['name']} has no unit"
@@ -43,8 +43,8 @@ def test_describe_lists_every_parameter_with_unit(capsys):
 
 
 def test_every_scenario_documents_units():
-    for name in registry.names():
-        for row in registry.get(name).describe():
+    for name in builtin_names():
+        for row in load_builtin(name).describe():
             assert row["unit"], f"{name}.{row['name']} has no unit"
             assert row["description"], f"{name}.{row['name']} has no meaning"
 

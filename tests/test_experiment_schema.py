@@ -17,7 +17,9 @@ from pydantic import ValidationError
 from slidingmodes.control.estimators import DisturbanceObserver, ExactModel
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation
 from slidingmodes.errors import ConfigError, ParameterError, UnknownNameError
-from slidingmodes.experiment.build import build_experiment, preset_options, reference
+from slidingmodes.experiment.build import build_experiment
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.build_parts import reference
 from slidingmodes.experiment.schema import Experiment
 from slidingmodes.references import Ramp, SumReference
 
@@ -63,10 +65,10 @@ def test_initial_origin_adds_the_starting_task_value_on_a_one_dof_axis() -> None
     raw = axis_experiment()
     raw["levels"][0]["objectives"][0]["reference_origin"] = "initial"
     parts = build(raw)
-    ref = parts["levels"][0].manifolds[0].reference
+    ref = parts.levels[0].manifolds[0].reference
     assert_allclose(ref.evaluate(0.3)[0], [0.1], rtol=0, atol=0)  # x0 + 0
     parts = build(axis_experiment())  # absolute: as written
-    assert_allclose(parts["levels"][0].manifolds[0].reference.evaluate(0.3)[0], [0.0], atol=0)
+    assert_allclose(parts.levels[0].manifolds[0].reference.evaluate(0.3)[0], [0.0], atol=0)
 
 
 def test_initial_origin_folds_into_the_reference_exactly() -> None:
@@ -98,12 +100,12 @@ def test_initial_origin_uses_the_robots_home_pose() -> None:
         "reference_origin": "initial",
         "reference": {"type": "constant", "value": [0.01, 0.0, 0.0]}, "G": 20.0}])
     parts = build(raw)
-    pl = parts["plant"]
+    pl = parts.plant
     m = pl.pin_model
     d = m.createData()
     pin.framesForwardKinematics(m, d, pl.q0)
     p0 = d.oMf[m.getFrameId(FRAME)].translation
-    r = parts["levels"][0].manifolds[0].reference.evaluate(0.0)[0]
+    r = parts.levels[0].manifolds[0].reference.evaluate(0.0)[0]
     assert_allclose(r, [p0[0] + 0.01, p0[1], -p0[2]], rtol=0, atol=1e-15)
 
 
@@ -128,16 +130,16 @@ def test_initial_plane_point_rotation_and_table_offset() -> None:
         environment=[{"type": "table", "origin": "contact_frame", "point": [0.0, 0.0, -0.03],
                       "stiffness": 1e4}])
     parts = build(raw)
-    pl, mdl = parts["plant"], parts["model"]
+    pl, mdl = parts.plant, parts.model
     fid = pl.frame_id(FRAME)
     p0 = pl.frame_position(pl.q0, fid)
     # the table lies 3 cm below the TCP's home position, in the world that is simulated
-    assert_allclose(parts["table"].point, p0 + np.array([0.0, 0.0, -0.03]), rtol=0, atol=0)
-    assert parts["world"].table is parts["table"]
+    assert_allclose(parts.table.point, p0 + np.array([0.0, 0.0, -0.03]), rtol=0, atol=0)
+    assert parts.world.table is parts.table
     # at home the plane error and the orientation error are zero; elsewhere they are not
     from slidingmodes.manifolds.base import Context
 
-    plane, ori = (m.task for m in parts["levels"][0].manifolds)
+    plane, ori = (m.task for m in parts.levels[0].manifolds)
     for q, zero in ((pl.q0, True), (pl.q0 + 0.05, False)):
         ctx = Context(0.0, 1e-3, q, np.zeros(7), {}, mdl.evaluate(q, np.zeros(7)))
         phi, e_ori = plane.compute(ctx).x, ori.compute(ctx).x
@@ -172,14 +174,14 @@ def test_select_chooses_an_estimator_and_a_saturation() -> None:
         "options": {"norm": {"type": "norm", "bound": 3.0},
                     "clip": {"type": "clip", "lower": -1.0, "upper": 1.0}}}}
     parts = build(raw)
-    est = parts["controller"].estimator
+    est = parts.controller.estimator
     assert isinstance(est, DisturbanceObserver) and est.g == 200.0
-    assert isinstance(parts["actuation"].saturation, NormSaturation)
+    assert isinstance(parts.actuation.saturation, NormSaturation)
     raw["controller"]["estimator"]["choice"] = "exact"
     raw["controller"]["actuation"]["saturation"]["choice"] = "clip"
     parts = build(raw)
-    assert isinstance(parts["controller"].estimator, ExactModel)
-    assert isinstance(parts["actuation"].saturation, ClipSaturation)
+    assert isinstance(parts.controller.estimator, ExactModel)
+    assert isinstance(parts.actuation.saturation, ClipSaturation)
     raw["controller"]["estimator"]["choice"] = "magic"
     with pytest.raises(ValidationError, match=r"'magic' is not one of the options \(dob, exact\)"):
         Experiment.model_validate(raw)
@@ -204,12 +206,12 @@ def test_initial_force_model_is_the_models_gravity_torque() -> None:
     raw["controller"]["initial_force"] = "model"
     raw["controller"]["model"] = {"mass_scale": 1.2}
     parts = build(raw)
-    m = parts["model"].pin_model  # the controller's (scaled) model
-    g = pin.computeGeneralizedGravity(m, m.createData(), parts["plant"].q0)
-    assert_allclose(parts["tau_init"], g, rtol=1e-12, atol=1e-12)
+    m = parts.model.pin_model  # the controller's (scaled) model
+    g = pin.computeGeneralizedGravity(m, m.createData(), parts.plant.q0)
+    assert_allclose(parts.tau_init, g, rtol=1e-12, atol=1e-12)
     # "hold" is the true plant's: 1/1.2 of it
     raw["controller"]["initial_force"] = "hold"
-    assert_allclose(build(raw)["tau_init"] * 1.2, g, rtol=1e-9, atol=1e-9)
+    assert_allclose(build(raw).tau_init * 1.2, g, rtol=1e-9, atol=1e-9)
 
 
 def test_a_zero_push_is_no_push() -> None:
@@ -217,9 +219,9 @@ def test_a_zero_push_is_no_push() -> None:
              "reference": {"type": "constant", "value": 0.0}, "G": 5.0}]
     push = {"type": "push", "frame": FRAME, "force": [0.0, 0.0, 0.0], "start": 0.1,
             "duration": 0.2}
-    assert build(panda_experiment(objs, environment=[push]))["world"].push is None
+    assert build(panda_experiment(objs, environment=[push])).world.push is None
     push["force"] = [0.0, 1.0, -2.0]
-    w = build(panda_experiment(objs, environment=[push]))["world"]
+    w = build(panda_experiment(objs, environment=[push])).world
     assert w.push is not None and tuple(w.push.force) == (0.0, 1.0, -2.0)
 
 
@@ -244,15 +246,15 @@ CIRCLE = {"type": "circle", "center": [0.0, -0.02], "radius": 0.02, "omega": 1.0
 def test_five_bar_effort_bound_projection_tolerance_and_home_handle() -> None:
     parts = build(five_bar_experiment(
         CIRCLE, actuation={"type": "constrained", "saturation": {"type": "effort"}}))
-    sat = parts["actuation"].saturation
+    sat = parts.actuation.saturation
     assert isinstance(sat, ClipSaturation)
     assert_allclose(sat.lower, [-1.5, -1.5], atol=0)
     assert_allclose(sat.upper, [1.5, 1.5], atol=0)
-    assert parts["world"].projection_tol == 1e-10 and parts["world"].projection
+    assert parts.world.projection_tol == 1e-10 and parts.world.projection
     # home handle P_0 from the five-bar's own forward kinematics (110, 70 deg)
-    pl = parts["plant"]
+    pl = parts.plant
     P0 = pl.handle_position(np.radians([110.0, 70.0]))
-    ref = parts["levels"][0].manifolds[0].reference
+    ref = parts.levels[0].manifolds[0].reference
     assert_allclose(ref.center, P0 + np.array([0.0, -0.02]), rtol=0, atol=1e-15)
 
 
@@ -271,7 +273,11 @@ def test_five_bar_reference_outside_the_workspace_is_refused() -> None:
 def test_unknown_preset_fails_at_build_and_options_are_checked() -> None:
     with pytest.raises(UnknownNameError, match="panda-plane"):
         build(axis_experiment(preset="panda-plan"))
-    from slidingmodes.scenarios.fivebar_task import FiveBarOptions
+    from pydantic import BaseModel, ConfigDict
+
+    class FiveBarOptions(BaseModel):  # an options model like a preset's
+        model_config = ConfigDict(extra="forbid")
+        settle_time: float = 0.5
 
     with pytest.raises(ConfigError, match=r"preset_options\.settle_tim.*'fivebar-task' takes "
                                           "settle_time"):

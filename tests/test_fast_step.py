@@ -501,21 +501,19 @@ def test_support_and_engine_choice(panda: RigidBodyPlant) -> None:
 # ------------------------------------------------------------------------------------------------
 # short closed loops of the two Panda scenarios: the same trajectories on both engines
 def _closed_loop(name: str, params: dict[str, Any]) -> Any:
-    from slidingmodes.scenarios import registry
+    from slidingmodes.experiment.files import load_builtin
     from slidingmodes.sim.simulate import simulate
 
-    mod = {"panda-plane": "panda_plane", "panda-contact": "panda_contact"}[name]
-    build = __import__(f"slidingmodes.scenarios.{mod}", fromlist=["build"]).build
-    p = registry.get(name).parameters(params)
+    sc = load_builtin(name)
     trajs = []
     for engine in ("reference", "auto"):
-        parts = build(p)
-        parts["controller"].engine = engine
+        parts = sc.build(params)
+        parts.controller.engine = engine
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RankLossWarning)
-            trajs.append(simulate(parts["world"], parts["controller"], parts["sensors"],
-                                  parts["timing"], tau_init=parts["tau_init"]))
-        assert (parts["controller"]._fast is not None) == (engine == "auto")
+            trajs.append(simulate(parts.world, parts.controller, parts.sensors,
+                                  parts.timing, tau_init=parts.tau_init))
+        assert (parts.controller._fast is not None) == (engine == "auto")
     a, b = trajs
     assert list(a) == list(b)
     for key in a:

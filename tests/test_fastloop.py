@@ -35,10 +35,10 @@ from slidingmodes.control.reaching import (
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, NoSaturation
 from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.errors import FaultWarning, ParameterError
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
 from slidingmodes.references import Constant, Ramp, Sinusoid, SumReference
-from slidingmodes.scenarios.pzt_force_limit import PztParams, build
 from slidingmodes.sim.fastloop import compile_loop, unsupported_reason
 from slidingmodes.sim.sensors import Sensor
 from slidingmodes.sim.simulate import Timing, simulate
@@ -67,7 +67,7 @@ def assert_same(ref, fast) -> None:
 
 def run_both(parts, *, record="control", seed=0, sensors=None, catch=False):
     """(reference, compiled) trajectories of the same configuration, and their warnings."""
-    args = (parts["world"], parts["controller"], sensors or parts["sensors"], parts["timing"])
+    args = (parts.world, parts.controller, sensors or parts.sensors, parts.timing)
     kw = {"tau_init": parts.get("tau_init"), "record": record, "seed": seed,
           "meta": {"case": "test"}}
     with warnings.catch_warnings(record=True) as w_ref:
@@ -87,7 +87,7 @@ def pzt(**kw):
     # omega = 20 rad/s makes one contact cycle last 0.31 s instead of 12.6 s
     base = {"contact_time": 0.0, "x_r_omega": 20.0, "duration": 0.3}
     base.update(kw)
-    return build(PztParams(**base))
+    return load_builtin("pzt-force-limit").build(base)
 
 
 def test_pzt_force_mode_entered_and_left():
@@ -106,7 +106,7 @@ def test_pzt_force_mode_entered_and_left():
 
 def test_pzt_noise_quantization_averaging_fast_sensors():
     parts = pzt(duration=0.05)
-    T = parts["timing"].control_period
+    T = parts.timing.control_period
     sensors = [
         Sensor("x", period=T / 5, noise_std=1e-9, quantization=0.5e-9, average=True),
         Sensor("F_e", period=T / 5, noise_std=0.01, average=True),
@@ -119,7 +119,7 @@ def test_pzt_noise_quantization_averaging_fast_sensors():
 
 def test_pzt_mixed_sensor_periods_and_latest_sample():
     parts = pzt(duration=0.02)
-    T = parts["timing"].control_period
+    T = parts.timing.control_period
     sensors = [
         Sensor("x", period=T / 5, noise_std=2e-9, average=False),
         Sensor("F_e", period=T, noise_std=0.02, quantization=1e-3, average=True),
@@ -235,7 +235,7 @@ def test_non_finite_command_is_held():
 # ---- what falls back -----------------------------------------------------------------------
 def test_unsupported_configurations_fall_back():
     parts = axis_parts(Linear(50.0), ExactModel(), 0)
-    world, controller, sensors, timing = (parts[k] for k in ("world", "controller", "sensors",
+    world, controller, sensors, timing = (getattr(parts, k) for k in ("world", "controller", "sensors",
                                                               "timing"))
     assert compile_loop(world, controller, sensors, timing) is not None
     # a plant with a Python n(x, v, t)
@@ -261,19 +261,19 @@ def test_unsupported_configurations_fall_back():
 
 def test_sensor_fault_at_time_zero_falls_back():
     parts = pzt(duration=0.002, fault_start=0.0, fault_duration=0.001)
-    args = (parts["world"], parts["controller"], parts["sensors"], parts["timing"])
+    args = (parts.world, parts.controller, parts.sensors, parts.timing)
     assert "t = 0" in (unsupported_reason(*args) or "")
     with pytest.warns(FaultWarning):
-        traj = simulate(*args, tau_init=parts["tau_init"])
+        traj = simulate(*args, tau_init=parts.tau_init)
     assert "fault" in traj
 
 
 def test_invalid_input_is_refused_like_the_reference():
     parts = pzt(duration=0.01)
-    bad = [Sensor("x", period=parts["timing"].control_period / 2.5), Sensor("F_e")]
+    bad = [Sensor("x", period=parts.timing.control_period / 2.5), Sensor("F_e")]
     for engine in ("reference", "compiled"):
         with pytest.raises(ParameterError, match="period"):
-            simulate(parts["world"], parts["controller"], bad, parts["timing"], engine=engine)
+            simulate(parts.world, parts.controller, bad, parts.timing, engine=engine)
 
 
 def test_fault_at_the_first_step_is_run_by_the_reference():

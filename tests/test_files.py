@@ -1,45 +1,39 @@
-"""Scenario files (TOML): every built-in exported and run again gives the same metrics; errors
-name the file and line, or the field path, value and expected unit."""
+"""Scenario files (TOML): every built-in has one home (its file and its preset), exports exactly
+that file, and the exported file rerun gives the golden metrics; the examples are not built-ins;
+errors name the file and line, or the field path, value and expected unit."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from slidingmodes.cli import main
 from slidingmodes.errors import ConfigError, ModelError, UnknownNameError
-from slidingmodes.experiment.files import ExperimentScenario, load_scenario, study_file
-from slidingmodes.scenarios import registry
+from slidingmodes.experiment.files import (
+    ExperimentScenario,
+    StudyScenario,
+    builtin_names,
+    load_builtin,
+    load_scenario,
+    study,
+    study_file,
+)
+from slidingmodes.experiment.homes import BUILTIN_ROOT, home_folder
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-
-#: shortened runs of each built-in (the comparison is exact, so short is enough)
-SHORT: dict[str, dict[str, Any]] = {
-    "pzt-force-limit": {"duration": 1.0},
-    "boundary-layer": {"laws": ["deadbeat", "fixed_D"], "T_values": [1e-3, 2e-3],
-                       "duration": 3.0},
-    "bilateral-1dof": {"duration": 2.0},
-    "bilateral-delay": {"duration": 2.0, "delays": [0.0, 0.002]},
-    "bilateral-xy": {"duration": 1.5},
-    "fivebar-task": {"duration": 0.5},
-    "multilateral": {"duration": 2.0},
-    "panda-contact": {"duration": 0.6},
-    "panda-plane": {"duration": 1.0},
-}
-
-
-def short(name: str, sc) -> dict[str, Any]:
-    ov = dict(SHORT.get(name, {}))
-    fields = sc.Params.model_fields
-    if not ov and "duration" in fields:
-        ov["duration"] = min(1.0, fields["duration"].default)
-    return {k: v for k, v in ov.items() if k in fields}
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+GOLDEN = ROOT / "tests" / "golden" / "metrics.json"
+STUDIES = ("bilateral-delay", "boundary-layer")
 
 
 def assert_same_metrics(a: Any, b: Any, path: str = "") -> None:
+    """Equal nested metrics: floats to 1e-9 relative (NaN equals NaN, None a non-finite float
+    as written to metrics.json), everything else exactly."""
     if isinstance(a, dict):
         assert set(a) == set(b), path
         for k in a:
@@ -48,82 +42,136 @@ def assert_same_metrics(a: Any, b: Any, path: str = "") -> None:
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b)):
             assert_same_metrics(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) and isinstance(b, float):
-        if math.isnan(a):
-            assert math.isnan(b), path
+    elif isinstance(a, float) and (isinstance(b, float) or b is None):
+        if not math.isfinite(a):
+            assert b is None or (math.isnan(a) and math.isnan(b)) or a == b, path
         else:
             assert b == pytest.approx(a, rel=1e-9, abs=1e-300), path
     else:
         assert a == b, path
 
 
-def export_text(name: str) -> str:
-    sc = registry.get(name)
-    return sc.to_toml() if isinstance(sc, ExperimentScenario) else study_file(sc)
+# ------------------------------------------------------------------------- one home each
+def test_every_builtin_is_one_folder_with_its_file_and_preset():
+    names = builtin_names()
+    assert set(STUDIES) < set(names) and "pzt-force-limit" in names
+    for name in names:
+        folder = BUILTIN_ROOT / name.replace("-", "_")
+        files = sorted(p.name for p in folder.iterdir() if p.suffix in (".toml", ".py"))
+        kind = "study" if name in STUDIES else "experiment"
+        assert files == sorted([f"{kind}.toml", "preset.py"]), (name, files)
+        text = (folder / f"{kind}.toml").read_text()
+        if kind == "experiment":  # its name and its preset are the home's
+            assert f'name = "{name}"' in text and f'preset = "{name}"' in text, name
+        else:
+            assert f'scenario = "{name}"' in text, name
+    # no second home: no packaged copies, no registries filled on import
+    assert not (BUILTIN_ROOT / "files").exists()
+    assert not (BUILTIN_ROOT / "registry.py").exists()
 
 
-@pytest.mark.parametrize("name", registry.names())
-def test_exported_file_gives_the_builtin_metrics(name, tmp_path):
+@pytest.mark.parametrize("name", builtin_names())
+def test_export_writes_the_home_file(name, capsys):
+    assert main(["export", name]) == 0
+    kind = "study" if name in STUDIES else "experiment"
+    assert capsys.readouterr().out == (home_folder(name) / f"{kind}.toml").read_text()
+
+
+@pytest.mark.parametrize("name", STUDIES)
+def test_study_file_holds_the_study_defaults(name):
+    """The home's study.toml is the file the study's own parameter defaults give (no drift)."""
+    assert (home_folder(name) / "study.toml").read_text() == study_file(study(name))
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal nested values, NaN equal to NaN (compared as JSON text)."""
+    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_exported_file_loads_as_the_builtin(name, tmp_path):
+    """The exported file, read from elsewhere, is the same scenario: name, parameters (units,
+    defaults, ranges) and, for experiments, the same validated experiment."""
     path = tmp_path / f"{name}.toml"
-    path.write_text(export_text(name))
-    builtin = registry.get(name)
-    from_file = load_scenario(path)
-    ov = short(name, builtin)
-    a = builtin.run(ov).metrics
-    b = from_file.run(ov).metrics
-    assert_same_metrics(a, b)
+    assert main(["export", name, "--out", str(path)]) == 0
+    builtin, from_file = load_builtin(name), load_scenario(path)
+    assert type(from_file) is type(builtin)
+    assert (from_file.name, from_file.summary) == (builtin.name, builtin.summary)
+    assert _same(from_file.describe(), builtin.describe())
+    assert builtin.source is None and from_file.source == str(path.resolve())
+    if isinstance(builtin, ExperimentScenario):
+        assert isinstance(from_file, ExperimentScenario)
+        p = builtin.parameters({})
+        assert _same(from_file.experiment(p).model_dump(), builtin.experiment(p).model_dump())
+    else:
+        assert isinstance(builtin, StudyScenario) and isinstance(from_file, StudyScenario)
 
 
-def test_export_command(capsys, tmp_path):
-    assert main(["export", "pzt-force-limit"]) == 0
-    out = capsys.readouterr().out
-    assert 'kind = "experiment"' in out and "[parameters]" in out and "force_limited" in out
+def test_exported_file_rerun_gives_the_golden_metrics(tmp_path):
+    """pzt-force-limit exported and run from the file with its defaults: the metrics recorded
+    before the redesign (tests/golden/metrics.json, 1e-9 relative)."""
+    entry = json.loads(GOLDEN.read_text())["pzt-force-limit"]
+    assert entry["argv"] == ["pzt-force-limit"]
+    path = tmp_path / "pzt.toml"
+    assert main(["export", "pzt-force-limit", "--out", str(path)]) == 0
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-figures", "--json"]) == 0
+    assert_same_metrics(entry["metrics"], json.loads((out / "metrics.json").read_text()))
+
+
+def test_exported_study_runs_and_shows_the_layer_orders(tmp_path, capsys):
+    """The exported boundary-layer study, run from its file with two laws: the deadbeat layer is
+    O(T^2) and the fixed-D layer O(T) (physics notes B.1: log-log slopes 2 and 1)."""
     f = tmp_path / "b.toml"
     assert main(["export", "boundary-layer", "--out", str(f)]) == 0
     assert 'kind = "study"' in f.read_text()
-    assert main(["run", str(f), "--set", "laws=deadbeat", "--set", "T_values=1e-3,2e-3",
+    capsys.readouterr()
+    assert main(["run", str(f), "--set", "laws=deadbeat,fixed_D", "--set", "T_values=1e-3,2e-3",
                  "--set", "duration=3", "--json", "--quiet", "--no-figures", "--out",
                  str(tmp_path / "r")]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["slope"]["deadbeat"] == pytest.approx(2.0, abs=0.02)
+    assert m["slope"]["fixed_D"] == pytest.approx(1.0, abs=0.02)
 
 
+# ------------------------------------------------------------------------------ examples
 def example_files() -> list[Path]:
     return sorted(EXAMPLES.glob("*.toml"))
 
 
-def twin(path: Path) -> str | None:
+def test_examples_are_not_builtins():
+    """examples/ holds the user's kind of file (robots by name, a URDF), no copy of a built-in
+    (those are written by ``slidingmodes export NAME``)."""
     import tomllib
 
-    raw = tomllib.loads(path.read_text())
-    if raw.get("kind") == "study":
-        return str(raw["scenario"])
-    name = str(raw.get("name", ""))
-    return name if name in registry.names() else None
+    homes = {(home_folder(n) / f).read_text() for n in builtin_names()
+             for f in ("experiment.toml", "study.toml") if (home_folder(n) / f).is_file()}
+    names = set(builtin_names())
+    assert example_files(), "the examples folder has scenario files"
+    for path in example_files():
+        raw = tomllib.loads(path.read_text())
+        assert raw.get("kind", "experiment") == "experiment" and raw.get("name") not in names
+        assert path.read_text() not in homes, path.name
 
 
-@pytest.mark.parametrize("path", example_files(), ids=lambda p: p.name)
-def test_example_file_runs_and_matches_its_twin(path, tmp_path):
-    sc = load_scenario(path)
-    name = twin(path)
-    ov = short(name or "", sc)
-    res = sc.run(ov)
-    assert res.metrics, "an example computes metrics"
-    for v in res.metrics.values():
-        if isinstance(v, float):
-            assert not math.isnan(v) or True
-    if name is not None:
-        assert_same_metrics(registry.get(name).run(ov).metrics, res.metrics)
+def _rms_after(traj: Any, channels: list[str], t_from: float) -> float:
+    """RMS of the vector of ``channels`` over t >= t_from, computed here from the trajectory."""
+    w = traj["t"] >= t_from
+    e = np.column_stack([traj[c][w] for c in channels])
+    return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
 
 
-def test_every_builtin_family_has_an_example():
-    twins = {twin(p) for p in example_files()}
-    for name in registry.names():
-        family = name.split("-")[0]
-        assert any(t and t.split("-")[0] == family for t in twins), f"no example for {name}"
+def test_urdf_example_tracks_its_tip_path():
+    res = load_scenario(EXAMPLES / "urdf_two_link.toml").run({"duration": 1.5})
+    m, tr = res.metrics, res.trajectory
+    assert m["rms_tip_error"] == pytest.approx(_rms_after(tr, ["e_tip_0", "e_tip_1"], 1.0),
+                                               rel=1e-12)
+    assert m["rms_tip_error"] < 1e-4  # 0.1 mm on a path of centimetres
+    assert int(np.count_nonzero(tr["fault"])) == 0
 
 
 # ---------------------------------------------------------------------------- bad input
-PZT = (Path(__file__).resolve().parent.parent / "src" / "slidingmodes" / "scenarios" / "files"
-       / "pzt-force-limit.toml")
+PZT = home_folder("pzt-force-limit") / "experiment.toml"
 
 
 def variant(tmp_path: Path, old: str, new: str) -> Path:
@@ -211,12 +259,19 @@ def test_expressions_are_safe_and_complete():
 
 
 def test_controller_engine_key_compiled_matches_reference(tmp_path):
-    """controller.engine chooses the compiled or the Python step; both give the same run."""
+    """controller.engine chooses the compiled or the Python step; both give the same run of the
+    UR5 example, whose posture loses all six directions to the 6-D tool task (6 joints)."""
     src = (EXAMPLES / "ur5_pose_tracking.toml").read_text()
     runs = {}
     for engine in ("reference", "compiled"):
         p = tmp_path / f"{engine}.toml"
         p.write_text(src.replace("[controller]\n", f'[controller]\nengine = "{engine}"\n', 1))
-        runs[engine] = load_scenario(p).run({"duration": 1.5}).metrics
-    for k, v in runs["reference"].items():
-        assert runs["compiled"][k] == pytest.approx(v, rel=1e-7, abs=1e-12), k
+        runs[engine] = load_scenario(p).run({"duration": 1.5})
+    ref = runs["reference"]
+    for k, v in ref.metrics.items():
+        assert runs["compiled"].metrics[k] == pytest.approx(v, rel=1e-7, abs=1e-12), k
+    assert ref.metrics["posture_rank_loss"] == 6
+    tool = ["e_tool_0", "e_tool_1", "e_tool_2"]
+    assert ref.metrics["rms_tool_error"] == pytest.approx(_rms_after(ref.trajectory, tool, 1.0),
+                                                          rel=1e-12)
+    assert ref.metrics["rms_tool_error"] < 1e-4  # the square's side is 0.1 m

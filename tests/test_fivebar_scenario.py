@@ -11,13 +11,13 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.cli import main
 from slidingmodes.errors import ParameterError, UnknownNameError
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.plants.five_bar import ACTUATED, FiveBarPlant
-from slidingmodes.scenarios import registry
 
 
 @pytest.fixture(scope="module")
 def result():
-    return registry.get("fivebar-task").run({"duration": 0.8})
+    return load_builtin("fivebar-task").run({"duration": 0.8})
 
 
 def test_handle_tracks_the_circle_while_the_loop_holds(result):
@@ -97,7 +97,7 @@ def test_describe_lists_parameters_with_units(capsys):
 
 
 def test_bad_parameters_are_refused_before_running(capsys):
-    sc = registry.get("fivebar-task")
+    sc = load_builtin("fivebar-task")
     with pytest.raises(ParameterError, match="estimator"):
         sc.parameters({"estimator": "magic"})
     with pytest.raises(ParameterError, match="D"):

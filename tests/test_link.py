@@ -11,8 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.errors import ParameterError
-from slidingmodes.scenarios import registry
-from slidingmodes.scenarios.bilateral_1dof import Bilateral1DofParams, build
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.sim.link import Link, Site, simulate_sites
 from slidingmodes.sim.sensors import Sensor
 from slidingmodes.sim.simulate import Timing, simulate
@@ -21,15 +20,15 @@ ALPHA = 20.0 / 3.0
 
 
 def _parts(**kw):
-    p = Bilateral1DofParams(**{"duration": 1.5, "stroke": 20e-3, "slave_encoder_counts": 0,
-                               **kw})
-    return p, build(p)
+    sc = load_builtin("bilateral-1dof")
+    p = sc.parameters({"duration": 1.5, "stroke": 20e-3, "slave_encoder_counts": 0, **kw})
+    return p, sc.build(p.model_dump())
 
 
 
 def _run(p, parts, sites=None):
-    return simulate_sites(parts["world"], sites or parts["sites"], parts["sensors"],
-                          parts["timing"], link=parts["link"], seed=p.seed)
+    return simulate_sites(parts.world, sites or parts.sites, parts.sensors,
+                          parts.timing, link=parts.link, seed=p.seed)
 
 
 def test_link_validation():
@@ -42,7 +41,7 @@ def test_link_validation():
     with pytest.raises(ParameterError, match="loss"):
         Link(0.0, 1.0)
     with pytest.raises(ParameterError, match="delay"):
-        registry.get("bilateral-1dof").parameters({"delay": 2.5e-3})
+        load_builtin("bilateral-1dof").parameters({"delay": 2.5e-3})
 
 
 def test_centralized_loop_is_the_core_simulator():
@@ -50,11 +49,11 @@ def test_centralized_loop_is_the_core_simulator():
     p, parts = _parts()
     mine = _run(p, parts)
     _, parts2 = _parts()
-    ctrl = parts2["sites"][0].controller
+    ctrl = parts2.sites[0].controller
     sensors = [Sensor("q", period=p.sensor_period, average=True),
                Sensor("F_h", period=p.sensor_period, average=True),
                Sensor("F_e", period=p.sensor_period, average=True)]
-    core = simulate(parts2["world"], ctrl, sensors, parts2["timing"])
+    core = simulate(parts2.world, ctrl, sensors, parts2.timing)
     for k, atol in (("x_m", 1e-12), ("x_s", 1e-13), ("F_h", 1e-8), ("f_m", 1e-8), ("f_s", 1e-3)):
         assert_allclose(mine[k], core[k], rtol=1e-9, atol=atol)
     assert np.max(np.abs(mine["x_m"])) > 1e-3  # the run did move
@@ -64,7 +63,7 @@ def test_split_without_delay_is_the_centralized_controller():
     p, parts = _parts()
     central = _run(p, parts)
     ps, parts_s = _parts(split=True)
-    assert [s.name for s in parts_s["sites"]] == ["master", "slave"]
+    assert [s.name for s in parts_s.sites] == ["master", "slave"]
     split = _run(ps, parts_s)
     # identical up to rounding (the split sides integrate the forces as running sums); the
     # slave force carries the rounding of the modal accelerations times m_s = 3.95e6 kg
@@ -111,12 +110,12 @@ def test_lost_packets_are_held_and_marked():
 
 def test_sites_must_own_each_device_once():
     _, parts = _parts()
-    ctrl = parts["sites"][0].controller
+    ctrl = parts.sites[0].controller
     with pytest.raises(ParameterError, match="sites"):
-        simulate_sites(parts["world"], [Site("a", ctrl, [0])], parts["sensors"],
-                       parts["timing"])
+        simulate_sites(parts.world, [Site("a", ctrl, [0])], parts.sensors,
+                       parts.timing)
     with pytest.raises(ParameterError, match="position sensor"):
-        simulate_sites(parts["world"], parts["sites"], parts["sensors"][2:], parts["timing"])
+        simulate_sites(parts.world, parts.sites, parts.sensors[2:], parts.timing)
     with pytest.raises(ParameterError, match="period"):
-        simulate_sites(parts["world"], parts["sites"], parts["sensors"],
+        simulate_sites(parts.world, parts.sites, parts.sensors,
                        Timing(2e-3, 1e-4, 1.0))

@@ -269,7 +269,7 @@ def test_panda_contact_same_controller_on_both_backends():
     import warnings
 
     from slidingmodes.errors import RankLossWarning
-    from slidingmodes.scenarios.registry import get
+    from slidingmodes.experiment.files import load_builtin as get
 
     sc = get("panda-contact")
     short = {"duration": 2.4, "slide_start": 1.7, "slide_duration": 0.6, "slide_length": 0.03}

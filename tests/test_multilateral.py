@@ -10,10 +10,9 @@ from numpy.testing import assert_allclose
 from slidingmodes.control.hierarchy import solve_hierarchy
 from slidingmodes.control.model import ModelState
 from slidingmodes.errors import ParameterError
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.manifolds.base import Context
 from slidingmodes.manifolds.multilateral import Topology, coupled_manifolds, modal_matrix
-from slidingmodes.scenarios import registry
-from slidingmodes.scenarios.multilateral import BOUNDS
 
 ALPHA = 20.0 / 3.0
 
@@ -74,15 +73,21 @@ def test_bad_topologies():
     with pytest.raises(ParameterError, match="gamma"):
         modal_matrix(Topology(2, 1), ALPHA, 1.0)
     with pytest.raises(ParameterError, match="gamma"):
-        registry.get("multilateral").parameters({"gamma": 2.0})
+        load_builtin("multilateral").parameters({"gamma": 2.0})
     with pytest.raises(ParameterError, match="weight_1"):
-        registry.get("multilateral").parameters({"weight_1": 1.5})
+        load_builtin("multilateral").parameters({"weight_1": 1.5})
+
+
+#: the error bounds docs/bilateral.md states for every coupling (written out here, independent of
+#: the preset's own table)
+BOUNDS = {"rms_ex_free": 1e-6, "rms_ex_contact": 3e-6, "rms_eF_free": 0.2,
+          "rms_eF_contact": 0.05, "max_eF_contact": 0.3}
 
 
 @pytest.fixture(scope="module")
 def run():
     # 8 s: both topologies reach their walls (shared slave at 6.3 s, dual slaves at 6.2 s)
-    return registry.get("multilateral").run({"duration": 8.0})
+    return load_builtin("multilateral").run({"duration": 8.0})
 
 
 def test_multilateral_meets_the_stated_bounds(run):

@@ -14,9 +14,8 @@ import pytest
 
 from slidingmodes.cli import main
 from slidingmodes.errors import ModelError, ParameterError, UnknownNameError
-from slidingmodes.scenarios import registry
-from slidingmodes.scenarios.panda_contact import build as build_contact
-from slidingmodes.scenarios.panda_contact import make_world
+from slidingmodes.experiment.build_parts import world as make_world
+from slidingmodes.experiment.files import load_builtin
 
 pytestmark = pytest.mark.filterwarnings("ignore::slidingmodes.errors.RankLossWarning")
 
@@ -30,12 +29,12 @@ CONTACT_SHORT = {"duration": 3.0, "slide_start": 1.6, "slide_duration": 1.2,
 
 @pytest.fixture(scope="module")
 def plane_result() -> Any:
-    return registry.get("panda-plane").run(PLANE_SHORT)
+    return load_builtin("panda-plane").run(PLANE_SHORT)
 
 
 @pytest.fixture(scope="module")
 def contact_result() -> Any:
-    return registry.get("panda-contact").run(CONTACT_SHORT)
+    return load_builtin("panda-contact").run(CONTACT_SHORT)
 
 
 def _finite(m: Any) -> bool:
@@ -88,7 +87,7 @@ def test_panda_contact_shows_what_it_must(contact_result: Any) -> None:
 
 def test_figures_are_written(plane_result: Any, contact_result: Any, tmp_path: Path) -> None:
     for name, res in (("panda-plane", plane_result), ("panda-contact", contact_result)):
-        paths = registry.get(name).figures(res, tmp_path)
+        paths = load_builtin(name).figures(res, tmp_path)
         assert paths and all(p.is_file() and p.stat().st_size > 10_000 for p in paths)
 
 
@@ -113,19 +112,20 @@ def test_bad_parameters_fail_before_running(capsys: pytest.CaptureFixture[str]) 
     assert main(["run", "panda-contact", "--set", "backend=bullet", "--json"]) == 2
     assert "backend" in capsys.readouterr().err
     with pytest.raises(ParameterError, match="D_plane"):
-        registry.get("panda-plane").parameters({"D_plane": 2500.0})
+        load_builtin("panda-plane").parameters({"D_plane": 2500.0})
     with pytest.raises(UnknownNameError, match="panda_hand_tcp"):
-        registry.get("panda-contact").run({"frame": "panda_hnd", "duration": 0.01})
+        load_builtin("panda-contact").run({"frame": "panda_hnd", "duration": 0.01})
 
 
 def test_backend_switch_uses_the_same_controller(monkeypatch: pytest.MonkeyPatch) -> None:
-    sc = registry.get("panda-contact")
-    p = sc.parameters({"duration": 0.01})
-    parts = build_contact(p)
-    world = make_world(p, parts)
+    sc = load_builtin("panda-contact")
+    parts = sc.build({"duration": 0.01})
+    exp = sc.experiment(sc.parameters({"duration": 0.01}))
+    world = make_world(exp, parts.plant, parts.timing.integration_step, parts.tau_init,
+                       parts.table)
     assert {"q", "v", "F_e", "p_ee"} <= set(world.sample(0.0, world.initial_state()))
     # without the MuJoCo backend the run stops with a clear error, before simulating
-    pm = sc.parameters({"duration": 0.01, "backend": "mujoco"})
+    em = sc.experiment(sc.parameters({"duration": 0.01, "backend": "mujoco"}))
     monkeypatch.setitem(sys.modules, "slidingmodes.sim.mujoco_backend", None)
     with pytest.raises(ModelError, match="backend 'mujoco' is not available"):
-        make_world(pm, parts)
+        make_world(em, parts.plant, parts.timing.integration_step, parts.tau_init, parts.table)

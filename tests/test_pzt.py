@@ -7,8 +7,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from slidingmodes.errors import FaultWarning
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.plants.piezo import PiezoStack
-from slidingmodes.scenarios import registry
 from slidingmodes.sim.world import OneDofWorld
 
 UM = 1e-6
@@ -16,7 +16,7 @@ NM = 1e-9
 
 
 def run(**overrides):
-    return registry.get("pzt-force-limit").run(overrides)
+    return load_builtin("pzt-force-limit").run(overrides)
 
 
 @pytest.fixture(scope="module")

@@ -191,7 +191,7 @@ def test_compare_puts_two_runs_side_by_side(runs: dict[str, Path], tmp_path: Pat
 
 def test_scenario_reading_hook_is_used(runs: dict[str, Path], tmp_path: Path,
                                        monkeypatch: pytest.MonkeyPatch) -> None:
-    from slidingmodes.scenarios.pzt_force_limit import PztForceLimit
+    from slidingmodes.experiment.files import ExperimentScenario
 
     seen: dict[str, Any] = {}
 
@@ -199,7 +199,7 @@ def test_scenario_reading_hook_is_used(runs: dict[str, Path], tmp_path: Path,
         seen["metrics"], seen["F_r"] = metrics, params.F_r
         return f"Force held at {params.F_r} N with RMS error {metrics['rms_force_error_limited']:.3g} N."
 
-    monkeypatch.setattr(PztForceLimit, "reading", reading, raising=False)
+    monkeypatch.setattr(ExperimentScenario, "reading", reading, raising=False)
     out = tmp_path / "r.html"
     assert main(["report", str(runs["limited"]), "--out", str(out)]) == 0
     text = out.read_text()
@@ -210,7 +210,7 @@ def test_scenario_reading_hook_is_used(runs: dict[str, Path], tmp_path: Path,
     def broken(self: Any, metrics: dict[str, Any], params: Any) -> str:
         raise KeyError("no_such_metric")
 
-    monkeypatch.setattr(PztForceLimit, "reading", broken, raising=False)
+    monkeypatch.setattr(ExperimentScenario, "reading", broken, raising=False)
     assert main(["report", str(runs["limited"]), "--out", str(out)]) == 0
     assert "the scenario&#x27;s reading failed: KeyError" in out.read_text()
 

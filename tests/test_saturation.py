@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 from slidingmodes.control.actuation import GainActuation
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, symmetric_clip
 from slidingmodes.errors import ParameterError
-from slidingmodes.scenarios.pzt_force_limit import PztParams, build
+from slidingmodes.experiment.files import load_builtin
 from slidingmodes.sim.simulate import simulate
 
 
@@ -57,16 +57,16 @@ def test_applied_command_feeds_the_estimate_antiwindup():
     """The PZT starts at 21 um but the amplifier is limited to 52 V (20.8 um): saturated until
     x_r falls below 20.8 um (t ~ 1.3 s). Feeding the applied voltage back, the loop recovers at
     once; feeding the requested one, the estimate winds up and the release overshoots."""
-    p = PztParams(duration=2.5, u_max=52.0, contact_time=100.0)
+    p = {"duration": 2.5, "u_max": 52.0, "contact_time": 100.0}
 
     def run(windup: bool):
-        parts = build(p)
-        ctrl = parts["controller"]
+        parts = load_builtin("pzt-force-limit").build(p)
+        ctrl = parts.controller
         if windup:
             act = ctrl.actuation
             ctrl.actuation = _WindupActuation(act.gain, act.saturation)
-        return simulate(parts["world"], ctrl, parts["sensors"], parts["timing"],
-                        tau_init=parts["tau_init"], engine="reference")
+        return simulate(parts.world, ctrl, parts.sensors, parts.timing,
+                        tau_init=parts.tau_init, engine="reference")
 
     good, bad = run(False), run(True)
     for tr in (good, bad):

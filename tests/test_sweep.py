@@ -27,7 +27,8 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.cli import main
 from slidingmodes.errors import ConfigError, ParameterError, UnknownNameError
-from slidingmodes.scenarios.base import MetricSpec, RunResult, Scenario, ScenarioParams, param
+from slidingmodes.experiment.scenario import Scenario, ScenarioParams, param
+from slidingmodes.scenarios.base import MetricSpec, RunResult
 from slidingmodes.sim.trajectory import Trajectory
 from slidingmodes.sweep.plan import build_plan, parse_grid, parse_grid_values
 from slidingmodes.sweep.resolve import resolve_scenario
@@ -282,18 +283,17 @@ def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    example = Path(__file__).resolve().parents[1] / "examples" / "pzt_force_limit.toml"
-    if not example.is_file():
-        pytest.skip(f"{example} is not in this checkout")
+    example = tmp_path / "file" / "pzt_force_limit.toml"
+    assert main(["export", "pzt-force-limit", "--out", str(example)]) == 0
     rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.2",
-               "--set", "contact_time=0.05", "--workers", "1", "--out", str(tmp_path), "--quiet",
+               "--set", "contact_time=0.05", "--workers", "1", "--out", str(tmp_path / "sweep"), "--quiet",
                "--json"])  # the file's scenario object travels to a worker process
     assert rc == 0, capsys.readouterr().err
-    df = pd.read_parquet(tmp_path / "results.parquet").set_index("F_r")
+    df = pd.read_parquet(tmp_path / "sweep" / "results.parquet").set_index("F_r")
     assert (df["status"] == "ok").all() and len(df) == 2
     assert df.loc[11.5, "samples_force_mode"] > 0 and df.loc[22.5, "samples_force_mode"] == 0
     assert_allclose(df.loc[22.5, "max_F_e"], 17.0, rtol=0.01, atol=0)  # k_e (x_r - x_e)
-    plan = json.loads((tmp_path / "sweep.json").read_text())
+    plan = json.loads((tmp_path / "sweep" / "sweep.json").read_text())
     assert plan["scenario_ref"] == str(example)
 
 

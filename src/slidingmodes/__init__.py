@@ -47,6 +47,8 @@ from .errors import (
     SlidingModesError,
     UnknownNameError,
 )
+from .experiment.files import builtin_names as scenario_names
+from .experiment.files import load_builtin as get_scenario
 from .manifolds.base import Context, Manifold, ManifoldEval
 from .manifolds.force_limit import ForceLimitedTracking
 from .manifolds.tracking import JointTask, TaskMap, TrackingManifold
@@ -55,8 +57,6 @@ from .plants.base import Plant
 from .plants.piezo import PiezoStack
 from .plants.rigid_body import RigidBodyModel, RigidBodyPlant, load_robot, load_urdf
 from .references import Circle, Constant, Ramp, Reference, Sinusoid, Waypoints
-from .scenarios.registry import get as get_scenario
-from .scenarios.registry import names as scenario_names
 from .sim.sensors import Sensor
 from .sim.simulate import Timing, simulate, simulate_continuous
 from .sim.trajectory import Trajectory

@@ -140,7 +140,7 @@ class _Progress:
 
 def _resolve(name: str) -> Any:
     """A built-in scenario by name, or the scenario of a TOML file."""
-    from .sweep.resolve import resolve_scenario
+    from .experiment.files import resolve_scenario
 
     return resolve_scenario(name)
 
@@ -158,10 +158,10 @@ def cli(ctx: click.Context, debug: bool) -> None:
 @cli.command("list")
 def list_cmd() -> None:
     """List the built-in scenarios, one line each."""
-    from .scenarios import registry
+    from .experiment.files import builtin_names, load_builtin
 
-    for name in registry.names():
-        sc = registry.get(name)
+    for name in builtin_names():
+        sc = load_builtin(name)
         click.echo(f"{name:20s} {sc.summary}")
 
 
@@ -175,7 +175,7 @@ def describe_cmd(name: str) -> None:
     sc = _resolve(name)
     con = _console()
     con.print(f"[bold]{sc.name}[/bold]: {sc.summary}")
-    doc = (sys.modules[type(sc).__module__].__doc__ or "").strip()
+    doc = sc.documentation()
     if doc:
         con.print(doc.split("\n\n", 1)[-1] if doc.startswith("Scenario") else doc, markup=False)
     table = Table(title="parameters (--set NAME=VALUE)")
@@ -201,10 +201,9 @@ def describe_cmd(name: str) -> None:
               help="Write the file here (default: print it).")
 def export_cmd(name: str, out: Path | None) -> None:
     """Write built-in scenario NAME as a TOML scenario file (runs with `slidingmodes run FILE`)."""
-    from .experiment.files import ExperimentScenario, study_file
+    from .experiment.files import exported_text
 
-    sc = _resolve(name)
-    text = sc.to_toml() if isinstance(sc, ExperimentScenario) else study_file(sc)
+    text = exported_text(_resolve(name))
     if out is None:
         click.echo(text, nl=False)
         return
@@ -355,7 +354,6 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
     import signal
 
     from .sweep.plan import build_plan, parse_grid
-    from .sweep.resolve import resolve_scenario
     from .sweep.runner import run_sweep, scheduler_address
 
     if scheduler is not None and workers is not None:
@@ -363,7 +361,7 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
                            "cluster's own workers run the sweep: give one of the two")
     if scheduler is not None:
         scheduler_address(scheduler)  # a malformed address: exit 2 before anything starts
-    sc = resolve_scenario(name)
+    sc = _resolve(name)
     plan = build_plan(sc, parse_grid(grids), fixed=parse_sets(sets), seeds=seeds,
                       scenario_ref=name)  # validated before anything is submitted
 

@@ -15,7 +15,8 @@ import platform
 from pathlib import Path
 from typing import Any
 
-from .scenarios.base import RunResult, Scenario
+from .experiment.scenario import Scenario
+from .scenarios.base import RunResult
 
 
 def _jsonable(x: Any) -> Any:

@@ -17,11 +17,13 @@ the design rules in :mod:`.build_couplings`.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..control.actuation import Actuation, DirectActuation
 from ..control.controller import Level, SlidingModeController
 from ..errors import ConfigError, ParameterError
 from ..manifolds.base import Manifold
@@ -32,6 +34,8 @@ from . import schema as s
 from . import schema_bilateral as sb
 from .build_couplings import Coupling, CouplingContext, coupling_objective, design_checks, teleoperation
 from .build_devices import CompoundPlant, environment, world
+from .build_parts import InitialState, estimator, law, objective, saturation
+from .built import BuiltSites
 
 FloatArray = NDArray[np.float64]
 
@@ -41,10 +45,10 @@ COUPLINGS = (sb.TeleoperationSpec, sb.PositionCouplingSpec, sb.ForceCouplingSpec
              sb.LiteralForceSpec)
 
 
-def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, Any]:
+def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, base_dir: Path
+                   ) -> BuiltSites:
     """Every object of a compound-plant experiment (see :func:`.build.build_experiment`); the
-    laws, estimators, saturations and joint-task objectives are the builder's own."""
-    from . import build as tools
+    laws, estimators, saturations and joint-task objectives are those of :mod:`.build_parts`."""
     plant = CompoundPlant(pspec)
     c = exp.controller
     if c.position_signal != "q" or c.velocity_signal is not None:
@@ -67,7 +71,7 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, 
     def factory(first: bool = False) -> tuple[SlidingModeController, Any, list[Level], Any]:
         mdl, task, master_model = _model(plant, scales)
         cc = CouplingContext(plant, task)
-        start = tools.InitialState(plant, mdl, T)
+        start = InitialState(plant, mdl, T)
         levels = []
         for i, lv in enumerate(exp.levels):
             mans: list[Manifold] = []
@@ -84,7 +88,7 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, 
                 elif isinstance(o, COUPLINGS):
                     mans += coupling_objective(o, cc, where)
                 elif isinstance(o.task, s.JointTaskSpec):
-                    mans.append(tools.objective(o, mdl, plant.nv, True, start, where=where))
+                    mans.append(objective(o, mdl, plant.nv, True, start, where=where))
                 else:
                     raise ConfigError(f"{where}: a compound plant takes coupling objectives and "
                                       "joint tasks")
@@ -92,10 +96,10 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, 
             for o, info, row0, where in to_check:
                 checked.append(design_checks(o, info, lv.law, row0, dim, exp, plant, scales,
                                              ops, walls, master_model, where))
-            levels.append(Level(lv.name, mans, tools.law(lv.law)))
-        act = _actuation(c.actuation, plant, mdl, master_model, tools)
+            levels.append(Level(lv.name, mans, law(lv.law)))
+        act = _actuation(c.actuation, plant, master_model)
         ctrl = SlidingModeController(
-            mdl, levels, estimator=tools.estimator(c.estimator), actuation=act, period=T,
+            mdl, levels, estimator=estimator(c.estimator), actuation=act, period=T,
             position_signal="q", command_names=c.command_names or cmd_default,
             torque_names=c.torque_names or tau_default, rank_tol=c.rank_tol, damping=c.damping,
             engine=c.engine)
@@ -120,11 +124,10 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, 
     _sensor_schedule(sensors, timing)  # periods dividing T, checked before the run
     q0, v0, _ = plant.initial_state()
     tau_init = _initial_force(c.initial_force, plant, mdl, w, q0, v0)
-    return {"plant": plant, "model": mdl, "world": w, "controller": controller, "actuation": act,
-            "sensors": sensors, "timing": timing, "tau_init": tau_init, "levels": levels,
-            "table": None, "sites": sites, "link": link, "couplings": couplings,
-            "operators": ops, "walls": walls, "bounds": plant.effort_limit.tolist(),
-            "design": checked}
+    return BuiltSites(model=mdl, world=w, controller=controller, actuation=act, sensors=sensors,
+                      timing=timing, tau_init=tau_init, levels=levels, base_dir=base_dir,
+                      plant=plant, sites=sites, link=link, couplings=couplings, operators=ops,
+                      walls=walls, bounds=plant.effort_limit.tolist(), design=checked)
 
 
 def _model(plant: CompoundPlant, scales: dict[str, float]) -> tuple[Any, Any, Any]:
@@ -145,14 +148,14 @@ def _model(plant: CompoundPlant, scales: dict[str, float]) -> tuple[Any, Any, An
     return model, HandleTask(mm, model.nv), mm
 
 
-def _actuation(spec: Any, plant: CompoundPlant, mdl: Any, master_model: Any, tools: Any) -> Any:
-    sat = tools.saturation(spec.saturation, plant)
+def _actuation(spec: Any, plant: CompoundPlant, master_model: Any) -> Actuation:
+    sat = saturation(spec.saturation, plant)
     fb = plant.five_bar
     if fb is None:
         if not isinstance(spec, s.DirectActuation):
             raise ConfigError("controller.actuation: a compound plant of axes takes 'direct' "
                               "(one force per device)")
-        return tools.DirectAct(sat)
+        return DirectActuation(sat)
     if not isinstance(spec, s.ConstrainedActuationSpec):
         raise ConfigError("controller.actuation: a five-bar master takes 'constrained' (its base "
                           "torques tau_a = J_r^T F; the stages' forces directly)")

@@ -9,9 +9,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..sim.link import simulate_sites
 from ..sim.simulate import ProgressFn, simulate
 from ..sim.trajectory import Trajectory
 from . import schema as s
+from .build import build_experiment
+from .built import Built, BuiltCases, BuiltRun, BuiltSites
 
 
 def run_experiment(
@@ -19,34 +22,32 @@ def run_experiment(
     base_dir: Path | None = None,
     *,
     progress: ProgressFn | None = None,
-    parts: dict[str, Any] | None = None,
-) -> tuple[Trajectory, dict[str, Any]]:
+    parts: Built | None = None,
+) -> tuple[Trajectory, Built]:
     """Build (unless ``parts`` are given) and simulate; returns the trajectory and the parts.
 
     Several enabled ``[[cases]]`` run one after the other; their channels (all but ``t``) are
     prefixed with each case's prefix in one trajectory (one case: unprefixed)."""
     if parts is None:
-        from .build import build_experiment
-
         parts = build_experiment(exp, base_dir)
-    if "cases" not in parts:
+    if not isinstance(parts, BuiltCases):
         return _run_one(exp, parts, progress), parts
-    cases = parts["cases"]
+    cases = parts.cases
     n = len(cases)
     channels: dict[str, Any] = {}
     specs: dict[str, Any] = {}
-    meta: dict[str, Any] = {"scenario": exp.name, "cases": [c["name"] for c in cases]}
+    meta: dict[str, Any] = {"scenario": exp.name, "cases": [c.name for c in cases]}
     for i, c in enumerate(cases):
 
         def prog(f: float, i: int = i) -> None:
             if progress is not None:
                 progress((i + f) / n)
 
-        traj = _run_one(c["experiment"], c["parts"], prog if progress is not None else None)
-        c["trajectory"] = traj
-        pre = c["prefix"] if n > 1 else ""
+        traj = _run_one(c.experiment, c.parts, prog if progress is not None else None)
+        c.trajectory = traj
+        pre = c.prefix if n > 1 else ""
         if "t" in channels and not np.array_equal(channels["t"], traj["t"]):
-            raise ConfigError(f"case '{c['name']}': its samples differ from the first case's "
+            raise ConfigError(f"case '{c.name}': its samples differ from the first case's "
                               "(the cases share the timing)")
         channels["t"] = traj["t"]
         specs["t"] = traj.specs["t"]
@@ -59,15 +60,13 @@ def run_experiment(
     return Trajectory(channels, specs, meta), parts
 
 
-def _run_one(exp: s.Experiment, parts: dict[str, Any], progress: ProgressFn | None
+def _run_one(exp: s.Experiment, parts: BuiltRun | BuiltSites, progress: ProgressFn | None
              ) -> Trajectory:
-    if "sites" in parts:
-        from ..sim.link import simulate_sites
-
-        return simulate_sites(parts["world"], parts["sites"], parts["sensors"], parts["timing"],
-                              link=parts["link"], seed=exp.seed, tau_init=parts["tau_init"],
+    if isinstance(parts, BuiltSites):
+        return simulate_sites(parts.world, parts.sites, parts.sensors, parts.timing,
+                              link=parts.link, seed=exp.seed, tau_init=parts.tau_init,
                               progress=progress, meta={"scenario": exp.name})
-    return simulate(parts["world"], parts["controller"], parts["sensors"], parts["timing"],
-                    seed=exp.seed, tau_init=parts["tau_init"], record=exp.timing.record,
+    return simulate(parts.world, parts.controller, parts.sensors, parts.timing,
+                    seed=exp.seed, tau_init=parts.tau_init, record=exp.timing.record,
                     progress=progress, engine=exp.simulation.engine,
                     meta={"scenario": exp.name})

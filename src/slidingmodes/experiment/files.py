@@ -11,17 +11,23 @@ Two kinds of files:
   bilateral delay sweep ...): ``scenario = "<name>"`` and a ``[parameters]`` table with the values
   of its parameters.
 
+A built-in scenario is such a file in its home folder (:mod:`.homes`), with its preset; it is
+loaded by :func:`load_home` like any other file (:func:`load_scenario`), and
+:func:`resolve_scenario` turns a name or a path into a scenario.
+
 Errors: a TOML syntax error names the file, line and column; a schema error names the field's
 path, the value given and what is expected, with its unit.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
-import math
 import tomllib
 import types
 import typing
+import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, Union
 
@@ -29,9 +35,17 @@ import numpy as np
 from pydantic import BaseModel, Field, ValidationError, create_model
 
 from ..errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
-from ..scenarios.base import RunResult, Scenario, ScenarioParams
+from ..scenarios.base import MetricSpec, RunResult
+from .build import build_experiment
+from .build_checks import generic_metrics
+from .build_run import run_experiment
+from .built import Built, BuiltRun
 from .expressions import substitute
-from .schema import Experiment
+from .homes import BUILTIN_ROOT, PRESET_FILE, home_file, home_folder, home_folders, load_module
+from .presets import Finished, Preset, find_preset
+from .scenario import ProgressFn, Scenario, ScenarioParams
+from .schema import Experiment, RobotPlant
+from .toml_write import dump_toml, study_file
 
 PARAM_KEYS = {"default", "unit", "description", "gt", "ge", "lt", "le", "choices", "type"}
 
@@ -185,14 +199,16 @@ def schema_error(exc: ValidationError, where: str) -> ConfigError:
 
 # --------------------------------------------------------------------------- file scenarios
 class ExperimentScenario(Scenario):
-    """A scenario defined by an experiment file (built-in or the user's).
+    """A scenario defined by an experiment file (a built-in's or the user's).
 
     Args:
         raw: the file's tables. where: the file (for messages). base_dir: folder of the file
-            (relative paths in it, e.g. a URDF, are relative to it).
+            (relative paths in it, e.g. a URDF, are relative to it). path: the file it was read
+            from (a copy in another process, e.g. a sweep worker, reads it again).
     """
 
-    def __init__(self, raw: dict[str, Any], *, where: str, base_dir: Path) -> None:
+    def __init__(self, raw: dict[str, Any], *, where: str, base_dir: Path,
+                 path: Path | None = None) -> None:
         if raw.get("kind", "experiment") != "experiment":
             raise ConfigError(f"{where}: expected kind = 'experiment'")
         table = raw.get("parameters", {})
@@ -200,6 +216,7 @@ class ExperimentScenario(Scenario):
             raise ConfigError(f"{where}: [parameters] must be a table")
         self.where = where
         self.base_dir = base_dir
+        self.path = path
         self.raw = raw
         #: the file a user scenario came from (None for a built-in), kept in run.json
         self.source: str | None = None
@@ -210,7 +227,12 @@ class ExperimentScenario(Scenario):
         self.summary = str(raw.get("description", ""))  # type: ignore[misc]
         self.experiment(self.Params())  # the defaults must give a valid experiment
 
-    def experiment(self, p: ScenarioParams) -> Experiment:
+    def __reduce__(self) -> Any:
+        if self.path is None:
+            return super().__reduce__()
+        return (_reload, (str(self.path), self.where, self.source))
+
+    def experiment(self, p: BaseModel) -> Experiment:
         """The experiment for parameters ``p`` (expressions evaluated, schema validated)."""
         resolved = substitute(self.template, p.model_dump(), "")
         try:
@@ -220,56 +242,64 @@ class ExperimentScenario(Scenario):
 
     def parameters(self, overrides: Any = None) -> ScenarioParams:
         p = super().parameters(overrides)
-        exp = self.experiment(p)
-        from .build import build_experiment
-
-        build_experiment(exp, self.base_dir)  # everything is checked before anything runs
+        build_experiment(self.experiment(p), self.base_dir)  # checked before anything runs
         return p
 
-    def _preset(self, exp: Experiment) -> Any:
-        from .presets import get_preset
+    def build(self, overrides: Mapping[str, Any] | None = None) -> Built:
+        """Every object of the experiment for the defaults with ``overrides`` (validated), ready
+        to simulate: what a run builds first (:func:`~.build.build_experiment`)."""
+        return build_experiment(self.experiment(Scenario.parameters(self, overrides)),
+                                self.base_dir)
 
-        return get_preset(exp.preset) if exp.preset else None
+    def preset(self, exp: Experiment | None = None) -> Preset | None:
+        """The preset the experiment names (None without one)."""
+        exp = exp if exp is not None else self.experiment(self.Params())
+        return find_preset(exp.preset, self.base_dir) if exp.preset else None
+
+    def documentation(self) -> str:
+        pre = self.preset()
+        return pre.doc if pre is not None else ""
 
     def channel_docs(self) -> dict[str, tuple[str, str]]:
-        exp = self.experiment(self.Params())
-        pre = self._preset(exp)
+        pre = self.preset()
         return dict(pre.channels) if pre is not None else {}
 
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        from .build import generic_metrics, run_experiment
-
+    def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         exp = self.experiment(p)
-        traj, parts = run_experiment(exp, self.base_dir, progress=progress)
-        pre = self._preset(exp)
-        if pre is not None:
-            traj, metrics, specs = pre.finish(traj, exp, parts, dict(exp.preset_options))
-        else:
-            metrics, specs = {}, {}
+        pre = self.preset(exp)
+        options = dict(exp.preset_options)
+        n = pre.runs(options) if pre is not None else 1
+        first, later = _shares(progress, n)
+        recorded = pre.record_warnings if pre is not None else ()
+        ctx = warnings.catch_warnings(record=True) if recorded else contextlib.nullcontext(None)
+        with ctx as caught:
+            for cat in recorded:
+                warnings.simplefilter("always", cat)
+            traj, parts = run_experiment(exp, self.base_dir, progress=first)
+            fin = (pre.finish(traj, exp, parts, options, later) if pre is not None
+                   else Finished(traj, {}, {}))
+        res = RunResult(self.name, p, fin.trajectory, fin.metrics, fin.metric_specs,
+                        tables=fin.tables)
         if exp.metrics:
-            from ..scenarios.base import MetricSpec
-
-            metrics.update(generic_metrics(traj, exp.metrics))
-            specs.update({d.name: MetricSpec(d.unit, d.description or f"{d.kind} of "
-                                             f"{', '.join(d.channels)}") for d in exp.metrics})
-        res = RunResult(self.name, p, traj, metrics, specs)
+            res.metrics.update(generic_metrics(res.trajectory, exp.metrics))
+            res.metric_specs.update({d.name: MetricSpec(d.unit, d.description or f"{d.kind} of "
+                                                        f"{', '.join(d.channels)}")
+                                     for d in exp.metrics})
         res.extra["experiment"] = exp.name
-        from . import schema as sch
-
-        res.tables.update(parts.get("tables", {}))
-        res.extra.update(parts.get("extra", {}))
-        if isinstance(exp.plant, sch.RobotPlant) and exp.plant.name == "panda" and "q_6" in traj:
+        res.extra.update(fin.extra)
+        if isinstance(exp.plant, RobotPlant) and exp.plant.name == "panda" and "q_6" in traj:
             anim: dict[str, Any] = {"robot": "panda"}
-            tb = parts.get("table")  # the built table (its point may be relative in the file)
+            tb = parts.table if isinstance(parts, BuiltRun) else None  # built: point absolute
             if tb is not None:
                 anim["table_point"] = np.asarray(tb.point, dtype=float).tolist()
                 anim["table_normal"] = np.asarray(tb.normal, dtype=float).tolist()
             res.extra["animation"] = anim
+        if caught is not None:
+            res.extra["warnings"] = reemit(caught)
         return res
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        exp = self.experiment(result.params)
-        pre = self._preset(exp)
+        pre = self.preset(self.experiment(result.params))
         if pre is not None:
             return pre.figures(result, outdir)
         from ..analysis.generic_figure import generic_figure
@@ -284,21 +314,40 @@ class ExperimentScenario(Scenario):
         return dump_toml({k: v for k, v in self.raw.items() if k != "__text__"})
 
 
+def _shares(progress: ProgressFn | None, n: int
+            ) -> tuple[ProgressFn | None, ProgressFn | None]:
+    """Progress of the first of ``n`` equal runs and of the other ``n - 1``."""
+    if progress is None or n <= 1:
+        return progress, None
+    return (lambda f: progress(f / n)), (lambda f: progress((1.0 + f * (n - 1)) / n))
+
+
+def reemit(records: list[warnings.WarningMessage]) -> list[str]:
+    """Issue recorded warnings again; returns their messages."""
+    msgs = []
+    for w in records:
+        msgs.append(str(w.message))
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return msgs
+
+
 class StudyScenario(Scenario):
-    """A built-in study with parameter values from a file (``kind = "study"``)."""
+    """A built-in study with parameter values from a file (``kind = "study"``).
 
-    def __init__(self, raw: dict[str, Any], *, where: str) -> None:
-        from ..scenarios import registry
+    Args:
+        raw: the file's tables. where: the file (for messages). base: the study (the runner of
+            its home's ``preset.py``). path: the file it was read from.
+    """
 
-        name = raw.get("scenario")
-        if not isinstance(name, str):
-            raise ConfigError(f"{where}: a study file needs scenario = '<built-in name>'")
+    def __init__(self, raw: dict[str, Any], *, where: str, base: Scenario,
+                 path: Path | None = None) -> None:
         unknown = set(raw) - {"kind", "scenario", "description", "parameters", "__text__"}
         if unknown:
             raise ConfigError(f"{where}: unknown keys {sorted(unknown)} (a study file has kind, "
                               "scenario, description and [parameters])")
-        self.base = registry.get(name)
+        self.base = base
         self.where = where
+        self.path = path
         values = raw.get("parameters", {})
         try:
             self.defaults = self.base.parameters(values).model_dump()
@@ -310,6 +359,11 @@ class StudyScenario(Scenario):
         self.raw = raw
         self.source: str | None = None
 
+    def __reduce__(self) -> Any:
+        if self.path is None:
+            return super().__reduce__()
+        return (_reload, (str(self.path), self.where, self.source))
+
     def parameters(self, overrides: Any = None) -> ScenarioParams:
         return self.base.parameters({**self.defaults, **dict(overrides or {})})
 
@@ -319,33 +373,63 @@ class StudyScenario(Scenario):
             r["default"] = self.defaults.get(r["name"], r["default"])
         return rows
 
+    def documentation(self) -> str:
+        return self.base.documentation()
+
     def channel_docs(self) -> dict[str, tuple[str, str]]:
         return self.base.channel_docs()
 
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
+    def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         return self.base.execute(p, progress)
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         return self.base.figures(result, outdir)
 
+    def to_toml(self) -> str:
+        """The file text (when read from a file), else the study's file (:func:`study_file`)."""
+        text = self.raw.get("__text__")
+        return text if isinstance(text, str) else study_file(self)
+
+
+# ---------------------------------------------------------------------------- loading files
+def study(name: str, root: Path = BUILTIN_ROOT) -> Scenario:
+    """The runner of the built-in study ``name``: ``STUDY()`` of its home's ``preset.py``."""
+    folder = home_folder(name, root)
+    if not (folder / "study.toml").is_file():
+        raise ConfigError(f"'{name}' is an experiment, not a study: run or export it as such")
+    make = getattr(load_module(folder / PRESET_FILE), "STUDY", None)
+    if make is None:
+        raise ConfigError(f"{folder / PRESET_FILE}: a study's module defines STUDY")
+    sc = make()
+    if not isinstance(sc, Scenario):  # pragma: no cover - a bug of the study
+        raise ConfigError(f"{folder / PRESET_FILE}: STUDY() must give a Scenario")
+    return sc
+
+
+def _read(path: Path, where: str) -> Scenario:
+    raw = read_toml(path)
+    raw["__text__"] = path.read_text()
+    kind = raw.get("kind", "experiment")
+    if kind == "study":
+        name = raw.get("scenario")
+        if not isinstance(name, str):
+            raise ConfigError(f"{where}: a study file needs scenario = '<built-in name>'")
+        return StudyScenario(raw, where=where, base=study(name), path=path)
+    if kind == "experiment":
+        return ExperimentScenario(dict(raw), where=where, base_dir=path.resolve().parent,
+                                  path=path)
+    raise ConfigError(f"{where}: kind = '{kind}' is not 'experiment' or 'study'")
+
 
 def load_scenario(path: str | Path) -> Scenario:
-    """The scenario of a TOML file (``slidingmodes run FILE.toml``)."""
+    """The scenario of a TOML file (``slidingmodes run FILE.toml``); robots, frames and files
+    are checked here (the defaults are built once)."""
     p = Path(path)
-    raw = read_toml(p)
-    raw["__text__"] = p.read_text()
-    kind = raw.get("kind", "experiment")
     where = str(p)
     try:
-        sc: ExperimentScenario | StudyScenario
-        if kind == "study":
-            sc = StudyScenario(raw, where=where)
-        elif kind == "experiment":
-            sc = ExperimentScenario(dict(raw), where=where, base_dir=p.resolve().parent)
-        else:
-            raise ConfigError(f"{where}: kind = '{kind}' is not 'experiment' or 'study'")
-        sc.source = str(p.resolve())
-        sc.parameters({})  # build once: robots, frames and files are checked at load time
+        sc = _read(p, where)
+        sc.source = str(p.resolve())  # type: ignore[attr-defined]
+        sc.parameters({})
         return sc
     except SlidingModesError as exc:
         if isinstance(exc, ConfigError) and str(exc).startswith(where):
@@ -353,114 +437,54 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def packaged_file(name: str) -> Path:
-    return Path(__file__).resolve().parent.parent / "scenarios" / "files" / f"{name}.toml"
+def load_home(folder: Path) -> Scenario:
+    """The built-in scenario of a home folder (its ``experiment.toml`` or ``study.toml``)."""
+    path = home_file(folder)
+    if path is None:
+        raise ConfigError(f"{folder}: not a scenario home (no experiment.toml or study.toml)")
+    return _read(path, f"{folder.name.replace('_', '-')}.toml")
 
 
-_PACKAGED: dict[str, dict[str, Any]] = {}
+def _reload(path: str, where: str, source: str | None) -> Scenario:
+    """A scenario read again from its file (how a copy is made in another process)."""
+    sc = _read(Path(path), where)
+    sc.source = source  # type: ignore[attr-defined]
+    return sc
 
 
-def packaged_raw(name: str) -> dict[str, Any]:
-    """The tables (and text) of the packaged scenario file ``scenarios/files/<name>.toml``,
-    read once per process."""
-    raw = _PACKAGED.get(name)
-    if raw is None:
-        path = packaged_file(name)
-        raw = read_toml(path)
-        raw["__text__"] = path.read_text()
-        _PACKAGED[name] = raw
-    return raw
+def builtin_names(root: Path = BUILTIN_ROOT) -> list[str]:
+    """Names of every built-in scenario (its home folders), sorted."""
+    return sorted(home_folders(root))
 
 
-class PackagedScenario(ExperimentScenario):
-    """A built-in scenario that is its packaged experiment file ``scenarios/files/<name>.toml``.
+def load_builtin(name: str, root: Path = BUILTIN_ROOT) -> Scenario:
+    """The built-in scenario ``name``; :class:`UnknownNameError` (nearest first) if none."""
+    return load_home(home_folder(name, root))
 
-    Subclasses set ``name`` and ``summary`` (and register themselves); the file's preset gives
-    the metrics, channels and figures.
+
+def is_scenario_file(ref: str) -> bool:
+    """True when ``ref`` names a scenario file (``*.toml``) rather than a built-in scenario."""
+    return ref.lower().endswith(".toml")
+
+
+def resolve_scenario(name_or_path: str | Path) -> Scenario:
+    """The scenario a built-in name (``slidingmodes list``) or a TOML file path refers to.
+
+    Raises:
+        UnknownNameError: an unknown built-in name (valid names listed, nearest first).
+        ConfigError: a scenario file that cannot be read or does not validate.
     """
-
-    def __init__(self) -> None:
-        super().__init__(dict(packaged_raw(self.name)), where=f"{self.name}.toml",
-                         base_dir=packaged_file(self.name).parent)
+    ref = str(name_or_path)
+    return load_scenario(Path(ref)) if is_scenario_file(ref) else load_builtin(ref)
 
 
-# ------------------------------------------------------------------------------- writing TOML
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    if v is None:
-        raise ValueError("TOML has no null")
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+def exported_text(sc: Scenario) -> str:
+    """What ``slidingmodes export`` writes for a scenario: its file (a built-in's home file)."""
+    if isinstance(sc, (ExperimentScenario, StudyScenario)):
+        return sc.to_toml()
+    return study_file(sc)
 
 
-def _key(k: str) -> str:
-    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
-
-
-def dump_toml(data: dict[str, Any], comments: dict[str, str] | None = None) -> str:
-    """TOML text of nested tables (None values omitted); ``comments``: key -> trailing comment
-    of top-level scalar keys and of the entries of the ``parameters`` table."""
-    comments = comments or {}
-    lines: list[str] = []
-
-    def emit(table: dict[str, Any], prefix: str) -> None:
-        scalars = {k: v for k, v in table.items() if v is not None and not (
-            isinstance(v, dict) or (isinstance(v, list) and v and all(isinstance(x, dict)
-                                                                       for x in v)))}
-        for k, v in scalars.items():
-            c = comments.get(f"{prefix}{k}")
-            lines.append(f"{_key(k)} = {_toml_value(v)}" + (f"   # {c}" if c else ""))
-        for k, v in table.items():
-            if isinstance(v, dict):
-                lines.append("")
-                lines.append(f"[{prefix}{_key(k)}]")
-                emit(v, f"{prefix}{_key(k)}.")
-            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-                for item in v:
-                    lines.append("")
-                    lines.append(f"[[{prefix}{_key(k)}]]")
-                    emit(item, f"{prefix}{_key(k)}.")
-
-    emit(data, "")
-    return "\n".join(lines).strip() + "\n"
-
-
-def study_file(scenario: Scenario) -> str:
-    """A ``kind = "study"`` file with every parameter of the built-in and its unit."""
-    from ..runs import _jsonable
-
-    values = _jsonable(scenario.parameters({}).model_dump())
-    rows = {r["name"]: r for r in scenario.describe()}
-    head = [
-        f"# slidingmodes scenario file: the built-in study '{scenario.name}'.",
-        f"# {scenario.summary}",
-        "# A study runs many experiments and fits or compares their results; its structure is",
-        "# code (src/slidingmodes/scenarios), and this file sets every one of its parameters.",
-        f"# Run it: slidingmodes run {scenario.name}.toml [--set NAME=VALUE]",
-        "",
-    ]
-    body = {"kind": "study", "scenario": scenario.name, "description": scenario.summary}
-    text = dump_toml(body)
-    plines = ["", "[parameters]"]
-    for k, v in values.items():
-        if v is None:
-            continue
-        r = rows.get(k, {})
-        unit = r.get("unit", "")
-        desc = r.get("description", "")
-        plines.append(f"{_key(k)} = {_toml_value(v)}   # [{unit}] {desc}".rstrip())
-    return "\n".join(head) + text + "\n".join(plines) + "\n"
+__all__ = ["ExperimentScenario", "StudyScenario", "builtin_names", "dump_toml",
+           "exported_text", "load_builtin", "load_home", "load_scenario", "read_toml",
+           "resolve_scenario", "study", "study_file"]

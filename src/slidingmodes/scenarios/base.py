@@ -1,43 +1,16 @@
-"""Scenarios: named, parameterized experiments.
+"""What a run produces: :class:`RunResult` and the units of its metrics (:class:`MetricSpec`).
 
-A :class:`Scenario` declares its parameters as a pydantic model (every field with a unit, a default
-and a meaning; unknown fields are rejected), builds its plant, environment, sensors and controller
-from them, runs, and turns the trajectory into metrics and figures. ``slidingmodes list``,
-``describe`` and ``run`` are thin layers over this module.
-
-Parameter fields carry their unit in ``json_schema_extra={"unit": ...}``; use :func:`param` to
-declare them.
+The scenario interface itself is :mod:`slidingmodes.experiment.scenario`.
 """
 
 from __future__ import annotations
 
-import math
-import time
-from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, ClassVar, get_origin
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel
 
-from ..errors import ParameterError, UnknownNameError
 from ..sim.trajectory import Trajectory
-
-ProgressFn = Callable[[float], None]
-
-
-def param(default: Any, unit: str, description: str, **constraints: Any) -> Any:
-    """A scenario parameter: default, unit (SI, ``"1"`` for dimensionless) and meaning.
-
-    ``constraints`` are pydantic's (``gt``, ``ge``, ``lt``, ``le`` ...)."""
-    return Field(default, description=description, json_schema_extra={"unit": unit}, **constraints)
-
-
-class ScenarioParams(BaseModel):
-    """Base of every scenario's parameter model: strict about unknown names."""
-
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
 
 
 @dataclass(frozen=True)
@@ -53,7 +26,8 @@ class RunResult:
     """What a scenario run produces.
 
     Attributes:
-        scenario: scenario name. params: the validated parameters.
+        scenario: scenario name. params: the validated parameters (the scenario's
+            :class:`~slidingmodes.experiment.scenario.ScenarioParams` model).
         trajectory: the run's trajectory (for studies: their representative time series).
         metrics: JSON-serializable metrics (floats, ints, bools, lists, nested dicts).
         metric_specs: unit and meaning of each top-level metric.
@@ -62,104 +36,10 @@ class RunResult:
     """
 
     scenario: str
-    params: ScenarioParams
+    params: BaseModel
     trajectory: Trajectory
     metrics: dict[str, Any]
     metric_specs: dict[str, MetricSpec]
     tables: dict[str, Trajectory] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
-
-
-class Scenario(ABC):
-    """A built-in experiment (see module docstring)."""
-
-    name: ClassVar[str]
-    summary: ClassVar[str]
-    Params: ClassVar[type[ScenarioParams]]
-
-    # -- parameters ------------------------------------------------------------------------
-    def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
-        """Validated parameters: the defaults with ``overrides`` applied.
-
-        Raises :class:`UnknownNameError` for a name that is not a parameter and
-        :class:`ParameterError` for a value out of range, before anything runs.
-        """
-        overrides = dict(overrides or {})
-        fields = self.Params.model_fields
-        for key, val in list(overrides.items()):
-            if key not in fields:
-                raise UnknownNameError(f"parameter of '{self.name}'", key, fields)
-            # a single value given for a list parameter is a list of one
-            if get_origin(fields[key].annotation) is list and not isinstance(val, (list, tuple)):
-                overrides[key] = [val]
-        try:
-            return self.Params(**overrides)
-        except ValidationError as exc:
-            raise _parameter_error(exc, self.Params) from None
-
-    def describe(self) -> list[dict[str, Any]]:
-        """Every parameter: name, unit, default, constraints and meaning."""
-        rows = []
-        for name, f in self.Params.model_fields.items():
-            extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
-            cons = []
-            for m in f.metadata:
-                for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-                    if getattr(m, attr, None) is not None:
-                        cons.append(f"{sym} {getattr(m, attr)}")
-            rows.append(
-                {
-                    "name": name,
-                    "unit": extra.get("unit", ""),
-                    "default": f.default,
-                    "allowed": ", ".join(cons),
-                    "description": f.description or "",
-                }
-            )
-        return rows
-
-    def channel_docs(self) -> dict[str, tuple[str, str]]:
-        """Trajectory channels this scenario writes: name -> (unit, meaning)."""
-        return {}
-
-    # -- running ---------------------------------------------------------------------------
-    @abstractmethod
-    def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
-        """Run with validated parameters ``p`` (an instance of ``Params``)."""
-
-    def run(
-        self, overrides: Mapping[str, Any] | None = None, *, progress: ProgressFn | None = None
-    ) -> RunResult:
-        p = self.parameters(overrides)
-        t0 = time.perf_counter()
-        res = self.execute(p, progress)
-        res.wall_time = time.perf_counter() - t0
-        return res
-
-    def figures(self, result: RunResult, outdir: Path) -> list[Path]:
-        """Write the scenario's figures (PNG) into ``outdir``; returns their paths."""
-        return []
-
-
-def _parameter_error(exc: ValidationError, model: type[BaseModel]) -> ParameterError:
-    err = exc.errors()[0]
-    loc = ".".join(str(x) for x in err.get("loc", ())) or "(parameters)"
-    fld = model.model_fields.get(str(err["loc"][0])) if err.get("loc") else None
-    unit = ""
-    if fld is not None and isinstance(fld.json_schema_extra, dict):
-        unit = str(fld.json_schema_extra.get("unit", ""))
-    msg = err.get("msg", "invalid value")
-    ctx = err.get("ctx", {}) or {}
-    if "error" in ctx and isinstance(ctx["error"], ParameterError):
-        pe: ParameterError = ctx["error"]
-        return pe
-    allowed = msg.replace("Input should be ", "").replace("Value error, ", "")
-    if unit and unit != "1":
-        allowed += f" [{unit}]"
-    return ParameterError(loc, err.get("input"), allowed)
-
-
-def finite_or_none(x: float) -> float | None:
-    """JSON-friendly float (NaN and inf become None)."""
-    return float(x) if math.isfinite(x) else None

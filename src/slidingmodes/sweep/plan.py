@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ParameterError, UnknownNameError
-from ..scenarios.base import Scenario
+from ..experiment.scenario import Scenario
 
 SEED = "seed"
 

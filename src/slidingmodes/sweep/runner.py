@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError, SlidingModesError
-from ..scenarios.base import Scenario
+from ..experiment.scenario import Scenario
 from . import store
 from .plan import PlannedRun, SweepPlan
 

@@ -1,7 +1,7 @@
 """Scenario ``fivebar-task``: the five-bar's handle tracks a circle while its loop closure holds.
 
-The experiment itself is the file ``scenarios/files/fivebar-task.toml`` (what
-``slidingmodes export fivebar-task`` writes); this module adds its preset: the channels, the
+The experiment itself is the file ``experiment.toml`` beside this module (what
+``slidingmodes export fivebar-task`` writes); this module is its preset: the channels, the
 metrics and the figure.
 
 The x-y master of Section III-E (physics notes §D.5): a five-bar closed chain with two actuated
@@ -19,7 +19,7 @@ within 0.095-0.16 m/rad for r <= 4 cm; above home the distal link of chain 1 soo
 so the reference starts with speed r w: the initial transient is the designed one,
 e'' + (G + D) e' + G D e = 0. The builder checks before the run that the whole circle lies in the
 workspace, away from singular postures
-(:func:`~slidingmodes.experiment.build.check_five_bar_workspace`).
+(:func:`~slidingmodes.experiment.build_checks.check_five_bar_workspace`).
 ``max_constraint_error`` is the largest loop-closure residual |phi| over the run, in metres.
 """
 
@@ -31,30 +31,23 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..analysis import metrics as mt
-from ..analysis.figures import decimate, pyplot, save
-from ..experiment.build import build_experiment, preset_options
-from ..experiment.files import PackagedScenario, packaged_raw
-from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .registry import register
+from slidingmodes.analysis import metrics as mt
+from slidingmodes.analysis.figures import decimate, pyplot, save
+from slidingmodes.control.constrained_actuation import ConstrainedActuation
+from slidingmodes.errors import ConfigError
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.built import Built, BuiltRun
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.experiment.schema import Experiment
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.sim.constrained_world import ConstrainedWorld
+from slidingmodes.sim.trajectory import Trajectory
 
 FILE = "fivebar-task"
 
 
-_RAW = packaged_raw(FILE)
-
-
-def build(p: Any) -> dict[str, Any]:
-    """Plant, world, model, controller, actuation, sensors, timing and the handle reference
-    (inspectable before running): the experiment of ``scenarios/files/fivebar-task.toml`` for
-    parameters ``p``."""
-    sc = FiveBarTask()
-    parts = build_experiment(sc.experiment(p), sc.base_dir)
-    parts["reference"] = parts["levels"][0].manifolds[0].reference
-    return parts
 
 
 class FiveBarOptions(BaseModel):
@@ -129,88 +122,74 @@ CHANNELS.update({
 })
 
 
-def _finish(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]):
-    """Channels (p_ref, without the duplicated ideal measurements) and the metrics."""
+def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
+    """Channels (p_ref, without the duplicated ideal measurements) and the metrics; the
+    actuation and the circle's centre (computed from the home handle position) go to the run's
+    extra (run.json)."""
     o = preset_options(FiveBarOptions, "fivebar-task", options)
+    if (not isinstance(parts, BuiltRun) or not isinstance(parts.world, ConstrainedWorld)
+            or not isinstance(parts.actuation, ConstrainedActuation)):
+        raise ConfigError("preset 'fivebar-task' needs a five_bar plant without [[cases]]")
     traj = traj.renamed({"ref_handle_0": "p_ref_0", "ref_handle_1": "p_ref_1"})
     # the measurements duplicate the true q, v (ideal sensors); no operator force here
     drop = {k for k in traj if k.endswith("_meas") or k.startswith("F_h_")}
     traj = Trajectory({k: traj[k] for k in traj if k not in drop},
                       {k: sp for k, sp in traj.specs.items() if k not in drop}, traj.meta)
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in traj})
-    ref = getattr(parts["levels"][0].manifolds[0], "reference", None)
-    traj.meta["actuation"] = parts["actuation"].describe()
+    ref = getattr(parts.levels[0].manifolds[0], "reference", None)
+    traj.meta["actuation"] = parts.actuation.describe()
     if ref is not None and hasattr(ref, "center"):
         traj.meta["reference_center"] = np.asarray(ref.center).tolist()
-    metrics = compute_metrics(traj, o.settle_time, parts["world"].projections)
-    return traj, metrics, dict(METRIC_SPECS)
+    metrics = compute_metrics(traj, o.settle_time, parts.world.projections)
+    extra: dict[str, Any] = {k: traj.meta[k] for k in ("actuation", "reference_center") if k in traj.meta}
+    return Finished(traj, metrics, dict(METRIC_SPECS), extra=extra)
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return FiveBarTask.draw(result, outdir)
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """The handle path, the tracking error, |phi| and the multipliers/torques."""
+    plt = pyplot()
+    tr = result.trajectory
+    s = decimate(tr.n)
+    t = tr["t"][s]
+    P = tr.stack("p_handle")[s] * 1e3
+    R = tr.stack("p_ref")[s] * 1e3
+    fig = plt.figure(figsize=(11, 6.5))
+    gs = fig.add_gridspec(3, 2, width_ratios=(1.0, 1.3))
+    ax = fig.add_subplot(gs[:, 0])
+    ax.plot(R[:, 0], R[:, 1], "k--", lw=1, label="reference")
+    ax.plot(P[:, 0], P[:, 1], "tab:blue", lw=1.2, label="handle")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("handle path")
+    ax.legend(loc="upper right", fontsize=8)
+    e = (tr.stack("p_handle") - tr.stack("p_ref"))[s]
+    a1 = fig.add_subplot(gs[0, 1])
+    a1.plot(t, np.sqrt(np.sum(e * e, axis=1)) * 1e6, "tab:blue", lw=1)
+    a1.set_yscale("log")
+    a1.set_ylabel("|e| [µm]")
+    a1.set_title("tracking error, loop-closure residual, multipliers")
+    a2 = fig.add_subplot(gs[1, 1], sharex=a1)
+    phin = np.sqrt(np.sum(tr.stack("phi")[s] ** 2, axis=1))
+    a2.plot(t, np.maximum(phin, 1e-18), "tab:red", lw=1, label="|phi|")
+    a2.set_yscale("log")
+    a2.set_ylabel("|phi| [m]")
+    a3 = fig.add_subplot(gs[2, 1], sharex=a1)
+    lam = tr.stack("lambda")[s]
+    a3.plot(t, lam[:, 0], lw=1, label="$\\lambda_x$")
+    a3.plot(t, lam[:, 1], lw=1, label="$\\lambda_y$")
+    ta = tr.stack("tau_a")[s]
+    a3b = a3.twinx()
+    a3b.plot(t, ta[:, 0], "k:", lw=0.8, label="$\\tau_{a,1}$")
+    a3b.plot(t, ta[:, 1], "k-.", lw=0.8, label="$\\tau_{a,2}$")
+    a3b.set_ylabel("motor torque [N m]")
+    a3.set_ylabel("multiplier [N]")
+    a3.set_xlabel("time [s]")
+    a3.legend(loc="upper left", fontsize=8)
+    a3b.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return [save(fig, outdir / "fivebar_task.png")]
 
 
-register_preset(Preset("fivebar-task", _finish, _figures, CHANNELS))
-
-
-@register
-class FiveBarTask(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "fivebar-task"
-    summary = "five-bar closed chain (x-y master): the handle tracks a circle, loop closure held"
-
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        """The file's run; the actuation and the circle's centre (computed from the home
-        handle position) are also reported in ``extra`` (run.json)."""
-        res = super().execute(p, progress)
-        for key in ("actuation", "reference_center"):
-            if key in res.trajectory.meta:
-                res.extra[key] = res.trajectory.meta[key]
-        return res
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        """The handle path, the tracking error, |phi| and the multipliers/torques."""
-        plt = pyplot()
-        tr = result.trajectory
-        s = decimate(tr.n)
-        t = tr["t"][s]
-        P = tr.stack("p_handle")[s] * 1e3
-        R = tr.stack("p_ref")[s] * 1e3
-        fig = plt.figure(figsize=(11, 6.5))
-        gs = fig.add_gridspec(3, 2, width_ratios=(1.0, 1.3))
-        ax = fig.add_subplot(gs[:, 0])
-        ax.plot(R[:, 0], R[:, 1], "k--", lw=1, label="reference")
-        ax.plot(P[:, 0], P[:, 1], "tab:blue", lw=1.2, label="handle")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("x [mm]")
-        ax.set_ylabel("y [mm]")
-        ax.set_title("handle path")
-        ax.legend(loc="upper right", fontsize=8)
-        e = (tr.stack("p_handle") - tr.stack("p_ref"))[s]
-        a1 = fig.add_subplot(gs[0, 1])
-        a1.plot(t, np.sqrt(np.sum(e * e, axis=1)) * 1e6, "tab:blue", lw=1)
-        a1.set_yscale("log")
-        a1.set_ylabel("|e| [µm]")
-        a1.set_title("tracking error, loop-closure residual, multipliers")
-        a2 = fig.add_subplot(gs[1, 1], sharex=a1)
-        phin = np.sqrt(np.sum(tr.stack("phi")[s] ** 2, axis=1))
-        a2.plot(t, np.maximum(phin, 1e-18), "tab:red", lw=1, label="|phi|")
-        a2.set_yscale("log")
-        a2.set_ylabel("|phi| [m]")
-        a3 = fig.add_subplot(gs[2, 1], sharex=a1)
-        lam = tr.stack("lambda")[s]
-        a3.plot(t, lam[:, 0], lw=1, label="$\\lambda_x$")
-        a3.plot(t, lam[:, 1], lw=1, label="$\\lambda_y$")
-        ta = tr.stack("tau_a")[s]
-        a3b = a3.twinx()
-        a3b.plot(t, ta[:, 0], "k:", lw=0.8, label="$\\tau_{a,1}$")
-        a3b.plot(t, ta[:, 1], "k-.", lw=0.8, label="$\\tau_{a,2}$")
-        a3b.set_ylabel("motor torque [N m]")
-        a3.set_ylabel("multiplier [N]")
-        a3.set_xlabel("time [s]")
-        a3.legend(loc="upper left", fontsize=8)
-        a3b.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return [save(fig, outdir / "fivebar_task.png")]
+PRESET = Preset("fivebar-task", finish, figures, CHANNELS)

@@ -20,9 +20,11 @@ The damping rule of physics notes D.2 with the link's round trip, B_v + B_h > (C
 alpha) (1.5 T + 2 d), predicts the contact boundary d* = ((B_v + B_h)/(C_h + beta k_e/alpha) -
 1.5 T) / 2; the study reports it beside the measured one.
 
-Each run is the experiment of ``bilateral-1dof`` (its packaged file) built and run by the same
-builder (:func:`~slidingmodes.experiment.build.run_experiment`) with ``delay = d`` and
-``split = true``; every delay's experiment is built (and so checked) before the first run.
+Each run is the experiment of ``bilateral-1dof`` (the file of its home, loaded with the study)
+built and run by the same builder (:func:`~slidingmodes.experiment.build_run.run_experiment`)
+with ``delay = d`` and ``split = true``, and read by its preset; every delay's experiment is built
+(and so checked) before the first run. The study's parameters are those of ``bilateral-1dof``
+plus the sweep's (the model is made when the study is loaded).
 """
 
 from __future__ import annotations
@@ -35,42 +37,50 @@ from typing import Any
 import numpy as np
 from pydantic import model_validator
 
-from ..analysis import metrics as mt
-from ..analysis.figures import pyplot, save
-from ..errors import ParameterError
-from ..experiment.build import build_experiment, run_experiment
-from ..manifolds.base import ChannelSpec
-from ..manifolds.bilateral import DesignRuleWarning
-from ..sim.link import Link
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
-from .bilateral_1dof import Bilateral1Dof, Bilateral1DofParams, finish_pair
-from .registry import register
+from slidingmodes.analysis import metrics as mt
+from slidingmodes.analysis.figures import pyplot, save
+from slidingmodes.errors import ParameterError
+from slidingmodes.experiment.build import build_experiment
+from slidingmodes.experiment.build_run import run_experiment
+from slidingmodes.experiment.files import ExperimentScenario, load_home
+from slidingmodes.experiment.homes import home_folder
+from slidingmodes.experiment.scenario import ProgressFn, Scenario, ScenarioParams, param
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.manifolds.bilateral import DesignRuleWarning
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.sim.link import Link
+from slidingmodes.sim.trajectory import Trajectory
 
 STATUSES = ("transparent", "stable", "contact-unstable", "unstable")
 
 
-class BilateralDelayParams(Bilateral1DofParams):  # type: ignore[misc,valid-type]
-    """Parameters of ``bilateral-delay``: those of ``bilateral-1dof`` plus the sweep."""
+def study_params(pair: type[ScenarioParams]) -> type[ScenarioParams]:
+    """The parameter model of the study: those of the pair (``pair``, the model of
+    ``bilateral-1dof``'s file) plus the sweep's."""
 
-    delays: list[float] = param(
-        [0.0, 1e-3, 2e-3, 3e-3, 5e-3, 10e-3, 20e-3, 30e-3, 50e-3], "s",
-        "one-way link delays to sweep (multiples of T)")
-    duration: float = param(20.0, "s", "simulated time of each run (one stroke)", gt=0)
-    smoothing: float = param(0.2, "s", "window of the moving average removed from e_F to "
-                             "measure the contact oscillation", gt=0)
-    oscillation_bound: float = param(0.05, "N", "contact oscillation above which the contact "
-                                     "loop counts as unstable", gt=0)
+    class BilateralDelayParams(pair):  # type: ignore[misc,valid-type]
+        """Parameters of ``bilateral-delay``: those of ``bilateral-1dof`` plus the sweep."""
 
-    @model_validator(mode="after")
-    def _check_delays(self) -> BilateralDelayParams:
-        if not self.delays:
-            raise ParameterError("delays", [], "at least one delay [s]")
-        for d in self.delays:
-            if not (d >= 0):
-                raise ParameterError("delays", self.delays, "delays >= 0 [s]")
-            Link(d).delay_steps(self.T)
-        return self
+        delays: list[float] = param(
+            [0.0, 1e-3, 2e-3, 3e-3, 5e-3, 10e-3, 20e-3, 30e-3, 50e-3], "s",
+            "one-way link delays to sweep (multiples of T)")
+        duration: float = param(20.0, "s", "simulated time of each run (one stroke)", gt=0)
+        smoothing: float = param(0.2, "s", "window of the moving average removed from e_F to "
+                                 "measure the contact oscillation", gt=0)
+        oscillation_bound: float = param(0.05, "N", "contact oscillation above which the "
+                                         "contact loop counts as unstable", gt=0)
+
+        @model_validator(mode="after")
+        def _check_delays(self) -> BilateralDelayParams:
+            if not self.delays:
+                raise ParameterError("delays", [], "at least one delay [s]")
+            for d in self.delays:
+                if not (d >= 0):
+                    raise ParameterError("delays", self.delays, "delays >= 0 [s]")
+                Link(d).delay_steps(self.T)
+            return self
+
+    return BilateralDelayParams
 
 
 def contact_oscillation(t: Any, e_F: Any, contact: Any, window: float, start: float) -> float:
@@ -117,11 +127,20 @@ METRIC_SPECS = {
 }
 
 
-@register
 class BilateralDelay(Scenario):
+    """The study; ``pair``: the ``bilateral-1dof`` scenario (default: its home's file)."""
+
     name = "bilateral-delay"
     summary = "bilateral pair over a delayed link: transparency against delay, stability limit"
-    Params = BilateralDelayParams
+
+    def __init__(self, pair: ExperimentScenario | None = None) -> None:
+        if pair is None:
+            home = load_home(home_folder("bilateral-1dof"))
+            if not isinstance(home, ExperimentScenario):  # pragma: no cover - the home's file
+                raise TypeError("bilateral-1dof must be an experiment")
+            pair = home
+        self.pair = pair
+        self.Params = study_params(pair.Params)  # type: ignore[misc]
 
     def channel_docs(self) -> dict[str, tuple[str, str]]:
         return {
@@ -131,22 +150,22 @@ class BilateralDelay(Scenario):
             "e_x_delay_<ms>ms": ("m", "x_m/alpha - x_s at each delay of the sweep"),
         }
 
-    def _run_params(self, p: Any, d: float) -> Any:
+    def _run_params(self, p: Any, d: float) -> ScenarioParams:
         base = p.model_dump(exclude={"delays", "smoothing", "oscillation_bound"})
-        return Bilateral1DofParams(**{**base, "delay": d, "split": True})
+        return self.pair.Params(**{**base, "delay": d, "split": True})
 
     def parameters(self, overrides: Any = None) -> ScenarioParams:
         """The study's parameters; the experiment of every delay is built (checked) here."""
         p = super().parameters(overrides)
-        pair = Bilateral1Dof()
+        pair = self.pair
         with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
             warnings.simplefilter("ignore", DesignRuleWarning)
             for d in p.delays:  # type: ignore[attr-defined]
                 build_experiment(pair.experiment(self._run_params(p, float(d))), pair.base_dir)
         return p
 
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        pair = Bilateral1Dof()
+    def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
+        pair = self.pair
         rows: list[dict[str, Any]] = []
         channels: dict[str, Any] = {}
         specs: dict[str, ChannelSpec] = {}
@@ -162,7 +181,11 @@ class BilateralDelay(Scenario):
             with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
                 warnings.simplefilter("ignore", DesignRuleWarning)
                 traj, parts = run_experiment(exp, pair.base_dir, progress=prog)
-            traj, m, _ = finish_pair(traj, exp, parts, dict(exp.preset_options))
+            pre = pair.preset(exp)
+            if pre is None:  # pragma: no cover - the pair's file names its preset
+                raise ValueError("bilateral-1dof has no preset")
+            fin = pre.finish(traj, exp, parts, dict(exp.preset_options), None)
+            traj, m = fin.trajectory, fin.metrics
             osc = contact_oscillation(traj["t"], traj["e_F"], traj["F_e"] > 0, p.smoothing,
                                       p.metrics_start)
             free = (traj["F_e"] <= 0) & (traj["t"] >= p.metrics_start)
@@ -252,3 +275,7 @@ class BilateralDelay(Scenario):
         a2.legend(fontsize=7)
         fig.tight_layout()
         return [save(fig, outdir / "bilateral_delay.png")]
+
+
+#: the study (what the home's ``study.toml`` runs)
+STUDY = BilateralDelay

@@ -36,22 +36,22 @@ from typing import Any
 import numpy as np
 from pydantic import field_validator
 
-from ..analysis.figures import pyplot, save
-from ..analysis.metrics import loglog_slope
-from ..control.controller import Level, SlidingModeController
-from ..control.estimators import EquivalentControlEstimate, NoEstimate
-from ..control.reaching import FiniteTime, Linear, ReachingLaw, Relay, SampledLinear
-from ..errors import FaultWarning, ParameterError, UnknownNameError
-from ..manifolds.base import ChannelSpec
-from ..manifolds.tracking import JointTask, TrackingManifold
-from ..plants.axis import Axis1D, axis_nonlinearity
-from ..references import Reference, Sinusoid, SumReference
-from ..sim.sensors import Sensor
-from ..sim.simulate import Timing, simulate
-from ..sim.trajectory import Trajectory
-from ..sim.world import OneDofWorld
-from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param
-from .registry import register
+from slidingmodes.analysis.figures import pyplot, save
+from slidingmodes.analysis.metrics import loglog_slope
+from slidingmodes.control.controller import Level, SlidingModeController
+from slidingmodes.control.estimators import EquivalentControlEstimate, NoEstimate
+from slidingmodes.control.reaching import FiniteTime, Linear, ReachingLaw, Relay, SampledLinear
+from slidingmodes.errors import FaultWarning, ParameterError, UnknownNameError
+from slidingmodes.experiment.scenario import ProgressFn, Scenario, ScenarioParams, param
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
+from slidingmodes.plants.axis import Axis1D, axis_nonlinearity
+from slidingmodes.references import Reference, Sinusoid, SumReference
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.sim.sensors import Sensor
+from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.trajectory import Trajectory
+from slidingmodes.sim.world import OneDofWorld
 
 LAWS = ("relay", "relay_eq", "fixed_D", "DT_0.5", "deadbeat", "deadbeat_m0.8", "deadbeat_m1.2")
 OPTIONAL_LAWS = ("deadbeat_diff", "finite_time")
@@ -219,7 +219,6 @@ METRIC_SPECS = {
 }
 
 
-@register
 class BoundaryLayer(Scenario):
     name = "boundary-layer"
     summary = "discrete-time layer: sup|sigma| vs T for relay, fixed-D, D*T = c, deadbeat laws"
@@ -232,7 +231,7 @@ class BoundaryLayer(Scenario):
         docs["study.parquet"] = ("", "table: law_index, T, sup_sigma, sup_sigma_samples, predicted")
         return docs
 
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
+    def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         Ts = list(p.T_values)
         T_rep = min(Ts, key=lambda x: abs(math.log(x / p.representative_T)))
         rate = max_tau_eq_rate(p)
@@ -351,3 +350,7 @@ class BoundaryLayer(Scenario):
         ax.legend(fontsize=8)
         fig.tight_layout()
         return [save(fig, outdir / "boundary_layer_loglog.png")]
+
+
+#: the study (what the home's ``study.toml`` runs)
+STUDY = BoundaryLayer

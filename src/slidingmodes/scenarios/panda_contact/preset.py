@@ -1,8 +1,8 @@
 """Scenario ``panda-contact``: the hand comes down onto a table, presses with a force that follows a
 reference and slides along a line (Sec. II-C at task level, Sec. III-C/D for the priorities).
 
-The experiment itself is the file ``scenarios/files/panda-contact.toml`` (what
-``slidingmodes export panda-contact`` writes); this module adds its preset: the channels, the
+The experiment itself is the file ``experiment.toml`` beside this module (what
+``slidingmodes export panda-contact`` writes); this module is its preset: the channels, the
 metrics and the figure.
 
 The 7-DOF Panda (fingers locked) runs at T = 1 ms with three strict priority levels:
@@ -37,25 +37,24 @@ on its line).
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..analysis import metrics as mt
-from ..analysis.figures import decimate, pyplot, save, shade
-from ..errors import ConfigError, RankLossWarning
-from ..experiment.build import build_experiment, preset_options
-from ..experiment.build import world as build_world
-from ..experiment.files import PackagedScenario, packaged_raw
-from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .panda_plane import capture_rank_warnings, multibody_channels, reemit
-from .registry import register
+from slidingmodes.analysis import metrics as mt
+from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.errors import ConfigError, RankLossWarning
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.built import Built, BuiltRun
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.experiment.schema import Experiment
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.scenarios.multibody_common import multibody_channels
+from slidingmodes.sim.trajectory import Trajectory
 
 FloatArray = Any
 
@@ -63,26 +62,6 @@ FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")
 
 
-_RAW = packaged_raw(FILE)
-
-
-def build(p: Any) -> dict[str, Any]:
-    """Plant, model, table, world, controller, sensors, timing (inspectable before running): the
-    experiment of ``scenarios/files/panda-contact.toml`` for parameters ``p``; ``experiment``
-    is the validated experiment."""
-    sc = PandaContact()
-    exp = sc.experiment(p)
-    parts = build_experiment(exp, sc.base_dir)
-    parts["experiment"] = exp
-    return parts
-
-
-def make_world(p: Any, parts: dict[str, Any]) -> Any:
-    """A world of the backend of ``p`` for the plant and table of ``parts`` (the controller is
-    the same object for both backends)."""
-    exp = PandaContact().experiment(p)
-    return build_world(exp, parts["plant"], parts["timing"].integration_step, parts["tau_init"],
-                       parts["table"])
 
 
 class ContactOptions(BaseModel):
@@ -197,82 +176,58 @@ def channel_docs(nv: int = 7) -> dict[str, tuple[str, str]]:
 CHANNELS = channel_docs()
 
 
-def _finish(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]):
+def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
     """Channel documentation and the metrics; the table and backend are kept in the
-    trajectory's meta (for the figure)."""
+    trajectory's meta (for the figure) and in the run's extra."""
     o = preset_options(ContactOptions, "panda-contact", options)
-    tb = parts.get("table")
+    tb = parts.table if isinstance(parts, BuiltRun) else None
     if tb is None:
         raise ConfigError("preset 'panda-contact' needs a table in [[environment]]")
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in traj})
     traj.meta.update({"backend": o.backend, "table_point": tb.point.tolist(),
                       "table_normal": tb.normal.tolist(), "G": o.G, "compliance": o.compliance})
     metrics = compute_metrics(traj, o, tb.normal)
-    return traj, metrics, dict(METRIC_SPECS)
+    extra = {"backend": o.backend, "table_point": tb.point.tolist()}
+    return Finished(traj, metrics, dict(METRIC_SPECS), extra=extra)
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return PandaContact.draw(result, outdir)
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """Normal force and its reference, tangential errors against the compliance design, TCP
+    height against the table."""
+    plt = pyplot()
+    tr = result.trajectory
+    meta = tr.meta
+    backend = meta.get("backend", "analytic")
+    G = float(meta.get("G", 20.0))
+    gamma = float(meta.get("compliance", 0.0))
+    s = decimate(tr.n)
+    t = tr.t[s]
+    mode = tr["contact_contact"][s] > 0.5
+    fn = -tr["F_e_2"][s]
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    a1.plot(t, fn, "tab:red", lw=1.2, label="normal force $f_n$")
+    a1.plot(t, np.where(mode, tr["f_ref_contact_0"][s], np.nan), "k--", lw=1,
+            label="$f_{ref}$ (in contact)")
+    shade(a1, t, mode, label="contact mode")
+    a1.set_ylabel("force [N]")
+    a1.set_title(f"panda-contact ({backend}): force tracking, compliant slide, posture")
+    a1.legend(loc="lower right", fontsize=8)
+    a2.plot(t, tr["e_contact_0"][s] * 1e3, "tab:blue", lw=1.2, label="$e_x$ (compliant)")
+    a2.plot(t, -gamma * tr["g_contact_0"][s] / G * 1e3, "k:", lw=1,
+            label=r"$-\Gamma g_x / G$ (quasi-static design)")
+    a2.plot(t, tr["e_contact_1"][s] * 1e3, "tab:orange", lw=1.2, label="$e_y$ (cross-track)")
+    a2.set_ylabel("tangential error [mm]")
+    a2.legend(loc="lower right", fontsize=8)
+    a3.plot(t, tr["p_ee_2"][s] * 1e3, "tab:green", lw=1.2, label="TCP height")
+    surf = float((meta.get("table_point") or [0.0, 0.0, 0.0])[2]) * 1e3
+    a3.axhline(surf, color="k", lw=0.8, label="table surface")
+    a3.set_ylabel("[mm]")
+    a3.set_xlabel("time [s]")
+    a3.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return [save(fig, outdir / "panda_contact.png")]
 
 
-register_preset(Preset("panda-contact", _finish, _figures, CHANNELS))
-
-
-@register
-class PandaContact(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "panda-contact"
-    summary = "Panda: approach a table, track a normal force while sliding along a line"
-
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        """The file's run; every rank-loss warning is recorded (``extra["warnings"]``) and
-        re-issued."""
-        with capture_rank_warnings() as rec:
-            warnings.simplefilter("always", RankLossWarning)
-            res = super().execute(p, progress)
-        res.extra["warnings"] = reemit(rec)
-        meta = res.trajectory.meta
-        res.extra["backend"] = meta.get("backend")
-        res.extra["table_point"] = meta.get("table_point")
-        anim = res.extra.get("animation")
-        if isinstance(anim, dict) and "table_point" in meta:  # the table as simulated
-            anim["table_point"] = meta["table_point"]
-        return res
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        """Normal force and its reference, tangential errors against the compliance design, TCP
-        height against the table."""
-        plt = pyplot()
-        tr = result.trajectory
-        meta = tr.meta
-        backend = meta.get("backend", "analytic")
-        G = float(meta.get("G", 20.0))
-        gamma = float(meta.get("compliance", 0.0))
-        s = decimate(tr.n)
-        t = tr.t[s]
-        mode = tr["contact_contact"][s] > 0.5
-        fn = -tr["F_e_2"][s]
-        fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-        a1.plot(t, fn, "tab:red", lw=1.2, label="normal force $f_n$")
-        a1.plot(t, np.where(mode, tr["f_ref_contact_0"][s], np.nan), "k--", lw=1,
-                label="$f_{ref}$ (in contact)")
-        shade(a1, t, mode, label="contact mode")
-        a1.set_ylabel("force [N]")
-        a1.set_title(f"panda-contact ({backend}): force tracking, compliant slide, posture")
-        a1.legend(loc="lower right", fontsize=8)
-        a2.plot(t, tr["e_contact_0"][s] * 1e3, "tab:blue", lw=1.2, label="$e_x$ (compliant)")
-        a2.plot(t, -gamma * tr["g_contact_0"][s] / G * 1e3, "k:", lw=1,
-                label=r"$-\Gamma g_x / G$ (quasi-static design)")
-        a2.plot(t, tr["e_contact_1"][s] * 1e3, "tab:orange", lw=1.2, label="$e_y$ (cross-track)")
-        a2.set_ylabel("tangential error [mm]")
-        a2.legend(loc="lower right", fontsize=8)
-        a3.plot(t, tr["p_ee_2"][s] * 1e3, "tab:green", lw=1.2, label="TCP height")
-        surf = float((meta.get("table_point") or [0.0, 0.0, 0.0])[2]) * 1e3
-        a3.axhline(surf, color="k", lw=0.8, label="table surface")
-        a3.set_ylabel("[mm]")
-        a3.set_xlabel("time [s]")
-        a3.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return [save(fig, outdir / "panda_contact.png")]
+PRESET = Preset("panda-contact", finish, figures, CHANNELS,
+                record_warnings=(RankLossWarning,))

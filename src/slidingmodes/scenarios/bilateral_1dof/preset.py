@@ -11,9 +11,9 @@ the output is held (ZOH) for 1 ms. ``manifold=literal`` uses the paper's printed
 (40) instead, which fails (docs/bilateral.md). A link with delay and packet loss can split the
 controller into a master side and a slave side.
 
-The experiment itself is the file ``scenarios/files/bilateral-1dof.toml`` (what
+The experiment itself is the file ``experiment.toml`` beside this module (what
 ``slidingmodes export bilateral-1dof`` writes: a compound plant of an axis and a geared stage,
-an operator, a wall, a ``teleoperation`` objective, the link); this module adds its preset: the
+an operator, a wall, a ``teleoperation`` objective, the link); this module is its preset: the
 channels e_x and e_F, the metrics of physics notes D.6 and the figure.
 """
 
@@ -26,36 +26,27 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..analysis.figures import decimate, pyplot, save, shade
-from ..errors import ConfigError
-from ..experiment.build import build_experiment, preset_options
-from ..experiment.files import PackagedScenario, packaged_raw, params_model
-from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .bilateral_common import (
+from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.errors import ConfigError
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.build_couplings import Coupling
+from slidingmodes.experiment.built import Built
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.experiment.schema import Experiment
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.scenarios.bilateral_common import (
     TRANSPARENCY_SPECS,
+    built_sites,
     lost_packets,
     peak,
     saturation_fraction,
     transparency_metrics,
 )
-from .registry import register
+from slidingmodes.sim.trajectory import Trajectory
 
 FILE = "bilateral-1dof"
-
-
-_RAW = packaged_raw(FILE)
-#: the parameter model of the scenario (the ``[parameters]`` table of its file)
-Bilateral1DofParams = params_model(_RAW["parameters"], f"{FILE}.toml")
-
-
-def build(p: Any) -> dict[str, Any]:
-    """World, sites, link, sensors, timing and the rest of the parts (inspectable before
-    running): the experiment of ``scenarios/files/bilateral-1dof.toml`` for parameters ``p``."""
-    sc = Bilateral1Dof()
-    return build_experiment(sc.experiment(p), sc.base_dir)
 
 
 class PairOptions(BaseModel):
@@ -142,16 +133,16 @@ CHANNELS = {
 }
 
 
-def pair_of(parts: dict[str, Any]) -> Any:
+def pair_of(couplings: list[Coupling]) -> Coupling:
     """The experiment's single master/slave coupling (a ``teleoperation`` objective)."""
-    cps = parts.get("couplings") or []
+    cps = couplings
     if len(cps) != 1 or cps[0].n_masters != 1 or cps[0].n_slaves != 1:
         raise ConfigError("preset 'bilateral-1dof' needs one teleoperation objective with one "
                           "master and one slave")
     return cps[0]
 
 
-def add_errors(traj: Trajectory, cp: Any) -> Trajectory:
+def add_errors(traj: Trajectory, cp: Coupling) -> Trajectory:
     """The true e_x = x_m/alpha - x_s [m] and e_F = F_h - beta F_e [N] of a pair."""
     m, s = cp.masters[0], cp.slaves[0]
     e_x = traj[f"x_{m}"] / cp.alpha - traj[f"x_{s}"]
@@ -161,42 +152,28 @@ def add_errors(traj: Trajectory, cp: Any) -> Trajectory:
         "e_F": ChannelSpec("N", "F_h - beta F_e (true)")})
 
 
-def finish_pair(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]
-                ) -> tuple[Trajectory, dict[str, Any], dict[str, MetricSpec]]:
+def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
     """e_x, e_F and the metrics of physics notes D.6; the figure's data in ``meta``."""
     o = preset_options(PairOptions, FILE, options)
-    cp = pair_of(parts)
+    sites = built_sites(parts, FILE)
+    cp = pair_of(sites.couplings)
     traj = add_errors(traj, cp)
-    wall = parts["walls"].get(cp.slaves[0])
+    wall = sites.walls.get(cp.slaves[0])
     x_w = wall.x_e if wall is not None else math.inf
-    link = parts["link"]
     traj.meta["teleoperation"] = {"alpha": cp.alpha, "beta": cp.beta, "x_w": x_w,
-                                  "manifold": cp.force_manifold, "delay": link.delay}
-    metrics = compute_metrics(traj, cp.beta, x_w, o.metrics_start, parts["bounds"],
+                                  "manifold": cp.force_manifold, "delay": sites.link.delay}
+    metrics = compute_metrics(traj, cp.beta, x_w, o.metrics_start, sites.bounds,
                               (cp.masters[0], cp.slaves[0]))
-    return traj, metrics, dict(METRIC_SPECS)
+    return Finished(traj, metrics, dict(METRIC_SPECS))
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return Bilateral1Dof.draw(result, outdir)
-
-
-register_preset(Preset(FILE, finish_pair, _figures, CHANNELS))
-
-
-@register
-class Bilateral1Dof(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "bilateral-1dof"
-    summary = "1-DOF bilateral master/slave with a wall: position and force transparency"
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        info = result.trajectory.meta.get("teleoperation", {})
-        return [pair_figure(result.trajectory, info, outdir / "bilateral_1dof.png",
-                            f"1-DOF bilateral control ({info.get('manifold', '?')} manifold, "
-                            f"delay {float(info.get('delay', 0.0)) * 1e3:g} ms)")]
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """Positions, forces and errors of the pair against time."""
+    info = result.trajectory.meta.get("teleoperation", {})
+    return [pair_figure(result.trajectory, info, outdir / "bilateral_1dof.png",
+                        f"1-DOF bilateral control ({info.get('manifold', '?')} manifold, "
+                        f"delay {float(info.get('delay', 0.0)) * 1e3:g} ms)")]
 
 
 def pair_figure(tr: Any, info: dict[str, Any], path: Path, title: str) -> Path:
@@ -232,3 +209,6 @@ def pair_figure(tr: Any, info: dict[str, Any], path: Path, title: str) -> Path:
     a3.set_xlabel("time [s]")
     fig.tight_layout()
     return save(fig, path)
+
+
+PRESET = Preset(FILE, finish, figures, CHANNELS)

@@ -1,7 +1,7 @@
 """Scenario ``panda-plane``: a virtual plane constraint above a hand task and a posture (Sec. III-D).
 
-The experiment itself is the file ``scenarios/files/panda-plane.toml`` (what
-``slidingmodes export panda-plane`` writes); this module adds its preset: the channels, the
+The experiment itself is the file ``experiment.toml`` beside this module (what
+``slidingmodes export panda-plane`` writes); this module is its preset: the channels, the
 metrics (for which it runs the experiment a second time without the observer) and the figures.
 
 The 7-DOF Panda (example-robot-data, fingers locked) runs three strict priority levels at
@@ -33,26 +33,25 @@ sigma_{k+1} = (1 - D T) sigma_k) in e(t) = e_0 e^(-G t) + sigma_0 (e^(-D' t) - e
 from __future__ import annotations
 
 import math
-import warnings
-from collections.abc import Callable
-from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..analysis import metrics as mt
-from ..analysis.figures import decimate, pyplot, save, shade
-from ..errors import RankLossWarning
-from ..experiment import schema as sch
-from ..experiment.build import build_experiment, preset_options, run_experiment
-from ..experiment.files import PackagedScenario, packaged_raw
-from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .registry import register
+from slidingmodes.analysis import metrics as mt
+from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.errors import RankLossWarning
+from slidingmodes.experiment import schema as sch
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.build_run import run_experiment
+from slidingmodes.experiment.built import Built
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.scenarios.multibody_common import multibody_channels
+from slidingmodes.sim.trajectory import Trajectory
 
 FloatArray = Any
 
@@ -74,40 +73,7 @@ def sampled_rate(D: float, T: float) -> float:
     return -math.log(1.0 - D * T) / T
 
 
-def multibody_channels(nv: int) -> dict[str, tuple[str, str]]:
-    """Channels every multibody trajectory carries."""
-    ch: dict[str, tuple[str, str]] = {"t": ("s", "time of the control sample")}
-    for i in range(nv):
-        ch[f"q_{i}"] = ("rad", f"joint position {i} (true)")
-    for i in range(nv):
-        ch[f"v_{i}"] = ("rad/s", f"joint velocity {i} (true)")
-    for i in range(nv):
-        ch[f"tau_{i}"] = ("N m", f"applied joint torque {i} (after the effort clip)")
-    for i, ax in enumerate("xyz"):
-        ch[f"p_ee_{i}"] = ("m", f"contact-frame (TCP) position, world {ax}")
-        ch[f"F_e_{i}"] = ("N", f"force of the TCP on the environment, world {ax}")
-    ch["rank_loss_posture"] = ("1", "directions the posture level lost (structural: 7 - free)")
-    ch["saturated"] = ("1", "1 when a joint torque was clipped at its effort limit")
-    ch["fault"] = ("1", "0 ok; 1 non-finite measurement; 2 non-finite command (command held)")
-    return ch
-
-
-def capture_rank_warnings() -> Any:
-    """A context manager recording warnings; re-emit the rank warnings with :func:`reemit`."""
-    return warnings.catch_warnings(record=True)
-
-
-def reemit(records: list[Any]) -> list[str]:
-    """Re-issue recorded warnings (rank-loss and faults); return their messages."""
-    msgs = []
-    for w in records:
-        msgs.append(str(w.message))
-        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    return msgs
-
-
 # ---------------------------------------------------------------------------------------------
-_RAW = packaged_raw(FILE)
 
 
 def without_observer(exp: sch.Experiment) -> sch.Experiment:
@@ -115,19 +81,6 @@ def without_observer(exp: sch.Experiment) -> sch.Experiment:
     estimate): the comparison run of ``push_peak_error``."""
     ctrl = exp.controller.model_copy(update={"estimator": sch.ExactSpec(type="exact")})
     return exp.model_copy(update={"controller": ctrl})
-
-
-def build(p: Any, *, observer: bool = True) -> dict[str, Any]:
-    """Plant, model, world, controller, sensors, timing (inspectable before running): the
-    experiment of ``scenarios/files/panda-plane.toml`` for parameters ``p`` (``observer=False``:
-    its comparison run without the observer)."""
-    sc = PandaPlane()
-    exp = sc.experiment(p)
-    if not observer:
-        exp = without_observer(exp)
-    parts = build_experiment(exp, sc.base_dir)
-    parts["experiment"] = exp
-    return parts
 
 
 class PlaneOptions(BaseModel):
@@ -281,108 +234,77 @@ def channel_docs(nv: int = 7) -> dict[str, tuple[str, str]]:
 
 CHANNELS = channel_docs()
 
-#: side outputs of the preset for the built-in's run: "progress" (in: the callback of the second
-#: run) and "tables" (out: the trajectory without the observer)
-_SIDE: ContextVar[dict[str, Any] | None] = ContextVar("panda_plane_side", default=None)
-
-
-def _finish(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]):
-    """The comparison run without the observer (the same experiment, estimator replaced), the
-    channel documentation and the metrics of both runs."""
+def finish(traj: Trajectory, exp: sch.Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
+    """The comparison run without the observer (the same experiment, estimator replaced; kept as
+    the table ``without_observer``), the channel documentation and the metrics of both runs."""
     o = preset_options(PlaneOptions, "panda-plane", options)
-    side = _SIDE.get()
     other: Trajectory | None = None
+    tables: dict[str, Trajectory] = {}
     if o.compare_without_observer:
-        prog: Callable[[float], None] | None = side.get("progress") if side else None
-        other, _ = run_experiment(without_observer(exp), parts.get("base_dir"), progress=prog)
+        other, _ = run_experiment(without_observer(exp), parts.base_dir, progress=progress)
         other.meta["observer"] = False
         other.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in other})
         traj = traj.with_channels({"e_plane_0_without_observer": other["e_plane_0"]})
-        if side is not None:
-            side["tables"] = {"without_observer": other}
+        tables["without_observer"] = other
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in traj})
     traj.meta["observer"] = True
     traj.meta["preset_options"] = o.model_dump()
     metrics = compute_metrics(traj, o, other)
-    return traj, metrics, dict(METRIC_SPECS)
+    return Finished(traj, metrics, dict(METRIC_SPECS), tables=tables)
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return PandaPlane.draw(result, outdir)
+def runs(options: dict[str, Any]) -> int:
+    """Two simulations with the comparison run, else one."""
+    return 2 if bool(options.get("compare_without_observer", True)) else 1
 
 
-register_preset(Preset("panda-plane", _finish, _figures, CHANNELS))
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """|phi| with and without the observer; the hand's in-plane error against its designed
+    transient, its normal error and the rank report."""
+    plt = pyplot()
+    tr = result.trajectory
+    p = PlaneOptions(**tr.meta["preset_options"])
+    s = decimate(tr.n)
+    t = tr.t[s]
+    push, leave = _windows(p, tr.t)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.semilogy(t, np.abs(tr["e_plane_0"][s]) + 1e-12, "tab:blue", lw=1, label="with observer")
+    if "e_plane_0_without_observer" in tr:
+        ax.semilogy(t, np.abs(tr["e_plane_0_without_observer"][s]) + 1e-12, "tab:red", lw=1,
+                    label="without observer")
+    ax.axhline(1e-5, color="k", ls="--", lw=0.8, label="1e-5 m")
+    shade(ax, t, push[s], label="push window")
+    shade(ax, t, leave[s], color="tab:green", label="path off the plane")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("|plane error phi| [m]")
+    ax.set_title("panda-plane: the virtual constraint (highest priority)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    f1 = save(fig, outdir / "panda_plane_constraint.png")
+
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    des = designed_in_plane(tr, p)[s]
+    for i, c in ((0, "tab:blue"), (1, "tab:orange")):
+        a1.plot(t, tr[f"e_hand_{i}"][s] * 1e3, c, lw=1.2, label=f"e along t_{i + 1}")
+        a1.plot(t, des[:, i] * 1e3, "k--", lw=0.8)
+    a1.set_ylabel("in-plane error [mm]")
+    a1.set_title("hand task: in-plane error and its designed transient (dashed)")
+    a1.legend(loc="upper right", fontsize=8)
+    a2.plot(t, tr["e_hand_2"][s] * 1e3, "tab:green", lw=1.2, label="normal error (gives way)")
+    shade(a2, t, leave[s], color="tab:green")
+    a2.set_ylabel("normal error [mm]")
+    a2.legend(loc="upper right", fontsize=8)
+    a3.step(t, tr["rank_loss_hand"][s], "tab:red", where="post", label="rank_loss_hand")
+    a3.step(t, tr["rank_loss_posture"][s], "tab:purple", where="post",
+            label="rank_loss_posture")
+    a3.set_ylabel("lost directions")
+    a3.set_xlabel("time [s]")
+    a3.legend(loc="center right", fontsize=8)
+    fig.tight_layout()
+    f2 = save(fig, outdir / "panda_plane_hand.png")
+    return [f1, f2]
 
 
-@register
-class PandaPlane(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "panda-plane"
-    summary = "Panda: virtual tilted plane above a hand path and a posture; push, DOB on/off"
-
-    def execute(self, p: Any, progress: Any = None) -> RunResult:
-        """The file's run (the preset adds the run without the observer, kept as the table
-        ``without_observer``); every rank-loss warning is recorded (``extra["warnings"]``) and
-        re-issued."""
-        share = 0.5 if p.compare_without_observer else 1.0
-        first = None if progress is None else (lambda f: progress(share * f))
-        side: dict[str, Any] = {
-            "progress": None if progress is None else (lambda f: progress(share + share * f))}
-        token = _SIDE.set(side)
-        try:
-            with capture_rank_warnings() as rec:
-                warnings.simplefilter("always", RankLossWarning)
-                res = super().execute(p, first)
-        finally:
-            _SIDE.reset(token)
-        res.extra["warnings"] = reemit(rec)
-        res.tables.update(side.get("tables", {}))
-        return res
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        """|phi| with and without the observer; the hand's in-plane error against its designed
-        transient, its normal error and the rank report."""
-        plt = pyplot()
-        tr = result.trajectory
-        p = PlaneOptions(**tr.meta["preset_options"])
-        s = decimate(tr.n)
-        t = tr.t[s]
-        push, leave = _windows(p, tr.t)
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        ax.semilogy(t, np.abs(tr["e_plane_0"][s]) + 1e-12, "tab:blue", lw=1, label="with observer")
-        if "e_plane_0_without_observer" in tr:
-            ax.semilogy(t, np.abs(tr["e_plane_0_without_observer"][s]) + 1e-12, "tab:red", lw=1,
-                        label="without observer")
-        ax.axhline(1e-5, color="k", ls="--", lw=0.8, label="1e-5 m")
-        shade(ax, t, push[s], label="push window")
-        shade(ax, t, leave[s], color="tab:green", label="path off the plane")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("|plane error phi| [m]")
-        ax.set_title("panda-plane: the virtual constraint (highest priority)")
-        ax.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        f1 = save(fig, outdir / "panda_plane_constraint.png")
-
-        fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-        des = designed_in_plane(tr, p)[s]
-        for i, c in ((0, "tab:blue"), (1, "tab:orange")):
-            a1.plot(t, tr[f"e_hand_{i}"][s] * 1e3, c, lw=1.2, label=f"e along t_{i + 1}")
-            a1.plot(t, des[:, i] * 1e3, "k--", lw=0.8)
-        a1.set_ylabel("in-plane error [mm]")
-        a1.set_title("hand task: in-plane error and its designed transient (dashed)")
-        a1.legend(loc="upper right", fontsize=8)
-        a2.plot(t, tr["e_hand_2"][s] * 1e3, "tab:green", lw=1.2, label="normal error (gives way)")
-        shade(a2, t, leave[s], color="tab:green")
-        a2.set_ylabel("normal error [mm]")
-        a2.legend(loc="upper right", fontsize=8)
-        a3.step(t, tr["rank_loss_hand"][s], "tab:red", where="post", label="rank_loss_hand")
-        a3.step(t, tr["rank_loss_posture"][s], "tab:purple", where="post",
-                label="rank_loss_posture")
-        a3.set_ylabel("lost directions")
-        a3.set_xlabel("time [s]")
-        a3.legend(loc="center right", fontsize=8)
-        fig.tight_layout()
-        f2 = save(fig, outdir / "panda_plane_hand.png")
-        return [f1, f2]
+PRESET = Preset("panda-plane", finish, figures, CHANNELS, runs=runs,
+                record_warnings=(RankLossWarning,))

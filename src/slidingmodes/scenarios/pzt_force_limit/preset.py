@@ -1,7 +1,7 @@
 """Scenario ``pzt-force-limit``: the paper's PZT experiment (Sec. II-D, Fig. 1; physics notes C).
 
-The experiment itself is the file ``scenarios/files/pzt-force-limit.toml`` (what
-``slidingmodes export pzt-force-limit`` writes); this module adds its preset: the channels of
+The experiment itself is the file ``experiment.toml`` beside this module (what
+``slidingmodes export pzt-force-limit`` writes); this module is its preset: the channels of
 Fig. 1, the metrics of physics notes C.4 and the figure.
 
 A PSt150/5/60 stack tracks x_r = 20 + cos(0.5 t) um. From t = 2 pi s a load cell (a unilateral
@@ -21,32 +21,21 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis import metrics as mt
-from ..analysis.figures import decimate, pyplot, save, shade
-from ..experiment.build import build_experiment, reference
-from ..experiment.files import PackagedScenario, packaged_raw, params_model
-from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .registry import register
+from slidingmodes.analysis import metrics as mt
+from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.errors import ConfigError
+from slidingmodes.experiment.build_parts import reference
+from slidingmodes.experiment.built import Built
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.experiment.schema import Experiment, ForceLimitedSpec
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.sim.trajectory import Trajectory
 
 TWO_PI = 2.0 * math.pi
 
 
-_RAW = packaged_raw("pzt-force-limit")
-#: the parameter model of the scenario (from the ``[parameters]`` table of its file)
-PztParams = params_model(_RAW["parameters"], "pzt-force-limit.toml")
-
-
-def build(p: Any) -> dict[str, Any]:
-    """Plant, world, controller, sensors and timing of the scenario (inspectable before running):
-    the experiment of ``scenarios/files/pzt-force-limit.toml`` for parameters ``p``."""
-    sc = PztForceLimit()
-    exp = sc.experiment(p)
-    parts = build_experiment(exp, sc.base_dir)
-    parts["reference"] = reference(exp.levels[0].objectives[0].reference)  # type: ignore[union-attr]
-    return parts
 
 
 METRIC_SPECS = {
@@ -132,51 +121,44 @@ CHANNELS = {
 }
 
 
-def _finish(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]):
+def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
     """Channels of Fig. 1 (x_ref, sigma, e_meas) and the metrics of physics notes C.4."""
-    ref = reference(exp.levels[0].objectives[0].reference)
+    spec = exp.levels[0].objectives[0]
+    if not isinstance(spec, ForceLimitedSpec):
+        raise ConfigError("preset 'pzt-force-limit' needs a force_limited first objective")
+    ref = reference(spec.reference)
     x_ref = ref.sample(traj["t"])[:, 0]
     traj = traj.renamed({"sigma_x": "sigma", "e_x_0": "e_meas"})
     traj = traj.with_channels({"x_ref": x_ref})
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items()})
     metrics = compute_metrics(traj, float(options["F_r"]), float(options["contact_time"]))
-    return traj, metrics, dict(METRIC_SPECS)
+    return Finished(traj, metrics, dict(METRIC_SPECS))
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return PztForceLimit.draw(result, outdir)
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """Fig. 1: position and reference, contact force and limit, the force-limited intervals."""
+    plt = pyplot()
+    tr = result.trajectory
+    s = decimate(tr.n)
+    t = tr["t"][s]
+    fm = tr["force_mode"][s] > 0.5
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    a1.plot(t, tr["x_ref"][s] * 1e6, "k--", lw=1, label="$x_r$")
+    a1.plot(t, tr["x"][s] * 1e6, "tab:blue", lw=1.2, label="$x$")
+    shade(a1, t, fm, label="force-limited")
+    a1.set_ylabel("position [µm]")
+    a1.legend(loc="upper right", fontsize=8)
+    F_r = float(tr["F_r"][0])
+    a1.set_title(f"PZT position tracking with force limit $F_r$ = {F_r:g} N")
+    a2.plot(t, tr["F_e"][s], "tab:red", lw=1.2, label="$F_e$")
+    a2.axhline(F_r, color="k", ls="--", lw=1, label="$F_r$")
+    shade(a2, t, fm)
+    a2.set_ylabel("contact force [N]")
+    a2.set_xlabel("time [s]")
+    a2.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return [save(fig, outdir / "fig1_pzt_force_limit.png")]
 
 
-register_preset(Preset("pzt-force-limit", _finish, _figures, CHANNELS))
-
-
-@register
-class PztForceLimit(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "pzt-force-limit"
-    summary = "PZT stack: position tracking with a force limit on a load cell (paper Fig. 1)"
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        plt = pyplot()
-        tr = result.trajectory
-        s = decimate(tr.n)
-        t = tr["t"][s]
-        fm = tr["force_mode"][s] > 0.5
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-        a1.plot(t, tr["x_ref"][s] * 1e6, "k--", lw=1, label="$x_r$")
-        a1.plot(t, tr["x"][s] * 1e6, "tab:blue", lw=1.2, label="$x$")
-        shade(a1, t, fm, label="force-limited")
-        a1.set_ylabel("position [µm]")
-        a1.legend(loc="upper right", fontsize=8)
-        F_r = float(tr["F_r"][0])
-        a1.set_title(f"PZT position tracking with force limit $F_r$ = {F_r:g} N")
-        a2.plot(t, tr["F_e"][s], "tab:red", lw=1.2, label="$F_e$")
-        a2.axhline(F_r, color="k", ls="--", lw=1, label="$F_r$")
-        shade(a2, t, fm)
-        a2.set_ylabel("contact force [N]")
-        a2.set_xlabel("time [s]")
-        a2.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return [save(fig, outdir / "fig1_pzt_force_limit.png")]
+PRESET = Preset("pzt-force-limit", finish, figures, CHANNELS)

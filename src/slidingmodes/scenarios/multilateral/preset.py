@@ -16,10 +16,10 @@ Errors (true signals, t >= metrics_start): per slave j, e_x,j = sum_i w_i x_mi/a
 [m] (contact: F_e,j > 0); per master i, e_F,i = F_h,i - w_i beta sum_j F_e,j [N] (contact: any
 F_e,j > 0). Their bounds (docs/bilateral.md) are checked in the metric ``pass``.
 
-The experiment itself is the file ``scenarios/files/multilateral.toml`` (what
+The experiment itself is the file ``experiment.toml`` beside this module (what
 ``slidingmodes export multilateral`` writes): the shared-slave compound plant and its
 ``teleoperation`` objective, and a second ``[[cases]]`` entry for the dual-slave topology, enabled
-by ``topology``; this module adds its preset: the per-coupling metrics, ``pass`` and the figure.
+by ``topology``; this module is its preset: the per-coupling metrics, ``pass`` and the figure.
 """
 
 from __future__ import annotations
@@ -30,19 +30,21 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..analysis.figures import decimate, pyplot, save, shade
-from ..errors import ConfigError
-from ..experiment.build import preset_options
-from ..experiment.files import PackagedScenario, packaged_raw, params_model
-from ..experiment.presets import Preset, register_preset
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .bilateral_common import (
+from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.errors import ConfigError
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.build_couplings import Coupling
+from slidingmodes.experiment.built import Built, BuiltCase, BuiltCases, BuiltSites
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.experiment.schema import Experiment
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.scenarios.bilateral_common import (
     lost_packets,
     saturation_fraction,
     transparency_metrics,
 )
-from .registry import register
+from slidingmodes.sim.trajectory import Trajectory
 
 FILE = "multilateral"
 TOPOLOGIES = ("shared-slave", "dual-slave")
@@ -57,9 +59,6 @@ BOUNDS = {
 }
 
 
-_RAW = packaged_raw(FILE)
-#: the parameter model of the scenario (the ``[parameters]`` table of its file)
-MultilateralParams = params_model(_RAW["parameters"], f"{FILE}.toml")
 
 
 class MultiOptions(BaseModel):
@@ -69,13 +68,17 @@ class MultiOptions(BaseModel):
     metrics_start: float = 1.0
 
 
-def case_parts(exp: Any, parts: dict[str, Any]) -> list[dict[str, Any]]:
-    """The experiment's cases ({name, prefix, parts}); without ``[[cases]]`` one, named after
-    the experiment, unprefixed. With a single enabled case the channels carry no prefix."""
-    cases = parts.get("cases") or [{"name": exp.name, "prefix": "", "parts": parts}]
+def case_parts(exp: Experiment, parts: Built) -> list[BuiltCase]:
+    """The experiment's cases; without ``[[cases]]`` one, named after the experiment,
+    unprefixed. With a single enabled case the channels carry no prefix."""
+    if isinstance(parts, BuiltCases):
+        cases = list(parts.cases)
+    else:
+        cases = [BuiltCase(exp.name, "", exp, parts)]
     if len(cases) == 1:
-        return [{**cases[0], "prefix": ""}]
-    return list(cases)
+        c = cases[0]
+        return [BuiltCase(c.name, "", c.experiment, c.parts, c.trajectory)]
+    return cases
 
 
 def unprefixed(traj: Trajectory, prefix: str) -> Trajectory:
@@ -87,7 +90,7 @@ def unprefixed(traj: Trajectory, prefix: str) -> Trajectory:
     return Trajectory(ch, {}, traj.meta)
 
 
-def coupling_errors(traj: Any, top: Any, alpha: float, beta: float) -> dict[str, Any]:
+def coupling_errors(traj: Any, top: Coupling, alpha: float, beta: float) -> dict[str, Any]:
     """e_x per slave [m] and e_F per master [N] from the true signals (module docstring)."""
     w = top.weights
     combo = sum(wi * traj[f"x_{m}"] for wi, m in zip(w, top.masters)) / alpha
@@ -102,7 +105,7 @@ def coupling_errors(traj: Any, top: Any, alpha: float, beta: float) -> dict[str,
     return out
 
 
-def topology_metrics(traj: Any, top: Any, metrics_start: float, devices: list[str],
+def topology_metrics(traj: Any, top: Coupling, metrics_start: float, devices: list[str],
                      bounds: list[float]) -> dict[str, Any]:
     """The metrics of one topology: per coupling error, peak force ratios, contact fractions,
     saturation per device, lost packets and ``pass`` (the bounds of :data:`BOUNDS`); ``top``: a
@@ -167,85 +170,73 @@ CHANNELS = {
 }
 
 
-def finish_multi(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]
-                 ) -> tuple[Trajectory, dict[str, Any], dict[str, MetricSpec]]:
+def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
     """Per-case (topology) metrics and ``all_pass``; the figure's data in ``meta``."""
     o = preset_options(MultiOptions, FILE, options)
     metrics: dict[str, Any] = {}
     info = []
     cases = case_parts(exp, parts)
     for c in cases:
-        cp = c["parts"]
-        if len(cp.get("couplings", [])) != 1:
+        cp = c.parts
+        if not isinstance(cp, BuiltSites) or len(cp.couplings) != 1:
             raise ConfigError("preset 'multilateral' needs one teleoperation objective per case")
-        top = cp["couplings"][0]
-        metrics[c["name"]] = topology_metrics(unprefixed(traj, c["prefix"]), top,
-                                              o.metrics_start, cp["world"].names, cp["bounds"])
-        info.append({"name": c["name"], "prefix": c["prefix"], "masters": top.masters,
+        top = cp.couplings[0]
+        metrics[c.name] = topology_metrics(unprefixed(traj, c.prefix), top, o.metrics_start,
+                                           cp.world.names, cp.bounds)
+        info.append({"name": c.name, "prefix": c.prefix, "masters": top.masters,
                      "slaves": top.slaves, "weights": list(top.weights), "alpha": top.alpha,
                      "beta": top.beta, "operator_forces": top.master_forces,
                      "environment_forces": top.slave_forces,
-                     "walls": [cp["walls"][n].x_e for n in top.slaves if n in cp["walls"]]})
-    metrics["all_pass"] = all(all(metrics[c["name"]]["pass"].values()) for c in cases)
+                     "walls": [cp.walls[n].x_e for n in top.slaves if n in cp.walls]})
+    metrics["all_pass"] = all(all(metrics[c.name]["pass"].values()) for c in cases)
     traj.meta["multilateral"] = info
-    return traj, metrics, dict(METRIC_SPECS)
+    return Finished(traj, metrics, dict(METRIC_SPECS))
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return Multilateral.draw(result, outdir)
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """Positions (slave units) and forces of each topology, side by side."""
+    tr = result.trajectory
+    cases = tr.meta.get("multilateral", [])
+    plt = pyplot()
+    fig, axes = plt.subplots(2, max(1, len(cases)), figsize=(7 * max(1, len(cases)), 7),
+                             squeeze=False, sharex=True)
+    s = decimate(tr.n)
+    t = tr["t"][s]
+    for c, case in enumerate(cases):
+        pre = case["prefix"]
+        masters, slaves, weights = case["masters"], case["slaves"], case["weights"]
+        alpha, beta = case["alpha"], case["beta"]
+        a1, a2 = axes[0, c], axes[1, c]
+        combo = sum(w * tr[f"{pre}x_{m}"][s] for w, m in zip(weights, masters))
+        for m in masters:
+            a1.plot(t, tr[f"{pre}x_{m}"][s] / alpha * 1e3, lw=1.1,
+                    label=rf"$x_{{{m}}}/\alpha$")
+        if len(masters) > 1:
+            a1.plot(t, combo / alpha * 1e3, "k:", lw=1.0, label=r"$\sum w_i x_{mi}/\alpha$")
+        Fsum = np.sum([tr[f"{pre}{f}"][s] for f in case["environment_forces"]], axis=0)
+        for sl in slaves:
+            a1.plot(t, tr[f"{pre}x_{sl}"][s] * 1e3, ls="--", lw=1.2, label=rf"$x_{{{sl}}}$")
+        for x_w in case["walls"]:
+            a1.axhline(x_w * 1e3, color="0.3", lw=0.8)
+        shade(a1, t, Fsum > 0, label="contact")
+        a1.set_ylabel("position [mm, slave units]")
+        a1.set_title(f"{case['name']}: positions")
+        a1.legend(fontsize=7, loc="upper right")
+        for i, m in enumerate(masters):
+            a2.plot(t, tr[f"{pre}{case['operator_forces'][i]}"][s], lw=1.1,
+                    label=rf"$F_{{h{m[1:]}}}$")
+            a2.plot(t, weights[i] * beta * Fsum, ls="--", lw=1.0,
+                    label=rf"$w_{{{i + 1}}}\beta\sum F_e$" if len(masters) > 1
+                    else r"$\beta\sum F_e$")
+        for f in case["environment_forces"]:
+            a2.plot(t, tr[f"{pre}{f}"][s], ":", lw=1.0, label=f)
+        a2.set_ylabel("force [N]")
+        a2.set_xlabel("time [s]")
+        a2.set_title(f"{case['name']}: forces")
+        a2.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return [save(fig, outdir / "multilateral.png")]
 
 
-register_preset(Preset(FILE, finish_multi, _figures, CHANNELS))
-
-
-@register
-class Multilateral(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "multilateral"
-    summary = "multilateral control: two masters sharing a slave, one master driving two slaves"
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        """Positions (slave units) and forces of each topology, side by side."""
-        tr = result.trajectory
-        cases = tr.meta.get("multilateral", [])
-        plt = pyplot()
-        fig, axes = plt.subplots(2, max(1, len(cases)), figsize=(7 * max(1, len(cases)), 7),
-                                 squeeze=False, sharex=True)
-        s = decimate(tr.n)
-        t = tr["t"][s]
-        for c, case in enumerate(cases):
-            pre = case["prefix"]
-            masters, slaves, weights = case["masters"], case["slaves"], case["weights"]
-            alpha, beta = case["alpha"], case["beta"]
-            a1, a2 = axes[0, c], axes[1, c]
-            combo = sum(w * tr[f"{pre}x_{m}"][s] for w, m in zip(weights, masters))
-            for m in masters:
-                a1.plot(t, tr[f"{pre}x_{m}"][s] / alpha * 1e3, lw=1.1,
-                        label=rf"$x_{{{m}}}/\alpha$")
-            if len(masters) > 1:
-                a1.plot(t, combo / alpha * 1e3, "k:", lw=1.0, label=r"$\sum w_i x_{mi}/\alpha$")
-            Fsum = np.sum([tr[f"{pre}{f}"][s] for f in case["environment_forces"]], axis=0)
-            for sl in slaves:
-                a1.plot(t, tr[f"{pre}x_{sl}"][s] * 1e3, ls="--", lw=1.2, label=rf"$x_{{{sl}}}$")
-            for x_w in case["walls"]:
-                a1.axhline(x_w * 1e3, color="0.3", lw=0.8)
-            shade(a1, t, Fsum > 0, label="contact")
-            a1.set_ylabel("position [mm, slave units]")
-            a1.set_title(f"{case['name']}: positions")
-            a1.legend(fontsize=7, loc="upper right")
-            for i, m in enumerate(masters):
-                a2.plot(t, tr[f"{pre}{case['operator_forces'][i]}"][s], lw=1.1,
-                        label=rf"$F_{{h{m[1:]}}}$")
-                a2.plot(t, weights[i] * beta * Fsum, ls="--", lw=1.0,
-                        label=rf"$w_{{{i + 1}}}\beta\sum F_e$" if len(masters) > 1
-                        else r"$\beta\sum F_e$")
-            for f in case["environment_forces"]:
-                a2.plot(t, tr[f"{pre}{f}"][s], ":", lw=1.0, label=f)
-            a2.set_ylabel("force [N]")
-            a2.set_xlabel("time [s]")
-            a2.set_title(f"{case['name']}: forces")
-            a2.legend(fontsize=7, loc="upper right")
-        fig.tight_layout()
-        return [save(fig, outdir / "multilateral.png")]
+PRESET = Preset(FILE, finish, figures, CHANNELS)

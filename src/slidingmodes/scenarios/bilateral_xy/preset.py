@@ -24,13 +24,13 @@ resolution 2 pi / (counts x reduction). Direct drive with 512 ppr x4 resolves 3 
 45-75 um at the slave: velocity differencing at 1 ms then destroys the loop (a design-rule
 warning below a 10:1 reduction).
 
-The experiment itself is the file ``scenarios/files/bilateral-xy.toml`` (what
+The experiment itself is the file ``experiment.toml`` beside this module (what
 ``slidingmodes export bilateral-xy`` writes: a compound plant of a five-bar and two geared stages,
 the operator on the handle, the wall on ``s_y``, a ``teleoperation`` objective of per-axis pairs
 ``m.x``-``s_x``, ``m.y``-``s_y``). The builder
 (:mod:`slidingmodes.experiment.build_bilateral`) assembles it from the compound model, handle task
-and actuation defined here; this module adds its preset: e_x, e_F per axis, the metrics of
-physics notes D.6 (2-D) and Fig. 3.
+and actuation of :mod:`slidingmodes.plants.compound`; this module is its preset: e_x, e_F per
+axis, the metrics of physics notes D.6 (2-D) and Fig. 3.
 """
 
 from __future__ import annotations
@@ -42,60 +42,27 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..analysis.figures import decimate, pyplot, save, shade
-from ..errors import ConfigError
-from ..experiment.build import build_experiment, preset_options
-from ..experiment.files import PackagedScenario, packaged_raw, params_model
-from ..experiment.presets import Preset, register_preset
-from ..manifolds.base import ChannelSpec, Manifold
-from ..plants.compound import (  # noqa: F401 - re-exported: the builder and tests use them here
-    HandleTask,
-    TeleoperatorActuation,
-    TeleoperatorModel,
-    handle_inertia_range,
-)
-from ..sim.trajectory import Trajectory
-from .base import MetricSpec, RunResult
-from .bilateral_common import (
+from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.errors import ConfigError
+from slidingmodes.experiment.build_checks import preset_options
+from slidingmodes.experiment.built import Built
+from slidingmodes.experiment.presets import Finished, Preset
+from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.experiment.schema import Experiment
+from slidingmodes.manifolds.base import ChannelSpec
+from slidingmodes.scenarios.base import MetricSpec, RunResult
+from slidingmodes.scenarios.bilateral_common import (
+    built_sites,
     lost_packets,
     peak,
     saturation_fraction,
     transparency_metrics,
 )
-from .registry import register
+from slidingmodes.sim.trajectory import Trajectory
 
 FloatArray = Any
 AXES = ("x", "y")
 FILE = "bilateral-xy"
-
-
-_RAW = packaged_raw(FILE)
-#: the parameter model of the scenario (the ``[parameters]`` table of its file)
-BilateralXYParams = params_model(_RAW["parameters"], f"{FILE}.toml")
-
-
-def xy_manifolds(p: Any, task: HandleTask, home: FloatArray) -> list[Manifold]:
-    """[position x, position y, force x, force y] of the file's ``teleoperation`` objective for
-    parameters ``p`` (the builder's), on the handle task ``task``; ``home`` [m] (2,): the
-    handle's initial position, from which the position couplings measure it."""
-    from ..experiment.build_bilateral import CompoundPlant, CouplingContext, teleoperation
-
-    exp = BilateralXY().experiment(p)
-    plant = CompoundPlant(exp.plant)  # type: ignore[arg-type]
-    if plant.five_bar is None:  # pragma: no cover - the file's plant
-        raise ConfigError("bilateral-xy: the plant has no five-bar")
-    plant.five_bar.home = np.asarray(home, dtype=float)
-    spec = exp.levels[0].objectives[0]
-    mans, _ = teleoperation(spec, CouplingContext(plant, task),  # type: ignore[arg-type]
-                            "levels[0].objectives[0]")
-    return mans
-
-
-def build(p: Any) -> dict[str, Any]:
-    """World, sites, link, sensors, timing and the rest of the parts (inspectable before
-    running): the experiment of ``scenarios/files/bilateral-xy.toml`` for parameters ``p``."""
-    sc = BilateralXY()
-    return build_experiment(sc.experiment(p), sc.base_dir)
 
 
 class XYOptions(BaseModel):
@@ -189,13 +156,14 @@ CHANNELS = {
 }
 
 
-def finish_xy(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[str, Any]
-              ) -> tuple[Trajectory, dict[str, Any], dict[str, MetricSpec]]:
+def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, Any],
+           progress: ProgressFn | None) -> Finished:
     """e_x, e_F per axis, the metrics, the figure's data in ``meta`` and the home point in the
     run's extra."""
     o = preset_options(XYOptions, FILE, options)
-    cps = parts.get("couplings") or []
-    fb = parts["plant"].five_bar if "plant" in parts else None
+    sites = built_sites(parts, FILE)
+    cps = sites.couplings
+    fb = sites.plant.five_bar
     if len(cps) != 1 or fb is None or cps[0].slaves != ["s_x", "s_y"]:
         raise ConfigError("preset 'bilateral-xy' needs a five-bar master and one teleoperation "
                           "objective coupling m.x, m.y with s_x, s_y")
@@ -207,62 +175,50 @@ def finish_xy(traj: Trajectory, exp: Any, parts: dict[str, Any], options: dict[s
         specs[f"e_x_{ax}"] = ChannelSpec("m", f"x_m_{ax}/alpha - x_s_{ax} (true)")
         specs[f"e_F_{ax}"] = ChannelSpec("N", f"F_h_{ax} - beta F_e_{ax} (true)")
     traj = traj.with_channels(extra, specs)
-    wall = parts["walls"].get("s_y")
+    wall = sites.walls.get("s_y")
     y_w = wall.x_e if wall is not None else math.inf
     traj.meta["teleoperation"] = {"alpha": cp.alpha, "beta": cp.beta, "y_w": y_w}
-    parts.setdefault("extra", {})["home"] = np.asarray(fb.home).tolist()
-    metrics = compute_metrics(traj, cp.beta, y_w, o.metrics_start, parts["bounds"],
+    metrics = compute_metrics(traj, cp.beta, y_w, o.metrics_start, sites.bounds,
                               fb.resolution)
-    return traj, metrics, dict(METRIC_SPECS)
+    return Finished(traj, metrics, dict(METRIC_SPECS),
+                    extra={"home": np.asarray(fb.home).tolist()})
 
 
-def _figures(result: RunResult, outdir: Path) -> list[Path]:
-    return BilateralXY.draw(result, outdir)
+def figures(result: RunResult, outdir: Path) -> list[Path]:
+    """The x-y paths (slave units) and the forces against time (paper Fig. 3)."""
+    plt = pyplot()
+    tr = result.trajectory
+    info = tr.meta.get("teleoperation", {})
+    beta, y_w = float(info.get("beta", 1.0)), float(info.get("y_w", math.inf))
+    s = decimate(tr.n)
+    a = float(info.get("alpha", 1.0))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.5),
+                                 gridspec_kw={"width_ratios": [1, 1.4]})
+    a1.plot(tr["x_h_x"][s] / a * 1e3, tr["x_h_y"][s] / a * 1e3, color="0.6", ls=":", lw=1,
+            label=r"intended $x_h/\alpha$")
+    a1.plot(tr["x_m_x"][s] / a * 1e3, tr["x_m_y"][s] / a * 1e3, "tab:blue", lw=1.4,
+            label=r"scaled master $x_m/\alpha$")
+    a1.plot(tr["x_s_x"][s] * 1e3, tr["x_s_y"][s] * 1e3, "tab:red", ls="--", lw=1.2,
+            label="slave $x_s$")
+    if math.isfinite(y_w):
+        a1.axhline(y_w * 1e3, color="k", lw=0.8, label="wall")
+    a1.set_aspect("equal")
+    a1.set_xlabel("x [mm, slave units]")
+    a1.set_ylabel("y [mm, slave units]")
+    a1.set_title("position tracking in the x-y plane (cf. paper Fig. 3)")
+    a1.legend(fontsize=8, loc="lower right")
+    t = tr["t"][s]
+    c = tr["F_e_y"][s] > 0
+    a2.plot(t, tr["F_h_x"][s], "tab:cyan", lw=1.0, label="$F_{h,x}$")
+    a2.plot(t, tr["F_h_y"][s], "tab:blue", lw=1.2, label="$F_{h,y}$")
+    a2.plot(t, beta * tr["F_e_y"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_{e,y}$")
+    shade(a2, t, c, label="contact")
+    a2.set_xlabel("time [s]")
+    a2.set_ylabel("force [N]")
+    a2.set_title("operator and environment forces")
+    a2.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    return [save(fig, outdir / "fig3_bilateral_xy.png")]
 
 
-register_preset(Preset(FILE, finish_xy, _figures, CHANNELS))
-
-
-@register
-class BilateralXY(PackagedScenario):
-    """The built-in: the experiment file shipped in the package."""
-
-    name = "bilateral-xy"
-    summary = "x-y bilateral control: five-bar master, two geared micro-stages (paper Fig. 3)"
-
-    @staticmethod
-    def draw(result: RunResult, outdir: Path) -> list[Path]:
-        """The x-y paths (slave units) and the forces against time (paper Fig. 3)."""
-        plt = pyplot()
-        tr = result.trajectory
-        info = tr.meta.get("teleoperation", {})
-        beta, y_w = float(info.get("beta", 1.0)), float(info.get("y_w", math.inf))
-        s = decimate(tr.n)
-        a = float(info.get("alpha", 1.0))
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.5),
-                                     gridspec_kw={"width_ratios": [1, 1.4]})
-        a1.plot(tr["x_h_x"][s] / a * 1e3, tr["x_h_y"][s] / a * 1e3, color="0.6", ls=":", lw=1,
-                label=r"intended $x_h/\alpha$")
-        a1.plot(tr["x_m_x"][s] / a * 1e3, tr["x_m_y"][s] / a * 1e3, "tab:blue", lw=1.4,
-                label=r"scaled master $x_m/\alpha$")
-        a1.plot(tr["x_s_x"][s] * 1e3, tr["x_s_y"][s] * 1e3, "tab:red", ls="--", lw=1.2,
-                label="slave $x_s$")
-        if math.isfinite(y_w):
-            a1.axhline(y_w * 1e3, color="k", lw=0.8, label="wall")
-        a1.set_aspect("equal")
-        a1.set_xlabel("x [mm, slave units]")
-        a1.set_ylabel("y [mm, slave units]")
-        a1.set_title("position tracking in the x-y plane (cf. paper Fig. 3)")
-        a1.legend(fontsize=8, loc="lower right")
-        t = tr["t"][s]
-        c = tr["F_e_y"][s] > 0
-        a2.plot(t, tr["F_h_x"][s], "tab:cyan", lw=1.0, label="$F_{h,x}$")
-        a2.plot(t, tr["F_h_y"][s], "tab:blue", lw=1.2, label="$F_{h,y}$")
-        a2.plot(t, beta * tr["F_e_y"][s], "tab:red", ls="--", lw=1.2, label=r"$\beta F_{e,y}$")
-        shade(a2, t, c, label="contact")
-        a2.set_xlabel("time [s]")
-        a2.set_ylabel("force [N]")
-        a2.set_title("operator and environment forces")
-        a2.legend(fontsize=8, loc="upper left")
-        fig.tight_layout()
-        return [save(fig, outdir / "fig3_bilateral_xy.png")]
+PRESET = Preset(FILE, finish, figures, CHANNELS)
