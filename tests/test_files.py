@@ -134,6 +134,43 @@ def test_exported_study_runs_and_shows_the_layer_orders(tmp_path, capsys):
     assert m["slope"]["fixed_D"] == pytest.approx(1.0, abs=0.02)
 
 
+@pytest.mark.parametrize("name", ["pzt-force-limit", "bilateral-delay"])
+def test_a_builtin_is_copied_by_reading_its_home_again(name):
+    """How a sweep worker gets the scenario: the copy is read from the home's file (its preset
+    or study loaded by path), not unpickled from module state."""
+    import pickle
+
+    sc = load_builtin(name)
+    copy = pickle.loads(pickle.dumps(sc))
+    assert copy is not sc and type(copy) is type(sc) and copy.source is None
+    assert _same(copy.describe(), sc.describe()) and copy.channel_docs() == sc.channel_docs()
+
+
+def test_a_file_may_name_its_own_preset_module(tmp_path):
+    """``preset = "my_preset.py"`` next to the file: loaded by path, its metrics are the run's."""
+    (tmp_path / "my_preset.py").write_text(
+        '"""A preset of a user: the largest contact force."""\n'
+        "from slidingmodes.experiment.presets import Finished, Preset\n"
+        "from slidingmodes.scenarios.base import MetricSpec\n\n\n"
+        "def finish(traj, exp, parts, options, progress):\n"
+        "    return Finished(traj, {'peak': float(traj['F_e'].max())},\n"
+        "                    {'peak': MetricSpec('N', 'largest contact force')})\n\n\n"
+        "PRESET = Preset('mine', finish, lambda result, outdir: [])\n")
+    text = (home_folder("pzt-force-limit") / "experiment.toml").read_text()
+    assert 'preset = "pzt-force-limit"' in text
+    path = tmp_path / "mine.toml"
+    path.write_text(text.replace('preset = "pzt-force-limit"', 'preset = "my_preset.py"', 1))
+    sc = load_scenario(path)
+    assert sc.documentation() == "A preset of a user: the largest contact force."
+    res = sc.run({"duration": 0.2, "contact_time": 0.0, "x_r_omega": 20.0})
+    assert res.metrics == {"peak": pytest.approx(float(np.max(res.trajectory["F_e"])), rel=0)}
+    assert res.metrics["peak"] > 0  # the stack pressed the load cell
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('preset = "pzt-force-limit"', 'preset = "pzt-force-limt"', 1))
+    with pytest.raises(ConfigError, match="unknown preset 'pzt-force-limt'.*pzt-force-limit"):
+        load_scenario(bad)
+
+
 # ------------------------------------------------------------------------------ examples
 def example_files() -> list[Path]:
     return sorted(EXAMPLES.glob("*.toml"))

@@ -20,18 +20,18 @@ from typing import Any
 import numpy as np
 
 from ..analysis import metrics as mt
+from ..analysis.metrics import BoolArray
 from ..errors import ConfigError
 from ..experiment.built import Built, BuiltSites
+from ..sim.world import FloatArray
 from .base import MetricSpec
-
-FloatArray = Any
 
 
 # ---------------------------------------------------------------------------------------------
 # metrics
 def transparency_metrics(
-    t: FloatArray, e_x: FloatArray, e_F: FloatArray, contact_x: FloatArray,
-    contact_F: FloatArray, start: float,
+    t: FloatArray, e_x: FloatArray, e_F: FloatArray, contact_x: BoolArray,
+    contact_F: BoolArray, start: float,
 ) -> dict[str, float]:
     """RMS and max of e_x [m] and e_F [N], free and in contact, over t >= start."""
     w = t >= start
@@ -60,7 +60,7 @@ TRANSPARENCY_SPECS = {
 }
 
 
-def peak(x: FloatArray, mask: FloatArray) -> float:
+def peak(x: FloatArray, mask: BoolArray) -> float:
     """max of x over mask; NaN if the mask is empty (a run shorter than metrics_start)."""
     a = np.asarray(x)[mask]
     return float(np.max(a)) if a.size else math.nan

@@ -60,7 +60,6 @@ from slidingmodes.scenarios.bilateral_common import (
 )
 from slidingmodes.sim.trajectory import Trajectory
 
-FloatArray = Any
 AXES = ("x", "y")
 FILE = "bilateral-xy"
 

@@ -55,8 +55,7 @@ from slidingmodes.manifolds.base import ChannelSpec
 from slidingmodes.scenarios.base import MetricSpec, RunResult
 from slidingmodes.scenarios.multibody_common import multibody_channels
 from slidingmodes.sim.trajectory import Trajectory
-
-FloatArray = Any
+from slidingmodes.sim.world import FloatArray
 
 FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")
@@ -112,7 +111,7 @@ def designed_compliance(t: FloatArray, g: FloatArray, G: float, gamma: float,
     return e
 
 
-def compute_metrics(tr: Trajectory, p: Any, normal: FloatArray) -> dict[str, Any]:
+def compute_metrics(tr: Trajectory, p: ContactOptions, normal: FloatArray) -> dict[str, Any]:
     """The metrics of the module docstring; ``p``: settle_time [s], G [1/s], compliance
     [(m/s)/N] (the parameters or :class:`ContactOptions`); ``normal``: the table normal (3,)."""
     t = tr.t

@@ -41,6 +41,7 @@ from pydantic import BaseModel, ConfigDict
 
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.analysis.metrics import BoolArray
 from slidingmodes.errors import RankLossWarning
 from slidingmodes.experiment import schema as sch
 from slidingmodes.experiment.build_checks import preset_options
@@ -52,8 +53,7 @@ from slidingmodes.manifolds.base import ChannelSpec
 from slidingmodes.scenarios.base import MetricSpec, RunResult
 from slidingmodes.scenarios.multibody_common import multibody_channels
 from slidingmodes.sim.trajectory import Trajectory
-
-FloatArray = Any
+from slidingmodes.sim.world import FloatArray
 
 FILE = "panda-plane"
 
@@ -130,7 +130,7 @@ METRIC_SPECS = {
 }
 
 
-def _windows(p: Any, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _windows(p: PlaneOptions, t: FloatArray) -> tuple[BoolArray, BoolArray]:
     push = (t >= p.push_start) & (t < p.push_start + p.push_duration + p.recovery_window)
     if p.push_force == 0.0:
         push = np.zeros_like(t, dtype=bool)
@@ -138,7 +138,7 @@ def _windows(p: Any, t: FloatArray) -> tuple[FloatArray, FloatArray]:
     return push, leave
 
 
-def _recovery_deviation(tr: Trajectory, p: Any) -> float:
+def _recovery_deviation(tr: Trajectory, p: PlaneOptions) -> float:
     t = tr.t
     t_end = p.push_start + p.push_duration
     k = int(np.searchsorted(t, t_end))
@@ -153,7 +153,7 @@ def _recovery_deviation(tr: Trajectory, p: Any) -> float:
     return float(np.max(np.abs(phi[mask] - des)) / scale) if scale > 0 else math.nan
 
 
-def compute_metrics(tr: Trajectory, p: Any, other: Trajectory | None) -> dict[str, Any]:
+def compute_metrics(tr: Trajectory, p: PlaneOptions, other: Trajectory | None) -> dict[str, Any]:
     """The metrics of the module docstring (``tr``: observer run, ``other``: without; ``p``: the
     gains, windows and push of :class:`PlaneOptions`, SI units)."""
     t = tr.t
@@ -202,7 +202,7 @@ def compute_metrics(tr: Trajectory, p: Any, other: Trajectory | None) -> dict[st
     return m
 
 
-def designed_in_plane(tr: Trajectory, p: Any) -> FloatArray:
+def designed_in_plane(tr: Trajectory, p: PlaneOptions) -> FloatArray:
     """The designed in-plane transient (n, 2) for the whole run (for figures)."""
     t = tr.t
     Dh = sampled_rate(p.D_hand, p.T)
