@@ -167,7 +167,7 @@ def test_a_file_may_name_its_own_preset_module(tmp_path):
     assert res.metrics["peak"] > 0  # the stack pressed the load cell
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace('preset = "pzt-force-limit"', 'preset = "pzt-force-limt"', 1))
-    with pytest.raises(ConfigError, match="unknown preset 'pzt-force-limt'.*pzt-force-limit"):
+    with pytest.raises(ConfigError, match=r"unknown preset 'pzt-force-limt'.*pzt-force-limit"):
         load_scenario(bad)
 
 

@@ -240,7 +240,7 @@ class ExperimentScenario(Scenario):
         except ValidationError as exc:
             raise schema_error(exc, self.where) from None
 
-    def parameters(self, overrides: Any = None) -> ScenarioParams:
+    def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         p = super().parameters(overrides)
         build_experiment(self.experiment(p), self.base_dir)  # checked before anything runs
         return p
@@ -364,7 +364,7 @@ class StudyScenario(Scenario):
             return super().__reduce__()
         return (_reload, (str(self.path), self.where, self.source))
 
-    def parameters(self, overrides: Any = None) -> ScenarioParams:
+    def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         return self.base.parameters({**self.defaults, **dict(overrides or {})})
 
     def describe(self) -> list[dict[str, Any]]:

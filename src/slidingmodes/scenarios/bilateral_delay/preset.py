@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -154,7 +155,7 @@ class BilateralDelay(Scenario):
         base = p.model_dump(exclude={"delays", "smoothing", "oscillation_bound"})
         return self.pair.Params(**{**base, "delay": d, "split": True})
 
-    def parameters(self, overrides: Any = None) -> ScenarioParams:
+    def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         """The study's parameters; the experiment of every delay is built (checked) here."""
         p = super().parameters(overrides)
         pair = self.pair
