@@ -30,9 +30,6 @@ ALLOWED_CYCLES: set[frozenset[str]] = {
                "slidingmodes.control.fast_step", "slidingmodes.control.fast_support"}),
     # helper "engine": the compiled 1-DOF loop and the simulator that dispatches to it
     frozenset({"slidingmodes.sim.fastloop", "slidingmodes.sim.simulate"}),
-    # helper "scen": the experiment builder and its bilateral / run parts
-    frozenset({"slidingmodes.experiment.build", "slidingmodes.experiment.build_bilateral",
-               "slidingmodes.experiment.build_run"}),
 }
 #: (importing module, imported module, private name)
 ALLOWED_PRIVATE_IMPORTS: set[tuple[str, str, str]] = {
@@ -58,8 +55,6 @@ ALLOWED_LONG_FUNCTIONS: set[tuple[str, str]] = {
 ALLOWED_FLOAT_ARRAY_DEFINITIONS: set[str] = {
     "slidingmodes.control.fast_step",
     "slidingmodes.sim.fastloop",
-    "slidingmodes.scenarios.bilateral_common",
-    "slidingmodes.scenarios.panda_plane",
 }
 #: re-export modules kept only while the engine's files import the old homes; delete each (and
 #: its entry) when nothing imports it any more

@@ -16,7 +16,7 @@ from typing import Any
 
 from .core.results import RunResult
 from .core.types import jsonable
-from .scenarios.base import Scenario
+from .experiment.scenario import Scenario
 
 
 def versions() -> dict[str, str]:
@@ -107,5 +107,5 @@ def write_run(
     if report:
         from .analysis.report import write_report
 
-        paths["report"] = write_report(outdir, lookup=lambda _folder: scenario)
+        paths["report"] = write_report(outdir)
     return paths

@@ -1,9 +1,11 @@
-"""Scenarios: named, parameterized experiments.
+"""Scenarios: named, parameterized experiments (the interface every built-in and every scenario
+file implements).
 
 A :class:`Scenario` declares its parameters as a pydantic model (every field with a unit, a default
 and a meaning; unknown fields are rejected), builds its plant, environment, sensors and controller
 from them, runs, and turns the trajectory into metrics and figures. ``slidingmodes list``,
-``describe`` and ``run`` are thin layers over this module.
+``describe`` and ``run`` are thin layers over this interface; the built-ins are folders found by
+scanning (:mod:`slidingmodes.experiment.homes`), never imported by name.
 
 Parameter fields carry their unit in ``json_schema_extra={"unit": ...}``; use :func:`param` to
 declare them.
@@ -11,6 +13,7 @@ declare them.
 
 from __future__ import annotations
 
+import sys
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
@@ -80,6 +83,10 @@ class Scenario(ABC):
             )
         return rows
 
+    def documentation(self) -> str:
+        """The long description of the scenario (``slidingmodes describe``)."""
+        return (sys.modules[type(self).__module__].__doc__ or "").strip()
+
     def channel_docs(self) -> dict[str, tuple[str, str]]:
         """Trajectory channels this scenario writes: name -> (unit, meaning)."""
         return {}
@@ -119,4 +126,3 @@ def _parameter_error(exc: ValidationError, model: type[BaseModel]) -> ParameterE
     if unit and unit != "1":
         allowed += f" [{unit}]"
     return ParameterError(loc, err.get("input"), allowed)
-
