@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -66,9 +67,12 @@ def assert_same(ref, fast) -> None:
 
 
 def run_both(parts, *, record="control", seed=0, sensors=None, catch=False):
-    """(reference, compiled) trajectories of the same configuration, and their warnings."""
+    """(reference, compiled) trajectories of the same configuration, and their warnings;
+    ``parts``: built parts, or a dict of world, controller, sensors, timing (and tau_init)."""
+    if isinstance(parts, dict):
+        parts = SimpleNamespace(**{"tau_init": None, **parts})
     args = (parts.world, parts.controller, sensors or parts.sensors, parts.timing)
-    kw = {"tau_init": parts.get("tau_init"), "record": record, "seed": seed,
+    kw = {"tau_init": parts.tau_init, "record": record, "seed": seed,
           "meta": {"case": "test"}}
     with warnings.catch_warnings(record=True) as w_ref:
         warnings.simplefilter("always")
@@ -235,7 +239,7 @@ def test_non_finite_command_is_held():
 # ---- what falls back -----------------------------------------------------------------------
 def test_unsupported_configurations_fall_back():
     parts = axis_parts(Linear(50.0), ExactModel(), 0)
-    world, controller, sensors, timing = (getattr(parts, k) for k in ("world", "controller", "sensors",
+    world, controller, sensors, timing = (parts[k] for k in ("world", "controller", "sensors",
                                                               "timing"))
     assert compile_loop(world, controller, sensors, timing) is not None
     # a plant with a Python n(x, v, t)
