@@ -45,7 +45,7 @@ from ..sim.world import World
 from . import schema as s
 
 
-def reference(spec: Any, offset: np.ndarray | None = None, *, where: str = "reference"
+def reference(spec: s.RefSpec, offset: np.ndarray | None = None, *, where: str = "reference"
               ) -> Reference:
     """The reference of ``spec``, plus ``offset`` (its dim,) when given (``reference_origin =
     "initial"``). The offset is folded into the parameters of the reference (a constant's value,
@@ -143,7 +143,7 @@ class InitialState:
     """Where the plant starts: frame poses (true kinematics) and task values (the controller's
     model) at its initial configuration q_0 -- what ``"initial"`` means in a file."""
 
-    def __init__(self, pl: Any, mdl: Any, period: float) -> None:
+    def __init__(self, pl: Any, mdl: ControlModel, period: float) -> None:
         self.plant, self.model, self.period = pl, mdl, period
         self.q0, self.v0, _ = pl.initial_state()
 
@@ -164,7 +164,7 @@ class InitialState:
         return np.array(tk.compute(ctx).x, dtype=float)
 
 
-def task(spec: s.TaskSpec, mdl: Any, nv: int, one_dof: bool, start: InitialState) -> TaskMap:
+def task(spec: s.TaskSpec, mdl: ControlModel, nv: int, one_dof: bool, start: InitialState) -> TaskMap:
     if isinstance(spec, s.JointTaskSpec):
         idx = list(range(nv)) if spec.indices == "all" else spec.indices
         unit = spec.unit or ("m" if one_dof else "rad")
@@ -199,7 +199,10 @@ def task(spec: s.TaskSpec, mdl: Any, nv: int, one_dof: bool, start: InitialState
         return AxisAlignment(mdl, spec.frame, axis=spec.axis, direction=spec.direction)
     if isinstance(spec, s.PlanarFramePositionSpec):
         from ..plants.five_bar import PlanarFramePosition
+        from ..plants.rigid_body import RigidBodyModel
 
+        if not isinstance(mdl, RigidBodyModel):
+            raise ConfigError(f"task type '{spec.type}' needs a rigid-body plant")
         return PlanarFramePosition(mdl, spec.frame)
     raise ConfigError(f"unknown task {spec!r}")  # pragma: no cover - schema-checked
 
@@ -210,7 +213,7 @@ def _rotation(spec: Any, start: InitialState) -> Any:
     return spec.base_rotation
 
 
-def objective(spec: Any, mdl: Any, nv: int, one_dof: bool, start: InitialState,
+def objective(spec: s.ObjectiveSpec, mdl: ControlModel, nv: int, one_dof: bool, start: InitialState,
               where: str = "objective") -> Manifold:
     if not hasattr(spec, "task"):
         raise ConfigError(f"{where}: objective type '{spec.type}' needs a compound plant "
@@ -286,7 +289,7 @@ def law(spec: s.LawSpec) -> ReachingLaw:
     raise ConfigError(f"unknown law {spec!r}")  # pragma: no cover - schema-checked
 
 
-def estimator(spec: Any) -> Estimator:
+def estimator(spec: s.EstimatorSpec) -> Estimator:
     if isinstance(spec, s.SelectEstimatorSpec):
         return estimator(spec.options[spec.choice])
     if isinstance(spec, s.ExactSpec):
@@ -303,7 +306,7 @@ def estimator(spec: Any) -> Estimator:
     raise ConfigError(f"unknown estimator {spec!r}")  # pragma: no cover - schema-checked
 
 
-def saturation(spec: Any, pl: Any) -> Saturation:
+def saturation(spec: s.SatSpec, pl: Any) -> Saturation:
     if isinstance(spec, s.SelectSatSpec):
         return saturation(spec.options[spec.choice], pl)
     if isinstance(spec, s.NoSat):
@@ -324,7 +327,7 @@ def saturation(spec: Any, pl: Any) -> Saturation:
     raise ConfigError(f"unknown saturation {spec!r}")  # pragma: no cover - schema-checked
 
 
-def actuation(spec: Any, pl: Any, mdl: Any) -> Actuation:
+def actuation(spec: s.ActuationSpec, pl: Any, mdl: ControlModel) -> Actuation:
     sat = saturation(spec.saturation, pl)
     if isinstance(spec, s.DirectActuation):
         return DirectAct(sat)
@@ -338,9 +341,10 @@ def actuation(spec: Any, pl: Any, mdl: Any) -> Actuation:
         return GainAct(gain, sat)
     if isinstance(spec, s.ConstrainedActuationSpec):
         from ..control.constrained_actuation import ConstrainedActuation
+        from ..plants.five_bar import ConstrainedRigidBodyModel
 
         actuated = getattr(pl, "actuated", None)
-        if actuated is None:
+        if actuated is None or not isinstance(mdl, ConstrainedRigidBodyModel):
             raise ConfigError("controller.actuation: 'constrained' needs a closed-chain plant")
         return ConstrainedActuation(mdl, actuated, sat, q_ref=pl.q0)
     raise ConfigError(f"unknown actuation {spec!r}")  # pragma: no cover - schema-checked
@@ -424,7 +428,7 @@ def hold_force(pl: Plant) -> np.ndarray:
     return np.asarray(pl.bias(q0, v0, z0, 0.0), dtype=float)
 
 
-def initial_force(exp: s.Experiment, pl: Any, mdl: Any, start: InitialState) -> np.ndarray:
+def initial_force(exp: s.Experiment, pl: Plant, mdl: ControlModel, start: InitialState) -> np.ndarray:
     """The generalized force applied before t = 0 (``controller.initial_force``), (nv,)."""
     c = exp.controller
     nv = pl.nv
