@@ -172,6 +172,11 @@ def task(spec: s.TaskSpec, mdl: ControlModel, nv: int, one_dof: bool, start: Ini
     if one_dof:
         raise ConfigError(f"task type '{spec.type}' needs a rigid-body plant (robot, urdf, "
                           "five_bar); a 1-DOF plant has only 'joint' tasks")
+    from ..plants.rigid_body import RigidBodyModel
+
+    if not isinstance(mdl, RigidBodyModel):
+        raise ConfigError(f"task type '{spec.type}' needs a rigid-body model (robot, urdf, "
+                          f"five_bar); this plant's model is a {type(mdl).__name__}")
     if isinstance(spec, s.FramePositionSpec):
         from ..manifolds.frame import FramePosition
 
@@ -199,10 +204,7 @@ def task(spec: s.TaskSpec, mdl: ControlModel, nv: int, one_dof: bool, start: Ini
         return AxisAlignment(mdl, spec.frame, axis=spec.axis, direction=spec.direction)
     if isinstance(spec, s.PlanarFramePositionSpec):
         from ..plants.five_bar import PlanarFramePosition
-        from ..plants.rigid_body import RigidBodyModel
 
-        if not isinstance(mdl, RigidBodyModel):
-            raise ConfigError(f"task type '{spec.type}' needs a rigid-body plant")
         return PlanarFramePosition(mdl, spec.frame)
     raise ConfigError(f"unknown task {spec!r}")  # pragma: no cover - schema-checked
 
