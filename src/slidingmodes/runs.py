@@ -107,5 +107,5 @@ def write_run(
     if report:
         from .analysis.report import write_report
 
-        paths["report"] = write_report(outdir)
+        paths["report"] = write_report(outdir, lookup=lambda _folder: scenario)
     return paths

@@ -21,10 +21,9 @@ import numpy as np
 
 from ..analysis import metrics as mt
 from ..analysis.metrics import BoolArray
+from ..core.types import FloatArray, MetricSpec
 from ..errors import ConfigError
 from ..experiment.built import Built, BuiltSites
-from ..sim.world import FloatArray
-from .base import MetricSpec
 
 
 # ---------------------------------------------------------------------------------------------

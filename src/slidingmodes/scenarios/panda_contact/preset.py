@@ -47,7 +47,7 @@ from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
-from slidingmodes.core.types import ChannelSpec, MetricSpec
+from slidingmodes.core.types import ChannelSpec, FloatArray, MetricSpec
 from slidingmodes.errors import ConfigError, RankLossWarning
 from slidingmodes.experiment.build_checks import preset_options
 from slidingmodes.experiment.built import Built, BuiltRun
@@ -55,7 +55,6 @@ from slidingmodes.experiment.presets import Finished, Preset
 from slidingmodes.experiment.scenario import ProgressFn
 from slidingmodes.experiment.schema import Experiment
 from slidingmodes.scenarios.multibody_common import multibody_channels
-from slidingmodes.sim.world import FloatArray
 
 FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")

@@ -44,7 +44,7 @@ from slidingmodes.analysis.figures import decimate, pyplot, save, shade
 from slidingmodes.analysis.metrics import BoolArray
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
-from slidingmodes.core.types import ChannelSpec, MetricSpec
+from slidingmodes.core.types import ChannelSpec, FloatArray, MetricSpec
 from slidingmodes.errors import RankLossWarning
 from slidingmodes.experiment import schema as sch
 from slidingmodes.experiment.build_checks import preset_options
@@ -53,7 +53,6 @@ from slidingmodes.experiment.built import Built
 from slidingmodes.experiment.presets import Finished, Preset
 from slidingmodes.experiment.scenario import ProgressFn
 from slidingmodes.scenarios.multibody_common import multibody_channels
-from slidingmodes.sim.world import FloatArray
 
 FILE = "panda-plane"
 
