@@ -34,6 +34,7 @@ from .control.reaching import (
     ReachingLaw,
     Relay,
     SampledLinear,
+    SuperTwisting,
 )
 from .control.saturation import ClipSaturation, NormSaturation, NoSaturation
 from .environment.contact import UnilateralSpring
@@ -58,7 +59,8 @@ from .references import Circle, Constant, Ramp, Reference, Sinusoid, Waypoints
 from .scenarios.registry import get as get_scenario
 from .scenarios.registry import names as scenario_names
 from .sim.sensors import Sensor
-from .sim.simulate import Timing, simulate, simulate_continuous
+from .engine import simulate
+from .sim.simulate import Timing, simulate_continuous
 from .sim.trajectory import Trajectory
 from .sim.world import OneDofWorld, World
 
@@ -108,6 +110,7 @@ __all__ = [
     "RigidBodyModel",
     "RigidBodyPlant",
     "SampledLinear",
+    "SuperTwisting",
     "Sensor",
     "Sinusoid",
     "SlidingModeController",

@@ -20,11 +20,12 @@ controller holds its last valid command, leaves its estimates untouched and repo
 if the computed command is not finite (a singular model), it holds the last command and reports
 ``fault = 2``. Each kind of fault is also announced once with a :class:`FaultWarning`.
 
-Engines (``engine=``): :meth:`SlidingModeController.step` below is the reference. With
-``"auto"`` (default) a discrete controller on a rigid-body model whose parts are all supported
-runs each step as one compiled kernel built from the same manifold objects at ``reset``
-(:mod:`.fast_step`: same commands and channels to rounding); ``"compiled"`` requires it (a
-:class:`ParameterError` names the unsupported part); ``"reference"`` always runs the Python step.
+This module is the reference and the readable definition of the step. The compiled engine
+(:mod:`slidingmodes.engine`) reproduces it; which one a run uses is chosen where the run is
+assembled (:func:`slidingmodes.engine.simulate`), which reads the controller's ``engine``
+setting, a plain string: ``"auto"`` (default: the compiled step when it supports the
+controller), ``"compiled"`` (required: a :class:`ParameterError` names the unsupported part) or
+``"reference"`` (always this Python step).
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ class _Workspace:
     sigma_prev: list[Any] = field(default_factory=list)
     last_channels: dict[str, float] = field(default_factory=dict)
     rank_loss: list[int] = field(default_factory=list)
+    law_states: list[Any] = field(default_factory=list)
     warned: set[str] = field(default_factory=set)
     first: bool = True
 
@@ -153,7 +155,8 @@ class SlidingModeController:
         velocity_signal: name of a measured velocity; None: backward difference of positions.
         command_names: channel names of the command components (default ``u_0 ...``).
         rank_tol, damping: rank-loss threshold and damping of the hierarchy (relative).
-        engine: ``"auto"``, ``"compiled"`` or ``"reference"`` (module docstring).
+        engine: ``"auto"``, ``"compiled"`` or ``"reference"``: the step a run assembled by
+            :func:`slidingmodes.engine.simulate` uses (module docstring).
     """
 
     def __init__(
@@ -222,11 +225,6 @@ class SlidingModeController:
                 self._sigma_names.append([f"sigma_{lv.name}_{i}" for i in range(k)])
         self._ws: _Workspace | None = None
         self.engine = engine
-        self._fast: Any = None  # the compiled step of this run (fast_step.FastStep) or None
-        if engine == "compiled":
-            from .fast_step import require_supported
-
-            require_supported(self)
 
     # ------------------------------------------------------------------------------------
     @property
@@ -238,6 +236,11 @@ class SlidingModeController:
     def initial_velocity(self) -> FloatArray:
         """Velocity estimate used at the first sample when velocities are differenced."""
         return self._initial_velocity.copy()
+
+    @property
+    def sigma_names(self) -> list[list[str]]:
+        """Per level, the channel names of its sliding variables."""
+        return [list(names) for names in self._sigma_names]
 
     def command_names(self, n_u: int) -> list[str]:
         if self._cmd_names is not None:
@@ -280,6 +283,7 @@ class SlidingModeController:
             u_prev=np.asarray(u0, dtype=float).copy(),
             sigma_prev=[None] * len(self.levels),
             rank_loss=[0] * len(self.levels),
+            law_states=[law.new_state() for law in self.laws],
         )
         q = np.asarray(measurement.signals[self.position_signal], dtype=float)
         v = self._initial_velocity if self.velocity_signal is None else np.asarray(
@@ -290,15 +294,6 @@ class SlidingModeController:
         for lv, sts in zip(self.levels, self._ws.manifold_states):
             for m, st in zip(lv.manifolds, sts):
                 m.reset(ctx, st)
-        self._fast = None
-        if self.engine != "reference":
-            from .fast_step import compile_step
-
-            fast = compile_step(self, tau_init=self._ws.tau_prev,
-                                required=self.engine == "compiled")
-            if fast is not None:
-                fast.reset(self._ws.tau_prev, self._ws.u_prev)
-                self._fast = fast
 
     @property
     def workspace(self) -> _Workspace:
@@ -359,9 +354,10 @@ class SlidingModeController:
         return sigmas, Js, terms, channels
 
     def _solve(
-        self, ms: ModelState, sigmas: list[FloatArray], Js: list[FloatArray], ds: list[FloatArray]
+        self, ms: ModelState, sigmas: list[FloatArray], Js: list[FloatArray],
+        ds: list[FloatArray], law_states: list[Any],
     ) -> HierarchySolution:
-        targets = [-d - law(s) for d, law, s in zip(ds, self.laws, sigmas)]
+        targets = [-d - law.psi(s, st) for d, law, s, st in zip(ds, self.laws, sigmas, law_states)]
         return solve_hierarchy(
             ms.P, Js, targets, rank_tol=self.rank_tol, damping=self.damping, projector=False
         )
@@ -409,8 +405,6 @@ class SlidingModeController:
     # ------------------------------------------------------------------------------------
     def step(self, measurement: Measurement) -> ControlOutput:
         """One discrete-time control step at the sample ``measurement`` (period T)."""
-        if self._fast is not None:
-            return self._fast.step(measurement)  # the compiled step of this run
         ws = self.workspace
         T = self.period
         if T is None:
@@ -433,7 +427,7 @@ class SlidingModeController:
             d, upd = self.estimator.level_disturbance(li, lt, ws.est_state, joint, ws.tau_prev, dt)
             ds.append(d)
             updates.update(upd)
-        sol = self._solve(ms, sigmas, Js, ds)
+        sol = self._solve(ms, sigmas, Js, ds, ws.law_states)
         u_req = self.actuation.command(sol.tau, ms)
         u, tau_applied, sat = self.actuation.apply(sol.tau, ms)
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(tau_applied))):
@@ -450,6 +444,8 @@ class SlidingModeController:
         ws.t_prev = t
         ws.v_prev = v
         ws.sigma_prev = list(sigmas)
+        ws.law_states = [law.advance(s, st, T)
+                         for law, s, st in zip(self.laws, sigmas, ws.law_states)]
         ws.last_channels = channels
         ws.first = False
         return ControlOutput(u, channels)
@@ -487,7 +483,7 @@ class SlidingModeController:
             return out.u, np.zeros_like(z), out.channels
         ms, sigmas, Js, terms, channels = self._continuous_eval(measurement)
         ds = self.estimator.continuous_disturbances(terms, ms, z, self.level_dims)
-        sol = self._solve(ms, sigmas, Js, ds)
+        sol = self._solve(ms, sigmas, Js, ds, ws.law_states)
         u_req = self.actuation.command(sol.tau, ms)
         u, tau_applied, sat = self.actuation.apply(sol.tau, ms)
         if not np.all(np.isfinite(u)):

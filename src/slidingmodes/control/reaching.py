@@ -6,7 +6,11 @@ unstable; the consistent form is Psi = +D sigma (physics notes A.4).
 
 A law is a constant description. Laws whose gain depends on the control period (``SampledLinear``,
 D = c / T) are turned into a concrete law by :meth:`ReachingLaw.bind`, which the controller calls
-with its period; ``bind`` also validates the discrete-time stability range D*T < 2.
+with its period; ``bind`` also validates the discrete-time stability range D*T < 2. A law with
+an internal state (``SuperTwisting``: its integral w) keeps it in the controller's per-run
+workspace: :meth:`ReachingLaw.new_state` starts it, :meth:`ReachingLaw.psi` evaluates Psi with
+it and :meth:`ReachingLaw.advance` gives the state after a committed step (stateless laws: None,
+``psi = __call__``).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,6 +52,18 @@ class ReachingLaw(ABC):
     def linear_gain(self) -> FloatArray | None:
         """The diagonal D if the law is linear, Psi = D sigma; else None."""
         return None
+
+    def new_state(self) -> Any:
+        """The law's per-run state at the start of a run (None: a stateless law)."""
+        return None
+
+    def psi(self, sigma: FloatArray, state: Any) -> FloatArray:
+        """Psi(sigma) with the law's state of this step."""
+        return self(sigma)
+
+    def advance(self, sigma: FloatArray, state: Any, period: float) -> Any:
+        """The state after a committed step at sigma (control period ``period`` [s])."""
+        return state
 
 
 @dataclass(frozen=True)
@@ -182,9 +199,52 @@ class BoundaryLayerRelay(ReachingLaw):
         return self.K * np.clip(sigma / self.phi, -1.0, 1.0)
 
 
+@dataclass(frozen=True)
+class SuperTwisting(ReachingLaw):
+    """Super-twisting law, per component: Psi = k1 |sigma|^(1/2) sign(sigma) + w, w' = k2 sign(sigma).
+
+    With sigma' = -Psi + delta(t), |delta'| <= L < k2 and k1 large enough (e.g. Levant's
+    k1 = 1.5 sqrt(L), k2 = 1.1 L), sigma and sigma' reach zero in finite time (a second-order
+    sliding mode: no chattering in sigma', continuous Psi). Discrete time (the only form the
+    controller runs): w_{k+1} = w_k + T k2 sign(sigma_k), w_0 = 0, so the sampled accuracy is
+    sigma = O(T^2), sigma' = O(T). Psi(0) = w.
+
+    Args:
+        k1: gain of the square-root term [(unit of sigma)^(1/2) / s], > 0.
+        k2: gain of the integral term [unit of sigma / s^2], > 0.
+    """
+
+    k1: FloatArray
+    k2: FloatArray
+
+    def __init__(self, k1: ArrayLike, k2: ArrayLike) -> None:
+        object.__setattr__(self, "k1", _gain(k1, "k1", "(unit of sigma)^(1/2) / s"))
+        object.__setattr__(self, "k2", _gain(k2, "k2", "unit of sigma / s^2"))
+
+    def __call__(self, sigma: FloatArray) -> FloatArray:
+        """Psi with the integral state w = 0 (the first sample of a run)."""
+        return self.psi(sigma, None)
+
+    def bind(self, period: float | None) -> ReachingLaw:
+        if period is None:
+            raise ParameterError(
+                "period", period, "a control period T > 0 [s]: the super-twisting integral w is "
+                "advanced with T (continuous-time controllers are not supported)"
+            )
+        return self
+
+    def psi(self, sigma: FloatArray, state: Any) -> FloatArray:
+        w = 0.0 if state is None else state
+        return np.asarray(self.k1 * np.sqrt(np.abs(sigma)) * np.sign(sigma) + w, dtype=float)
+
+    def advance(self, sigma: FloatArray, state: Any, period: float) -> Any:
+        w = 0.0 if state is None else state
+        return w + period * self.k2 * np.sign(sigma)
+
+
 def make_law(kind: str, **kw: float) -> ReachingLaw:
     """Build a reaching law by name: ``linear`` (D), ``sampled`` (c), ``finite_time`` (rho, delta),
-    ``relay`` (K), ``boundary_layer`` (K, phi)."""
+    ``relay`` (K), ``boundary_layer`` (K, phi), ``super_twisting`` (k1, k2)."""
     from ..errors import UnknownNameError
 
     table: dict[str, type[ReachingLaw]] = {
@@ -193,6 +253,7 @@ def make_law(kind: str, **kw: float) -> ReachingLaw:
         "finite_time": FiniteTime,
         "relay": Relay,
         "boundary_layer": BoundaryLayerRelay,
+        "super_twisting": SuperTwisting,
     }
     if kind not in table:
         raise UnknownNameError("reaching law", kind, table)

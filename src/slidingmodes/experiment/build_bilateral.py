@@ -27,7 +27,7 @@ from ..errors import ConfigError, ParameterError
 from ..manifolds.base import Manifold
 from ..sim.link import Link, Site
 from ..sim.sensors import Sensor
-from ..sim.simulate import Timing, _sensor_schedule
+from ..sim.simulate import Timing, sensor_schedule
 from . import schema as s
 from . import schema_bilateral as sb
 from .build_couplings import Coupling, CouplingContext, coupling_objective, design_checks, teleoperation
@@ -117,7 +117,7 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec) -> dict[str, 
         w.signal_owner(x.signal)  # every sensor reads a signal of one device
     periods = [x.period if x.period is not None else T for x in exp.sensors]
     timing = Timing(T, min(periods) / exp.timing.substeps, exp.timing.duration)
-    _sensor_schedule(sensors, timing)  # periods dividing T, checked before the run
+    sensor_schedule(sensors, timing)  # periods dividing T, checked before the run
     q0, v0, _ = plant.initial_state()
     tau_init = _initial_force(c.initial_force, plant, mdl, w, q0, v0)
     return {"plant": plant, "model": mdl, "world": w, "controller": controller, "actuation": act,

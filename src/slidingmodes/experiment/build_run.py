@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..sim.simulate import ProgressFn, simulate
+from ..engine import simulate, simulate_sites
+from ..sim.simulate import ProgressFn
 from ..sim.trajectory import Trajectory
 from . import schema as s
 
@@ -62,8 +63,6 @@ def run_experiment(
 def _run_one(exp: s.Experiment, parts: dict[str, Any], progress: ProgressFn | None
              ) -> Trajectory:
     if "sites" in parts:
-        from ..sim.link import simulate_sites
-
         return simulate_sites(parts["world"], parts["sites"], parts["sensors"], parts["timing"],
                               link=parts["link"], seed=exp.seed, tau_init=parts["tau_init"],
                               progress=progress, meta={"scenario": exp.name})

@@ -47,7 +47,8 @@ from ..manifolds.tracking import JointTask, TrackingManifold
 from ..plants.axis import Axis1D, axis_nonlinearity
 from ..references import Reference, Sinusoid, SumReference
 from ..sim.sensors import Sensor
-from ..sim.simulate import Timing, simulate
+from ..engine import simulate
+from ..sim.simulate import Timing
 from ..sim.trajectory import Trajectory
 from ..sim.world import OneDofWorld
 from .base import MetricSpec, RunResult, Scenario, ScenarioParams, param

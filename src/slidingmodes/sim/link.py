@@ -46,7 +46,7 @@ from ..errors import ParameterError
 from ..manifolds.base import ChannelSpec
 from ..manifolds.bilateral import INTEGRAL_SUFFIX
 from .sensors import Sensor, SensorBank
-from .simulate import Timing, _sensor_schedule
+from .simulate import Timing, sensor_schedule
 from .trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -215,7 +215,7 @@ def simulate_sites(
     site_labels = [[lb for lb, ss in zip(labels, sensor_site) if ss == si]
                    for si in range(len(sites))]
 
-    n_sub, due = _sensor_schedule(sensors, timing)
+    n_sub, due = sensor_schedule(sensors, timing)
     n_ticks = len(due)
     h = timing.integration_step
     n_ctrl = math.floor(timing.duration / Tc + 1e-9)

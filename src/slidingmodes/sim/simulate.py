@@ -17,10 +17,12 @@ A run returns one :class:`Trajectory` with the world's true signals, the measure
 (``record="control"``) or at every integration step (``record="integration"``; controller
 channels then hold their value over each period).
 
-Two engines run the same loop. The Python loop below is the reference. For 1-DOF closed loops
-(a compiled :class:`~.world.OneDofWorld`, one tracking or force-limited manifold, see
-:mod:`.fastloop`) a compiled engine runs the whole loop inside numba kernels and returns the same
-trajectory; ``engine="auto"`` (the default) picks it whenever the configuration is supported.
+The Python loop below is the reference: it steps any object with the controller's interface
+(``reset``, ``step``, ``channel_specs``, ``period``, ``command_names``). The compiled engine
+(:mod:`slidingmodes.engine`, which sits above this package) chooses where a run is assembled
+whether to run a compiled closed loop instead or to step a compiled controller step inside this
+loop (:func:`slidingmodes.engine.simulate`); :func:`check_run` and :func:`assemble_trajectory`
+are the validation and the trajectory both share.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ class Timing:
                 raise ParameterError(field, val, f"{field} > 0 [s]")
 
 
-def _sensor_schedule(sensors: Sequence[Sensor], timing: Timing) -> tuple[int, list[list[int]]]:
+def sensor_schedule(sensors: Sequence[Sensor], timing: Timing) -> tuple[int, list[list[int]]]:
     """Integration steps per base tick, and for each base tick in a control period the sensors
     that sample."""
     Tc = timing.control_period
@@ -125,7 +127,6 @@ def simulate(
     progress: ProgressFn | None = None,
     compiled: bool = True,
     meta: dict[str, Any] | None = None,
-    engine: str = "auto",
 ) -> Trajectory:
     """Run a sampled-data closed loop (see module docstring).
 
@@ -138,35 +139,9 @@ def simulate(
         tau_init: generalized force applied before t = 0 (seeds the estimate).
         record: ``"control"`` or ``"integration"`` (see module docstring).
         progress: called with the fraction done, about 200 times per run.
-        compiled: use the world's compiled integrator when it has one (False: reference path,
-            which also rules out the compiled engine).
-        engine: ``"auto"`` -- the compiled loop of :mod:`.fastloop` when the configuration is
-            supported, else the Python loop; ``"compiled"`` -- the compiled loop, or a
-            ParameterError naming what is not supported; ``"reference"`` -- the Python loop.
+        compiled: use the world's compiled integrator when it has one (False: reference path).
     """
-    if engine not in ENGINES:
-        raise ParameterError("engine", engine, f"one of {ENGINES}")
-    n_ctrl, n_sub, due = _check_run(controller, sensors, timing, record)
-    if engine != "reference":
-        from .fastloop import compile_loop, unsupported_reason
-
-        loop = None
-        if compiled:
-            loop = compile_loop(
-                world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
-            )
-        if loop is not None:
-            return loop.run(progress=progress, meta=meta)
-        if engine == "compiled":
-            reason = (
-                unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
-                if compiled
-                else "compiled=False asks for the reference integrator"
-            )
-            raise ParameterError(
-                "engine", engine, "a configuration the compiled loop supports",
-                hint=f"not supported: {reason}; use engine='auto' or 'reference'",
-            )
+    n_ctrl, n_sub, due = check_run(controller, sensors, timing, record)
     Tc = timing.control_period
     n_ticks = len(due)
     h = timing.integration_step
@@ -234,16 +209,13 @@ def simulate(
             progress((k + 1) / n_ctrl)
     if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked
         raise RuntimeError("no control step was taken")
-    return _assemble(
+    return assemble_trajectory(
         world, controller, sensors, timing, T, Y, C, keys, meas_buf,
         seed=seed, record=record, meta=meta,
     )
 
 
-ENGINES = ("auto", "compiled", "reference")
-
-
-def _check_run(
+def check_run(
     controller: SlidingModeController, sensors: Sequence[Sensor], timing: Timing, record: str
 ) -> tuple[int, int, list[list[int]]]:
     """Validate a sampled-data run before any work; return (control steps, integration steps
@@ -259,14 +231,14 @@ def _check_run(
         raise ParameterError(
             "control_period", Tc, f"the controller's period ({controller.period:g} s)"
         )
-    n_sub, due = _sensor_schedule(sensors, timing)
+    n_sub, due = sensor_schedule(sensors, timing)
     n_ctrl = math.floor(timing.duration / Tc + 1e-9)
     if n_ctrl < 1:
         raise ParameterError("duration", timing.duration, f"duration >= control period {Tc:g} s")
     return n_ctrl, n_sub, due
 
 
-def _assemble(
+def assemble_trajectory(
     world: World,
     controller: SlidingModeController,
     sensors: Sequence[Sensor],
@@ -281,7 +253,7 @@ def _assemble(
     record: str,
     meta: dict[str, Any] | None,
 ) -> Trajectory:
-    """The trajectory of a run (both engines): recorded instants T, world states Y (rows of
+    """The trajectory of a run (the Python loop and the compiled loops): recorded instants T, world states Y (rows of
     T), controller channels C (n_ctrl, len(keys)) and measurements (n_ctrl, size) per sensor."""
     Tc = timing.control_period
     h = timing.integration_step

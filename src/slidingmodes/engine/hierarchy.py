@@ -21,7 +21,7 @@ import math
 
 from numba import njit
 
-from .fast_layout import (
+from .layout import (
     F_DAMPING,
     F_RANK_TOL,
     H_F_A,
@@ -46,7 +46,7 @@ from .fast_layout import (
     LV_SEL,
     LV_W,
 )
-from .fast_linalg import (
+from .linalg import (
     cholesky,
     cholesky_inverse,
     cholesky_solve,
@@ -56,7 +56,7 @@ from .fast_linalg import (
     tridiagonal_solve,
     tridiagonalize,
 )
-from .fast_memory import ld, st
+from .memory import ld, st
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,59 +1,61 @@
 """The compiled controller step for rigid-body models: the same controller, one kernel per sample.
 
 :class:`~slidingmodes.control.controller.SlidingModeController` stays composed from manifold
-objects. When every part of a discrete-time controller is of a type listed below, the controller's
-``reset`` compiles it here into a :class:`FastStep`: each manifold, task map, reference, reaching
-law, estimator and actuation bound is *encoded* (its parameters written into an integer program
-and a float workspace, once per run) and one numba kernel (:mod:`.fast_kernels`) evaluates them
-at every sample, after one Pinocchio call ``computeAllTerms(q, v)`` whose results (M, b + g, the
-joint Jacobians and the joints' placements, velocities and bias accelerations) the kernel reads in
+objects. When every part of a discrete-time controller on a
+:class:`~slidingmodes.plants.rigid_body.RigidBodyModel` is supported by the engine
+(:func:`unsupported_reason`), :func:`compile_step` encodes it (:mod:`.program`: each part's
+parameters written into an integer program and a float workspace, once per run) into a
+:class:`FastStep`, and the engine's one step kernel (:mod:`.kernels`) evaluates it at every
+sample, after one Pinocchio call ``computeAllTerms(q, v)`` whose results (M, b + g, the joint
+Jacobians and the joints' placements, velocities and bias accelerations) the kernel reads in
 place. ``step`` then gives the same command and the same channels as the Python reference
 :meth:`SlidingModeController.step <slidingmodes.control.controller.SlidingModeController.step>`
 (to rounding, ~1e-13 relative), with the same fault handling (fault 1 and 2, held commands, one
 :class:`~slidingmodes.errors.FaultWarning` per kind), the same rank-loss report (channels and
 :class:`~slidingmodes.errors.RankLossWarning` with the same text) and the same errors
 (:class:`~slidingmodes.errors.ModelError` for an orientation chart at pi or coincident frames).
+:class:`CompiledController` wraps a controller so that a run uses it (the interface the
+simulator calls: ``reset``, ``step``, ``channel_specs``; every other attribute is the
+controller's).
 
-Supported (exact types; a subclass may override behaviour and stays on the reference):
-
-* model: :class:`~slidingmodes.plants.rigid_body.RigidBodyModel` (feedforward ``full``,
-  ``gravity`` or ``none``); velocity measured, or differenced when nq = nv;
-* manifolds: ``TrackingManifold`` (incl. ``virtual_constraint``), ``InteractionManifold``,
-  ``CompliantMotion``, ``ForceTracking``, ``CompliantForceTracking`` (one force signal);
-* task maps: ``JointTask``, ``FramePosition``, ``FrameOrientation``, ``FramePose``,
-  ``PointOnPlane``, ``FrameDistance``, ``AxisAlignment`` (built on the controller's model);
-* references: ``Constant``, ``Sinusoid``, ``Circle``, ``Ramp``, ``Waypoints`` and
-  ``SumReference`` of these; reaching laws ``Linear`` (and a bound ``SampledLinear``),
-  ``Relay``, ``BoundaryLayerRelay``, ``FiniteTime``;
-* estimators: ``ExactModel``, ``NoEstimate``, ``EquivalentControlEstimate`` (any g, feedforward,
-  include_drift), ``DisturbanceObserver``; actuation ``DirectActuation`` or ``GainActuation`` with
-  ``NoSaturation``, ``NormSaturation`` or ``ClipSaturation``.
+Supported parts (exact types; the registries of :mod:`.registry` list them): manifolds
+``TrackingManifold`` (incl. ``virtual_constraint``), ``InteractionManifold`` and its three
+variants, ``ForceLimitedTracking`` (one force signal); task maps ``JointTask`` and the frame
+tasks; references ``Constant``, ``Sinusoid``, ``Circle``, ``Ramp``, ``Waypoints`` and sums;
+reaching laws ``Linear`` (and a bound ``SampledLinear``), ``Relay``, ``BoundaryLayerRelay``,
+``FiniteTime``, ``SuperTwisting``; estimators ``ExactModel``, ``NoEstimate``,
+``EquivalentControlEstimate``, ``DisturbanceObserver``; actuation ``DirectActuation`` or
+``GainActuation`` with ``NoSaturation``, ``NormSaturation`` or ``ClipSaturation``. The same set
+compiles in the 1-DOF loop of :mod:`.loop` (with a ``ConstantInertiaModel``).
 
 Anything else (``ConstraintFunction``, bilateral manifolds, a constrained model...) runs on the
 reference; :func:`unsupported_reason` says why. Defined differences: during a compiled run the
 controller's Python workspace is not advanced except ``last_channels`` and ``warned`` (the kernel
-keeps the estimator, manifold and hold state), and the Pinocchio ``Data`` holds the kinematics of
-the last sample even after a fault-1 sample (the reference leaves it untouched).
+keeps the estimator, manifold, law and hold state), and the Pinocchio ``Data`` holds the
+kinematics of the last sample even after a fault-1 sample (the reference leaves it untouched).
 """
 
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import FaultWarning, ModelError, ParameterError, RankLossWarning
-from .fast_support import unsupported_reason
+from ..control.controller import ControlOutput, Measurement, SlidingModeController
+from ..errors import FaultWarning, ModelError, ParameterError
+from ..manifolds.base import ChannelSpec
+from . import layout as K
+from . import program
+from .reports import Reports, fault_message
 
 if TYPE_CHECKING:
-    from .controller import ControlOutput, Measurement, SlidingModeController
+    from numpy.typing import ArrayLike
 
 FloatArray = NDArray[np.float64]
 
 _F64 = np.dtype(np.float64)
-_RANK_CHANGED = 64  # fast_layout.RANK_CHANGED (kept here: fast_layout is imported lazily)
 
 
 def _address(arr: Any, shape: tuple[int, ...], what: str) -> int:
@@ -74,17 +76,13 @@ class FastStep:
 
     Attributes:
         keys: channel names, in the order of the reference's channel dict.
-        iw, fw: the program and workspace of :mod:`.fast_layout` (read-only for users).
+        iw, fw: the program and workspace of :mod:`.layout` (read-only for users).
     """
 
     def __init__(self, controller: SlidingModeController) -> None:
-        from . import fast_kernels
-        from . import fast_layout as K
-        from .controller import ControlOutput
-        from .fast_program import encode
+        from . import kernels
 
-        self._K = K
-        self._kernels = fast_kernels
+        self._kernels = kernels
         self._output = ControlOutput
         self.controller = controller
         model: Any = controller.model  # a RigidBodyModel (checked by unsupported_reason)
@@ -94,18 +92,17 @@ class FastStep:
         self._pd = model.data
         self.nv, self.nq = model.nv, model.nq
         self.n_u = model.nv
-        prog = encode(controller)
+        prog = program.encode(controller)
         self.iw, self.fw = prog.iw, prog.fw
         self.keys = tuple(prog.keys)
         self._last_ch: FloatArray | None = None
         self.force_signal = prog.force_signal
-        self._names_err = prog.task_names
+        self._force_size = prog.force_size
+        self._reports = Reports(controller, prog.iw, prog.task_names)
         self._frame_order = prog.frames
         self._joints = prog.joints
         iw, fw = self.iw, self.fw
-        self._level_names = [lv.name for lv in controller.levels]
-        self._level_dims = list(controller.level_dims)
-        self._lv_off = [int(iw[K.H_O_LEVELS]) + li * K.LV_W for li in range(len(self._level_dims))]
+        self._lv_off = self._reports.level_rows
         self._n_man = sum(len(lv.manifolds) for lv in controller.levels)
         self._u = fw[iw[K.H_F_U]:iw[K.H_F_U] + self.n_u]
         self._u_prev = fw[iw[K.H_F_U_PREV]:iw[K.H_F_U_PREV] + self.n_u]
@@ -120,10 +117,10 @@ class FastStep:
             used.add(self.force_signal)
         self._used = used
         self._n_used = len(used)
-        self._dummy_force = np.zeros(3)
+        self._dummy_force = np.zeros(max(self._force_size, 1))
         self._gravity = model.feedforward == "gravity"
         self._cat = self._pin.computeAllTerms
-        self._kernel = fast_kernels.step_kernel
+        self._kernel = kernels.step_kernel
         self._q_prev: FloatArray | None = None
         self._ws: Any = None
         self._bind()
@@ -131,7 +128,7 @@ class FastStep:
     # ---- Pinocchio data ---------------------------------------------------------------------
     def _bind(self) -> None:
         """Write the addresses of the Data buffers the kernel reads (checked views)."""
-        K = KK = self._K
+        KK = K
         d = self._pd
         nv = self.nv
         iw = self.iw
@@ -152,10 +149,9 @@ class FastStep:
         (q, v) and Pinocchio's own answers: M (upper triangle), b + g (``nle``), and for every
         frame ``updateFramePlacement``, ``getFrameJacobian`` and
         ``getFrameClassicalAcceleration`` (LOCAL_WORLD_ALIGNED). Leaves the Data at (q, v)."""
-        from .fast_kernels import _model
-        from .fast_kinematics import eval_frames
+        from .kernels import model_terms
+        from .kinematics import eval_frames
 
-        K = self._K
         pin = self._pin
         m, d = self._pm, self._pd
         nv = self.nv
@@ -163,8 +159,8 @@ class FastStep:
         iw, fw = self.iw, self.fw
         eval_frames(iw, fw, int(iw[K.H_O_FRAMES]), int(iw[K.H_NFRAMES]),
                     int(iw[K.H_O_JOINTS]), int(iw[K.H_ADDR_J]), nv)
-        saved = fw.copy()  # _model writes M, P, n of the run's workspace: put them back after
-        _model(iw, fw, nv)
+        saved = fw.copy()  # model_terms writes M, P, n of the run's workspace: put them back after
+        model_terms(iw, fw, np.asarray(q, dtype=float), v, nv)
         Mk = fw[iw[K.H_F_M]:iw[K.H_F_M] + nv * nv].reshape(nv, nv)
         nk = fw[iw[K.H_F_N]:iw[K.H_F_N] + nv]
         Md = np.triu(d.M) + np.triu(d.M, 1).T
@@ -205,7 +201,6 @@ class FastStep:
     # ---- run --------------------------------------------------------------------------------
     def reset(self, tau0: FloatArray, u0: FloatArray) -> None:
         """Start a run: tau_{-1} = tau0 (applied before the first sample), u_prev = u0."""
-        K = self._K
         iw = self.iw
         iw[K.H_FIRST] = 1
         iw[K.H_HAS_TPREV] = 0
@@ -228,7 +223,6 @@ class FastStep:
 
     def _velocity(self, q: FloatArray, t: float) -> FloatArray:
         """The backward difference (q - q_prev) / dt, as the reference's ``_velocity``."""
-        K = self._K
         if self._q_prev is None:
             return self.controller._initial_velocity
         T = float(self.fw[K.F_T])
@@ -258,8 +252,8 @@ class FastStep:
         except TypeError:  # not float64 contiguous arrays (or t not a float): convert once
             q, v, force = (np.ascontiguousarray(x, dtype=float) for x in (q, v, force))
             code = self._kernel(float(t), q, v, force, self.iw, self.fw)
-        if code == _RANK_CHANGED:
-            self._report_rank(stacklevel=4)
+        if code == K.RANK_CHANGED:
+            self._reports.rank(self.iw, self.fw, stacklevel=4)
             self._kernels.commit_kernel(float(t), self.iw, self.fw)
             code = 0
         return code
@@ -281,16 +275,14 @@ class FastStep:
         if len(sig) != self._n_used:
             others = {k: np.asarray(val) for k, val in sig.items() if k not in self._used}
             if not all(np.isfinite(x).all() for x in others.values()):
-                return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
-                                   "holding the last valid command")
+                return self._fault(1, fault_message(1, t))
         q = sig[self._pos]
         if q.__class__ is not np.ndarray or q.dtype is not _F64:
             q = np.asarray(q, dtype=float)
         vel = self._vel
         if vel is None:
             if not np.isfinite(q).all():
-                return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
-                                   "holding the last valid command")
+                return self._fault(1, fault_message(1, t))
             v = self._velocity(q, t)
         else:
             v = sig[vel]
@@ -299,21 +291,20 @@ class FastStep:
         F = None
         if self.force_signal is not None:
             F = sig[self.force_signal]
-            if F.__class__ is not np.ndarray or F.dtype is not _F64 or F.shape != (3,):
-                F = np.asarray(F, dtype=float).reshape(3)
+            if (F.__class__ is not np.ndarray or F.dtype is not _F64
+                    or F.shape != (self._force_size,)):
+                F = np.asarray(F, dtype=float).reshape(self._force_size)
         code = self.compute(t, q, v, F)
         if code == 0:
             if vel is None:
                 self._q_prev = q
             self._last_ch = self._ch.copy()
             return self._output(self._u.copy(), keys=self.keys, values=self._last_ch)
-        if code == 1:  # fast_layout.FAULT_MEASUREMENT
-            return self._fault(1, f"non-finite measurement at t = {t:.6g} s: "
-                               "holding the last valid command")
-        if code == 2:  # fast_layout.FAULT_COMMAND
-            return self._fault(2, f"non-finite command at t = {t:.6g} s (singular model?): "
-                               "holding the last valid command")
-        self._raise_task_error(code)
+        if code == 1:  # layout.FAULT_MEASUREMENT
+            return self._fault(1, fault_message(1, t))
+        if code == 2:  # layout.FAULT_COMMAND
+            return self._fault(2, fault_message(2, t))
+        self._reports.raise_task_error(code, self.iw, self.fw)
         raise RuntimeError(f"compiled step returned an unknown code {code}")  # pragma: no cover
 
     # ---- reports --------------------------------------------------------------------------------
@@ -328,48 +319,16 @@ class FastStep:
             self._last_ch = None
         return self._output(self._u_prev.copy(), self.controller.held_channels(ws, kind))
 
-    def _report_rank(self, stacklevel: int) -> None:
-        """The reference's ``_report_rank`` for the levels whose rank loss changed."""
-        K = self._K
-        iw, fw = self.iw, self.fw
-        for li, off in enumerate(self._lv_off):
-            lost = int(iw[off + K.LV_LOST])
-            if lost == int(iw[off + K.LV_RANK]):
-                continue
-            if lost > 0:
-                k = self._level_dims[li]
-                if k == 1:
-                    ratio = float(fw[int(iw[off + K.LV_F_RATIO])])
-                else:
-                    o = int(iw[off + K.LV_F_ASTORE])
-                    A = fw[o:o + k * k].reshape(k, k)
-                    ratio = float(np.linalg.eigvalsh(A)[0] / fw[o + k * k])
-                warnings.warn(
-                    f"level '{self._level_names[li]}' lost {lost} of {k} directions "
-                    f"(eigenvalue ratio {ratio:.2e}); solved with a damped inverse, "
-                    "higher levels unaffected",
-                    RankLossWarning,
-                    stacklevel=stacklevel + 1,
-                )
-            iw[off + K.LV_RANK] = lost
 
-    def _raise_task_error(self, code: int) -> None:
-        K = KK = self._K
-        status = code - K.TASK_ERROR
-        names = self._names_err[int(self.iw[K.H_ERR_TASK])]
-        if status == KK.TASK_NEAR_PI:
-            theta = float(self.fw[K.F_ERR_VALUE])
-            raise ModelError(
-                f"frame '{names[0]}' is {theta:.4f} rad from the orientation chart origin "
-                "base_rotation; the SO(3) log chart is singular at pi rad: choose a base_rotation "
-                "close to the orientations the task visits"
-            )
-        if status == KK.TASK_COINCIDE:
-            raise ModelError(
-                f"frames '{names[0]}' and '{names[1]}' coincide: the distance "
-                "constraint has no gradient there"
-            )
-        raise ModelError(f"compiled controller step failed with code {code}")  # pragma: no cover
+def unsupported_reason(controller: SlidingModeController) -> str | None:
+    """Why ``controller`` cannot use the compiled rigid-body step (None: it can)."""
+    from ..plants.rigid_body import RigidBodyModel
+
+    why = program.unsupported_reason(controller)
+    if why is None and type(controller.model) is not RigidBodyModel:
+        why = (f"model {type(controller.model).__name__} (the rigid-body step reads Pinocchio's "
+               "Data: only RigidBodyModel; a ConstantInertiaModel compiles in the 1-DOF loop)")
+    return why
 
 
 def require_supported(controller: SlidingModeController, why: str | None = None) -> None:
@@ -400,3 +359,45 @@ def compile_step(controller: SlidingModeController, *, tau_init: Any = None,
     if required:
         require_supported(controller, why)
     return None
+
+
+class CompiledController:
+    """A controller whose runs use the compiled step when it supports them.
+
+    ``reset`` resets the controller (the reference's reset: manifold states, workspace) and
+    builds this run's :class:`FastStep` (None when not supported: the run steps the reference;
+    with the controller's ``engine == "compiled"`` a :class:`ParameterError` instead); ``step``
+    is the compiled step or the controller's. Every other attribute is the controller's.
+    """
+
+    def __init__(self, controller: SlidingModeController) -> None:
+        self.controller = controller
+        self.fast: FastStep | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.controller, name)
+
+    def reset(self, measurement: Measurement, tau_init: ArrayLike | None = None) -> None:
+        c = self.controller
+        c.reset(measurement, tau_init)
+        ws = c.workspace
+        self.fast = compile_step(c, tau_init=ws.tau_prev, required=c.engine == "compiled")
+        if self.fast is not None:
+            self.fast.reset(ws.tau_prev, ws.u_prev)
+
+    def step(self, measurement: Measurement) -> ControlOutput:
+        if self.fast is not None:
+            return self.fast.step(measurement)
+        return self.controller.step(measurement)
+
+    def channel_specs(self, n_u: int | None = None,
+                      command_unit: str = "") -> dict[str, ChannelSpec]:
+        return self.controller.channel_specs(n_u, command_unit)
+
+
+def for_run(controller: SlidingModeController) -> SlidingModeController:
+    """What a run steps: ``controller`` wrapped in a :class:`CompiledController` unless its
+    ``engine`` is ``"reference"`` (typed as the controller: it has the same interface)."""
+    if controller.engine == "reference":
+        return controller
+    return cast(SlidingModeController, CompiledController(controller))

@@ -1,5 +1,6 @@
-"""Layout of the compiled controller step: the tables of the integer program ``iw`` and the
-float workspace ``fw`` that :mod:`.fast_step` writes and the kernels read.
+"""The one layout of the compiled engine: the tables of the integer program ``iw`` and the float
+workspace ``fw`` that :mod:`.program` writes and the step kernel reads, the codes of every
+supported part, and the tables of the 1-DOF closed loop (:mod:`.loop_kernels`).
 
 ``iw`` (int64) starts with a header (``H_*`` slots: sizes, table offsets, flags, run state and
 the fw offsets ``H_F_*`` of the work arrays), then the tables, one row of fixed width per item:
@@ -9,8 +10,9 @@ frames (``FR_*``), parent joints (``JA_*``: addresses of Pinocchio's buffers), t
 the outputs (command, channels). Matrices are row-major.
 
 numba keys its on-disk cache of a module's kernels on that module's source file alone, while
-these kernels inline each other across the ``fast_*`` modules and freeze these constants:
-importing this module drops every cached ``fast_*`` kernel older than any of those files
+these kernels inline each other across the engine's modules (and ``sim/integrators.py``) and
+freeze these constants: importing this module drops every cached engine kernel older than any of
+those files
 (:func:`drop_stale_caches`), so an edit never runs with stale compiled code.
 """
 
@@ -18,9 +20,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-#: the modules whose numba kernels form the compiled step (and this layout)
-KERNEL_MODULES = ("fast_layout", "fast_memory", "fast_linalg", "fast_kinematics",
-                  "fast_manifolds", "fast_hierarchy", "fast_kernels")
+#: the modules whose numba kernels form the compiled engine (and this layout)
+KERNEL_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws",
+                  "hierarchy", "kernels", "loop_kernels")
+#: sources outside the engine that its kernels inline (the plants' compiled right-hand sides)
+EXTERNAL_SOURCES = ("../sim/integrators.py",)
 
 
 def drop_stale_caches() -> int:
@@ -29,7 +33,9 @@ def drop_stale_caches() -> int:
     here = Path(__file__).parent
     removed = 0
     try:
-        newest = max((here / f"{m}.py").stat().st_mtime for m in KERNEL_MODULES)
+        sources = [here / f"{m}.py" for m in KERNEL_MODULES]
+        sources += [here / rel for rel in EXTERNAL_SOURCES]
+        newest = max(p.stat().st_mtime for p in sources if p.exists())
         for m in KERNEL_MODULES:
             for f in (here / "__pycache__").glob(f"{m}.*.nb[ic]"):
                 if f.stat().st_mtime < newest:
@@ -123,7 +129,10 @@ H_DOB_HAS_Z = 32
 H_DOB_HAS_N = 33
 H_ERR_TASK = 34  # task row that failed (TASK_ERROR)
 H_SATURATED = 35
-H_SIZE = 36
+H_MODEL = 36  # MODEL_PINOCCHIO or MODEL_CONSTANT
+H_KNOWN = 37  # MODEL_CONSTANT: 1 if it has a known force n = K q + B v
+H_NF_SIG = 38  # components of the force signal the manifolds read (3 or 1; 0: none)
+H_SIZE = 39
 # ---- float header fw[0:F_SIZE] and fw offsets kept in the int header --------------------------
 F_T = 0
 F_RANK_TOL = 1
@@ -158,7 +167,8 @@ H_F_DOB = H_SIZE + 20  # z, v_prev, n_prev, tau_dis, z_new, n_ff (nv each)
 H_F_GAIN = H_SIZE + 21  # GainActuation gains (nv)
 H_F_CLIP = H_SIZE + 22  # lower (n_u), upper (n_u)
 H_F_AINV = H_SIZE + 23  # kmax x kmax
-H_SIZE_ALL = H_SIZE + 24
+H_F_MODEL = H_SIZE + 24  # MODEL_CONSTANT: M, P = M^-1, K, B (nv x nv each)
+H_SIZE_ALL = H_SIZE + 25
 # ---- enums ---------------------------------------------------------------------------------------
 FF_FULL = 0
 FF_GRAVITY = 1
@@ -176,8 +186,12 @@ LAW_LINEAR = 0
 LAW_RELAY = 1
 LAW_BOUNDARY = 2
 LAW_FINITE = 3
+LAW_SUPER_TWISTING = 4
 MK_TRACKING = 0
 MK_INTERACTION = 1
+MK_FORCE_LIMIT = 2
+MODEL_PINOCCHIO = 0  # M, b + g, Jacobians read from Pinocchio's Data (RigidBodyModel)
+MODEL_CONSTANT = 1  # constant M and P, n = K q + B v (ConstantInertiaModel)
 RATE_VELOCITY = 0
 RATE_DIFFERENCE = 1
 # ---- level table ---------------------------------------------------------------------------------
@@ -185,7 +199,7 @@ LV_DIM = 0
 LV_MAN0 = 1
 LV_NMAN = 2
 LV_LAW = 3
-LV_F_LAW = 4  # D (k) | K (k) | K (k), phi (k) | rho, delta
+LV_F_LAW = 4  # D (k) | K (k) | K (k), phi (k) | rho, delta | k1 (k), k2 (k), w (k), w_new (k)
 LV_F_SIGMA = 5  # k
 LV_F_J = 6  # k x nv
 LV_F_DRIFT = 7  # k
@@ -222,9 +236,9 @@ MN_F_S = 8  # per-manifold floats: x, jdv, r, rd, rdd, e, ed, e_prev, g, sigma_p
 MN_HAS_EPREV = 9
 MN_CH_E = 10  # iw offset of k slots
 MN_CH_REF = 11
-MN_CH_G = 12
-MN_CH_FREF = 13  # iw offset of nf slots
-MN_CH_CONTACT = 14
+MN_CH_G = 12  # (force limit: sigma_F)
+MN_CH_FREF = 13  # iw offset of nf slots (force limit: F_r)
+MN_CH_CONTACT = 14  # (force limit: force_mode)
 MN_F_FMAP = 15  # k x 3
 MN_F_COMPL = 16  # k
 MN_NF = 17
@@ -234,7 +248,7 @@ MN_NFREF = 20
 MN_F_ADM = 21  # nf
 MN_HAS_KS = 22
 MN_F_KS = 23  # k
-MN_F_SW = 24  # f_on, f_off, lost_time
+MN_F_SW = 24  # interaction: f_on, f_off, lost_time; force limit: eta_F D_F, delta_x
 MN_MODE = 25
 MN_HAS_LOST = 26
 MN_HAS_SPOS = 27
@@ -245,7 +259,7 @@ MN_W = 30
 OK = 0
 FAULT_MEASUREMENT = 1
 FAULT_COMMAND = 2
-TASK_ERROR = 16  # + the task status (fast_kinematics.TASK_*)
+TASK_ERROR = 16  # + the task status (TASK_*)
 RANK_CHANGED = 64  # added to OK when a level's rank loss changed
 
 
@@ -254,3 +268,57 @@ RANK_CHANGED = 64  # added to OK when a level's rank loss changed
 def manifold_scratch_size(k: int, nf: int) -> int:
     """Floats of per-manifold scratch and state at ``MN_F_S`` (k task rows, nf force axes)."""
     return 13 * k + 3 * nf + 1
+
+
+# ==== the 1-DOF closed loop (loop_kernels): world, sensors and timing around the step ============
+# ---- ci: integer configuration -------------------------------------------------------------------
+CI_POS = 0  # sensor index of the position
+CI_VEL = 1  # sensor index of the velocity, -1: backward difference of the position
+CI_FORCE = 2  # sensor index of the force signal the manifolds read, -1: none
+CI_RHS = 3  # identifier of the plant rhs (integrators.compiled_rhs)
+CI_NSENS = 4
+CI_NTICKS = 5  # sensor ticks per control period
+CI_NSUB = 6  # RK4 steps per tick
+CI_FINE = 7  # record every integration step
+CI_CONTACT = 8  # the world has a contact
+CI_NFAULT = 9  # rows of the fault table
+CI_SIZE = 10
+# ---- cp: float configuration ---------------------------------------------------------------------
+CP_TC = 0  # simulator control period [s] (t_k = k T_c)
+CP_H = 1  # integration step [s]
+CP_V0 = 2  # controller's initial velocity [m/s]
+CP_XE = 3  # contact x_e [m]
+CP_KE = 4  # contact k_e [N/m]
+CP_CE = 5  # contact c_e [N s/m]
+CP_TON = 6  # contact t_on [s]
+CP_SIZE = 7
+#: signals of a OneDofWorld a sensor may read
+SIG_X = 0
+SIG_V = 1
+SIG_FE = 2
+SIG_UP = 3
+SIG_H = 4
+# ---- st: run-time state of the loop (the controller's is in iw / fw) ------------------------------
+S_Q_PREV = 0
+S_HAS_Q_PREV = 1
+S_HAS_LAST = 2  # a step has succeeded (last channels exist)
+S_FAULT1_T = 3  # time of the first non-finite measurement (NaN: none)
+S_FAULT2_T = 4  # time of the first non-finite command (NaN: none)
+S_STOP_K = 5  # the control step at which loop_run stopped for Python (rank report, task error)
+S_CODE = 6  # the step kernel's code there
+S_SIZE = 7
+# ---- sensor tables -------------------------------------------------------------------------------
+SP_NOISE = 0  # noise RMS
+SP_QUANT = 1  # quantization step
+SP_AVG = 2  # 1: average over the control period
+SP_SIZE = 3
+SS_LAST = 0  # latest sample
+SS_SUM = 1  # running sum of the averaging window
+SS_COUNT = 2  # samples in the window
+SS_POS = 3  # next noise value
+SS_SIZE = 4
+# ---- loop_run return codes -----------------------------------------------------------------------
+LOOP_DONE = 0
+LOOP_FAULT_AT_FIRST_STEP = 1  # the reference then records only the fault channel: rerun it there
+LOOP_STOPPED = 2  # the step returned a code Python handles (S_CODE at step S_STOP_K)
+

@@ -5,7 +5,7 @@ from numba costs microseconds of overhead per call on such sizes, and so do nump
 (every slice or reshape in compiled code takes and releases a reference count). These kernels
 therefore work in place on one flat float64 buffer ``a``: a matrix is n x n, row-major, at an
 offset (``oA``: entry (i, j) is ``a[oA + i * n + j]``), a vector is n contiguous entries. Nothing
-is allocated. They are the building blocks of :mod:`.fast_kernels`; ``tests/test_fast_step.py``
+is allocated. They are the building blocks of :mod:`.kernels`; ``tests/test_engine_step.py``
 checks them against numpy/LAPACK.
 
 * :func:`cholesky` -- A - s I = L L^T (lower L), failure reported instead of NaN.
@@ -23,7 +23,7 @@ import math
 
 from numba import njit
 
-from .fast_memory import ld, st
+from .memory import ld, st
 
 #: cyclic Jacobi stops when the off-diagonal mass is below this fraction of the diagonal's
 JACOBI_TOL = 1e-32

@@ -1,14 +1,16 @@
-"""The compiled controller step: one numba kernel for eq. (8) over a strict hierarchy of levels.
+"""The controller step of the compiled engine: one numba kernel for eq. (8) over a strict
+hierarchy of levels, used by every compiled loop (the rigid-body step of :mod:`.step` after
+Pinocchio's ``computeAllTerms(q, v)``, and the 1-DOF closed loop of :mod:`.loop_kernels`).
 
-:func:`step_kernel` does, for a controller that :mod:`.fast_step` encoded into an integer program
+:func:`step_body` does, for a controller that :mod:`.program` encoded into an integer program
 ``iw`` and a float workspace ``fw``, exactly what :meth:`SlidingModeController.step
-<slidingmodes.control.controller.SlidingModeController.step>` does after the Pinocchio call
-``computeAllTerms(q, v)``, in the same order:
+<slidingmodes.control.controller.SlidingModeController.step>` does, in the same order:
 
 1. fault check of the measured signals (fault 1: return, nothing touched), the effective
    dt = max(t - t_prev, T);
-2. the model: M from the upper triangle of ``data.M``, P = M^-1 (Cholesky), n = b + g, g or 0;
-3. frame kinematics and every manifold of every level (tracking and interaction manifolds,
+2. the model: M from the upper triangle of ``data.M``, P = M^-1 (Cholesky), n = b + g, g or 0
+   (a RigidBodyModel), or a ConstantInertiaModel's M, M^-1 and n = K q + B v;
+3. frame kinematics and every manifold of every level (tracking, interaction, force-limited,
    their per-run state, their channels), the stacked sigma, J, drift and the sigma_{k-1} override
    of a mode switch;
 4. JP = J P, J P n, the estimator (exact model, none, equivalent-control estimate eq. (8) /
@@ -24,7 +26,7 @@ Two numerical shortcuts give the same torques as the reference to rounding (see
 Cholesky factor (all eigenvalues above the threshold), and the lowest level, when it loses rank,
 counts its lost directions with a Sturm sequence and takes the damped solution in the form
 (A^2 + mu^2 I)^-1 A r (the same as the reference's U diag(s / (s^2 + mu^2)) U^T r). Rank-deficient
-levels above the lowest use the eigen-decomposition (:func:`~.fast_linalg.jacobi_eigh`) as the
+levels above the lowest use the eigen-decomposition (:func:`~.linalg.jacobi_eigh`) as the
 reference does.
 
 Return value: 0 (ok, possibly with ``RANK_CHANGED`` added), ``FAULT_MEASUREMENT``,
@@ -37,9 +39,9 @@ import math
 
 from numba import njit
 
-from .fast_hierarchy import hierarchy
-from .fast_kinematics import eval_frames
-from .fast_layout import (
+from .hierarchy import hierarchy
+from .kinematics import eval_frames
+from .layout import (
     ACT_GAIN,
     EST_DOB,
     EST_EQUIVALENT,
@@ -75,6 +77,7 @@ from .fast_layout import (
     H_F_GAIN,
     H_F_L,
     H_F_M,
+    H_F_MODEL,
     H_F_N,
     H_F_P,
     H_F_TAU,
@@ -88,9 +91,11 @@ from .fast_layout import (
     H_F_W,
     H_FF,
     H_FIRST,
+    H_KNOWN,
     H_FORCE_USED,
     H_HAS_TPREV,
     H_KMAX,
+    H_MODEL,
     H_NFRAMES,
     H_NLEV,
     H_NQ,
@@ -124,6 +129,7 @@ from .fast_layout import (
     LV_RANK,
     LV_SEL,
     LV_W,
+    MODEL_CONSTANT,
     MN_DIM,
     MN_OVR_VALID,
     MN_ROW,
@@ -135,9 +141,10 @@ from .fast_layout import (
     TASK_ERROR,
     TASK_OK,
 )
-from .fast_linalg import cholesky, cholesky_inverse
-from .fast_manifolds import eval_manifold, reaching_law
-from .fast_memory import borrowed_f64, borrowed_i64, ld, peek, st
+from .linalg import cholesky, cholesky_inverse
+from .laws import commit_law, reaching_law
+from .manifolds import eval_manifold
+from .memory import borrowed_f64, borrowed_i64, ld, peek, st
 
 
 @njit(cache=True, error_model="numpy")
@@ -178,6 +185,7 @@ def _commit(iw, fw, t):  # pragma: no cover - compiled
         for i in range(k):
             st(fw, osp + i, ld(fw, osg + i))
         st(iw, lrow + LV_HAS_SPREV, 1)
+        commit_law(iw, fw, lrow, k)
         if est == EST_EQUIVALENT:
             oest = ld(iw, lrow + LV_F_EST)
             for i in range(k):
@@ -203,8 +211,38 @@ def commit_kernel(t, iw, fw):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _model(iw, fw, nv):  # pragma: no cover - compiled
-    """M (symmetric, from the upper triangle of data.M), P = M^-1 (Cholesky), n."""
+def _constant_model(iw, fw, q, v, nv):  # pragma: no cover - compiled
+    """ConstantInertiaModel: M and P = M^-1 as the model stores them, n = K q + B v (or 0)."""
+    om = ld(iw, H_F_MODEL)
+    oM = ld(iw, H_F_M)
+    oP = ld(iw, H_F_P)
+    on = ld(iw, H_F_N)
+    for i in range(nv * nv):
+        st(fw, oM + i, ld(fw, om + i))
+        st(fw, oP + i, ld(fw, om + nv * nv + i))
+    known = ld(iw, H_KNOWN) == 1
+    oK = om + 2 * nv * nv
+    oB = om + 3 * nv * nv
+    for i in range(nv):
+        if known:
+            kq = 0.0
+            bv = 0.0
+            for c in range(nv):
+                kq += ld(fw, oK + i * nv + c) * ld(q, c)
+            for c in range(nv):
+                bv += ld(fw, oB + i * nv + c) * ld(v, c)
+            st(fw, on + i, kq + bv)
+        else:
+            st(fw, on + i, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def model_terms(iw, fw, q, v, nv):  # pragma: no cover - compiled
+    """M (symmetric, from the upper triangle of data.M), P = M^-1 (Cholesky), n; or the
+    constant model's (:func:`_constant_model`)."""
+    if ld(iw, H_MODEL) == MODEL_CONSTANT:
+        _constant_model(iw, fw, q, v, nv)
+        return
     aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
     oM = ld(iw, H_F_M)
     oP = ld(iw, H_F_P)
@@ -436,15 +474,10 @@ def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     return True
 
 
-@njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
-      cache=True, error_model="numpy")
-def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
-    """One discrete step (module docstring); ``v`` is the velocity estimate of this sample."""
-    iw = borrowed_i64(iw_)
-    fw = borrowed_f64(fw_)
-    q = borrowed_f64(q_)
-    v = borrowed_f64(v_)
-    F = borrowed_f64(F_)
+@njit(cache=True, error_model="numpy")
+def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
+    """One discrete step (module docstring) on borrowed arrays; ``v`` is the velocity estimate
+    of this sample. The compiled loops call this; Python calls :func:`step_kernel`."""
     nv = ld(iw, H_NV)
     for i in range(ld(iw, H_NQ)):
         if not math.isfinite(ld(q, i)):
@@ -462,7 +495,7 @@ def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
     ovel = ld(iw, H_F_V)
     for i in range(nv):
         st(fw, ovel + i, ld(v, i))
-    _model(iw, fw, nv)
+    model_terms(iw, fw, q, v, nv)
     eval_frames(iw, fw, ld(iw, H_O_FRAMES), ld(iw, H_NFRAMES), ld(iw, H_O_JOINTS), ld(iw, H_ADDR_J), nv)
     status = _levels(iw, fw, t, q, v, F, nv)
     if status != TASK_OK:
@@ -487,3 +520,11 @@ def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
         st(iw, lrow + LV_RANK, ld(iw, lrow + LV_LOST))
     _commit(iw, fw, t)
     return OK
+
+
+@njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
+      cache=True, error_model="numpy")
+def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
+    """:func:`step_body` on (owned) arrays: the entry point of the rigid-body step."""
+    return step_body(t, borrowed_f64(q_), borrowed_f64(v_), borrowed_f64(F_), borrowed_i64(iw_),
+                     borrowed_f64(fw_))

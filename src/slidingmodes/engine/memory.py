@@ -1,7 +1,7 @@
 """Memory access for the compiled step: Pinocchio's buffers in place, and unchecked indexing.
 
 * :data:`peek` -- the float64 at an address (Pinocchio's Eigen buffers, read in place; the
-  addresses come from :mod:`.fast_step`, which checks them once per run);
+  addresses come from :mod:`.step`, which checks them once per run);
 * :data:`ld`, :data:`st` -- ``a[i]`` and ``a[i] = x`` on a contiguous 1-D array for an index the
   caller knows to be in range: compiled numpy indexing adds a negative-index wrap-around (a
   compare and a select) to every access, which costs about a third of a small matrix product;
@@ -17,7 +17,7 @@ from typing import Any
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
-from . import fast_layout  # noqa: F401  (drops stale cached kernels before these compile)
+from . import layout  # noqa: F401  (drops stale cached kernels before these compile)
 
 
 def _peek(typingctx, addr, index):  # pragma: no cover - compiled

@@ -1,7 +1,7 @@
 """Compiled kinematic ingredients of the fast controller step: frames, task maps, references.
 
 These numba kernels read the Pinocchio ``Data`` that ``computeAllTerms(q, v)`` filled (through
-raw addresses of its Eigen buffers, checked once by :mod:`.fast_step`) and write into the flat
+raw addresses of its Eigen buffers, checked once by :mod:`.step`) and write into the flat
 workspace ``fw`` (float64) described by the integer program ``iw`` (int64). They reproduce, term
 for term, what the Python task maps compute through the Pinocchio bindings:
 
@@ -16,7 +16,7 @@ for term, what the Python task maps compute through the Pinocchio bindings:
 * references (:func:`eval_reference`): ``Constant``, ``Sinusoid``, ``Circle``, ``Ramp``,
   ``Waypoints`` (the cubic spline's coefficients) and sums of these.
 
-The tables they read are described in :mod:`.fast_layout`.
+The tables they read are described in :mod:`.layout`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import math
 
 from numba import njit
 
-from .fast_layout import (
+from .layout import (
     FR_COLS,
     FR_JOINT,
     FR_OUT,
@@ -63,7 +63,7 @@ from .fast_layout import (
     TK_PI,
     TK_TYPE,
 )
-from .fast_memory import ld, peek, st
+from .memory import ld, peek, st
 
 #: FrameOrientation refuses |x| > pi - PI_MARGIN (same value as manifolds.frame.PI_MARGIN)
 PI_MARGIN = 1e-3

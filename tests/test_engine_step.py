@@ -1,8 +1,9 @@
-"""The compiled controller step (control.fast_*) against the Python reference step.
+"""The engine's compiled rigid-body step (slidingmodes.engine) against the Python reference step.
 
 Every comparison runs two controllers made of the *same* manifold objects, one with
 ``engine="reference"`` (SlidingModeController.step, the definition of the behaviour) and one with
-``engine="compiled"``, on the same measurements, and asks for the same command, the same channel
+``engine="compiled"`` stepped by the engine (:class:`~slidingmodes.engine.CompiledController`),
+on the same measurements, and asks for the same command, the same channel
 names in the same order and the same channel values (RTOL, with an absolute floor of RTOL times
 the largest magnitude over the run of the vector the channel belongs to -- u_0..u_6 for u_3 --
 plus 1e-14 in SI units for channels that are rounding noise). The small linear-algebra kernels
@@ -30,8 +31,15 @@ from slidingmodes.control.estimators import (
     TaskDisturbanceObserver,
 )
 from slidingmodes.control.model import ConstantInertiaModel
-from slidingmodes.control.reaching import BoundaryLayerRelay, FiniteTime, Linear, Relay
+from slidingmodes.control.reaching import (
+    BoundaryLayerRelay,
+    FiniteTime,
+    Linear,
+    Relay,
+    SuperTwisting,
+)
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, symmetric_clip
+from slidingmodes.engine import CompiledController, compile_step
 from slidingmodes.errors import FaultWarning, ModelError, ParameterError, RankLossWarning
 from slidingmodes.manifolds.frame import FrameOrientation, FramePose, FramePosition
 from slidingmodes.manifolds.interaction import CompliantForceTracking, ContactSwitch
@@ -68,19 +76,19 @@ def pendulum() -> RigidBodyPlant:
     return RigidBodyPlant.from_robot("double_pendulum", q0=[0.3, -0.4])
 
 
-def pair(model: Any, levels: list[Level], **kw: Any) -> tuple[SlidingModeController, ...]:
+def pair(model: Any, levels: list[Level], **kw: Any) -> tuple[Any, ...]:
     """The reference and the compiled controller, sharing every part."""
     kw.setdefault("period", 1e-3)
     ref = SlidingModeController(model, levels, engine="reference", **kw)
-    fast = SlidingModeController(model, levels, engine="compiled", **kw)
+    fast = CompiledController(SlidingModeController(model, levels, engine="compiled", **kw))
     return ref, fast
 
 
-def run_pair(ref: SlidingModeController, fast: SlidingModeController,
+def run_pair(ref: SlidingModeController, fast: CompiledController,
              meas: list[Measurement], tau_init: Any = None) -> list[tuple[Any, Any]]:
     ref.reset(meas[0], tau_init)
     fast.reset(meas[0], tau_init)
-    assert fast._fast is not None and ref._fast is None
+    assert fast.fast is not None
     return [(ref.step(m), fast.step(m)) for m in meas]
 
 
@@ -144,7 +152,7 @@ def panda_plane_levels(model: Any, plant: RigidBodyPlant) -> list[Level]:
 # ------------------------------------------------------------------------------------------------
 # the small linear algebra against numpy
 def test_linear_algebra_kernels_match_lapack(rng: np.random.Generator) -> None:
-    from slidingmodes.control import fast_linalg as la
+    from slidingmodes.engine import linalg as la
 
     for n, rank in ((7, 7), (7, 4), (3, 2), (6, 6), (2, 1)):
         B = rng.standard_normal((n, rank)) * rng.uniform(0.1, 3.0, rank)
@@ -210,8 +218,6 @@ def test_linear_algebra_kernels_match_lapack(rng: np.random.Generator) -> None:
 ])
 def test_frame_kinematics_match_pinocchio(rng: np.random.Generator, robot: str,
                                           frames: list[str]) -> None:
-    from slidingmodes.control.fast_step import compile_step
-
     plant = RigidBodyPlant.from_robot(robot)
     model = plant.nominal_model()
     nv = model.nv
@@ -365,6 +371,32 @@ def test_double_pendulum_differenced_velocity(rng: np.random.Generator,
     assert_same(run_pair(ref, fast, meas))
 
 
+def test_force_limit_and_super_twisting_on_a_rigid_body(rng: np.random.Generator,
+                                                       pendulum: RigidBodyPlant) -> None:
+    """The force-limited manifold (both modes, the switches and their sigma_{k-1}) and the
+    super-twisting law (its integral state over the run) in the rigid-body step."""
+    from slidingmodes.manifolds.force_limit import ForceLimitedTracking
+
+    model = pendulum.nominal_model()
+    levels = [
+        Level("x", [ForceLimitedTracking(JointTask([0], 2), Sinusoid([0.3], [0.05], [30.0]), 40.0,
+                                         force_signal="F", F_r=Sinusoid([1.0], [0.2], [5.0]),
+                                         eta_F=1e-3, D_F=500.0, delta_x=0.02)],
+              SuperTwisting(3.0, 40.0)),
+        Level("posture", [TrackingManifold(JointTask([1], 2), Constant([-0.4]), 4.0,
+                                           name="posture")], SuperTwisting([2.0], [30.0])),
+    ]
+    ref, fast = pair(model, levels, estimator=EquivalentControlEstimate(g=200.0),
+                     velocity_signal="v")
+    force = np.concatenate([np.zeros(10), np.full(20, 2.0), np.zeros(15), np.full(15, 1.5)])
+    meas = random_states(rng, pendulum.q0, 60, dq=0.02, dv=0.1,
+                         extra={"F": lambda k: [force[k]]})
+    outs = run_pair(ref, fast, meas)
+    modes = [a.channels["force_mode"] for a, _ in outs]
+    assert 0.0 in modes and 1.0 in modes  # both modes were visited
+    assert_same(outs)
+
+
 # ------------------------------------------------------------------------------------------------
 # faults, warnings, errors: the same defined behaviour
 def test_faults_hold_the_command_and_warn_once(rng: np.random.Generator,
@@ -467,10 +499,7 @@ def test_model_errors_are_the_same(panda: RigidBodyPlant) -> None:
 
 
 def test_support_and_engine_choice(panda: RigidBodyPlant) -> None:
-    from slidingmodes.control import fast_layout, fast_step
-    from slidingmodes.control.fast_support import unsupported_reason
-
-    assert fast_step._RANK_CHANGED == fast_layout.RANK_CHANGED
+    from slidingmodes.engine import unsupported_reason
 
     model = panda.nominal_model()
     m0 = Measurement(0.0, {"q": panda.q0.copy(), "v": np.zeros(7)})
@@ -479,11 +508,13 @@ def test_support_and_engine_choice(panda: RigidBodyPlant) -> None:
     levels = [Level("c", [virtual_constraint(user, 5.0)], Linear(10.0))]
     c = SlidingModeController(model, levels, period=1e-3, velocity_signal="v")
     assert "ConstraintFunction" in unsupported_reason(c)
-    c.reset(m0)
-    assert c._fast is None  # "auto" stays on the reference
-    assert c.step(m0).channels["fault"] == 0.0
+    run = CompiledController(c)
+    run.reset(m0)
+    assert run.fast is None  # "auto" stays on the reference
+    assert run.step(m0).channels["fault"] == 0.0
     with pytest.raises(ParameterError, match="ConstraintFunction"):
-        SlidingModeController(model, levels, period=1e-3, velocity_signal="v", engine="compiled")
+        CompiledController(SlidingModeController(model, levels, period=1e-3, velocity_signal="v",
+                                                 engine="compiled")).reset(m0)
     with pytest.raises(ParameterError, match="engine"):
         SlidingModeController(model, levels, period=1e-3, velocity_signal="v", engine="fast")
     one = SlidingModeController(ConstantInertiaModel(1.0), [Level("x", [TrackingManifold(
@@ -491,18 +522,20 @@ def test_support_and_engine_choice(panda: RigidBodyPlant) -> None:
     assert "ConstantInertiaModel" in unsupported_reason(one)
     auto = SlidingModeController(model, panda_plane_levels(model, panda), period=1e-3,
                                  velocity_signal="v")
-    auto.reset(m0)
-    assert auto._fast is not None  # "auto" compiles what it supports
+    run = CompiledController(auto)
+    run.reset(m0)
+    assert run.fast is not None  # "auto" compiles what it supports
     with pytest.raises(ParameterError, match="tau_init"):
-        SlidingModeController(model, panda_plane_levels(model, panda), period=1e-3,
-                              velocity_signal="v", engine="compiled").reset(m0, 0.0)
+        CompiledController(SlidingModeController(model, panda_plane_levels(model, panda),
+                                                 period=1e-3, velocity_signal="v",
+                                                 engine="compiled")).reset(m0, 0.0)
 
 
 # ------------------------------------------------------------------------------------------------
 # short closed loops of the two Panda scenarios: the same trajectories on both engines
 def _closed_loop(name: str, params: dict[str, Any]) -> Any:
+    from slidingmodes.engine import simulate
     from slidingmodes.scenarios import registry
-    from slidingmodes.sim.simulate import simulate
 
     mod = {"panda-plane": "panda_plane", "panda-contact": "panda_contact"}[name]
     build = __import__(f"slidingmodes.scenarios.{mod}", fromlist=["build"]).build
@@ -515,7 +548,7 @@ def _closed_loop(name: str, params: dict[str, Any]) -> Any:
             warnings.simplefilter("ignore", RankLossWarning)
             trajs.append(simulate(parts["world"], parts["controller"], parts["sensors"],
                                   parts["timing"], tau_init=parts["tau_init"]))
-        assert (parts["controller"]._fast is not None) == (engine == "auto")
+        assert compile_step(parts["controller"]) is not None  # "auto" runs the compiled step
     a, b = trajs
     assert list(a) == list(b)
     for key in a:

@@ -1,0 +1,36 @@
+"""The one compiled engine: everything numba compiles, chosen where a run is assembled.
+
+* :mod:`.layout` -- the one layout of the program tables and the codes of every part;
+* :mod:`.registry` and the ``encode_*`` modules -- each supported class's encoding
+  (``@LAWS.encodes(Linear)`` ...); :mod:`.program` -- the builder walking a controller;
+* :mod:`.kernels` (with :mod:`.manifolds`, :mod:`.laws`, :mod:`.kinematics`, :mod:`.hierarchy`,
+  :mod:`.linalg`, :mod:`.memory`) -- the one controller-step kernel;
+* :mod:`.step` -- the rigid-body step around Pinocchio's Data; :mod:`.loop` /
+  :mod:`.loop_kernels` -- the 1-DOF closed loop (plant RK4, sensors, the same step kernel);
+* :mod:`.simulate` -- :func:`simulate` / :func:`simulate_sites`, the assembler.
+
+The Python controller (:mod:`slidingmodes.control`) is the readable definition; the engine
+reproduces it (tests/test_engine_*.py compare the two). Importing this package does not import
+numba: the kernels compile (or load from their cache) at the first compiled run.
+"""
+
+from __future__ import annotations
+
+from .loop import CompiledLoop, compile_loop
+from .loop import unsupported_reason as loop_unsupported_reason
+from .simulate import ENGINES, simulate, simulate_sites
+from .step import CompiledController, FastStep, compile_step, require_supported, unsupported_reason
+
+__all__ = [
+    "ENGINES",
+    "CompiledController",
+    "CompiledLoop",
+    "FastStep",
+    "compile_loop",
+    "compile_step",
+    "loop_unsupported_reason",
+    "require_supported",
+    "simulate",
+    "simulate_sites",
+    "unsupported_reason",
+]

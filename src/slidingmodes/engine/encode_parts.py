@@ -1,0 +1,154 @@
+"""Encoders of the controller-wide parts: the model, the estimator, the actuation and its bound.
+Each writes its codes and parameters into the program's header (:mod:`.layout` ``H_*`` / ``F_*``)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..control.actuation import DirectActuation, GainActuation
+from ..control.estimators import (
+    DisturbanceObserver,
+    EquivalentControlEstimate,
+    ExactModel,
+    NoEstimate,
+)
+from ..control.model import ConstantInertiaModel, LinearForce
+from ..control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from ..plants.rigid_body import RigidBodyModel
+from . import layout as K
+from .registry import ACTUATIONS, ESTIMATORS, MODELS, SATURATIONS, Encoding
+
+# ---- models --------------------------------------------------------------------------------------
+
+
+def _rigid_check(model: RigidBodyModel, path: str, controller: Any) -> str | None:
+    if controller.velocity_signal is None and model.nq != model.nv:
+        return "a differenced velocity on a configuration space with nq != nv"
+    return None
+
+
+@MODELS.encodes(RigidBodyModel, check=_rigid_check)
+def _rigid(model: RigidBodyModel, enc: Encoding) -> None:
+    """M, b + g and the kinematics read from Pinocchio's Data (:mod:`.step` binds it)."""
+    enc.i[K.H_MODEL] = K.MODEL_PINOCCHIO
+    enc.i[K.H_NQ] = model.nq
+    enc.i[K.H_FF] = {"full": K.FF_FULL, "gravity": K.FF_GRAVITY, "none": K.FF_NONE}[
+        model.feedforward]
+    enc.i[K.H_F_MODEL] = enc.zeros(0)
+
+
+def _matrix(value: Any, nv: int) -> np.ndarray[Any, Any] | None:
+    """LinearForce's K or B as the (nv, nv) matrix it multiplies with (None: another shape)."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 2:
+        return a if a.shape == (nv, nv) else None
+    if a.ndim == 0 or a.size in (1, nv):
+        return np.diag(np.broadcast_to(a.reshape(-1), (nv,)))
+    return None
+
+
+def _constant_check(model: ConstantInertiaModel, path: str, controller: Any) -> str | None:
+    kf = model.known_force
+    if kf is None:
+        return None
+    if type(kf) is not LinearForce:
+        return f"model: the known force is a {type(kf).__name__} (None or LinearForce)"
+    if _matrix(kf.K, model.nv) is None or _matrix(kf.B, model.nv) is None:
+        return "model: a LinearForce whose K or B is neither a scalar nor (nv, nv)"
+    return None
+
+
+@MODELS.encodes(ConstantInertiaModel, check=_constant_check)
+def _constant(model: ConstantInertiaModel, enc: Encoding) -> None:
+    """M and P = M^-1 as the model stores them; the known force's K and B (n = K q + B v)."""
+    nv = model.nv
+    enc.i[K.H_MODEL] = K.MODEL_CONSTANT
+    enc.i[K.H_NQ] = nv
+    enc.i[K.H_FF] = K.FF_FULL
+    kf = model.known_force
+    enc.i[K.H_KNOWN] = int(kf is not None)
+    Km = np.zeros((nv, nv)) if kf is None else _matrix(kf.K, nv)  # type: ignore[attr-defined]
+    Bm = np.zeros((nv, nv)) if kf is None else _matrix(kf.B, nv)  # type: ignore[attr-defined]
+    enc.i[K.H_F_MODEL] = enc.floats(np.concatenate(
+        [model.M.ravel(), model.Minv.ravel(), np.ravel(Km), np.ravel(Bm)]))
+
+
+# ---- estimators ------------------------------------------------------------------------------
+
+
+def _estimator(enc: Encoding, code: int, feedforward: bool, drift: bool, g: float) -> None:
+    enc.i[K.H_EST] = code
+    enc.i[K.H_EST_FF] = int(feedforward)
+    enc.i[K.H_EST_DRIFT] = int(drift)
+    enc.f[K.F_EST_G] = g
+
+
+@ESTIMATORS.encodes(ExactModel)
+def _exact(est: ExactModel, enc: Encoding) -> None:
+    _estimator(enc, K.EST_EXACT, False, False, math.inf)
+
+
+@ESTIMATORS.encodes(NoEstimate)
+def _none(est: NoEstimate, enc: Encoding) -> None:
+    _estimator(enc, K.EST_NONE, False, False, math.inf)
+
+
+@ESTIMATORS.encodes(EquivalentControlEstimate)
+def _equivalent(est: EquivalentControlEstimate, enc: Encoding) -> None:
+    _estimator(enc, K.EST_EQUIVALENT, bool(est.feedforward), bool(est.include_drift),
+               float(est.g))
+
+
+@ESTIMATORS.encodes(DisturbanceObserver)
+def _dob(est: DisturbanceObserver, enc: Encoding) -> None:
+    _estimator(enc, K.EST_DOB, bool(est.feedforward), False, float(est.g))
+
+
+# ---- actuation and bounds ----------------------------------------------------------------------
+
+
+@ACTUATIONS.encodes(DirectActuation)
+def _direct(act: DirectActuation, enc: Encoding) -> None:
+    enc.i[K.H_ACT] = K.ACT_DIRECT
+    enc.i[K.H_F_GAIN] = enc.floats(np.ones(enc.nv))
+
+
+def _gain_check(act: GainActuation, path: str, controller: Any) -> str | None:
+    if act.gain.size not in (1, controller.nv):
+        return f"a GainActuation with {act.gain.size} gains for nv = {controller.nv}"
+    return None
+
+
+@ACTUATIONS.encodes(GainActuation, check=_gain_check)
+def _gain(act: GainActuation, enc: Encoding) -> None:
+    enc.i[K.H_ACT] = K.ACT_GAIN
+    enc.i[K.H_F_GAIN] = enc.floats(np.broadcast_to(act.gain, (enc.nv,)))
+
+
+@SATURATIONS.encodes(NoSaturation)
+def _no_bound(sat: NoSaturation, enc: Encoding, n_u: int) -> None:
+    enc.i[K.H_SAT] = K.SAT_NONE
+    enc.i[K.H_F_CLIP] = enc.zeros(2 * n_u)
+
+
+@SATURATIONS.encodes(NormSaturation)
+def _norm(sat: NormSaturation, enc: Encoding, n_u: int) -> None:
+    enc.i[K.H_SAT] = K.SAT_NORM
+    enc.f[K.F_NORM_BOUND] = float(sat.bound)
+    enc.i[K.H_F_CLIP] = enc.zeros(2 * n_u)
+
+
+def _clip_check(sat: ClipSaturation, path: str, controller: Any) -> str | None:
+    if sat.lower.size not in (1, controller.nv) or sat.upper.size not in (1, controller.nv):
+        return "a ClipSaturation whose bounds do not match the commands"
+    return None
+
+
+@SATURATIONS.encodes(ClipSaturation, check=_clip_check)
+def _clip(sat: ClipSaturation, enc: Encoding, n_u: int) -> None:
+    enc.i[K.H_SAT] = K.SAT_CLIP
+    enc.i[K.H_F_CLIP] = enc.floats(np.concatenate([np.broadcast_to(sat.lower, (n_u,)),
+                                                   np.broadcast_to(sat.upper, (n_u,))]))

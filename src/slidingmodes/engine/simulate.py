@@ -1,0 +1,90 @@
+"""Where a run is assembled: the engine chosen for the loop and for the controller's step.
+
+:func:`simulate` is :func:`slidingmodes.sim.simulate.simulate` with the compiled engine:
+
+* ``engine="auto"`` (default): the compiled 1-DOF closed loop (:mod:`.loop`) when it covers the
+  configuration, else the Python loop of :mod:`slidingmodes.sim.simulate`;
+* ``engine="compiled"``: the compiled loop, or a ParameterError naming what it does not cover;
+* ``engine="reference"``: the Python loop.
+
+In the Python loop the controller's own ``engine`` setting (a plain string of
+:class:`~slidingmodes.control.controller.SlidingModeController`) chooses its step: ``"auto"``
+the compiled step of :mod:`.step` when it supports the controller (else the reference step),
+``"compiled"`` that step or a ParameterError, ``"reference"`` the Python step.
+:func:`simulate_sites` does the same for the sites of a split controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+from numpy.typing import ArrayLike
+
+from ..control.controller import SlidingModeController
+from ..errors import ParameterError
+from ..sim import link as sim_link
+from ..sim import simulate as sim
+from ..sim.sensors import Sensor
+from ..sim.trajectory import Trajectory
+from ..sim.world import World
+from .loop import compile_loop, unsupported_reason
+from .step import for_run
+
+ENGINES = ("auto", "compiled", "reference")
+
+
+def simulate(
+    world: World,
+    controller: SlidingModeController,
+    sensors: Sequence[Sensor],
+    timing: sim.Timing,
+    *,
+    seed: int = 0,
+    tau_init: ArrayLike | None = None,
+    record: str = "control",
+    progress: sim.ProgressFn | None = None,
+    compiled: bool = True,
+    meta: dict[str, Any] | None = None,
+    engine: str = "auto",
+) -> Trajectory:
+    """Run a sampled-data closed loop on the engine chosen (module docstring).
+
+    Arguments as for :func:`slidingmodes.sim.simulate.simulate`; ``compiled=False`` asks for the
+    reference integrator, which also rules out the compiled loop.
+    """
+    if engine not in ENGINES:
+        raise ParameterError("engine", engine, f"one of {ENGINES}")
+    sim.check_run(controller, sensors, timing, record)
+    if engine != "reference":
+        loop = None
+        if compiled:
+            loop = compile_loop(
+                world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
+            )
+        traj = None if loop is None else loop.run(progress=progress, meta=meta)
+        if traj is not None:
+            return traj
+        if engine == "compiled" and loop is None:
+            reason = (
+                unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
+                if compiled
+                else "compiled=False asks for the reference integrator"
+            )
+            raise ParameterError(
+                "engine", engine, "a configuration the compiled loop supports",
+                hint=f"not supported: {reason}; use engine='auto' or 'reference'",
+            )
+    return sim.simulate(
+        world, for_run(controller), sensors, timing, seed=seed, tau_init=tau_init, record=record,
+        progress=progress, compiled=compiled, meta=meta,
+    )
+
+
+def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor],
+                   timing: sim.Timing, **kw: Any) -> Trajectory:
+    """:func:`slidingmodes.sim.link.simulate_sites` with each site's controller stepped by the
+    engine its ``engine`` setting chooses (module docstring); keywords as there."""
+    run_sites = [dataclasses.replace(s, controller=for_run(s.controller)) for s in sites]
+    return sim_link.simulate_sites(world, run_sites, sensors, timing, **kw)
