@@ -1,7 +1,8 @@
-"""The compiled 1-DOF loop (sim.fastloop) against the Python reference loop of sim.simulate.
+"""The engine's compiled 1-DOF loop (engine.loop) against the Python reference loop of sim.simulate.
 
 The reference is an independent implementation (the generic controller, hierarchy solver,
-estimators and SensorBank in Python); the compiled loop re-implements them for 1-DOF in numba.
+estimators and SensorBank in Python); the compiled loop runs the engine's one step kernel (the
+rigid-body step's) on a constant-inertia model, with the plant and the sensors in numba.
 Every channel of both trajectories must agree, with the same names, specs and meta. Runs are
 short (a few thousand control steps) so the reference takes a fraction of a second.
 """
@@ -31,6 +32,7 @@ from slidingmodes.control.reaching import (
     Linear,
     Relay,
     SampledLinear,
+    SuperTwisting,
 )
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, NoSaturation
 from slidingmodes.environment.contact import UnilateralSpring
@@ -39,9 +41,10 @@ from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
 from slidingmodes.references import Constant, Ramp, Sinusoid, SumReference
 from slidingmodes.scenarios.pzt_force_limit import PztParams, build
-from slidingmodes.sim.fastloop import compile_loop, unsupported_reason
+from slidingmodes.engine import compile_loop, simulate
+from slidingmodes.engine import loop_unsupported_reason as unsupported_reason
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.simulate import Timing
 from slidingmodes.sim.world import OneDofWorld
 
 #: relative agreement of every channel; the absolute floor is this times the channel's scale
@@ -93,6 +96,8 @@ def pzt(**kw):
 def test_pzt_force_mode_entered_and_left():
     ref, fast, _, _ = run_both(pzt())
     assert_same(ref, fast)
+    for name in ref:  # the same operations in the same order: bit for bit
+        np.testing.assert_array_equal(fast[name], ref[name], err_msg=name)
     fm = fast["force_mode"]
     # in contact from t = 0 (17 N > F_r): limited at once, released, limited again
     assert np.any(np.diff(fm) == -1) and np.any(np.diff(fm) == 1)
@@ -189,6 +194,7 @@ LAWS = {
     "finite_half": FiniteTime(rho=30.0, delta=0.5),
     "finite_07": FiniteTime(rho=30.0, delta=0.7),
     "boundary": BoundaryLayerRelay(20.0, 0.05),
+    "super_twisting": SuperTwisting(8.0, 100.0),
 }
 ESTIMATORS = {
     "exact": ExactModel(),
@@ -242,17 +248,29 @@ def test_unsupported_configurations_fall_back():
     py_world = OneDofWorld(Axis1D(1.0, n=lambda x, v, t: 2.0 * v + 10.0 * math.sin(x)))
     assert compile_loop(py_world, controller, sensors, timing) is None
     assert "not compiled" in (unsupported_reason(py_world, controller, sensors, timing) or "")
-    # a reference the kernels do not know
+    # a Ramp compiles in the loop as in the rigid-body step (the same encoders)
     ramp = TrackingManifold(JointTask([0], 1), Ramp([0.0], [0.1], 0.0, 0.5), 20.0)
     ctl_ramp = SlidingModeController(ConstantInertiaModel(1.0), [Level("lv", [ramp], Linear(50.0))],
                                      period=T_AX, position_signal="x", velocity_signal="v")
-    assert compile_loop(world, ctl_ramp, sensors, timing) is None
+    assert compile_loop(world, ctl_ramp, sensors, timing) is not None
     short = Timing(T_AX, T_AX / 20, 0.05)
-    ref = simulate(world, ctl_ramp, sensors, short, engine="reference")
-    auto = simulate(world, ctl_ramp, sensors, short)  # auto falls back to the reference
+    assert_same(simulate(world, ctl_ramp, sensors, short, engine="reference"),
+                simulate(world, ctl_ramp, sensors, short, engine="compiled"))
+
+    # a reference the engine does not know (a subclass: it may override evaluate)
+    class Shifted(Constant):
+        pass
+
+    own = TrackingManifold(JointTask([0], 1), Shifted([0.05]), 20.0)
+    ctl_own = SlidingModeController(ConstantInertiaModel(1.0), [Level("lv", [own], Linear(50.0))],
+                                    period=T_AX, position_signal="x", velocity_signal="v")
+    assert compile_loop(world, ctl_own, sensors, timing) is None
+    ref = simulate(world, ctl_own, sensors, short, engine="reference")
+    auto = simulate(world, ctl_own, sensors, short)  # auto falls back to the reference
     assert_same(ref, auto)
-    with pytest.raises(ParameterError, match="not supported: reference is a Ramp"):
-        simulate(world, ctl_ramp, sensors, short, engine="compiled")
+    with pytest.raises(ParameterError, match="not supported: levels.0..manifolds.0..reference: "
+                                             "reference Shifted"):
+        simulate(world, ctl_own, sensors, short, engine="compiled")
     with pytest.raises(ParameterError, match="compiled=False"):
         simulate(world, controller, sensors, short, engine="compiled", compiled=False)
     with pytest.raises(ParameterError, match="engine"):
