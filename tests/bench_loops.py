@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import pytest
 
+from slidingmodes.engine import compile_loop, simulate
 from slidingmodes.scenarios.pzt_force_limit import PztParams, build
-from slidingmodes.sim.fastloop import compile_loop
-from slidingmodes.sim.simulate import simulate
 
 #: simulated time of one benchmarked run [s] (the default scenario runs 10 pi s)
 DURATIONS = {"reference": 0.1, "compiled": 3.0}

@@ -16,7 +16,7 @@ Benchmarks (each stores ``us_per_step`` and ``ratio_to_computeAllTerms`` in its 
 * ``reference`` -- ``SlidingModeController.step`` with ``engine="reference"``;
 * ``compiled_step`` -- ``step`` with the compiled engine: Measurement in, ``ControlOutput``
   with the full channel dict (59 channels) out, as the simulator uses it;
-* ``compiled_law`` -- :meth:`FastStep.compute <slidingmodes.control.fast_step.FastStep.compute>`:
+* ``compiled_law`` -- :meth:`FastStep.compute <slidingmodes.engine.step.FastStep.compute>`:
   computeAllTerms plus the kernel, arrays in, command array out (what a real-time loop needs);
 * ``kernel`` -- the numba kernel alone, on Pinocchio data already computed.
 """
@@ -34,6 +34,7 @@ import pytest
 pin = pytest.importorskip("pinocchio")
 
 from slidingmodes.control.controller import Measurement  # noqa: E402
+from slidingmodes.engine import CompiledController  # noqa: E402
 from slidingmodes.scenarios import registry  # noqa: E402
 from slidingmodes.scenarios.panda_plane import build  # noqa: E402
 
@@ -44,8 +45,9 @@ ITERATIONS = 250
 def _controller(engine: str) -> dict[str, Any]:
     """The panda-plane controller at its configuration: home, reset, one step taken."""
     parts = build(registry.get("panda-plane").parameters({}))
-    c = parts["controller"]
-    c.engine = engine
+    ctl = parts["controller"]
+    ctl.engine = engine
+    c = CompiledController(ctl) if engine == "compiled" else ctl
     q0 = parts["plant"].q0.copy()
     v0 = np.zeros(q0.size)
     m0 = Measurement(0.0, {"q": q0, "v": v0})
@@ -106,7 +108,7 @@ def test_pinocchio_floor(benchmark: Any) -> None:
 def test_step(benchmark: Any, engine: str) -> None:
     s = _controller(engine)
     c = s["controller"]
-    assert (c._fast is not None) == (engine == "compiled")
+    assert (getattr(c, "fast", None) is not None) == (engine == "compiled")
     sig = {"q": s["q"], "v": s["v"]}
     clock = iter(range(1, 10**9))
     T = c.period
@@ -123,7 +125,7 @@ def test_step(benchmark: Any, engine: str) -> None:
 
 def test_compiled_law(benchmark: Any) -> None:
     s = _controller("compiled")
-    fast = s["controller"]._fast
+    fast = s["controller"].fast
     q, v = s["q"], s["v"]
     clock = iter(range(1, 10**9))
     T = s["controller"].period
@@ -133,10 +135,10 @@ def test_compiled_law(benchmark: Any) -> None:
 
 
 def test_kernel(benchmark: Any) -> None:
-    from slidingmodes.control.fast_kernels import step_kernel
+    from slidingmodes.engine.kernels import step_kernel
 
     s = _controller("compiled")
-    fast = s["controller"]._fast
+    fast = s["controller"].fast
     q, v = s["q"], s["v"]
     F = np.zeros(3)
     pin.computeAllTerms(fast._pm, fast._pd, q, v)

@@ -35,14 +35,14 @@ from slidingmodes.control.reaching import (
     SuperTwisting,
 )
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from slidingmodes.engine import compile_loop, simulate
+from slidingmodes.engine import loop_unsupported_reason as unsupported_reason
 from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.errors import FaultWarning, ParameterError
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
 from slidingmodes.references import Constant, Ramp, Sinusoid, SumReference
 from slidingmodes.scenarios.pzt_force_limit import PztParams, build
-from slidingmodes.engine import compile_loop, simulate
-from slidingmodes.engine import loop_unsupported_reason as unsupported_reason
 from slidingmodes.sim.sensors import Sensor
 from slidingmodes.sim.simulate import Timing
 from slidingmodes.sim.world import OneDofWorld
@@ -268,8 +268,8 @@ def test_unsupported_configurations_fall_back():
     ref = simulate(world, ctl_own, sensors, short, engine="reference")
     auto = simulate(world, ctl_own, sensors, short)  # auto falls back to the reference
     assert_same(ref, auto)
-    with pytest.raises(ParameterError, match="not supported: levels.0..manifolds.0..reference: "
-                                             "reference Shifted"):
+    with pytest.raises(ParameterError, match=r"not supported: levels.0..manifolds.0..reference: "
+                                             r"reference Shifted"):
         simulate(world, ctl_own, sensors, short, engine="compiled")
     with pytest.raises(ParameterError, match="compiled=False"):
         simulate(world, controller, sensors, short, engine="compiled", compiled=False)

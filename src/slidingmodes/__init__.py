@@ -37,6 +37,7 @@ from .control.reaching import (
     SuperTwisting,
 )
 from .control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from .engine import simulate
 from .environment.contact import UnilateralSpring
 from .environment.frame_contact import Table
 from .errors import (
@@ -59,7 +60,6 @@ from .references import Circle, Constant, Ramp, Reference, Sinusoid, Waypoints
 from .scenarios.registry import get as get_scenario
 from .scenarios.registry import names as scenario_names
 from .sim.sensors import Sensor
-from .engine import simulate
 from .sim.simulate import Timing, simulate_continuous
 from .sim.trajectory import Trajectory
 from .sim.world import OneDofWorld, World
@@ -110,11 +110,11 @@ __all__ = [
     "RigidBodyModel",
     "RigidBodyPlant",
     "SampledLinear",
-    "SuperTwisting",
     "Sensor",
     "Sinusoid",
     "SlidingModeController",
     "SlidingModesError",
+    "SuperTwisting",
     "Table",
     "TaskDisturbanceObserver",
     "TaskMap",

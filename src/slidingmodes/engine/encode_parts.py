@@ -70,10 +70,15 @@ def _constant(model: ConstantInertiaModel, enc: Encoding) -> None:
     enc.i[K.H_FF] = K.FF_FULL
     kf = model.known_force
     enc.i[K.H_KNOWN] = int(kf is not None)
-    Km = np.zeros((nv, nv)) if kf is None else _matrix(kf.K, nv)  # type: ignore[attr-defined]
-    Bm = np.zeros((nv, nv)) if kf is None else _matrix(kf.B, nv)  # type: ignore[attr-defined]
+    zero = np.zeros((nv, nv))
+    Km: np.ndarray[Any, Any] | None = zero
+    Bm: np.ndarray[Any, Any] | None = zero
+    if isinstance(kf, LinearForce):  # (checked: None or a LinearForce of matching shapes)
+        Km = _matrix(kf.K, nv)
+        Bm = _matrix(kf.B, nv)
     enc.i[K.H_F_MODEL] = enc.floats(np.concatenate(
-        [model.M.ravel(), model.Minv.ravel(), np.ravel(Km), np.ravel(Bm)]))
+        [model.M.ravel(), model.Minv.ravel(), np.ravel(zero if Km is None else Km),
+         np.ravel(zero if Bm is None else Bm)]))
 
 
 # ---- estimators ------------------------------------------------------------------------------

@@ -147,6 +147,105 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
 
 
 @njit(cache=True, error_model="numpy")
+def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: no cover
+    """PC^T = J PN (PN symmetric) and A = J PC of level ``li`` (a joint selection: rows of PN)."""
+    if sel:
+        for j in range(k):
+            rs = oPN + ld(iw, osel + j) * nv
+            rd = oPCt + j * nv
+            for c in range(nv):
+                st(fw, rd + c, ld(fw, rs + c))
+        for i in range(k):
+            jj = ld(iw, osel + i)
+            for j in range(k):
+                st(fw, oA + i * k + j, ld(fw, oPCt + j * nv + jj))
+    elif li == 0:  # PN = P: PC^T = J P, already formed by the level (LV_F_JP)
+        for i in range(k * nv):
+            st(fw, oPCt + i, ld(fw, oJP + i))
+    else:
+        for j in range(k):
+            rd = oPCt + j * nv
+            rj = oJ + j * nv
+            for c in range(nv):
+                st(fw, rd + c, 0.0)
+            for b in range(nv):
+                x = ld(fw, rj + b)
+                if x != 0.0:
+                    rs = oPN + b * nv
+                    for c in range(nv):
+                        st(fw, rd + c, ld(fw, rd + c) + (x * ld(fw, rs + c)))
+    if not sel:
+        for i in range(k):
+            ri = oJ + i * nv
+            for j in range(k):
+                rj = oPCt + j * nv
+                acc = 0.0
+                for c in range(nv):
+                    acc += ld(fw, ri + c) * ld(fw, rj + c)
+                st(fw, oA + i * k + j, acc)
+
+
+@njit(cache=True, error_model="numpy")
+def _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv):  # pragma: no cover - compiled
+    """PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update."""
+    for i in range(k):
+        ry = oYt + i * nv
+        for c in range(nv):
+            st(fw, ry + c, 0.0)
+        for j in range(k):
+            x = ld(fw, oAinv + i * k + j)
+            if x != 0.0:
+                rj = oPCt + j * nv
+                for c in range(nv):
+                    st(fw, ry + c, ld(fw, ry + c) + (x * ld(fw, rj + c)))
+    for i in range(k):
+        rp = oPCt + i * nv
+        ry = oYt + i * nv
+        for a in range(nv):
+            x = ld(fw, rp + a)
+            ra = oPN + a * nv
+            for c in range(a, nv):
+                st(fw, ra + c, ld(fw, ra + c) - (x * ld(fw, ry + c)))
+    for a in range(nv):
+        for c in range(a + 1, nv):
+            st(fw, oPN + c * nv + a, ld(fw, oPN + a * nv + c))
+
+
+@njit(cache=True, error_model="numpy")
+def _scalar_level(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
+    """:func:`hierarchy` for one level of one joint (a 1-DOF controller, or a single joint
+    task): the same operations on the same numbers without the projector work."""
+    lrow = ld(iw, H_O_LEVELS)
+    j = ld(iw, ld(iw, lrow + LV_I_SEL))
+    oJ = ld(iw, lrow + LV_F_J)
+    oJP = ld(iw, lrow + LV_F_JP)
+    ov = ld(iw, H_F_VK)
+    oA = ld(iw, H_F_A)
+    for i in range(nv):
+        st(fw, otau + i, 0.0)
+    st(fw, oA, ld(fw, oP + j * nv + j))  # A = J P J^T
+    scale = 0.0 + ld(fw, oJP + j)
+    acc = 0.0
+    for c in range(nv):
+        acc += ld(fw, oJP + c) * ld(fw, otau + c)
+    st(fw, ov, ld(fw, ld(iw, lrow + LV_F_D)) - acc)
+    scale = max(scale, 1e-300)
+    oas = ld(iw, lrow + LV_F_ASTORE)
+    st(fw, oas, ld(fw, oA))
+    st(fw, oas + 1, scale)
+    of = ov + ld(iw, H_KMAX)
+    if not math.isfinite(scale):  # a non-finite model: the command is refused (fault 2)
+        lost = 0
+        st(fw, of, math.nan)
+    else:
+        lost = solve_level(iw, fw, lrow, 1, True, nv, scale, oA, ld(iw, H_F_AINV), ov)
+    st(iw, lrow + LV_LOST, lost)
+    fj = ld(fw, of)
+    for c in range(nv):
+        st(fw, otau + c, ld(fw, otau + c) + (ld(fw, oJ + c) * fj))
+
+
+@njit(cache=True, error_model="numpy")
 def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     """control.hierarchy.solve_hierarchy(P, Js, targets, projector=False): tau at ``otau``.
 
@@ -157,6 +256,10 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     kept transposed (k x nv) so that every inner loop runs over contiguous rows.
     """
     nlev = ld(iw, H_NLEV)
+    lrow0 = ld(iw, H_O_LEVELS)
+    if nlev == 1 and ld(iw, lrow0 + LV_DIM) == 1 and ld(iw, lrow0 + LV_SEL) == 1:
+        _scalar_level(iw, fw, nv, oP, otau)
+        return
     km = ld(iw, H_KMAX)
     for i in range(nv):
         st(fw, otau + i, 0.0)
@@ -180,41 +283,7 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
         otg = ld(iw, lrow + LV_F_D)
         sel = ld(iw, lrow + LV_SEL) == 1
         osel = ld(iw, lrow + LV_I_SEL)
-        # PC^T = J PN (PN symmetric); A = J PC
-        if sel:
-            for j in range(k):
-                rs = oPN + ld(iw, osel + j) * nv
-                rd = oPCt + j * nv
-                for c in range(nv):
-                    st(fw, rd + c, ld(fw, rs + c))
-            for i in range(k):
-                jj = ld(iw, osel + i)
-                for j in range(k):
-                    st(fw, oA + i * k + j, ld(fw, oPCt + j * nv + jj))
-        elif li == 0:  # PN = P: PC^T = J P, already formed by the level (LV_F_JP)
-            for i in range(k * nv):
-                st(fw, oPCt + i, ld(fw, oJP + i))
-        else:
-            for j in range(k):
-                rd = oPCt + j * nv
-                rj = oJ + j * nv
-                for c in range(nv):
-                    st(fw, rd + c, 0.0)
-                for b in range(nv):
-                    x = ld(fw, rj + b)
-                    if x != 0.0:
-                        rs = oPN + b * nv
-                        for c in range(nv):
-                            st(fw, rd + c, ld(fw, rd + c) + (x * ld(fw, rs + c)))
-        if not sel:
-            for i in range(k):
-                ri = oJ + i * nv
-                for j in range(k):
-                    rj = oPCt + j * nv
-                    acc = 0.0
-                    for c in range(nv):
-                        acc += ld(fw, ri + c) * ld(fw, rj + c)
-                    st(fw, oA + i * k + j, acc)
+        _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA)
         # reference scale: trace of the unprojected J P J^T; r = target - J P tau
         scale = 0.0
         for i in range(k):
@@ -272,25 +341,4 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
                 st(fw, otau + a, ld(fw, otau + a) + (acc))
         if last:
             break
-        # PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update
-        for i in range(k):
-            ry = oYt + i * nv
-            for c in range(nv):
-                st(fw, ry + c, 0.0)
-            for j in range(k):
-                x = ld(fw, oAinv + i * k + j)
-                if x != 0.0:
-                    rj = oPCt + j * nv
-                    for c in range(nv):
-                        st(fw, ry + c, ld(fw, ry + c) + (x * ld(fw, rj + c)))
-        for i in range(k):
-            rp = oPCt + i * nv
-            ry = oYt + i * nv
-            for a in range(nv):
-                x = ld(fw, rp + a)
-                ra = oPN + a * nv
-                for c in range(a, nv):
-                    st(fw, ra + c, ld(fw, ra + c) - (x * ld(fw, ry + c)))
-        for a in range(nv):
-            for c in range(a + 1, nv):
-                st(fw, oPN + c * nv + a, ld(fw, oPN + a * nv + c))
+        _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv)

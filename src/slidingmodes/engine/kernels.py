@@ -41,6 +41,7 @@ from numba import njit
 
 from .hierarchy import hierarchy
 from .kinematics import eval_frames
+from .laws import commit_law, reaching_law
 from .layout import (
     ACT_GAIN,
     EST_DOB,
@@ -91,10 +92,10 @@ from .layout import (
     H_F_W,
     H_FF,
     H_FIRST,
-    H_KNOWN,
     H_FORCE_USED,
     H_HAS_TPREV,
     H_KMAX,
+    H_KNOWN,
     H_MODEL,
     H_NFRAMES,
     H_NLEV,
@@ -129,11 +130,11 @@ from .layout import (
     LV_RANK,
     LV_SEL,
     LV_W,
-    MODEL_CONSTANT,
     MN_DIM,
     MN_OVR_VALID,
     MN_ROW,
     MN_W,
+    MODEL_CONSTANT,
     OK,
     RANK_CHANGED,
     SAT_CLIP,
@@ -142,7 +143,6 @@ from .layout import (
     TASK_OK,
 )
 from .linalg import cholesky, cholesky_inverse
-from .laws import commit_law, reaching_law
 from .manifolds import eval_manifold
 from .memory import borrowed_f64, borrowed_i64, ld, peek, st
 

@@ -249,6 +249,56 @@ def _orientation(fw, out, pf, v, nv, ox, oJ, ojd, r0, sc):  # pragma: no cover -
 
 
 @njit(cache=True, error_model="numpy")
+def joint_task(iw, fw, row, q, nv, ox, oJ, ojd):  # pragma: no cover - compiled
+    """JointTask: x = q[indices], J the selection rows, J' v = 0 (small: inlined by callers)."""
+    pi = ld(iw, row + TK_PI)
+    for i in range(ld(iw, row + TK_DIM)):
+        j = ld(iw, pi + i)
+        st(fw, ox + i, ld(q, j))
+        for col in range(nv):
+            st(fw, oJ + i * nv + col, 0.0)
+        st(fw, oJ + i * nv + j, 1.0)
+        st(fw, ojd + i, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _distance(iw, fw, row, o_frames, v, nv, out, pf, ox, oJ, ojd):  # pragma: no cover - compiled
+    """FrameDistance: x = |p_a - p_b| - d, its J and J' v (TASK_COINCIDE at coincident frames)."""
+    oj = out + 12
+    oa = oj + 6 * nv
+    outb = ld(iw, o_frames + ld(iw, row + TK_FB) * FR_W + FR_OUT)
+    ojb = outb + 12
+    oab = ojb + 6 * nv
+    r0 = ld(fw, out) - ld(fw, outb)
+    r1 = ld(fw, out + 1) - ld(fw, outb + 1)
+    r2 = ld(fw, out + 2) - ld(fw, outb + 2)
+    nr = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if nr < 1e-12:
+        return TASK_COINCIDE
+    u0 = r0 / nr
+    u1 = r1 / nr
+    u2 = r2 / nr
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    for col in range(nv):
+        w0 += (ld(fw, oj + col) - ld(fw, ojb + col)) * ld(v, col)
+        w1 += (ld(fw, oj + nv + col) - ld(fw, ojb + nv + col)) * ld(v, col)
+        w2 += (ld(fw, oj + 2 * nv + col) - ld(fw, ojb + 2 * nv + col)) * ld(v, col)
+    uw = u0 * w0 + u1 * w1 + u2 * w2
+    ww = w0 * w0 + w1 * w1 + w2 * w2
+    ua = (u0 * (ld(fw, oa) - ld(fw, oab)) + u1 * (ld(fw, oa + 1) - ld(fw, oab + 1))
+          + u2 * (ld(fw, oa + 2) - ld(fw, oab + 2)))
+    st(fw, ox, nr - ld(fw, pf))
+    st(fw, ojd, ua + (ww - uw * uw) / nr)
+    for col in range(nv):
+        st(fw, oJ + col, (u0 * (ld(fw, oj + col) - ld(fw, ojb + col))
+                        + u1 * (ld(fw, oj + nv + col) - ld(fw, ojb + nv + col))
+                        + u2 * (ld(fw, oj + 2 * nv + col) - ld(fw, ojb + 2 * nv + col))))
+    return TASK_OK
+
+
+@njit(cache=True, error_model="numpy")
 def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no cover - compiled
     """Task coordinates x (k, at ox), J (k x nv, row-major at oJ) and J' v (k, at ojd) of the
     task at iw offset ``row``; ``sc``: offset of 64 floats of scratch. Returns a status."""
@@ -261,14 +311,7 @@ def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no c
     oj = out + 12
     oa = oj + 6 * nv
     if kind == T_JOINT:
-        pi = ld(iw, row + TK_PI)
-        for i in range(dim):
-            j = ld(iw, pi + i)
-            st(fw, ox + i, ld(q, j))
-            for col in range(nv):
-                st(fw, oJ + i * nv + col, 0.0)
-            st(fw, oJ + i * nv + j, 1.0)
-            st(fw, ojd + i, 0.0)
+        joint_task(iw, fw, row, q, nv, ox, oJ, ojd)
         return TASK_OK
     if kind == T_POSITION or kind == T_POSE:
         npos = dim if kind == T_POSITION else 3
@@ -304,36 +347,7 @@ def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no c
                + n2 * ld(fw, oj + 2 * nv + col))
         return TASK_OK
     if kind == T_DISTANCE:
-        outb = ld(iw, o_frames + ld(iw, row + TK_FB) * FR_W + FR_OUT)
-        ojb = outb + 12
-        oab = ojb + 6 * nv
-        r0 = ld(fw, out) - ld(fw, outb)
-        r1 = ld(fw, out + 1) - ld(fw, outb + 1)
-        r2 = ld(fw, out + 2) - ld(fw, outb + 2)
-        nr = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        if nr < 1e-12:
-            return TASK_COINCIDE
-        u0 = r0 / nr
-        u1 = r1 / nr
-        u2 = r2 / nr
-        w0 = 0.0
-        w1 = 0.0
-        w2 = 0.0
-        for col in range(nv):
-            w0 += (ld(fw, oj + col) - ld(fw, ojb + col)) * ld(v, col)
-            w1 += (ld(fw, oj + nv + col) - ld(fw, ojb + nv + col)) * ld(v, col)
-            w2 += (ld(fw, oj + 2 * nv + col) - ld(fw, ojb + 2 * nv + col)) * ld(v, col)
-        uw = u0 * w0 + u1 * w1 + u2 * w2
-        ww = w0 * w0 + w1 * w1 + w2 * w2
-        ua = (u0 * (ld(fw, oa) - ld(fw, oab)) + u1 * (ld(fw, oa + 1) - ld(fw, oab + 1))
-              + u2 * (ld(fw, oa + 2) - ld(fw, oab + 2)))
-        st(fw, ox, nr - ld(fw, pf))
-        st(fw, ojd, ua + (ww - uw * uw) / nr)
-        for col in range(nv):
-            st(fw, oJ + col, (u0 * (ld(fw, oj + col) - ld(fw, ojb + col))
-                            + u1 * (ld(fw, oj + nv + col) - ld(fw, ojb + nv + col))
-                            + u2 * (ld(fw, oj + 2 * nv + col) - ld(fw, ojb + 2 * nv + col))))
-        return TASK_OK
+        return _distance(iw, fw, row, o_frames, v, nv, out, pf, ox, oJ, ojd)
     if kind == T_AXIS:
         a0 = ld(fw, pf)
         a1 = ld(fw, pf + 1)
@@ -403,64 +417,70 @@ def eval_reference(iw, fw, o_terms, start, count, t, o_r, o_rd, o_rdd):  # pragm
                 st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + i) + a * c))
                 st(fw, o_rd + i, ld(fw, o_rd + i) + (-a * w * s))
                 st(fw, o_rdd + i, ld(fw, o_rdd + i) + (-a * w * w * c))
-        elif kind == R_CIRCLE:
-            rad = ld(fw, pf + dim)
-            om = ld(fw, pf + dim + 1)
-            a = om * t + ld(fw, pf + dim + 2)
-            c = math.cos(a)
-            s = math.sin(a)
-            ou = pf + dim + 3
-            ow = ou + dim
-            rw = rad * om
-            mrww = -rad * om * om
+        else:
+            _other_term(fw, kind, pf, ld(iw, row + RT_N), dim, t, o_r, o_rd, o_rdd)
+
+
+@njit(cache=True, error_model="numpy")
+def _other_term(fw, kind, pf, m, dim, t, o_r, o_rd, o_rdd):  # pragma: no cover - compiled
+    """Add a Circle, Ramp or Waypoints term (m: its breakpoints) at t to r, r', r''."""
+    if kind == R_CIRCLE:
+        rad = ld(fw, pf + dim)
+        om = ld(fw, pf + dim + 1)
+        a = om * t + ld(fw, pf + dim + 2)
+        c = math.cos(a)
+        s = math.sin(a)
+        ou = pf + dim + 3
+        ow = ou + dim
+        rw = rad * om
+        mrww = -rad * om * om
+        for i in range(dim):
+            u = ld(fw, ou + i)
+            w = ld(fw, ow + i)
+            st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + i) + rad * (c * u + s * w)))
+            st(fw, o_rd + i, ld(fw, o_rd + i) + (rw * (-s * u + c * w)))
+            st(fw, o_rdd + i, ld(fw, o_rdd + i) + (mrww * (c * u + s * w)))
+    elif kind == R_RAMP:
+        t0 = ld(fw, pf + 2 * dim)
+        dur = ld(fw, pf + 2 * dim + 1)
+        s = min(max((t - t0) / dur, 0.0), 1.0)
+        if s <= 0.0:
             for i in range(dim):
-                u = ld(fw, ou + i)
-                w = ld(fw, ow + i)
-                st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + i) + rad * (c * u + s * w)))
-                st(fw, o_rd + i, ld(fw, o_rd + i) + (rw * (-s * u + c * w)))
-                st(fw, o_rdd + i, ld(fw, o_rdd + i) + (mrww * (c * u + s * w)))
-        elif kind == R_RAMP:
-            t0 = ld(fw, pf + 2 * dim)
-            dur = ld(fw, pf + 2 * dim + 1)
-            s = min(max((t - t0) / dur, 0.0), 1.0)
-            if s <= 0.0:
-                for i in range(dim):
-                    st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + i)))
-            elif s >= 1.0:
-                for i in range(dim):
-                    st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + dim + i)))
-            else:
-                s2 = s * s
-                s3 = s2 * s
-                p = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
-                dp = (30 * s2 - 60 * s3 + 30 * s3 * s) / dur
-                ddp = (60 * s - 180 * s2 + 120 * s3) / (dur * dur)
-                for i in range(dim):
-                    s0 = ld(fw, pf + i)
-                    dd = ld(fw, pf + dim + i) - s0
-                    st(fw, o_r + i, ld(fw, o_r + i) + (s0 + p * dd))
-                    st(fw, o_rd + i, ld(fw, o_rd + i) + (dp * dd))
-                    st(fw, o_rdd + i, ld(fw, o_rdd + i) + (ddp * dd))
-        elif kind == R_SPLINE:
-            m = ld(iw, row + RT_N)
-            if t <= ld(fw, pf):
-                for i in range(dim):
-                    st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + m + i)))
-            elif t >= ld(fw, pf + m - 1):
-                for i in range(dim):
-                    st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + m + dim + i)))
-            else:
-                k = 0
-                while k < m - 2 and t >= ld(fw, pf + k + 1):
-                    k += 1
-                dx = t - ld(fw, pf + k)
-                oc = pf + m + 2 * dim
-                stride = (m - 1) * dim
-                for i in range(dim):
-                    c0 = ld(fw, oc + k * dim + i)
-                    c1 = ld(fw, oc + stride + k * dim + i)
-                    c2 = ld(fw, oc + 2 * stride + k * dim + i)
-                    c3 = ld(fw, oc + 3 * stride + k * dim + i)
-                    st(fw, o_r + i, ld(fw, o_r + i) + (((c0 * dx + c1) * dx + c2) * dx + c3))
-                    st(fw, o_rd + i, ld(fw, o_rd + i) + ((3.0 * c0 * dx + 2.0 * c1) * dx + c2))
-                    st(fw, o_rdd + i, ld(fw, o_rdd + i) + (6.0 * c0 * dx + 2.0 * c1))
+                st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + i)))
+        elif s >= 1.0:
+            for i in range(dim):
+                st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + dim + i)))
+        else:
+            s2 = s * s
+            s3 = s2 * s
+            p = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
+            dp = (30 * s2 - 60 * s3 + 30 * s3 * s) / dur
+            ddp = (60 * s - 180 * s2 + 120 * s3) / (dur * dur)
+            for i in range(dim):
+                s0 = ld(fw, pf + i)
+                dd = ld(fw, pf + dim + i) - s0
+                st(fw, o_r + i, ld(fw, o_r + i) + (s0 + p * dd))
+                st(fw, o_rd + i, ld(fw, o_rd + i) + (dp * dd))
+                st(fw, o_rdd + i, ld(fw, o_rdd + i) + (ddp * dd))
+    elif kind == R_SPLINE:
+        if t <= ld(fw, pf):
+            for i in range(dim):
+                st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + m + i)))
+        elif t >= ld(fw, pf + m - 1):
+            for i in range(dim):
+                st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + m + dim + i)))
+        else:
+            k = 0
+            while k < m - 2 and t >= ld(fw, pf + k + 1):
+                k += 1
+            dx = t - ld(fw, pf + k)
+            oc = pf + m + 2 * dim
+            stride = (m - 1) * dim
+            for i in range(dim):
+                c0 = ld(fw, oc + k * dim + i)
+                c1 = ld(fw, oc + stride + k * dim + i)
+                c2 = ld(fw, oc + 2 * stride + k * dim + i)
+                c3 = ld(fw, oc + 3 * stride + k * dim + i)
+                st(fw, o_r + i, ld(fw, o_r + i) + (((c0 * dx + c1) * dx + c2) * dx + c3))
+                st(fw, o_rd + i, ld(fw, o_rd + i) + ((3.0 * c0 * dx + 2.0 * c1) * dx + c2))
+                st(fw, o_rdd + i, ld(fw, o_rdd + i) + (6.0 * c0 * dx + 2.0 * c1))

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from .kinematics import eval_reference, eval_task
+from .kinematics import eval_reference, eval_task, joint_task
 from .layout import (
     F_DT,
     F_ERR_VALUE,
@@ -61,7 +61,9 @@ from .layout import (
     MN_ROW,
     MN_TASK,
     RATE_DIFFERENCE,
+    T_JOINT,
     TASK_OK,
+    TK_TYPE,
     TK_W,
 )
 from .memory import ld, st
@@ -76,7 +78,11 @@ def _task_error(iw, fw, mrow, t, q, v, nv, oJ, s):  # pragma: no cover - compile
     oe, oed, oep = s + 5 * k, s + 6 * k, s + 7 * k
     sc = ld(iw, H_F_SC)
     trow = ld(iw, H_O_TASKS) + ld(iw, mrow + MN_TASK) * TK_W
-    status = eval_task(iw, fw, trow, ld(iw, H_O_FRAMES), q, v, nv, ox, oJ, ojd, sc)
+    if ld(iw, trow + TK_TYPE) == T_JOINT:  # the common 1-DOF case without the general call
+        joint_task(iw, fw, trow, q, nv, ox, oJ, ojd)
+        status = TASK_OK
+    else:
+        status = eval_task(iw, fw, trow, ld(iw, H_O_FRAMES), q, v, nv, ox, oJ, ojd, sc)
     if status != TASK_OK:
         st(iw, H_ERR_TASK, ld(iw, mrow + MN_TASK))
         st(fw, F_ERR_VALUE, ld(fw, sc))

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
 from ..engine import simulate, simulate_sites
+from ..errors import ConfigError
 from ..sim.simulate import ProgressFn
 from ..sim.trajectory import Trajectory
 from . import schema as s

@@ -41,13 +41,13 @@ from ..analysis.metrics import loglog_slope
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import EquivalentControlEstimate, NoEstimate
 from ..control.reaching import FiniteTime, Linear, ReachingLaw, Relay, SampledLinear
+from ..engine import simulate
 from ..errors import FaultWarning, ParameterError, UnknownNameError
 from ..manifolds.base import ChannelSpec
 from ..manifolds.tracking import JointTask, TrackingManifold
 from ..plants.axis import Axis1D, axis_nonlinearity
 from ..references import Reference, Sinusoid, SumReference
 from ..sim.sensors import Sensor
-from ..engine import simulate
 from ..sim.simulate import Timing
 from ..sim.trajectory import Trajectory
 from ..sim.world import OneDofWorld

@@ -253,8 +253,9 @@ def assemble_trajectory(
     record: str,
     meta: dict[str, Any] | None,
 ) -> Trajectory:
-    """The trajectory of a run (the Python loop and the compiled loops): recorded instants T, world states Y (rows of
-    T), controller channels C (n_ctrl, len(keys)) and measurements (n_ctrl, size) per sensor."""
+    """The trajectory of a run (the Python loop and the compiled loops): recorded instants T,
+    world states Y (rows of T), controller channels C (n_ctrl, len(keys)) and measurements
+    (n_ctrl, size) per sensor."""
     Tc = timing.control_period
     h = timing.integration_step
     n_ctrl = C.shape[0]
