@@ -9,9 +9,9 @@ from numpy.testing import assert_allclose
 
 from slidingmodes.control.actuation import GainActuation
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, symmetric_clip
+from slidingmodes.engine import simulate
 from slidingmodes.errors import ParameterError
 from slidingmodes.scenarios.pzt_force_limit import PztParams, build
-from slidingmodes.sim.simulate import simulate
 
 
 def test_norm_saturation_keeps_direction_and_bound(rng):

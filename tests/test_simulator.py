@@ -9,6 +9,7 @@ from numpy.testing import assert_allclose
 from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import EquivalentControlEstimate
 from slidingmodes.control.reaching import Linear
+from slidingmodes.engine import simulate
 from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.errors import ParameterError
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
@@ -16,7 +17,7 @@ from slidingmodes.plants.axis import Axis1D
 from slidingmodes.plants.piezo import PiezoStack
 from slidingmodes.references import Sinusoid
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
+from slidingmodes.sim.simulate import Timing
 from slidingmodes.sim.trajectory import Trajectory
 from slidingmodes.sim.world import OneDofWorld
 
