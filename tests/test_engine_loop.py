@@ -308,3 +308,20 @@ def test_fault_at_the_first_step_is_run_by_the_reference():
     assert_same(ref, fast)
     assert np.all(fast["fault"] == 2)
     assert w_fast == w_ref and len(w_fast) == 1
+
+
+def test_stale_kernel_caches_are_dropped():
+    """numba keys a cache on its own module's source: the engine drops cached kernels older than
+    any of its kernel modules (they inline each other and freeze the layout's constants)."""
+    import os
+    from pathlib import Path
+
+    from slidingmodes.engine import layout
+
+    cache = Path(layout.__file__).parent / "__pycache__"
+    cache.mkdir(exist_ok=True)
+    stale = cache / "loop_kernels.loop_run-0.py0.nbi"
+    stale.write_bytes(b"")
+    os.utime(stale, (1.0, 1.0))  # older than every source
+    assert layout.drop_stale_caches() >= 1
+    assert not stale.exists()
