@@ -24,44 +24,19 @@ MAX_FUNCTION_LINES = 120
 
 # -- what still breaks a rule (owner in the comment) ---------------------------------------------
 #: import cycles between modules (strongly connected components of the module import graph)
-ALLOWED_CYCLES: set[frozenset[str]] = {
-    # helper "engine": the compiled step imports the controller that builds it
-    frozenset({"slidingmodes.control.controller", "slidingmodes.control.fast_program",
-               "slidingmodes.control.fast_step", "slidingmodes.control.fast_support"}),
-    # helper "engine": the compiled 1-DOF loop and the simulator that dispatches to it
-    frozenset({"slidingmodes.sim.fastloop", "slidingmodes.sim.simulate"}),
-}
+ALLOWED_CYCLES: set[frozenset[str]] = set()
 #: (importing module, imported module, private name)
-ALLOWED_PRIVATE_IMPORTS: set[tuple[str, str, str]] = {
-    # helper "engine"
-    ("slidingmodes.sim.fastloop", "slidingmodes.sim.simulate", "_check_run"),
-    ("slidingmodes.sim.fastloop", "slidingmodes.sim.simulate", "_assemble"),
-    ("slidingmodes.control.fast_step", "slidingmodes.control.fast_kernels", "_model"),
-}
+ALLOWED_PRIVATE_IMPORTS: set[tuple[str, str, str]] = set()
 #: modules over MAX_MODULE_LINES lines
 ALLOWED_LONG_MODULES: set[str] = set()
 #: (module, function) over MAX_FUNCTION_LINES lines
-ALLOWED_LONG_FUNCTIONS: set[tuple[str, str]] = {
-    # helper "engine": the compiled kernels and the program encoder
-    ("slidingmodes.control.fast_hierarchy", "hierarchy"),
-    ("slidingmodes.control.fast_kinematics", "eval_task"),
-    ("slidingmodes.control.fast_manifolds", "eval_manifold"),
-    ("slidingmodes.control.fast_program", "encode"),
-    ("slidingmodes.sim.fastloop", "_plan"),
-    ("slidingmodes.sim.fastloop_kernels", "control_step"),
-}
+ALLOWED_LONG_FUNCTIONS: set[tuple[str, str]] = set()
 #: modules that still define their own FloatArray (helper "engine" moves them into the engine;
 #: the scenario modules' ``FloatArray = Any`` is helper "scen"'s, typed loosely on purpose there)
-ALLOWED_FLOAT_ARRAY_DEFINITIONS: set[str] = {
-    "slidingmodes.control.fast_step",
-    "slidingmodes.sim.fastloop",
-}
+ALLOWED_FLOAT_ARRAY_DEFINITIONS: set[str] = set()
 #: re-export modules kept only while the engine's files import the old homes; delete each (and
 #: its entry) when nothing imports it any more
-TRANSITIONAL_REEXPORTS: dict[str, str] = {
-    "slidingmodes.control.model": "slidingmodes.plants.models",
-    "slidingmodes.sim.trajectory": "slidingmodes.core.trajectory",
-}
+TRANSITIONAL_REEXPORTS: dict[str, str] = {}
 
 
 # -- reading the source --------------------------------------------------------------------------

@@ -10,6 +10,7 @@ from slidingmodes.control.controller import Level, SlidingModeController
 from slidingmodes.control.estimators import EquivalentControlEstimate
 from slidingmodes.control.reaching import Linear
 from slidingmodes.core.trajectory import Trajectory
+from slidingmodes.engine import simulate
 from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.errors import ParameterError
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
@@ -18,7 +19,6 @@ from slidingmodes.plants.piezo import PiezoStack
 from slidingmodes.references import Sinusoid
 from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import simulate
 from slidingmodes.sim.world import OneDofWorld
 
 

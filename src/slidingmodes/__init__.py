@@ -33,11 +33,13 @@ from .control.reaching import (
     ReachingLaw,
     Relay,
     SampledLinear,
+    SuperTwisting,
 )
 from .control.saturation import ClipSaturation, NormSaturation, NoSaturation
 from .core.model import Context, ControlModel, ModelState, TaskMap
 from .core.trajectory import Trajectory
 from .core.types import Measurement
+from .engine import simulate
 from .environment.contact import UnilateralSpring
 from .environment.frame_contact import Table
 from .errors import (
@@ -62,7 +64,7 @@ from .plants.rigid_body import RigidBodyModel, RigidBodyPlant, load_robot, load_
 from .references import Circle, Constant, Ramp, Reference, Sinusoid, Waypoints
 from .sim.sampling import Timing
 from .sim.sensors import Sensor
-from .sim.simulate import simulate, simulate_continuous
+from .sim.simulate import simulate_continuous
 from .sim.world import OneDofWorld, World
 
 __version__ = "0.1.0"
@@ -115,6 +117,7 @@ __all__ = [
     "Sinusoid",
     "SlidingModeController",
     "SlidingModesError",
+    "SuperTwisting",
     "Table",
     "TaskDisturbanceObserver",
     "TaskMap",

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 
 from ..core.trajectory import Trajectory
+from ..engine import simulate, simulate_sites
 from ..errors import ConfigError
-from ..sim.link import simulate_sites
-from ..sim.simulate import ProgressFn, simulate
+from ..sim.simulate import ProgressFn
 from . import schema as s
 from .build import build_experiment
 from .built import Built, BuiltCases, BuiltRun, BuiltSites

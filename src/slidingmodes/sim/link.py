@@ -48,6 +48,7 @@ from ..errors import ParameterError
 from ..manifolds.bilateral import INTEGRAL_SUFFIX
 from .sampling import Timing, control_steps, sensor_schedule
 from .sensors import Sensor, SensorBank
+from .stability import check_integration_step
 
 Packet = dict[str, FloatArray]
 
@@ -289,6 +290,7 @@ def simulate_sites(
                    for si in range(len(sites))]
 
     n_sub, due = sensor_schedule(sensors, timing)
+    check_integration_step(world, Tc, timing.integration_step)
     h = timing.integration_step
     n_ctrl = control_steps(timing)
     bank = SensorBank(sensors, seed)

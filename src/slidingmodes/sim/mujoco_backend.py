@@ -262,6 +262,10 @@ class MujocoPandaWorld(World):
         self._warnings = self._warning_count()
         return y
 
+    def probe_states(self) -> list[tuple[str, float, FloatArray]]:
+        """None: MuJoCo integrates with its own solver (no RK4 step to check)."""
+        return []
+
     def derivative(self, t: float, y: FloatArray, u: FloatArray) -> FloatArray:
         raise ModelError(
             "MujocoPandaWorld has no state derivative: MuJoCo integrates with its own contact "

@@ -44,13 +44,14 @@ from slidingmodes.control.reaching import FiniteTime, Linear, ReachingLaw, Relay
 from slidingmodes.core.results import RunResult, ScenarioParams
 from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.core.types import ChannelSpec, MetricSpec
+from slidingmodes.engine import simulate
 from slidingmodes.errors import FaultWarning, ParameterError, UnknownNameError
 from slidingmodes.experiment.scenario import ProgressFn, Scenario, param
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D, axis_nonlinearity
 from slidingmodes.references import Reference, Sinusoid, SumReference
+from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import Timing, simulate
 from slidingmodes.sim.world import OneDofWorld
 
 LAWS = ("relay", "relay_eq", "fixed_D", "DT_0.5", "deadbeat", "deadbeat_m0.8", "deadbeat_m1.2")

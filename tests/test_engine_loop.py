@@ -1,7 +1,8 @@
-"""The compiled 1-DOF loop (sim.fastloop) against the Python reference loop of sim.simulate.
+"""The engine's compiled 1-DOF loop (engine.loop) against the Python reference loop of sim.simulate.
 
 The reference is an independent implementation (the generic controller, hierarchy solver,
-estimators and SensorBank in Python); the compiled loop re-implements them for 1-DOF in numba.
+estimators and SensorBank in Python); the compiled loop runs the engine's one step kernel (the
+rigid-body step's) on a constant-inertia model, with the plant and the sensors in numba.
 Every channel of both trajectories must agree, with the same names, specs and meta. Runs are
 short (a few thousand control steps) so the reference takes a fraction of a second.
 """
@@ -31,8 +32,11 @@ from slidingmodes.control.reaching import (
     Linear,
     Relay,
     SampledLinear,
+    SuperTwisting,
 )
 from slidingmodes.control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from slidingmodes.engine import compile_loop, simulate
+from slidingmodes.engine import loop_unsupported_reason as unsupported_reason
 from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.errors import FaultWarning, ParameterError
 from slidingmodes.experiment.files import load_builtin
@@ -40,10 +44,8 @@ from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D
 from slidingmodes.plants.models import ConstantInertiaModel, LinearForce
 from slidingmodes.references import Constant, Ramp, Sinusoid, SumReference
-from slidingmodes.sim.fastloop import compile_loop, unsupported_reason
 from slidingmodes.sim.sampling import Timing
 from slidingmodes.sim.sensors import Sensor
-from slidingmodes.sim.simulate import simulate
 from slidingmodes.sim.world import OneDofWorld
 
 #: relative agreement of every channel; the absolute floor is this times the channel's scale
@@ -98,6 +100,8 @@ def pzt(**kw):
 def test_pzt_force_mode_entered_and_left():
     ref, fast, _, _ = run_both(pzt())
     assert_same(ref, fast)
+    for name in ref:  # the same operations in the same order: bit for bit
+        np.testing.assert_array_equal(fast[name], ref[name], err_msg=name)
     fm = fast["force_mode"]
     # in contact from t = 0 (17 N > F_r): limited at once, released, limited again
     assert np.any(np.diff(fm) == -1) and np.any(np.diff(fm) == 1)
@@ -194,6 +198,7 @@ LAWS = {
     "finite_half": FiniteTime(rho=30.0, delta=0.5),
     "finite_07": FiniteTime(rho=30.0, delta=0.7),
     "boundary": BoundaryLayerRelay(20.0, 0.05),
+    "super_twisting": SuperTwisting(8.0, 100.0),
 }
 ESTIMATORS = {
     "exact": ExactModel(),
@@ -247,17 +252,29 @@ def test_unsupported_configurations_fall_back():
     py_world = OneDofWorld(Axis1D(1.0, n=lambda x, v, t: 2.0 * v + 10.0 * math.sin(x)))
     assert compile_loop(py_world, controller, sensors, timing) is None
     assert "not compiled" in (unsupported_reason(py_world, controller, sensors, timing) or "")
-    # a reference the kernels do not know
+    # a Ramp compiles in the loop as in the rigid-body step (the same encoders)
     ramp = TrackingManifold(JointTask([0], 1), Ramp([0.0], [0.1], 0.0, 0.5), 20.0)
     ctl_ramp = SlidingModeController(ConstantInertiaModel(1.0), [Level("lv", [ramp], Linear(50.0))],
                                      period=T_AX, position_signal="x", velocity_signal="v")
-    assert compile_loop(world, ctl_ramp, sensors, timing) is None
+    assert compile_loop(world, ctl_ramp, sensors, timing) is not None
     short = Timing(T_AX, T_AX / 20, 0.05)
-    ref = simulate(world, ctl_ramp, sensors, short, engine="reference")
-    auto = simulate(world, ctl_ramp, sensors, short)  # auto falls back to the reference
+    assert_same(simulate(world, ctl_ramp, sensors, short, engine="reference"),
+                simulate(world, ctl_ramp, sensors, short, engine="compiled"))
+
+    # a reference the engine does not know (a subclass: it may override evaluate)
+    class Shifted(Constant):
+        pass
+
+    own = TrackingManifold(JointTask([0], 1), Shifted([0.05]), 20.0)
+    ctl_own = SlidingModeController(ConstantInertiaModel(1.0), [Level("lv", [own], Linear(50.0))],
+                                    period=T_AX, position_signal="x", velocity_signal="v")
+    assert compile_loop(world, ctl_own, sensors, timing) is None
+    ref = simulate(world, ctl_own, sensors, short, engine="reference")
+    auto = simulate(world, ctl_own, sensors, short)  # auto falls back to the reference
     assert_same(ref, auto)
-    with pytest.raises(ParameterError, match="not supported: reference is a Ramp"):
-        simulate(world, ctl_ramp, sensors, short, engine="compiled")
+    with pytest.raises(ParameterError, match=r"not supported: levels.0..manifolds.0..reference: "
+                                             r"reference Shifted"):
+        simulate(world, ctl_own, sensors, short, engine="compiled")
     with pytest.raises(ParameterError, match="compiled=False"):
         simulate(world, controller, sensors, short, engine="compiled", compiled=False)
     with pytest.raises(ParameterError, match="engine"):
@@ -295,3 +312,20 @@ def test_fault_at_the_first_step_is_run_by_the_reference():
     assert_same(ref, fast)
     assert np.all(fast["fault"] == 2)
     assert w_fast == w_ref and len(w_fast) == 1
+
+
+def test_stale_kernel_caches_are_dropped():
+    """numba keys a cache on its own module's source: the engine drops cached kernels older than
+    any of its kernel modules (they inline each other and freeze the layout's constants)."""
+    import os
+    from pathlib import Path
+
+    from slidingmodes.engine import layout
+
+    cache = Path(layout.__file__).parent / "__pycache__"
+    cache.mkdir(exist_ok=True)
+    stale = cache / "loop_kernels.loop_run-0.py0.nbi"
+    stale.write_bytes(b"")
+    os.utime(stale, (1.0, 1.0))  # older than every source
+    assert layout.drop_stale_caches() >= 1
+    assert not stale.exists()
