@@ -2,14 +2,16 @@
 
     slidingmodes list                         the built-in scenarios
     slidingmodes describe NAME|FILE           every parameter (unit, default, meaning) and channel
-    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR] [--json]
-    slidingmodes export NAME [--out FILE]     a built-in as a TOML scenario file
+    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR [--overwrite]] [--json]
+    slidingmodes export NAME [--out FILE [--overwrite]]  a built-in as a TOML scenario file
     slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
     slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
 
 Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
-range: nothing has run), 1 for a failure during a run. Errors are one-line messages on stderr,
-never tracebacks (``--debug`` shows them).
+range, an output path that cannot or must not be written: nothing has run), 3 for a run that
+failed (diverged, faulted throughout, metrics not computable: its folder says why), 1 for a
+failure during a command (a sweep with failed runs), 130 when interrupted. Errors are
+one-line messages on stderr, never tracebacks (``--debug`` shows them).
 """
 
 from __future__ import annotations
@@ -54,6 +56,15 @@ class RunFailure(click.ClickException):
 
     def show(self, file: Any = None) -> None:
         click.echo(f"error: {self.message}", err=True)
+
+
+class FailedRun(click.ClickException):
+    """A run that diverged, was faulted throughout, or has no computable metrics: exit 3."""
+
+    exit_code = 3
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"run failed: {self.message}", err=True)
 
 
 def parse_value(text: str) -> Any:
@@ -221,10 +232,14 @@ def describe_cmd(name: str) -> None:
 @click.argument("name")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None,
               help="Write the file here (default: print it).")
-def export_cmd(name: str, out: Path | None) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out file.")
+def export_cmd(name: str, out: Path | None, overwrite: bool) -> None:
     """Write built-in scenario NAME as a TOML scenario file (runs with `slidingmodes run FILE`)."""
     from .experiment.files import exported_text
+    from .runs import check_out_file
 
+    if out is not None:
+        check_out_file(out, overwrite=overwrite)
     text = exported_text(_resolve(name))
     if out is None:
         click.echo(text, nl=False)
@@ -244,21 +259,32 @@ def export_cmd(name: str, out: Path | None) -> None:
               help="Print the metrics as one JSON object on stdout, nothing else.")
 @click.option("--no-figures", is_flag=True, help="Do not draw the figures.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--overwrite", is_flag=True,
+              help="Replace the --out folder entirely if it holds files of an earlier run.")
 def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
-            no_figures: bool, quiet: bool) -> None:
+            no_figures: bool, quiet: bool, overwrite: bool) -> None:
     """Run scenario NAME (a built-in or a TOML file; default: pzt-force-limit) and write its run
-    folder."""
+    folder. Exit status 3 when the run failed (diverged, faulted throughout, no metrics): the
+    folder is written, with the reason in run.json and metrics.json."""
+    from .analysis.health import run_failure
     from .core.types import jsonable
-    from .runs import new_run_dir, write_run
+    from .runs import check_out_folder, new_run_dir, write_run
 
+    if out is not None:
+        check_out_folder(out, overwrite=overwrite)  # before anything is built or simulated
     sc = _resolve(name)
     params = sc.parameters(parse_sets(sets))  # validated before anything runs
     outdir = out if out is not None else new_run_dir(Path("runs"), sc.name)
     with _Progress(f"{sc.name}", enabled=not quiet) as prog:
         result = sc.run(params.model_dump(), progress=prog)
-    paths = write_run(sc, result, outdir, figures=not no_figures)
+    paths = write_run(sc, result, outdir, figures=not no_figures, overwrite=overwrite)
+    failure = run_failure(result)
     if as_json:
-        click.echo(json.dumps(jsonable(result.metrics)))
+        shown = result.metrics if failure is None else {"status": "failed", "reason": failure,
+                                                         **result.metrics}
+        click.echo(json.dumps(jsonable(shown)))
+        if failure is not None:
+            raise FailedRun(f"{failure} (run folder: {outdir})")
         return
     print_metrics(result)
     click.echo(f"wall time: {result.wall_time:.2f} s")
@@ -268,6 +294,8 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
     for role, p in paths.items():
         if role.startswith("figure"):
             click.echo(f"figure: {p}")
+    if failure is not None:
+        raise FailedRun(f"{failure} (run folder: {outdir})")
 
 
 @cli.command("report")
@@ -279,12 +307,18 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
                    "RUN_DIR/compare.html).")
 @click.option("--labels", default=None, metavar="A,B",
               help="Column titles for --compare (default: the folder names).")
-def report_cmd(run_dir: Path, other: Path | None, out: Path | None, labels: str | None) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out file.")
+def report_cmd(run_dir: Path, other: Path | None, out: Path | None, labels: str | None,
+               overwrite: bool) -> None:
     """Rebuild the HTML report of RUN_DIR from its files (metrics.json, run.json, *.png).
 
     RUN_DIR may also be a sweep folder (sweep.json, results.parquet, figures/)."""
     from .analysis.report import write_compare, write_report
+    from .runs import check_out_file
     from .sweep.report import is_sweep_folder, write_sweep_report
+
+    if out is not None:
+        check_out_file(out, overwrite=overwrite)
 
     if is_sweep_folder(run_dir):
         if other is not None or labels is not None:

@@ -11,12 +11,65 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import platform
+import re
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
+from .analysis.health import run_failure
 from .core.results import RunResult
 from .core.types import jsonable
+from .errors import ParameterError
 from .experiment.scenario import Scenario
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def slug(name: str) -> str:
+    """A file-name-safe form of ``name`` (letters, digits, ``. _ -``; at most 64 characters; never
+    empty, never ``.`` or ``..``): a scenario's name never chooses where a folder goes."""
+    out = re.sub(r"\.{2,}", ".", _UNSAFE.sub("-", name)).strip("-.")[:64].strip("-.")
+    return out or "run"
+
+
+def _writable_ancestor(path: Path, what: str) -> None:
+    anc = path if path.is_dir() else path.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ParameterError(what, str(path), f"a path below a folder ({anc} is a file)")
+    try:
+        with tempfile.TemporaryFile(dir=anc):
+            pass
+    except OSError as exc:
+        raise ParameterError(what, str(path), f"a writable location ({anc}: "
+                             f"{exc.strerror or exc})") from None
+
+
+def check_out_folder(path: Path, *, overwrite: bool = False, what: str = "--out") -> None:
+    """Refuse, before any work, a run folder that cannot or must not be written: a file, a path
+    below a file, an unwritable place, or a folder holding files (unless ``overwrite``: the
+    folder is then replaced entirely when the run is written)."""
+    if path.exists():
+        if not path.is_dir():
+            raise ParameterError(what, str(path), "a folder (this path is a file)")
+        if any(path.iterdir()) and not overwrite:
+            raise ParameterError(what, str(path), "a new or empty folder (this one holds files "
+                                 "of an earlier run): give --overwrite to replace it entirely, "
+                                 "or another folder")
+    _writable_ancestor(path, what)
+
+
+def check_out_file(path: Path, *, overwrite: bool = False, what: str = "--out") -> None:
+    """Refuse, before any work, an output file that cannot or must not be written: a folder, a
+    path below a file, an unwritable place, or an existing file (unless ``overwrite``)."""
+    if path.is_dir():
+        raise ParameterError(what, str(path), "a file path (this path is a folder)")
+    if path.exists() and not overwrite:
+        raise ParameterError(what, str(path), "a new file (this one exists): give --overwrite "
+                             "to replace it, or another path")
+    _writable_ancestor(path, what)
 
 
 def versions() -> dict[str, str]:
@@ -33,12 +86,13 @@ def versions() -> dict[str, str]:
 
 
 def new_run_dir(base: Path, scenario: str) -> Path:
-    """A fresh folder ``base/<scenario>-<UTC timestamp>[-n]``."""
+    """A fresh folder ``base/<slug of scenario>-<UTC timestamp>[-n]``."""
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
-    d = base / f"{scenario}-{stamp}"
+    name = slug(scenario)
+    d = base / f"{name}-{stamp}"
     i = 1
     while d.exists():
-        d = base / f"{scenario}-{stamp}-{i}"
+        d = base / f"{name}-{stamp}-{i}"
         i += 1
     return d
 
@@ -59,18 +113,30 @@ def _animation(result: RunResult, outdir: Path, spec: dict[str, Any]) -> Path | 
 
 def write_run(
     scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True,
-    trajectory: bool = True, report: bool = True,
+    trajectory: bool = True, report: bool = True, overwrite: bool = False,
 ) -> dict[str, Path]:
     """Write a run folder (see module docstring); returns the written files by role.
 
     ``trajectory=False`` leaves out ``trajectory.parquet`` (sweeps keep only metrics by default);
-    ``report=False`` leaves out ``report.html`` (written last, from the folder's files)."""
+    ``report=False`` leaves out ``report.html`` (written last, from the folder's files). A folder
+    holding files is refused unless ``overwrite``, which replaces it entirely. A failed run
+    (:func:`~slidingmodes.analysis.health.run_failure`) is written too, with ``"status":
+    "failed"`` and the reason in ``run.json`` and ``metrics.json``."""
+    check_out_folder(outdir, overwrite=overwrite)
+    if overwrite and outdir.is_dir() and any(outdir.iterdir()):
+        shutil.rmtree(outdir)  # replaced entirely: nothing of the earlier run remains
     outdir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
+    failure = run_failure(result)
+    metrics = dict(result.metrics)
+    if failure is not None:
+        metrics = {"status": "failed", "reason": failure, **metrics}
     m = outdir / "metrics.json"
-    m.write_text(json.dumps(jsonable(result.metrics), indent=2, sort_keys=False) + "\n")
+    m.write_text(json.dumps(jsonable(metrics), indent=2, sort_keys=False) + "\n")
     paths["metrics"] = m
     info = {
+        "status": "ok" if failure is None else "failed",
+        "failure": failure,
         "scenario": result.scenario,
         "source": getattr(scenario, "source", None),
         "params": jsonable(result.params.model_dump()),

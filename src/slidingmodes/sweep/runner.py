@@ -91,6 +91,7 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     import traceback
     import warnings
 
+    from ..analysis.health import run_failure
     from ..runs import write_run
 
     started, t0 = _now(), time.perf_counter()
@@ -101,6 +102,9 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
         warnings.simplefilter("always")
         try:
             result = scenario.run(overrides)
+            failure = run_failure(result)
+            if failure is not None:
+                status, error = "failed", failure
             with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
                 write_run(scenario, result, Path(tmp), figures=figures, trajectory=trajectory,
                           report=True)

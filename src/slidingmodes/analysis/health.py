@@ -1,0 +1,102 @@
+"""Did a run fail? The checks a bench engineer makes before trusting a result (issue 13.3).
+
+A run has failed when
+
+* its simulation diverged: a true (not measured) channel of the trajectory is NaN or infinite,
+  or a position-like channel (unit m or rad) exceeds :data:`EXPLODED` -- reported as divergence
+  of the integrator, with the first time and channel, never as a sensor fault;
+* every control sample was faulted (the ``fault`` channel is never 0: the controller held its
+  initial command throughout);
+* its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined.
+
+Measured channels (``*_meas``, ``*_meas_<i>``) may hold NaN during a sensor fault, which the
+controller handles (``fault = 1``); they are not evidence of divergence.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from ..core.results import RunResult
+from ..core.trajectory import Trajectory
+
+#: a position beyond this many metres (or radians) is an exploded simulation, not a motion
+EXPLODED = 1e6
+
+_MEASURED = re.compile(r".*_meas(_\d+)?$")
+
+
+def _true_channels(traj: Trajectory) -> Iterator[str]:
+    for name in traj:
+        if name != "t" and not _MEASURED.match(name):
+            yield name
+
+
+def divergence(traj: Trajectory) -> str | None:
+    """The first sign of a diverged simulation in ``traj`` (module docstring), or None."""
+    t = np.asarray(traj["t"], dtype=float) if "t" in traj else None
+    start = 0  # before the first valid control step a controller channel may be undefined
+    if "fault" in traj:
+        ok = np.flatnonzero(np.asarray(traj["fault"], dtype=float) == 0)
+        if ok.size == 0:
+            return None  # never acted: run_failure reports that instead
+        start = int(ok[0])
+    first: tuple[int, str, str] | None = None
+    for name in _true_channels(traj):
+        x = np.asarray(traj[name], dtype=float)
+        if x.ndim != 1 or x.size == 0:
+            continue
+        bad = ~np.isfinite(x)
+        bad[:start] = False
+        spec = traj.specs.get(name)
+        what = "non-finite"
+        if spec is not None and spec.unit in ("m", "rad"):
+            huge = np.abs(np.where(bad, 0.0, x)) > EXPLODED
+            if huge.any() and (not bad.any() or np.argmax(huge) < np.argmax(bad)):
+                bad, what = huge, f"beyond {EXPLODED:g} {spec.unit}"
+        if bad.any():
+            i = int(np.argmax(bad))
+            if first is None or i < first[0]:
+                first = (i, name, what)
+    if first is None:
+        return None
+    i, name, what = first
+    when = f" at t = {t[i]:.6g} s" if t is not None and i < t.size else ""
+    return (f"the simulation diverged{when}: channel '{name}' became {what} "
+            "(integrator divergence; check the step, the gains and the contact stiffness)")
+
+
+def _numeric_leaves(value: Any) -> Iterator[float | None]:
+    if isinstance(value, dict):
+        for v in value.values():
+            yield from _numeric_leaves(v)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from _numeric_leaves(v)
+    elif value is None:
+        yield None
+    elif isinstance(value, (bool, int, float)) and not isinstance(value, bool):
+        yield float(value)
+
+
+def run_failure(result: RunResult) -> str | None:
+    """Why ``result`` is a failed run (module docstring), or None when it is not."""
+    traj = result.trajectory
+    if "fault" in traj and np.asarray(traj["fault"]).size > 0:
+        f = np.asarray(traj["fault"], dtype=float)
+        if np.all(f != 0):
+            return "every control sample was faulted: the controller never acted"
+    reason = divergence(traj)
+    if reason is not None:
+        return reason
+    if not result.metrics:
+        return "the run produced no metrics"
+    leaves = list(_numeric_leaves(result.metrics))
+    if leaves and all(v is None or not math.isfinite(v) for v in leaves):
+        return "the metrics could not be computed (every numeric metric is undefined)"
+    return None
