@@ -211,7 +211,8 @@ def test_scenario_reading_hook_is_used(runs: dict[str, Path], tmp_path: Path,
         raise KeyError("no_such_metric")
 
     monkeypatch.setattr(ExperimentScenario, "reading", broken, raising=False)
-    assert main(["report", str(runs["limited"]), "--out", str(out)]) == 0
+    assert main(["report", str(runs["limited"]), "--out", str(out)]) == 2  # exists: refused
+    assert main(["report", str(runs["limited"]), "--out", str(out), "--overwrite"]) == 0
     assert "the scenario&#x27;s reading failed: KeyError" in out.read_text()
 
 

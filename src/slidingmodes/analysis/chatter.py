@@ -1,0 +1,231 @@
+"""Chattering, actuator health and noise-robust event counts: pure functions of sampled signals.
+
+Commands are time-major arrays: ``u`` of shape ``(n,)`` (one actuator) or ``(n, n_u)`` (one
+column per actuator); ``t`` of shape ``(n,)`` in [s], strictly increasing. Every function returns
+one number per actuator (a float for a 1-D command, an array of shape ``(n_u,)`` otherwise).
+
+* :func:`saturation_fraction` -- fraction of samples at an actuator bound.
+* :func:`chattering_index` -- total variation of the command per second divided by the command's
+  range [1/s] (the measure OpenSMC reports): a smooth command that sweeps its range once in a run
+  of length L scores about 1/L; a command that jumps between its extremes at f Hz scores 2 f.
+* :func:`dominant_frequency` -- the frequency [Hz] of the largest spectral peak of the command
+  after its mean and linear trend are removed (Hann window).
+* :func:`hysteretic_segments`, :func:`count_events`, :func:`count_switches` -- events of a noisy
+  signal (contact cycles, mode switches) counted with a hysteresis band (a Schmitt trigger: on
+  above ``on``, off below ``off``) and a minimum duration (shorter runs are not events; shorter gaps
+  do not split an event).
+
+Nothing here knows a scenario: the lead wires them into the scenarios' metrics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+
+FloatArray = NDArray[np.float64]
+
+
+def _columns(u: ArrayLike) -> tuple[FloatArray, bool]:
+    a = np.asarray(u, dtype=float)
+    if a.ndim == 1:
+        return a[:, None], True
+    if a.ndim != 2:
+        raise ParameterError("u", a.shape, "a command of shape (n,) or (n, n_u)")
+    return a, False
+
+
+def _out(vals: FloatArray, scalar: bool) -> float | FloatArray:
+    return float(vals[0]) if scalar else vals
+
+
+def _per_actuator(bound: ArrayLike | None, n_u: int, default: float) -> FloatArray:
+    if bound is None:
+        return np.full(n_u, default)
+    b = np.broadcast_to(np.asarray(bound, dtype=float), (n_u,))
+    return np.array(b, dtype=float)
+
+
+def saturation_fraction(
+    u: ArrayLike,
+    lower: ArrayLike | None,
+    upper: ArrayLike | None,
+    *,
+    rtol: float = 1e-9,
+) -> float | FloatArray:
+    """Fraction of samples (0..1) at which each actuator's command is at its bound.
+
+    Args:
+        u: applied commands, shape (n,) or (n, n_u) [command unit].
+        lower, upper: the bounds, scalars or shape (n_u,) [command unit]; None: no bound on that
+            side (for a symmetric norm bound pass ``-u0, u0``).
+        rtol: a sample counts as at the bound when within ``rtol * (upper - lower)`` of it (or
+            ``rtol * max(1, |bound|)`` for a one-sided bound).
+    """
+    a, scalar = _columns(u)
+    n_u = a.shape[1]
+    lo = _per_actuator(lower, n_u, -math.inf)
+    hi = _per_actuator(upper, n_u, math.inf)
+    span = np.where(np.isfinite(hi - lo), hi - lo, np.maximum(1.0, np.abs(
+        np.where(np.isfinite(hi), hi, np.where(np.isfinite(lo), lo, 1.0)))))
+    tol = rtol * span
+    at = (a >= hi - tol) | (a <= lo + tol)
+    frac = np.mean(at, axis=0) if a.shape[0] else np.full(n_u, math.nan)
+    return _out(np.asarray(frac, dtype=float), scalar)
+
+
+def chattering_index(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
+    """Total variation of the command per second divided by its range [1/s].
+
+    ``sum |u_{k+1} - u_k| / (t_end - t_0) / (max u - min u)`` per actuator; 0 for a constant
+    command (and for fewer than two samples).
+    """
+    a, scalar = _columns(u)
+    tt = np.asarray(t, dtype=float)
+    if tt.shape[0] != a.shape[0]:
+        raise ParameterError("t", tt.shape, f"the {a.shape[0]} samples of u")
+    if a.shape[0] < 2:
+        return _out(np.zeros(a.shape[1]), scalar)
+    dur = float(tt[-1] - tt[0])
+    tv = np.sum(np.abs(np.diff(a, axis=0)), axis=0)
+    rng = np.ptp(a, axis=0)
+    idx = np.where(rng > 0, tv / np.where(rng > 0, rng, 1.0) / dur, 0.0)
+    return _out(np.asarray(idx, dtype=float), scalar)
+
+
+def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
+    """Frequency [Hz] of the largest spectral peak of each command's oscillation.
+
+    The mean and the linear trend are removed, a Hann window applied, and the peak of the
+    one-sided amplitude spectrum refined by parabolic interpolation of its logarithm (accurate to
+    a small fraction of the bin width 1/(t_end - t_0)). Samples must be uniform. 0 for a command
+    without oscillation (constant or linear).
+    """
+    a, scalar = _columns(u)
+    tt = np.asarray(t, dtype=float)
+    n = a.shape[0]
+    if n < 4:
+        return _out(np.zeros(a.shape[1]), scalar)
+    dt = float(np.median(np.diff(tt)))
+    s = np.arange(n) - (n - 1) / 2.0
+    out = np.zeros(a.shape[1])
+    w = np.hanning(n)
+    for j in range(a.shape[1]):
+        x = a[:, j] - np.mean(a[:, j])
+        x = x - s * (s @ x) / (s @ s)
+        spec = np.abs(np.fft.rfft(x * w))
+        spec[0] = 0.0
+        if not np.any(spec > 1e-12 * max(1e-300, float(np.max(np.abs(a[:, j]))) * n)):
+            continue
+        k = int(np.argmax(spec))
+        delta = 0.0
+        if 0 < k < spec.size - 1 and spec[k - 1] > 0 and spec[k + 1] > 0:
+            lm, l0, lp = np.log(spec[k - 1]), np.log(spec[k]), np.log(spec[k + 1])
+            den = lm - 2.0 * l0 + lp
+            delta = 0.5 * (lm - lp) / den if den != 0 else 0.0
+        out[j] = (k + delta) / (n * dt)
+    return _out(out, scalar)
+
+
+def _merge_short(segs: list[tuple[int, int]], t: FloatArray, min_duration: float
+                 ) -> list[tuple[int, int]]:
+    """Gaps shorter than ``min_duration`` join their neighbours; then runs shorter than it go."""
+    if min_duration <= 0 or not segs:
+        return segs
+    merged = [segs[0]]
+    for a, b in segs[1:]:
+        pa, pb = merged[-1]
+        if t[min(a, t.size - 1)] - t[pb - 1] < min_duration:
+            merged[-1] = (pa, b)
+        else:
+            merged.append((a, b))
+    return [(a, b) for a, b in merged if t[b - 1] - t[a] >= min_duration]
+
+
+def hysteretic_segments(
+    x: ArrayLike,
+    on: float,
+    off: float,
+    *,
+    t: ArrayLike | None = None,
+    min_duration: float = 0.0,
+) -> list[tuple[int, int]]:
+    """The events of a noisy signal as half-open index intervals [start, stop).
+
+    A Schmitt trigger: an event starts where ``x`` first exceeds ``on`` and ends where it falls
+    below ``off`` (``off <= on``; the band ``on - off`` must exceed the noise's peak-to-peak for
+    grazing noise not to count). With ``t`` [s] and ``min_duration`` [s] > 0, gaps shorter than
+    ``min_duration`` between events are closed and events shorter than it are dropped.
+    """
+    if not (off <= on):
+        raise ParameterError("off", off, f"off <= on = {on:g} (the hysteresis band)")
+    a = np.asarray(x, dtype=float)
+    state = False
+    starts: list[int] = []
+    stops: list[int] = []
+    above = a > on
+    below = a < off
+    i = 0
+    n = a.size
+    while i < n:
+        if not state:
+            nxt = np.flatnonzero(above[i:])
+            if nxt.size == 0:
+                break
+            i += int(nxt[0])
+            starts.append(i)
+            state = True
+        else:
+            nxt = np.flatnonzero(below[i:])
+            if nxt.size == 0:
+                break
+            i += int(nxt[0])
+            stops.append(i)
+            state = False
+    if state:
+        stops.append(n)
+    segs = list(zip(starts, stops))
+    if min_duration > 0:
+        if t is None:
+            raise ParameterError("t", None, "the sample times [s] when min_duration > 0")
+        segs = _merge_short(segs, np.asarray(t, dtype=float), min_duration)
+    return segs
+
+
+def count_events(
+    x: ArrayLike,
+    on: float,
+    off: float,
+    *,
+    t: ArrayLike | None = None,
+    min_duration: float = 0.0,
+) -> int:
+    """Number of events (e.g. contact cycles: ``x = F_e``, ``on = 0.1 N``, ``off = 0.02 N``) of
+    :func:`hysteretic_segments`."""
+    return len(hysteretic_segments(x, on, off, t=t, min_duration=min_duration))
+
+
+def count_switches(flag: ArrayLike, *, t: ArrayLike | None = None,
+                   min_duration: float = 0.0) -> int:
+    """Changes of a 0/1 mode channel (e.g. ``force_mode``) that last at least ``min_duration``
+    [s]: runs of either value shorter than it are absorbed into their surroundings first."""
+    f = np.asarray(flag, dtype=float)
+    keep = ~np.isnan(f)
+    f = f[keep]
+    if f.size < 2:
+        return 0
+    segs = hysteretic_segments(f, 0.5, 0.5, t=None)
+    if min_duration > 0:
+        if t is None:
+            raise ParameterError("t", None, "the sample times [s] when min_duration > 0")
+        segs = _merge_short(segs, np.asarray(t, dtype=float)[keep], min_duration)
+    n = 2 * len(segs)
+    if segs and segs[0][0] == 0:
+        n -= 1
+    if segs and segs[-1][1] == f.size:
+        n -= 1
+    return n
