@@ -23,11 +23,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..core.types import FloatArray
 from ..errors import ParameterError
-
-FloatArray = NDArray[np.float64]
 
 
 def _columns(u: ArrayLike) -> tuple[FloatArray, bool]:
