@@ -22,7 +22,7 @@ PACKAGE = SRC / "slidingmodes"
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 120
 
-# -- what still breaks a rule (owner in the comment) ---------------------------------------------
+# -- what still breaks a rule: nothing; an entry added here must say why and shrink back -------
 #: import cycles between modules (strongly connected components of the module import graph)
 ALLOWED_CYCLES: set[frozenset[str]] = set()
 #: (importing module, imported module, private name)
@@ -31,11 +31,9 @@ ALLOWED_PRIVATE_IMPORTS: set[tuple[str, str, str]] = set()
 ALLOWED_LONG_MODULES: set[str] = set()
 #: (module, function) over MAX_FUNCTION_LINES lines
 ALLOWED_LONG_FUNCTIONS: set[tuple[str, str]] = set()
-#: modules that still define their own FloatArray (helper "engine" moves them into the engine;
-#: the scenario modules' ``FloatArray = Any`` is helper "scen"'s, typed loosely on purpose there)
+#: modules that define their own FloatArray (the one alias is slidingmodes.core.types')
 ALLOWED_FLOAT_ARRAY_DEFINITIONS: set[str] = set()
-#: re-export modules kept only while the engine's files import the old homes; delete each (and
-#: its entry) when nothing imports it any more
+#: re-export modules kept during a move; delete each (and its entry) when nothing imports it
 TRANSITIONAL_REEXPORTS: dict[str, str] = {}
 
 
