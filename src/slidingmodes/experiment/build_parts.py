@@ -30,6 +30,7 @@ from ..control.reaching import (
     ReachingLaw,
     Relay,
     SampledLinear,
+    SuperTwisting,
 )
 from ..control.saturation import ClipSaturation, NormSaturation, NoSaturation, Saturation
 from ..core.model import ControlModel
@@ -288,6 +289,8 @@ def law(spec: s.LawSpec) -> ReachingLaw:
         return Relay(spec.K)
     if isinstance(spec, s.BoundaryLayerLaw):
         return BoundaryLayerRelay(spec.K, spec.phi)
+    if isinstance(spec, s.SuperTwistingLaw):
+        return SuperTwisting(spec.k1, spec.k2)
     raise ConfigError(f"unknown law {spec!r}")  # pragma: no cover - schema-checked
 
 

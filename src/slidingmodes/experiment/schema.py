@@ -411,8 +411,14 @@ class BoundaryLayerLaw(Spec):
     phi: Vec = f(..., "unit of sigma", "layer half-width")
 
 
+class SuperTwistingLaw(Spec):
+    type: Literal["super_twisting"]
+    k1: Vec = f(..., "(unit of sigma)^(1/2) / s", "gain of the square-root term (> 0)")
+    k2: Vec = f(..., "unit of sigma / s^2", "gain of the integral term (> 0)")
+
+
 LawSpec = Annotated[
-    LinearLaw | SampledLaw | FiniteTimeLaw | RelayLaw | BoundaryLayerLaw,
+    LinearLaw | SampledLaw | FiniteTimeLaw | RelayLaw | BoundaryLayerLaw | SuperTwistingLaw,
     Field(discriminator="type"),
 ]
 
