@@ -1,0 +1,75 @@
+"""The command line: a thin layer over the scenario API.
+
+    slidingmodes list                         the built-in scenarios
+    slidingmodes describe NAME|FILE           every parameter (unit, default, meaning) and channel
+    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR [--overwrite]] [--json]
+    slidingmodes export NAME [--out FILE [--overwrite]]  a built-in as a TOML scenario file
+    slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
+    slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
+
+Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
+range, an output path that cannot or must not be written: nothing has run), 3 for a run that
+failed (diverged, faulted throughout, metrics not computable: its folder says why), 1 for a
+failure during a command (a sweep with failed runs), 130 when interrupted. Errors are
+one-line messages on stderr, never tracebacks (``--debug`` shows them).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+import click
+
+from ..errors import (
+    ConfigError,
+    MissingExtraError,
+    ParameterError,
+    SlidingModesError,
+    UnknownNameError,
+)
+from .app import cli
+from .commands import describe_cmd, export_cmd, list_cmd, report_cmd, run_cmd
+from .common import parse_sets, parse_value
+from .sweep import sweep_cmd
+
+__all__ = ["cli", "main", "parse_sets", "parse_value"]
+
+for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd):
+    cli.add_command(_command)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: returns the exit status (see module docstring)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    try:
+        cli.main(args=args, prog_name="slidingmodes", standalone_mode=False)
+        return 0
+    except click.exceptions.Exit as e:
+        return int(e.exit_code)
+    except click.ClickException as e:
+        e.show()
+        return e.exit_code
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 1
+    except (UnknownNameError, ParameterError, ConfigError, MissingExtraError) as e:
+        if debug:
+            raise
+        click.echo(f"error: {e}", err=True)
+        return 2
+    except SlidingModesError as e:
+        if debug:
+            raise
+        click.echo(f"error: {e}", err=True)
+        return 1
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        return 130
+    except Exception as e:  # a bug: one line, and how to see more
+        if debug:
+            raise
+        click.echo(f"internal error: {type(e).__name__}: {e} (rerun with --debug for the "
+                   "traceback)", err=True)
+        return 1

@@ -1,0 +1,156 @@
+"""What every command shares: exit-status exceptions, --set parsing, tables, progress."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import click
+
+if TYPE_CHECKING:  # the CLI imports its parts when a command runs (a fast start)
+    from rich.console import Console
+
+    from ..analysis.report import RunFolder
+    from ..core.results import RunResult
+    from ..experiment.scenario import Scenario
+
+DEFAULT_SCENARIO = "pzt-force-limit"
+
+
+class UsageFailure(click.ClickException):
+    exit_code = 2
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"error: {self.message}", err=True)
+
+
+class RunFailure(click.ClickException):
+    exit_code = 1
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"error: {self.message}", err=True)
+
+
+class FailedRun(click.ClickException):
+    """A run that diverged, was faulted throughout, or has no computable metrics: exit 3."""
+
+    exit_code = 3
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"run failed: {self.message}", err=True)
+
+
+def parse_value(text: str) -> Any:
+    """A --set value: JSON if it parses (numbers, true/false, lists), a comma list, or text."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        pass
+    if "," in text:
+        return [parse_value(s.strip()) for s in text.split(",") if s.strip()]
+    return text
+
+
+def parse_sets(items: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise UsageFailure(f"--set expects PARAM=VALUE, got '{item}'")
+        k, v = item.split("=", 1)
+        out[k.strip()] = parse_value(v.strip())
+    return out
+
+
+def fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, float):
+        return "nan" if not math.isfinite(v) else f"{v:.6g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def flatten(prefix: str, v: Any) -> list[tuple[str, Any]]:
+    if isinstance(v, dict):
+        rows: list[tuple[str, Any]] = []
+        for k, x in v.items():
+            rows += flatten(f"{prefix}.{k}" if prefix else str(k), x)
+        return rows
+    return [(prefix, v)]
+
+
+def console(stderr: bool = False) -> Console:
+    from rich.console import Console
+
+    return Console(stderr=stderr, highlight=False, soft_wrap=False, width=160)
+
+
+def print_metrics(result: RunResult) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"{result.scenario}: metrics", show_lines=False)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    table.add_column("unit")
+    table.add_column("meaning", overflow="fold")
+    for key, val in result.metrics.items():
+        spec = result.metric_specs.get(key)
+        for name, x in flatten(key, val):
+            table.add_row(name, fmt(x), spec.unit if spec else "", spec.description if spec else "")
+    console().print(table)
+
+
+class Progress:
+    """A progress bar on stderr."""
+
+    def __init__(self, label: str, enabled: bool) -> None:
+        self.enabled = enabled
+        self.label = label
+        self._p: Any = None
+        self._task: Any = None
+
+    def __enter__(self) -> Progress:
+        if self.enabled:
+            from rich.progress import BarColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+
+            self._p = Progress(
+                "[progress.description]{task.description}",
+                BarColumn(),
+                "[progress.percentage]{task.percentage:>3.0f}%",
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=console(stderr=True),
+                transient=True,
+            )
+            self._p.__enter__()
+            self._task = self._p.add_task(self.label, total=1.0)
+        return self
+
+    def __call__(self, frac: float) -> None:
+        if self._p is not None:
+            self._p.update(self._task, completed=frac)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._p is not None:
+            self._p.__exit__(*exc)
+
+
+def resolve(name: str) -> Scenario:
+    """A built-in scenario by name, or the scenario of a TOML file."""
+    from ..experiment.files import resolve_scenario
+
+    return resolve_scenario(name)
+
+
+def run_scenario(folder: RunFolder) -> Scenario:
+    """The scenario of a run folder: its scenario file when it is still there, else its name."""
+    source = folder.info.get("source")
+    if isinstance(source, str) and Path(source).is_file():
+        return resolve(source)
+    return resolve(folder.scenario)
+
+
