@@ -1,5 +1,6 @@
-"""The chattering and event-count metrics on synthetic signals with known answers, and the
-hysteretic contact-cycle count of the noisy PZT run (physics notes C.3: 2 contact cycles)."""
+"""The chattering, actuator-health and event-count metrics on synthetic signals with known
+answers, the "no chattering" pass flag, and the hysteretic contact-cycle count of a noisy PZT run
+(physics notes C.4: 2 contact cycles, 2 switches each)."""
 
 from __future__ import annotations
 
@@ -89,18 +90,78 @@ def test_switch_count_with_minimum_duration() -> None:
 
 
 def test_pzt_noisy_contact_cycles_are_two() -> None:
-    """With 1 nm / 10 mN sensor noise the measured contact force grazes zero; counted with a
-    0.1 N / 0.02 N hysteresis band the run has its 2 contact cycles and 2 mode switches each."""
+    """With 1 nm / 10 mN sensor noise the true contact force grazes zero at each touch (a plain
+    F_e > 0 count finds many more); the reported metrics, counted with the 0.1 N / 0.02 N
+    hysteresis band and 5 ms minimum duration, have the run's 2 contact cycles and 2 mode
+    switches each (physics notes C.4). The reference runs 4 times faster than the default (x_r =
+    20 + cos(2 t) um, 10 pi / 4 s, contact from pi / 2 s) to keep the test short."""
+    from slidingmodes.analysis import metrics as mt
     from slidingmodes.experiment.files import load_builtin
 
     sc = load_builtin("pzt-force-limit")
-    res = sc.run({"position_noise": 1e-9, "force_noise": 0.01})
+    res = sc.run({"position_noise": 1e-9, "force_noise": 0.01, "x_r_omega": 2.0,
+                  "duration": 2.5 * math.pi, "contact_time": 0.5 * math.pi})
     tr = res.trajectory
-    t = tr["t"]
-    Fm = tr["F_e_meas"]
-    naive = int(np.count_nonzero((Fm[:-1] <= 0) & (Fm[1:] > 0)))
+    naive = len(mt.segments((tr["F_e"] > 0) & (tr["t"] >= 0.5 * math.pi)))
     assert naive > 2
-    cycles = chatter.count_events(Fm, 0.1, 0.02, t=t, min_duration=5e-3)
-    assert cycles == 2
-    switches = chatter.count_switches(tr["force_mode"], t=t, min_duration=5e-3)
-    assert switches / cycles == 2
+    assert res.metrics["contact_cycles"] == 2
+    assert res.metrics["mode_switches"] == 4
+    assert res.metrics["switches_per_cycle"] == 2.0
+    # the same count from the measured force, which the noise grazes too
+    assert chatter.count_events(tr["F_e_meas"], 0.1, 0.02, t=tr["t"], min_duration=5e-3) == 2
+
+
+def test_oscillation_frequency_sees_a_buzz_under_a_stroke() -> None:
+    t = _t(2.0)
+    # a 0.5 Hz stroke of 10 units under a 0.2-unit buzz at 165 Hz
+    u = 10.0 * np.sin(2 * math.pi * 0.5 * t) + 0.2 * np.sin(2 * math.pi * 165.0 * t)
+    assert chatter.dominant_frequency(t, u) == pytest.approx(0.5, abs=0.5)  # the stroke
+    assert chatter.oscillation_frequency(t, u) == pytest.approx(165.0, rel=2e-3)
+
+
+def _channels(t: np.ndarray, u: np.ndarray, bound: float) -> dict[str, np.ndarray]:
+    return {"t": t, "f_a": np.clip(u, -bound, bound), "f_a_req": u, "fault": np.zeros(t.size)}
+
+
+def test_actuator_health_of_a_command_chattering_at_its_bound() -> None:
+    """A command whose request jumps between +-30 at 165 Hz, clipped at +-20: at the bound in
+    every sample, two full-range jumps per period (index 2 f = 330 /s), oscillation at 165 Hz;
+    a smooth stroke within the bound: never at it, index 2 / (period) over whole periods."""
+    t = _t(1.0)
+    u = np.where(np.sin(2 * math.pi * 165.0 * t + 0.1) >= 0, 30.0, -30.0)
+    h = chatter.actuator_health(_channels(t, u, 20.0))["f_a"]
+    assert h["saturation_fraction"] == 1.0
+    assert h["chattering_index"] == pytest.approx(330.0, rel=0.02)
+    assert h["oscillation_frequency"] == pytest.approx(165.0, rel=2e-3)
+    smooth = 15.0 * np.sin(2 * math.pi * 2.0 * t)
+    # a third of the samples beyond 15 sin at 10: |sin| > 2/3 for 1 - 2 asin(2/3)/(pi/2) of the time
+    hs = chatter.actuator_health(_channels(t, smooth, 10.0))["f_a"]
+    frac = 1.0 - math.asin(2.0 / 3.0) / (math.pi / 2.0)
+    assert hs["saturation_fraction"] == pytest.approx(frac, abs=2e-3)
+    h0 = chatter.actuator_health(_channels(t, smooth, 100.0))["f_a"]
+    assert h0["saturation_fraction"] == 0.0
+    assert h0["chattering_index"] == pytest.approx(4.0, rel=0.01)  # 2 periods x 4 amp / 2 amp
+    # faulted samples are left out: a glitch while fault != 0 adds no variation
+    ch = _channels(t, smooth, 100.0)
+    ch["f_a"] = ch["f_a"].copy()
+    ch["f_a"][100:110] = 1e3
+    ch["fault"][100:110] = 1.0
+    assert chatter.actuator_health(ch)["f_a"]["chattering_index"] == pytest.approx(4.0, rel=0.01)
+
+
+def test_the_no_chattering_flag_joins_the_pass_flags() -> None:
+    t = _t(1.0)
+    buzz = np.where(np.sin(2 * math.pi * 165.0 * t) >= 0, 30.0, -30.0)
+    smooth = 5.0 * np.sin(2 * math.pi * 1.0 * t)
+    for u, ok in ((buzz, False), (smooth, True)):
+        metrics = {"rms": 1.0, "pass": {"rms < 2": True}}
+        specs: dict = {}
+        chatter.add_actuator_health(metrics, specs, _channels(t, u, 20.0))
+        assert metrics["pass"][chatter.NO_CHATTER_FLAG] is ok
+        assert "actuators" in specs and "< 5 /s" in chatter.NO_CHATTER_FLAG
+        overall = {"all_pass": True}
+        chatter.add_actuator_health(overall, {}, _channels(t, u, 20.0))
+        assert overall["all_pass"] is ok and overall["no_chattering"] is ok
+    plain: dict = {"x": 1.0}
+    chatter.add_actuator_health(plain, {}, {"t": t, "x": smooth})  # no actuator: unchanged
+    assert plain == {"x": 1.0}

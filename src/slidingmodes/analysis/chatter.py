@@ -10,23 +10,39 @@ one number per actuator (a float for a 1-D command, an array of shape ``(n_u,)``
   of length L scores about 1/L; a command that jumps between its extremes at f Hz scores 2 f.
 * :func:`dominant_frequency` -- the frequency [Hz] of the largest spectral peak of the command
   after its mean and linear trend are removed (Hann window).
+* :func:`oscillation_frequency` -- the same of the command's increments ``u_{k+1} - u_k``: the
+  oscillation that makes its total variation (a slow stroke under a fast buzz gives the buzz).
 * :func:`hysteretic_segments`, :func:`count_events`, :func:`count_switches` -- events of a noisy
   signal (contact cycles, mode switches) counted with a hysteresis band (a Schmitt trigger: on
   above ``on``, off below ``off``) and a minimum duration (shorter runs are not events; shorter gaps
   do not split an event).
 
-Nothing here knows a scenario: the lead wires them into the scenarios' metrics.
+Every run gets the actuator health of its commands (:func:`add_actuator_health`, called by
+:meth:`slidingmodes.experiment.scenario.Scenario.run` for every scenario, built-in or file): an
+actuator is a channel ``X`` recorded with its request ``X_req`` (the controller writes both:
+applied after the bound, requested before it), so the health needs no per-scenario code. A run
+with pass flags gets the flag :data:`NO_CHATTER_FLAG` (every actuator's chattering index below
+:data:`CHATTER_LIMIT`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..core.types import FloatArray
+from ..core.types import FloatArray, MetricSpec
 from ..errors import ParameterError
+
+#: the "no chattering" threshold on the chattering index [1/s]: below it the command's total
+#: variation is less than 2.5 sweeps of its whole range per second (a smooth stroke scores
+#: about 2 / its period; full-range chattering at f Hz scores 2 f)
+CHATTER_LIMIT = 5.0
+#: the pass flag every run with pass flags gets (its text states the threshold)
+NO_CHATTER_FLAG = f"no chattering (chattering index < {CHATTER_LIMIT:g} /s, every actuator)"
 
 
 def _columns(u: ArrayLike) -> tuple[FloatArray, bool]:
@@ -128,6 +144,91 @@ def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
             delta = 0.5 * (lm - lp) / den if den != 0 else 0.0
         out[j] = (k + delta) / (n * dt)
     return _out(out, scalar)
+
+
+def oscillation_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
+    """Frequency [Hz] of the largest spectral peak of the command's increments
+    ``u_{k+1} - u_k`` (:func:`dominant_frequency` of them; differencing weights the spectrum by
+    ``2 sin(pi f T)``, so a slow stroke does not hide a fast oscillation riding on it)."""
+    a, scalar = _columns(u)
+    tt = np.asarray(t, dtype=float)
+    if a.shape[0] < 5:
+        return _out(np.zeros(a.shape[1]), scalar)
+    f = dominant_frequency(0.5 * (tt[1:] + tt[:-1]), np.diff(a, axis=0))
+    return _out(np.atleast_1d(np.asarray(f, dtype=float)), scalar)
+
+
+def bound_active(u: ArrayLike, u_req: ArrayLike, *, rtol: float = 1e-9) -> float | FloatArray:
+    """Fraction of samples (per actuator) at which the applied command ``u`` differs from the
+    requested ``u_req``: the bound (a clip or a norm bound) was active, so the actuator was at
+    it. Works without knowing the bound's value."""
+    a, scalar = _columns(u)
+    r, _ = _columns(u_req)
+    if r.shape != a.shape:
+        raise ParameterError("u_req", r.shape, f"the shape {a.shape} of u")
+    at = np.abs(a - r) > rtol * (np.abs(a) + np.abs(r)) + 1e-300
+    frac = np.mean(at, axis=0) if a.shape[0] else np.full(a.shape[1], math.nan)
+    return _out(np.asarray(frac, dtype=float), scalar)
+
+
+def command_channels(channels: Mapping[str, FloatArray]) -> list[str]:
+    """The actuator commands of a trajectory: every channel ``X`` with a channel ``X_req``."""
+    return [k for k in channels if not k.endswith("_req") and f"{k}_req" in channels]
+
+
+def actuator_health(channels: Mapping[str, FloatArray]) -> dict[str, dict[str, float]]:
+    """Per actuator command of a trajectory (:func:`command_channels`, time ``t``):
+    ``saturation_fraction`` [1] (:func:`bound_active`), ``chattering_index`` [1/s] and
+    ``oscillation_frequency`` [Hz], over the samples without a fault (``fault == 0`` when the
+    trajectory has that channel)."""
+    names = command_channels(channels)
+    if not names or "t" not in channels:
+        return {}
+    t = np.asarray(channels["t"], dtype=float)
+    ok = np.ones(t.shape, dtype=bool)
+    if "fault" in channels:
+        ok = np.asarray(channels["fault"], dtype=float) == 0
+    t = t[ok]
+    u = np.column_stack([np.asarray(channels[k], dtype=float)[ok] for k in names])
+    req = np.column_stack([np.asarray(channels[f"{k}_req"], dtype=float)[ok] for k in names])
+    good = np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(req), axis=1)
+    t, u, req = t[good], u[good], req[good]
+    sat = np.atleast_1d(np.asarray(bound_active(u, req), dtype=float))
+    ci = np.atleast_1d(np.asarray(chattering_index(t, u), dtype=float))
+    freq = np.atleast_1d(np.asarray(oscillation_frequency(t, u), dtype=float))
+    return {k: {"saturation_fraction": float(sat[i]), "chattering_index": float(ci[i]),
+                "oscillation_frequency": float(freq[i])} for i, k in enumerate(names)}
+
+
+ACTUATOR_SPEC = MetricSpec(
+    "(nested)", "per actuator command: saturation_fraction [1] (fraction of samples at the bound: "
+    "applied != requested), chattering_index [1/s] (total variation per second / range, the "
+    "OpenSMC measure), oscillation_frequency [Hz] (largest spectral peak of the increments); "
+    "samples without a fault")
+
+
+def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
+                        channels: Mapping[str, FloatArray]) -> None:
+    """Add ``actuators`` (:func:`actuator_health`) to a run's metrics, and the flag
+    :data:`NO_CHATTER_FLAG` to its pass flags: to a ``pass`` table of flags, and to an overall
+    ``all_pass`` (which then requires it; the flag itself is ``no_chattering``). A run without
+    actuator commands is left as it is."""
+    health = actuator_health(channels)
+    if not health:
+        return
+    metrics["actuators"] = health
+    specs["actuators"] = ACTUATOR_SPEC
+    ok = all(h["chattering_index"] < CHATTER_LIMIT for h in health.values())
+    flags = metrics.get("pass")
+    if isinstance(flags, dict):
+        flags[NO_CHATTER_FLAG] = ok
+    if isinstance(metrics.get("all_pass"), bool):
+        metrics["no_chattering"] = ok
+        specs["no_chattering"] = MetricSpec("1", NO_CHATTER_FLAG)
+        metrics["all_pass"] = bool(metrics["all_pass"] and ok)
+        if "all_pass" in specs:
+            old = specs["all_pass"]
+            specs["all_pass"] = MetricSpec(old.unit, f"{old.description}; and {NO_CHATTER_FLAG}")
 
 
 def _merge_short(segs: list[tuple[int, int]], t: FloatArray, min_duration: float

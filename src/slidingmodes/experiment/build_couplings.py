@@ -268,4 +268,5 @@ def design_checks(spec: sb.TeleoperationSpec, info: Coupling, law: Any, row0: in
     return check_design(T=T, n_avg=n_avg, C_x=spec.C_x, D_x=D_x, D_F=D_F, M_v=spec.M_v,
                         m_m_nominal=max(nominal), B_v=spec.B_v, B_h=B_h, C_h=C_h, k_e=k_e,
                         alpha=info.alpha, beta=info.beta,
-                        link_delay=exp.simulation.link.delay, mass_ratio=max(scales.values()))
+                        link_delay=exp.simulation.link.delay, mass_ratio=max(scales.values()),
+                        g=float(getattr(exp.controller.estimator, "g", math.inf)))

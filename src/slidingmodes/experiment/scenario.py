@@ -22,6 +22,7 @@ from typing import Any, ClassVar, get_origin
 
 from pydantic import BaseModel, Field, ValidationError
 
+from ..analysis.chatter import add_actuator_health
 from ..core.results import RunResult, ScenarioParams
 from ..errors import ParameterError, UnknownNameError
 
@@ -102,6 +103,8 @@ class Scenario(ABC):
         p = self.parameters(overrides)
         t0 = time.perf_counter()
         res = self.execute(p, progress)
+        # every run's actuator health and its "no chattering" pass flag (one mechanism for all)
+        add_actuator_health(res.metrics, res.metric_specs, res.trajectory)
         res.wall_time = time.perf_counter() - t0
         return res
 

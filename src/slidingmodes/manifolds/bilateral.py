@@ -412,38 +412,47 @@ def bilateral_pair(
 
 # ---------------------------------------------------------------------------------------------
 # design rules
-def _loop_matrix(C: float, D: float, T: float, n_avg: int, r: float = 1.0) -> FloatArray:
+def _loop_matrix(C: float, D: float, T: float, n_avg: int, r: float = 1.0,
+                 g: float = math.inf) -> FloatArray:
     """The sampled modal loop of eq. (8), velocity from differences of averaged positions.
 
     A mode zeta'' = r a (a held over each period; r = nominal / true mass, 1 for an exact
     model: the actuator applies m_hat a). The controller reads the mean of
     n_avg samples at t_{k-1} + j T / n_avg (j = 1..n_avg), differences it for the velocity,
-    forms sigma_k = C zbar_k + v_k and applies a_k = a_{k-1} - (sigma_k - sigma_{k-1})/T -
-    D sigma_k. State [zeta, zeta', zbar, sigma, a] after step k (C > 0); for C = 0 the absolute
-    position is not observed and the state is [zeta', zbar - zeta, sigma, a].
+    forms sigma_k = C zbar_k + v_k, estimates the equivalent control through the first-order
+    filter of physics notes A.6, d_k = d_{k-1} + c (a_{k-1} - (sigma_k - sigma_{k-1})/T -
+    d_{k-1}) with c = 1 - exp(-g T) (g = inf: c = 1, the previous-sample estimate of eq. (8)),
+    and applies a_k = d_k - D sigma_k. State [zeta, zeta', zbar, sigma, a, d] after step k
+    (C > 0); for C = 0 the absolute position is not observed and zeta is dropped.
     """
     tau = T * np.arange(1, n_avg + 1) / n_avg
     t1 = float(np.mean(tau))
     t2 = float(np.mean(tau * tau)) / 2.0
-    # zeta+, zeta'+ and zbar+ as rows over [zeta, zeta', zbar, sigma, a]
-    z_n = np.array([1.0, T, 0.0, 0.0, r * T * T / 2.0])
-    zd_n = np.array([0.0, 1.0, 0.0, 0.0, r * T])
-    zb_n = np.array([1.0, t1, 0.0, 0.0, r * t2])
-    v_n = (zb_n - np.array([0.0, 0.0, 1.0, 0.0, 0.0])) / T
+    c = 1.0 if math.isinf(g) else 1.0 - math.exp(-g * T)
+    e = np.eye(6)
+    # zeta+, zeta'+ and zbar+ as rows over [zeta, zeta', zbar, sigma, a, d]
+    z_n = np.array([1.0, T, 0.0, 0.0, r * T * T / 2.0, 0.0])
+    zd_n = np.array([0.0, 1.0, 0.0, 0.0, r * T, 0.0])
+    zb_n = np.array([1.0, t1, 0.0, 0.0, r * t2, 0.0])
+    v_n = (zb_n - e[2]) / T
     s_n = C * zb_n + v_n
-    a_n = np.array([0, 0, 0, 0, 1.0]) - (s_n - np.array([0, 0, 0, 1.0, 0])) / T - D * s_n
-    Phi = np.vstack([z_n, zd_n, zb_n, s_n, a_n])
+    d_n = (1.0 - c) * e[5] + c * (e[4] - (s_n - e[3]) / T)
+    a_n = d_n - D * s_n
+    Phi = np.vstack([z_n, zd_n, zb_n, s_n, a_n, d_n])
     if C > 0:
         return Phi
-    # C = 0: coordinates [zeta', zbar - zeta, sigma, a]; zeta drops out of every other row
-    S = np.array([[0, 1.0, 0, 0, 0], [-1.0, 0, 1.0, 0, 0], [0, 0, 0, 1.0, 0], [0, 0, 0, 0, 1.0]])
-    Sinv = np.array([[0, 0, 0, 0], [1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0],
-                     [0, 0, 0, 1.0]])  # reconstruct with zeta = 0 (it does not enter)
+    # C = 0: coordinates [zeta', zbar - zeta, sigma, a, d]; zeta drops out of every other row
+    S = np.zeros((5, 6))
+    S[0, 1] = 1.0
+    S[1, 0], S[1, 2] = -1.0, 1.0
+    S[2, 3] = S[3, 4] = S[4, 5] = 1.0
+    Sinv = np.zeros((6, 5))  # reconstruct with zeta = 0 (it does not enter)
+    Sinv[1, 0] = Sinv[2, 1] = Sinv[3, 2] = Sinv[4, 3] = Sinv[5, 4] = 1.0
     return np.asarray(S @ Phi @ Sinv, dtype=float)
 
 
 def sampled_loop_radius(C: float, D: float, T: float, n_avg: int = 1,
-                        mass_ratio: float = 1.0) -> float:
+                        mass_ratio: float = 1.0, g: float = math.inf) -> float:
     """Spectral radius of the sampled modal loop (see :func:`_loop_matrix`); < 1 is stable.
 
     Args:
@@ -451,24 +460,26 @@ def sampled_loop_radius(C: float, D: float, T: float, n_avg: int = 1,
         D: reaching-law gain [1/s] > 0. T: control period [s] > 0.
         n_avg: sensor samples averaged per control period (1: the sample at t_k).
         mass_ratio: nominal / true mass of the mode [1] (model error; 1: exact).
+        g: bandwidth of the equivalent-control estimate [rad/s] (inf: eq. (8)).
     """
     if n_avg < 1:
         raise ParameterError("n_avg", n_avg, "n_avg >= 1 samples per control period")
-    M = _loop_matrix(C, D, T, n_avg, mass_ratio)
+    M = _loop_matrix(C, D, T, n_avg, mass_ratio, g)
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-def max_stable_mass_ratio(C: float, D: float, T: float, n_avg: int = 1) -> float:
+def max_stable_mass_ratio(C: float, D: float, T: float, n_avg: int = 1,
+                          g: float = math.inf) -> float:
     """The largest nominal / true mass ratio above 1 with a stable sampled loop (bisection;
     0 if even the exact model is unstable)."""
     lo, hi = 1.0, 10.0
-    if sampled_loop_radius(C, D, T, n_avg, lo) >= 1.0:
+    if sampled_loop_radius(C, D, T, n_avg, lo, g) >= 1.0:
         return 0.0
-    if sampled_loop_radius(C, D, T, n_avg, hi) < 1.0:
+    if sampled_loop_radius(C, D, T, n_avg, hi, g) < 1.0:
         return hi
     for _ in range(50):
         mid = 0.5 * (lo + hi)
-        if sampled_loop_radius(C, D, T, n_avg, mid) < 1.0:
+        if sampled_loop_radius(C, D, T, n_avg, mid, g) < 1.0:
             lo = mid
         else:
             hi = mid
@@ -506,6 +517,7 @@ def check_design(
     beta: float,
     link_delay: float = 0.0,
     mass_ratio: float = 1.0,
+    g: float = math.inf,
 ) -> dict[str, float]:
     """Check the design rules of the module docstring before a run.
 
@@ -513,11 +525,12 @@ def check_design(
     M_v <= m_m_nominal; warns (:class:`DesignRuleWarning`) when the damping margin
     B_v + B_h > (C_h + beta k_e/alpha)(1.5 T + 2 link_delay) is not met, and when the
     model's mass error (``mass_ratio`` = nominal / true, the largest over the devices) makes a
-    sampled loop unstable. Returns the margins.
+    sampled loop unstable; ``g`` [rad/s]: bandwidth of the equivalent-control estimate (inf:
+    eq. (8)). Returns the margins.
     """
     out: dict[str, float] = {}
     for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
-        rho = sampled_loop_radius(C, D, T, n_avg)
+        rho = sampled_loop_radius(C, D, T, n_avg, 1.0, g)
         out[f"radius_{name}"] = rho
         if rho >= 1.0:
             dmax = max_stable_gain(C, T, n_avg)
@@ -527,10 +540,10 @@ def check_design(
                 hint="physics notes D.2 recommend D T ~ 0.1")
     if mass_ratio != 1.0:
         for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
-            rho = sampled_loop_radius(C, D, T, n_avg, mass_ratio)
+            rho = sampled_loop_radius(C, D, T, n_avg, mass_ratio, g)
             out[f"radius_{name}_mass_error"] = rho
             if rho >= 1.0:
-                rmax = max_stable_mass_ratio(C, D, T, n_avg)
+                rmax = max_stable_mass_ratio(C, D, T, n_avg, g)
                 warnings.warn(
                     f"a nominal / true mass ratio of {mass_ratio:g} makes the sampled {name} loop "
                     f"unstable (spectral radius {rho:.3f}; stable below {rmax:.3g}): expect a "

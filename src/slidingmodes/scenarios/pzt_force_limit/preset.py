@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from slidingmodes.analysis import chatter
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
 from slidingmodes.core.results import RunResult
@@ -34,6 +35,10 @@ from slidingmodes.experiment.scenario import ProgressFn
 from slidingmodes.experiment.schema import Experiment, ForceLimitedSpec
 
 TWO_PI = 2.0 * math.pi
+#: contact cycles: true F_e above CONTACT_ON [N] starts one, below CONTACT_OFF [N] ends it (the
+#: band exceeds the ~0.06 N peak-to-peak that 1 nm / 10 mN sensor noise gives F_e); events and
+#: gaps shorter than MIN_EVENT [s] do not count (mode switches too)
+CONTACT_ON, CONTACT_OFF, MIN_EVENT = 0.1, 0.02, 5e-3
 
 
 
@@ -45,8 +50,11 @@ METRIC_SPECS = {
         "m", "RMS(x - x_r) in position mode, t >= contact_time + 0.5 s, without the 10 ms after "
         "each force-to-position switch"),
     "max_error_position_contact": MetricSpec("m", "max |x - x_r| over the same samples"),
-    "mode_switches": MetricSpec("1", "number of switches of the force-limit mode"),
-    "contact_cycles": MetricSpec("1", "number of contact intervals (F_e > 0)"),
+    "mode_switches": MetricSpec("1", "number of switches of the force-limit mode that last at "
+                                "least 5 ms (shorter runs of either mode are not counted)"),
+    "contact_cycles": MetricSpec("1", "number of contact intervals, t >= contact_time: true F_e "
+                                 "above 0.1 N starts one, below 0.02 N ends it (hysteresis), "
+                                 "gaps and intervals shorter than 5 ms do not count"),
     "switches_per_cycle": MetricSpec("1", "mode switches per contact cycle"),
     "samples_force_mode": MetricSpec("1", "control samples spent in force mode"),
     "rms_force_error_limited": MetricSpec(
@@ -73,8 +81,10 @@ def compute_metrics(traj: Any, F_r: float, contact_time: float) -> dict[str, Any
     exits = t[1:][np.diff(fm.astype(int)) == -1]
     limited = fm & mt.exclude_after(t, entries, 5e-3)
     pos2 = (~fm) & (t >= contact_time + 0.5) & mt.exclude_after(t, exits, 10e-3)
-    cycles = len(mt.segments((Fe > 0) & (t >= contact_time)))
-    switches = mt.transitions(traj["force_mode"])
+    late = t >= contact_time
+    cycles = chatter.count_events(Fe[late], CONTACT_ON, CONTACT_OFF, t=t[late],
+                                  min_duration=MIN_EVENT)
+    switches = chatter.count_switches(traj["force_mode"], t=t, min_duration=MIN_EVENT)
     m: dict[str, Any] = {
         "rms_error_free": mt.rms(e, free),
         "max_error_free": mt.max_abs(e, free),
