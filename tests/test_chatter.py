@@ -165,3 +165,21 @@ def test_the_no_chattering_flag_joins_the_pass_flags() -> None:
     plain: dict = {"x": 1.0}
     chatter.add_actuator_health(plain, {}, {"t": t, "x": smooth})  # no actuator: unchanged
     assert plain == {"x": 1.0}
+
+
+def test_every_run_reports_its_actuators(tmp_path) -> None:
+    """A short PZT run: metrics.json has the voltage's health (its clip [-30, 150] V is never
+    reached) and the report shows it in the actuators table."""
+    import json
+
+    from slidingmodes.cli import main
+
+    d = tmp_path / "run"
+    assert main(["run", "pzt-force-limit", "--set", "duration=0.2", "--set", "contact_time=0.05",
+                 "--quiet", "--no-figures", "--out", str(d)]) == 0
+    acts = json.loads((d / "metrics.json").read_text())["actuators"]
+    assert list(acts) == ["u"]
+    assert acts["u"]["saturation_fraction"] == 0.0
+    assert acts["u"]["chattering_index"] > 0
+    html = (d / "report.html").read_text()
+    assert 'id="actuators"' in html and f"{acts['u']['chattering_index']:.3g} /s" in html

@@ -249,7 +249,7 @@ def test_report_of_a_scenario_unknown_here(runs: dict[str, Path], tmp_path: Path
     text = (d / "report.html").read_text()
     assert "scenario &#x27;made-elsewhere&#x27; is not available in this installation" in text
     assert all(r[3] == "" for r in page.tables["params"][1:])  # no defaults known
-    assert len(page.tables["metrics"]) == len(json.loads((d / "metrics.json").read_text())) + 1
+    assert len(page.tables["metrics"]) == len(flat(json.loads((d / "metrics.json").read_text()))) + 1
 
 
 def test_si_prefixes() -> None:

@@ -4,6 +4,10 @@ must not change behaviour).
     python tests/golden/check_golden.py                 # run every recorded scenario, compare
     python tests/golden/check_golden.py pzt-force-limit panda-plane
     python tests/golden/check_golden.py --from-dir DIR  # compare DIR/<tag>/metrics.json instead
+    python tests/golden/check_golden.py --record bilateral-1dof   # compare, then re-record
+
+``--record`` is for the owner of the record only, after a deliberate change of behaviour: it
+prints every difference (the changes to explain), then replaces the tags' metrics in the record.
 
 Each entry of ``metrics.json`` here is ``tag -> {"argv": [...], "metrics": {...}}``; a float must
 agree to 1e-9 relative (1e-300 absolute), every other value (ints, booleans, strings, None)
@@ -70,6 +74,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("tags", nargs="*")
     ap.add_argument("--from-dir", type=Path)
+    ap.add_argument("--record", action="store_true",
+                    help="after comparing, write the new metrics of the tags into the record")
     args = ap.parse_args()
     golden = load()
     tags = args.tags or list(golden)
@@ -83,10 +89,13 @@ def main() -> int:
                 got = run(tag, entry["argv"], Path(tmp))
             diff = differences(entry["metrics"], got)
             print(f"{tag}: {'ok' if not diff else f'{len(diff)} differences'}")
-            for d in diff[:20]:
+            for d in diff if args.record else diff[:20]:
                 print("   ", d)
             bad += bool(diff)
-    return 1 if bad else 0
+            if args.record:
+                entry["metrics"] = got
+                (HERE / "metrics.json").write_text(json.dumps(golden, indent=1) + "\n")
+    return 0 if args.record else (1 if bad else 0)
 
 
 if __name__ == "__main__":

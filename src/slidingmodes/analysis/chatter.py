@@ -200,6 +200,12 @@ def actuator_health(channels: Mapping[str, FloatArray]) -> dict[str, dict[str, f
                 "oscillation_frequency": float(freq[i])} for i, k in enumerate(names)}
 
 
+HEALTH_SPECS = {
+    "saturation_fraction": ("1", "fraction of samples at the bound (applied != requested)"),
+    "chattering_index": ("1/s", "total variation per second / range (OpenSMC's chattering "
+                         f"index; 'no chattering' below {CHATTER_LIMIT:g} /s)"),
+    "oscillation_frequency": ("Hz", "largest spectral peak of the command's increments"),
+}
 ACTUATOR_SPEC = MetricSpec(
     "(nested)", "per actuator command: saturation_fraction [1] (fraction of samples at the bound: "
     "applied != requested), chattering_index [1/s] (total variation per second / range, the "
@@ -218,6 +224,9 @@ def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
         return
     metrics["actuators"] = health
     specs["actuators"] = ACTUATOR_SPEC
+    for name in health:  # each value its own unit (the report shows them)
+        for key, (unit, what) in HEALTH_SPECS.items():
+            specs[f"actuators.{name}.{key}"] = MetricSpec(unit, f"{what} of {name}")
     ok = all(h["chattering_index"] < CHATTER_LIMIT for h in health.values())
     flags = metrics.get("pass")
     if isinstance(flags, dict):

@@ -29,6 +29,7 @@ from pydantic import BaseModel
 
 from ..core.types import jsonable
 from ..errors import ConfigError, ParameterError, SlidingModesError
+from .chatter import NO_CHATTER_FLAG
 from .html import atomic_write, escape, figure_html, html_page, html_table, relative_href
 
 REPORT_NAME = "report.html"
@@ -74,12 +75,17 @@ class RunFolder:
         s = self.info.get("metric_specs")
         return s if isinstance(s, dict) else {}
 
+    def _spec(self, key: str) -> Any:
+        """The spec of a flattened key (``a.b.c``): its own, else its top-level metric's."""
+        specs = self.metric_specs
+        return specs.get(key, specs.get(key.split(".", 1)[0], {}))
+
     def metric_unit(self, key: str) -> str:
-        spec = self.metric_specs.get(key.split(".", 1)[0], {})
+        spec = self._spec(key)
         return str(spec.get("unit", "")) if isinstance(spec, dict) else ""
 
     def metric_meaning(self, key: str) -> str:
-        spec = self.metric_specs.get(key.split(".", 1)[0], {})
+        spec = self._spec(key)
         return str(spec.get("description", "")) if isinstance(spec, dict) else ""
 
 
@@ -346,6 +352,29 @@ def _metric_rows(folder: RunFolder) -> list[list[str]]:
              escape(folder.metric_meaning(k))] for k, v in flatten("", folder.metrics)]
 
 
+def _actuator_table(folder: RunFolder) -> str:
+    """Per actuator: at the bound, chattering index, oscillation frequency (the ``actuators``
+    metric of :func:`~slidingmodes.analysis.chatter.add_actuator_health`); empty without it."""
+    acts = folder.metrics.get("actuators")
+    if not isinstance(acts, dict) or not acts:
+        return ""
+    rows = []
+    for name, h in acts.items():
+        h = h if isinstance(h, dict) else {}
+        sat, ci, f = (h.get(k) for k in ("saturation_fraction", "chattering_index",
+                                         "oscillation_frequency"))
+        rows.append([escape(name),
+                     escape(f"{100 * sat:.3g} %" if isinstance(sat, (int, float)) else "?"),
+                     escape(f"{ci:.3g} /s" if isinstance(ci, (int, float)) else "?"),
+                     escape(f"{f:.4g} Hz" if isinstance(f, (int, float)) else "?")])
+    note = (f'<p class="sub">Chattering index: total variation of the command per second over its '
+            f"range (a smooth stroke scores about 2 / its period, full-range chattering at f Hz "
+            f"scores 2 f); the flag '{NO_CHATTER_FLAG}' joins the pass flags.</p>")
+    return ('<h2 id="actuators">Actuators</h2>' + note
+            + html_table(["actuator", "at the bound", "chattering index", "oscillation"], rows,
+                         table_id="actuators", num_cols=(1, 2, 3)))
+
+
 def _param_table(folder: RunFolder, defaults: dict[str, Any]) -> str:
     units = folder.param_units
     rows, classes = [], []
@@ -393,6 +422,7 @@ def render_report(folder: RunFolder, *, base: Path | None = None,
     parts.append('<h2>Metrics</h2>')
     parts.append(html_table(["metric", "value", "unit", "meaning"], _metric_rows(folder),
                         table_id="metrics", num_cols=(1,)))
+    parts.append(_actuator_table(folder))
 
     parts.append(f"<h2>Figures ({len(folder.figures)})</h2>")
     parts.append("\n".join(figure_html(f) for f in folder.figures) or "<p>No figures in this run "

@@ -9,7 +9,8 @@ removing its slow part (a centred moving average over ``smoothing`` seconds), i.
 that appears when the contact loop loses stability, and the same measure in free motion. Each
 delay is classified
 
-* ``transparent``: every threshold of physics notes D.6 (ideal sensors) is met;
+* ``transparent``: every threshold of physics notes D.6 (ideal sensors) is met, and neither force
+  chatters (the "no chattering" flag of every run, :mod:`slidingmodes.analysis.chatter`);
 * ``stable``: no contact limit cycle (oscillation < ``oscillation_bound``) and the master never
   saturates, but some threshold is missed;
 * ``contact-unstable``: a sustained oscillation in contact, free motion still fine;
@@ -38,6 +39,7 @@ from typing import Any
 import numpy as np
 from pydantic import model_validator
 
+from slidingmodes.analysis import chatter
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import pyplot, save
 from slidingmodes.core.results import RunResult, ScenarioParams
@@ -120,6 +122,9 @@ METRIC_SPECS = {
     "free_oscillation": MetricSpec("N", "RMS of the fast part of e_F in free motion, per delay"),
     "master_saturation": MetricSpec("1", "fraction of samples with f_m at its bound, per delay"),
     "slave_saturation": MetricSpec("1", "fraction of samples with f_s at its bound, per delay"),
+    "max_chattering_index": MetricSpec("1/s", "largest chattering index of the two forces, "
+                                       "per delay (transparent needs it below "
+                                       f"{chatter.CHATTER_LIMIT:g} /s)"),
     "status": MetricSpec("1", "transparent / stable / contact-unstable / unstable, per delay"),
     "max_transparent_delay": MetricSpec("s", "largest delay of the sweep meeting every threshold"),
     "first_contact_unstable_delay": MetricSpec("s", "smallest delay with a contact limit cycle"),
@@ -194,6 +199,9 @@ class BilateralDelay(Scenario):
                                            p.metrics_start)
             m["contact_oscillation"] = osc
             m["free_oscillation"] = osc_free
+            chatter.add_actuator_health(m, {}, traj)  # the "no chattering" flag joins m["pass"]
+            m["max_chattering_index"] = max(
+                (h["chattering_index"] for h in m.get("actuators", {}).values()), default=0.0)
             m["status"] = classify(m, osc, osc_free, p.oscillation_bound)
             rows.append(m)
             tag = f"{d * 1e3:g}ms"
@@ -209,8 +217,7 @@ class BilateralDelay(Scenario):
         specs["t"] = ChannelSpec("s", "time of the control sample")
         keys = ["rms_ex_free", "rms_ex_contact", "rms_eF_free", "rms_eF_contact",
                 "max_eF_contact", "peak_force_ratio", "contact_oscillation", "free_oscillation",
-                "master_saturation",
-                "slave_saturation"]
+                "master_saturation", "slave_saturation", "max_chattering_index"]
         metrics: dict[str, Any] = {"delays": delays}
         for k in keys:
             metrics[k] = [r[k] for r in rows]

@@ -43,6 +43,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from slidingmodes.analysis import chatter
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
 from slidingmodes.core.results import RunResult
@@ -58,6 +59,8 @@ from slidingmodes.scenarios.multibody_common import multibody_channels
 
 FILE = "panda-contact"
 BACKENDS = ("analytic", "mujoco")
+#: mode runs shorter than this [s] are not counted as switches (contact bounces, noise)
+MIN_MODE = 5e-3
 
 
 
@@ -74,7 +77,8 @@ class ContactOptions(BaseModel):
 
 METRIC_SPECS = {
     "contact_time": MetricSpec("s", "first detection of the contact (mode switch)"),
-    "mode_switches": MetricSpec("1", "number of free/contact switches"),
+    "mode_switches": MetricSpec("1", "number of free/contact switches that last at least 5 ms "
+                                "(shorter runs of either mode are not counted)"),
     "peak_force": MetricSpec("N", "largest normal force f_n = -n . F_e"),
     "force_error_rms": MetricSpec("N", "RMS(f_n - f_ref) after contact + settle_time"),
     "force_error_rms_relative": MetricSpec("1", "force_error_rms / mean f_ref (target < 0.02)"),
@@ -124,7 +128,7 @@ def compute_metrics(tr: Trajectory, p: ContactOptions, normal: FloatArray) -> di
     et = np.hypot(ex, ey)
     m: dict[str, Any] = {
         "contact_time": t_c,
-        "mode_switches": mt.transitions(mode),
+        "mode_switches": chatter.count_switches(mode, t=t, min_duration=MIN_MODE),
         "peak_force": float(np.max(fn)),
         "force_error_rms": mt.rms(fn - fref, after),
         "force_error_max": mt.max_abs(fn - fref, after),
