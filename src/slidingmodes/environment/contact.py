@@ -40,7 +40,9 @@ class UnilateralSpring:
         k_e: contact stiffness [N/m], >= 0.
         c_e: contact damping [N s/m], >= 0 (acts only while in contact; F_e never < 0).
         t_on: time from which the contact exists [s] (default 0).
-        direction: +1 for contact when x > x_e (default); -1 for contact when x < x_e.
+
+    The contact is one-sided: it exists only for x > x_e (a wall on the other side is
+    modelled by mirroring the coordinate).
     """
 
     x_e: float
