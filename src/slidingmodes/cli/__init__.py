@@ -6,6 +6,8 @@
     slidingmodes export NAME [--out FILE [--overwrite]]  a built-in as a TOML scenario file
     slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
     slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
+    slidingmodes robot-sim NAME|FILE --port PORT [--loss P] [--burst-at S --burst N] ...
+    slidingmodes deploy NAME|FILE --robot udp://127.0.0.1:PORT --duration S --out DIR
 
 Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
 range, an output path that cannot or must not be written: nothing has run), 3 for a run that
@@ -31,12 +33,16 @@ from ..errors import (
 from .app import cli
 from .commands import describe_cmd, export_cmd, list_cmd, report_cmd, run_cmd
 from .common import parse_sets, parse_value
+from .deploy import deploy_cmd
+from .robot_sim import robot_sim_cmd
 from .sweep import sweep_cmd
 
 __all__ = ["cli", "main", "parse_sets", "parse_value"]
 
 for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd):
     cli.add_command(_command)
+cli.add_command(robot_sim_cmd)
+cli.add_command(deploy_cmd)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

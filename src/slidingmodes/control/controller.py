@@ -393,6 +393,15 @@ class SlidingModeController:
             channels[nm] = float(val)
         channels["saturated"] = float(sat)
 
+    def applied(self, u: ArrayLike) -> None:
+        """Tell the controller that the actuators got ``u`` over the last period instead of its
+        own last command (an outer rate limiter, a robot that held a command): the next step's
+        estimate uses the generalized force ``u`` produces (eq. (7) needs the applied force)."""
+        ws = self.workspace
+        ua = np.asarray(u, dtype=float).reshape(ws.u_prev.shape)
+        ws.u_prev = ua.copy()
+        ws.tau_prev = np.asarray(self.actuation.applied_force(ua), dtype=float).copy()
+
     # ------------------------------------------------------------------------------------
     def step(self, measurement: Measurement) -> ControlOutput:
         """One discrete-time control step at the sample ``measurement`` (period T)."""

@@ -219,6 +219,12 @@ class FastStep:
         self._q_prev = None
         self._ws = self.controller.workspace
 
+    def set_applied(self, tau: FloatArray, u: FloatArray) -> None:
+        """The generalized force and command applied over the last period (an outer limiter's):
+        the next step's estimate uses them."""
+        self._tau_prev[:] = tau
+        self._u_prev[:] = u
+
     def _velocity(self, q: FloatArray, t: float) -> FloatArray:
         """The backward difference (q - q_prev) / dt, as the reference's ``_velocity``."""
         if self._q_prev is None:
@@ -387,6 +393,14 @@ class CompiledController:
         if self.fast is not None:
             return self.fast.step(measurement)
         return self.controller.step(measurement)
+
+    def applied(self, u: ArrayLike) -> None:
+        """``SlidingModeController.applied`` for the step in use (the compiled one too)."""
+        c = self.controller
+        c.applied(u)
+        if self.fast is not None:
+            ws = c.workspace
+            self.fast.set_applied(ws.tau_prev, ws.u_prev)
 
     def channel_specs(self, n_u: int | None = None,
                       command_unit: str = "") -> dict[str, ChannelSpec]:
