@@ -39,6 +39,7 @@ from ..experiment.schema import Experiment
 from ..sim.sampling import Timing
 from ..sim.sensors import Sensor
 from ..sim.simulate import assemble_trajectory
+from ..sim.stability import check_integration_step
 from .loop import RuntimeResult
 from .plant import EmulatedPlant
 from .protocol import Layout
@@ -47,7 +48,7 @@ from .telemetry import COLUMNS
 
 #: the shortest control period the Python runtime keeps over UDP on 127.0.0.1 [s]
 #: (docs/runtime.md: the measured compute and round-trip times)
-MIN_PERIOD = 5e-4
+MIN_PERIOD = 1e-3
 
 
 @dataclass
@@ -116,6 +117,7 @@ def plan(scenario: Scenario, overrides: dict[str, Any] | None = None, *,
                              f"no shorter period (its feasible minimum is {min_period:g} s); "
                              f"deploy with --set {name}={min_period:g} or longer, keeping the "
                              "scenario's own checks (e.g. D T < 2)")
+    check_integration_step(parts.world, T, timing.integration_step)  # as a simulated run does
     sites = isinstance(parts, BuiltSites)
     if sites and len(parts.sites) != 1:  # type: ignore[union-attr]
         raise ConfigError(f"'{scenario.name}' splits its controller into sites over a link; "

@@ -54,6 +54,7 @@ class FrankaRobot:
     """
 
     n_command = 7
+    delay_periods = 1  # libfranka applies a command at the next 1 kHz cycle
 
     def __init__(self, address: str | None = None, *,
                  gravity: Callable[[FloatArray], FloatArray] | None = None,

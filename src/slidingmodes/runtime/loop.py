@@ -11,9 +11,10 @@
 2. The command passes the :class:`~.safety.RateLimiter` (from the command the robot reports it
    applies, libfranka's ``tau_J_d``, else from the last command written) and is written answering
    the state's sequence number. Before each step the controller is told (``applied``) the
-   command the robot reported for the period that just ended, so that its estimate (eq. (7))
-   uses the force that acted, not the one it asked for (the limiter and the robot's one-period
-   delay change it).
+   command that acted over the period that just ended (the robot's ``applied`` of this state,
+   or of the previous one for a robot whose commands act one period after their state:
+   ``delay_periods = 1``), so that its estimate (eq. (7)) uses the force that acted, not the
+   one it asked for (the limiter and the robot's delay change it).
 3. **Missed cycle** (no state within a period and a half of the last one, or a sequence gap):
    the robot holds the last command -- the runtime writes it again, it never extrapolates; after
    ``max_missed`` consecutive missed cycles (default 20, libfranka's) the runtime stops with
@@ -144,6 +145,7 @@ class Runtime:
         self.u_prev = np.zeros(self.n)
         self.cmd = np.zeros(self.n)
         self._last: RobotState | None = None
+        self._good: RobotState | None = None  # the last state the controller stepped on
         self.c: dict[str, Any] = {"cycles": 0, "missed": 0, "late": 0, "clamped": 0,
                                   "limited": 0, "max_consecutive_missed": 0, "timeouts": 0,
                                   "stale": 0}
@@ -158,6 +160,7 @@ class Runtime:
 
         ``tau_init``: generalized force applied before the start (seeds the controller's
         estimate); ``u_init``: the command the robot holds before the start."""
+        self._good = None
         first = self.robot.read(self.cfg.startup_timeout)
         if first is None:
             raise RobotError(f"no state from the robot within {self.cfg.startup_timeout:g} s "
@@ -235,13 +238,15 @@ class Runtime:
         gap = 0
         clamped = 0.0
         feed = getattr(self.controller, "applied", None)
+        delay = int(getattr(self.robot, "delay_periods", 0))
         applied_prev: FloatArray | None = None
         while True:
             # -- the controller's step on the state just read (the first one: already stepped)
             if out is None:
                 try:
-                    if feed is not None and applied_prev is not None:
-                        feed(applied_prev)  # what acted over the last period (the robot's word)
+                    acted = st.applied if delay == 0 else applied_prev
+                    if feed is not None and acted is not None:
+                        feed(acted)  # what acted over the last period (the robot's word)
                     meas.t = t_ctrl
                     meas.signals = self._signals(st)
                     out = self.controller.step(meas)
@@ -255,6 +260,7 @@ class Runtime:
                 raise self._stop(CONTROLLER_FAULT, f"the controller reported a fault at "
                                  f"t = {t_ctrl:.4f} s (fault = {vals[fi] if fi >= 0 else 'nan'})",
                                  st)
+            self._good = st
             ref = st.applied if st.applied is not None else self.u_prev
             limited = self.limiter.apply(u, ref, self.cmd)
             self.robot.write(self.cmd, st.seq)
@@ -273,7 +279,8 @@ class Runtime:
                                  f"{self.watchdog * 1e3:.2f} ms)", st)
             out = None
             applied_prev = st.applied
-            done = (st.t - t0_robot if use_stamps else t_ctrl) >= cfg.duration - 0.5 * T
+            # the last cycle is the one at duration - T (as the simulator's last sample)
+            done = (st.t - t0_robot if use_stamps else t_ctrl) + T >= cfg.duration - 0.5 * T
             if done:
                 return
             # -- wait for the next state; a missed cycle holds the last command
@@ -325,9 +332,12 @@ class Runtime:
         st = last
         seq = last.seq
         settled = 0
-        hold = self.safe.hold(self._signals(st))
+        good = self._good if self._good is not None else st
+        hold = self.safe.hold(self._signals(good))
         while time.perf_counter() < t_end:
             target = hold.command(self._signals(st))
+            if not np.all(np.isfinite(target)):  # a faulty measurement: hold the last command
+                target = self.u_prev
             ref = st.applied if st.applied is not None else self.u_prev
             self.limiter.apply(target, ref, self.cmd)
             self.robot.write(self.cmd, seq)

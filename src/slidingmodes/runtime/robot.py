@@ -8,7 +8,9 @@ A robot is any object with this interface (:class:`Robot`): the UDP client of th
   ``timeout`` seconds (a missed cycle);
 * ``write(command, seq, final=False)`` sends the command answering the state ``seq``;
   ``final=True`` marks the last command of a session (the robot holds it);
-* ``close()`` ends the session.
+* ``close()`` ends the session;
+* an optional ``delay_periods`` (0 or 1, default 0): 1 when a command acts from the state after
+  the one it answers (the emulator, a 1 kHz arm), 0 when it acts at once.
 
 A robot raises :class:`RobotError` when it cannot go on (connection refused, an error state).
 """
@@ -39,8 +41,10 @@ class RobotState:
             measured torques ``tau_J`` [N m], forces ``F_e`` [N] ...), each a fresh 1-D array.
         state: the robot's full state vector as the run's world defines it (for a rigid-body arm
             ``[q, v]``); recorded for the trajectory, never given to the controller; may be empty.
-        applied: the command the robot applied over the last period (libfranka's ``tau_J_d``),
-            shape (n_command,), or None when the robot does not report it.
+        applied: the command in force when the state was taken -- the last one the robot took,
+            answering the previous state or held (libfranka's ``tau_J_d``) -- shape
+            (n_command,), or None when the robot does not report it. The rate limiter starts
+            from it.
     """
 
     seq: int

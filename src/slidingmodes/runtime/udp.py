@@ -37,6 +37,8 @@ class UdpRobot:
         host, port: the emulator's address. layout: the scenario's layout. period: T [s].
     """
 
+    delay_periods = 1  # the emulator applies a command from the tick after its state
+
     def __init__(self, host: str, port: int, layout: pr.Layout, period: float) -> None:
         if host not in LOOPBACK:
             raise ParameterError("host", host, "127.0.0.1")

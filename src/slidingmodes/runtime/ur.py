@@ -47,6 +47,7 @@ class URRobot:
     """
 
     n_command = 6
+    delay_periods = 0  # directTorque acts as soon as it arrives
 
     def __init__(self, host: str | None = None, *, frequency: float = 500.0,
                  gravity: Callable[[FloatArray], FloatArray] | None = None,
