@@ -50,8 +50,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     try:
-        cli.main(args=args, prog_name="slidingmodes", standalone_mode=False)
-        return 0
+        rv = cli.main(args=args, prog_name="slidingmodes", standalone_mode=False)
+        return rv if isinstance(rv, int) else 0  # click returns an Exit's code here
     except click.exceptions.Exit as e:
         return int(e.exit_code)
     except click.ClickException as e:

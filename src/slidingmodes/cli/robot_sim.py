@@ -63,6 +63,8 @@ def robot_sim_cmd(name: str, port: int, sets: tuple[str, ...], loss: float,
         while True:
             if not emu.wait_session():
                 break
+            click.echo(f"session {emu.counters['sessions'] + 1}: client {emu.client}", err=True)
+            sys.stderr.flush()
             end = emu.run_session(max_duration)
             emu.counters["end"] = end
             click.echo(f"session {emu.counters['sessions']} ended: {end} "

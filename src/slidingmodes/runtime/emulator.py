@@ -116,6 +116,11 @@ class Emulator:
         self._answer = math.nan
 
     # ------------------------------------------------------------------------------------
+    @property
+    def client(self) -> str:
+        """The client's address, ``host:port`` ("" before a session)."""
+        return "" if self._client is None else f"{self._client[0]}:{self._client[1]}"
+
     def stop(self) -> None:
         self._stop = True
 

@@ -161,15 +161,25 @@ class Runtime:
         ``tau_init``: generalized force applied before the start (seeds the controller's
         estimate); ``u_init``: the command the robot holds before the start."""
         self._good = None
-        first = self.robot.read(self.cfg.startup_timeout)
-        if first is None:
-            raise RobotError(f"no state from the robot within {self.cfg.startup_timeout:g} s "
-                             "(is it running and reachable?)")
-        if u_init is not None:
-            self.u_prev[:] = u_init
-        meas = Measurement(0.0, self._signals(first))
-        self.controller.reset(meas, tau_init)
-        out = self.controller.step(meas)
+        gc.collect()  # before the robot's clock starts (the first read)
+        gc.freeze()
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            first = self.robot.read(self.cfg.startup_timeout)
+            if first is None:
+                raise RobotError(f"no state from the robot within "
+                                 f"{self.cfg.startup_timeout:g} s (is it running and reachable?)")
+            if u_init is not None:
+                self.u_prev[:] = u_init
+            meas = Measurement(0.0, self._signals(first))
+            self.controller.reset(meas, tau_init)
+            out = self.controller.step(meas)
+        except BaseException:
+            if was_enabled:
+                gc.enable()
+            gc.unfreeze()
+            raise
         keys = list(out.keys) if out.keys is not None and out.values is not None \
             else list(out.channels)
         T = self.cfg.period
@@ -178,32 +188,29 @@ class Runtime:
         tel = Telemetry(n_rows, self.n, self.n_state, self.measurements, keys)
         state = {"keys": keys, "fault": keys.index("fault") if "fault" in keys else -1,
                  "vals": np.full(len(keys), np.nan)}
-        gc.collect()
-        gc.freeze()
-        was_enabled = gc.isenabled()
-        gc.disable()
         reason, message = COMPLETED, "ran its duration"
         self._last = first
+        reached = False
         try:
-            self._loop(first, out, meas, tel, state)
-        except _Stop as s:
-            reason, message = s.reason, s.message
-        except KeyboardInterrupt:
-            reason, message = INTERRUPTED, "interrupted (Ctrl-C)"
-        except RobotError as e:
-            reason, message = ROBOT_ERROR, str(e)
+            try:
+                self._loop(first, out, meas, tel, state)
+            except _Stop as s:
+                reason, message = s.reason, s.message
+            except KeyboardInterrupt:
+                reason, message = INTERRUPTED, "interrupted (Ctrl-C)"
+            except RobotError as e:
+                reason, message = ROBOT_ERROR, str(e)
+            if reason != ROBOT_ERROR:
+                try:
+                    reached = self._ramp(self._last, meas, tel)
+                except KeyboardInterrupt:  # a second Ctrl-C: the command held, marked final
+                    self._write_final()
+                except RobotError:
+                    pass
         finally:
             if was_enabled:
                 gc.enable()
             gc.unfreeze()
-        reached = False
-        if reason != ROBOT_ERROR:
-            try:
-                reached = self._ramp(self._last, meas, tel)
-            except KeyboardInterrupt:
-                self._write_final()
-            except RobotError:
-                pass
         try:
             self.robot.close()
         except RobotError:

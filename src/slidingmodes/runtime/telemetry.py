@@ -49,8 +49,10 @@ class Telemetry:
         self.command = np.zeros((self.capacity, n_command))
         self.reference = np.zeros((self.capacity, n_command))
         self.state = np.zeros((self.capacity, n_state))
-        self.meas = np.full((self.capacity, self.n_meas), np.nan)
-        self.values = np.full((self.capacity, len(self.channels)), np.nan)
+        # zero-filled (mapped lazily by the system: no pause to allocate); rows not written are
+        # never read
+        self.meas = np.zeros((self.capacity, self.n_meas))
+        self.values = np.zeros((self.capacity, len(self.channels)))
         self._offsets = []
         o = 0
         for label, n in self.measurements:
