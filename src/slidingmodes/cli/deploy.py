@@ -37,9 +37,11 @@ def deploy_cmd(name: str, robot: str, duration: float, out: Path, sets: tuple[st
     """Run scenario NAME's controller on the runtime against ROBOT for --duration seconds.
 
     Exit status 0 when it completed; 3 on a safety stop (runtime.json stop_reason:
-    communication_constraints_violation, controller_fault, watchdog_timeout); 1 when the robot
+    communication_constraints_violation, controller_fault, watchdog_timeout) or when the
+    deployed run failed (diverged: metrics.json says why); 1 when the robot
     cannot be reached or fails; 130 when interrupted (the robot is left with the safe command);
     2 for bad input (nothing ran)."""
+    from ..analysis.health import run_failure
     from ..core.types import jsonable
     from ..runs import check_out_folder, write_run
     from ..runtime.deploy import deployed_metrics, deployed_trajectory, plan, runtime_summary, warm_controller
@@ -88,3 +90,6 @@ def deploy_cmd(name: str, robot: str, duration: float, out: Path, sets: tuple[st
         raise click.exceptions.Exit(130)
     if res.stop_reason != COMPLETED:
         raise FailedRun(f"safety stop: {res.stop_reason}: {res.message} (run folder: {out})")
+    failure = run_failure(result)
+    if failure is not None:  # completed, but the deployed run itself failed (diverged ...)
+        raise FailedRun(f"{failure} (run folder: {out})")

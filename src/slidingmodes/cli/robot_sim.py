@@ -26,6 +26,9 @@ from .common import parse_sets, resolve
 @click.option("--jitter", type=float, default=0.0, metavar="S",
               help="Uniform random extra delay in [0, S] of each state packet.")
 @click.option("--seed", type=int, default=0, help="Seed of the random loss and jitter.")
+@click.option("--command-delay", type=click.IntRange(0, 1), default=1, show_default=True,
+              help="Periods from a state to the command answering it acting (1: as on a 1 kHz "
+                   "arm; 0: as the simulator's zero-order hold).")
 @click.option("--once", is_flag=True, help="Exit after one session.")
 @click.option("--max-duration", type=float, default=None, metavar="S",
               help="End a session after S seconds of robot time.")
@@ -36,7 +39,7 @@ from .common import parse_sets, resolve
 @click.option("--overwrite", is_flag=True, help="Replace the --out folder.")
 def robot_sim_cmd(name: str, port: int, sets: tuple[str, ...], loss: float,
                   burst_at: float | None, burst: int, delay: float, jitter: float, seed: int,
-                  once: bool, max_duration: float | None, out: Path | None,
+                  command_delay: int, once: bool, max_duration: float | None, out: Path | None,
                   overwrite: bool, realtime: bool) -> None:
     """Run scenario NAME's world (analytic, Pinocchio or MuJoCo) as a robot paced by the wall
     clock at the scenario's period, speaking the UDP protocol of docs/runtime.md on 127.0.0.1.
@@ -51,7 +54,7 @@ def robot_sim_cmd(name: str, port: int, sets: tuple[str, ...], loss: float,
     faults = Faults(loss=loss, burst_at=burst_at, burst=burst, delay=delay, jitter=jitter,
                     seed=seed)
     dp = plan(resolve(name), parse_sets(sets))
-    emu = Emulator(dp.plant(), port, faults)
+    emu = Emulator(dp.plant(), port, faults, delay=command_delay)
     rt_note = set_realtime() if realtime else "off (--no-realtime)"
     if rt_note is not None:
         click.echo(f"real-time scheduling: {rt_note}", err=True)
@@ -102,6 +105,7 @@ def _write_record(emu: object, out: Path, overwrite: bool) -> None:
     info["faults"] = {k: getattr(emu.faults, k) for k in ("loss", "burst_at", "burst", "delay",
                                                           "jitter", "seed")}
     info["period"] = emu.plant.timing.control_period
+    info["command_delay"] = emu.delay
     if rec["seq"].size > 1:  # the largest change of the applied command from one tick to the next
         import numpy as np
 

@@ -91,11 +91,16 @@ class Emulator:
     Args:
         plant: the world and sensors. port: UDP port on 127.0.0.1 (0: any free one). faults:
             the injected faults. idle_timeout: a session ends after this long without a command
-            [s].
+            [s]. delay: periods from a state to the command answering it acting (1: as on a
+            1 kHz arm; 0: as the simulator's zero-order hold, the client's deadline then being
+            the period less the world's integration time).
     """
 
     def __init__(self, plant: EmulatedPlant, port: int, faults: Faults | None = None, *,
-                 idle_timeout: float = 1.0) -> None:
+                 idle_timeout: float = 1.0, delay: int = 1) -> None:
+        if delay not in (0, 1):
+            raise ParameterError("--command-delay", delay, "0 or 1 [periods]")
+        self.delay = delay
         self.plant = plant
         self.faults = faults or Faults()
         self.idle_timeout = idle_timeout
@@ -164,7 +169,7 @@ class Emulator:
         if lost:
             self.counters["states_lost"] += 1
             return False
-        data = pr.pack_state(seq, p.t, p.measurement_vector(), p.y, p.u)
+        data = pr.pack_state(seq, p.t, p.measurement_vector(), p.y, p.u, self.delay)
         lag = f.delay + (self._rng.uniform(0.0, f.jitter) if f.jitter > 0 else 0.0)
         if lag <= 0:
             self._sendto(data)
@@ -228,14 +233,60 @@ class Emulator:
             if now > t_give_up:
                 return "no first command"
             if now >= t_try:
-                self._sendto(pr.pack_state(0, 0.0, p.measurement_vector(), p.y, p.u))
+                self._sendto(pr.pack_state(0, 0.0, p.measurement_vector(), p.y, p.u, self.delay))
                 t_try = now + 0.1
             got = self._recv(0.02)
             if got is not None and got[1] == self._client:
                 c = pr.parse_command(got[0], n_u)
                 if c is not None and c[0] == 0:
                     cmd = c
+        if self.delay == 0:
+            return self._ticks_now(time.perf_counter(), cmd, max_duration)
         return self._ticks(time.perf_counter(), cmd, max_duration)
+
+    def _ticks_now(self, t0: float, first: tuple[int, int, FloatArray],
+                   max_duration: float | None) -> str:
+        """``delay`` = 0: the COMMAND answering STATE k acts over [k T, (k + 1) T]; it is accepted
+        until t0 + (k + 1) T less the world's integration time (a running maximum), then the
+        period is integrated and STATE k + 1 leaves at its tick."""
+        p = self.plant
+        T = p.timing.control_period
+        c = self.counters
+        self._last_cmd_time = t0
+        self._sent_at = t0
+        self._answer = math.nan
+        cm: tuple[int, int, FloatArray] | None = first
+        final = bool(first[1] & pr.FINAL)
+        sent = True
+        a_est = 0.0
+        k = 0
+        while True:
+            answer = self._answer if cm is not None and cm is not first else math.nan
+            if cm is not None:
+                p.u = np.asarray(cm[2], dtype=float)
+            self._row(k, cm is not None, sent, p.u, answer)
+            if final:
+                return "final command"
+            ta = time.perf_counter()
+            p.advance(p.u)
+            a_est = max(0.999 * a_est, time.perf_counter() - ta)
+            k += 1
+            if self._stop:
+                return "stopped"
+            if max_duration is not None and p.t >= max_duration - 0.5 * T:
+                return "duration"
+            if time.perf_counter() - self._last_cmd_time > self.idle_timeout:
+                return "client silent"
+            _, fin = self._wait(t0 + k * T, -1)
+            now = time.perf_counter()
+            if now > t0 + k * T + 0.5 * T:
+                c["overruns"] += 1
+                t0 = now - k * T
+            self._sent_at = now
+            self._answer = math.nan
+            sent = self._send_state(k, now)
+            cm, fin2 = self._wait(t0 + (k + 1) * T - min(a_est, 0.8 * T), k)
+            final = final or fin or fin2
 
     def _row(self, seq: int, fresh: bool, sent: bool, u: FloatArray, answer: float) -> None:
         c = self.counters

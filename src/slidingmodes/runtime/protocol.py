@@ -9,19 +9,22 @@ packet       direction  bytes
 ===========  =========  ==========================================================================
 HELLO        to robot   ``b"SMH1"``, uint32 n_command, uint32 n_meas, uint32 n_state, float64
                         period [s]: opens a session (the robot checks the layout)
-STATE        to client  ``b"SMS1"``, uint32 seq, float64 t [s], n_meas measured values, n_state
-                        state values, n_command values of the command the robot applies over
-                        the coming period (libfranka's ``tau_J_d``)
+STATE        to client  ``b"SMS1"``, uint32 seq, float64 t [s], uint32 delay (periods from a
+                        state to the command answering it acting: 0 or 1), n_meas measured
+                        values, n_state state values, n_command values of the command in force
+                        (the last one the robot took: libfranka's ``tau_J_d``)
 COMMAND      to robot   ``b"SMC1"``, uint32 seq (the STATE it answers), uint32 flags (1: final,
                         the session ends and the robot holds this command), n_command values
 ERROR        to client  ``b"SME1"``, a UTF-8 message (layout mismatch ...); the session is refused
 ===========  =========  ==========================================================================
 
 Timing: the robot sends STATE 0 (and repeats it every 0.1 s) until COMMAND 0 arrives; that
-starts its clock. From then on, at each tick k T it takes the COMMAND answering STATE k - 1 if
-one arrived before the tick (else it holds the last one: a missed cycle), sends STATE k and
-applies that command over [k T, (k + 1) T]: a command answering STATE k must arrive within one
-period and acts one period after its state.
+starts its clock; STATE k leaves at k T of that clock. With ``delay`` = 1 (default) the COMMAND
+answering STATE k must arrive before the tick (k + 1) T and acts over [(k + 1) T, (k + 2) T]
+(as on a 1 kHz arm); with ``delay`` = 0 it must arrive in time for the robot to integrate the
+period before its next tick (the period less the integration time) and acts over
+[k T, (k + 1) T], as the simulator's zero-order hold. A command that misses its deadline is
+dropped and the robot holds the last one (a missed cycle).
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ ERROR = b"SME1"
 FINAL = 1
 
 _HELLO = struct.Struct("<4sIIId")
-_STATE = struct.Struct("<4sId")
+_STATE = struct.Struct("<4sIdI")
 _COMMAND = struct.Struct("<4sII")
 
 
@@ -76,19 +79,19 @@ def parse_hello(data: bytes) -> tuple[int, int, int, float] | None:
     return nc, nm, ns, period
 
 
-def pack_state(seq: int, t: float, meas: FloatArray, state: FloatArray, applied: FloatArray
-               ) -> bytes:
-    return (_STATE.pack(STATE, seq & 0xFFFFFFFF, t) + np.ascontiguousarray(meas, "<f8").tobytes()
+def pack_state(seq: int, t: float, meas: FloatArray, state: FloatArray, applied: FloatArray,
+               delay: int = 1) -> bytes:
+    return (_STATE.pack(STATE, seq & 0xFFFFFFFF, t, delay) + np.ascontiguousarray(meas, "<f8").tobytes()
             + np.ascontiguousarray(state, "<f8").tobytes()
             + np.ascontiguousarray(applied, "<f8").tobytes())
 
 
-def state_header(buf: bytes | bytearray | memoryview) -> tuple[int, float] | None:
-    """(seq, t) of a STATE packet, None for anything else."""
+def state_header(buf: bytes | bytearray | memoryview) -> tuple[int, float, int] | None:
+    """(seq, t, delay) of a STATE packet, None for anything else."""
     if len(buf) < _STATE.size or bytes(buf[:4]) != STATE:
         return None
-    _, seq, t = _STATE.unpack_from(buf)
-    return seq, t
+    _, seq, t, delay = _STATE.unpack_from(buf)
+    return seq, t, delay
 
 
 def pack_command(seq: int, command: FloatArray, final: bool = False) -> bytes:

@@ -37,7 +37,7 @@ class UdpRobot:
         host, port: the emulator's address. layout: the scenario's layout. period: T [s].
     """
 
-    delay_periods = 1  # the emulator applies a command from the tick after its state
+    delay_periods = 1  # the emulator says (STATE's delay field): 1 by default
 
     def __init__(self, host: str, port: int, layout: pr.Layout, period: float) -> None:
         if host not in LOOPBACK:
@@ -137,7 +137,8 @@ class UdpRobot:
         head = pr.state_header(self._view[:n])
         if head is None:
             return None
-        seq, t = head
+        seq, t, delay = head
+        self.delay_periods = int(delay)
         vals = np.frombuffer(self._buf, dtype="<f8", count=self._slices[2],
                              offset=pr.STATE_HEADER)
         self.received += 1
