@@ -23,8 +23,9 @@ SETS = ["--set", "T=0.002", "--set", "D=500", "--set", "D_F=500", "--set", "subs
 CLI = [sys.executable, "-c", "import sys; from slidingmodes.cli import main; sys.exit(main())"]
 
 
-def _robot_sim(tmp: Path, *extra: str) -> tuple[subprocess.Popen[str], int]:
-    proc = subprocess.Popen([*CLI, "robot-sim", "pzt-force-limit", "--port", "0", "--once",
+def _robot_sim(tmp: Path, *extra: str, once: bool = True) -> tuple[subprocess.Popen[str], int]:
+    proc = subprocess.Popen([*CLI, "robot-sim", "pzt-force-limit", "--port", "0",
+                             *(["--once"] if once else []),
                              "--out", str(tmp / "robot"), *SETS, *extra],
                             stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     assert proc.stderr is not None
@@ -85,7 +86,17 @@ def test_deploy_completes_and_the_robot_applied_what_was_written(tmp_path):
 
 
 def test_a_burst_of_25_lost_states_stops_without_a_jump(tmp_path):
-    sim, port = _robot_sim(tmp_path, "--burst-at", "0.1", "--burst", "25")
+    from slidingmodes.experiment.files import resolve_scenario
+    from slidingmodes.runtime import RobotError
+    from slidingmodes.runtime.deploy import plan
+    from slidingmodes.runtime.udp import UdpRobot
+
+    sim, port = _robot_sim(tmp_path, "--burst-at", "0.1", "--burst", "25", "--command-delay", "0")
+    # a client of another layout (another period) is refused, naming both
+    other = plan(resolve_scenario("pzt-force-limit"), {"T": 0.0025, "D": 500.0, "D_F": 500.0,
+                                                       "substeps": 150})
+    with pytest.raises(RobotError, match="layout mismatch"):
+        UdpRobot("127.0.0.1", port, other.layout, other.period).read(5.0)
     rc, err = _finish(_deploy(port, tmp_path / "d", "--rate-limit", "500"))
     _finish(sim)
     assert rc == 3, err
@@ -95,7 +106,7 @@ def test_a_burst_of_25_lost_states_stops_without_a_jump(tmp_path):
     assert rt["max_consecutive_missed"] == 20
     robot = json.loads((tmp_path / "robot" / "robot.json").read_text())
     assert robot["max_command_rate"] <= 500.0 * (1 + 1e-9)  # on the robot's own record
-    assert robot["end"] == "final command"
+    assert robot["end"] == "final command" and robot["command_delay"] == 0
 
 
 def test_refusals_name_the_fix(tmp_path):
@@ -105,13 +116,6 @@ def test_refusals_name_the_fix(tmp_path):
                  "1", "--out", str(tmp_path / "a")]) == 2  # T = 50 us: infeasible
     assert main(["deploy", "pzt-force-limit", "--robot", "udp://10.0.0.1:9", "--duration",
                  "1", "--out", str(tmp_path / "b"), *SETS]) == 2  # not loopback
-    sim, port = _robot_sim(tmp_path, "--set", "duration=1")
-    rc, err = _finish(_deploy(port, tmp_path / "c", "--set", "T=0.0025", "--set", "substeps=150"))
-    sim.send_signal(signal.SIGINT)
-    sim_rc, _ = _finish(sim)
-    assert rc == 1 and "layout mismatch" in err
-    assert sim_rc == 130  # Ctrl-C ends robot-sim with 130 (its record is written)
-    assert (tmp_path / "robot" / "robot.json").is_file()
 
 
 def test_refusal_message_names_the_feasible_minimum(capsys, tmp_path):
@@ -124,7 +128,7 @@ def test_refusal_message_names_the_feasible_minimum(capsys, tmp_path):
 
 
 def test_ctrl_c_leaves_the_robot_with_the_safe_command(tmp_path):
-    sim, port = _robot_sim(tmp_path)
+    sim, port = _robot_sim(tmp_path, once=False)
     dep = _deploy(port, tmp_path / "d", duration=30.0)
     assert sim.stderr is not None
     line = sim.stderr.readline()  # "session 1: client ..."
@@ -132,9 +136,15 @@ def test_ctrl_c_leaves_the_robot_with_the_safe_command(tmp_path):
     time.sleep(0.5)
     dep.send_signal(signal.SIGINT)
     rc, err = _finish(dep)
-    _finish(sim)
     assert rc == 130, err
+    assert "session 1 ended: final command" in sim.stderr.readline()
+    sim.send_signal(signal.SIGINT)  # robot-sim: Ctrl-C ends it with 130, its record written
+    sim_rc, _ = _finish(sim)
+    assert sim_rc == 130
     rt = json.loads((tmp_path / "d" / "runtime.json").read_text())
     assert rt["stop_reason"] == "interrupted" and rt["safe_reached"]
     robot = json.loads((tmp_path / "robot" / "robot.json").read_text())
-    assert robot["end"] == "final command"
+    assert robot["end"] == "interrupted" and robot["sessions"] == 1
+    rec = pq.read_table(tmp_path / "robot" / "applied.parquet").to_pydict()
+    steps = np.abs(np.diff(np.asarray(rec["u_0"])))
+    assert steps.max() <= 1000.0 * 0.002 * (1 + 1e-9)  # the stop ramp: no jump
