@@ -83,7 +83,8 @@ def deploy_cmd(name: str, robot: str, duration: float, out: Path, sets: tuple[st
                f"({summary['missed']} missed, {summary['late']} late); period p99 "
                f"{summary['period_p99'] * 1e3:.3f} ms, compute p99 "
                f"{summary['compute_p99'] * 1e3:.3f} ms, max command rate "
-               f"{summary['max_torque_rate']:.1f}/s")
+               f"{summary['max_torque_rate']:.1f}/s; the robot held instead of "
+               f"{summary['dropped']} commands")
     click.echo(f"run folder: {out}")
     if res.stop_reason == INTERRUPTED:
         click.echo("interrupted (the robot holds the safe command)", err=True)

@@ -20,7 +20,8 @@
    ``max_missed`` consecutive missed cycles (default 20, libfranka's) the runtime stops with
    ``communication_constraints_violation``. **Late cycle** (the command written more than one
    period after its state arrived): counted; the robot holds its previous command for that
-   period (the emulator drops a command that answers an old state).
+   period (the emulator drops a command that answers an old state). ``dropped`` counts the
+   commands the robot reports it did not take (its next state's ``applied`` is another one).
 4. **Stop** (a controller fault, the watchdog -- one step longer than ``watchdog`` --, a robot
    error, Ctrl-C or the end): the command ramps through the rate limiter to the
    :class:`~.safety.SafeCommand` while states keep arriving, then the last command is written
@@ -148,7 +149,7 @@ class Runtime:
         self._good: RobotState | None = None  # the last state the controller stepped on
         self.c: dict[str, Any] = {"cycles": 0, "missed": 0, "late": 0, "clamped": 0,
                                   "limited": 0, "max_consecutive_missed": 0, "timeouts": 0,
-                                  "stale": 0}
+                                  "stale": 0, "dropped": 0}
 
     # ------------------------------------------------------------------------------------
     def _signals(self, st: RobotState) -> dict[str, FloatArray]:
@@ -313,6 +314,9 @@ class Runtime:
             t_rx_prev, t_rx = t_rx, time.perf_counter()
             period = t_rx - t_rx_prev
             gap = st.seq - last_seq - 1
+            if gap == 0 and st.applied is not None and not np.array_equal(st.applied,
+                                                                         self.u_prev):
+                c["dropped"] += 1  # the robot did not take the last command (it held one)
             timeouts = 0
             c["missed"] += gap
             c["max_consecutive_missed"] = max(c["max_consecutive_missed"], gap)
