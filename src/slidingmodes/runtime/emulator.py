@@ -6,8 +6,10 @@ of the wall clock: at tick k it takes the COMMAND answering STATE k - 1 if it ar
 tick, else holds the last command (``fresh`` = 0 in the record), sends STATE k and integrates the
 world over [k T, (k + 1) T] with that command (:class:`~.plant.EmulatedPlant`). A command thus
 acts one period after the state it answers, as on a 1 kHz arm, and the client has the whole
-period to answer; the simulator's zero-order hold applies it at once. A final COMMAND (or
-``idle_timeout`` without any command) ends the session; the emulator then holds the last command
+period to answer; the simulator's zero-order hold applies it at once. A final COMMAND,
+``idle_timeout`` without any command, or 20 consecutive ticks without a command in time
+(libfranka's ``communication_constraints_violation``: an ERROR tells the client) ends the
+session; the emulator then holds the last command
 until the next session or the end (on hardware the robot's own idle controller or brakes take over).
 
 Injected faults (:class:`Faults`) act on STATE packets: each is lost with probability ``loss``;
@@ -34,6 +36,9 @@ from ..core.types import FloatArray
 from ..errors import ParameterError
 from . import protocol as pr
 from .plant import EmulatedPlant
+
+#: how a session ends when the robot went ``max_held`` ticks without a command (libfranka's)
+REFLEX = "communication_constraints_violation"
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,8 @@ class Emulator:
         if delay not in (0, 1):
             raise ParameterError("--command-delay", delay, "0 or 1 [periods]")
         self.delay = delay
+        self.max_held = 20
+        self._held_run = 0
         self.plant = plant
         self.faults = faults or Faults()
         self.idle_timeout = idle_timeout
@@ -219,6 +226,7 @@ class Emulator:
     def _session(self, max_duration: float | None) -> str:
         p = self.plant
         p.reset()
+        self._held_run = 0
         self.counters["sessions"] += 1
         self._pending.clear()
         n_u = self.layout.n_command
@@ -267,6 +275,8 @@ class Emulator:
             self._row(k, cm is not None, sent, p.u, answer)
             if final:
                 return "final command"
+            if k > 0 and self._reflex(cm is not None):
+                return REFLEX
             ta = time.perf_counter()
             p.advance(p.u)
             a_est = max(0.999 * a_est, time.perf_counter() - ta)
@@ -287,6 +297,16 @@ class Emulator:
             sent = self._send_state(k, now)
             cm, fin2 = self._wait(t0 + (k + 1) * T - min(a_est, 0.8 * T), k)
             final = final or fin or fin2
+
+    def _reflex(self, fresh: bool) -> bool:
+        """libfranka's rule on the robot side: after ``max_held`` consecutive ticks without a
+        fresh command the robot stops the session (ERROR to the client) and holds."""
+        self._held_run = 0 if fresh else self._held_run + 1
+        if self._held_run < self.max_held:
+            return False
+        self._sendto(pr.error(f"{REFLEX}: {self._held_run} consecutive ticks without a command "
+                              "in time; the robot holds the last one"))
+        return True
 
     def _row(self, seq: int, fresh: bool, sent: bool, u: FloatArray, answer: float) -> None:
         c = self.counters
@@ -357,6 +377,8 @@ class Emulator:
             self._row(k, cm is not None, sent, p.u, answer)
             if final:
                 return "final command"
+            if self._reflex(cm is not None):
+                return REFLEX
             p.advance(p.u)
             k += 1
             if self._stop:

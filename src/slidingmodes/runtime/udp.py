@@ -104,6 +104,9 @@ class UdpRobot:
         n = self._recv(timeout)
         newest = None
         while n:
+            if bytes(self._view[:4]) == pr.ERROR:
+                raise RobotError("the emulator stopped: "
+                                 + bytes(self._view[4:n]).decode("utf-8", "replace"))
             st = self._parse(n)
             if st is not None and (newest is None or st.seq > newest.seq):
                 newest = st
