@@ -71,8 +71,7 @@ class UdpRobot:
             self._sock.send(data)
             self.sent += 1
         except ConnectionRefusedError:
-            raise RobotError("the emulator refused the connection (is `slidingmodes robot-sim` "
-                             "running on that port?)") from None
+            raise RobotError(self._gone()) from None
         except OSError as e:
             raise RobotError(f"sending to the emulator failed: {e}") from None
 
@@ -83,8 +82,7 @@ class UdpRobot:
         except BlockingIOError:
             pass
         except ConnectionRefusedError:
-            raise RobotError("the emulator is not running on that port (connection refused)"
-                             ) from None
+            raise RobotError(self._gone()) from None
         if timeout <= 0:
             return 0
         r, _, _ = select.select([self._sock], [], [], timeout)
@@ -95,8 +93,20 @@ class UdpRobot:
         except BlockingIOError:
             return 0
         except ConnectionRefusedError:
-            raise RobotError("the emulator is not running on that port (connection refused)"
-                             ) from None
+            raise RobotError(self._gone()) from None
+
+    def _gone(self) -> str:
+        """Why the emulator is gone: its last ERROR if one is still queued, else refused."""
+        for _ in range(64):
+            try:
+                n = self._sock.recv_into(self._buf)
+            except OSError:
+                break
+            if n >= 4 and bytes(self._view[:4]) == pr.ERROR:
+                return "the emulator stopped: " + bytes(self._view[4:n]).decode("utf-8",
+                                                                                 "replace")
+        return ("the emulator is not running on that port (connection refused: is "
+                "`slidingmodes robot-sim` running there?)")
 
     def read(self, timeout: float) -> RobotState | None:
         if not self._started:
@@ -114,15 +124,26 @@ class UdpRobot:
         return newest
 
     def _first(self, timeout: float) -> RobotState | None:
-        """Open the session (HELLO, repeated every 0.2 s) and wait for STATE 0."""
+        """Open the session (HELLO, repeated every 0.2 s while the emulator is not yet
+        listening or silent) and wait for STATE 0."""
         import time
 
         t_end = time.perf_counter() + timeout
+        refused: RobotError | None = None
         while time.perf_counter() < t_end:
-            self._send(self._hello)
             t_try = min(t_end, time.perf_counter() + 0.2)
+            try:
+                self._send(self._hello)
+            except RobotError as e:  # not listening yet: try again until the timeout
+                refused = e
+                time.sleep(max(0.0, t_try - time.perf_counter()))
+                continue
             while time.perf_counter() < t_try:
-                n = self._recv(max(0.0, t_try - time.perf_counter()))
+                try:
+                    n = self._recv(max(0.0, t_try - time.perf_counter()))
+                except RobotError as e:
+                    refused = e
+                    break
                 if not n:
                     continue
                 if bytes(self._view[:4]) == pr.ERROR:
@@ -132,6 +153,8 @@ class UdpRobot:
                 if st is not None:
                     self._started = True
                     return st
+        if refused is not None:
+            raise refused
         return None
 
     def _parse(self, n: int) -> RobotState | None:
