@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.chatter import add_actuator_health
 from ..control.controller import SlidingModeController
 from ..core.results import RunResult
 from ..core.trajectory import Trajectory
@@ -242,6 +243,7 @@ def deployed_metrics(dp: DeployPlan, traj: Trajectory) -> RunResult:
         res.metrics.update(generic_metrics(res.trajectory, exp.metrics))
         res.metric_specs.update({d.name: MetricSpec(d.unit, d.description or d.kind)
                                  for d in exp.metrics})
+    add_actuator_health(res.metrics, res.metric_specs, res.trajectory)  # as Scenario.run does
     res.extra["deployed"] = True
     return res
 
