@@ -43,24 +43,61 @@ class FailedRun(click.ClickException):
         click.echo(f"run failed: {self.message}", err=True)
 
 
+#: the longest --set value [characters] and the integer range of one (TOML's, 64-bit)
+MAX_SET_TEXT = 100_000
+INT_RANGE = (-(2**63), 2**63 - 1)
+
+
 def parse_value(text: str) -> Any:
-    """A --set value: JSON if it parses (numbers, true/false, lists), a comma list, or text."""
+    """A --set value: JSON if it parses (numbers, true/false, lists), a comma list, or text.
+
+    Raises:
+        ValueError: an integer outside the 64-bit range, or a value nested too deeply.
+    """
     try:
-        return json.loads(text)
+        value = json.loads(text)
     except json.JSONDecodeError:
-        pass
+        value = None
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+    except ValueError:  # an integer past Python's int-to-string limit
+        raise ValueError("an integer of thousands of digits (integers are 64-bit; use a float "
+                         "such as 1e30)") from None
+    else:
+        _check_ints(value)
+        return value
     if "," in text:
         return [parse_value(s.strip()) for s in text.split(",") if s.strip()]
     return text
+
+
+def _check_ints(value: Any) -> None:
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, int) and not isinstance(v, bool) and not (
+                INT_RANGE[0] <= v <= INT_RANGE[1]):
+            raise ValueError(f"an integer of {len(str(abs(v)))} digits (integers are 64-bit; "
+                             "use a float such as 1e30)")
 
 
 def parse_sets(items: Sequence[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise UsageFailure(f"--set expects PARAM=VALUE, got '{item}'")
+            raise UsageFailure(f"--set expects PARAM=VALUE, got '{item[:80]}'")
         k, v = item.split("=", 1)
-        out[k.strip()] = parse_value(v.strip())
+        if len(v) > MAX_SET_TEXT:
+            raise UsageFailure(f"--set {k.strip()}: the value has {len(v)} characters (at most "
+                               f"{MAX_SET_TEXT})")
+        try:
+            out[k.strip()] = parse_value(v.strip())
+        except ValueError as exc:
+            raise UsageFailure(f"--set {k.strip()}: {exc}") from None
     return out
 
 

@@ -23,16 +23,15 @@ from __future__ import annotations
 
 import contextlib
 import json
-import tomllib
 import types
 import typing
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, Union
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError, create_model
+from pydantic import BaseModel, ValidationError
 
 from ..core.results import RunResult
 from ..core.types import MetricSpec
@@ -42,78 +41,12 @@ from .build_checks import generic_metrics
 from .build_run import run_experiment
 from .built import Built, BuiltRun
 from .expressions import substitute
+from .file_tables import params_model, parse_toml, read_toml
 from .homes import BUILTIN_ROOT, PRESET_FILE, home_file, home_folder, home_folders, load_module
 from .presets import Finished, Preset, find_preset
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
 from .toml_write import dump_toml, study_file
-
-PARAM_KEYS = {"default", "unit", "description", "gt", "ge", "lt", "le", "choices", "type"}
-
-
-# ----------------------------------------------------------------------------- reading TOML
-def read_toml(path: Path) -> dict[str, Any]:
-    """The file's tables; a syntax error names the file, line and column."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"scenario file not found: {p}")
-    try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: TOML syntax error: {exc}") from None
-
-
-def _param_type(name: str, spec: dict[str, Any], where: str) -> Any:
-    default = spec.get("default")
-    declared = spec.get("type")
-    if "choices" in spec:
-        choices = tuple(spec["choices"])
-        if not choices:
-            raise ConfigError(f"{where}: parameter '{name}': 'choices' is empty")
-        return Literal[choices]
-    table = {"float": float, "int": int, "bool": bool, "str": str,
-             "list[float]": list[float], "list[int]": list[int], "list[str]": list[str]}
-    if declared is not None:
-        if declared not in table:
-            raise ConfigError(f"{where}: parameter '{name}': type '{declared}' is not one of "
-                              f"{', '.join(table)}")
-        return table[declared]
-    if isinstance(default, bool):
-        return bool
-    if isinstance(default, int):
-        return int
-    if isinstance(default, float):
-        return float
-    if isinstance(default, str):
-        return str
-    if isinstance(default, list):
-        if all(isinstance(x, str) for x in default):
-            return list[str]
-        if all(isinstance(x, int) and not isinstance(x, bool) for x in default):
-            return list[int]
-        return list[float]
-    raise ConfigError(f"{where}: parameter '{name}' needs a default (a number, boolean, string "
-                      "or list)")
-
-
-def params_model(table: dict[str, Any], where: str) -> type[ScenarioParams]:
-    """A pydantic model of a file's ``[parameters]`` (unknown names rejected, units kept)."""
-    fields: dict[str, Any] = {}
-    for name, spec in table.items():
-        if not isinstance(spec, dict):
-            spec = {"default": spec}
-        unknown = set(spec) - PARAM_KEYS
-        if unknown:
-            raise ConfigError(f"{where}: parameter '{name}': unknown keys {sorted(unknown)}; "
-                              f"allowed: {sorted(PARAM_KEYS)}")
-        if "default" not in spec:
-            raise ConfigError(f"{where}: parameter '{name}' has no default")
-        tp = _param_type(name, spec, where)
-        cons = {k: spec[k] for k in ("gt", "ge", "lt", "le") if k in spec}
-        fields[name] = (tp, Field(spec["default"], description=spec.get("description", ""),
-                                  json_schema_extra={"unit": spec.get("unit", "")}, **cons))
-    return create_model("FileParams", __base__=ScenarioParams, **fields)
 
 
 # ------------------------------------------------------------------------- schema messages
@@ -408,8 +341,11 @@ def study(name: str, root: Path = BUILTIN_ROOT) -> Scenario:
 
 
 def _read(path: Path, where: str) -> Scenario:
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
+    if not path.is_file():
+        raise ConfigError(f"scenario file not found: {path}")
+    data = path.read_bytes()
+    raw = parse_toml(data, where)
+    raw["__text__"] = data.decode("utf-8")
     kind = raw.get("kind", "experiment")
     if kind == "study":
         name = raw.get("scenario")

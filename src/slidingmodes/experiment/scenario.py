@@ -24,6 +24,7 @@ from pydantic import BaseModel, Field, ValidationError
 
 from ..core.results import RunResult, ScenarioParams
 from ..errors import ParameterError, UnknownNameError
+from .schema_base import accepts_bool, holds_bool
 
 ProgressFn = Callable[[float], None]
 
@@ -57,6 +58,9 @@ class Scenario(ABC):
             # a single value given for a list parameter is a list of one
             if get_origin(fields[key].annotation) is list and not isinstance(val, (list, tuple)):
                 overrides[key] = [val]
+            if holds_bool(val) and not accepts_bool(fields[key].annotation):
+                raise ParameterError(key, val, _allowed(fields[key]),
+                                     hint="a number, not a boolean (true/false)")
         try:
             return self.Params(**overrides)
         except ValidationError as exc:
@@ -108,6 +112,12 @@ class Scenario(ABC):
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         """Write the scenario's figures (PNG) into ``outdir``; returns their paths."""
         return []
+
+
+def _allowed(fld: Any) -> str:
+    """What a parameter field takes, e.g. 'a number [N]'."""
+    unit = fld.json_schema_extra.get("unit", "") if isinstance(fld.json_schema_extra, dict) else ""
+    return "a number" + (f" [{unit}]" if unit and unit != "1" else "")
 
 
 def _parameter_error(exc: ValidationError, model: type[BaseModel]) -> ParameterError:

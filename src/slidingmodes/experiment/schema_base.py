@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import typing
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Vec = float | list[float]
 
@@ -18,3 +20,42 @@ class Spec(BaseModel):
     """A table of a scenario file: unknown keys are rejected."""
 
     model_config = ConfigDict(extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_for_numbers(cls, data: Any) -> Any:
+        """A boolean where a number is expected is refused (pydantic would take true as 1)."""
+        if isinstance(data, dict):
+            for name, value in data.items():
+                fld = cls.model_fields.get(name) if isinstance(name, str) else None
+                if fld is not None and holds_bool(value) and not accepts_bool(fld.annotation):
+                    raise ValueError(f"'{name}' = {json.dumps(value)}: expected a number, not "
+                                     "a boolean (true/false)")
+        return data
+
+
+def holds_bool(value: Any) -> bool:
+    """True for a boolean, or a list holding one."""
+    if isinstance(value, bool):
+        return True
+    return isinstance(value, list) and any(holds_bool(x) for x in value)
+
+
+def accepts_bool(annotation: Any) -> bool:
+    """True when a field of this annotation may take a boolean (bool, Any, str or a table)."""
+    stack = [annotation]
+    while stack:
+        a = stack.pop()
+        if a is bool or a is Any or a is str or a is object:
+            return True
+        if isinstance(a, type) and issubclass(a, BaseModel):
+            return True
+        origin = typing.get_origin(a)
+        if origin is typing.Literal:
+            if any(isinstance(x, bool) for x in typing.get_args(a)):
+                return True
+            continue
+        if origin is dict:
+            return True
+        stack.extend(x for x in typing.get_args(a) if not isinstance(x, (int, float, str)))
+    return False
