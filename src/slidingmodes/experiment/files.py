@@ -44,6 +44,7 @@ from .expressions import substitute
 from .file_tables import params_model, parse_toml, read_toml
 from .homes import BUILTIN_ROOT, PRESET_FILE, home_file, home_folder, home_folders, load_module
 from .presets import Finished, Preset, find_preset
+from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
 from .toml_write import dump_toml, study_file
@@ -176,7 +177,9 @@ class ExperimentScenario(Scenario):
 
     def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         p = super().parameters(overrides)
-        build_experiment(self.experiment(p), self.base_dir)  # checked before anything runs
+        exp = self.experiment(p)
+        parts = build_experiment(exp, self.base_dir)  # checked before anything runs
+        check_resources(parts, exp.timing.record, where=self.where)
         return p
 
     def build(self, overrides: Mapping[str, Any] | None = None) -> Built:

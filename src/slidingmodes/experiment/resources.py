@@ -1,0 +1,112 @@
+"""What a run will cost, estimated before it runs (issue 13.8).
+
+:func:`estimate` counts, from the built parts of an experiment, the recorded rows (control
+periods, or every integration step with ``record = "integration"``), the recorded channels (plant
+state or signals, measurements, every channel of the controller and its manifolds) and the integration steps.
+:func:`check_resources` refuses, with a :class:`~slidingmodes.errors.ConfigError` that gives the
+estimate and the remedy, a run whose trajectory would need more than :data:`MEMORY_FRACTION` of
+the machine's memory, or absurd work: more than :data:`MAX_SUBSTEPS` integration steps per
+control period or :data:`MAX_INTEGRATION_STEPS` in all.
+
+The memory figure is ``rows x channels x 8 bytes x`` :data:`COPIES` (the loop's buffers, the
+trajectory and the table written to Parquet exist at once).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from ..errors import ConfigError
+from .built import Built, BuiltCases, BuiltRun, BuiltSites
+
+#: share of the machine's memory a run's trajectory may take
+MEMORY_FRACTION = 0.5
+#: copies of the trajectory that exist at once (loop buffers, Trajectory, Parquet table)
+COPIES = 3
+#: most integration steps per control period, and in a whole run
+MAX_SUBSTEPS = 100_000
+MAX_INTEGRATION_STEPS = 2_000_000_000
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The size of a run: recorded ``rows`` and ``channels``, integration ``steps`` in all and
+    per control period (``substeps``), and the trajectory's memory [bytes]."""
+
+    rows: int
+    channels: int
+    steps: int
+    substeps: int
+    memory: int
+
+
+def machine_memory() -> int:
+    """Physical memory of the machine [bytes] (psutil, else sysconf)."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().total)
+    except (ImportError, OSError):  # pragma: no cover - psutil is a dependency
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def _one(parts: BuiltRun | BuiltSites, record: str) -> Estimate:
+    tm = parts.timing
+    n_ctrl = max(1, math.floor(tm.duration / tm.control_period + 1e-9))
+    substeps = max(1, round(tm.control_period / tm.integration_step))
+    rows = n_ctrl * substeps + 1 if record == "integration" else n_ctrl
+    controllers = ([s.controller for s in parts.sites] if isinstance(parts, BuiltSites)
+                   else [parts.controller])
+    world = parts.world
+    channels = 1 + max(int(world.n_state), len(world.signal_specs())) + len(parts.sensors)
+    for c in controllers:
+        channels += len(c.channel_specs())
+    return Estimate(rows, channels, n_ctrl * substeps, substeps, rows * channels * 8 * COPIES)
+
+
+def estimate(parts: Built, record: str = "control") -> Estimate:
+    """The size of a run of ``parts`` (:class:`Estimate`; the cases of a ``[[cases]]``
+    experiment add up, their largest step count per period counts)."""
+    if not isinstance(parts, BuiltCases):
+        return _one(parts, record)
+    each = [_one(c.parts, c.experiment.timing.record) for c in parts.cases]
+    if not each:
+        return Estimate(0, 0, 0, 0, 0)
+    return Estimate(max(e.rows for e in each), sum(e.channels for e in each),
+                    sum(e.steps for e in each), max(e.substeps for e in each),
+                    sum(e.memory for e in each))
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} TB"  # pragma: no cover
+
+
+def check_resources(parts: Built, record: str = "control", *, where: str = "",
+                    memory_limit: float | None = None) -> Estimate:
+    """Refuse a run that would exceed the memory limit (default :data:`MEMORY_FRACTION` of the
+    machine's memory) or the work limits; returns the estimate otherwise."""
+    est = estimate(parts, record)
+    at = f"{where}: " if where else ""
+    if est.substeps > MAX_SUBSTEPS:
+        raise ConfigError(f"{at}timing: {est.substeps} integration steps per control period "
+                          f"(more than {MAX_SUBSTEPS}); lower 'substeps' (or integration_step "
+                          "coarser)")
+    if est.steps > MAX_INTEGRATION_STEPS:
+        raise ConfigError(f"{at}timing: the run needs {est.steps:.3g} integration steps (more "
+                          f"than {MAX_INTEGRATION_STEPS:.3g}); shorten 'duration', lengthen the "
+                          "control period or lower 'substeps'")
+    limit = MEMORY_FRACTION * machine_memory() if memory_limit is None else memory_limit
+    if est.memory > limit:
+        rec = (" or record = 'control' (one row per control period)" if record == "integration"
+               else "")
+        raise ConfigError(f"{at}timing: the trajectory would need about {_bytes(est.memory)} "
+                          f"({est.rows} rows x {est.channels} channels), more than the limit of "
+                          f"{_bytes(limit)} (half the machine's memory); shorten 'duration' or "
+                          f"lengthen the control period{rec}")
+    return est
