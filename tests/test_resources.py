@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from slidingmodes.cli import main
+from slidingmodes.errors import ConfigError
 from slidingmodes.experiment import resources
 from slidingmodes.experiment.files import load_builtin
 from slidingmodes.experiment.resources import check_resources, estimate
-from slidingmodes.errors import ConfigError
 
 
 def _parts(**overrides: object):  # the built parts of the PZT run
