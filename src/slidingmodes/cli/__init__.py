@@ -51,9 +51,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except click.ClickException as e:
         e.show()
         return e.exit_code
-    except click.exceptions.Abort:
-        click.echo("aborted", err=True)
-        return 1
+    except click.exceptions.Abort:  # click's form of KeyboardInterrupt (Ctrl-C)
+        click.echo("interrupted", err=True)
+        return 130
     except (UnknownNameError, ParameterError, ConfigError, MissingExtraError) as e:
         if debug:
             raise

@@ -65,7 +65,10 @@ def simulate(
             loop = compile_loop(
                 world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
             )
-        traj = None if loop is None else loop.run(progress=progress, meta=meta)
+        # the loop runs in chunks whenever it reports progress: Ctrl-C (KeyboardInterrupt) is
+        # seen between chunks, so a run without a progress bar still reports to a no-op
+        chunked = progress if progress is not None else _no_progress
+        traj = None if loop is None else loop.run(progress=chunked, meta=meta)
         if traj is not None:
             return traj
         if engine == "compiled" and loop is None:
@@ -82,6 +85,10 @@ def simulate(
         world, for_run(controller), sensors, timing, seed=seed, tau_init=tau_init, record=record,
         progress=progress, compiled=compiled, meta=meta,
     )
+
+
+def _no_progress(fraction: float) -> None:
+    """Progress nobody shows (the compiled loop still runs in chunks)."""
 
 
 def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor],
