@@ -47,6 +47,7 @@ from .presets import Finished, Preset, find_preset
 from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
+from .schema_sampling import check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
 
 
@@ -110,8 +111,10 @@ def describe_location(loc: tuple[Any, ...], root: type[BaseModel] = Experiment) 
     return path, unit
 
 
-def schema_error(exc: ValidationError, where: str) -> ConfigError:
-    """The first error of a validation, as 'where: path = given: expected ... [unit]'."""
+def schema_error(exc: ValidationError, where: str, template: Any = None,
+                 parameters: Mapping[str, Any] | None = None) -> ConfigError:
+    """The first error of a validation, as 'where: path = given: expected ... [unit]' (with
+    the parameter that set the value, when the file's ``template`` has an expression there)."""
     seen: set[str] = set()
     lines = []
     for err in exc.errors():
@@ -126,7 +129,9 @@ def schema_error(exc: ValidationError, where: str) -> ConfigError:
         given = err.get("input")
         given_s = json.dumps(given, default=str) if not isinstance(given, dict) else "a table"
         u = f" [{unit}]" if unit and unit != "1" else ""
-        lines.append(f"{path} = {given_s}: {msg}{u}")
+        names = set_by(template, path, parameters or {}) if template is not None else []
+        who = f" (set by parameter {', '.join(repr(n) for n in names)})" if names else ""
+        lines.append(f"{path}{who} = {given_s}: {msg}{u}")
         if len(lines) >= 3:
             break
     return ConfigError(f"{where}: invalid scenario: " + "; ".join(lines))
@@ -169,16 +174,25 @@ class ExperimentScenario(Scenario):
 
     def experiment(self, p: BaseModel) -> Experiment:
         """The experiment for parameters ``p`` (expressions evaluated, schema validated)."""
-        resolved = substitute(self.template, p.model_dump(), "")
+        values = p.model_dump()
+        resolved = substitute(self.template, values, "")
         try:
-            return Experiment.model_validate(resolved)
+            exp = Experiment.model_validate(resolved)
         except ValidationError as exc:
-            raise schema_error(exc, self.where) from None
+            raise schema_error(exc, self.where, self.template, values) from None
+        check_sampling(exp, self.template, values, self.where)
+        return exp
 
     def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         p = super().parameters(overrides)
         exp = self.experiment(p)
-        parts = build_experiment(exp, self.base_dir)  # checked before anything runs
+        try:
+            parts = build_experiment(exp, self.base_dir)  # checked before anything runs
+        except ParameterError as exc:
+            found = user_field(self.template, exc.field, p.model_dump())
+            if not found:
+                raise
+            raise ConfigError(f"{self.where}: {found}: {exc}") from None
         check_resources(parts, exp.timing.record, where=self.where)
         return p
 
