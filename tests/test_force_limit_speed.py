@@ -6,11 +6,11 @@ F_r = 11.5 N, T = 50 us) is driven with x_r = 20 + cos(w t) um against the load 
 reference's trough on, and the peak contact force is compared with F_r.
 
 Measured (this file's runs): the limit holds within :data:`TOLERANCE` up to w = 1e4 rad/s
-(peak 11.531 N at 50 rad/s; 9.2, 7.3, 7.4, 9.1 N at 500, 2000, 5000, 1e4 rad/s, where the stack lags the
-reference and presses less). It does NOT hold at 2e4 rad/s (peak 20.3 N) and 4e4 rad/s (12.8 N), a third and two
-thirds of the Nyquist frequency 62832 rad/s: the reference is then near the stack's resonance on
-the cell (sqrt((k + k_e) / m) = 21.6 krad/s), where the sampled law (D = 2500 1/s, six samples
-per reference period) cannot stop the motion within a sample. Those cases are strict xfails: the
+(peak 11.531 N at 50 rad/s; 9.2, 7.3, 7.4, 9.1 N at 500, 2000, 5000, 1e4 rad/s, where the stack
+lags the reference and presses less). It does NOT hold at 2e4 rad/s (peak 20.3 N) and 4e4 rad/s
+(12.8 N), a third and two thirds of the Nyquist frequency 62832 rad/s: the reference is then near
+the stack's resonance on the cell (sqrt((k + k_e) / m) = 21.6 krad/s), where the sampled law
+(D = 2500 1/s, six samples per reference period) cannot stop the motion within a sample. Those cases are strict xfails: the
 gap is recorded, not hidden.
 """
 
