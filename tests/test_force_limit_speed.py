@@ -10,8 +10,8 @@ Measured (this file's runs): the limit holds within :data:`TOLERANCE` up to w = 
 lags the reference and presses less). It does NOT hold at 2e4 rad/s (peak 20.3 N) and 4e4 rad/s
 (12.8 N), a third and two thirds of the Nyquist frequency 62832 rad/s: the reference is then near
 the stack's resonance on the cell (sqrt((k + k_e) / m) = 21.6 krad/s), where the sampled law
-(D = 2500 1/s, six samples per reference period) cannot stop the motion within a sample. Those cases are strict xfails: the
-gap is recorded, not hidden.
+(D = 2500 1/s, six samples per reference period) cannot stop the motion within a sample. Those
+cases are strict xfails: the gap is recorded, not hidden.
 """
 
 from __future__ import annotations
