@@ -61,6 +61,11 @@ class ConfigError(SlidingModesError, ValueError):
     """A scenario description (file or dictionary) is invalid."""
 
 
+class RunFailedError(SlidingModesError, RuntimeError):
+    """A run started but could not finish or give its results (e.g. a study whose windows do not
+    fit a too short duration): the command exits with status 3 and this message."""
+
+
 class MissingExtraError(SlidingModesError, ImportError):
     """An optional part of slidingmodes is used without its optional dependency installed.
 

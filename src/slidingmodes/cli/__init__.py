@@ -25,6 +25,7 @@ from ..errors import (
     ConfigError,
     MissingExtraError,
     ParameterError,
+    RunFailedError,
     SlidingModesError,
     UnknownNameError,
 )
@@ -59,6 +60,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         click.echo(f"error: {e}", err=True)
         return 2
+    except RunFailedError as e:
+        if debug:
+            raise
+        click.echo(f"run failed: {e}", err=True)
+        return 3
     except SlidingModesError as e:
         if debug:
             raise

@@ -35,7 +35,13 @@ from pydantic import BaseModel, ValidationError
 
 from ..core.results import RunResult
 from ..core.types import MetricSpec
-from ..errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
+from ..errors import (
+    ConfigError,
+    ParameterError,
+    RunFailedError,
+    SlidingModesError,
+    UnknownNameError,
+)
 from .build import build_experiment
 from .build_checks import generic_metrics
 from .build_run import run_experiment
@@ -227,12 +233,19 @@ class ExperimentScenario(Scenario):
             for cat in recorded:
                 warnings.simplefilter("always", cat)
             traj, parts = run_experiment(exp, self.base_dir, progress=first)
-            fin = (pre.finish(traj, exp, parts, options, later) if pre is not None
-                   else Finished(traj, {}, {}))
+            fin = Finished(traj, {}, {})
+            if pre is not None:
+                try:
+                    fin = pre.finish(traj, exp, parts, options, later)
+                except UNCOMPUTABLE as exc:  # e.g. a metric window outside a short run
+                    _uncomputable("the preset's metrics", exc)
         res = RunResult(self.name, p, fin.trajectory, fin.metrics, fin.metric_specs,
                         tables=fin.tables)
         if exp.metrics:
-            res.metrics.update(generic_metrics(res.trajectory, exp.metrics))
+            try:
+                res.metrics.update(generic_metrics(res.trajectory, exp.metrics))
+            except UNCOMPUTABLE as exc:
+                _uncomputable("the [[metrics]]", exc)
             res.metric_specs.update({d.name: MetricSpec(d.unit, d.description or f"{d.kind} of "
                                                         f"{', '.join(d.channels)}")
                                      for d in exp.metrics})
@@ -252,6 +265,8 @@ class ExperimentScenario(Scenario):
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         pre = self.preset(self.experiment(result.params))
         if pre is not None:
+            if not result.metrics:  # a run whose metrics failed: its figures would too
+                return []
             return pre.figures(result, outdir)
         from ..analysis.generic_figure import generic_figure
 
@@ -263,6 +278,17 @@ class ExperimentScenario(Scenario):
         if isinstance(text, str):
             return text
         return dump_toml({k: v for k, v in self.raw.items() if k != "__text__"})
+
+
+#: what computing metrics from a (too short, diverged ...) trajectory raises
+UNCOMPUTABLE = (ArithmeticError, ValueError, IndexError, KeyError)
+
+
+def _uncomputable(what: str, exc: BaseException) -> None:
+    """A warning that ``what`` could not be computed (the run then has no metrics: it failed,
+    exit 3, and says why in run.json)."""
+    warnings.warn(f"{what} could not be computed ({type(exc).__name__}: {exc}); is the run long "
+                  "enough for its metric windows?", RuntimeWarning, stacklevel=3)
 
 
 def _shares(progress: ProgressFn | None, n: int
@@ -331,7 +357,12 @@ class StudyScenario(Scenario):
         return self.base.channel_docs()
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
-        return self.base.execute(p, progress)
+        try:
+            return self.base.execute(p, progress)
+        except UNCOMPUTABLE as exc:
+            raise RunFailedError(f"{self.where}: the study could not finish ({type(exc).__name__}"
+                                 f": {exc}); is the duration long enough for its windows?"
+                                 ) from exc
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         return self.base.figures(result, outdir)
