@@ -2,8 +2,9 @@
 
 :func:`read_toml` refuses, with a :class:`~slidingmodes.errors.ConfigError` naming the file,
 what the TOML parser would take or fail on inelegantly: invalid UTF-8, a file over
-:data:`MAX_FILE_BYTES`, nesting deeper than :data:`MAX_NESTING`, integers outside TOML's 64-bit
-range (or past Python's int-to-string limit). :func:`params_model` turns a ``[parameters]`` table
+:data:`MAX_FILE_BYTES`, nesting deeper than :data:`MAX_NESTING`, arrays over :data:`MAX_ARRAY`,
+integers outside TOML's 64-bit range (or past Python's int-to-string limit).
+:func:`params_model` turns a ``[parameters]`` table
 into a pydantic model after :func:`check_parameter` has checked each entry (bound types, bounds
 consistent, default of its type, within its bounds and choices).
 """
@@ -29,6 +30,8 @@ PARAM_KEYS = {"default", "unit", "description", "gt", "ge", "lt", "le", "choices
 #: integer range of its values (TOML's: 64-bit signed)
 MAX_FILE_BYTES = 4_000_000
 MAX_NESTING = 32
+#: longest array of a scenario file [elements]
+MAX_ARRAY = 10_000
 INT_RANGE = (-(2**63), 2**63 - 1)
 
 
@@ -85,7 +88,8 @@ def _check_brackets(text: str, where: str) -> None:
 
 
 def check_values(raw: Any, where: str) -> None:
-    """Nesting at most :data:`MAX_NESTING` levels and integers in TOML's 64-bit range."""
+    """Nesting at most :data:`MAX_NESTING` levels, arrays of at most :data:`MAX_ARRAY` elements
+    and integers in TOML's 64-bit range."""
     stack: list[tuple[Any, str, int]] = [(raw, "", 0)]
     while stack:
         value, path, depth = stack.pop()
@@ -96,6 +100,9 @@ def check_values(raw: Any, where: str) -> None:
             stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1)
                          for k, v in value.items())
         elif isinstance(value, list):
+            if len(value) > MAX_ARRAY:
+                raise ConfigError(f"{where}: {path}: an array of {len(value)} elements; a "
+                                  f"scenario file's arrays have at most {MAX_ARRAY}")
             stack.extend((v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value))
         elif (isinstance(value, int) and not isinstance(value, bool)
               and not INT_RANGE[0] <= value <= INT_RANGE[1]):

@@ -53,6 +53,7 @@ from .presets import Finished, Preset, find_preset
 from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
+from .schema_checks import check_built, check_experiment, check_urdf
 from .schema_sampling import check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
 
@@ -187,11 +188,13 @@ class ExperimentScenario(Scenario):
         except ValidationError as exc:
             raise schema_error(exc, self.where, self.template, values) from None
         check_sampling(exp, self.template, values, self.where)
+        check_experiment(exp, self.where)
         return exp
 
     def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         p = super().parameters(overrides)
         exp = self.experiment(p)
+        check_urdf(exp, self.base_dir, self.where)
         try:
             parts = build_experiment(exp, self.base_dir)  # checked before anything runs
         except ParameterError as exc:
@@ -199,6 +202,7 @@ class ExperimentScenario(Scenario):
             if not found:
                 raise
             raise ConfigError(f"{self.where}: {found}: {exc}") from None
+        check_built(exp, parts, self.where)
         check_resources(parts, exp.timing.record, where=self.where)
         return p
 
