@@ -222,8 +222,32 @@ class ExperimentScenario(Scenario):
         return pre.doc if pre is not None else ""
 
     def channel_docs(self) -> dict[str, tuple[str, str]]:
+        """Every trajectory column (unit, meaning): the preset's, then each column of a run of
+        the defaults over :data:`DESCRIBE_PERIODS` control periods (measured signals, every
+        device's and case's channel families), in the order the run records them."""
         pre = self.preset()
-        return dict(pre.channels) if pre is not None else {}
+        docs = dict(pre.channels) if pre is not None else {}
+        exp = self.experiment(self.Params())
+        timing = exp.timing.model_copy(
+            update={"duration": DESCRIBE_PERIODS * exp.timing.control_period})
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                short = exp.model_copy(update={"timing": timing})
+                traj, parts = run_experiment(short, self.base_dir)
+                if pre is not None:  # the columns the preset derives from the run
+                    with contextlib.suppress(*UNCOMPUTABLE):
+                        traj = pre.finish(traj, short, parts, dict(exp.preset_options),
+                                          None).trajectory
+        except (SlidingModesError, *UNCOMPUTABLE):  # the defaults cannot run: the preset's only
+            return docs
+        for key in traj:
+            spec = traj.specs.get(key)
+            if key not in docs and spec is not None:
+                docs[key] = (spec.unit, spec.description)
+            elif key not in docs:
+                docs[key] = ("", "(undocumented)")
+        return docs
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         exp = self.experiment(p)
@@ -283,6 +307,9 @@ class ExperimentScenario(Scenario):
             return text
         return dump_toml({k: v for k, v in self.raw.items() if k != "__text__"})
 
+
+#: control periods of the run whose columns ``describe`` lists
+DESCRIBE_PERIODS = 3
 
 #: what computing metrics from a (too short, diverged ...) trajectory raises
 UNCOMPUTABLE = (ArithmeticError, ValueError, IndexError, KeyError)
