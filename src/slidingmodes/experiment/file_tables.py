@@ -211,6 +211,6 @@ def check_parameter(name: str, spec: dict[str, Any], tp: Any, cons: dict[str, An
     for key, bound in cons.items():
         fn, sym = ops[key]
         for v in values:
-            if _is_number(v) and not fn(float(v), float(bound)):
+            if isinstance(v, (int, float)) and _is_number(v) and not fn(float(v), float(bound)):
                 raise ConfigError(f"{at}: default {json.dumps(default)} is outside its bounds "
                                   f"(must be {sym} {bound})")

@@ -22,7 +22,8 @@ from ..errors import ConfigError
 from . import schema as s
 
 
-def _references(value: Any, path: str) -> Iterator[tuple[str, BaseModel]]:
+def _references(value: Any, path: str
+                ) -> Iterator[tuple[str, s.SinusoidRef | s.CircleRef]]:
     """Every sinusoid or circle reference under ``value`` (a spec), with its path."""
     if isinstance(value, (s.SinusoidRef, s.CircleRef)):
         yield path, value
