@@ -53,7 +53,7 @@ from .presets import Finished, Preset, find_preset
 from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
-from .schema_checks import check_built, check_experiment, check_urdf
+from .schema_checks import check_built, check_experiment, check_urdf, check_windows
 from .schema_sampling import check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
 
@@ -202,6 +202,7 @@ class ExperimentScenario(Scenario):
             if not found:
                 raise
             raise ConfigError(f"{self.where}: {found}: {exc}") from None
+        check_windows(exp, self.where)
         check_built(exp, parts, self.where)
         check_resources(parts, exp.timing.record, where=self.where)
         return p

@@ -2,7 +2,8 @@
 
 * :func:`check_experiment` (the validated tables): distinct level names, a non-negative seed,
   finite initial states, sensor fault intervals finite and increasing, sums of references with
-  parts of one dimension, metric windows inside the run;
+  parts of one dimension, metric windows with t_from < t_to (:func:`check_windows`: inside the
+  run, for a run);
 * :func:`check_urdf` (the plant's URDF file, before Pinocchio reads it): well-formed XML (the
   parser's reason), every link with an inertial has a positive mass and an inertia, at least one
   movable joint;
@@ -65,7 +66,21 @@ def check_experiment(exp: s.Experiment, where: str) -> None:
         for path, v in _walk(e, ""):
             _check_node(path, v, at + pre)
         for i, m in enumerate(e.metrics):
-            _check_window(i, m, e.timing.duration, at + pre)
+            if not m.t_from < m.t_to:
+                raise ConfigError(f"{at}{pre}metrics[{i}] ('{m.name}'): t_to = {m.t_to} must be "
+                                  f"after t_from = {m.t_from}")
+
+
+def check_windows(exp: s.Experiment, where: str) -> None:
+    """Every ``[[metrics]]`` window starts inside the run (checked for a run, not for a build
+    of a shorter experiment to inspect)."""
+    at = f"{where}: " if where else ""
+    for i, m in enumerate(exp.metrics):
+        duration = exp.timing.duration
+        if m.t_from >= duration:
+            raise ConfigError(f"{at}metrics[{i}] ('{m.name}'): t_from = {m.t_from} s is not "
+                              f"inside the run (duration {duration} s); lower t_from or "
+                              "lengthen duration")
 
 
 def _check_node(path: str, v: Any, at: str) -> None:
@@ -86,15 +101,6 @@ def _check_node(path: str, v: Any, at: str) -> None:
         if len(dims) > 1:
             raise ConfigError(f"{at}{path}.parts: parts of dimensions {sorted(dims)} cannot be "
                               "added; give every part the task's dimension")
-
-
-def _check_window(i: int, m: s.MetricDef, duration: float, at: str) -> None:
-    if not m.t_from < m.t_to:
-        raise ConfigError(f"{at}metrics[{i}] ('{m.name}'): t_to = {m.t_to} must be after "
-                          f"t_from = {m.t_from}")
-    if m.t_from >= duration:
-        raise ConfigError(f"{at}metrics[{i}] ('{m.name}'): t_from = {m.t_from} s is not inside "
-                          f"the run (duration {duration} s); lower t_from or lengthen duration")
 
 
 # ---------------------------------------------------------------------------------- URDF
