@@ -27,6 +27,7 @@ from ..errors import (
     ConfigError,
     MissingExtraError,
     ParameterError,
+    RunFailedError,
     SlidingModesError,
     UnknownNameError,
 )
@@ -57,14 +58,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except click.ClickException as e:
         e.show()
         return e.exit_code
-    except click.exceptions.Abort:
-        click.echo("aborted", err=True)
-        return 1
+    except click.exceptions.Abort:  # click's form of KeyboardInterrupt (Ctrl-C)
+        click.echo("interrupted", err=True)
+        return 130
     except (UnknownNameError, ParameterError, ConfigError, MissingExtraError) as e:
         if debug:
             raise
         click.echo(f"error: {e}", err=True)
         return 2
+    except RunFailedError as e:
+        if debug:
+            raise
+        click.echo(f"run failed: {e}", err=True)
+        return 3
     except SlidingModesError as e:
         if debug:
             raise

@@ -23,97 +23,39 @@ from __future__ import annotations
 
 import contextlib
 import json
-import tomllib
 import types
 import typing
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, Union
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError, create_model
+from pydantic import BaseModel, ValidationError
 
 from ..core.results import RunResult
 from ..core.types import MetricSpec
-from ..errors import ConfigError, ParameterError, SlidingModesError, UnknownNameError
+from ..errors import (
+    ConfigError,
+    ParameterError,
+    RunFailedError,
+    SlidingModesError,
+    UnknownNameError,
+)
 from .build import build_experiment
 from .build_checks import generic_metrics
 from .build_run import run_experiment
 from .built import Built, BuiltRun
 from .expressions import substitute
+from .file_tables import params_model, parse_toml, read_toml
 from .homes import BUILTIN_ROOT, PRESET_FILE, home_file, home_folder, home_folders, load_module
 from .presets import Finished, Preset, find_preset
+from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
+from .schema_checks import check_built, check_experiment, check_urdf, check_windows
+from .schema_sampling import check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
-
-PARAM_KEYS = {"default", "unit", "description", "gt", "ge", "lt", "le", "choices", "type"}
-
-
-# ----------------------------------------------------------------------------- reading TOML
-def read_toml(path: Path) -> dict[str, Any]:
-    """The file's tables; a syntax error names the file, line and column."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"scenario file not found: {p}")
-    try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: TOML syntax error: {exc}") from None
-
-
-def _param_type(name: str, spec: dict[str, Any], where: str) -> Any:
-    default = spec.get("default")
-    declared = spec.get("type")
-    if "choices" in spec:
-        choices = tuple(spec["choices"])
-        if not choices:
-            raise ConfigError(f"{where}: parameter '{name}': 'choices' is empty")
-        return Literal[choices]
-    table = {"float": float, "int": int, "bool": bool, "str": str,
-             "list[float]": list[float], "list[int]": list[int], "list[str]": list[str]}
-    if declared is not None:
-        if declared not in table:
-            raise ConfigError(f"{where}: parameter '{name}': type '{declared}' is not one of "
-                              f"{', '.join(table)}")
-        return table[declared]
-    if isinstance(default, bool):
-        return bool
-    if isinstance(default, int):
-        return int
-    if isinstance(default, float):
-        return float
-    if isinstance(default, str):
-        return str
-    if isinstance(default, list):
-        if all(isinstance(x, str) for x in default):
-            return list[str]
-        if all(isinstance(x, int) and not isinstance(x, bool) for x in default):
-            return list[int]
-        return list[float]
-    raise ConfigError(f"{where}: parameter '{name}' needs a default (a number, boolean, string "
-                      "or list)")
-
-
-def params_model(table: dict[str, Any], where: str) -> type[ScenarioParams]:
-    """A pydantic model of a file's ``[parameters]`` (unknown names rejected, units kept)."""
-    fields: dict[str, Any] = {}
-    for name, spec in table.items():
-        if not isinstance(spec, dict):
-            spec = {"default": spec}
-        unknown = set(spec) - PARAM_KEYS
-        if unknown:
-            raise ConfigError(f"{where}: parameter '{name}': unknown keys {sorted(unknown)}; "
-                              f"allowed: {sorted(PARAM_KEYS)}")
-        if "default" not in spec:
-            raise ConfigError(f"{where}: parameter '{name}' has no default")
-        tp = _param_type(name, spec, where)
-        cons = {k: spec[k] for k in ("gt", "ge", "lt", "le") if k in spec}
-        fields[name] = (tp, Field(spec["default"], description=spec.get("description", ""),
-                                  json_schema_extra={"unit": spec.get("unit", "")}, **cons))
-    return create_model("FileParams", __base__=ScenarioParams, **fields)
 
 
 # ------------------------------------------------------------------------- schema messages
@@ -176,8 +118,10 @@ def describe_location(loc: tuple[Any, ...], root: type[BaseModel] = Experiment) 
     return path, unit
 
 
-def schema_error(exc: ValidationError, where: str) -> ConfigError:
-    """The first error of a validation, as 'where: path = given: expected ... [unit]'."""
+def schema_error(exc: ValidationError, where: str, template: Any = None,
+                 parameters: Mapping[str, Any] | None = None) -> ConfigError:
+    """The first error of a validation, as 'where: path = given: expected ... [unit]' (with
+    the parameter that set the value, when the file's ``template`` has an expression there)."""
     seen: set[str] = set()
     lines = []
     for err in exc.errors():
@@ -192,7 +136,9 @@ def schema_error(exc: ValidationError, where: str) -> ConfigError:
         given = err.get("input")
         given_s = json.dumps(given, default=str) if not isinstance(given, dict) else "a table"
         u = f" [{unit}]" if unit and unit != "1" else ""
-        lines.append(f"{path} = {given_s}: {msg}{u}")
+        names = set_by(template, path, parameters or {}) if template is not None else []
+        who = f" (set by parameter {', '.join(repr(n) for n in names)})" if names else ""
+        lines.append(f"{path}{who} = {given_s}: {msg}{u}")
         if len(lines) >= 3:
             break
     return ConfigError(f"{where}: invalid scenario: " + "; ".join(lines))
@@ -235,15 +181,30 @@ class ExperimentScenario(Scenario):
 
     def experiment(self, p: BaseModel) -> Experiment:
         """The experiment for parameters ``p`` (expressions evaluated, schema validated)."""
-        resolved = substitute(self.template, p.model_dump(), "")
+        values = p.model_dump()
+        resolved = substitute(self.template, values, "")
         try:
-            return Experiment.model_validate(resolved)
+            exp = Experiment.model_validate(resolved)
         except ValidationError as exc:
-            raise schema_error(exc, self.where) from None
+            raise schema_error(exc, self.where, self.template, values) from None
+        check_sampling(exp, self.template, values, self.where)
+        check_experiment(exp, self.where)
+        return exp
 
     def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         p = super().parameters(overrides)
-        build_experiment(self.experiment(p), self.base_dir)  # checked before anything runs
+        exp = self.experiment(p)
+        check_urdf(exp, self.base_dir, self.where)
+        try:
+            parts = build_experiment(exp, self.base_dir)  # checked before anything runs
+        except ParameterError as exc:
+            found = user_field(self.template, exc.field, p.model_dump())
+            if not found:
+                raise
+            raise ConfigError(f"{self.where}: {found}: {exc}") from None
+        check_windows(exp, self.where)
+        check_built(exp, parts, self.where)
+        check_resources(parts, exp.timing.record, where=self.where)
         return p
 
     def build(self, overrides: Mapping[str, Any] | None = None) -> Built:
@@ -262,8 +223,32 @@ class ExperimentScenario(Scenario):
         return pre.doc if pre is not None else ""
 
     def channel_docs(self) -> dict[str, tuple[str, str]]:
+        """Every trajectory column (unit, meaning): the preset's, then each column of a run of
+        the defaults over :data:`DESCRIBE_PERIODS` control periods (measured signals, every
+        device's and case's channel families), in the order the run records them."""
         pre = self.preset()
-        return dict(pre.channels) if pre is not None else {}
+        docs = dict(pre.channels) if pre is not None else {}
+        exp = self.experiment(self.Params())
+        timing = exp.timing.model_copy(
+            update={"duration": DESCRIBE_PERIODS * exp.timing.control_period})
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                short = exp.model_copy(update={"timing": timing})
+                traj, parts = run_experiment(short, self.base_dir)
+                if pre is not None:  # the columns the preset derives from the run
+                    with contextlib.suppress(*UNCOMPUTABLE):
+                        traj = pre.finish(traj, short, parts, dict(exp.preset_options),
+                                          None).trajectory
+        except (SlidingModesError, *UNCOMPUTABLE):  # the defaults cannot run: the preset's only
+            return docs
+        for key in traj:
+            spec = traj.specs.get(key)
+            if key not in docs and spec is not None:
+                docs[key] = (spec.unit, spec.description)
+            elif key not in docs:
+                docs[key] = ("", "(undocumented)")
+        return docs
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         exp = self.experiment(p)
@@ -277,12 +262,19 @@ class ExperimentScenario(Scenario):
             for cat in recorded:
                 warnings.simplefilter("always", cat)
             traj, parts = run_experiment(exp, self.base_dir, progress=first)
-            fin = (pre.finish(traj, exp, parts, options, later) if pre is not None
-                   else Finished(traj, {}, {}))
+            fin = Finished(traj, {}, {})
+            if pre is not None:
+                try:
+                    fin = pre.finish(traj, exp, parts, options, later)
+                except UNCOMPUTABLE as exc:  # e.g. a metric window outside a short run
+                    _uncomputable("the preset's metrics", exc)
         res = RunResult(self.name, p, fin.trajectory, fin.metrics, fin.metric_specs,
                         tables=fin.tables)
         if exp.metrics:
-            res.metrics.update(generic_metrics(res.trajectory, exp.metrics))
+            try:
+                res.metrics.update(generic_metrics(res.trajectory, exp.metrics))
+            except UNCOMPUTABLE as exc:
+                _uncomputable("the [[metrics]]", exc)
             res.metric_specs.update({d.name: MetricSpec(d.unit, d.description or f"{d.kind} of "
                                                         f"{', '.join(d.channels)}")
                                      for d in exp.metrics})
@@ -302,6 +294,8 @@ class ExperimentScenario(Scenario):
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         pre = self.preset(self.experiment(result.params))
         if pre is not None:
+            if not result.metrics:  # a run whose metrics failed: its figures would too
+                return []
             return pre.figures(result, outdir)
         from ..analysis.generic_figure import generic_figure
 
@@ -313,6 +307,20 @@ class ExperimentScenario(Scenario):
         if isinstance(text, str):
             return text
         return dump_toml({k: v for k, v in self.raw.items() if k != "__text__"})
+
+
+#: control periods of the run whose columns ``describe`` lists
+DESCRIBE_PERIODS = 3
+
+#: what computing metrics from a (too short, diverged ...) trajectory raises
+UNCOMPUTABLE = (ArithmeticError, ValueError, IndexError, KeyError)
+
+
+def _uncomputable(what: str, exc: BaseException) -> None:
+    """A warning that ``what`` could not be computed (the run then has no metrics: it failed,
+    exit 3, and says why in run.json)."""
+    warnings.warn(f"{what} could not be computed ({type(exc).__name__}: {exc}); is the run long "
+                  "enough for its metric windows?", RuntimeWarning, stacklevel=3)
 
 
 def _shares(progress: ProgressFn | None, n: int
@@ -381,7 +389,12 @@ class StudyScenario(Scenario):
         return self.base.channel_docs()
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
-        return self.base.execute(p, progress)
+        try:
+            return self.base.execute(p, progress)
+        except UNCOMPUTABLE as exc:
+            raise RunFailedError(f"{self.where}: the study could not finish ({type(exc).__name__}"
+                                 f": {exc}); is the duration long enough for its windows?"
+                                 ) from exc
 
     def figures(self, result: RunResult, outdir: Path) -> list[Path]:
         return self.base.figures(result, outdir)
@@ -408,8 +421,11 @@ def study(name: str, root: Path = BUILTIN_ROOT) -> Scenario:
 
 
 def _read(path: Path, where: str) -> Scenario:
-    raw = read_toml(path)
-    raw["__text__"] = path.read_text()
+    if not path.is_file():
+        raise ConfigError(f"scenario file not found: {path}")
+    data = path.read_bytes()
+    raw = parse_toml(data, where)
+    raw["__text__"] = data.decode("utf-8")
     kind = raw.get("kind", "experiment")
     if kind == "study":
         name = raw.get("scenario")
