@@ -134,7 +134,7 @@ def test_compiled_law(benchmark: Any) -> None:
 
 
 def test_kernel(benchmark: Any) -> None:
-    from slidingmodes.engine.kernels import step_kernel
+    from slidingmodes.engine.kernels import step_address, step_kernel
 
     s = _controller("compiled")
     fast = s["controller"].fast
@@ -142,7 +142,8 @@ def test_kernel(benchmark: Any) -> None:
     F = np.zeros(3)
     pin.computeAllTerms(fast._pm, fast._pd, q, v)
     iw, fw = fast.iw, fast.fw
+    addr = step_address()
     clock = iter(range(1, 10**9))
     T = s["controller"].period
-    _run(benchmark, lambda: step_kernel(next(clock) * T, q, v, F, iw, fw))
+    _run(benchmark, lambda: step_kernel(next(clock) * T, q, v, F, iw, fw, addr))
     _record(benchmark, s)

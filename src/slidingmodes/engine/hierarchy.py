@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .layout import (
@@ -104,7 +105,7 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
         lost = sturm_count(fw, od, oe, k, thr)
         for i in range(k):
             st(fw, oz + i, ld(fw, orr + i))
-        reflect(fw, oW, k, ob, oz, True)
+        reflect(fw, oW, k, ob, oz, np.bool_(True))
         if not tridiagonal_solve(fw, od, oe, k, mu if lost > 0 else 0.0, oz, of, ol):
             if lost == 0 and tridiagonal_solve(fw, od, oe, k, mu, oz, of, ol):
                 lost = 0  # at the threshold: the damped solution
@@ -112,7 +113,7 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
                 for i in range(k):
                     st(fw, of + i, math.nan)
                 return lost
-        reflect(fw, oW, k, ob, of, False)
+        reflect(fw, oW, k, ob, of, np.bool_(False))
         return lost
     jacobi_eigh(fw, oA, k, oW, os_, oV)
     lost = 0
@@ -146,7 +147,7 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
 
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: no cover
     """PC^T = J PN (PN symmetric) and A = J PC of level ``li`` (a joint selection: rows of PN)."""
     if sel:
@@ -185,7 +186,7 @@ def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: n
                 st(fw, oA + i * k + j, acc)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv):  # pragma: no cover - compiled
     """PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update."""
     for i in range(k):
@@ -211,7 +212,7 @@ def _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv):  # pragma: no cover - c
             st(fw, oPN + c * nv + a, ld(fw, oPN + a * nv + c))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _scalar_level(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     """:func:`hierarchy` for one level of one joint (a 1-DOF controller, or a single joint
     task): the same operations on the same numbers without the projector work."""
@@ -238,7 +239,7 @@ def _scalar_level(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
         lost = 0
         st(fw, of, math.nan)
     else:
-        lost = solve_level(iw, fw, lrow, 1, True, nv, scale, oA, ld(iw, H_F_AINV), ov)
+        lost = solve_level(iw, fw, lrow, np.int64(1), np.bool_(True), nv, scale, oA, ld(iw, H_F_AINV), ov)
     st(iw, lrow + LV_LOST, lost)
     fj = ld(fw, of)
     for c in range(nv):

@@ -36,8 +36,9 @@ Return value: 0 (ok, possibly with ``RANK_CHANGED`` added), ``FAULT_MEASUREMENT`
 from __future__ import annotations
 
 import math
+from typing import Any
 
-from numba import njit
+from numba import carray, cfunc, njit
 
 from .hierarchy import hierarchy
 from .kinematics import eval_frames
@@ -144,7 +145,7 @@ from .layout import (
 )
 from .linalg import cholesky, cholesky_inverse
 from .manifolds import eval_manifold
-from .memory import borrowed_f64, borrowed_i64, ld, peek, st
+from .memory import borrowed_f64, borrowed_i64, call_step, ld, peek, st
 
 
 @njit(cache=True, error_model="numpy")
@@ -210,7 +211,7 @@ def commit_kernel(t, iw, fw):  # pragma: no cover - compiled
     _commit(borrowed_i64(iw), borrowed_f64(fw), t)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _constant_model(iw, fw, q, v, nv):  # pragma: no cover - compiled
     """ConstantInertiaModel: M and P = M^-1 as the model stores them, n = K q + B v (or 0)."""
     om = ld(iw, H_F_MODEL)
@@ -522,9 +523,32 @@ def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
     return OK
 
 
-@njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
+def _step_c(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - compiled
+    """:func:`step_body` as a C function on (pointer, size) pairs (:func:`step_address`)."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    return step_body(t, carray(qp, iw[H_NQ]), carray(vp, iw[H_NV]), carray(Fp, nF), iw, fw)
+
+
+#: the C signature of the step kernel (what :func:`~.memory.call_step` calls)
+STEP_C_SIGNATURE = ("int64(float64, CPointer(float64), CPointer(float64), CPointer(float64), int64,"
+                    " CPointer(int64), int64, CPointer(float64), int64)")
+_compiled: list[Any] = []
+
+
+def step_address() -> int:
+    """The address of the step kernel compiled once as a C function (or loaded from numba's
+    cache). Every loop calls it there (:func:`~.memory.call_step`): numba links a callee's code
+    into each caller and optimizes and compiles it again, which for this kernel -- every
+    manifold, law, estimator and the hierarchy -- was most of the first run's compile time."""
+    if not _compiled:
+        _compiled.append(cfunc(STEP_C_SIGNATURE, cache=True, error_model="numpy")(_step_c))
+    return int(_compiled[0].address)
+
+
+@njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1], int64)",
       cache=True, error_model="numpy")
-def step_kernel(t, q_, v_, F_, iw_, fw_):  # pragma: no cover - compiled
-    """:func:`step_body` on (owned) arrays: the entry point of the rigid-body step."""
-    return step_body(t, borrowed_f64(q_), borrowed_f64(v_), borrowed_f64(F_), borrowed_i64(iw_),
-                     borrowed_f64(fw_))
+def step_kernel(t, q_, v_, F_, iw_, fw_, addr):  # pragma: no cover - compiled
+    """:func:`step_body` on (owned) arrays: the entry point of the rigid-body step; ``addr`` is
+    :func:`step_address`."""
+    return call_step(addr, t, q_, v_, F_, iw_, fw_)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .layout import (
@@ -141,7 +142,7 @@ def eval_frames(iw, fw, o_frames, n_frames, o_joints, addr_J, nv):  # pragma: no
 
 
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _c_coeffs(theta):  # pragma: no cover - compiled
     """c(theta) of Jl^-1 and c'(theta)/theta (manifolds.frame._c_coeffs)."""
     if theta < _SERIES:
@@ -261,7 +262,7 @@ def joint_task(iw, fw, row, q, nv, ox, oJ, ojd):  # pragma: no cover - compiled
         st(fw, ojd + i, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _distance(iw, fw, row, o_frames, v, nv, out, pf, ox, oJ, ojd):  # pragma: no cover - compiled
     """FrameDistance: x = |p_a - p_b| - d, its J and J' v (TASK_COINCIDE at coincident frames)."""
     oj = out + 12
@@ -331,10 +332,10 @@ def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no c
                 st(fw, rj + col, (s0 * ld(fw, oj + col) + s1 * ld(fw, oj + nv + col)
                                 + s2 * ld(fw, oj + 2 * nv + col)))
         if kind == T_POSE:
-            return _orientation(fw, out, pf, v, nv, ox, oJ, ojd, 3, sc)
+            return _orientation(fw, out, pf, v, nv, ox, oJ, ojd, np.int64(3), sc)
         return TASK_OK
     if kind == T_ORIENTATION:
-        return _orientation(fw, out, pf, v, nv, ox, oJ, ojd, 0, sc)
+        return _orientation(fw, out, pf, v, nv, ox, oJ, ojd, np.int64(0), sc)
     if kind == T_PLANE:
         n0 = ld(fw, pf)
         n1 = ld(fw, pf + 1)
@@ -421,7 +422,7 @@ def eval_reference(iw, fw, o_terms, start, count, t, o_r, o_rd, o_rdd):  # pragm
             _other_term(fw, kind, pf, ld(iw, row + RT_N), dim, t, o_r, o_rd, o_rdd)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _other_term(fw, kind, pf, m, dim, t, o_r, o_rd, o_rdd):  # pragma: no cover - compiled
     """Add a Circle, Ramp or Waypoints term (m: its breakpoints) at t to r, r', r''."""
     if kind == R_CIRCLE:

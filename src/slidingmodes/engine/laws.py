@@ -30,7 +30,7 @@ def _sign(s):  # pragma: no cover - compiled
     return 1.0 if s > 0 else (-1.0 if s < 0 else (0.0 if s == 0 else s))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _finite_time(fw, p, k, osig, opsi):  # pragma: no cover - compiled
     """FiniteTime: (rho v^delta / (sigma^T sigma)) sigma, v = sigma^T sigma / 2; 0 at 0."""
     ss = 0.0
@@ -77,7 +77,7 @@ def reaching_law(iw, fw, lrow, k, osig, opsi):  # pragma: no cover - compiled
         _finite_time(fw, p, k, osig, opsi)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def commit_law(iw, fw, lrow, k):  # pragma: no cover - compiled
     """The per-run state of the level's law after a successful step (super-twisting: w)."""
     if ld(iw, lrow + LV_LAW) == LAW_SUPER_TWISTING:

@@ -299,11 +299,12 @@ class CompiledLoop:
         nch = len(prog.keys)
         row = np.empty(nch)
         last_row = np.full(nch, np.nan)
-        work = np.empty((5, y.size))
+        work = np.empty((6, y.size))  # RK4 stages (5 rows) and the held command
         q, v, F = np.zeros(1), np.zeros(1), np.zeros(1)
         noise, noise_off = self._noise()
         loop_kernels.loop_init(p.ci, p.cp, p.sens_sig, p.sens_par, p.faults, noise, noise_off, y,
                                st, ss, meas, T, Y)
+        step = kernels.step_address()
         chunk = n_ctrl if progress is None else max(1, n_ctrl // 200)
         k, resume = 0, 0
         while k < n_ctrl:
@@ -311,7 +312,7 @@ class CompiledLoop:
             status = loop_kernels.loop_run(
                 k, k1, resume, p.ci, p.cp, prog.iw, prog.fw, p.sens_sig, p.sens_par, p.faults,
                 noise, noise_off, p.due, p.rhs_p, y, st, ss, meas, row, last_row, work, T, Y, C,
-                MEAS, q, v, F,
+                MEAS, q, v, F, step,
             )
             if status == K.LOOP_FAULT_AT_FIRST_STEP:
                 return None

@@ -21,7 +21,6 @@ import numba as nb
 import numpy as np
 
 from ..sim.integrators import rk4_steps
-from .kernels import step_body
 from .layout import (
     CI_CONTACT,
     CI_FINE,
@@ -72,7 +71,7 @@ from .layout import (
     SS_POS,
     SS_SUM,
 )
-from .memory import borrowed_f64, borrowed_i64
+from .memory import borrow, call_step
 
 
 @nb.njit(cache=True)
@@ -131,7 +130,7 @@ def read_sensors(ci, sens_par, ss, meas):
 
 
 @nb.njit(cache=True)
-def _control(t, meas, ci, cp, iw, fw, st, q, v, F):
+def _control(t, meas, ci, cp, iw, fw, st, q, v, F, step):
     """The controller's measurement (all signals checked, the velocity measured or the backward
     difference of the position, as SlidingModeController.step forms it) and the step kernel.
     Returns the kernel's code (FAULT_MEASUREMENT for a non-finite signal)."""
@@ -154,7 +153,7 @@ def _control(t, meas, ci, cp, iw, fw, st, q, v, F):
         v[0] = (q[0] - st[S_Q_PREV]) / dt
     if ci[CI_FORCE] >= 0:
         F[0] = meas[ci[CI_FORCE]]
-    return step_body(t, q, v, F, iw, fw)
+    return call_step(step, t, q, v, F, iw, fw)
 
 
 @nb.njit(cache=True)
@@ -210,13 +209,11 @@ def _plant(k, t, ci, cp, sens_sig, sens_par, faults, noise, noise_off, due, rhs_
     per_ctrl = n_ticks * n_sub
     tj = t
     for j in range(n_ticks):
+        r0 = 1 + k * per_ctrl + j * n_sub if fine else 0
+        rk4_steps(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, r0, fine)
         if fine:
-            r0 = 1 + k * per_ctrl + j * n_sub
-            rk4_steps(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, r0, True)
             for i in range(n_sub):
                 T[r0 + i] = tj + h * float(i + 1)
-        else:
-            rk4_steps(kind, y, tj, ua, h, n_sub, rhs_p, work, Y, 0, False)
         tj = t + (j + 1) * n_sub * h
         for i in range(ci[CI_NSENS]):
             if due[j, i] != 0:
@@ -225,8 +222,8 @@ def _plant(k, t, ci, cp, sens_sig, sens_par, faults, noise, noise_off, due, rhs_
 
 @nb.njit(cache=True)
 def loop_run(
-    k0, k1, resume, ci, cp, iw_, fw_, sens_sig, sens_par, faults, noise, noise_off, due, rhs_p,
-    y, st, ss, meas, row, last_row, work, T, Y, C, MEAS, q, v, F,
+    k0, k1, resume, ci, cp, iw, fw, sens_sig, sens_par, faults, noise, noise_off, due, rhs_p,
+    y, st, ss, meas, row, last_row, work, T, Y, C, MEAS, q, v, F, step,
 ):
     """Control periods k0 <= k < k1 of simulate(): controller, RK4 substeps, sensor samples.
 
@@ -234,19 +231,26 @@ def loop_run(
     from its outcome. Returns LOOP_DONE; LOOP_FAULT_AT_FIRST_STEP when the very first step
     faulted (the reference then records only the fault channel: the caller reruns it there);
     LOOP_STOPPED when the step returned a code Python handles (S_CODE, at step S_STOP_K).
+    ``step`` is the address of the step kernel (:func:`~.kernels.step_address`).
+
+    Every array is borrowed (:data:`~.memory.borrow`): the helpers it is passed to, some 50 calls
+    per control period, then take no atomic reference counts.
     """
-    iw = borrowed_i64(iw_)
-    fw = borrowed_f64(fw_)
+    ci, cp, iw, fw, sens_sig = borrow(ci), borrow(cp), borrow(iw), borrow(fw), borrow(sens_sig)
+    sens_par, faults, noise, noise_off = borrow(sens_par), borrow(faults), borrow(noise), borrow(noise_off)
+    due, rhs_p, y, st, ss, meas = borrow(due), borrow(rhs_p), borrow(y), borrow(st), borrow(ss), borrow(meas)
+    row, last_row, work, T, Y = borrow(row), borrow(last_row), borrow(work), borrow(T), borrow(Y)
+    C, MEAS, q, v, F = borrow(C), borrow(MEAS), borrow(q), borrow(v), borrow(F)
     Tc = cp[CP_TC]
     fine = ci[CI_FINE] != 0
     nch = iw[H_NCH]
-    ua = np.empty(1)
+    ua = work[5, 0:1]  # the held command (a row of work: borrowed like it)
     for k in range(k0, k1):
         t = k * Tc
         if resume == 1 and k == k0:
             code = OK
         else:
-            code = _control(t, meas, ci, cp, iw, fw, st, q, v, F)
+            code = _control(t, meas, ci, cp, iw, fw, st, q, v, F, step)
         if not _outcome(code, t, iw, fw, st, q, row, last_row):
             st[S_STOP_K] = k
             st[S_CODE] = code

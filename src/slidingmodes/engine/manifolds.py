@@ -111,7 +111,7 @@ def _task_error(iw, fw, mrow, t, q, v, nv, oJ, s):  # pragma: no cover - compile
     return TASK_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _tracking(iw, fw, mrow, k, r0, s, osig, odr):  # pragma: no cover - compiled
     """TrackingManifold.evaluate after _task_error: sigma, drift, channels e and ref."""
     ojd, orr, ordd = s + k, s + 2 * k, s + 4 * k
@@ -131,7 +131,7 @@ def _tracking(iw, fw, mrow, k, r0, s, osig, odr):  # pragma: no cover - compiled
     st(iw, mrow + MN_OVR_VALID, 0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - compiled
     """ForceLimitedTracking.evaluate (1-D) after _task_error: the mode logic with its
     hysteresis, sigma and drift of the active mode, its sigma_{k-1}, the channels."""
@@ -182,7 +182,7 @@ def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - 
     st(fw, ch + ld(iw, ld(iw, mrow + MN_CH_FREF)), fr)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _interaction_mode(iw, fw, mrow, t, og, ofr, nf):  # pragma: no cover - compiled
     """InteractionManifold._update_mode: the free/contact switch on the force axes."""
     fa = ld(iw, mrow + MN_I_FAXES)
@@ -225,7 +225,7 @@ def _interaction_mode(iw, fw, mrow, t, og, ofr, nf):  # pragma: no cover - compi
         st(iw, mrow + MN_HAS_LOST, 0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _interaction_force(iw, fw, mrow, t, k, r0, s, osig, odr, oovr):  # pragma: no cover
     """The force axes of an InteractionManifold with a force reference: the mode, the force
     manifold and, in contact, its sigma, drift and sigma_{k-1}. Returns the override flag."""

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from llvmlite import ir as llvmir
 from numba import carray, njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from . import layout  # noqa: F401  (drops stale cached kernels before these compile)
@@ -114,3 +116,61 @@ def borrowed_f64(x):  # pragma: no cover - compiled
 def borrowed_i64(x):  # pragma: no cover - compiled
     """:func:`borrowed_f64` for int64 arrays."""
     return carray(_i64_pointer(x.ctypes.data), x.size)
+
+
+def _borrow(typingctx, arr):  # pragma: no cover - compiled
+    """``arr`` (any array type) without its reference-counted owner, as an intrinsic: no
+    function of its own to compile, and no atomic reference count at the calls it is passed to."""
+    if not isinstance(arr, types.Array):
+        return None
+    sig = arr(arr)
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(arr)(context, builder, args[0])
+        dst = context.make_array(arr)(context, builder)
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        dst.nitems = src.nitems
+        dst.itemsize = src.itemsize
+        dst.data = src.data
+        dst.shape = src.shape
+        dst.strides = src.strides
+        return dst._getvalue()
+
+    return sig, codegen
+
+
+#: ``borrow(a)`` is the memory of ``a`` (any dtype and rank) without a reference-counted owner,
+#: valid while the caller holds ``a``: the compiled loops hand these to their helpers
+borrow: Any = intrinsic(_borrow)
+
+
+def _call_step(typingctx, addr, t, q, v, F, iw, fw):  # pragma: no cover - compiled
+    """``int64 f(t, q*, v*, F*, nF, iw*, niw, fw*, nfw)`` at the address ``addr``: the step kernel
+    compiled once as a C function (:func:`.kernels.step_address`), called from the loops without
+    linking (and optimizing, and generating machine code for) its code again in each of them."""
+    if not isinstance(addr, types.Integer):
+        return None
+    sig = types.int64(addr, t, q, v, F, iw, fw)
+
+    def codegen(context, builder, signature, args):
+        i64 = llvmir.IntType(64)
+        f64p = llvmir.DoubleType().as_pointer()
+        fnty = llvmir.FunctionType(i64, [llvmir.DoubleType(), f64p, f64p, f64p, i64,
+                                         i64.as_pointer(), i64, f64p, i64])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        call_args = [context.cast(builder, args[1], signature.args[1], types.float64)]
+        for k in (2, 3, 4):
+            call_args.append(context.make_array(signature.args[k])(context, builder, args[k]).data)
+        call_args.append(context.make_array(signature.args[4])(context, builder, args[4]).nitems)
+        for k in (5, 6):
+            a = context.make_array(signature.args[k])(context, builder, args[k])
+            call_args += [a.data, a.nitems]
+        return builder.call(fn, call_args)
+
+    return sig, codegen
+
+
+#: ``call_step(addr, t, q, v, F, iw, fw)``: the C step kernel at ``addr`` on these arrays
+#: (contiguous float64 q, v, F and fw, int64 iw)
+call_step: Any = intrinsic(_call_step)

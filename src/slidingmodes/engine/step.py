@@ -119,6 +119,7 @@ class FastStep:
         self._gravity = model.feedforward == "gravity"
         self._cat = self._pin.computeAllTerms
         self._kernel = kernels.step_kernel
+        self._addr = kernels.step_address()
         self._q_prev: FloatArray | None = None
         self._ws: Any = None
         self._bind()
@@ -246,10 +247,10 @@ class FastStep:
         if self._gravity:
             self._pin.computeGeneralizedGravity(self._pm, d, q)
         try:
-            code = self._kernel(t, q, v, force, self.iw, self.fw)
+            code = self._kernel(t, q, v, force, self.iw, self.fw, self._addr)
         except TypeError:  # not float64 contiguous arrays (or t not a float): convert once
             q, v, force = (np.ascontiguousarray(x, dtype=float) for x in (q, v, force))
-            code = self._kernel(float(t), q, v, force, self.iw, self.fw)
+            code = self._kernel(float(t), q, v, force, self.iw, self.fw, self._addr)
         if code == K.RANK_CHANGED:
             self._reports.rank(self.iw, self.fw, stacklevel=4)
             self._kernels.commit_kernel(float(t), self.iw, self.fw)

@@ -95,5 +95,5 @@ def rk4_compiled(kind, y, t, u, h, n, p, record, do_record):
     """Compiled twin of :func:`rk4_reference` for the rhs with identifier ``kind``."""
     y = y.copy()
     work = np.empty((5, y.size))
-    rk4_steps(kind, y, t, u, h, n, p, work, record, 0, do_record)
+    rk4_steps(kind, y, t, u, h, n, p, work, record, np.int64(0), do_record)
     return y
