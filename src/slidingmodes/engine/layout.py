@@ -10,34 +10,44 @@ frames (``FR_*``), parent joints (``JA_*``: addresses of Pinocchio's buffers), t
 the outputs (command, channels). Matrices are row-major.
 
 numba keys its on-disk cache of a module's kernels on that module's source file alone, while
-these kernels inline each other across the engine's modules (and ``sim/integrators.py``) and
-freeze these constants: importing this module drops every cached engine kernel older than any of
-those files
-(:func:`drop_stale_caches`), so an edit never runs with stale compiled code.
+these kernels inline each other across the engine's modules (and the plants' right-hand sides)
+and freeze these constants: importing this module drops every cached kernel older than one of
+the sources it is built from (:func:`drop_stale_caches`, :data:`KERNEL_SOURCES`), so an edit
+never runs with stale compiled code, and an edit of the loop does not recompile the step kernel.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-#: the modules whose numba kernels form the compiled engine (and this layout)
-KERNEL_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws",
-                  "hierarchy", "kernels", "loop_kernels")
-#: sources outside the engine that its kernels inline (the plants' compiled right-hand sides)
-EXTERNAL_SOURCES = ("../sim/integrators.py",)
+#: the modules whose numba kernels form the controller step kernel (and this layout)
+STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws", "hierarchy",
+                "kernels")
+#: the plants' compiled right-hand sides and their integrator, which the 1-DOF loop inlines
+PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.py",
+                 "../environment/contact.py")
+#: cache files (relative to this folder, by module) -> the sources their kernels are built from;
+#: the 1-DOF loop calls the step kernel by address (:func:`.memory.call_step`), so it does not
+#: depend on the step's modules
+KERNEL_SOURCES: dict[str, tuple[str, ...]] = {
+    **{f"__pycache__/{m}": tuple(f"{d}.py" for d in STEP_MODULES) for m in STEP_MODULES},
+    "__pycache__/loop_kernels": ("layout.py", "memory.py", "loop_kernels.py", *PLANT_SOURCES),
+    "../sim/__pycache__/integrators": PLANT_SOURCES,
+}
 
 
 def drop_stale_caches() -> int:
-    """Remove the cached kernels of :data:`KERNEL_MODULES` that are older than one of their
-    sources (default cache folder ``__pycache__`` beside them); returns how many were removed."""
+    """Remove the cached kernels (default cache folders ``__pycache__`` beside the sources) that
+    are older than one of the sources :data:`KERNEL_SOURCES` lists for them; returns how many
+    were removed."""
     here = Path(__file__).parent
     removed = 0
     try:
-        sources = [here / f"{m}.py" for m in KERNEL_MODULES]
-        sources += [here / rel for rel in EXTERNAL_SOURCES]
-        newest = max(p.stat().st_mtime for p in sources if p.exists())
-        for m in KERNEL_MODULES:
-            for f in (here / "__pycache__").glob(f"{m}.*.nb[ic]"):
+        for cache, sources in KERNEL_SOURCES.items():
+            stamps = [(here / p).stat().st_mtime for p in sources if (here / p).exists()]
+            newest = max(stamps, default=0.0)
+            pattern = here / f"{cache}.*.nb[ic]"
+            for f in pattern.parent.glob(pattern.name):
                 if f.stat().st_mtime < newest:
                     f.unlink(missing_ok=True)
                     removed += 1

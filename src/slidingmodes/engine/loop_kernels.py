@@ -74,7 +74,7 @@ from .layout import (
 from .memory import borrow, call_step
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _true_signal(code, t, y, cp, has_contact):
     """The world's true scalar signal (OneDofWorld.sample)."""
     if code == SIG_X:
@@ -93,7 +93,7 @@ def _true_signal(code, t, y, cp, has_contact):
     return y[3]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def sample_sensor(i, t, y, ci, cp, sens_sig, sens_par, faults, noise, noise_off, ss):
     """One sample of sensor i at time t (SensorBank.sample)."""
     val = _true_signal(sens_sig[i], t, y, cp, ci[CI_CONTACT] != 0)
@@ -117,7 +117,7 @@ def sample_sensor(i, t, y, ci, cp, sens_sig, sens_par, faults, noise, noise_off,
         ss[i, SS_COUNT] += 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def read_sensors(ci, sens_par, ss, meas):
     """The measurement for the controller; resets the averaging windows (SensorBank.read)."""
     for i in range(ci[CI_NSENS]):
@@ -129,7 +129,7 @@ def read_sensors(ci, sens_par, ss, meas):
             meas[i] = ss[i, SS_LAST]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _control(t, meas, ci, cp, iw, fw, st, q, v, F, step):
     """The controller's measurement (all signals checked, the velocity measured or the backward
     difference of the position, as SlidingModeController.step forms it) and the step kernel.
@@ -156,7 +156,7 @@ def _control(t, meas, ci, cp, iw, fw, st, q, v, F, step):
     return call_step(step, t, q, v, F, iw, fw)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _outcome(code, t, iw, fw, st, q, row, last_row):
     """The channel row of a step: the kernel's channels after a success (then the last valid
     row), the held row with ``fault`` set after a fault (SlidingModeController._fault). Returns
@@ -196,7 +196,7 @@ def loop_init(ci, cp, sens_sig, sens_par, faults, noise, noise_off, y, st, ss, m
         T[0] = 0.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _plant(k, t, ci, cp, sens_sig, sens_par, faults, noise, noise_off, due, rhs_p, y, ss, work,
            ua, T, Y):
     """The plant over one control period (RK4 substeps, ZOH command ua) and the sensor samples

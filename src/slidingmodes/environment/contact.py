@@ -19,7 +19,7 @@ from ..errors import ParameterError
 CONTACT_PARAMS = 5
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def contact_force(x: float, v: float, t: float, p: np.ndarray, o: int) -> float:
     """F_e of the contact whose parameters start at ``p[o]``: [enabled, x_e, k_e, c_e, t_on]."""
     if p[o] == 0.0 or t < p[o + 4]:

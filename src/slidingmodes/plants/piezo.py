@@ -30,7 +30,7 @@ from .models import ConstantInertiaModel, LinearForce
 PZT_PARAMS = 9
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def pzt_rhs(t: float, y: np.ndarray, u: np.ndarray, p: np.ndarray, dy: np.ndarray) -> None:
     """State y = [x, v, u_p, h]; p = [contact (5 slots), PZT params]."""
     o = CONTACT_PARAMS

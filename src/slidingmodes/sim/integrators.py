@@ -4,7 +4,9 @@ Both integrate y' = f(t, y, u) with the command u held constant (zero-order hold
 classical RK4 steps of size ``h``. The compiled version takes a numba ``rhs(t, y, u, p, dy)``
 selected by an integer identifier (numba caches module-level functions only, and calling a
 first-class function argument costs several microseconds per call); the tests compare it against
-the reference.
+the reference. The right-hand sides (and :func:`compiled_rhs`) are inlined into the RK4 stages
+(``inline="always"``, numba's IR inlining: the same operations in the same order): a call per
+stage, with five arrays passed, cost about as much as the arithmetic of the stage.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ RHS_PZT = 0
 RHS_AXIS = 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def compiled_rhs(kind, t, y, u, p, dy):
     """Dispatch to a compiled rhs by identifier (numba cannot cache first-class functions).
 
