@@ -233,6 +233,21 @@ class Waypoints(Reference):
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
 
+    @property
+    def coefficients(self) -> FloatArray:
+        """The clamped cubic spline's polynomial coefficients, shape (4, m - 1, dim): on
+        [times[i], times[i+1]], p(t) = sum_k c[k, i] (t - times[i])^(3 - k) (a read-only copy)."""
+        c = np.array(self._spline.c, dtype=float)
+        c.flags.writeable = False
+        return c
+
+    @property
+    def breakpoints(self) -> FloatArray:
+        """The spline's breakpoints (the waypoint times), a read-only copy."""
+        x = np.array(self._spline.x, dtype=float)
+        x.flags.writeable = False
+        return x
+
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         if t <= self.times[0]:
             z = np.zeros(self.dim)

@@ -45,9 +45,9 @@ def _ramp(ref: Ramp, enc: Encoding) -> list[list[int]]:
 
 
 def _spline_check(ref: Waypoints, path: str, controller: Any) -> str | None:
-    c = np.asarray(ref._spline.c)
+    c = ref.coefficients
     m = ref.times.size
-    if c.shape != (4, m - 1, ref.dim) or not np.array_equal(ref._spline.x, ref.times):
+    if c.shape != (4, m - 1, ref.dim) or not np.array_equal(ref.breakpoints, ref.times):
         return f"{path}: a Waypoints spline of unexpected form"
     return None
 
@@ -57,7 +57,7 @@ def _waypoints(ref: Waypoints, enc: Encoding) -> list[list[int]]:
     """The cubic spline's breakpoints, end points and coefficients (4, m - 1, dim)."""
     return _row(ref, K.R_SPLINE, enc.floats(np.concatenate(
         [ref.times, ref.points[0], ref.points[-1],
-         np.asarray(ref._spline.c).ravel()])), ref.times.size)
+         ref.coefficients.ravel()])), ref.times.size)
 
 
 def _sum_check(ref: SumReference, path: str, controller: Any) -> str | None:

@@ -27,8 +27,9 @@ def _row(task: Any, kind: int, enc: Encoding, fid: int | None = None) -> list[in
 
 
 def _joint_check(task: JointTask, path: str, controller: Any) -> str | None:
-    if task._J.shape != (task.dim, controller.nv):
-        return f"{path}: a JointTask built for nv = {task._J.shape[1]} (model nv = {controller.nv})"
+    if task.jacobian.shape != (task.dim, controller.nv):
+        return (f"{path}: a JointTask built for nv = {task.jacobian.shape[1]} "
+                f"(model nv = {controller.nv})")
     return None
 
 

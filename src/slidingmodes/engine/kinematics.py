@@ -26,6 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..manifolds.frame import chart_coefficients
 from .layout import (
     FR_COLS,
     FR_JOINT,
@@ -68,7 +69,6 @@ from .memory import ld, peek, st
 
 #: FrameOrientation refuses |x| > pi - PI_MARGIN (same value as manifolds.frame.PI_MARGIN)
 PI_MARGIN = 1e-3
-_SERIES = 0.3  # same switch as manifolds.frame._SERIES
 
 
 # ------------------------------------------------------------------------------------------------
@@ -142,21 +142,8 @@ def eval_frames(iw, fw, o_frames, n_frames, o_joints, addr_J, nv):  # pragma: no
 
 
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy", inline="always")
-def _c_coeffs(theta):  # pragma: no cover - compiled
-    """c(theta) of Jl^-1 and c'(theta)/theta (manifolds.frame._c_coeffs)."""
-    if theta < _SERIES:
-        t2 = theta * theta
-        c = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (
-            1.0 / 1209600.0 + t2 / 47900160.0)))
-        c1 = 1.0 / 360.0 + t2 * (1.0 / 7560.0 + t2 * (1.0 / 201600.0 + t2 * (1.0 / 5987520.0)))
-        return c, c1
-    half = 0.5 * theta
-    cot = math.cos(half) / math.sin(half)
-    csc2 = 1.0 / (math.sin(half) ** 2)
-    c = 1.0 / theta**2 - cot / (2.0 * theta)
-    dc = -2.0 / theta**3 + cot / (2.0 * theta**2) + csc2 / (4.0 * theta)
-    return c, dc / theta
+#: c(theta) of Jl^-1 and c'(theta)/theta: the reference's own function, compiled (inlined)
+_c_coeffs = njit(cache=True, error_model="numpy", inline="always")(chart_coefficients)
 
 
 @njit(cache=True, error_model="numpy")

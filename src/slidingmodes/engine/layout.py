@@ -26,11 +26,13 @@ STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws",
 #: the plants' compiled right-hand sides and their integrator, which the 1-DOF loop inlines
 PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.py",
                  "../environment/contact.py")
-#: cache files (relative to this folder, by module) -> the sources their kernels are built from;
+#: cache files (relative to this folder, by module) -> the sources their kernels are built from
+#: (``manifolds/frame.py``: the chart coefficients the step compiles from the reference);
 #: the 1-DOF loop calls the step kernel by address (:func:`.memory.call_step`), so it does not
 #: depend on the step's modules
 KERNEL_SOURCES: dict[str, tuple[str, ...]] = {
-    **{f"__pycache__/{m}": tuple(f"{d}.py" for d in STEP_MODULES) for m in STEP_MODULES},
+    **{f"__pycache__/{m}": (*(f"{d}.py" for d in STEP_MODULES), "../manifolds/frame.py")
+       for m in STEP_MODULES},
     "__pycache__/loop_kernels": ("layout.py", "memory.py", "loop_kernels.py", *PLANT_SOURCES),
     "../sim/__pycache__/integrators": PLANT_SOURCES,
 }

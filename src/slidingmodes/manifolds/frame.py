@@ -47,8 +47,9 @@ def skew(x: FloatArray) -> FloatArray:
     return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
 
 
-def _c_coeffs(theta: float) -> tuple[float, float]:
-    """c(theta) = 1/theta^2 - (1 + cos theta) / (2 theta sin theta) and c'(theta) / theta."""
+def chart_coefficients(theta: float) -> tuple[float, float]:
+    """c(theta) = 1/theta^2 - (1 + cos theta) / (2 theta sin theta) and c'(theta) / theta (scalar
+    math only: the compiled engine compiles this same function, ``engine.kinematics``)."""
     if theta < _SERIES:
         t2 = theta * theta
         c = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 / 47900160.0)))
@@ -64,14 +65,14 @@ def _c_coeffs(theta: float) -> tuple[float, float]:
 
 def left_jacobian_inverse(x: FloatArray) -> FloatArray:
     """Jl^-1(x) = I - [x]/2 + c(|x|) [x]^2, shape (3, 3): x' = Jl^-1(x) w for x = log3(R R_0^T)."""
-    c, _ = _c_coeffs(float(np.linalg.norm(x)))
+    c, _ = chart_coefficients(float(np.linalg.norm(x)))
     S = skew(x)
     return np.eye(3) - 0.5 * S + c * (S @ S)
 
 
 def left_jacobian_inverse_rate(x: FloatArray, xd: FloatArray) -> FloatArray:
     """d/dt Jl^-1(x) along x' = xd, shape (3, 3)."""
-    c, c1 = _c_coeffs(float(np.linalg.norm(x)))
+    c, c1 = chart_coefficients(float(np.linalg.norm(x)))
     S = skew(x)
     Sd = skew(xd)
     return -0.5 * Sd + (c1 * float(x @ xd)) * (S @ S) + c * (Sd @ S + S @ Sd)

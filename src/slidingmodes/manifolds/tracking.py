@@ -44,6 +44,13 @@ class JointTask(TaskMap):
         self._J[np.arange(self.dim), self.indices] = 1.0
         self._zero = np.zeros(self.dim)
 
+    @property
+    def jacobian(self) -> FloatArray:
+        """The constant selection matrix J (dim x nv), a read-only view."""
+        view = self._J.view()
+        view.flags.writeable = False
+        return view
+
     def compute(self, ctx: Context) -> TaskEval:
         return TaskEval(ctx.q[self.indices], self._J, self._zero)
 

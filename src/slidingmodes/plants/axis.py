@@ -30,7 +30,7 @@ MAX_DISTURBANCES = 4
 AXIS_PARAMS = 6 + 3 * MAX_DISTURBANCES
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def axis_nonlinearity(x: float, v: float, t: float, p: np.ndarray, o: int) -> float:
     """n(x, v, t) with parameters at p[o:] (see module docstring)."""
     n = p[o + 1] * v + p[o + 2] * x + p[o + 3] * math.sin(x)
@@ -43,7 +43,7 @@ def axis_nonlinearity(x: float, v: float, t: float, p: np.ndarray, o: int) -> fl
     return n
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def axis_rhs(t: float, y: np.ndarray, u: np.ndarray, p: np.ndarray, dy: np.ndarray) -> None:
     """State y = [x, v]; p = [contact (5 slots), axis params]."""
     x = y[0]

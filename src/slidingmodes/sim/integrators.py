@@ -4,9 +4,11 @@ Both integrate y' = f(t, y, u) with the command u held constant (zero-order hold
 classical RK4 steps of size ``h``. The compiled version takes a numba ``rhs(t, y, u, p, dy)``
 selected by an integer identifier (numba caches module-level functions only, and calling a
 first-class function argument costs several microseconds per call); the tests compare it against
-the reference. The right-hand sides (and :func:`compiled_rhs`) are inlined into the RK4 stages
-(``inline="always"``, numba's IR inlining: the same operations in the same order): a call per
-stage, with five arrays passed, cost about as much as the arithmetic of the stage.
+the reference. The PZT's right-hand side (and :func:`compiled_rhs`, :func:`rk4_steps`) are
+inlined into their callers (``inline="always"``, numba's IR inlining: the same operations in the
+same order): a call per stage, with five arrays passed, cost about as much as the arithmetic of
+the stage. The Axis1D's rhs (a loop of sines) stays a call: inlined four times per RK4 step into
+the 1-DOF loop it multiplied the loop's compile time.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ def compiled_rhs(kind, t, y, u, p, dy):
         raise ValueError("unknown compiled rhs")
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def rk4_steps(kind, y, t, u, h, n, p, work, record, row0, do_record):
     """n RK4 steps of the rhs ``kind`` in place on ``y``; ``work`` is (5, size) scratch;
     with ``do_record`` the state after step i goes to ``record[row0 + i]``."""
