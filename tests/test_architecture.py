@@ -193,3 +193,15 @@ def test_transitional_reexports_are_still_needed() -> None:
         users = sorted(name for name, deps in graph.items() if shim in deps)
         assert users, f"nothing imports {shim} any more: delete it and its entry"
 
+
+
+def test_the_command_line_starts_without_the_numerical_stack() -> None:
+    """`import slidingmodes.cli` stays light (a fast start; Ctrl-C while it loads is handled by
+    `main`, which runs before Pinocchio, numba or the engine are imported)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, slidingmodes.cli; print(sorted(m for m in ('numba', 'pinocchio', "
+            "'matplotlib', 'slidingmodes.engine', 'mujoco') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
