@@ -6,6 +6,7 @@
     slidingmodes export NAME [--out FILE [--overwrite]]  a built-in as a TOML scenario file
     slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
     slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
+    slidingmodes analyze NAME|FILE [--set P=V ...] [--json] [--no-limits] [--out DIR]
 
 Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
 range, an output path that cannot or must not be written: nothing has run), 3 for a run that
@@ -28,6 +29,7 @@ from ..errors import (
     SlidingModesError,
     UnknownNameError,
 )
+from .analyze import analyze_cmd
 from .app import cli
 from .commands import describe_cmd, export_cmd, list_cmd, report_cmd, run_cmd
 from .common import parse_sets, parse_value
@@ -35,7 +37,7 @@ from .sweep import sweep_cmd
 
 __all__ = ["cli", "main", "parse_sets", "parse_value"]
 
-for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd):
+for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd, analyze_cmd):
     cli.add_command(_command)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from .analyze import check_design
 from .common import (
     DEFAULT_SCENARIO,
     FailedRun,
@@ -94,8 +95,10 @@ def export_cmd(name: str, out: Path | None, overwrite: bool) -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--overwrite", is_flag=True,
               help="Replace the --out folder entirely if it holds files of an earlier run.")
+@click.option("--force", is_flag=True,
+              help="Run even when a mode's linearized sampled loop is unstable.")
 def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
-            no_figures: bool, quiet: bool, overwrite: bool) -> None:
+            no_figures: bool, quiet: bool, overwrite: bool, force: bool) -> None:
     """Run scenario NAME (a built-in or a TOML file; default: pzt-force-limit) and write its run
     folder. Exit status 3 when the run failed (diverged, faulted throughout, no metrics): the
     folder is written, with the reason in run.json and metrics.json."""
@@ -107,6 +110,8 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
         check_out_folder(out, overwrite=overwrite)  # before anything is built or simulated
     sc = resolve(name)
     params = sc.parameters(parse_sets(sets))  # validated before anything runs
+    if not force:
+        check_design(name, parse_sets(sets))  # exit 2 when a linearized mode is unstable
     outdir = out if out is not None else new_run_dir(Path("runs"), sc.name)
     with Progress(f"{sc.name}", enabled=not quiet) as prog:
         result = sc.run(params.model_dump(), progress=prog)

@@ -30,6 +30,7 @@ controller), ``"compiled"`` (required: a :class:`ParameterError` names the unsup
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -216,6 +217,21 @@ class SlidingModeController:
                 self._sigma_names.append([f"sigma_{lv.name}_{i}" for i in range(k)])
         self._ws: _Workspace | None = None
         self.engine = engine
+
+    def copy_with(self, *, actuation: Actuation | None = None,
+                  engine: str | None = None) -> SlidingModeController:
+        """A copy of this controller (same model, levels, laws and estimator) that has not been
+        reset, with ``actuation`` and ``engine`` replaced when given (the linear analysis runs the
+        reference step without the actuator bound)."""
+        if engine is not None and engine not in ENGINES:
+            raise ParameterError("engine", engine, f"one of {ENGINES}")
+        c = copy.copy(self)
+        c._ws = None
+        if actuation is not None:
+            c.actuation = actuation
+        if engine is not None:
+            c.engine = engine
+        return c
 
     # ------------------------------------------------------------------------------------
     @property

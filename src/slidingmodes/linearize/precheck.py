@@ -1,0 +1,77 @@
+"""The check ``run`` makes before it simulates: is every mode's linearized sampled loop stable?
+
+:func:`check_before_run` analyses the scenario quickly (:func:`.analyze.analyze` with
+``quick=True``: the controller's impulse response only as long as its realization needs, no
+margins) and raises :class:`~slidingmodes.errors.ParameterError` (exit 2: nothing has run) when a
+mode's spectral radius is >= 1, naming the mode, the radius and, for each parameter the user
+changed, the nearest value of it at which every mode is stable (bisection on the linear model
+between the user's value and the scenario's default). A scenario, or a mode, without a linear
+model is not checked (``analyze`` says why).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ..analysis.linear.bisect import bisect_bracket
+from ..errors import ModelError, ParameterError
+from .analyze import AnalysisResult, analyze
+
+
+@dataclass(frozen=True)
+class Nearest:
+    """The nearest stable value of one changed parameter (nan: none between it and the default)."""
+
+    parameter: str
+    value: float
+    given: float
+    default: float
+
+
+def nearest_stable(ref: str, overrides: Mapping[str, Any], param: str, default: float,
+                   *, rtol: float = 1e-3) -> Nearest:
+    """The value of ``param`` nearest to its value in ``overrides`` at which every mode is
+    stable, between that value and ``default`` (bisection on the linear model)."""
+    given = float(overrides[param])
+
+    def stable(v: float) -> bool:
+        ov = dict(overrides)
+        ov[param] = type(overrides[param])(v) if isinstance(overrides[param], int) else v
+        try:
+            return analyze(ref, ov, quick=True).stable
+        except (ParameterError, ModelError):
+            return False
+
+    if given == default:
+        return Nearest(param, math.nan, given, default)
+    br = bisect_bracket(stable, given, default, rtol=rtol)
+    return Nearest(param, math.nan if br is None else br[1], given, default)
+
+
+def check_before_run(ref: str, overrides: Mapping[str, Any],
+                     defaults: Mapping[str, Any]) -> AnalysisResult:
+    """Raise :class:`ParameterError` when a linearized mode is unstable (module docstring);
+    returns the analysis otherwise. ``overrides``: the parameters the user set; ``defaults``: the
+    scenario's defaults (the end of the search for the nearest stable value)."""
+    res = analyze(ref, overrides, quick=True)
+    bad = [m for m in res.modes if not m.stable]
+    if not bad:
+        return res
+    worst = max(bad, key=lambda m: m.spectral_radius)
+    changed = [k for k, v in overrides.items() if isinstance(v, (int, float))
+               and not isinstance(v, bool) and k in defaults
+               and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
+    hints = []
+    for k in changed:
+        nr = nearest_stable(ref, overrides, k, float(defaults[k]))
+        if math.isfinite(nr.value):
+            hints.append(f"nearest stable {k} = {nr.value:.4g} (default {nr.default:g})")
+    field = changed[0] if changed else "(design)"
+    value = overrides.get(field, "defaults")
+    allowed = (f"a design whose linearized sampled loop is stable: mode '{worst.name}' has "
+               f"spectral radius {worst.spectral_radius:.4f} >= 1")
+    hint = "; ".join([*hints, "'slidingmodes analyze' shows every mode; --force runs it anyway"])
+    raise ParameterError(field, value, allowed, hint=hint)
