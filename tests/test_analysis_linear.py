@@ -198,3 +198,49 @@ def test_linear_loop_against_the_simulator() -> None:
                                            T=np.arange(n) * T).outputs).ravel()
     assert np.max(np.abs(dx)) > 0
     np.testing.assert_allclose(dx, lin, rtol=0, atol=0.02 * np.max(np.abs(lin)))
+
+
+def test_relay_with_amplifier_lag_describing_function_against_the_simulator() -> None:
+    """pzt-force-limit in free position mode with its law swapped for a relay Psi = K sign(sigma)
+    (K = 50 m/s^2) and the amplifier slowed to 500 Hz: the describing-function prediction
+    (:func:`relay_limit_cycle`) of sigma's chattering against the simulated one (t in
+    [0.1, 0.3] s): frequency from the upward zero crossings, amplitude of the fundamental
+    (sqrt 2 x the RMS of sigma about its mean), each within 20 %."""
+    from slidingmodes.analysis.linear.describing import relay_limit_cycle
+    from slidingmodes.control.reaching import Linear, Relay
+
+    K = 50.0
+    ov = {"amplifier_bandwidth": 500.0, "hysteresis_a": 0.0, "k_e": 0.0, "duration": 0.3}
+    sp = scenario_parts("pzt-force-limit", ov)
+    b = sp.built
+    c0 = b.controller
+
+    def with_law(law: Linear | Relay) -> SlidingModeController:
+        lv = c0.levels[0]
+        return SlidingModeController(
+            c0.model, [Level(lv.name, lv.manifolds, law)], estimator=c0.estimator,
+            actuation=c0.actuation, period=c0.period, position_signal=c0.position_signal,
+            command_names=["u"], torque_names=["f"], initial_velocity=c0.initial_velocity)
+
+    spec = pzt_modes(b, sp.params)[0]  # type: ignore[arg-type]
+    assert spec.name == "position/free"
+
+    def loop_at(D: float):  # type: ignore[no-untyped-def]
+        site = dataclasses.replace(spec.sites[0], controller=with_law(Linear(D)))
+        return analyze_mode(dataclasses.replace(spec, sites=[site]), quick=True)
+
+    pred = relay_limit_cycle(loop_at, lambda s: K * np.sign(s), 1e4, 3e4, rtol=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr = simulate(b.world, with_law(Relay(K)), b.sensors, b.timing, tau_init=b.tau_init)
+    t, s = np.asarray(tr["t"]), np.asarray(tr["sigma_x"])
+    s = s[t > 0.1] - np.mean(s[t > 0.1])
+    tt = t[t > 0.1]
+    up = np.flatnonzero(np.diff(np.sign(s)) > 0)
+    f_sim = (up.size - 1) / (tt[up[-1]] - tt[up[0]])
+    a_sim = math.sqrt(2.0) * float(np.std(s))
+    assert pred.frequency == pytest.approx(f_sim, rel=0.2)
+    assert pred.amplitude == pytest.approx(a_sim, rel=0.2)
+    assert float(np.max(np.abs(s))) < 1.5 * a_sim  # a near-sinusoidal cycle, not bursts
+    print(f"relay DF: D* = {pred.gain:.5g} 1/s, f = {pred.frequency:.4g} Hz (sim {f_sim:.4g}), "
+          f"a = {pred.amplitude:.4g} m/s (sim {a_sim:.4g})")
