@@ -104,7 +104,7 @@ def _modes(ref: str, overrides: Mapping[str, Any], only: str | None = None, *,
     elif isinstance(built, BuiltSites) and sp.pair_params is not None:
         specs = bilateral_modes(built, sp.pair_params)
     elif isinstance(built, BuiltRun) and isinstance(built.plant, PiezoStack):
-        specs = pzt_modes(built, p)
+        specs = pzt_modes(built, p, not_linear)
     elif (isinstance(built, BuiltSites) and isinstance(built.world, CoupledAxesWorld)
           and built.world.n == 2 and hasattr(p, "x_w")):
         specs = bilateral_modes(built, p)

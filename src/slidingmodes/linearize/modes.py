@@ -29,11 +29,12 @@ from ..sim.bilateral_world import CoupledAxesWorld
 from .adapter import LawParts
 
 
-def _pzt_time(p: Any, x: float, after: float) -> float:
-    """The first time >= ``after`` [s] at which the reference x_r(t) equals ``x`` [m]."""
+def _pzt_time(p: Any, x: float, after: float) -> float | None:
+    """The first time >= ``after`` [s] at which the reference x_r(t) equals ``x`` [m] (None: it
+    never does)."""
     c = (x - p.x_r_offset) / p.x_r_amplitude
     if not -1.0 <= c <= 1.0:
-        raise ParameterError("x_e", p.x_e, "a contact position the reference reaches")
+        return None
     w = p.x_r_omega
     base = math.acos(c) / w  # cos(w t) = c
     period = 2 * math.pi / w
@@ -44,8 +45,10 @@ def _pzt_time(p: Any, x: float, after: float) -> float:
     raise ParameterError("contact_time", after, "a finite contact time")  # pragma: no cover
 
 
-def pzt_modes(parts: BuiltRun, p: Any) -> list[ModeSpec]:
-    """The PZT's modes (module docstring)."""
+def pzt_modes(parts: BuiltRun, p: Any, skipped: dict[str, str] | None = None
+              ) -> list[ModeSpec]:
+    """The PZT's modes (module docstring); a mode the run never enters (the reference never
+    presses the load cell that far) is left out, with the reason in ``skipped``."""
     pl = parts.plant
     if not isinstance(pl, PiezoStack):
         raise ParameterError("plant", type(pl).__name__, "a piezo stack")
@@ -70,11 +73,19 @@ def pzt_modes(parts: BuiltRun, p: Any) -> list[ModeSpec]:
                     0.0))
     if p.k_e > 0:
         x_c = p.x_e + 0.5 * p.F_r / p.k_e
-        out.append(spec("position/contact", _pzt_time(p, x_c, p.contact_time + 1e-3), x_c,
-                        0.5 * p.F_r))
         F_f = p.F_r * (1 + 1e-3) + 1e-6
         x_f = p.x_e + F_f / p.k_e
-        out.append(spec("force", _pzt_time(p, x_f + 3e-7, p.contact_time + 1e-3), x_f, F_f))
+        for name, x, xr, F in (("position/contact", x_c, x_c, 0.5 * p.F_r),
+                               ("force", x_f, x_f + 3e-7, F_f)):
+            t = _pzt_time(p, xr, p.contact_time + 1e-3)
+            if t is None:
+                if skipped is not None:
+                    skipped[name] = (f"not entered: the reference (at most "
+                                     f"{(p.x_r_offset + p.x_r_amplitude) * 1e6:.4g} um) never "
+                                     f"reaches {xr * 1e6:.4g} um, where the load cell's force "
+                                     f"would be {F:.4g} N")
+                continue
+            out.append(spec(name, t, x, F))
     return out
 
 

@@ -1,0 +1,79 @@
+"""``slidingmodes analyze`` and the check ``run`` makes first.
+
+* ``analyze --json`` prints one object: per mode the spectral radius, poles, margins and
+  ``stable``; at the top level ``stable`` and ``limits``; a mode without a linear model is named
+  with the reason (the relay laws of boundary-layer, a scenario without operating points);
+* ``--out DIR`` writes analysis.json and the figure;
+* ``run`` refuses (exit 2, nothing simulated) a PZT design whose force mode is unstable on the
+  linear model, naming the mode, its radius and the nearest stable k_e; ``--force`` lets it run;
+  the check costs a fraction of a second for the default scenario (measured here, reported, not
+  asserted: speed is for benchmarks).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+
+from slidingmodes.cli import main
+
+
+def _cli(args: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        rc = main(args)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_analyze_json_boundary_layer() -> None:
+    rc, out, _ = _cli(["analyze", "boundary-layer", "--json", "--no-limits"])
+    assert rc == 0
+    d = json.loads(out)
+    assert d["stable"] is True and d["limits"] == {}
+    assert "law relay" in d["not_linear"] and "relay" in d["not_linear"]["law relay"]
+    for m in d["modes"].values():
+        assert 0 < m["spectral_radius"] < 1 and m["stable"] is True
+        assert m["poles"] and m["margins"][0]["phase_margin_deg"] > 0
+
+
+def test_analyze_pzt_limits_and_figure(tmp_path: Path) -> None:
+    rc, out, _ = _cli(["analyze", "pzt-force-limit", "--json", "--out", str(tmp_path)])
+    assert rc == 0
+    d = json.loads(out)
+    assert set(d["modes"]) == {"position/free", "position/contact", "force"}
+    assert d["limits"]["k_e"]["value"] == pytest.approx(20.63e6, rel=0.02)
+    assert json.loads((tmp_path / "analysis.json").read_text()) == d
+    assert (tmp_path / "analysis.png").stat().st_size > 10_000
+
+
+def test_analyze_says_what_it_cannot_linearize() -> None:
+    rc, out, _ = _cli(["analyze", "fivebar-task", "--json", "--no-limits"])
+    assert rc == 0
+    d = json.loads(out)
+    assert d["modes"] == {} and d["stable"] is False and "operating points" in d["not_linear"]["all"]
+
+
+def test_run_refuses_an_unstable_design(tmp_path: Path) -> None:
+    t0 = time.perf_counter()
+    rc, out, err = _cli(["run", "pzt-force-limit", "--set", "k_e=2.5e7", "--out",
+                         str(tmp_path / "r"), "--quiet", "--no-figures"])
+    assert rc == 2 and out == ""
+    assert "force" in err and "spectral radius 1.03" in err and "nearest stable k_e = 2.06" in err
+    assert "\n" not in err.strip()  # one line
+    assert not (tmp_path / "r" / "metrics.json").exists()
+    print(f"refused in {time.perf_counter() - t0:.2f} s: {err.strip()}")
+
+
+def test_check_before_the_default_run_is_quick() -> None:
+    from slidingmodes.linearize.precheck import check_before_run
+
+    check_before_run("pzt-force-limit", {}, {})  # warm (imports)
+    t0 = time.perf_counter()
+    res = check_before_run("pzt-force-limit", {}, {})
+    print(f"check before the default run: {time.perf_counter() - t0:.3f} s")
+    assert res.stable and len(res.modes) == 3
