@@ -114,8 +114,8 @@ def test_sampled_linear_law_pole_reaches_minus_one_at_DT_2() -> None:
     assert radius(1.995) == pytest.approx(0.995, abs=0.02)
 
 
-def _pzt_force_error(k_e: float) -> float:
-    b = load_builtin("pzt-force-limit").build({"k_e": k_e, "contact_time": 0.0, "duration": 0.2})
+def _pzt_force_error(param: str, value: float) -> float:
+    b = load_builtin("pzt-force-limit").build({param: value, "contact_time": 0.0, "duration": 0.2})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         tr = simulate(b.world, b.controller, b.sensors, b.timing, tau_init=b.tau_init)
@@ -123,13 +123,17 @@ def _pzt_force_error(k_e: float) -> float:
     return float(np.sqrt(np.mean((F[t > 0.1] - 11.5) ** 2)))
 
 
-def test_pzt_force_mode_stiffness_limit_against_the_simulator() -> None:
-    def stable(k_e: float) -> bool:
-        return analyze("pzt-force-limit", {"k_e": k_e}, quick=True).mode("force").stable
+@pytest.mark.parametrize(("param", "lo", "hi", "expected"),
+                         [("k_e", 15e6, 25e6, 20.63e6), ("D", 5e3, 2e4, 11.43e3)])
+def test_pzt_force_mode_limit_against_the_simulator(param: str, lo: float, hi: float,
+                                                    expected: float) -> None:
+    """The force mode's largest stable k_e and reaching gain D at T = 50 us."""
+    def stable(v: float) -> bool:
+        return analyze("pzt-force-limit", {param: v}, quick=True).mode("force").stable
 
-    limit = bisect_limit(stable, 15e6, 25e6, rtol=3e-3)
-    assert limit == pytest.approx(20.63e6, rel=0.01)
-    assert _pzt_force_error(0.95 * limit) < 1e-3 < 1.0 < _pzt_force_error(1.05 * limit)
+    limit = bisect_limit(stable, lo, hi, rtol=3e-3)
+    assert limit == pytest.approx(expected, rel=0.01)
+    assert _pzt_force_error(param, 0.95 * limit) < 1e-3 < 1.0 < _pzt_force_error(param, 1.05 * limit)
 
 
 def test_differenced_velocity_DT_limit_against_the_simulator() -> None:
