@@ -90,16 +90,17 @@ def scenario_parts(ref: str, overrides: Mapping[str, Any] | None = None,
         warnings.simplefilter("ignore")  # design-rule warnings: the analysis gives the numbers
         if sc.name == "boundary-layer":
             p = sc.parameters(ov)
-            lw = law or next(iter(p.laws))
+            vals = p.model_dump()
+            lw = law or str(vals["laws"][0])
             return ScenarioParts(sc.name, sc, p, "boundary-layer",
-                                 law_parts(lw, float(T or p.representative_T), p))
+                                 law_parts(lw, float(T or vals["representative_T"]), p))
         if sc.name == "bilateral-delay":
             delay = ov.pop("delay", None)
             p = sc.parameters(ov)
             pair = load_builtin("bilateral-1dof")
             keep = {k: v for k, v in p.model_dump().items()
                     if k in pair.Params.model_fields and k not in STUDY_ONLY}
-            d0 = float(next(iter(p.delays))) if delay is None else float(delay)
+            d0 = float(p.model_dump()["delays"][0]) if delay is None else float(delay)
             keep.update(delay=d0, split=True)
             bp = pair.parameters(keep)
             return ScenarioParts(sc.name, sc, p, "bilateral-delay", _build(pair, bp), bp)

@@ -91,7 +91,7 @@ def _modes(ref: str, overrides: Mapping[str, Any], only: str | None = None, *,
     not_linear: dict[str, str] = {}
     specs = []
     if isinstance(built, LawParts):
-        for law in p.laws:
+        for law in p.model_dump()["laws"]:
             if law in RELAY_LAWS:
                 not_linear[f"law {law}"] = (
                     "a relay (sign) law or the finite-time law: not linear in sigma, so no "
@@ -152,7 +152,7 @@ LIMITS: dict[str, list[tuple[str, str, float, str | None]]] = {
                        ("master_mass_scale", "1", 0.05, None), ("T", "s", 20.0, None),
                        ("k_e", "N/m", 50.0, "contact")],
     "boundary-layer": [("representative_T", "s", 50.0, None), ("mass", "kg", 0.2, None)],
-    "bilateral-delay": [("delay", "s", 0.0, "contact")],
+    "bilateral-delay": [("delay", "s", 0.0, "contact"), ("k_e", "N/m", 10.0, "contact")],
 }
 
 
@@ -171,7 +171,7 @@ def analyze(ref: str, overrides: Mapping[str, Any] | None = None, *, limits: boo
     p = sp.pair_params if sp.pair_params is not None else sp.params
     for param, unit, factor, mode in LIMITS.get(name, []):
         if param == "delay":
-            T = float(p.T)
+            T = float(p.model_dump()["T"])
             res.limits.append(_delay_limit(ref, ov, T))
             continue
         nominal = float(getattr(p, param))
