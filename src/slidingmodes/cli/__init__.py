@@ -2,14 +2,15 @@
 
     slidingmodes list                         the built-in scenarios
     slidingmodes describe NAME|FILE           every parameter (unit, default, meaning) and channel
-    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR [--overwrite]] [--json]
+    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR [--overwrite]] [--json] [--force]
     slidingmodes export NAME [--out FILE [--overwrite]]  a built-in as a TOML scenario file
     slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
     slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
     slidingmodes analyze NAME|FILE [--set P=V ...] [--json] [--no-limits] [--out DIR]
 
 Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
-range, an output path that cannot or must not be written: nothing has run), 3 for a run that
+range, an output path that cannot or must not be written, a design whose linearized sampled
+loop is unstable without --force: nothing has run), 3 for a run that
 failed (diverged, faulted throughout, metrics not computable: its folder says why), 1 for a
 failure during a command (a sweep with failed runs), 130 when interrupted. Errors are
 one-line messages on stderr, never tracebacks (``--debug`` shows them).
