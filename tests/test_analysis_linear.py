@@ -248,3 +248,25 @@ def test_relay_with_amplifier_lag_describing_function_against_the_simulator() ->
     assert float(np.max(np.abs(s))) < 1.5 * a_sim  # a near-sinusoidal cycle, not bursts
     print(f"relay DF: D* = {pred.gain:.5g} 1/s, f = {pred.frequency:.4g} Hz (sim {f_sim:.4g}), "
           f"a = {pred.amplitude:.4g} m/s (sim {a_sim:.4g})")
+
+
+@pytest.mark.slow
+def test_bilateral_master_mass_limit_against_the_simulator() -> None:
+    """bilateral-1dof: the largest master nominal-mass ratio m_n / m with a stable free mode
+    (1.030 on the model) against the simulation of free motion (t in [1, 1.6] s). Onset: the
+    slave's force at its bound in more than 10 % of the samples (chattering), none below."""
+    def stable(r: float) -> bool:
+        return analyze("bilateral-1dof", {"master_mass_scale": r}, quick=True).stable
+
+    limit = bisect_limit(stable, 1.0, 1.1, rtol=5e-3)
+    assert limit == pytest.approx(1.030, rel=0.01)
+    sc = load_builtin("bilateral-1dof")
+
+    def at_bound(r: float) -> float:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m = sc.run({"master_mass_scale": r, "duration": 1.6}).metrics
+        return float(m["slave_saturation"])
+
+    assert at_bound(0.95 * limit) == 0.0
+    assert at_bound(1.05 * limit) > 0.1
