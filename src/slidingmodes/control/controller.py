@@ -353,6 +353,14 @@ class SlidingModeController:
             ms.P, Js, targets, rank_tol=self.rank_tol, damping=self.damping, projector=False
         )
 
+    def _solve_step(
+        self, ctx: Context, ws: _Workspace, joint: dict[Any, Any], sigmas: list[FloatArray],
+        Js: list[FloatArray], ds: list[FloatArray], channels: dict[str, float],
+    ) -> HierarchySolution:
+        """The discrete step's hierarchy solve (a hook: :mod:`.limited` puts its limits and
+        torque bounds here; ``joint``: the estimator's joint-level terms of this step)."""
+        return self._solve(ctx.model, sigmas, Js, ds, ws.law_states)
+
     def _report_rank(self, ws: _Workspace, sol: HierarchySolution, channels: dict[str, float]):
         for li, (lv, ls) in enumerate(zip(self.levels, sol.levels)):
             channels[f"rank_loss_{lv.name}"] = float(ls.rank_loss)
@@ -418,7 +426,7 @@ class SlidingModeController:
             d, upd = self.estimator.level_disturbance(li, lt, ws.est_state, joint, ws.tau_prev, dt)
             ds.append(d)
             updates.update(upd)
-        sol = self._solve(ms, sigmas, Js, ds, ws.law_states)
+        sol = self._solve_step(ctx, ws, joint, sigmas, Js, ds, channels)
         u_req = self.actuation.command(sol.tau, ms)
         u, tau_applied, sat = self.actuation.apply(sol.tau, ms)
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(tau_applied))):

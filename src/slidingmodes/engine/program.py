@@ -70,6 +70,9 @@ def unsupported_reason(controller: SlidingModeController) -> str | None:
     conditions on the model and the world (:mod:`.step`, :mod:`.loop`)."""
     if controller.period is None:
         return "a continuous-time controller (the compiled step is eq. (8), discrete time)"
+    if getattr(controller, "limits", None) is not None:
+        return ("limits (LimitedController: limits and torque bounds inside the hierarchy run "
+                "in the reference step)")
     why = (MODELS.reason(controller.model, "model", controller)
            or ESTIMATORS.reason(controller.estimator, "estimator", controller)
            or ACTUATIONS.reason(controller.actuation, "actuation", controller)

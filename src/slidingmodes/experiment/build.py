@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..control.controller import Level, SlidingModeController
+from ..control.controller import Level
 from ..errors import ConfigError, ParameterError
 from ..references import Reference
 from ..sim.sensors import Sensor
@@ -20,6 +20,7 @@ from ..sim.simulate import Timing
 from . import schema as s
 from .build_bilateral import build_compound
 from .build_checks import check_five_bar_workspace
+from .build_limits import controller as limited_controller
 from .build_parts import (
     InitialState,
     actuation,
@@ -125,8 +126,8 @@ def _build_single(exp: s.Experiment, base: Path) -> BuiltRun:
     c = exp.controller
     act = actuation(c.actuation, pl, mdl)
     _, v0, _ = pl.initial_state()
-    controller = SlidingModeController(
-        mdl, levels, estimator=estimator(c.estimator), actuation=act,
+    controller = limited_controller(
+        exp.limits, mdl, levels, start, estimator=estimator(c.estimator), actuation=act,
         period=exp.timing.control_period, position_signal=c.position_signal,
         velocity_signal=c.velocity_signal, command_names=c.command_names,
         torque_names=c.torque_names, rank_tol=c.rank_tol, damping=c.damping,

@@ -46,11 +46,12 @@ from .schema_controller import (
     SelectSatSpec,
     TaskObserverSpec,
 )
+from .schema_limits import LimitsSpec
 
 __all__ = [
     "ActuationSpec", "ClipSat", "CompoundPlantSpec", "ConstrainedActuationSpec", "ControllerSpec",
     "DirectActuation", "DobSpec", "EffortSat", "EqControlSpec", "EstimatorSpec", "ExactSpec",
-    "Experiment", "ForceCouplingSpec", "GainActuation", "LinkSpec", "LiteralForceSpec",
+    "Experiment", "LimitsSpec", "ForceCouplingSpec", "GainActuation", "LinkSpec", "LiteralForceSpec",
     "ModelSpec", "NoEstimateSpec", "NoSat", "NormSat", "OperatorSpec", "PositionCouplingSpec",
     "SatSpec", "SelectEstimatorSpec", "SelectSatSpec", "Spec", "TaskObserverSpec",
     "TeleoperationSpec", "Vec", "f",
@@ -527,6 +528,7 @@ class Experiment(Spec):
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
     levels: list[LevelSpec] = f(..., "1", "priority levels, highest first", min_length=1)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
+    limits: LimitsSpec | None = f(None, "1", "joint, torque and distance limits (schema_limits)")
     metrics: list[MetricDef] = f([], "1", "metrics computed from the trajectory")
     checks: list[CheckSpec] = f([], "1", "conditions on the parameters, checked before building")
     preset: str | None = f(None, "1", "a built-in post-processing: its metrics and figures")

@@ -29,6 +29,7 @@ from ..core.types import ChannelSpec, FloatArray
 from ..errors import ParameterError
 from ..references import Constant, Reference
 from .base import Manifold, ManifoldEval, error_rate
+from .mode_rule import hysteretic_mode
 from .tracking import ERROR_RATES
 
 
@@ -107,12 +108,8 @@ class ForceLimitedTracking(Manifold):
         Fr, Frd, _ = self.F_r.evaluate(ctx.t)
         x = float(te.x[0])
         xr = float(r[0])
-        # mode logic (physics notes C.2)
-        if state.mode == 0:
-            if F >= Fr[0] and xr >= x - 0.5 * self.delta_x:
-                state.mode = 1
-        elif xr <= x - self.delta_x:
-            state.mode = 0
+        # mode logic (physics notes C.2): the shared hysteretic rule with push = x_r - x
+        state.mode = int(hysteretic_mode(state.mode == 1, F >= Fr[0], xr - x, self.delta_x))
         k = self.eta_F * self.D_F
         sigma_pos = self.G * float(e[0]) + float(ed[0])
         sigma_force = float(ed[0]) + float(rd[0]) + k * (F - float(Fr[0]))

@@ -1,0 +1,259 @@
+"""Limits inside the strict hierarchy: unilateral manifolds on top, torque bounds inside the solve.
+
+:class:`LimitedController` is the sliding-mode controller of :mod:`.controller` with
+
+1. **limits** (:mod:`slidingmodes.manifolds.limits`) -- scalar unilateral manifolds. At each
+   sample the hierarchy is first solved *without* them (tau_free, the motion the levels command).
+   For every limit the free motion gives ``sigma'_free = J P tau_free + d`` (d from the estimator,
+   as for any level) and ``push = sigma'_free + D sigma``; the shared hysteretic mode rule
+   (:func:`~slidingmodes.manifolds.mode_rule.hysteretic_mode`) decides which limits are active.
+   The active ones are stacked into one level above all others, each asking
+   ``sigma' = -d - D sigma`` (its own reaching law), and the hierarchy is solved again: the levels
+   below act only in the null space the active limits leave (eq. (36), N^T of the limit rows).
+2. **torque bounds** -- per joint, the box ``lo <= tau_k <= hi`` with
+   ``lo = max(-tau_max, tau_{k-1} - rho T)``, ``hi = min(tau_max, tau_{k-1} + rho T)``: the URDF
+   effort limit and the actuation rate limit rho [N m/s] (the Franka interface: 1000 N m/s).
+   They are handled inside the hierarchy, not by a clip after it (saturation in the null space):
+   when the solution leaves the box, the joint furthest outside is fixed at its bound and every
+   level is solved again with the remaining joints only (reduced inverse inertia
+   ``P_f = S P S^T`` and Jacobians ``J_f = J P S^T P_f^-1``, so that ``J_f P_f = J P S^T``),
+   until the solution is inside the box. Every level then sees the reduced authority: a level
+   that lost directions reports them (``rank_loss_<level>``), and ``limit_loss_<level>`` =
+   |J P (tau - tau_free)| is how much of its requested sigma' the limits and bounds took.
+
+Because the command may change by at most rho T per sample, no activation or release of a limit
+makes it jump. The estimators supported are those with a joint-level (stateless per level) d:
+:class:`~.estimators.ExactModel`, :class:`~.estimators.NoEstimate` and the disturbance observer
+:class:`~.estimators.DisturbanceObserver`; discrete time only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..core.model import Context, ControlModel, ModelState
+from ..core.types import ChannelSpec, FloatArray, Measurement
+from ..errors import ParameterError
+from ..manifolds.limits import LimitState, UnilateralLimit
+from .controller import Level, SlidingModeController
+from .estimators import DisturbanceObserver, ExactModel, LevelTerms, NoEstimate
+from .hierarchy import HierarchySolution, LevelSolution, solve_hierarchy
+
+#: relative tolerance of the torque box (a torque this far inside its bound counts as inside)
+BOX_TOL = 1e-9
+#: the rate box is this much (relative) inside rho T, so rounding never shows a rate above rho
+RATE_TOL = 1e-9
+
+
+@dataclass
+class BoundedSolution:
+    """A hierarchy solved inside a torque box: the solution and the joints fixed at a bound."""
+
+    solution: HierarchySolution
+    fixed: list[int] = field(default_factory=list)
+
+
+def solve_bounded(
+    P: FloatArray,
+    Js: list[FloatArray],
+    targets: list[FloatArray],
+    lo: FloatArray,
+    hi: FloatArray,
+    *,
+    rank_tol: float = 1e-8,
+    damping: float = 1e-4,
+) -> BoundedSolution:
+    """The strict hierarchy (:func:`.hierarchy.solve_hierarchy`) with the torque in the box
+    [lo, hi] (nv,) (module docstring: joints are fixed at their bounds one by one, furthest
+    outside first, and every level is solved again on the joints left free)."""
+    nv = P.shape[0]
+    fixed: list[int] = []
+    tau_fix = np.zeros(nv)
+    width = np.maximum(hi - lo, 1e-12)
+    sol = solve_hierarchy(P, Js, targets, rank_tol=rank_tol, damping=damping, projector=False)
+    tau = sol.tau
+    while True:
+        over = np.maximum(tau - hi, lo - tau)
+        over[fixed] = -np.inf
+        j = int(np.argmax(over / width))
+        if not over[j] > BOX_TOL * max(1.0, abs(hi[j]), abs(lo[j])):
+            break
+        fixed.append(j)
+        tau_fix[j] = min(max(tau[j], lo[j]), hi[j])
+        free = np.array([i for i in range(nv) if i not in fixed], dtype=int)
+        if free.size == 0:
+            tau = tau_fix.copy()
+            sol = HierarchySolution(tau, [LevelSolution(np.zeros(J.shape[0]), np.zeros(nv),
+                                                        J.shape[0], 0.0) for J in Js], None)
+            break
+        Pf = P[np.ix_(free, free)]
+        Pf_inv = np.linalg.inv(Pf)
+        JPs = [J @ P for J in Js]
+        Jf = [JP[:, free] @ Pf_inv for JP in JPs]
+        tf = [t - JP @ tau_fix for t, JP in zip(targets, JPs)]
+        red = solve_hierarchy(Pf, Jf, tf, rank_tol=rank_tol, damping=damping, projector=False)
+        tau = tau_fix.copy()
+        tau[free] += red.tau
+        levels = []
+        for ls in red.levels:
+            full = np.zeros(nv)
+            full[free] = ls.tau
+            levels.append(LevelSolution(ls.f, full, ls.rank_loss, ls.min_eig_ratio))
+        sol = HierarchySolution(tau, levels, None)
+    return BoundedSolution(sol, fixed)
+
+
+@dataclass
+class _LimitWorkspace:
+    states: list[LimitState]
+    active: list[bool]
+
+
+class LimitedController(SlidingModeController):
+    """A :class:`~.controller.SlidingModeController` with limits and torque bounds inside its
+    hierarchy (module docstring).
+
+    Args:
+        model, levels: as :class:`~.controller.SlidingModeController` (levels below the limits).
+        limits: the unilateral limits (each its own G, D, activation and hysteresis).
+        torque_limit: per-joint torque bound tau_max [N m or N], (nv,) or a scalar; None: none.
+        rate_limit: actuation torque-rate limit rho [N m/s per joint]; None (or inf): none.
+        kw: every other argument of :class:`~.controller.SlidingModeController` (``period``
+            required: limits are decided per sample).
+    """
+
+    def __init__(
+        self,
+        model: ControlModel,
+        levels: Sequence[Level],
+        *,
+        limits: Sequence[UnilateralLimit] = (),
+        torque_limit: ArrayLike | None = None,
+        rate_limit: float | None = None,
+        **kw: Any,
+    ) -> None:
+        super().__init__(model, levels, **kw)
+        if self.period is None:
+            raise ParameterError("period", None, "a control period T > 0 [s] (limits are "
+                                 "decided per sample; continuous time is not supported)")
+        if not isinstance(self.estimator, (ExactModel, NoEstimate, DisturbanceObserver)):
+            raise ParameterError(
+                "estimator", type(self.estimator).__name__,
+                "exact, none or disturbance_observer with limits (a joint-level estimate that "
+                "every limit row can use)")
+        self.limits = list(limits)
+        names = [lim.name for lim in self.limits]
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise ParameterError("limits", dup, "distinct limit names")
+        for lim in self.limits:
+            if lim.D * self.period >= 2.0:
+                raise ParameterError(f"limits.{lim.name}.D", lim.D,
+                                     f"D T < 2 (T = {self.period:g} s: D < {2 / self.period:g} 1/s)")
+        self.torque_limit: FloatArray | None = None
+        if torque_limit is not None:
+            tl = np.broadcast_to(np.asarray(torque_limit, dtype=float), (self.nv,)).copy()
+            if not np.all(tl > 0):
+                raise ParameterError("torque_limit", tl.tolist(), "tau_max > 0 per joint [N m]")
+            self.torque_limit = tl
+        if rate_limit is not None and math.isinf(rate_limit):
+            rate_limit = None
+        if rate_limit is not None and not rate_limit > 0:
+            raise ParameterError("rate_limit", rate_limit, "rho > 0 [N m/s] (inf or none: off)")
+        self.rate_limit = None if rate_limit is None else float(rate_limit)
+        self._lws: _LimitWorkspace | None = None
+
+    # ------------------------------------------------------------------------------------
+    def channel_specs(self, n_u: int | None = None, command_unit: str = "") -> dict[str, ChannelSpec]:
+        specs = super().channel_specs(n_u, command_unit)
+        for lim in self.limits:
+            specs.update(lim.channel_specs())
+        specs["n_limits_active"] = ChannelSpec("1", "number of active limits")
+        specs["rank_loss_limits"] = ChannelSpec("1", "directions lost by the limit level")
+        specs["n_torque_bound"] = ChannelSpec("1", "joints held at a torque bound (effort or rate)")
+        for lv in self.levels:
+            specs[f"limit_loss_{lv.name}"] = ChannelSpec(
+                "(sigma)/s", f"|J P (tau - tau_free)| of level '{lv.name}': what the limits and "
+                "torque bounds took from it")
+        return specs
+
+    def reset(self, measurement: Measurement, tau_init: ArrayLike | None = None) -> None:
+        super().reset(measurement, tau_init)
+        self._lws = _LimitWorkspace([lim.new_state() for lim in self.limits],
+                                    [False] * len(self.limits))
+
+    def box(self, tau_prev: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+        """The torque box [lo, hi] (nv,) of this step (module docstring)."""
+        inf = np.full(self.nv, np.inf)
+        lo, hi = -inf, inf.copy()
+        if self.torque_limit is not None:
+            lo, hi = -self.torque_limit, self.torque_limit.copy()
+        if self.rate_limit is not None:
+            step = self.rate_limit * dt * (1.0 - RATE_TOL)
+            rlo, rhi = tau_prev - step, tau_prev + step
+            # outside the effort box already (a start beyond it): move toward it at the rate
+            lo2 = np.minimum(np.maximum(lo, rlo), rhi)
+            hi2 = np.maximum(np.minimum(hi, rhi), rlo)
+            lo, hi = lo2, hi2
+        return lo, hi
+
+    def _limit_rows(
+        self, ctx: Context, ms: ModelState, joint: dict[Any, Any], tau_free: FloatArray,
+        channels: dict[str, float],
+    ) -> tuple[list[FloatArray], list[FloatArray]]:
+        """Evaluate every limit, apply the mode rule; the active rows' J and targets."""
+        lws = self._lws
+        if lws is None:
+            raise RuntimeError("call reset() before step()")
+        ws = self.workspace
+        dt = float(ctx.dt) if ctx.dt is not None else float(self.period or 0.0)
+        rows: list[FloatArray] = []
+        targets: list[FloatArray] = []
+        for i, (lim, st) in enumerate(zip(self.limits, lws.states)):
+            ev = lim.evaluate(ctx, st)
+            JP = ev.J @ ms.P
+            lt = LevelTerms(ev.sigma, None, JP, ev.drift, ev.J @ ms.a0, JP @ ms.n)
+            d, _ = self.estimator.level_disturbance(-1, lt, ws.est_state, joint, ws.tau_prev, dt)
+            push = float(JP[0] @ tau_free + d[0]) + lim.D * float(ev.sigma[0])
+            lws.active[i] = lim.update_mode(st, push)
+            channels.update(ev.channels)
+            channels[f"active_{lim.name}"] = float(lws.active[i])
+            if lws.active[i]:
+                rows.append(ev.J)
+                targets.append(-d - lim.D * ev.sigma)
+        return rows, targets
+
+    def _solve_step(
+        self, ctx: Context, ws: Any, joint: dict[Any, Any], sigmas: list[FloatArray],
+        Js: list[FloatArray], ds: list[FloatArray], channels: dict[str, float],
+    ) -> HierarchySolution:
+        ms = ctx.model
+        targets = [-d - law.psi(s, st)
+                   for d, law, s, st in zip(ds, self.laws, sigmas, ws.law_states)]
+        free = solve_hierarchy(ms.P, Js, targets, rank_tol=self.rank_tol,
+                               damping=self.damping, projector=False)
+        rows, ltargets = self._limit_rows(ctx, ms, joint, free.tau, channels)
+        lo, hi = self.box(ws.tau_prev, float(ctx.dt or self.period or 0.0))
+        n_lim = len(rows)
+        allJ = ([np.vstack(rows)] if n_lim else []) + list(Js)
+        allT = ([np.concatenate(ltargets)] if n_lim else []) + list(targets)
+        if n_lim == 0 and np.all(free.tau <= hi) and np.all(free.tau >= lo):
+            bounded = BoundedSolution(free)
+        else:
+            bounded = solve_bounded(ms.P, allJ, allT, lo, hi, rank_tol=self.rank_tol,
+                                    damping=self.damping)
+        sol = bounded.solution
+        levels = sol.levels[1:] if n_lim else sol.levels
+        channels["n_limits_active"] = float(n_lim)
+        channels["rank_loss_limits"] = float(sol.levels[0].rank_loss) if n_lim else 0.0
+        channels["n_torque_bound"] = float(len(bounded.fixed))
+        dtau = sol.tau - free.tau
+        for lv, J in zip(self.levels, Js):
+            channels[f"limit_loss_{lv.name}"] = float(np.linalg.norm(J @ (ms.P @ dtau)))
+        return HierarchySolution(sol.tau, list(levels), None)

@@ -1,0 +1,87 @@
+"""Build the ``[limits]`` table: the limit manifolds and the limited controller (issue 11)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..control.controller import Level, SlidingModeController
+from ..control.limited import LimitedController
+from ..core.model import ControlModel
+from ..errors import ConfigError
+from ..manifolds.limits import (
+    DistanceLimit,
+    PlaneLimit,
+    UnilateralLimit,
+    joint_position_limits,
+    joint_velocity_limits,
+    urdf_limits,
+)
+from .build_parts import InitialState
+from .schema_limits import LimitsSpec
+
+
+def limit_manifolds(spec: LimitsSpec, mdl: ControlModel, start: InitialState
+                    ) -> list[UnilateralLimit]:
+    """Every limit of ``spec`` (joint bounds from the model's URDF unless given)."""
+    nv = mdl.nv
+    needs_urdf = (spec.joints != "none" and (spec.lower is None or spec.upper is None)) or (
+        spec.velocity and spec.velocity_max is None) or (spec.torque and spec.torque_max is None)
+    urdf = urdf_limits(mdl) if needs_urdf else {}
+    if getattr(mdl, "nq", nv) != nv and spec.joints != "none":
+        raise ConfigError("limits.joints: joint limits need nq = nv (revolute/prismatic joints)")
+    joints = (list(range(nv)) if spec.joints == "all" else [] if spec.joints == "none"
+              else list(spec.joints))
+    out: list[UnilateralLimit] = []
+    gains: dict[str, Any] = {"G": spec.G, "D": spec.D, "delta": spec.delta}
+    if joints:
+        lo = urdf["lower"] if spec.lower is None else np.asarray(spec.lower, dtype=float)
+        hi = urdf["upper"] if spec.upper is None else np.asarray(spec.upper, dtype=float)
+        for name, a in (("limits.lower", lo), ("limits.upper", hi)):
+            if a.size != nv:
+                raise ConfigError(f"{name}: {a.size} values, the robot has {nv} joints")
+        out += joint_position_limits(nv, joints, lo, hi, margin=spec.margin,
+                                     activation=spec.activation, **gains)
+        if spec.velocity:
+            vm = urdf["velocity"] if spec.velocity_max is None else np.asarray(spec.velocity_max)
+            out += joint_velocity_limits(nv, joints, vm, scale=spec.velocity_scale, D=spec.D,
+                                         delta=spec.delta)
+    for i, p in enumerate(spec.planes):
+        point = start.frame_position(p.frame) if p.point == "initial" else p.point
+        kw = dict(gains, activation=p.activation)
+        if p.name:
+            kw["name"] = p.name
+        try:
+            out.append(PlaneLimit(mdl, p.frame, point=point, normal=p.normal, margin=p.margin,
+                                  **kw))
+        except KeyError as exc:  # pragma: no cover - frame_id raises ModelError
+            raise ConfigError(f"limits.planes[{i}].frame: {exc}") from exc
+    for dspec in spec.distances:
+        kw = dict(gains, activation=dspec.activation)
+        if dspec.name:
+            kw["name"] = dspec.name
+        out.append(DistanceLimit(mdl, dspec.frame_a, dspec.frame_b, distance=dspec.distance,
+                                 **kw))
+    return out
+
+
+def torque_bounds(spec: LimitsSpec, mdl: ControlModel) -> np.ndarray | None:
+    """tau_max (nv,) of ``spec``: the URDF effort limits unless given; None when off."""
+    if not spec.torque:
+        return None
+    tm = urdf_limits(mdl)["effort"] if spec.torque_max is None else np.asarray(
+        spec.torque_max, dtype=float)
+    if tm.size != mdl.nv:
+        raise ConfigError(f"limits.torque_max: {tm.size} values, the robot has {mdl.nv} joints")
+    return tm
+
+
+def controller(spec: LimitsSpec | None, mdl: ControlModel, levels: list[Level],
+               start: InitialState, **kw: Any) -> SlidingModeController:
+    """The run's controller: :class:`LimitedController` when ``spec`` is enabled, else the
+    plain :class:`SlidingModeController` (``kw``: its arguments)."""
+    if spec is None or not spec.enabled:
+        return SlidingModeController(mdl, levels, **kw)
+    return LimitedController(mdl, levels, limits=limit_manifolds(spec, mdl, start),
+                             torque_limit=torque_bounds(spec, mdl), rate_limit=spec.rate, **kw)

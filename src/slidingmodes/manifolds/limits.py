@@ -1,0 +1,282 @@
+"""Limits as manifolds: unilateral objectives enforced at the top of the hierarchy (issue 11).
+
+A limit keeps a scalar task coordinate x(q) (or its rate) on one side of a bound. Its *gap*
+
+    e = s (x - b) <= 0 allowed,            s = +1 for an upper bound, -1 for a lower bound
+
+is negative inside the allowed set. While the limit is released it does nothing. When active it
+is a sliding manifold at its boundary with its own reaching law sigma' = -D sigma:
+
+* position type (joint positions, a point on one side of a plane, a minimum distance):
+  ``sigma = G e + e'``. On sigma = 0 the gap obeys e' = -G e: the boundary is approached along the
+  braking curve e(t) = e_a exp(-G t) and never crossed, a *designed deceleration* instead of a wall.
+* velocity type (joint velocities): ``sigma = e = s (x' - b)``; on sigma = 0 the rate sits at its
+  bound.
+
+Mode rule (:func:`~slidingmodes.manifolds.mode_rule.hysteretic_mode`, the one rule of the force
+limit, Sec. II-D): ``reached`` = sigma >= 0 (the motion has reached the braking curve) and, for the
+position type, e >= -activation (within the activation distance of the boundary); ``push`` =
+sigma'_free + D sigma, the rate the levels below would give sigma without the limit above the
+limit's own reaching law (the controller computes it: :mod:`slidingmodes.control.limited`). The
+limit enters when reached and push >= -delta / 2 and leaves when push <= -delta: it releases when
+the motion commanded below no longer presses against it.
+
+Constructors: :func:`joint_position_limits` (URDF bounds with a margin), :func:`joint_velocity_limits`,
+:class:`PlaneLimit` (a frame point on one side of a plane), :class:`DistanceLimit` (a minimum
+distance between two frames). Each limit is scalar (``dim = 1``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..core.model import Context, ControlModel, TaskMap
+from ..core.types import ChannelSpec, FloatArray
+from ..errors import ParameterError
+from .base import Manifold, ManifoldEval
+from .mode_rule import hysteretic_mode
+from .tracking import JointTask
+from .virtual_constraint import FrameDistance, PointOnPlane
+
+KINDS = ("position", "velocity")
+SIDES = ("upper", "lower")
+
+
+@dataclass
+class LimitState:
+    """Per-run state of a limit: its mode and the last gap and sliding variable."""
+
+    active: bool = False
+    e: float = -math.inf
+    sigma: float = -math.inf
+
+
+def _positive(name: str, value: float, unit: str) -> float:
+    if not (value > 0) or not math.isfinite(value):
+        raise ParameterError(name, value, f"{name} > 0 [{unit}]")
+    return float(value)
+
+
+class UnilateralLimit(Manifold):
+    """One limit on a 1-D task coordinate (module docstring).
+
+    Args:
+        task: 1-D task map x(q) (a joint, a distance to a plane, a distance between frames).
+        bound: the bound b [unit of the task; per second for ``kind = "velocity"``].
+        side: ``"upper"`` (x <= b) or ``"lower"`` (x >= b).
+        kind: ``"position"`` (sigma = G e + e') or ``"velocity"`` (sigma = e on the rate).
+        G: braking-curve slope [1/s] (position type).
+        D: the limit's reaching gain [1/s] (sigma' = -D sigma while active).
+        activation: activation distance [unit of the task] (position type): the limit can enter
+            only within this distance of its bound.
+        delta: hysteresis of the mode rule [unit of sigma per second].
+        name: channel prefix (``active_<name>``, ``gap_<name>``).
+    """
+
+    dim = 1
+
+    def __init__(
+        self,
+        task: TaskMap,
+        bound: float,
+        *,
+        side: str,
+        kind: str = "position",
+        G: float = 10.0,
+        D: float = 100.0,
+        activation: float = 0.2,
+        delta: float = 0.5,
+        name: str,
+    ) -> None:
+        if task.dim != 1:
+            raise ParameterError("task", task.dim, "a 1-D task map")
+        if side not in SIDES:
+            raise ParameterError("side", side, f"one of {SIDES}")
+        if kind not in KINDS:
+            raise ParameterError("kind", kind, f"one of {KINDS}")
+        if not math.isfinite(bound):
+            raise ParameterError("bound", bound, "a finite bound")
+        self.task = task
+        self.bound = float(bound)
+        self.side = side
+        self.sign = 1.0 if side == "upper" else -1.0
+        self.kind = kind
+        self.G = _positive("G", G, "1/s")
+        self.D = _positive("D", D, "1/s")
+        self.activation = _positive("activation", activation, task.unit)
+        if not (delta >= 0) or not math.isfinite(delta):
+            raise ParameterError("delta", delta, "delta >= 0 [unit of sigma per s]")
+        self.delta = float(delta)
+        self.name = name
+
+    def new_state(self) -> LimitState:
+        return LimitState()
+
+    def gap(self, x: float, xdot: float) -> float:
+        """e = s (x - b) (position type) or s (x' - b) (velocity type); <= 0 is allowed."""
+        val = x if self.kind == "position" else xdot
+        return self.sign * (val - self.bound)
+
+    def evaluate(self, ctx: Context, state: Any) -> ManifoldEval:
+        te = self.task.compute(ctx)
+        xdot = float(te.J[0] @ ctx.v)
+        e = self.gap(float(te.x[0]), xdot)
+        s = self.sign
+        if self.kind == "position":
+            sigma = self.G * e + s * xdot
+            J = s * te.J
+            drift = np.array([s * float(te.Jdot_v[0]) + self.G * s * xdot])
+        else:
+            sigma = e
+            J = s * te.J
+            drift = np.array([s * float(te.Jdot_v[0])])
+        state.e = e
+        state.sigma = sigma
+        return ManifoldEval(np.array([sigma]), J, drift,
+                            channels={f"gap_{self.name}": e})
+
+    def reached(self, state: LimitState) -> bool:
+        """The motion has reached the braking curve (sigma >= 0), within the activation
+        distance (position type)."""
+        if state.sigma < 0.0:
+            return False
+        return self.kind == "velocity" or state.e >= -self.activation
+
+    def update_mode(self, state: LimitState, push: float) -> bool:
+        """Apply the shared hysteretic rule with ``push`` (module docstring); the new mode."""
+        state.active = hysteretic_mode(state.active, self.reached(state), push, self.delta)
+        return state.active
+
+    def channel_specs(self) -> dict[str, ChannelSpec]:
+        unit = self.task.unit if self.kind == "position" else f"{self.task.unit}/s"
+        return {
+            f"gap_{self.name}": ChannelSpec(unit, f"limit {self.name}: gap s (x - b), <= 0 "
+                                            "allowed (measured)"),
+            f"active_{self.name}": ChannelSpec("1", f"limit {self.name}: 1 while active"),
+        }
+
+
+def _joint_bounds(values: ArrayLike | None, default: FloatArray, name: str) -> FloatArray:
+    if values is None:
+        return np.asarray(default, dtype=float).copy()
+    a = np.asarray(values, dtype=float).ravel()
+    if a.size != default.size:
+        raise ParameterError(name, a.tolist(), f"{default.size} values (one per joint)")
+    return a
+
+
+def urdf_limits(model: ControlModel) -> dict[str, FloatArray]:
+    """The joint limits of a rigid-body model, read from its Pinocchio model (the URDF):
+    ``lower`` / ``upper`` positions [rad or m] (nq,), ``velocity`` [rad/s or m/s] (nv,),
+    ``effort`` [N m or N] (nv,)."""
+    pm = getattr(model, "pin_model", None)
+    if pm is None:
+        raise ParameterError("limits", type(model).__name__,
+                             "a rigid-body (URDF) model for the default limits; give bounds")
+    return {
+        "lower": np.array(pm.lowerPositionLimit, dtype=float),
+        "upper": np.array(pm.upperPositionLimit, dtype=float),
+        "velocity": np.array(pm.velocityLimit, dtype=float),
+        "effort": np.array(pm.effortLimit, dtype=float),
+    }
+
+
+def joint_position_limits(
+    nv: int,
+    joints: Sequence[int],
+    lower: ArrayLike,
+    upper: ArrayLike,
+    *,
+    margin: float = 0.0,
+    unit: str = "rad",
+    **kw: Any,
+) -> list[UnilateralLimit]:
+    """Upper and lower position limits of ``joints``: q_j <= upper_j - margin and
+    q_j >= lower_j + margin (lower, upper: (nv,) [rad]; margin [rad]); ``kw``: G, D,
+    activation, delta of :class:`UnilateralLimit`. Joints whose bounds are infinite are skipped."""
+    lo = np.asarray(lower, dtype=float)
+    hi = np.asarray(upper, dtype=float)
+    if not (margin >= 0) or not math.isfinite(margin):
+        raise ParameterError("margin", margin, "margin >= 0 [rad]")
+    out: list[UnilateralLimit] = []
+    for j in joints:
+        if not 0 <= j < nv:
+            raise ParameterError("joints", j, f"joint indices in [0, {nv})")
+        if hi[j] - lo[j] <= 2 * margin:
+            raise ParameterError("margin", margin, f"margin < half the range of joint {j} "
+                                 f"({0.5 * (hi[j] - lo[j]):.4g})")
+        tk = JointTask([j], nv, unit=unit)
+        if math.isfinite(hi[j]):
+            out.append(UnilateralLimit(tk, hi[j] - margin, side="upper", name=f"q{j}_upper",
+                                       **kw))
+        if math.isfinite(lo[j]):
+            out.append(UnilateralLimit(tk, lo[j] + margin, side="lower", name=f"q{j}_lower",
+                                       **kw))
+    return out
+
+
+def joint_velocity_limits(
+    nv: int, joints: Sequence[int], v_max: ArrayLike, *, scale: float = 1.0, unit: str = "rad",
+    D: float = 100.0, delta: float = 0.5,
+) -> list[UnilateralLimit]:
+    """|v_j| <= scale v_max_j for ``joints`` (v_max: (nv,) [rad/s]), two velocity-type limits
+    each."""
+    vm = np.asarray(v_max, dtype=float)
+    if not (0 < scale <= 1):
+        raise ParameterError("velocity_scale", scale, "0 < scale <= 1")
+    out: list[UnilateralLimit] = []
+    for j in joints:
+        if not (vm[j] > 0) or not math.isfinite(vm[j]):
+            continue
+        tk = JointTask([j], nv, unit=unit)
+        b = scale * float(vm[j])
+        out.append(UnilateralLimit(tk, b, side="upper", kind="velocity", D=D, delta=delta,
+                                   name=f"v{j}_upper"))
+        out.append(UnilateralLimit(tk, -b, side="lower", kind="velocity", D=D, delta=delta,
+                                   name=f"v{j}_lower"))
+    return out
+
+
+class PlaneLimit(UnilateralLimit):
+    """A frame origin kept on the side of a plane its normal points to:
+    n . (p - p_0) >= margin [m] (``PointOnPlane`` task; n normalized; world axes).
+
+    Args:
+        model: the controller's rigid-body model. frame: frame name. point: p_0 [m] (3,).
+        normal: n (3,), pointing into the allowed half-space. margin: [m], >= 0.
+        kw: G, D, activation, delta, name of :class:`UnilateralLimit`.
+    """
+
+    def __init__(self, model: Any, frame: str, *, point: ArrayLike, normal: ArrayLike,
+                 margin: float = 0.0, **kw: Any) -> None:
+        if not (margin >= 0) or not math.isfinite(margin):
+            raise ParameterError("margin", margin, "margin >= 0 [m]")
+        kw.setdefault("name", f"plane_{frame}")
+        super().__init__(PointOnPlane(model, frame, point=point, normal=normal), float(margin),
+                         side="lower", **kw)
+        self.frame = frame
+
+
+class DistanceLimit(UnilateralLimit):
+    """A minimum distance between the origins of two frames: |p_a - p_b| >= distance [m]
+    (``FrameDistance`` task, whose phi = |p_a - p_b| - distance is kept >= 0).
+
+    Args:
+        model: the controller's rigid-body model. frame_a, frame_b: frame names (distinct).
+        distance: the minimum distance [m], > 0.
+        kw: G, D, activation, delta, name of :class:`UnilateralLimit`.
+    """
+
+    def __init__(self, model: Any, frame_a: str, frame_b: str, *, distance: float,
+                 **kw: Any) -> None:
+        kw.setdefault("name", f"distance_{frame_a}_{frame_b}")
+        super().__init__(FrameDistance(model, frame_a, frame_b, distance=distance), 0.0,
+                         side="lower", **kw)
+        self.frames = (frame_a, frame_b)
+        self.distance = float(distance)
