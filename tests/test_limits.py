@@ -83,7 +83,7 @@ def test_limit_derivative_matches_finite_difference(panda: RigidBodyPlant, which
         a = rng.uniform(-2.0, 2.0, 7)
         h = 1e-5
 
-        def sig(tt: float) -> float:
+        def sig(tt: float, q: np.ndarray = q, v: np.ndarray = v, a: np.ndarray = a) -> float:
             qt = pin.integrate(panda.pin_model, q, v * tt + 0.5 * a * tt * tt)
             vt = v + a * tt
             ms = mdl.evaluate(qt, vt)
@@ -138,9 +138,10 @@ def _controller(panda: RigidBodyPlant, limits: list[UnilateralLimit], *,
     hand = TrackingManifold(FramePosition(mdl, "panda_hand_tcp"),
                             Constant(p_ref if hand is None else hand), G=10.0,
                             error_rate="velocity", name="hand")
-    posture = TrackingManifold(JointTask(range(7), 7, unit="rad"), Constant(panda.q0 if posture is None else posture), G=5.0,
-                               error_rate="velocity", name="posture")
-    levels = [Level("hand", [hand], Linear(50.0)), Level("posture", [posture], Linear(20.0))]
+    q_ref = panda.q0 if posture is None else posture
+    posture_m = TrackingManifold(JointTask(range(7), 7, unit="rad"), Constant(q_ref), G=5.0,
+                                 error_rate="velocity", name="posture")
+    levels = [Level("hand", [hand], Linear(50.0)), Level("posture", [posture_m], Linear(20.0))]
     return LimitedController(mdl, levels, limits=limits, estimator=ExactModel(), period=1e-3,
                              velocity_signal="v", **kw)  # type: ignore[arg-type]
 
@@ -166,7 +167,7 @@ def test_null_space_property_with_an_active_limit(panda: RigidBodyPlant) -> None
                           activation=0.3, name="q3")
     posture = panda.q0.copy()
     posture[3] = -3.5  # the posture presses joint 4 against its limit
-    ctl = _controller(panda, [lim], posture=posture, hand=p_hand + [0.01, 0.0, 0.0])
+    ctl = _controller(panda, [lim], posture=posture, hand=p_hand + np.array([0.01, 0.0, 0.0]))
     meas = Measurement(0.0, {"q": q, "v": v})
     ctl.reset(meas, tau_init=np.zeros(7))
     out = ctl.step(meas)
@@ -193,7 +194,7 @@ def test_null_space_property_with_an_active_limit(panda: RigidBodyPlant) -> None
     w, U = np.linalg.eigh(0.5 * (A + A.T))
     free = U[:, w > 1e-8 * w.max()]
     p = d.oMf[fid].translation
-    ref = p_hand + [0.01, 0.0, 0.0]
+    ref = p_hand + np.array([0.01, 0.0, 0.0])
     sig_h = 10.0 * (p - ref) + Jh @ v
     sigd_h = 10.0 * (Jh @ v) + Jh @ qdd + acc0
     np.testing.assert_allclose(free.T @ sigd_h, free.T @ (-50.0 * sig_h), rtol=1e-7, atol=1e-7)

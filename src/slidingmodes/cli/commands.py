@@ -19,6 +19,7 @@ from .common import (
     resolve,
     run_scenario,
 )
+from .limits import limits_table
 
 
 @click.command("list")
@@ -51,6 +52,7 @@ def describe_cmd(name: str) -> None:
         table.add_row(*(escape(str(x)) for x in (row["name"], row["unit"], fmt(row["default"]),
                                                  row["allowed"], row["description"])))
     con.print(table)
+    limits_table(sc, con)
     ch = sc.channel_docs()
     if ch:
         t2 = Table(title="trajectory channels (trajectory.parquet, SI units)")

@@ -49,6 +49,9 @@ from .hierarchy import HierarchySolution, LevelSolution, solve_hierarchy
 BOX_TOL = 1e-9
 #: the rate box is this much (relative) inside rho T, so rounding never shows a rate above rho
 RATE_TOL = 1e-9
+#: "strict": the limits on top of a strict hierarchy; "weighted": one weighted least-squares
+#: problem (the TSID-style comparison, :func:`solve_weighted`)
+PRIORITIES = ("strict", "weighted")
 
 
 @dataclass
@@ -109,6 +112,35 @@ def solve_bounded(
     return BoundedSolution(sol, fixed)
 
 
+def solve_weighted(
+    P: FloatArray,
+    Js: list[FloatArray],
+    targets: list[FloatArray],
+    weights: Sequence[float],
+    lo: FloatArray,
+    hi: FloatArray,
+    *,
+    regularization: float = 1e-9,
+) -> BoundedSolution:
+    """The TSID-style alternative to strict priority, for comparison: one weighted least-squares
+    problem ``min_tau sum_i w_i |J_i P tau - target_i|^2 + eps |tau|^2`` (eps =
+    ``regularization`` x the trace of the normal matrix), then the torque clipped to [lo, hi].
+    No level is exact: every objective, the limits included, trades against the others."""
+    nv = P.shape[0]
+    H = np.zeros((nv, nv))
+    g = np.zeros(nv)
+    for J, t, w in zip(Js, targets, weights):
+        A = J @ P
+        H += w * (A.T @ A)
+        g += w * (A.T @ t)
+    H += regularization * max(float(np.trace(H)), 1e-300) * np.eye(nv)
+    tau = np.linalg.solve(H, g)
+    clipped = np.minimum(np.maximum(tau, lo), hi)
+    fixed = [int(i) for i in np.flatnonzero(clipped != tau)]
+    levels = [LevelSolution(np.zeros(J.shape[0]), np.zeros(nv), 0, 1.0) for J in Js]
+    return BoundedSolution(HierarchySolution(clipped, levels, None), fixed)
+
+
 @dataclass
 class _LimitWorkspace:
     states: list[LimitState]
@@ -124,6 +156,9 @@ class LimitedController(SlidingModeController):
         limits: the unilateral limits (each its own G, D, activation and hysteresis).
         torque_limit: per-joint torque bound tau_max [N m or N], (nv,) or a scalar; None: none.
         rate_limit: actuation torque-rate limit rho [N m/s per joint]; None (or inf): none.
+        priority: ``"strict"`` (default) or ``"weighted"`` (:func:`solve_weighted`, for
+            comparison). weights: the weighted variant's weights (the limits, then each level;
+            default 1e4, 1e2, 1 for two levels).
         kw: every other argument of :class:`~.controller.SlidingModeController` (``period``
             required: limits are decided per sample).
     """
@@ -136,9 +171,21 @@ class LimitedController(SlidingModeController):
         limits: Sequence[UnilateralLimit] = (),
         torque_limit: ArrayLike | None = None,
         rate_limit: float | None = None,
+        priority: str = "strict",
+        weights: Sequence[float] | None = None,
         **kw: Any,
     ) -> None:
         super().__init__(model, levels, **kw)
+        if priority not in PRIORITIES:
+            raise ParameterError("priority", priority, f"one of {PRIORITIES}")
+        self.priority = priority
+        nw = len(self.levels) + 1
+        if weights is None:
+            weights = [10.0 ** (2 * (nw - 1 - i)) for i in range(nw)]
+        if len(weights) != nw or not all(w > 0 for w in weights):
+            raise ParameterError("weights", list(weights), f"{nw} weights > 0 (the limits, then "
+                                 "each level)")
+        self.weights = [float(w) for w in weights]
         if self.period is None:
             raise ParameterError("period", None, "a control period T > 0 [s] (limits are "
                                  "decided per sample; continuous time is not supported)")
@@ -207,26 +254,33 @@ class LimitedController(SlidingModeController):
         self, ctx: Context, ms: ModelState, joint: dict[Any, Any], tau_free: FloatArray,
         channels: dict[str, float],
     ) -> tuple[list[FloatArray], list[FloatArray]]:
-        """Evaluate every limit, apply the mode rule; the active rows' J and targets."""
+        """Evaluate every limit, apply the mode rule; the active rows' J and targets. The
+        limits are stacked into one set of level terms, so the estimator gives their d at once."""
         lws = self._lws
         if lws is None:
             raise RuntimeError("call reset() before step()")
+        if not self.limits:
+            return [], []
         ws = self.workspace
         dt = float(ctx.dt) if ctx.dt is not None else float(self.period or 0.0)
+        evs = [lim.evaluate(ctx, st) for lim, st in zip(self.limits, lws.states)]
+        sigma = np.array([float(ev.sigma[0]) for ev in evs])
+        J = np.vstack([ev.J for ev in evs])
+        drift = np.array([float(ev.drift[0]) for ev in evs])
+        JP = J @ ms.P
+        lt = LevelTerms(sigma, None, JP, drift, J @ ms.a0, JP @ ms.n)
+        d, _ = self.estimator.level_disturbance(-1, lt, ws.est_state, joint, ws.tau_prev, dt)
+        Dl = np.array([lim.D for lim in self.limits])
+        push = JP @ tau_free + d + Dl * sigma
         rows: list[FloatArray] = []
         targets: list[FloatArray] = []
-        for i, (lim, st) in enumerate(zip(self.limits, lws.states)):
-            ev = lim.evaluate(ctx, st)
-            JP = ev.J @ ms.P
-            lt = LevelTerms(ev.sigma, None, JP, ev.drift, ev.J @ ms.a0, JP @ ms.n)
-            d, _ = self.estimator.level_disturbance(-1, lt, ws.est_state, joint, ws.tau_prev, dt)
-            push = float(JP[0] @ tau_free + d[0]) + lim.D * float(ev.sigma[0])
-            lws.active[i] = lim.update_mode(st, push)
+        for i, (lim, st, ev) in enumerate(zip(self.limits, lws.states, evs)):
+            lws.active[i] = lim.update_mode(st, float(push[i]))
             channels.update(ev.channels)
             channels[f"active_{lim.name}"] = float(lws.active[i])
             if lws.active[i]:
-                rows.append(ev.J)
-                targets.append(-d - lim.D * ev.sigma)
+                rows.append(J[i : i + 1])
+                targets.append(np.array([-d[i] - Dl[i] * sigma[i]]))
         return rows, targets
 
     def _solve_step(
@@ -243,7 +297,10 @@ class LimitedController(SlidingModeController):
         n_lim = len(rows)
         allJ = ([np.vstack(rows)] if n_lim else []) + list(Js)
         allT = ([np.concatenate(ltargets)] if n_lim else []) + list(targets)
-        if n_lim == 0 and np.all(free.tau <= hi) and np.all(free.tau >= lo):
+        if self.priority == "weighted":
+            w = (self.weights[:1] if n_lim else []) + self.weights[1:]
+            bounded = solve_weighted(ms.P, allJ, allT, w, lo, hi)
+        elif n_lim == 0 and np.all(free.tau <= hi) and np.all(free.tau >= lo):
             bounded = BoundedSolution(free)
         else:
             bounded = solve_bounded(ms.P, allJ, allT, lo, hi, rank_tol=self.rank_tol,

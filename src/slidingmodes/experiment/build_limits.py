@@ -84,4 +84,28 @@ def controller(spec: LimitsSpec | None, mdl: ControlModel, levels: list[Level],
     if spec is None or not spec.enabled:
         return SlidingModeController(mdl, levels, **kw)
     return LimitedController(mdl, levels, limits=limit_manifolds(spec, mdl, start),
-                             torque_limit=torque_bounds(spec, mdl), rate_limit=spec.rate, **kw)
+                             torque_limit=torque_bounds(spec, mdl), rate_limit=spec.rate,
+                             priority=spec.priority, weights=spec.weights, **kw)
+
+
+def describe_limits(ctl: SlidingModeController) -> list[dict[str, str]]:
+    """One row per limit of a built controller (name, kind, bound with unit, gains), then the
+    torque bounds and the rate limit; empty without limits (``slidingmodes describe``)."""
+    if not isinstance(ctl, LimitedController):
+        return []
+    rows: list[dict[str, str]] = []
+    for lim in ctl.limits:
+        unit = lim.task.unit if lim.kind == "position" else f"{lim.task.unit}/s"
+        rel = "<=" if lim.side == "upper" else ">="
+        gains = (f"G = {lim.G:g} 1/s, D = {lim.D:g} 1/s, activation {lim.activation:g} "
+                 f"{lim.task.unit}" if lim.kind == "position" else f"D = {lim.D:g} 1/s")
+        rows.append({"name": lim.name, "kind": f"{lim.kind} ({type(lim.task).__name__})",
+                     "bound": f"{rel} {lim.bound:.6g} {unit}", "law": gains})
+    if ctl.torque_limit is not None:
+        rows.append({"name": "torque", "kind": "torque box (inside the hierarchy)",
+                     "bound": "|tau| <= " + ", ".join(f"{x:g}" for x in ctl.torque_limit)
+                     + " N m", "law": "fixed at the bound, levels re-solved"})
+    rows.append({"name": "rate_limit", "kind": "actuation torque rate",
+                 "bound": "off" if ctl.rate_limit is None else f"{ctl.rate_limit:g} N m/s",
+                 "law": "|tau_k - tau_{k-1}| <= rho T"})
+    return rows

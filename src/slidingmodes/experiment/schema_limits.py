@@ -61,6 +61,11 @@ class LimitsSpec(Spec):
     torque_max: list[float] | None = f(None, "N m or N", "torque bounds (default: URDF effort)")
     rate_limit: float = f(1000.0, "N m/s", "actuation torque-rate limit per joint (inf: off)",
                           gt=0)
+    priority: Literal["strict", "weighted"] = f(
+        "strict", "1", "strict: limits on top of the strict hierarchy; weighted: one weighted "
+        "least-squares problem (the TSID-style comparison)")
+    weights: list[float] | None = f(None, "1", "weighted: the limits', then each level's "
+                                    "weight (default 1e4, 1e2, 1, ...)")
     planes: list[PlaneLimitSpec] = f([], "1", "frame points kept on one side of a plane")
     distances: list[DistanceLimitSpec] = f([], "1", "minimum distances between two frames")
 

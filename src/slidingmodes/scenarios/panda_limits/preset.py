@@ -110,7 +110,7 @@ def distance_channels(tr: Trajectory, parts: Built, p: LimitsOptions) -> dict[st
 
 def bounds(tr: Trajectory, parts: Built, p: LimitsOptions) -> dict[str, float]:
     """The five bounds of the module docstring (true state, URDF limits of the plant)."""
-    pm: Any = getattr(parts.plant, "pin_model")
+    pm: Any = parts.plant.pin_model  # type: ignore[attr-defined]
     lo = np.asarray(pm.lowerPositionLimit) + p.margin
     hi = np.asarray(pm.upperPositionLimit) - p.margin
     q, v, tau = tr.stack("q"), tr.stack("v"), tr.stack("tau")
