@@ -234,3 +234,15 @@ def test_rate_box(panda: RigidBodyPlant) -> None:
     assert lo[4] == pytest.approx(49.0, abs=1e-6) and hi[4] == pytest.approx(49.0, abs=1e-6)
     with pytest.raises(ParameterError, match="rate_limit"):
         _controller(panda, [], rate_limit=-1.0)
+
+
+def test_the_compiled_step_refuses_limits(panda: RigidBodyPlant) -> None:
+    """The engine has no encoding of the limits yet: 'auto' runs the reference step, 'compiled'
+    names the part."""
+    from slidingmodes.engine import compile_step, unsupported_reason
+
+    ctl = _controller(panda, [])
+    assert "limits" in (unsupported_reason(ctl) or "")
+    assert compile_step(ctl) is None
+    with pytest.raises(ParameterError, match="limits"):
+        compile_step(ctl, required=True)

@@ -174,7 +174,7 @@ def test_ur5_example_holds_its_limits() -> None:
     res = load_scenario(path).run({"duration": 2.5})
     tr = res.trajectory
     z = tr["p_ee_2"]
-    assert np.min(z) >= 0.35 - 1e-4
+    assert np.min(z) >= 0.35  # the plane at 0.35 m, kept with a 1 mm margin
     assert np.max(tr["active_tool_above_table"]) == 1.0
     tau = tr.stack("tau")
     assert np.max(np.abs(np.diff(tau, axis=0))) / T <= 1000.0 + RATE_ATOL

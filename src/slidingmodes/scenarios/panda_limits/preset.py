@@ -42,13 +42,14 @@ from slidingmodes.analysis.figures import decimate, pyplot, save
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.core.types import ChannelSpec, FloatArray, MetricSpec
-from slidingmodes.errors import RankLossWarning
+from slidingmodes.errors import ConfigError, RankLossWarning
 from slidingmodes.experiment import schema as sch
 from slidingmodes.experiment.build_checks import preset_options
 from slidingmodes.experiment.build_run import run_experiment
-from slidingmodes.experiment.built import Built
+from slidingmodes.experiment.built import Built, BuiltRun
 from slidingmodes.experiment.presets import Finished, Preset
 from slidingmodes.experiment.scenario import ProgressFn
+from slidingmodes.plants.rigid_body import RigidBodyPlant
 from slidingmodes.scenarios.multibody_common import multibody_channels
 from slidingmodes.scenarios.panda_plane.preset import designed_error, sampled_rate
 
@@ -97,9 +98,16 @@ METRIC_SPECS = {
 }
 
 
+def _robot(parts: Built) -> RigidBodyPlant:
+    """The run's robot (panda-limits is a single rigid-body plant)."""
+    if not isinstance(parts, BuiltRun) or not isinstance(parts.plant, RigidBodyPlant):
+        raise ConfigError("panda-limits: the plant must be a robot (type = 'robot' or 'urdf')")
+    return parts.plant
+
+
 def distance_channels(tr: Trajectory, parts: Built, p: LimitsOptions) -> dict[str, FloatArray]:
     """True gaps of the distance limits from the recorded q (the plant's kinematics)."""
-    pl: Any = parts.plant
+    pl = _robot(parts)
     q = tr.stack("q")
     fe, fh, fb = (pl.frame_id(n) for n in (ELBOW, HAND, BASE))
     elbow = np.array([pl.frame_position(qk, fe)[2] for qk in q]) - p.elbow_floor
@@ -110,7 +118,7 @@ def distance_channels(tr: Trajectory, parts: Built, p: LimitsOptions) -> dict[st
 
 def bounds(tr: Trajectory, parts: Built, p: LimitsOptions) -> dict[str, float]:
     """The five bounds of the module docstring (true state, URDF limits of the plant)."""
-    pm: Any = parts.plant.pin_model  # type: ignore[attr-defined]
+    pm: Any = _robot(parts).pin_model
     lo = np.asarray(pm.lowerPositionLimit) + p.margin
     hi = np.asarray(pm.upperPositionLimit) - p.margin
     q, v, tau = tr.stack("q"), tr.stack("v"), tr.stack("tau")
