@@ -62,6 +62,36 @@ class BoundedSolution:
     fixed: list[int] = field(default_factory=list)
 
 
+def _solve_reduced(
+    P: FloatArray, Js: list[FloatArray], targets: list[FloatArray], fixed: list[int],
+    tau_fix: FloatArray, rank_tol: float, damping: float,
+) -> HierarchySolution:
+    """The hierarchy with the joints ``fixed`` held at ``tau_fix`` and the others free
+    (reduced inverse inertia P_f = S P S^T, J_f = J P S^T P_f^-1, module docstring)."""
+    nv = P.shape[0]
+    if not fixed:
+        return solve_hierarchy(P, Js, targets, rank_tol=rank_tol, damping=damping,
+                               projector=False)
+    free = np.array([i for i in range(nv) if i not in fixed], dtype=int)
+    if free.size == 0:
+        return HierarchySolution(tau_fix.copy(), [LevelSolution(np.zeros(J.shape[0]),
+                                 np.zeros(nv), J.shape[0], 0.0) for J in Js], None)
+    Pf = P[np.ix_(free, free)]
+    Pf_inv = np.linalg.inv(Pf)
+    JPs = [J @ P for J in Js]
+    Jf = [JP[:, free] @ Pf_inv for JP in JPs]
+    tf = [t - JP @ tau_fix for t, JP in zip(targets, JPs)]
+    red = solve_hierarchy(Pf, Jf, tf, rank_tol=rank_tol, damping=damping, projector=False)
+    tau = tau_fix.copy()
+    tau[free] += red.tau
+    levels = []
+    for ls in red.levels:
+        full = np.zeros(nv)
+        full[free] = ls.tau
+        levels.append(LevelSolution(ls.f, full, ls.rank_loss, ls.min_eig_ratio))
+    return HierarchySolution(tau, levels, None)
+
+
 def solve_bounded(
     P: FloatArray,
     Js: list[FloatArray],
@@ -73,42 +103,24 @@ def solve_bounded(
     damping: float = 1e-4,
 ) -> BoundedSolution:
     """The strict hierarchy (:func:`.hierarchy.solve_hierarchy`) with the torque in the box
-    [lo, hi] (nv,) (module docstring: joints are fixed at their bounds one by one, furthest
-    outside first, and every level is solved again on the joints left free)."""
+    [lo, hi] (nv,): while the solution leaves the box, the joint furthest outside (relative to
+    the box width) is fixed at its bound and every level is solved again on the joints left free
+    (module docstring). The priority among the levels is kept on those joints; a level that no
+    longer has the authority it needs reports the directions it lost."""
     nv = P.shape[0]
     fixed: list[int] = []
     tau_fix = np.zeros(nv)
     width = np.maximum(hi - lo, 1e-12)
-    sol = solve_hierarchy(P, Js, targets, rank_tol=rank_tol, damping=damping, projector=False)
-    tau = sol.tau
     while True:
+        sol = _solve_reduced(P, Js, targets, fixed, tau_fix, rank_tol, damping)
+        tau = sol.tau
         over = np.maximum(tau - hi, lo - tau)
         over[fixed] = -np.inf
         j = int(np.argmax(over / width))
-        if not over[j] > BOX_TOL * max(1.0, abs(hi[j]), abs(lo[j])):
+        if len(fixed) == nv or not over[j] > BOX_TOL * max(1.0, abs(hi[j]), abs(lo[j])):
             break
         fixed.append(j)
         tau_fix[j] = min(max(tau[j], lo[j]), hi[j])
-        free = np.array([i for i in range(nv) if i not in fixed], dtype=int)
-        if free.size == 0:
-            tau = tau_fix.copy()
-            sol = HierarchySolution(tau, [LevelSolution(np.zeros(J.shape[0]), np.zeros(nv),
-                                                        J.shape[0], 0.0) for J in Js], None)
-            break
-        Pf = P[np.ix_(free, free)]
-        Pf_inv = np.linalg.inv(Pf)
-        JPs = [J @ P for J in Js]
-        Jf = [JP[:, free] @ Pf_inv for JP in JPs]
-        tf = [t - JP @ tau_fix for t, JP in zip(targets, JPs)]
-        red = solve_hierarchy(Pf, Jf, tf, rank_tol=rank_tol, damping=damping, projector=False)
-        tau = tau_fix.copy()
-        tau[free] += red.tau
-        levels = []
-        for ls in red.levels:
-            full = np.zeros(nv)
-            full[free] = ls.tau
-            levels.append(LevelSolution(ls.f, full, ls.rank_loss, ls.min_eig_ratio))
-        sol = HierarchySolution(tau, levels, None)
     return BoundedSolution(sol, fixed)
 
 
@@ -252,7 +264,7 @@ class LimitedController(SlidingModeController):
 
     def _limit_rows(
         self, ctx: Context, ms: ModelState, joint: dict[Any, Any], tau_free: FloatArray,
-        channels: dict[str, float],
+        Js: list[FloatArray], targets: list[FloatArray], channels: dict[str, float],
     ) -> tuple[list[FloatArray], list[FloatArray]]:
         """Evaluate every limit, apply the mode rule; the active rows' J and targets. The
         limits are stacked into one set of level terms, so the estimator gives their d at once."""
@@ -271,17 +283,38 @@ class LimitedController(SlidingModeController):
         lt = LevelTerms(sigma, None, JP, drift, J @ ms.a0, JP @ ms.n)
         d, _ = self.estimator.level_disturbance(-1, lt, ws.est_state, joint, ws.tau_prev, dt)
         Dl = np.array([lim.D for lim in self.limits])
-        push = JP @ tau_free + d + Dl * sigma
+
+        def push_of(active: list[int]) -> FloatArray:
+            """push = sigma' + D sigma of every limit under the motion with ``active`` on top."""
+            if not active:
+                tau = tau_free
+            else:
+                tl = [np.array([-d[i] - Dl[i] * sigma[i]]) for i in active]
+                tau = solve_hierarchy(ms.P, [J[active], *Js], [np.concatenate(tl), *targets],
+                                      rank_tol=self.rank_tol, damping=self.damping,
+                                      projector=False).tau
+            return np.asarray(JP @ tau + d + Dl * sigma)
+
+        # released limits: pressed by the motion with the active ones; active limits: released
+        # when the motion without them (the others kept) moves away (checked only when the free
+        # motion already does)
+        was = [i for i, a in enumerate(lws.active) if a]
+        push_free = push_of([])
+        push_now = push_of(was) if was else push_free
+        push = np.where(np.array(lws.active, dtype=bool), push_free, push_now)
+        for i in was:
+            if push_free[i] <= -self.limits[i].delta and len(was) > 1:
+                push[i] = push_of([a for a in was if a != i])[i]
         rows: list[FloatArray] = []
-        targets: list[FloatArray] = []
+        targets_l: list[FloatArray] = []
         for i, (lim, st, ev) in enumerate(zip(self.limits, lws.states, evs)):
             lws.active[i] = lim.update_mode(st, float(push[i]))
             channels.update(ev.channels)
             channels[f"active_{lim.name}"] = float(lws.active[i])
             if lws.active[i]:
                 rows.append(J[i : i + 1])
-                targets.append(np.array([-d[i] - Dl[i] * sigma[i]]))
-        return rows, targets
+                targets_l.append(np.array([-d[i] - Dl[i] * sigma[i]]))
+        return rows, targets_l
 
     def _solve_step(
         self, ctx: Context, ws: Any, joint: dict[Any, Any], sigmas: list[FloatArray],
@@ -292,7 +325,7 @@ class LimitedController(SlidingModeController):
                    for d, law, s, st in zip(ds, self.laws, sigmas, ws.law_states)]
         free = solve_hierarchy(ms.P, Js, targets, rank_tol=self.rank_tol,
                                damping=self.damping, projector=False)
-        rows, ltargets = self._limit_rows(ctx, ms, joint, free.tau, channels)
+        rows, ltargets = self._limit_rows(ctx, ms, joint, free.tau, Js, targets, channels)
         lo, hi = self.box(ws.tau_prev, float(ctx.dt or self.period or 0.0))
         n_lim = len(rows)
         allJ = ([np.vstack(rows)] if n_lim else []) + list(Js)
