@@ -99,29 +99,41 @@ def solve_bounded(
     lo: FloatArray,
     hi: FloatArray,
     *,
+    tau_ref: FloatArray | None = None,
     rank_tol: float = 1e-8,
     damping: float = 1e-4,
 ) -> BoundedSolution:
     """The strict hierarchy (:func:`.hierarchy.solve_hierarchy`) with the torque in the box
-    [lo, hi] (nv,): while the solution leaves the box, the joint furthest outside (relative to
-    the box width) is fixed at its bound and every level is solved again on the joints left free
-    (module docstring). The priority among the levels is kept on those joints; a level that no
-    longer has the authority it needs reports the directions it lost."""
+    [lo, hi] (nv,), solved for the increment dtau = tau - tau_ref (``tau_ref``: the previous
+    torque; None: zero), level by level: levels 1..k are solved on the joints still free, and
+    while tau_ref + dtau_{1..k} leaves the box the joint furthest outside (relative to the box
+    width) is fixed at its bound and levels 1..k are solved again; then level k + 1 is added.
+    In increments a partial solution is meaningful (what levels 1..k need changed, the rest of
+    the torque kept), so a level's demand never takes authority from a level above it: the
+    levels below see what is left, and their rank loss reports what they lost. Where nothing is
+    bounded the result is the hierarchy's own solution (the increment form changes only the
+    minimum-norm choice in directions no level asks for)."""
     nv = P.shape[0]
+    ref = np.zeros(nv) if tau_ref is None else np.asarray(tau_ref, dtype=float)
+    t_inc = [t - J @ (P @ ref) for J, t in zip(Js, targets)]
+    dlo, dhi = lo - ref, hi - ref
     fixed: list[int] = []
-    tau_fix = np.zeros(nv)
+    d_fix = np.zeros(nv)
     width = np.maximum(hi - lo, 1e-12)
-    while True:
-        sol = _solve_reduced(P, Js, targets, fixed, tau_fix, rank_tol, damping)
-        tau = sol.tau
-        over = np.maximum(tau - hi, lo - tau)
-        over[fixed] = -np.inf
-        j = int(np.argmax(over / width))
-        if len(fixed) == nv or not over[j] > BOX_TOL * max(1.0, abs(hi[j]), abs(lo[j])):
-            break
-        fixed.append(j)
-        tau_fix[j] = min(max(tau[j], lo[j]), hi[j])
-    return BoundedSolution(sol, fixed)
+    sol = HierarchySolution(np.zeros(nv), [], None)
+    for k in range(1, len(Js) + 1):
+        while True:
+            sol = _solve_reduced(P, Js[:k], t_inc[:k], fixed, d_fix, rank_tol, damping)
+            dtau = sol.tau
+            over = np.maximum(dtau - dhi, dlo - dtau)
+            over[fixed] = -np.inf
+            j = int(np.argmax(over / width))
+            if len(fixed) == nv or not over[j] > BOX_TOL * max(1.0, abs(hi[j]), abs(lo[j])):
+                break
+            fixed.append(j)
+            d_fix[j] = min(max(dtau[j], dlo[j]), dhi[j])
+    tau = ref + sol.tau
+    return BoundedSolution(HierarchySolution(tau, sol.levels, None), fixed)
 
 
 def solve_weighted(
@@ -336,8 +348,8 @@ class LimitedController(SlidingModeController):
         elif n_lim == 0 and np.all(free.tau <= hi) and np.all(free.tau >= lo):
             bounded = BoundedSolution(free)
         else:
-            bounded = solve_bounded(ms.P, allJ, allT, lo, hi, rank_tol=self.rank_tol,
-                                    damping=self.damping)
+            bounded = solve_bounded(ms.P, allJ, allT, lo, hi, tau_ref=ws.tau_prev,
+                                    rank_tol=self.rank_tol, damping=self.damping)
         sol = bounded.solution
         levels = sol.levels[1:] if n_lim else sol.levels
         channels["n_limits_active"] = float(n_lim)
