@@ -13,13 +13,15 @@
 2. **torque bounds** -- per joint, the box ``lo <= tau_k <= hi`` with
    ``lo = max(-tau_max, tau_{k-1} - rho T)``, ``hi = min(tau_max, tau_{k-1} + rho T)``: the URDF
    effort limit and the actuation rate limit rho [N m/s] (the Franka interface: 1000 N m/s).
-   They are handled inside the hierarchy, not by a clip after it (saturation in the null space):
-   when the solution leaves the box, the joint furthest outside is fixed at its bound and every
-   level is solved again with the remaining joints only (reduced inverse inertia
-   ``P_f = S P S^T`` and Jacobians ``J_f = J P S^T P_f^-1``, so that ``J_f P_f = J P S^T``),
-   until the solution is inside the box. Every level then sees the reduced authority: a level
-   that lost directions reports them (``rank_loss_<level>``), and ``limit_loss_<level>`` =
-   |J P (tau - tau_free)| is how much of its requested sigma' the limits and bounds took.
+   They are handled inside the hierarchy, not by a clip after it (saturation in the null space,
+   :func:`solve_bounded`): the hierarchy is solved for the increment tau - tau_{k-1}, level by
+   level; while levels 1..k leave the box, the joint furthest outside is fixed at its bound and
+   levels 1..k are solved again with the remaining joints only (reduced inverse inertia
+   ``P_f = S P S^T`` and Jacobians ``J_f = J P S^T P_f^-1``, so that ``J_f P_f = J P S^T``).
+   A lower level's demand therefore never takes authority from a level above it: every level
+   sees the authority left to it, a level that lost directions reports them
+   (``rank_loss_<level>``), and ``limit_loss_<level>`` = |J P (tau - tau_free)| is how much of
+   its requested sigma' the limits and bounds took.
 
 Because the command may change by at most rho T per sample, no activation or release of a limit
 makes it jump. The estimators supported are those with a joint-level (stateless per level) d:
@@ -47,6 +49,9 @@ from .hierarchy import HierarchySolution, LevelSolution, solve_hierarchy
 
 #: relative tolerance of the torque box (a torque this far inside its bound counts as inside)
 BOX_TOL = 1e-9
+#: rank threshold of a level solved on the joints left free by the torque box: directions that
+#: only weak inertial coupling through the fixed joints could serve count as lost (damped)
+REDUCED_RANK_TOL = 1e-3
 #: the rate box is this much (relative) inside rho T, so rounding never shows a rate above rho
 RATE_TOL = 1e-9
 #: "strict": the limits on top of a strict hierarchy; "weighted": one weighted least-squares
@@ -81,7 +86,8 @@ def _solve_reduced(
     JPs = [J @ P for J in Js]
     Jf = [JP[:, free] @ Pf_inv for JP in JPs]
     tf = [t - JP @ tau_fix for t, JP in zip(targets, JPs)]
-    red = solve_hierarchy(Pf, Jf, tf, rank_tol=rank_tol, damping=damping, projector=False)
+    red = solve_hierarchy(Pf, Jf, tf, rank_tol=max(rank_tol, REDUCED_RANK_TOL),
+                          damping=max(damping, REDUCED_RANK_TOL), projector=False)
     tau = tau_fix.copy()
     tau[free] += red.tau
     levels = []
