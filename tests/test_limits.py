@@ -246,3 +246,21 @@ def test_the_compiled_step_refuses_limits(panda: RigidBodyPlant) -> None:
     assert compile_step(ctl) is None
     with pytest.raises(ParameterError, match="limits"):
         compile_step(ctl, required=True)
+
+
+def test_weighted_sum_trades_the_limit_strict_priority_does_not(rng: np.random.Generator) -> None:
+    """Two conflicting objectives (the same row asked for different rates): strict priority
+    meets the first exactly; the weighted sum (weights 1e4 : 1) misses it by the weight ratio's
+    share, w2 / (w1 + w2) of the conflict."""
+    from slidingmodes.control.limited import solve_weighted
+
+    n = 4
+    B = rng.normal(size=(n, n))
+    P = np.linalg.inv(B @ B.T + n * np.eye(n))
+    J = rng.normal(size=(1, n))
+    big = np.full(n, np.inf)
+    strict = solve_bounded(P, [J, J], [np.array([1.0]), np.array([2.0])], -big, big)
+    np.testing.assert_allclose(J @ P @ strict.solution.tau, [1.0], rtol=1e-9, atol=1e-9)
+    w = solve_weighted(P, [J, J], [np.array([1.0]), np.array([2.0])], [1e4, 1.0], -big, big)
+    got = float((J @ P @ w.solution.tau)[0])
+    np.testing.assert_allclose(got - 1.0, 1.0 / (1e4 + 1.0), rtol=1e-4)
