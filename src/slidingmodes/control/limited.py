@@ -4,9 +4,11 @@
 
 1. **limits** (:mod:`slidingmodes.manifolds.limits`) -- scalar unilateral manifolds. At each
    sample the hierarchy is first solved *without* them (tau_free, the motion the levels command).
-   For every limit the free motion gives ``sigma'_free = J P tau_free + d`` (d from the estimator,
-   as for any level) and ``push = sigma'_free + D sigma``; the shared hysteretic mode rule
-   (:func:`~slidingmodes.manifolds.mode_rule.hysteretic_mode`) decides which limits are active.
+   For every limit a motion gives ``sigma' = J P tau + d`` (d from the estimator, as for any
+   level) and ``push = sigma' + D sigma``: a released limit is pressed by the motion with the
+   limits active so far; an active one is released when the motion without it (the other active
+   limits kept; checked only when tau_free already moves away) no longer presses. The shared
+   hysteretic mode rule (:func:`~slidingmodes.manifolds.mode_rule.hysteretic_mode`) decides.
    The active ones are stacked into one level above all others, each asking
    ``sigma' = -d - D sigma`` (its own reaching law), and the hierarchy is solved again: the levels
    below act only in the null space the active limits leave (eq. (36), N^T of the limit rows).
