@@ -264,3 +264,22 @@ def test_weighted_sum_trades_the_limit_strict_priority_does_not(rng: np.random.G
     w = solve_weighted(P, [J, J], [np.array([1.0]), np.array([2.0])], [1e4, 1.0], -big, big)
     got = float((J @ P @ w.solution.tau)[0])
     np.testing.assert_allclose(got - 1.0, 1.0 / (1e4 + 1.0), rtol=1e-4)
+
+
+def test_a_limit_not_held_fails_the_run() -> None:
+    """panda-limits' pass flag: any bound missed names itself; the health check reports it."""
+    from slidingmodes.analysis.health import run_failure
+    from slidingmodes.core.results import RunResult
+    from slidingmodes.core.trajectory import Trajectory
+    from slidingmodes.scenarios.panda_limits.preset import limit_failure
+
+    ok = {"max_joint_violation": -1e-8, "max_velocity_ratio": 0.9, "max_torque_ratio": 0.4,
+          "max_torque_rate": 999.9999999, "min_distance_margin": 1e-8}
+    assert limit_failure(ok, 1000.0) is None
+    bad = dict(ok, max_joint_violation=1.35, min_distance_margin=-0.42)
+    why = limit_failure(bad, 1000.0)
+    assert why is not None and "max_joint_violation = 1.35" in why and "min_distance" in why
+    tr = Trajectory({"t": np.arange(3.0), "fault": np.zeros(3)})
+    res = RunResult("panda-limits", None, tr, bad, {})
+    res.extra["failure"] = why
+    assert run_failure(res) == why

@@ -7,7 +7,8 @@ A run has failed when
   of the integrator, with the first time and channel, never as a sensor fault;
 * every control sample was faulted (the ``fault`` channel is never 0: the controller held its
   initial command throughout);
-* its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined.
+* its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined;
+* its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held).
 
 Measured channels (``*_meas``, ``*_meas_<i>``) may hold NaN during a sensor fault, which the
 controller handles (``fault = 1``); they are not evidence of divergence.
@@ -94,6 +95,9 @@ def run_failure(result: RunResult) -> str | None:
     reason = divergence(traj)
     if reason is not None:
         return reason
+    told = result.extra.get("failure")  # a preset's own pass flag (e.g. a limit not held)
+    if isinstance(told, str) and told:
+        return told
     if not result.metrics:
         return "the run produced no metrics"
     leaves = list(_numeric_leaves(result.metrics))

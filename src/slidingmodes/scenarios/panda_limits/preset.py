@@ -171,6 +171,20 @@ def compute_metrics(tr: Trajectory, parts: Built, p: LimitsOptions,
     return m
 
 
+def limit_failure(m: dict[str, Any], rate_limit: float) -> str | None:
+    """Why a run with limits did not hold them (the bounds of the module docstring), or None."""
+    tol = 1e-9
+    checks = (
+        ("max_joint_violation", m["max_joint_violation"] > 0.0, "<= 0 rad"),
+        ("max_velocity_ratio", m["max_velocity_ratio"] > 1.0 + tol, "<= 1"),
+        ("max_torque_ratio", m["max_torque_ratio"] > 1.0 + tol, "<= 1"),
+        ("max_torque_rate", m["max_torque_rate"] > rate_limit * (1.0 + tol), f"<= {rate_limit:g}"),
+        ("min_distance_margin", m["min_distance_margin"] < 0.0, ">= 0 m"),
+    )
+    bad = [f"{k} = {m[k]:.4g} (must be {allowed})" for k, failed, allowed in checks if failed]
+    return "a limit was not held: " + "; ".join(bad) if bad else None
+
+
 def limits_off(exp: sch.Experiment) -> sch.Experiment:
     """The same experiment without its ``[limits]`` table (the comparison run)."""
     return exp.model_copy(update={"limits": None})
@@ -214,7 +228,12 @@ def finish(traj: Trajectory, exp: sch.Experiment, parts: Built, options: dict[st
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items() if k in traj})
     traj.meta["preset_options"] = o.model_dump()
     metrics = compute_metrics(traj, parts, o, off)
-    return Finished(traj, metrics, dict(METRIC_SPECS), tables=tables)
+    extra: dict[str, Any] = {}
+    if exp.limits is not None and exp.limits.enabled:
+        why = limit_failure(metrics, o.rate_limit)
+        if why:
+            extra["failure"] = why
+    return Finished(traj, metrics, dict(METRIC_SPECS), tables=tables, extra=extra)
 
 
 def runs(options: dict[str, Any]) -> int:
