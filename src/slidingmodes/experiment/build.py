@@ -77,6 +77,9 @@ def build_experiment(exp: s.Experiment, base_dir: Path | None = None) -> Built:
     if exp.cases:
         return _build_cases(exp, base)
     if isinstance(exp.plant, s.CompoundPlantSpec):
+        if exp.limits is not None and exp.limits.enabled:
+            raise ConfigError("limits: a [limits] table needs a single robot plant (type = "
+                              "'robot' or 'urdf'); a compound plant has its force bounds")
         return build_compound(exp, exp.plant, base)
     return _build_single(exp, base)
 
