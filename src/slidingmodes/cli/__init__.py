@@ -2,15 +2,17 @@
 
     slidingmodes list                         the built-in scenarios
     slidingmodes describe NAME|FILE           every parameter (unit, default, meaning) and channel
-    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR [--overwrite]] [--json]
+    slidingmodes run [NAME|FILE] [--set P=V ...] [--out DIR [--overwrite]] [--json] [--force]
     slidingmodes export NAME [--out FILE [--overwrite]]  a built-in as a TOML scenario file
     slidingmodes report DIR [--compare DIR2]  rebuild a run's (or two runs') HTML report
     slidingmodes sweep NAME|FILE --grid P=v1,v2 ... [--seeds N] [--workers N] --out DIR
+    slidingmodes analyze NAME|FILE [--set P=V ...] [--json] [--no-limits] [--out DIR]
     slidingmodes robot-sim NAME|FILE --port PORT [--loss P] [--burst-at S --burst N] ...
     slidingmodes deploy NAME|FILE --robot udp://127.0.0.1:PORT --duration S --out DIR
 
 Exit status: 0 on success, 2 for a usage error (unknown scenario or parameter, a value out of
-range, an output path that cannot or must not be written: nothing has run), 3 for a run that
+range, an output path that cannot or must not be written, a design whose linearized sampled
+loop is unstable without --force: nothing has run), 3 for a run that
 failed (diverged, faulted throughout, metrics not computable: its folder says why), 1 for a
 failure during a command (a sweep with failed runs), 130 when interrupted. Errors are
 one-line messages on stderr, never tracebacks (``--debug`` shows them).
@@ -31,6 +33,7 @@ from ..errors import (
     SlidingModesError,
     UnknownNameError,
 )
+from .analyze import analyze_cmd
 from .app import cli
 from .commands import describe_cmd, export_cmd, list_cmd, report_cmd, run_cmd
 from .common import parse_sets, parse_value
@@ -40,7 +43,7 @@ from .sweep import sweep_cmd
 
 __all__ = ["cli", "main", "parse_sets", "parse_value"]
 
-for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd):
+for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd, analyze_cmd):
     cli.add_command(_command)
 cli.add_command(robot_sim_cmd)
 cli.add_command(deploy_cmd)
