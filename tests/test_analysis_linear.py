@@ -254,9 +254,13 @@ def test_relay_with_amplifier_lag_describing_function_against_the_simulator() ->
 def test_bilateral_master_mass_limit_against_the_simulator() -> None:
     """bilateral-1dof: the largest master nominal-mass ratio m_n / m with a stable free mode
     (1.030 on the model) against the simulation of free motion (t in [1, 1.6] s). Onset: the
-    slave's force at its bound in more than 10 % of the samples (chattering), none below."""
+    slave's force at its bound in more than 10 % of the samples (chattering), none below.
+    With the previous-sample estimate of eq. (8) (``observer_bandwidth = inf``): the scenario's
+    default observer (1000 rad/s) moves the limit to about 1.48 on this model."""
+    prev = {"observer_bandwidth": math.inf}
+
     def stable(r: float) -> bool:
-        return analyze("bilateral-1dof", {"master_mass_scale": r}, quick=True).stable
+        return analyze("bilateral-1dof", {**prev, "master_mass_scale": r}, quick=True).stable
 
     limit = bisect_limit(stable, 1.0, 1.1, rtol=5e-3)
     assert limit == pytest.approx(1.030, rel=0.01)
@@ -265,7 +269,7 @@ def test_bilateral_master_mass_limit_against_the_simulator() -> None:
     def at_bound(r: float) -> float:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m = sc.run({"master_mass_scale": r, "duration": 1.6}).metrics
+            m = sc.run({**prev, "master_mass_scale": r, "duration": 1.6}).metrics
         return float(m["slave_saturation"])
 
     assert at_bound(0.95 * limit) == 0.0

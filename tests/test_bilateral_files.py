@@ -232,7 +232,8 @@ def test_cases_prefix_their_channels_and_one_case_does_not(tmp_path):
 def test_multilateral_topology_runs_one_case(tmp_path):
     sc = load_builtin("multilateral")
     r = sc.run({"topology": "dual-slave", "duration": 1.2})
-    assert set(r.metrics) == {"dual-slave", "all_pass"}
+    # the case's own metrics, the overall flag, and the actuator health every run gets
+    assert set(r.metrics) == {"dual-slave", "all_pass", "actuators", "no_chattering"}
     assert "x_s1" in r.trajectory and "dual_x_s1" not in r.trajectory
 
 

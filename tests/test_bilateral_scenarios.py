@@ -120,7 +120,7 @@ def test_cli_describe_lists_units(capsys):
     ("C_h=-5000", "C_h"),
     ("B_h=0", "B_h"),
     ("delay=0.0015", "delay"),
-    ("D_x=300", "D_x"),
+    ("D_x=2500", "D_x"),  # (300 is stable with the default observer, g = 1000 rad/s)
     ("M_v=0.3", "M_v"),  # = the master mass: marginal, refused
     ("manifold=printed", "manifold"),
 ])

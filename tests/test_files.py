@@ -163,7 +163,9 @@ def test_a_file_may_name_its_own_preset_module(tmp_path):
     sc = load_scenario(path)
     assert sc.documentation() == "A preset of a user: the largest contact force."
     res = sc.run({"duration": 0.2, "contact_time": 0.0, "x_r_omega": 20.0})
-    assert res.metrics == {"peak": pytest.approx(float(np.max(res.trajectory["F_e"])), rel=0)}
+    own = {k: v for k, v in res.metrics.items() if k != "actuators"}  # health: every run's
+    assert own == {"peak": pytest.approx(float(np.max(res.trajectory["F_e"])), rel=0)}
+    assert set(res.metrics["actuators"]) == {"u"}
     assert res.metrics["peak"] > 0  # the stack pressed the load cell
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace('preset = "pzt-force-limit"', 'preset = "pzt-force-limt"', 1))
@@ -305,8 +307,15 @@ def test_controller_engine_key_compiled_matches_reference(tmp_path):
         p.write_text(src.replace("[controller]\n", f'[controller]\nengine = "{engine}"\n', 1))
         runs[engine] = load_scenario(p).run({"duration": 1.5})
     ref = runs["reference"]
-    for k, v in ref.metrics.items():
-        assert runs["compiled"].metrics[k] == pytest.approx(v, rel=1e-7, abs=1e-12), k
+    def leaves(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+        return out
+
+    got = leaves(runs["compiled"].metrics)
+    for k, v in leaves(ref.metrics).items():
+        assert got[k] == pytest.approx(v, rel=1e-7, abs=1e-12), k
     assert ref.metrics["posture_rank_loss"] == 6
     tool = ["e_tool_0", "e_tool_1", "e_tool_2"]
     assert ref.metrics["rms_tool_error"] == pytest.approx(_rms_after(ref.trajectory, tool, 1.0),

@@ -25,14 +25,22 @@ class ParameterError(SlidingModesError, ValueError):
         allowed: human-readable description of the allowed values, with unit.
     """
 
-    def __init__(self, field: str, value: Any, allowed: str, *, hint: str = "") -> None:
+    def __init__(self, field: str, value: Any, allowed: str, *, hint: str = "",
+                 where: str = "") -> None:
         self.field = field
         self.value = value
         self.allowed = allowed
+        self.hint = hint
+        self.where = where
         msg = f"parameter '{field}' = {value!r} is not allowed: expected {allowed}"
         if hint:
             msg += f"; {hint}"
-        super().__init__(msg)
+        super().__init__(f"{where}: {msg}" if where else msg)
+
+    def located(self, where: str) -> ParameterError:
+        """The same error with the place the user set it (file, field, parameter) in front."""
+        return ParameterError(self.field, self.value, self.allowed, hint=self.hint,
+                              where=f"{where}: {self.where}" if self.where else where)
 
 
 class UnknownNameError(SlidingModesError, KeyError):

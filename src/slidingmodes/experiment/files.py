@@ -201,7 +201,7 @@ class ExperimentScenario(Scenario):
             found = user_field(self.template, exc.field, p.model_dump())
             if not found:
                 raise
-            raise ConfigError(f"{self.where}: {found}: {exc}") from None
+            raise exc.located(f"{self.where}: {found}") from None
         check_windows(exp, self.where)
         check_built(exp, parts, self.where)
         check_resources(parts, exp.timing.record, where=self.where)
