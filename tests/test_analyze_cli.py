@@ -42,8 +42,8 @@ def test_analyze_json_boundary_layer() -> None:
 
 
 def test_analyze_pzt_limits_and_figure(tmp_path: Path) -> None:
-    rc, out, _ = _cli(["analyze", "pzt-force-limit", "--json", "--out", str(tmp_path)])
-    assert rc == 0
+    rc, out, err = _cli(["analyze", "pzt-force-limit", "--json", "--out", str(tmp_path)])
+    assert rc == 0, err
     d = json.loads(out)
     assert set(d["modes"]) == {"position/free", "position/contact", "force"}
     assert d["limits"]["k_e"]["value"] == pytest.approx(20.63e6, rel=0.02)

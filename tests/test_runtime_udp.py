@@ -69,12 +69,24 @@ def test_deploy_completes_and_the_robot_applied_what_was_written(tmp_path):
     fresh = np.asarray(rec["fresh"]) == 1
     seq = np.asarray(rec["seq"]).astype(int)
     u = np.asarray(rec["u_0"])
-    checked = 0
+    # A state that comes late makes the runtime resend its held command under the next sequence
+    # number (a missed cycle holds the last command); if that resend reaches the robot before the
+    # late state's own answer, the robot applies the held command: the one written for the
+    # latest earlier state. The last state's answer may be overtaken by the final command.
+    order = sorted(written)
+    checked = held = 0
     for k in np.nonzero(fresh)[0]:
-        if seq[k] - 1 in written:
-            assert u[k] == pytest.approx(written[seq[k] - 1], rel=0, abs=1e-12)
+        s = seq[k] - 1
+        if s not in written or s == order[-1]:
+            continue
+        if u[k] == pytest.approx(written[s], rel=0, abs=1e-12):
             checked += 1
-    assert checked > 150
+            continue
+        earlier = [q for q in order if q < s]
+        assert earlier, (k, s)
+        assert u[k] == pytest.approx(written[earlier[-1]], rel=0, abs=1e-12), (k, s)
+        held += 1
+    assert checked > 150 and held <= 0.1 * checked
     from slidingmodes.experiment.files import resolve_scenario
 
     sets = dict(zip(SETS[1::2], SETS[1::2]))
