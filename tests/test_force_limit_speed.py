@@ -1,17 +1,27 @@
 """The force limit of the force-limited manifold against the reference speed (issue 13.5).
 
 A reference at or above the Nyquist frequency pi / T of the control period is refused before
-running (exit 2, naming the parameter and the limit). Below it, the PZT run (paper Sec. II-D,
-F_r = 11.5 N, T = 50 us) is driven with x_r = 20 + cos(w t) um against the load cell from the
-reference's trough on, and the peak contact force is compared with F_r.
+running (exit 2, naming the parameter and the limit). So is a reference faster than the force
+limit can stop: the controller learns of the contact only from the force it samples, so a stack
+meeting the cell at speed v just after a sample presses k_e v T before any sampled law knows, the
+amplifier delays the answer by tau_a = 1 / (2 pi f_c), and the law of eq. (8) stops the motion at
+best within one further sample (v T / 2 more): the limit holds only for
+v < v_max = F_r / (c_e + k_e (1.5 T + tau_a)) (slidingmodes.experiment.schema_sampling). Paper
+values: v_max = 13.9 mm/s, x_r_omega < 13862 rad/s with A = 1 um; any sampled controller is
+bounded by F_r / (k_e (T + tau_a)) = 19.8 mm/s, so 2e4 and 4e4 rad/s (the earlier strict xfails,
+peaks 20.3 and 12.8 N) cannot be held by any controller sampling every 50 us.
 
-Measured (this file's runs): the limit holds within :data:`TOLERANCE` up to w = 1e4 rad/s
-(peak 11.531 N at 50 rad/s; 9.2, 7.3, 7.4, 9.1 N at 500, 2000, 5000, 1e4 rad/s, where the stack
-lags the reference and presses less). It does NOT hold at 2e4 rad/s (peak 20.3 N) and 4e4 rad/s
-(12.8 N), a third and two thirds of the Nyquist frequency 62832 rad/s: the reference is then near
-the stack's resonance on the cell (sqrt((k + k_e) / m) = 21.6 krad/s), where the sampled law
-(D = 2500 1/s, six samples per reference period) cannot stop the motion within a sample. Those
-cases are strict xfails: the gap is recorded, not hidden.
+Below the limit the PZT run (paper Sec. II-D, F_r = 11.5 N, T = 50 us) is driven with
+x_r = 20 + cos(w t) um against the load cell, which appears at one of three reference phases
+around the trough (stack clear of the cell), and the peak simulated contact force is compared
+with F_r. Measured (this file's runs): peaks 7.3-9.4 N up to 1e4 rad/s and 10.8 N at
+0.97 w_max = 13447 rad/s (the stack lags the reference and presses less); the simulated onset is
+between 14000 rad/s (11.3 N) and 15000 rad/s (19-25 N), 1-8 % above the predicted 13862.
+
+Known gaps, recorded as strict xfails: other designs lose the limit at speeds far below their
+v_max, for a reason this speed bound does not capture (the force loop's transient, not the
+approach): F_r = 5 N at 1000 rad/s (peak 5.9 N), T = 20 us at 1e4 rad/s (25 N), k_e = 20 N/um at
+2000 rad/s (12.8 N).
 """
 
 from __future__ import annotations
@@ -24,6 +34,7 @@ import pytest
 
 from slidingmodes.cli import main
 from slidingmodes.errors import ConfigError
+from slidingmodes.experiment import files
 from slidingmodes.experiment.files import load_builtin
 
 F_R = 11.5
@@ -33,28 +44,64 @@ TOLERANCE = 0.1
 NYQUIST = math.pi / T
 
 
-def peak_force(omega: float) -> float:
-    """Peak F_e after contact begins at the reference's trough t = pi / w, over four periods."""
+#: the approach-speed limit at the paper's values: F_r / (k_e (1.5 T + tau_a)) / A [rad/s]
+TAU_A = 1.0 / (2 * math.pi * 2e4)
+OMEGA_MAX = F_R / (1e7 * (1.5 * T + TAU_A)) / 1e-6
+#: where the load cell appears: a fraction of a reference period after the trough t = pi / w
+PHASES = (-0.1, 0.0, 0.1)
+
+
+def peak_force(omega: float, phase: float = 0.0, **params: float) -> float:
+    """Peak F_e after the load cell appears at t = (pi / w)(1 + 2 phase), over four periods."""
     sc = load_builtin("pzt-force-limit")
-    ct = math.pi / omega
+    ct = math.pi / omega * (1 + 2 * phase)
     dur = ct + min(8 * math.pi / omega, 0.5)
-    res = sc.run({"x_r_omega": omega, "contact_time": ct, "duration": dur, "F_r": F_R})
+    res = sc.run({"F_r": F_R, **params, "x_r_omega": omega, "contact_time": ct,
+                  "duration": dur})
     t, F = np.asarray(res.trajectory["t"]), np.asarray(res.trajectory["F_e"])
     return float(F[t > ct].max())
 
 
-@pytest.mark.parametrize("omega", [50.0, 500.0, 2000.0, 5000.0, 1e4])
-def test_force_limit_holds_for_reference_speeds_up_to_1e4(omega: float) -> None:
-    peak = peak_force(omega)
-    print(f"omega = {omega:g} rad/s: peak F_e = {peak:.3f} N (F_r = {F_R} N)")
-    assert peak <= F_R + TOLERANCE
+@pytest.mark.parametrize("omega", [50.0, 500.0, 2000.0, 5000.0, 1e4, 0.97 * OMEGA_MAX])
+def test_force_limit_holds_for_every_accepted_speed(omega: float) -> None:
+    peaks = [peak_force(omega, ph) for ph in PHASES]
+    print(f"omega = {omega:g} rad/s: peak F_e = {max(peaks):.3f} N (F_r = {F_R} N)")
+    assert max(peaks) <= F_R + TOLERANCE
 
 
-@pytest.mark.xfail(strict=True, reason="near the stack's resonance on the load cell the sampled "
-                   "law cannot hold the force limit (module docstring)")
-@pytest.mark.parametrize("omega", [2e4, 4e4])
-def test_force_limit_near_resonance_is_a_known_gap(omega: float) -> None:
-    assert peak_force(omega) <= F_R + TOLERANCE
+def test_the_speed_limit_is_where_the_simulated_limit_is_lost(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The predicted limit against the simulated onset: the limit is held at 0.97 w_max (the
+    test above) and lost at 1.1 w_max, run here with the refusal bypassed (it is needed)."""
+    assert OMEGA_MAX == pytest.approx(13862.5, rel=1e-4)
+    sc = load_builtin("pzt-force-limit")
+    omega = 1.1 * OMEGA_MAX
+    with pytest.raises(ConfigError, match="x_r_omega"):
+        sc.parameters({"x_r_omega": omega})
+    monkeypatch.setattr(files, "check_approach_speed", lambda *a, **k: None)
+    peak = max(peak_force(omega, ph) for ph in PHASES)
+    print(f"omega = {omega:g} rad/s (refused): peak F_e = {peak:.3f} N")
+    assert peak > F_R + 1.0  # measured 20.4 N
+
+
+@pytest.mark.parametrize("omega", [2e4, 4e4, 1.001 * OMEGA_MAX])
+def test_reference_faster_than_the_limit_can_stop_is_refused(
+        omega: float, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["run", "--set", f"x_r_omega={omega!r}", "--quiet", "--json",
+               "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "'x_r_omega'" in err and "v_max" in err and f"{OMEGA_MAX:g} rad/s" in err, err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.xfail(strict=True, reason="the force loop's transient loses the limit far below "
+                   "v_max in these designs (module docstring): an open gap")
+@pytest.mark.parametrize(("omega", "params"), [
+    (1000.0, {"F_r": 5.0}), (1e4, {"T": 2e-5}), (2000.0, {"k_e": 2e7})])
+def test_force_limit_gaps_of_other_designs(omega: float, params: dict[str, float]) -> None:
+    peak = max(peak_force(omega, ph, **params) for ph in PHASES)
+    assert peak <= params.get("F_r", F_R) + TOLERANCE
 
 
 @pytest.mark.parametrize("omega", [NYQUIST, 1.0001 * NYQUIST, 1e5, 1e7])
@@ -70,7 +117,8 @@ def test_reference_at_or_above_nyquist_is_refused(omega: float, tmp_path: Path,
 
 def test_just_below_nyquist_is_accepted() -> None:
     sc = load_builtin("pzt-force-limit")
-    sc.parameters({"x_r_omega": 0.999 * NYQUIST})  # built and checked, not run
+    # built and checked, not run; an amplitude of 1 nm keeps the speed below v_max
+    sc.parameters({"x_r_omega": 0.999 * NYQUIST, "x_r_amplitude": 1e-9})
     with pytest.raises(ConfigError, match="Nyquist"):
         sc.parameters({"x_r_omega": NYQUIST})
 

@@ -54,7 +54,7 @@ from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
 from .schema_checks import check_built, check_experiment, check_urdf, check_windows
-from .schema_sampling import check_sampling, set_by, user_field
+from .schema_sampling import check_approach_speed, check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
 
 
@@ -188,6 +188,7 @@ class ExperimentScenario(Scenario):
         except ValidationError as exc:
             raise schema_error(exc, self.where, self.template, values) from None
         check_sampling(exp, self.template, values, self.where)
+        check_approach_speed(exp, self.template, values, self.where)
         check_experiment(exp, self.where)
         return exp
 
