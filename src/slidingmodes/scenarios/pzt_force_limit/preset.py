@@ -34,6 +34,8 @@ from slidingmodes.experiment.presets import Finished, Preset
 from slidingmodes.experiment.scenario import ProgressFn
 from slidingmodes.experiment.schema import Experiment, ForceLimitedSpec
 
+from slidingmodes.scenarios.pzt_force_limit.flags import failure, force_noise, pass_flags
+
 TWO_PI = 2.0 * math.pi
 #: contact cycles: true F_e above CONTACT_ON [N] starts one, below CONTACT_OFF [N] ends it (the
 #: band exceeds the ~0.06 N peak-to-peak that 1 nm / 10 mN sensor noise gives F_e); events and
@@ -67,6 +69,8 @@ METRIC_SPECS = {
     "u_max_used": MetricSpec("V", "highest applied voltage"),
     "saturated_samples": MetricSpec("1", "samples with the voltage clipped"),
     "fault_samples": MetricSpec("1", "samples with a sensor or command fault (command held)"),
+    "pass": MetricSpec("1", "criteria of physics notes C.4 (true = met; see flags.py); a run "
+                       "with a false flag has failed"),
 }
 
 
@@ -142,8 +146,11 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     traj = traj.renamed({"sigma_x": "sigma", "e_x_0": "e_meas"})
     traj = traj.with_channels({"x_ref": x_ref})
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items()})
-    metrics = compute_metrics(traj, float(options["F_r"]), float(options["contact_time"]))
-    return Finished(traj, metrics, dict(METRIC_SPECS))
+    F_r = float(options["F_r"])
+    metrics = compute_metrics(traj, F_r, float(options["contact_time"]))
+    metrics["pass"] = pass_flags(metrics, F_r, force_noise(exp, spec.force_signal), traj)
+    why = failure({**metrics, "actuators": chatter.actuator_health(traj)})
+    return Finished(traj, metrics, dict(METRIC_SPECS), extra={"failure": why} if why else {})
 
 
 def figures(result: RunResult, outdir: Path) -> list[Path]:
