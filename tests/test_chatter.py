@@ -179,13 +179,15 @@ def test_the_no_chattering_flag_joins_the_pass_flags() -> None:
 
 def test_every_run_reports_its_actuators(tmp_path) -> None:
     """A short PZT run: metrics.json has the voltage's health (its clip [-30, 150] V is never
-    reached) and the report shows it in the actuators table."""
+    reached) and the report shows it in the actuators table. (0.3 s of free motion: a load cell
+    appearing under the stack, contact_time = 0.05 s, presses 17 N at once and fails the force
+    limit's pass flag; a monotone command over 0.2 s scores 1 / 0.2 s = 5 /s, the threshold.)"""
     import json
 
     from slidingmodes.cli import main
 
     d = tmp_path / "run"
-    assert main(["run", "pzt-force-limit", "--set", "duration=0.2", "--set", "contact_time=0.05",
+    assert main(["run", "pzt-force-limit", "--set", "duration=0.3",
                  "--quiet", "--no-figures", "--out", str(d)]) == 0
     acts = json.loads((d / "metrics.json").read_text())["actuators"]
     assert list(acts) == ["u"]

@@ -111,3 +111,21 @@ def test_urdf_mistakes_are_refused(case: str, tmp_path: Path,
         urdf = _sub(urdf, old, new)
     (tmp_path / "two_link_arm.urdf").write_text(urdf)
     _refused(tmp_path / "arm.toml", tmp_path, capsys, *expected)
+
+
+def test_a_boolean_for_a_number_names_the_field_and_the_fix(
+        pzt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 13: 'plant.mass = true: a number is expected, not a boolean; write mass = 0.05'
+    (not 'plant = a table: Value error, ...')."""
+    text = pzt
+    capsys.readouterr()
+    f = tmp_path / "b.toml"
+    f.write_text(_sub(text, 'mass = "${mass}"', "mass = true"))
+    assert main(["describe", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "plant.mass = true: a number is expected, not a boolean; write mass = 0.05 [kg]" in err
+    assert "a table" not in err and "Value error" not in err, err
+    f.write_text(_sub(text, 'G = "${C}"', "G = [true]"))
+    assert main(["describe", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "levels[0].objectives[0].G = [true]: a number is expected, not a boolean" in err, err

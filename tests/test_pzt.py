@@ -129,3 +129,63 @@ def test_bouc_wen_loop_width():
 
     assert abs(width(150.0) - 6.7e-6) < 0.3e-6
     assert abs(width(60.0) - 2.6e-6) < 0.2e-6
+
+
+# ---- pass flags (issue 10): what a bench engineer checks, and a failed run that says why ----
+def test_a_chattering_stiff_cell_fails_its_pass_flags(tmp_path, capsys) -> None:
+    """k_e = 30 N/um at T = 50 us (physics notes C.4 item 5: expected to fail, chattering): the
+    run exits 3 naming the flags and the measured values; the force limit's flag sees the true
+    peak force (measured 51 N vs F_r = 11.5 N), the shared flag the chattering (6523 /s)."""
+    import json
+
+    from slidingmodes.cli import main
+
+    d = tmp_path / "run"
+    rc = main(["run", "pzt-force-limit", "--force", "--set", "k_e=3e7", "--set", "contact_time=0",
+               "--set", "duration=0.3", "--quiet", "--no-figures", "--json", "--out", str(d)])
+    out, err = capsys.readouterr()
+    assert rc == 3, err
+    assert "pass flags not met" in err and "force limit held" in err and "no chattering" in err
+    m = json.loads(out)
+    assert m["status"] == "failed"
+    flags = m["pass"]
+    assert flags["force limit held (max F_e <= F_r + 0.1 N)"] is False
+    assert flags["no chattering (chattering index < 5 /s, every actuator)"] is False
+    assert m["max_F_e"] > 20.0  # independent of the flag: the true force far above F_r
+    assert m["actuators"]["u"]["chattering_index"] > 100.0
+    assert json.loads((d / "run.json").read_text())["status"] == "failed"
+
+
+def test_pass_flags_of_a_limited_and_an_unlimited_run() -> None:
+    """The flags from the metrics of C.4: both contact cycles limited with 2 switches each; a
+    run that never reaches the limit has the 'never limited' flag instead (synthetic metrics,
+    so the thresholds are checked without a 10 pi s run; the default run is in the golden
+    record and README)."""
+    import numpy as np
+
+    from slidingmodes.scenarios.pzt_force_limit.preset import failure, pass_flags
+
+    t = np.linspace(0.0, 10.0, 2001)
+    ch = {"t": t, "u": 50.0 + 0.5 * np.sin(0.5 * t), "u_req": 50.0 + 0.5 * np.sin(0.5 * t)}
+    m = {"rms_error_free": 0.75e-9, "rms_error_position_contact": 3.3e-9, "max_F_e": 11.5003,
+         "rms_force_error_limited": 3.4e-7, "samples_force_mode": 1000, "mode_switches": 4,
+         "contact_cycles": 2}
+    flags = pass_flags(m, 11.5, 0.0, ch)
+    assert all(flags.values()) and len(flags) == 6, flags
+    assert failure({**m, "pass": flags}) is None
+    assert not pass_flags({**m, "mode_switches": 5}, 11.5, 0.0, ch)[
+        "2 mode switches per contact cycle"]
+    assert not pass_flags({**m, "max_F_e": 11.61}, 11.5, 0.0, ch)[
+        "force limit held (max F_e <= F_r + 0.1 N)"]
+    noisy = pass_flags({**m, "rms_force_error_limited": 7.8e-3}, 11.5, 0.01, ch)
+    assert noisy["rms_force_error_limited < 20 mN"]
+    assert not pass_flags({**m, "rms_force_error_limited": 7.8e-3}, 11.5, 0.0, ch)[
+        "rms_force_error_limited < 1 mN"]
+    never = pass_flags({**m, "samples_force_mode": 0, "mode_switches": 0,
+                        "rms_force_error_limited": float("nan"), "max_F_e": 17.0}, 22.5, 0.0, ch)
+    assert never["no mode switch (never limited)"] and "rms_force_error_limited < 1 mN" not in never
+    buzz = {**ch, "u": 50.0 + 0.5 * np.sign(np.sin(2 * np.pi * 100 * t))}
+    buzz["u_req"] = buzz["u"]
+    bad = pass_flags(m, 11.5, 0.0, buzz)
+    assert not bad["no chattering (chattering index < 5 /s, every actuator)"]
+    assert "no chattering" in (failure({**m, "pass": bad}) or "")

@@ -53,6 +53,7 @@ from .presets import Finished, Preset, find_preset
 from .resources import check_resources
 from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
+from .schema_base import BOOL_FOR_NUMBER
 from .schema_checks import check_built, check_experiment, check_urdf, check_windows
 from .schema_sampling import check_approach_speed, check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
@@ -118,6 +119,23 @@ def describe_location(loc: tuple[Any, ...], root: type[BaseModel] = Experiment) 
     return path, unit
 
 
+def bool_for_number(err: Any, path: str, template: Any = None,
+                    parameters: Mapping[str, Any] | None = None) -> str:
+    """'plant.mass = true: a number is expected, not a boolean; write mass = 0.05' for the
+    error a table raises when one of its number fields holds a boolean."""
+    ctx = err.get("ctx", {}) or {}
+    name = str(ctx.get("field", "?"))
+    full = f"{path}.{name}" if path and path != "(top level)" else name
+    names = set_by(template, full, parameters or {}) if template is not None else []
+    who = f" (set by parameter {', '.join(repr(n) for n in names)})" if names else ""
+    unit = str(ctx.get("unit", ""))
+    example = ctx.get("example")
+    value = f"{example!r}" if example is not None else "a number"
+    u = f" [{unit}]" if unit and unit not in ("1", "unit of the task") else ""
+    return (f"{full}{who} = {ctx.get('value', 'true')}: a number is expected, not a boolean; "
+            f"write {name} = {value}{u}")
+
+
 def schema_error(exc: ValidationError, where: str, template: Any = None,
                  parameters: Mapping[str, Any] | None = None) -> ConfigError:
     """The first error of a validation, as 'where: path = given: expected ... [unit]' (with
@@ -132,6 +150,9 @@ def schema_error(exc: ValidationError, where: str, template: Any = None,
         msg = str(err.get("msg", "invalid"))
         if err.get("type") == "extra_forbidden":
             lines.append(f"{path}: unknown key (not part of the schema; check the spelling)")
+            continue
+        if err.get("type") == BOOL_FOR_NUMBER:
+            lines.append(bool_for_number(err, path, template, parameters))
             continue
         given = err.get("input")
         given_s = json.dumps(given, default=str) if not isinstance(given, dict) else "a table"

@@ -7,6 +7,10 @@ import typing
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
+
+#: the error type of a boolean given for a number (files.schema_error names the field and the fix)
+BOOL_FOR_NUMBER = "bool_for_number"
 
 Vec = float | list[float]
 
@@ -29,8 +33,14 @@ class Spec(BaseModel):
             for name, value in data.items():
                 fld = cls.model_fields.get(name) if isinstance(name, str) else None
                 if fld is not None and holds_bool(value) and not accepts_bool(fld.annotation):
-                    raise ValueError(f"'{name}' = {json.dumps(value)}: expected a number, not "
-                                     "a boolean (true/false)")
+                    unit = (fld.json_schema_extra or {}).get("unit", "")  # type: ignore[union-attr]
+                    example = (fld.default if isinstance(fld.default, (int, float))
+                               and not isinstance(fld.default, bool) else None)
+                    raise PydanticCustomError(
+                        BOOL_FOR_NUMBER,
+                        "'{field}' = {value}: expected a number, not a boolean (true/false)",
+                        {"field": name, "value": json.dumps(value), "unit": str(unit),
+                         "example": example})
         return data
 
 
