@@ -20,8 +20,8 @@ between 14000 rad/s (11.3 N) and 15000 rad/s (19-25 N), 1-8 % above the predicte
 
 Known gaps, recorded as strict xfails: other designs lose the limit at speeds far below their
 v_max, for a reason this speed bound does not capture (the force loop's transient, not the
-approach): F_r = 5 N at 1000 rad/s (peak 5.9 N), T = 20 us at 1e4 rad/s (25 N), k_e = 20 N/um at
-2000 rad/s (12.8 N).
+approach): F_r = 5 N at 1000 rad/s (peak 5.9 N), T = 20 us at 1e4 rad/s (15.1 N; 25.0 N before
+the overrun band delta_F of the mode rule), k_e = 20 N/um at 2000 rad/s (12.8 N).
 """
 
 from __future__ import annotations

@@ -96,7 +96,7 @@ def _force_limit(m: ForceLimitedTracking, enc: Encoding, row0: int) -> list[int]
     row = _common(m, enc, row0, K.MK_FORCE_LIMIT, 1)
     enc.reads_force(m.force_signal, 1)
     row[K.MN_FREF0], row[K.MN_NFREF] = enc.reference(m.F_r)
-    row[K.MN_F_SW] = enc.floats([m.eta_F * m.D_F, m.delta_x])  # as evaluate forms eta_F D_F
+    row[K.MN_F_SW] = enc.floats([m.eta_F * m.D_F, m.delta_x, m.delta_F])  # as evaluate forms
     row[K.MN_CH_CONTACT] = enc.slot("force_mode")
     row[K.MN_CH_E] = enc.slots([f"e_{m.name}_0"])
     row[K.MN_CH_G] = enc.slots(["sigma_F"])

@@ -9,7 +9,8 @@ per-run state and its channels:
   force manifold sigma = x' + eta_F D_F (g - f_ref) on the force axes in contact, the
   free/contact switching rule and the sigma_{k-1} it reports at a switch (:func:`_interaction`);
 * :class:`~slidingmodes.manifolds.force_limit.ForceLimitedTracking`: the position / force
-  modes with their hysteresis and the sigma_{k-1} of the active mode (:func:`_force_limit`).
+  modes with their hysteresis and overrun band and the sigma_{k-1} of the active mode
+  (:func:`_force_limit`).
 
 All start from :func:`_task_error` (the task map, the reference, e and e').
 """
@@ -149,10 +150,11 @@ def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - 
     fr = ld(fw, ofr)
     x = ld(fw, ox)
     xr = ld(fw, orr)
+    overrun = f >= fr + ld(fw, sw + 2)  # the overrun band delta_F: on whatever the push
     if ld(iw, mrow + MN_MODE) == 0:
-        if f >= fr and xr >= x - 0.5 * dx:
+        if (f >= fr and xr >= x - 0.5 * dx) or overrun:
             st(iw, mrow + MN_MODE, 1)
-    elif xr <= x - dx:
+    elif xr <= x - dx and not overrun:
         st(iw, mrow + MN_MODE, 0)
     G = ld(fw, ld(iw, mrow + MN_F_G))
     e = ld(fw, oe)

@@ -10,10 +10,20 @@ pole -eta_F D_F k_e, whatever k_e is, and the motion gives way. alpha is a force
 "alpha = 1 whenever in contact" (which would push the stack past x_r for a high F_r). The mode
 logic, with hysteresis delta_x:
 
-    enter force mode when F_e >= F_r and x_r >= x - delta_x / 2
-    leave force mode when x_r <= x - delta_x   (reference retracted below the limited position)
+    enter force mode when F_e >= F_r and x_r >= x - delta_x / 2,  or when F_e >= F_r + delta_F
+    leave force mode when x_r <= x - delta_x and F_e < F_r + delta_F
+                                              (reference retracted below the limited position)
 
-The x_r condition on entry stops sensor noise on F_e from toggling the mode.
+The x_r condition on entry stops sensor noise on F_e from toggling the mode. The overrun band
+delta_F (default 0.1 N, the tolerance of the pass flag) makes the limit safe when the stack is
+ahead of its reference: a force beyond F_r + delta_F is not noise, so it enters force mode
+whatever x_r - x says, and force mode is never released while the force is that far above the
+limit (without it a fast reference released force mode at 19.7 N, and entry was blocked while
+F_e rose past F_r with the stack ahead of x_r; docs/limits.md).
+
+How fast a reference may be is bounded by the sampling, not by this rule: the contact is seen
+only at the samples, so the force limit holds only for approach speeds
+v < F_r / (c_e + k_e (1.5 T + tau_a)) (the refusal in experiment/schema_sampling.py).
 """
 
 from __future__ import annotations
@@ -53,6 +63,8 @@ class ForceLimitedTracking(Manifold):
         eta_F: force-manifold compliance [m/N] (paper: 0.25 um/N = 2.5e-7 m/N).
         D_F: force-manifold gain [1/s] (paper: 1900); eta_F D_F [m/(N s)] is the admittance.
         delta_x: mode-switch hysteresis [m] (20 nm).
+        delta_F: overrun band [N] (0.1): from F_r + delta_F on force mode is entered whatever
+            the push and not released.
         error_rate: ``"difference"`` (backward difference of the error) or ``"velocity"``.
     """
 
@@ -67,6 +79,7 @@ class ForceLimitedTracking(Manifold):
         eta_F: float,
         D_F: float,
         delta_x: float = 20e-9,
+        delta_F: float = 0.1,
         error_rate: str = "difference",
         name: str = "x",
     ) -> None:
@@ -81,6 +94,8 @@ class ForceLimitedTracking(Manifold):
                 raise ParameterError(fname, val, allowed)
         if not (delta_x >= 0):
             raise ParameterError("delta_x", delta_x, "delta_x >= 0 [m]")
+        if not (delta_F >= 0) or not math.isfinite(delta_F):
+            raise ParameterError("delta_F", delta_F, "delta_F >= 0 [N]")
         if error_rate not in ERROR_RATES:
             raise ParameterError("error_rate", error_rate, f"one of {ERROR_RATES}")
         self.task = task
@@ -91,6 +106,7 @@ class ForceLimitedTracking(Manifold):
         self.eta_F = float(eta_F)
         self.D_F = float(D_F)
         self.delta_x = float(delta_x)
+        self.delta_F = float(delta_F)
         self.error_rate = error_rate
         self.name = name
         self.dim = 1
@@ -108,8 +124,11 @@ class ForceLimitedTracking(Manifold):
         Fr, Frd, _ = self.F_r.evaluate(ctx.t)
         x = float(te.x[0])
         xr = float(r[0])
-        # mode logic (physics notes C.2): the shared hysteretic rule with push = x_r - x
-        state.mode = int(hysteretic_mode(state.mode == 1, F >= Fr[0], xr - x, self.delta_x))
+        # mode logic (physics notes C.2): the shared hysteretic rule with push = x_r - x, and
+        # the overrun band: from F_r + delta_F on the limit is on whatever the push
+        overrun = F >= Fr[0] + self.delta_F
+        state.mode = int(hysteretic_mode(state.mode == 1, F >= Fr[0], xr - x, self.delta_x)
+                         or overrun)
         k = self.eta_F * self.D_F
         sigma_pos = self.G * float(e[0]) + float(ed[0])
         sigma_force = float(ed[0]) + float(rd[0]) + k * (F - float(Fr[0]))
