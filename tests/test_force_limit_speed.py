@@ -126,3 +126,14 @@ def test_just_below_nyquist_is_accepted() -> None:
 def test_a_zero_amplitude_reference_has_no_content() -> None:
     sc = load_builtin("pzt-force-limit")
     sc.parameters({"x_r_omega": 2 * NYQUIST, "x_r_amplitude": 0.0})
+
+
+def test_the_overrun_band_never_releases_the_limit_far_above_it() -> None:
+    """The mode rule's overrun band: with T = 20 us at 1e4 rad/s the stack runs ahead of its
+    reference while the force rises past F_r. Without the band (delta_F = 1e9 N) force mode is
+    entered late and released with the force far above F_r (peak 25.0 N); with the default
+    0.1 N band it is entered and held (peak 15.1 N, still above F_r: a known gap above)."""
+    off = max(peak_force(1e4, ph, T=2e-5, delta_F=1e9) for ph in PHASES)
+    on = max(peak_force(1e4, ph, T=2e-5) for ph in PHASES)
+    print(f"T = 20 us, 1e4 rad/s: peak F_e {off:.2f} N without the band, {on:.2f} N with it")
+    assert on < off - 5.0
