@@ -259,7 +259,6 @@ class Emulator:
         period is integrated and STATE k + 1 leaves at its tick."""
         p = self.plant
         T = p.timing.control_period
-        c = self.counters
         self._last_cmd_time = t0
         self._sent_at = t0
         self._answer = math.nan
@@ -281,22 +280,38 @@ class Emulator:
             p.advance(p.u)
             a_est = max(0.999 * a_est, time.perf_counter() - ta)
             k += 1
-            if self._stop:
-                return "stopped"
-            if max_duration is not None and p.t >= max_duration - 0.5 * T:
-                return "duration"
-            if time.perf_counter() - self._last_cmd_time > self.idle_timeout:
-                return "client silent"
+            end = self._end_reason(max_duration)
+            if end is not None:
+                return end
             _, fin = self._wait(t0 + k * T, -1)
             now = time.perf_counter()
-            if now > t0 + k * T + 0.5 * T:
-                c["overruns"] += 1
-                t0 = now - k * T
+            t0 = self._slip(t0, k, now)
             self._sent_at = now
             self._answer = math.nan
             sent = self._send_state(k, now)
             cm, fin2 = self._wait(t0 + (k + 1) * T - min(a_est, 0.8 * T), k)
             final = final or fin or fin2
+
+    def _end_reason(self, max_duration: float | None) -> str | None:
+        """Why the session ends after a tick (stop asked, duration reached, client silent
+        for ``idle_timeout``), or None."""
+        if self._stop:
+            return "stopped"
+        if max_duration is not None and (
+                self.plant.t >= max_duration - 0.5 * self.plant.timing.control_period):
+            return "duration"
+        if time.perf_counter() - self._last_cmd_time > self.idle_timeout:
+            return "client silent"
+        return None
+
+    def _slip(self, t0: float, k: int, now: float) -> float:
+        """The emulator's clock origin after tick k: when it fell behind by more than half a
+        period it slips (``overruns``), so robot time stays k T."""
+        T = self.plant.timing.control_period
+        if now > t0 + k * T + 0.5 * T:
+            self.counters["overruns"] += 1
+            return now - k * T
+        return t0
 
     def _reflex(self, fresh: bool) -> bool:
         """libfranka's rule on the robot side: after ``max_held`` consecutive ticks without a
@@ -350,7 +365,6 @@ class Emulator:
         by more than half a period its clock slips (``overruns``): robot time stays k T."""
         p = self.plant
         T = p.timing.control_period
-        c = self.counters
         self._last_cmd_time = t0
         self._sent_at = t0
         self._answer = math.nan
@@ -365,9 +379,7 @@ class Emulator:
             pending = None
             final = final or fin
             now = time.perf_counter()
-            if now > t0 + k * T + 0.5 * T:
-                c["overruns"] += 1
-                t0 = now - k * T
+            t0 = self._slip(t0, k, now)
             answer = self._answer if cm is not None and cm is not first else math.nan
             applied = cm[2] if cm is not None else p.u
             p.u = np.asarray(applied, dtype=float)
@@ -381,12 +393,9 @@ class Emulator:
                 return REFLEX
             p.advance(p.u)
             k += 1
-            if self._stop:
-                return "stopped"
-            if max_duration is not None and p.t >= max_duration - 0.5 * T:
-                return "duration"
-            if time.perf_counter() - self._last_cmd_time > self.idle_timeout:
-                return "client silent"
+            end = self._end_reason(max_duration)
+            if end is not None:
+                return end
 
     # ------------------------------------------------------------------------------------
     def record(self) -> dict[str, FloatArray]:
