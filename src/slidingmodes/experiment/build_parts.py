@@ -238,7 +238,8 @@ def objective(spec: s.ObjectiveSpec, mdl: ControlModel, nv: int, one_dof: bool, 
     if isinstance(spec, s.ForceLimitedSpec):
         return ForceLimitedTracking(tk, reference_of(spec.reference), spec.G,
                                     force_signal=spec.force_signal, F_r=spec.F_r,
-                                    eta_F=spec.eta_F, D_F=spec.D_F, delta_x=spec.delta_x, delta_F=spec.delta_F,
+                                    eta_F=spec.eta_F, D_F=spec.D_F, delta_x=spec.delta_x,
+                                    delta_F=spec.delta_F,
                                     error_rate=spec.error_rate, name=spec.name)
     if isinstance(spec, s.InteractionSpec):
         from ..manifolds.interaction import (
