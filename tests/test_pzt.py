@@ -142,7 +142,7 @@ def test_a_chattering_stiff_cell_fails_its_pass_flags(tmp_path, capsys) -> None:
 
     d = tmp_path / "run"
     rc = main(["run", "pzt-force-limit", "--force", "--set", "k_e=3e7", "--set", "contact_time=0",
-               "--set", "duration=0.3", "--quiet", "--no-figures", "--json", "--out", str(d)])
+               "--set", "duration=0.5", "--quiet", "--no-figures", "--json", "--out", str(d)])
     out, err = capsys.readouterr()
     assert rc == 3, err
     assert "pass flags not met" in err and "force limit held" in err and "no chattering" in err
@@ -154,6 +154,19 @@ def test_a_chattering_stiff_cell_fails_its_pass_flags(tmp_path, capsys) -> None:
     assert m["max_F_e"] > 20.0  # independent of the flag: the true force far above F_r
     assert m["actuators"]["u"]["chattering_index"] > 100.0
     assert json.loads((d / "run.json").read_text())["status"] == "failed"
+
+
+def test_a_short_smooth_run_is_not_failed_by_the_chattering_index_alone() -> None:
+    """A 0.2 s run of free motion: one smooth stroke of the voltage scores 1 / 0.2 s = 5 /s, the
+    shared threshold; the flag shows it, the run is not failed for it (shorter than 0.4 s)."""
+    from slidingmodes.experiment.files import load_builtin
+
+    res = load_builtin("pzt-force-limit").run({"duration": 0.2})
+    flags = res.metrics["pass"]
+    assert res.metrics["actuators"]["u"]["chattering_index"] == pytest.approx(5.0, rel=1e-2)
+    assert flags["no chattering (chattering index < 5 /s, every actuator)"] is False
+    assert all(v for k, v in flags.items() if not k.startswith("no chattering")), flags
+    assert "failure" not in res.extra
 
 
 def test_pass_flags_of_a_limited_and_an_unlimited_run() -> None:

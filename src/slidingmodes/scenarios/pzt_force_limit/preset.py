@@ -25,7 +25,8 @@ contact, never force-limited) is left out, not passed:
 * 2 mode switches per contact cycle when the limit is reached, none when it is never reached;
 * "no chattering (chattering index < 5 /s, every actuator)": added here from the actuator
   health (:func:`slidingmodes.analysis.chatter.add_actuator_health`, the flag every scenario
-  with pass flags gets).
+  with pass flags gets). A run shorter than 0.4 s is not failed by it alone: a single smooth
+  stroke scores 1 / duration, 5 /s for a 0.2 s run.
 
 :func:`failure` turns false flags into the reason of a failed run (exit 3, run.json says why).
 """
@@ -165,10 +166,17 @@ def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
     return flags
 
 
-def failure(m: Mapping[str, Any]) -> str | None:
-    """The reason of a failed run from its false flags and the measured values, or None."""
+#: runs shorter than this [s] are not failed by the no-chattering flag alone: one smooth stroke
+#: across the command's range scores 1 / duration, which reaches the threshold below 0.2 s
+SHORTEST_CHATTER_RUN = 2.0 / chatter.CHATTER_LIMIT
+
+
+def failure(m: Mapping[str, Any], duration: float = math.inf) -> str | None:
+    """The reason of a failed run from its false flags and the measured values, or None; in a
+    run shorter than :data:`SHORTEST_CHATTER_RUN` the no-chattering flag is shown, not judged."""
     flags = m.get("pass", {})
-    bad = [k for k, ok in flags.items() if not ok]
+    bad = [k for k, ok in flags.items() if not ok
+           and not (k == chatter.NO_CHATTER_FLAG and duration < SHORTEST_CHATTER_RUN)]
     if not bad:
         return None
     ci = max((h["chattering_index"] for h in m.get("actuators", {}).values()), default=0.0)
@@ -216,7 +224,8 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     F_r = float(options["F_r"])
     metrics = compute_metrics(traj, F_r, float(options["contact_time"]))
     metrics["pass"] = pass_flags(metrics, F_r, force_noise(exp, spec.force_signal), traj)
-    why = failure({**metrics, "actuators": chatter.actuator_health(traj)})
+    why = failure({**metrics, "actuators": chatter.actuator_health(traj)},
+                  float(traj["t"][-1] - traj["t"][0]) if traj.n else 0.0)
     return Finished(traj, metrics, dict(METRIC_SPECS), extra={"failure": why} if why else {})
 
 
