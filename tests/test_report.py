@@ -21,7 +21,9 @@ from numpy.testing import assert_allclose
 from slidingmodes.analysis.report import si_format, si_prefix
 from slidingmodes.cli import main
 
-SHORT = ["--set", "duration=0.4", "--set", "contact_time=0.05", "--quiet"]
+# the load cell appears at the reference's trough (clear of the stack), x_r = 20 + cos(20 t) um
+SHORT = ["--set", "duration=0.4", "--set", "x_r_omega=20", "--set", "contact_time=0.157",
+         "--quiet"]
 
 
 class PageParser(HTMLParser):

@@ -268,9 +268,9 @@ def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFi
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, **LOOPBACK) as cluster:
-        rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=11.5,22.5", "--set", "duration=0.2",
-                   "--set", "contact_time=0.05", "--scheduler", cluster.scheduler_address,
-                   "--out", str(tmp_path), "--quiet", "--json"])
+        rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
+                   "--set", "x_r_omega=20", "--set", "contact_time=0.157",
+                   "--scheduler", cluster.scheduler_address, "--out", str(tmp_path), "--quiet", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["done"] == 2 and summary["failed"] == 0
@@ -286,9 +286,9 @@ def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFi
 def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     example = tmp_path / "file" / "pzt_force_limit.toml"
     assert main(["export", "pzt-force-limit", "--out", str(example)]) == 0
-    rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.2",
-               "--set", "contact_time=0.05", "--workers", "1", "--out", str(tmp_path / "sweep"), "--quiet",
-               "--json"])  # the file's scenario object travels to a worker process
+    rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
+               "--set", "x_r_omega=20", "--set", "contact_time=0.157", "--workers", "1",
+               "--out", str(tmp_path / "sweep"), "--quiet", "--json"])  # the file's scenario object travels to a worker process
     assert rc == 0, capsys.readouterr().err
     df = pd.read_parquet(tmp_path / "sweep" / "results.parquet").set_index("F_r")
     assert (df["status"] == "ok").all() and len(df) == 2
@@ -301,8 +301,8 @@ def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[
 def _sweep_cmd(out: Path, duration: float) -> list[str]:
     return [sys.executable, "-m", "slidingmodes", "sweep", "pzt-force-limit",
             "--grid", "F_r=8,11.5,15,22.5", "--seeds", "3", "--workers", "2",
-            "--set", f"duration={duration}", "--set", "contact_time=0.05",
-            "--set", "position_noise=1e-9", "--out", str(out), "--json"]
+            "--set", f"duration={duration}", "--set", "x_r_omega=20",
+            "--set", "contact_time=0.157", "--set", "position_noise=1e-9", "--out", str(out), "--json"]
 
 
 def _markers(out: Path) -> dict[str, tuple[int, str]]:

@@ -25,8 +25,9 @@ contact, never force-limited) is left out, not passed:
 * 2 mode switches per contact cycle when the limit is reached, none when it is never reached;
 * "no chattering (chattering index < 5 /s, every actuator)": added here from the actuator
   health (:func:`slidingmodes.analysis.chatter.add_actuator_health`, the flag every scenario
-  with pass flags gets). A run shorter than 0.4 s is not failed by it alone: a single smooth
-  stroke scores 1 / duration, 5 /s for a 0.2 s run.
+  with pass flags gets). It is shown but does not fail a run shorter than 0.4 s (a single
+  smooth stroke scores 1 / duration, 5 /s for a 0.2 s run) or one with sensor noise (the index
+  scores the noise's jitter of the voltage, 21 /s with 1 nm / 10 mN: about 8 mV a sample).
 
 :func:`failure` turns false flags into the reason of a failed run (exit 3, run.json says why).
 """
@@ -171,12 +172,14 @@ def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
 SHORTEST_CHATTER_RUN = 2.0 / chatter.CHATTER_LIMIT
 
 
-def failure(m: Mapping[str, Any], duration: float = math.inf) -> str | None:
-    """The reason of a failed run from its false flags and the measured values, or None; in a
-    run shorter than :data:`SHORTEST_CHATTER_RUN` the no-chattering flag is shown, not judged."""
+def failure(m: Mapping[str, Any], duration: float = math.inf, noisy: bool = False) -> str | None:
+    """The reason of a failed run from its false flags and the measured values, or None. The
+    no-chattering flag is shown but not judged in a run shorter than
+    :data:`SHORTEST_CHATTER_RUN` or with sensor noise (the shared index then scores the noise's
+    jitter of the command: 21 /s with 1 nm / 10 mN, about 8 mV a sample)."""
     flags = m.get("pass", {})
-    bad = [k for k, ok in flags.items() if not ok
-           and not (k == chatter.NO_CHATTER_FLAG and duration < SHORTEST_CHATTER_RUN)]
+    skip = duration < SHORTEST_CHATTER_RUN or noisy
+    bad = [k for k, ok in flags.items() if not ok and not (k == chatter.NO_CHATTER_FLAG and skip)]
     if not bad:
         return None
     ci = max((h["chattering_index"] for h in m.get("actuators", {}).values()), default=0.0)
@@ -225,7 +228,8 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     metrics = compute_metrics(traj, F_r, float(options["contact_time"]))
     metrics["pass"] = pass_flags(metrics, F_r, force_noise(exp, spec.force_signal), traj)
     why = failure({**metrics, "actuators": chatter.actuator_health(traj)},
-                  float(traj["t"][-1] - traj["t"][0]) if traj.n else 0.0)
+                  float(traj["t"][-1] - traj["t"][0]) if traj.n else 0.0,
+                  any(sn.noise_std > 0 for sn in exp.sensors))
     return Finished(traj, metrics, dict(METRIC_SPECS), extra={"failure": why} if why else {})
 
 
