@@ -288,7 +288,8 @@ def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["export", "pzt-force-limit", "--out", str(example)]) == 0
     rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
                "--set", "x_r_omega=20", "--set", "contact_time=0.157", "--workers", "1",
-               "--out", str(tmp_path / "sweep"), "--quiet", "--json"])  # the file's scenario object travels to a worker process
+               "--out", str(tmp_path / "sweep"), "--quiet", "--json"])
+    # (the file's scenario object travels to a worker process)
     assert rc == 0, capsys.readouterr().err
     df = pd.read_parquet(tmp_path / "sweep" / "results.parquet").set_index("F_r")
     assert (df["status"] == "ok").all() and len(df) == 2
