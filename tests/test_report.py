@@ -178,7 +178,8 @@ def test_compare_puts_two_runs_side_by_side(runs: dict[str, Path], tmp_path: Pat
         flat(json.loads((b / "metrics.json").read_text()))
     for r in rows:
         va, vb = ma[r[0]], mb[r[0]]
-        if isinstance(va, (int, float)) and isinstance(vb, (int, float)):
+        if (isinstance(va, (int, float)) and isinstance(vb, (int, float))
+                and not isinstance(va, bool) and not isinstance(vb, bool)):  # flags: no difference
             assert_allclose(float(r[3]), float(vb) - float(va), rtol=1e-5, atol=1e-12,
                             err_msg=r[0])
     differ = {r[0]: r for r in page.tables["params-differ"][1:]}

@@ -20,9 +20,10 @@ contact, never force-limited) is left out, not passed:
 * position mode in contact (t >= contact_time + 0.5 s): RMS(x - x_r) < 10 nm;
 * the force limit held: max F_e <= F_r + 0.1 N over the whole run (true force; the C.4
   overshoot bound with sensor noise, 20 times the noise-free one);
-* while limited (5 ms after each entry excluded): RMS |F_e - F_r| < 1 mN, or < 20 mN when the
-  force sensor is noisy (C.4 item 2);
-* 2 mode switches per contact cycle when the limit is reached, none when it is never reached;
+* while limited (5 ms after each entry excluded): RMS |F_e - F_r| < 1 mN, or < 20 mN with
+  sensor noise (C.4 item 2);
+* 2 mode switches per contact cycle when the limit is reached (a last cycle cut by the end of
+  the run may have 1 or 0), none when it is never reached;
 * "no chattering (chattering index < 5 /s, every actuator)": added here from the actuator
   health (:func:`slidingmodes.analysis.chatter.add_actuator_health`, the flag every scenario
   with pass flags gets). It is shown but does not fail a run shorter than 0.4 s (a single
@@ -134,11 +135,6 @@ def compute_metrics(traj: Any, F_r: float, contact_time: float) -> dict[str, Any
 FORCE_TOLERANCE = 0.1
 
 
-def force_noise(exp: Experiment, signal: str = "F_e") -> float:
-    """The RMS noise of the force sensor [N] (0 without one)."""
-    return max((s.noise_std for s in exp.sensors if s.signal == signal), default=0.0)
-
-
 def _finite(v: Any) -> bool:
     return isinstance(v, (int, float)) and math.isfinite(float(v))
 
@@ -146,7 +142,7 @@ def _finite(v: Any) -> bool:
 def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
                channels: Mapping[str, FloatArray]) -> dict[str, bool]:
     """The flags of the module docstring from the metrics ``m`` of compute_metrics, the limit
-    ``F_r`` [N], the force sensor's noise [N] and the trajectory's channels."""
+    ``F_r`` [N], the sensors' noise (> 0: noisy) and the trajectory's channels."""
     flags: dict[str, bool] = {}
     if _finite(m["rms_error_free"]):
         flags["rms_error_free < 5 nm"] = bool(m["rms_error_free"] < 5e-9)
@@ -158,8 +154,11 @@ def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
         bound, label = (0.02, "20 mN") if noise > 0 else (1e-3, "1 mN")
         flags[f"rms_force_error_limited < {label}"] = bool(m["rms_force_error_limited"] < bound)
     if m["samples_force_mode"] > 0:
+        n = 2 * m["contact_cycles"]
+        ends_in_contact = "F_e" in channels and float(channels["F_e"][-1]) > CONTACT_OFF
+        allowed = {n, n - 1, n - 2} if ends_in_contact else {n}  # the last cycle cut by the end
         flags["2 mode switches per contact cycle"] = bool(
-            m["contact_cycles"] > 0 and m["mode_switches"] == 2 * m["contact_cycles"])
+            m["contact_cycles"] > 0 and m["mode_switches"] in allowed)
     else:
         flags["no mode switch (never limited)"] = bool(m["mode_switches"] == 0)
     health: dict[str, Any] = {"pass": flags}
@@ -226,11 +225,15 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items()})
     F_r = float(options["F_r"])
     metrics = compute_metrics(traj, F_r, float(options["contact_time"]))
-    metrics["pass"] = pass_flags(metrics, F_r, force_noise(exp, spec.force_signal), traj)
+    noise = max((sn.noise_std for sn in exp.sensors), default=0.0)
+    metrics["pass"] = pass_flags(metrics, F_r, noise, traj)
     why = failure({**metrics, "actuators": chatter.actuator_health(traj)},
                   float(traj["t"][-1] - traj["t"][0]) if traj.n else 0.0,
-                  any(sn.noise_std > 0 for sn in exp.sensors))
-    return Finished(traj, metrics, dict(METRIC_SPECS), extra={"failure": why} if why else {})
+                  noise > 0)
+    specs = dict(METRIC_SPECS)
+    for flag in [*metrics["pass"], chatter.NO_CHATTER_FLAG]:  # each flag its own row
+        specs[f"pass.{flag}"] = MetricSpec("1", f"pass flag (physics notes C.4): {flag}")
+    return Finished(traj, metrics, specs, extra={"failure": why} if why else {})
 
 
 def figures(result: RunResult, outdir: Path) -> list[Path]:
