@@ -177,7 +177,7 @@ def test_compare_puts_two_runs_side_by_side(runs: dict[str, Path], tmp_path: Pat
     ma, mb = flat(json.loads((a / "metrics.json").read_text())), \
         flat(json.loads((b / "metrics.json").read_text()))
     for r in rows:
-        va, vb = ma[r[0]], mb[r[0]]
+        va, vb = ma.get(r[0]), mb.get(r[0])  # a flag may exist in one run only
         if (isinstance(va, (int, float)) and isinstance(vb, (int, float))
                 and not isinstance(va, bool) and not isinstance(vb, bool)):  # flags: no difference
             assert_allclose(float(r[3]), float(vb) - float(va), rtol=1e-5, atol=1e-12,
