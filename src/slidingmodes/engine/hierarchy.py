@@ -20,11 +20,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from .layout import (
     F_DAMPING,
     F_RANK_TOL,
+    H_ADDR_HIER,
     H_F_A,
     H_F_AINV,
     H_F_C,
@@ -57,7 +58,25 @@ from .linalg import (
     tridiagonal_solve,
     tridiagonalize,
 )
-from .memory import ld, st
+from .memory import call_part, ld, st
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _solve_scalar(iw, fw, lrow, scale, oA, oAinv, ov):  # pragma: no cover - compiled
+    """:func:`solve_level` of a 1 x 1 level (its first branch, on its own for the scalar level)."""
+    mu = ld(fw, F_DAMPING) * scale
+    thr = ld(fw, F_RANK_TOL) * scale
+    orr = ov
+    of = ov + ld(iw, H_KMAX)
+    a = ld(fw, oA)
+    st(fw, ld(iw, lrow + LV_F_RATIO), a / scale)
+    if a <= thr:
+        st(fw, of, ld(fw, orr) * (a / (a * a + mu * mu)) if a > 0 else 0.0)
+        st(fw, oAinv, 0.0)
+        return 1
+    st(fw, of, ld(fw, orr) / a)
+    st(fw, oAinv, 1.0 / a)
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,15 +104,7 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
     oz = ov + 7 * km
     ol = ov + 8 * km  # 3 km
     if k == 1:
-        a = ld(fw, oA)
-        st(fw, ld(iw, lrow + LV_F_RATIO), a / scale)
-        if a <= thr:
-            st(fw, of, ld(fw, orr) * (a / (a * a + mu * mu)) if a > 0 else 0.0)
-            st(fw, oAinv, 0.0)
-            return 1
-        st(fw, of, ld(fw, orr) / a)
-        st(fw, oAinv, 1.0 / a)
-        return 0
+        return _solve_scalar(iw, fw, lrow, scale, oA, oAinv, ov)
     if k <= free and cholesky(fw, oA, k, thr, oL) and cholesky(fw, oA, k, 0.0, oL):
         cholesky_solve(fw, oL, k, orr, of)  # every eigenvalue above the threshold: A^-1 r
         if not last:
@@ -239,7 +250,7 @@ def _scalar_level(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
         lost = 0
         st(fw, of, math.nan)
     else:
-        lost = solve_level(iw, fw, lrow, np.int64(1), np.bool_(True), nv, scale, oA, ld(iw, H_F_AINV), ov)
+        lost = _solve_scalar(iw, fw, lrow, scale, oA, ld(iw, H_F_AINV), ov)
     st(iw, lrow + LV_LOST, lost)
     fj = ld(fw, of)
     for c in range(nv):
@@ -343,3 +354,20 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
         if last:
             break
         _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv)
+
+
+@njit(cache=True, error_model="numpy")
+def solve_hierarchy(iw, fw, t, q, v, F, nv, oP, otau):  # pragma: no cover - compiled
+    """:func:`hierarchy` as the step kernel calls it: one scalar joint level here, any other
+    hierarchy through its C block (:func:`hierarchy_c`, compiled on first use)."""
+    lrow0 = ld(iw, H_O_LEVELS)
+    if ld(iw, H_NLEV) == 1 and ld(iw, lrow0 + LV_DIM) == 1 and ld(iw, lrow0 + LV_SEL) == 1:
+        _scalar_level(iw, fw, nv, oP, otau)
+    else:
+        call_part(ld(iw, H_ADDR_HIER), iw, fw, q, v, F, t, nv, oP, otau, nv)
+
+
+def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`hierarchy` (nv ``a``, P at ``b``, tau at ``c``) as a C block."""
+    hierarchy(carray(iwp, niw), carray(fwp, nfw), a, b, c)
+    return 0

@@ -40,8 +40,7 @@ from typing import Any
 
 from numba import carray, cfunc, njit
 
-from .hierarchy import hierarchy
-from .kinematics import eval_frames
+from .hierarchy import solve_hierarchy
 from .laws import commit_law, reaching_law
 from .layout import (
     ACT_GAIN,
@@ -59,9 +58,10 @@ from .layout import (
     FF_FULL,
     FF_GRAVITY,
     H_ACT,
+    H_ADDR_FRAMES,
     H_ADDR_G,
-    H_ADDR_J,
     H_ADDR_M,
+    H_ADDR_MODEL,
     H_ADDR_NLE,
     H_CH_CMD,
     H_CH_FAULT,
@@ -103,8 +103,6 @@ from .layout import (
     H_NQ,
     H_NU,
     H_NV,
-    H_O_FRAMES,
-    H_O_JOINTS,
     H_O_LEVELS,
     H_O_MANS,
     H_SAT,
@@ -145,7 +143,7 @@ from .layout import (
 )
 from .linalg import cholesky, cholesky_inverse
 from .manifolds import eval_manifold
-from .memory import borrowed_f64, borrowed_i64, call_step, ld, peek, st
+from .memory import borrowed_f64, borrowed_i64, call_part, call_step, ld, peek, st
 
 
 @njit(cache=True, error_model="numpy")
@@ -205,9 +203,10 @@ def _commit(iw, fw, t):  # pragma: no cover - compiled
     st(iw, H_FIRST, 0)
 
 
-@njit("void(float64, int64[::1], float64[::1])", cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def commit_kernel(t, iw, fw):  # pragma: no cover - compiled
-    """The commit of a step that returned ``RANK_CHANGED`` (after the Python rank report)."""
+    """The commit of a step that returned ``RANK_CHANGED`` (after the Python rank report);
+    compiled on its first call (no signature), as few runs need it."""
     _commit(borrowed_i64(iw), borrowed_f64(fw), t)
 
 
@@ -266,6 +265,14 @@ def model_terms(iw, fw, q, v, nv):  # pragma: no cover - compiled
             st(fw, on + i, peek(ld(iw, H_ADDR_G), i))
         else:
             st(fw, on + i, 0.0)
+
+
+def model_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`model_terms` as a C block (:func:`~.memory.call_part`)."""
+    iw = carray(iwp, niw)
+    nv = iw[H_NV]
+    model_terms(iw, carray(fwp, nfw), carray(qp, iw[H_NQ]), carray(vp, nv), nv)
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -496,13 +503,17 @@ def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
     ovel = ld(iw, H_F_V)
     for i in range(nv):
         st(fw, ovel + i, ld(v, i))
-    model_terms(iw, fw, q, v, nv)
-    eval_frames(iw, fw, ld(iw, H_O_FRAMES), ld(iw, H_NFRAMES), ld(iw, H_O_JOINTS), ld(iw, H_ADDR_J), nv)
+    if ld(iw, H_MODEL) == MODEL_CONSTANT:
+        _constant_model(iw, fw, q, v, nv)
+    else:  # model_terms, compiled on its own (model_c)
+        call_part(ld(iw, H_ADDR_MODEL), iw, fw, q, v, F, t, nv, nv, nv, nv)
+    if ld(iw, H_NFRAMES) > 0:  # eval_frames, compiled on its own (kinematics.frames_c)
+        call_part(ld(iw, H_ADDR_FRAMES), iw, fw, q, v, F, t, nv, nv, nv, nv)
     status = _levels(iw, fw, t, q, v, F, nv)
     if status != TASK_OK:
         return TASK_ERROR + status
     _estimate(iw, fw, nv, dt)
-    hierarchy(iw, fw, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
+    solve_hierarchy(iw, fw, t, q, v, F, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
     if not _actuate(iw, fw, nv):
         return FAULT_COMMAND
     # rank report (a change to a loss goes through Python for the warning), then commit

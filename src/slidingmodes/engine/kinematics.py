@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from ..manifolds.frame import chart_coefficients
 from .layout import (
@@ -33,6 +33,14 @@ from .layout import (
     FR_OUT,
     FR_PLACE,
     FR_W,
+    H_ADDR_J,
+    H_ADDR_TERMS,
+    H_F_SC,
+    H_NFRAMES,
+    H_NQ,
+    H_NV,
+    H_O_FRAMES,
+    H_O_JOINTS,
     JA_A,
     JA_P,
     JA_R,
@@ -65,7 +73,7 @@ from .layout import (
     TK_PI,
     TK_TYPE,
 )
-from .memory import ld, peek, st
+from .memory import call_part, ld, peek, st
 
 #: FrameOrientation refuses |x| > pi - PI_MARGIN (same value as manifolds.frame.PI_MARGIN)
 PI_MARGIN = 1e-3
@@ -405,8 +413,8 @@ def eval_reference(iw, fw, o_terms, start, count, t, o_r, o_rd, o_rdd):  # pragm
                 st(fw, o_r + i, ld(fw, o_r + i) + (ld(fw, pf + i) + a * c))
                 st(fw, o_rd + i, ld(fw, o_rd + i) + (-a * w * s))
                 st(fw, o_rdd + i, ld(fw, o_rdd + i) + (-a * w * w * c))
-        else:
-            _other_term(fw, kind, pf, ld(iw, row + RT_N), dim, t, o_r, o_rd, o_rdd)
+        else:  # Circle, Ramp, Waypoints: compiled on their own (terms_c)
+            call_part(ld(iw, H_ADDR_TERMS), iw, fw, fw, fw, fw, t, row, o_r, o_rd, o_rdd)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -472,3 +480,30 @@ def _other_term(fw, kind, pf, m, dim, t, o_r, o_rd, o_rdd):  # pragma: no cover 
                 st(fw, o_r + i, ld(fw, o_r + i) + (((c0 * dx + c1) * dx + c2) * dx + c3))
                 st(fw, o_rd + i, ld(fw, o_rd + i) + ((3.0 * c0 * dx + 2.0 * c1) * dx + c2))
                 st(fw, o_rdd + i, ld(fw, o_rdd + i) + (6.0 * c0 * dx + 2.0 * c1))
+
+
+# ---- the blocks compiled on their own (C functions, :mod:`.parts`) -----------------------------
+def frames_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`eval_frames` of the program's frames, as a C block (:func:`~.memory.call_part`)."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    eval_frames(iw, fw, iw[H_O_FRAMES], iw[H_NFRAMES], iw[H_O_JOINTS], iw[H_ADDR_J], iw[H_NV])
+    return 0
+
+
+def task_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`eval_task` of the task at row ``a`` into x (``b``), J (``c``), J' v (``d``)."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    nv = iw[H_NV]
+    return eval_task(iw, fw, a, iw[H_O_FRAMES], carray(qp, iw[H_NQ]), carray(vp, nv), nv, b, c, d,
+                     iw[H_F_SC])
+
+
+def terms_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`_other_term` of the reference term at row ``a`` into r (``b``), r' (``c``), r''
+    (``d``) at time ``t``, as a C block."""
+    iw = carray(iwp, niw)
+    _other_term(carray(fwp, nfw), iw[a + RT_TYPE], iw[a + RT_PF], iw[a + RT_N], iw[a + RT_DIM], t,
+                b, c, d)
+    return 0

@@ -22,7 +22,7 @@ from pathlib import Path
 
 #: the modules whose numba kernels form the controller step kernel (and this layout)
 STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws", "hierarchy",
-                "kernels")
+                "kernels", "parts")
 #: the plants' compiled right-hand sides and their integrator, which the 1-DOF loop inlines
 PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.py",
                  "../environment/contact.py")
@@ -144,7 +144,14 @@ H_SATURATED = 35
 H_MODEL = 36  # MODEL_PINOCCHIO or MODEL_CONSTANT
 H_KNOWN = 37  # MODEL_CONSTANT: 1 if it has a known force n = K q + B v
 H_NF_SIG = 38  # components of the force signal the manifolds read (3 or 1; 0: none)
-H_SIZE = 39
+# addresses of the kernel's blocks compiled on their own, on first use (:mod:`.parts`; 0: unused)
+H_ADDR_FRAMES = 39  # frame kinematics (kinematics.eval_frames)
+H_ADDR_TASK = 40  # task maps other than JointTask (kinematics.eval_task)
+H_ADDR_INTER = 41  # the InteractionManifold family (manifolds._interaction)
+H_ADDR_HIER = 42  # the hierarchy other than one scalar joint level (hierarchy.hierarchy)
+H_ADDR_MODEL = 43  # M, P = M^-1 and n of a RigidBodyModel from Pinocchio (kernels.model_terms)
+H_ADDR_TERMS = 44  # Circle, Ramp and Waypoints reference terms (kinematics._other_term)
+H_SIZE = 45
 # ---- float header fw[0:F_SIZE] and fw offsets kept in the int header --------------------------
 F_T = 0
 F_RANK_TOL = 1

@@ -280,7 +280,7 @@ class CompiledLoop:
             progress: called with the fraction done, about 200 times per run.
             meta: extra metadata for the trajectory.
         """
-        from . import kernels, loop_kernels
+        from . import kernels, loop_kernels, parts
 
         p = self._plan
         prog = p.prog.copy()  # this run's state
@@ -305,6 +305,7 @@ class CompiledLoop:
         loop_kernels.loop_init(p.ci, p.cp, p.sens_sig, p.sens_par, p.faults, noise, noise_off, y,
                                st, ss, meas, T, Y)
         step = kernels.step_address()
+        parts.bind_parts(prog.iw)
         chunk = n_ctrl if progress is None else max(1, n_ctrl // 200)
         k, resume = 0, 0
         while k < n_ctrl:

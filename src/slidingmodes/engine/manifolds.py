@@ -16,16 +16,17 @@ All start from :func:`_task_error` (the task map, the reference, e and e').
 
 from __future__ import annotations
 
-from numba import njit
+from numba import carray, njit
 
-from .kinematics import eval_reference, eval_task, joint_task
+from .kinematics import eval_reference, joint_task
 from .layout import (
     F_DT,
     F_ERR_VALUE,
+    H_ADDR_INTER,
+    H_ADDR_TASK,
     H_ERR_TASK,
     H_F_CH,
     H_F_SC,
-    H_O_FRAMES,
     H_O_TASKS,
     H_O_TERMS,
     MK_FORCE_LIMIT,
@@ -66,7 +67,7 @@ from .layout import (
     TK_TYPE,
     TK_W,
 )
-from .memory import ld, st
+from .memory import call_part, ld, st
 
 
 @njit(cache=True, error_model="numpy")
@@ -81,8 +82,8 @@ def _task_error(iw, fw, mrow, t, q, v, nv, oJ, s):  # pragma: no cover - compile
     if ld(iw, trow + TK_TYPE) == T_JOINT:  # the common 1-DOF case without the general call
         joint_task(iw, fw, trow, q, nv, ox, oJ, ojd)
         status = TASK_OK
-    else:
-        status = eval_task(iw, fw, trow, ld(iw, H_O_FRAMES), q, v, nv, ox, oJ, ojd, sc)
+    else:  # eval_task, compiled on its own (kinematics.task_c)
+        status = call_part(ld(iw, H_ADDR_TASK), iw, fw, q, v, v, t, trow, ox, oJ, ojd)
     if status != TASK_OK:
         st(iw, H_ERR_TASK, ld(iw, mrow + MN_TASK))
         st(fw, F_ERR_VALUE, ld(fw, sc))
@@ -335,6 +336,16 @@ def eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr):  # pragma
         _tracking(iw, fw, mrow, k, r0, s, osig, odr)
     elif kind == MK_FORCE_LIMIT:
         _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr)
-    else:
-        _interaction(iw, fw, mrow, t, F, k, r0, s, osig, odr, oovr)
+    else:  # compiled on its own (interaction_c)
+        call_part(ld(iw, H_ADDR_INTER), iw, fw, q, v, F, t, mrow, osig, odr, oovr)
     return TASK_OK
+
+
+def interaction_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`_interaction` of the manifold at row ``a`` (sigma at ``b``, drift ``c``, sigma_{k-1}
+    ``d``), as a C block (:func:`~.memory.call_part`)."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    _interaction(iw, fw, a, t, carray(Fp, nF), iw[a + MN_DIM], iw[a + MN_ROW], iw[a + MN_F_S], b,
+                 c, d)
+    return 0

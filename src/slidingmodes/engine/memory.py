@@ -174,3 +174,38 @@ def _call_step(typingctx, addr, t, q, v, F, iw, fw):  # pragma: no cover - compi
 #: ``call_step(addr, t, q, v, F, iw, fw)``: the C step kernel at ``addr`` on these arrays
 #: (contiguous float64 q, v, F and fw, int64 iw)
 call_step: Any = intrinsic(_call_step)
+
+
+def _call_part(typingctx, addr, iw, fw, q, v, F, t, a, b, c, d):  # pragma: no cover - compiled
+    """``int64 f(iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d)`` at the address ``addr``: a
+    block of the step kernel compiled on its own as a C function (:mod:`.parts`), called
+    without linking its code into the caller."""
+    if not isinstance(addr, types.Integer):
+        return None
+    sig = types.int64(addr, iw, fw, q, v, F, t, a, b, c, d)
+
+    def codegen(context, builder, signature, args):
+        i64 = llvmir.IntType(64)
+        f64 = llvmir.DoubleType()
+        f64p = f64.as_pointer()
+        fnty = llvmir.FunctionType(i64, [i64.as_pointer(), i64, f64p, i64, f64p, f64p, f64p, i64,
+                                         f64, i64, i64, i64, i64])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        call_args = []
+        for k in (1, 2):
+            arr = context.make_array(signature.args[k])(context, builder, args[k])
+            call_args += [arr.data, arr.nitems]
+        for k in (3, 4, 5):
+            call_args.append(context.make_array(signature.args[k])(context, builder, args[k]).data)
+        call_args.append(context.make_array(signature.args[5])(context, builder, args[5]).nitems)
+        call_args.append(context.cast(builder, args[6], signature.args[6], types.float64))
+        for k in (7, 8, 9, 10):
+            call_args.append(context.cast(builder, args[k], signature.args[k], types.int64))
+        return builder.call(fn, call_args)
+
+    return sig, codegen
+
+
+#: ``call_part(addr, iw, fw, q, v, F, t, a, b, c, d)``: the C block at ``addr`` (:mod:`.parts`)
+#: on these arrays (contiguous int64 iw, float64 fw, q, v, F) and four integer arguments
+call_part: Any = intrinsic(_call_part)

@@ -142,24 +142,27 @@ class FastStep:
             iw[base + KK.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
             iw[base + KK.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
             iw[base + KK.JA_A] = _address(d.a[jid].vector, (6,), f"a[{jid}]")
+        from . import parts
+
+        parts.bind_parts(iw)
 
     def check_binding(self, q: FloatArray, v: FloatArray) -> float:
         """Largest difference between what the kernel reads and derives from the Data at
         (q, v) and Pinocchio's own answers: M (upper triangle), b + g (``nle``), and for every
         frame ``updateFramePlacement``, ``getFrameJacobian`` and
         ``getFrameClassicalAcceleration`` (LOCAL_WORLD_ALIGNED). Leaves the Data at (q, v)."""
-        from .kernels import model_terms
-        from .kinematics import eval_frames
+        from . import parts  # the kernel's own blocks (eval_frames, model_terms), as it calls them
 
         pin = self._pin
         m, d = self._pm, self._pd
         nv = self.nv
         pin.computeAllTerms(m, d, q, v)
         iw, fw = self.iw, self.fw
-        eval_frames(iw, fw, int(iw[K.H_O_FRAMES]), int(iw[K.H_NFRAMES]),
-                    int(iw[K.H_O_JOINTS]), int(iw[K.H_ADDR_J]), nv)
+        qf = np.ascontiguousarray(q, dtype=float)
+        vf = np.ascontiguousarray(v, dtype=float)
+        parts.run_part("frames", iw, fw, qf, vf)
         saved = fw.copy()  # model_terms writes M, P, n of the run's workspace: put them back after
-        model_terms(iw, fw, np.asarray(q, dtype=float), v, nv)
+        parts.run_part("model", iw, fw, qf, vf)
         Mk = fw[iw[K.H_F_M]:iw[K.H_F_M] + nv * nv].reshape(nv, nv)
         nk = fw[iw[K.H_F_N]:iw[K.H_F_N] + nv]
         Md = np.triu(d.M) + np.triu(d.M, 1).T

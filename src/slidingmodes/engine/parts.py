@@ -1,0 +1,124 @@
+"""The step kernel's large blocks, each compiled on its own as a C function on first use.
+
+numba links the whole code of a callee into its caller's library and compiles it again, so a
+kernel that calls every block compiles every block, used or not. The blocks below are called by
+address instead (:func:`~.memory.call_part`; the addresses live in the program's header slots
+``H_ADDR_*``), and :func:`bind_parts` compiles (or loads from numba's cache) only those a
+program uses: a 1-DOF controller on a joint (``pzt-force-limit``) never compiles the frame
+kinematics, the Cartesian task maps, the interaction manifolds or the n x n hierarchy.
+
+| block | body | used when |
+|---|---|---|
+| ``frames`` | :func:`~.kinematics.eval_frames` | the program has frames |
+| ``task`` | :func:`~.kinematics.eval_task` | a manifold's task map is not a ``JointTask`` |
+| ``interaction`` | :func:`~.manifolds._interaction` | an ``InteractionManifold`` |
+| ``hierarchy`` | :func:`~.hierarchy.hierarchy` | anything but one scalar joint level |
+| ``model`` | :func:`~.kernels.model_terms` | a ``RigidBodyModel`` (Pinocchio's M, nle, g) |
+| ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
+
+Each block keeps its body in its module; the C wrapper (``*_c``) beside it reads its arrays
+from (pointer, size) pairs. The addresses are those of this process: :func:`bind_parts` writes
+them into a program before each run (the rigid-body step's binding, the 1-DOF loop's run).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numba import cfunc
+
+from . import layout as K
+from .hierarchy import hierarchy_c
+from .kernels import model_c
+from .kinematics import frames_c, task_c, terms_c
+from .manifolds import interaction_c
+
+#: the C signature of every block: (iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d) -> int64
+PART_C_SIGNATURE = ("int64(CPointer(int64), int64, CPointer(float64), int64, CPointer(float64),"
+                    " CPointer(float64), CPointer(float64), int64, float64, int64, int64, int64,"
+                    " int64)")
+#: block name -> (its C wrapper, the header slot of its address)
+PARTS: dict[str, tuple[Callable[..., Any], int]] = {
+    "frames": (frames_c, K.H_ADDR_FRAMES),
+    "task": (task_c, K.H_ADDR_TASK),
+    "interaction": (interaction_c, K.H_ADDR_INTER),
+    "hierarchy": (hierarchy_c, K.H_ADDR_HIER),
+    "model": (model_c, K.H_ADDR_MODEL),
+    "terms": (terms_c, K.H_ADDR_TERMS),
+}
+_compiled: dict[str, Any] = {}
+
+
+def part_address(name: str) -> int:
+    """The address of block ``name`` (:data:`PARTS`), compiled on the first call of this process
+    (or loaded from numba's cache)."""
+    if name not in _compiled:
+        fn = PARTS[name][0]
+        _compiled[name] = cfunc(PART_C_SIGNATURE, cache=True, error_model="numpy")(fn)
+    return int(_compiled[name].address)
+
+
+def parts_used(iw: np.ndarray) -> list[str]:
+    """The blocks the program ``iw`` calls (:data:`PARTS`), read from its tables."""
+    used = []
+    if int(iw[K.H_NFRAMES]) > 0:
+        used.append("frames")
+    kinds, tasks, terms = set(), set(), set()
+    o_lv, o_mn, o_tk = int(iw[K.H_O_LEVELS]), int(iw[K.H_O_MANS]), int(iw[K.H_O_TASKS])
+    nlev = int(iw[K.H_NLEV])
+    for li in range(nlev):
+        lrow = o_lv + li * K.LV_W
+        m0 = int(iw[lrow + K.LV_MAN0])
+        for mi in range(m0, m0 + int(iw[lrow + K.LV_NMAN])):
+            mrow = o_mn + mi * K.MN_W
+            kinds.add(int(iw[mrow + K.MN_KIND]))
+            terms |= _term_kinds(iw, mrow)
+            tasks.add(int(iw[o_tk + int(iw[mrow + K.MN_TASK]) * K.TK_W + K.TK_TYPE]))
+    if tasks - {K.T_JOINT}:
+        used.append("task")
+    if K.MK_INTERACTION in kinds:
+        used.append("interaction")
+    scalar = (nlev == 1 and int(iw[o_lv + K.LV_DIM]) == 1 and int(iw[o_lv + K.LV_SEL]) == 1)
+    if not scalar:
+        used.append("hierarchy")
+    if int(iw[K.H_MODEL]) != K.MODEL_CONSTANT:
+        used.append("model")
+    if terms - {K.R_CONSTANT, K.R_SINUSOID}:
+        used.append("terms")
+    return used
+
+
+def _term_kinds(iw: np.ndarray, mrow: int) -> set[int]:
+    """The kinds of the reference terms (position and force references) of the manifold at
+    ``mrow``."""
+    o_rt = int(iw[K.H_O_TERMS])
+    kinds = set()
+    for first, count in ((K.MN_REF0, K.MN_NREF), (K.MN_FREF0, K.MN_NFREF)):
+        start = int(iw[mrow + first])
+        for term in range(start, start + int(iw[mrow + count])):
+            kinds.add(int(iw[o_rt + term * K.RT_W + K.RT_TYPE]))
+    return kinds
+
+
+def bind_parts(iw: np.ndarray) -> None:
+    """Write into ``iw`` the addresses of the blocks it uses (compiling them on first use) and
+    0 for the others (never called)."""
+    used = parts_used(iw)
+    for name, (_, slot) in PARTS.items():
+        iw[slot] = part_address(name) if name in used else 0
+
+
+def run_part(name: str, iw: np.ndarray, fw: np.ndarray, q: np.ndarray, v: np.ndarray) -> int:
+    """Block ``name`` called from Python (through ctypes) on the program ``iw``, workspace
+    ``fw`` and the contiguous float64 ``q``, ``v``, with the arguments the step kernel gives it
+    (for the blocks that read only the program: ``frames``, ``model``); returns its code."""
+    part_address(name)
+    fn = _compiled[name].ctypes
+    i64p, f64p = ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_double)
+    nv = int(iw[K.H_NV])
+    return int(fn(iw.ctypes.data_as(i64p), iw.size, fw.ctypes.data_as(f64p), fw.size,
+                  q.ctypes.data_as(f64p), v.ctypes.data_as(f64p), v.ctypes.data_as(f64p), v.size,
+                  0.0, nv, nv, nv, nv))
