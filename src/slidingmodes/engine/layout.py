@@ -22,7 +22,7 @@ from pathlib import Path
 
 #: the modules whose numba kernels form the controller step kernel (and this layout)
 STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws", "hierarchy",
-                "kernels", "parts")
+                "kernels")
 #: the plants' compiled right-hand sides and their integrator, which the 1-DOF loop inlines
 PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.py",
                  "../environment/contact.py")
