@@ -1,0 +1,42 @@
+"""Where a cold start's compile time goes: ``slidingmodes run ARGS`` in this process with a
+listener on numba's compile events; prints the CPU and wall time in all, the number of
+compiles and the inclusive compile time of each function (wall), largest first.
+
+Not collected by pytest. With an empty numba cache (a new folder), for example::
+
+    NUMBA_CACHE_DIR=$(mktemp -d) .venv/bin/python tests/profile_cold_start.py pzt-force-limit \\
+        --quiet --no-figures --out /tmp/cold-pzt
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import sys
+import time
+
+from numba.core import event
+
+t0w, t0c = time.perf_counter(), time.process_time()
+from slidingmodes.cli import cli  # noqa: E402
+
+with event.install_recorder("numba:compile") as rec:
+    try:
+        cli.main(args=["run", *sys.argv[1:]], standalone_mode=False)
+    except SystemExit:
+        pass
+wall, cpu = time.perf_counter() - t0w, time.process_time() - t0c
+starts: dict[tuple[int, str], float] = {}
+inclusive: dict[str, float] = collections.defaultdict(float)
+n = 0
+for ts, ev in rec.buffer:
+    key = id(ev.data["dispatcher"]), str(ev.data["args"])
+    if ev.is_start:
+        starts[key] = ts
+        continue
+    n += 1
+    fn = getattr(ev.data["dispatcher"], "py_func", None)
+    inclusive[fn.__qualname__ if fn else str(ev.data["dispatcher"])] += ts - starts.pop(key, ts)
+print(f"TOTAL wall {wall:.1f} s  cpu {cpu:.1f} s  compiles {n}  load {os.getloadavg()[0]:.1f}")
+for name, sec in sorted(inclusive.items(), key=lambda kv: -kv[1])[:25]:
+    print(f"  {sec:7.1f} s  {name}")
