@@ -21,8 +21,8 @@ from __future__ import annotations
 from pathlib import Path
 
 #: the modules whose numba kernels form the controller step kernel (and this layout)
-STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws", "hierarchy",
-                "kernels")
+STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "couplings", "laws",
+                "hierarchy", "kernels")
 #: the plants' compiled right-hand sides and their integrator, which the 1-DOF loop inlines
 PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.py",
                  "../environment/contact.py")
@@ -34,6 +34,9 @@ KERNEL_SOURCES: dict[str, tuple[str, ...]] = {
     **{f"__pycache__/{m}": (*(f"{d}.py" for d in STEP_MODULES), "../manifolds/frame.py")
        for m in STEP_MODULES},
     "__pycache__/loop_kernels": ("layout.py", "memory.py", "loop_kernels.py", *PLANT_SOURCES),
+    "__pycache__/world_kernels": ("layout.py", "memory.py", "loop_kernels.py", "world_kernels.py",
+                                  "../sim/bilateral_world.py", "../environment/operator.py",
+                                  *PLANT_SOURCES),
     "../sim/__pycache__/integrators": PLANT_SOURCES,
 }
 
@@ -202,6 +205,8 @@ LAW_SUPER_TWISTING = 4
 MK_TRACKING = 0
 MK_INTERACTION = 1
 MK_FORCE_LIMIT = 2
+MK_POSITION_COUPLING = 3  # bilateral couplings (couplings.py): no task map, a row over q
+MK_FORCE_COUPLING = 4
 MODEL_PINOCCHIO = 0  # M, b + g, Jacobians read from Pinocchio's Data (RigidBodyModel)
 MODEL_CONSTANT = 1  # constant M and P, n = K q + B v (ConstantInertiaModel)
 RATE_VELOCITY = 0
@@ -267,6 +272,11 @@ MN_HAS_SPOS = 27
 MN_HAS_SFORCE = 28
 MN_OVR_VALID = 29
 MN_W = 30
+# the bilateral couplings (couplings.py) use these fields of a manifold row: MN_F_G (C_x | K_F,
+# B_v), MN_F_FMAP (its row over q: a | the velocity row c), MN_F_COMPL (the damped row), MN_NF
+# (forces), MN_I_FAXES (2 nf ints: each force's and each integral's index j in the step's F, which
+# holds value F[2 j] and presence F[2 j + 1] of every scalar signal the program reads), MN_F_ADM
+# (the nf coefficients b_j), MN_F_S (state: the integral, m(q(0))), MN_HAS_EPREV (m(q(0)) is set)
 # ---- return codes ------------------------------------------------------------------------------
 OK = 0
 FAULT_MEASUREMENT = 1

@@ -234,6 +234,26 @@ def compile_loop(
     return CompiledLoop(plan, world, controller, sensors, timing, record, seed)
 
 
+def presampled_noise(sensors: Sequence[Sensor], seed: int, n_ctrl: int,
+                     samples_per_period: NDArray[np.int64]) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Every noise value each sensor will draw, from SensorBank's streams
+    ``default_rng([seed, i])`` in its order: one sample at t = 0, then ``samples_per_period[i]``
+    per control period; returns the values and each sensor's first offset. (numpy's Generator
+    gives the same numbers in one call as in the bank's 4096-blocks: it keeps no buffered normal
+    between calls.)"""
+    parts: list[FloatArray] = []
+    off = np.zeros(len(sensors), dtype=np.int64)
+    o = 0
+    for i, s in enumerate(sensors):
+        off[i] = o
+        if s.noise_std > 0:
+            n = 1 + n_ctrl * int(samples_per_period[i])
+            parts.append(np.random.default_rng([seed, i]).standard_normal(n))
+            o += n
+    noise = np.concatenate(parts) if parts else np.zeros(0)
+    return noise, off
+
+
 class CompiledLoop:
     """A closed loop packed for the kernels; :meth:`run` simulates it (see module docstring)."""
 
@@ -254,22 +274,8 @@ class CompiledLoop:
         return self._plan.n_ctrl
 
     def _noise(self) -> tuple[FloatArray, NDArray[np.int64]]:
-        """Every noise value each sensor will draw, from SensorBank's streams
-        ``default_rng([seed, i])`` in its order: one sample at t = 0, then ``samples_per_period``
-        per control period. (numpy's Generator gives the same numbers in one call as in the
-        bank's 4096-blocks: it keeps no buffered normal between calls.)"""
         p = self._plan
-        parts: list[FloatArray] = []
-        off = np.zeros(len(self.sensors), dtype=np.int64)
-        o = 0
-        for i, s in enumerate(self.sensors):
-            off[i] = o
-            if s.noise_std > 0:
-                n = 1 + p.n_ctrl * int(p.samples_per_period[i])
-                parts.append(np.random.default_rng([self.seed, i]).standard_normal(n))
-                o += n
-        noise = np.concatenate(parts) if parts else np.zeros(0)
-        return noise, off
+        return presampled_noise(self.sensors, self.seed, p.n_ctrl, p.samples_per_period)
 
     def run(self, progress: ProgressFn | None = None,
             meta: dict[str, Any] | None = None) -> Trajectory | None:

@@ -97,6 +97,13 @@ def _true_signal(code, t, y, cp, has_contact):
 def sample_sensor(i, t, y, ci, cp, sens_sig, sens_par, faults, noise, noise_off, ss):
     """One sample of sensor i at time t (SensorBank.sample)."""
     val = _true_signal(sens_sig[i], t, y, cp, ci[CI_CONTACT] != 0)
+    sensor_value(i, t, val, ci, sens_par, faults, noise, noise_off, ss)
+
+
+@nb.njit(cache=True, inline="always")
+def sensor_value(i, t, val, ci, sens_par, faults, noise, noise_off, ss):
+    """Sensor i reads the true value ``val`` at time t: noise, quantization, faults, the
+    averaging window (SensorBank.sample; the world loop of world_kernels calls it too)."""
     std = sens_par[i, SP_NOISE]
     if std > 0:
         pos = int(ss[i, SS_POS])

@@ -9,7 +9,8 @@ per-run state and its channels:
   force manifold sigma = x' + eta_F D_F (g - f_ref) on the force axes in contact, the
   free/contact switching rule and the sigma_{k-1} it reports at a switch (:func:`_interaction`);
 * :class:`~slidingmodes.manifolds.force_limit.ForceLimitedTracking`: the position / force
-  modes with their hysteresis and the sigma_{k-1} of the active mode (:func:`_force_limit`).
+  modes with their hysteresis and the sigma_{k-1} of the active mode (:func:`_force_limit`);
+* the bilateral couplings: :func:`~.couplings.eval_coupling`.
 
 All start from :func:`_task_error` (the task map, the reference, e and e').
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from .couplings import eval_coupling
 from .kinematics import eval_reference, eval_task, joint_task
 from .layout import (
     F_DT,
@@ -29,6 +31,7 @@ from .layout import (
     H_O_TASKS,
     H_O_TERMS,
     MK_FORCE_LIMIT,
+    MK_POSITION_COUPLING,
     MK_TRACKING,
     MN_CH_CONTACT,
     MN_CH_E,
@@ -326,11 +329,14 @@ def eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr):  # pragma
     flagged by MN_OVR_VALID. Returns a task status."""
     k = ld(iw, mrow + MN_DIM)
     r0 = ld(iw, mrow + MN_ROW)
+    kind = ld(iw, mrow + MN_KIND)
+    if kind >= MK_POSITION_COUPLING:  # the bilateral couplings: a row over q, no task map
+        eval_coupling(iw, fw, mrow, kind, q, v, F, nv, oJl + r0 * nv, r0, osig, odr)
+        return TASK_OK
     s = ld(iw, mrow + MN_F_S)
     status = _task_error(iw, fw, mrow, t, q, v, nv, oJl + r0 * nv, s)
     if status != TASK_OK:
         return status
-    kind = ld(iw, mrow + MN_KIND)
     if kind == MK_TRACKING:
         _tracking(iw, fw, mrow, k, r0, s, osig, odr)
     elif kind == MK_FORCE_LIMIT:

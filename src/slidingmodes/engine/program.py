@@ -18,7 +18,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import encode_laws, encode_manifolds, encode_parts, encode_references, encode_tasks
+from . import (
+    encode_couplings,
+    encode_laws,
+    encode_manifolds,
+    encode_parts,
+    encode_references,
+    encode_tasks,
+)
 from . import layout as K
 from .registry import (
     ACTUATIONS,
@@ -34,7 +41,8 @@ if TYPE_CHECKING:
     from ..control.controller import SlidingModeController
 
 #: the encoder modules (importing them registers their classes)
-ENCODERS = (encode_laws, encode_manifolds, encode_parts, encode_references, encode_tasks)
+ENCODERS = (encode_couplings, encode_laws, encode_manifolds, encode_parts, encode_references,
+            encode_tasks)
 
 
 @dataclass
@@ -47,7 +55,9 @@ class Program:
         frames: Pinocchio frame ids of the frame rows; ``joints``: their parent joints (the
             rows of the address table, :mod:`.step` binds them). ``task_names``: per task
             row, the frame names for error messages. ``force_signal``: the force signal the
-            manifolds read, or None; ``force_size``: its components (3 or 1).
+            manifolds read, or None; ``force_size``: its components (3 or 1). ``scalars``:
+            the scalar signals the bilateral couplings read (value and presence of each in F,
+            :mod:`.couplings`; only the world loop of :mod:`.world_loop` passes them).
     """
 
     iw: NDArray[np.int64]
@@ -58,11 +68,13 @@ class Program:
     task_names: list[tuple[str, ...]]
     force_signal: str | None
     force_size: int
+    scalars: tuple[str, ...] = ()
 
     def copy(self) -> Program:
         """The same program with its own run state (iw, fw copied)."""
         return Program(self.iw.copy(), self.fw.copy(), list(self.keys), list(self.frames),
-                       list(self.joints), list(self.task_names), self.force_signal, self.force_size)
+                       list(self.joints), list(self.task_names), self.force_signal, self.force_size,
+                       self.scalars)
 
 
 def unsupported_reason(controller: SlidingModeController) -> str | None:
@@ -116,7 +128,7 @@ def _levels(enc: Encoding, controller: SlidingModeController) -> tuple[list[list
         for m in manifolds:
             man_rows.append(MANIFOLDS.encode(m, enc, row0))
             row0 += m.dim
-        if all(type(m.task).__name__ == "JointTask" for m in manifolds):
+        if all(type(getattr(m, "task", None)).__name__ == "JointTask" for m in manifolds):
             lrow[K.LV_SEL] = 1  # J selects joints: J P and P N^T J^T without products
             lrow[K.LV_I_SEL] = enc.ints(np.concatenate([m.task.indices for m in manifolds]))
         lrow[K.LV_CH_SIGMA] = enc.slots(sig_names)
@@ -212,4 +224,5 @@ def encode(controller: SlidingModeController) -> Program:
     return Program(
         np.asarray(enc.i, dtype=np.int64), np.asarray(enc.f, dtype=np.float64), list(enc.keys),
         list(enc.frames), joints, enc.task_names, enc.force_signal, enc.force_size,
+        tuple(enc.scalars),
     )

@@ -108,6 +108,7 @@ class Encoding:
         self.term_rows: list[list[int]] = []
         self.force_signal: str | None = None
         self.force_size = 0
+        self.scalars: list[str] = []
 
     # ---- buffers ------------------------------------------------------------------------------
     def floats(self, values: Any) -> int:
@@ -155,6 +156,13 @@ class Encoding:
         self.task_rows.append(row)
         self.task_names.append(names)
         return len(self.task_rows) - 1
+
+    def scalar(self, signal: str) -> int:
+        """The index j of a scalar signal a manifold reads (the loop passes its value and
+        presence as ``F[2 j]``, ``F[2 j + 1]``; :mod:`.couplings`)."""
+        if signal not in self.scalars:
+            self.scalars.append(signal)
+        return self.scalars.index(signal)
 
     def reads_force(self, signal: str, size: int) -> None:
         """A manifold reads the force signal ``signal`` of ``size`` components."""

@@ -11,7 +11,8 @@ In the Python loop the controller's own ``engine`` setting (a plain string of
 :class:`~slidingmodes.control.controller.SlidingModeController`) chooses its step: ``"auto"``
 the compiled step of :mod:`.step` when it supports the controller (else the reference step),
 ``"compiled"`` that step or a ParameterError, ``"reference"`` the Python step.
-:func:`simulate_sites` does the same for the sites of a split controller.
+:func:`simulate_sites` does the same for the sites of a split controller, and runs the
+compiled world loop of :mod:`.world_loop` when it covers the compound world.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from ..sim.stability import check_integration_step
 from ..sim.world import World
 from .loop import compile_loop, unsupported_reason
 from .step import for_run
+from .world_loop import compile_world_loop
 
 ENGINES = ("auto", "compiled", "reference")
 
@@ -93,7 +95,17 @@ def _no_progress(fraction: float) -> None:
 
 def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor],
                    timing: sim.Timing, **kw: Any) -> Trajectory:
-    """:func:`slidingmodes.sim.link.simulate_sites` with each site's controller stepped by the
+    """:func:`slidingmodes.sim.link.simulate_sites` on the compiled world loop
+    (:mod:`.world_loop`) when it covers the configuration and no site's controller asks for
+    ``engine="reference"``; else the Python loop with each site's controller stepped by the
     engine its ``engine`` setting chooses (module docstring); keywords as there."""
+    if all(s.controller.engine != "reference" for s in sites):
+        loop = compile_world_loop(world, sites, sensors, timing, link=kw.get("link"),
+                                  seed=kw.get("seed", 0), tau_init=kw.get("tau_init"))
+        progress = kw.get("progress")
+        traj = None if loop is None else loop.run(
+            progress=progress if progress is not None else _no_progress, meta=kw.get("meta"))
+        if traj is not None:
+            return traj
     run_sites = [dataclasses.replace(s, controller=for_run(s.controller)) for s in sites]
     return sim_link.simulate_sites(world, run_sites, sensors, timing, **kw)

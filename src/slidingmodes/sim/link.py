@@ -160,7 +160,7 @@ def _assemble(view: dict[str, FloatArray], world: SiteWorld) -> dict[str, FloatA
     return sig
 
 
-def _owners(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor],
+def site_owners(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor],
             Tc: float) -> dict[int, int]:
     """The site owning each device (checked: each device owned once, every controller at the
     control period ``Tc`` [s], a position sensor for each device)."""
@@ -183,7 +183,7 @@ def _owners(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor],
     return owner_site
 
 
-def _site_channels(channels: dict[str, float], site_channels: Mapping[str, float], si: int,
+def merge_site_channels(channels: dict[str, float], site_channels: Mapping[str, float], si: int,
                    name: str, multi: bool, dev_cmd: dict[str, int]) -> None:
     """Add the channels of site ``si`` (``name``) to ``channels`` (see :func:`simulate_sites`:
     each device's commands from its owner, the rest prefixed with the site when ``multi``)."""
@@ -214,7 +214,7 @@ def _advance(world: SiteWorld, bank: SensorBank, y: FloatArray, t: float, u: Flo
     return states[-1].copy(), bank.read()
 
 
-def _channels(world: SiteWorld, T: FloatArray, Y: FloatArray, labels: list[str],
+def trajectory_channels(world: SiteWorld, T: FloatArray, Y: FloatArray, labels: list[str],
               meas_rec: FloatArray, recorded: dict[str, FloatArray]) -> dict[str, FloatArray]:
     """The recorded channels: time, the world's signals, the measurements, the controllers'."""
     out_ch: dict[str, FloatArray] = {"t": T}
@@ -225,7 +225,7 @@ def _channels(world: SiteWorld, T: FloatArray, Y: FloatArray, labels: list[str],
     return out_ch
 
 
-def _specs(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor], multi: bool,
+def site_specs(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor], multi: bool,
            dev_cmd: dict[str, int], lost_names: dict[tuple[int, int], str]
            ) -> dict[str, ChannelSpec]:
     """Units and meanings of the channels :func:`simulate_sites` records."""
@@ -247,6 +247,18 @@ def _specs(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Sensor], m
         specs[nm] = ChannelSpec("1", f"1 when the packet from '{sites[a].name}' to "
                                 f"'{sites[b].name}' was lost (the last value is held)")
     return specs
+
+
+def site_meta(meta: dict[str, Any] | None, timing: Timing, n_ctrl: int, seed: int, link: Link,
+              sites: Sequence[Site]) -> dict[str, Any]:
+    """The trajectory metadata of :func:`simulate_sites`."""
+    multi = len(sites) > 1
+    Tc = timing.control_period
+    m = dict(meta or {})
+    m.update({"control_period": Tc, "integration_step": timing.integration_step,
+              "duration": n_ctrl * Tc, "seed": seed, "link_delay": link.delay if multi else 0.0,
+              "link_loss": link.loss if multi else 0.0, "sites": [s.name for s in sites]})
+    return m
 
 
 def simulate_sites(
@@ -281,7 +293,7 @@ def simulate_sites(
     ``lost_<src>_<dst>``.
     """
     Tc = timing.control_period
-    owner_site = _owners(world, sites, sensors, Tc)
+    owner_site = site_owners(world, sites, sensors, Tc)
     link = link or Link()
     d = link.delay_steps(Tc)
     labels = [s.label for s in sensors]
@@ -348,7 +360,7 @@ def simulate_sites(
             for i in s.devices:
                 for c in world.command_indices(i):
                     u[c] = out.u[c]
-            _site_channels(channels, out.channels, si, s.name, multi, dev_cmd)
+            merge_site_channels(channels, out.channels, si, s.name, multi, dev_cmd)
         if keys is None:
             keys = list(channels)
             C = np.full((n_ctrl, len(keys)), np.nan)
@@ -361,10 +373,7 @@ def simulate_sites(
             progress((k + 1) / n_ctrl)
     if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked
         raise RuntimeError("no control step was taken")
-    m = dict(meta or {})
-    m.update({"control_period": Tc, "integration_step": h, "duration": n_ctrl * Tc,
-              "seed": seed, "link_delay": link.delay if multi else 0.0,
-              "link_loss": link.loss if multi else 0.0, "sites": [s.name for s in sites]})
     recorded = dict(zip(keys, C.T))
-    return Trajectory(_channels(world, T, Y, labels, meas_rec, recorded),
-                      _specs(world, sites, sensors, multi, dev_cmd, lost_names), m)
+    return Trajectory(trajectory_channels(world, T, Y, labels, meas_rec, recorded),
+                      site_specs(world, sites, sensors, multi, dev_cmd, lost_names),
+                      site_meta(meta, timing, n_ctrl, seed, link, sites))
