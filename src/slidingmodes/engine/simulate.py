@@ -11,8 +11,8 @@ In the Python loop the controller's own ``engine`` setting (a plain string of
 :class:`~slidingmodes.control.controller.SlidingModeController`) chooses its step: ``"auto"``
 the compiled step of :mod:`.step` when it supports the controller (else the reference step),
 ``"compiled"`` that step or a ParameterError, ``"reference"`` the Python step.
-:func:`simulate_sites` does the same for the sites of a split controller, and runs the
-compiled world loop of :mod:`.world_loop` when it covers the compound world.
+:func:`simulate_sites` does the same for the sites of a split controller; with
+``engine="compiled"`` it runs the compiled world loop of :mod:`.world_loop` instead.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from ..sim.world import World
 from .loop import compile_loop, unsupported_reason
 from .step import for_run
 from .world_loop import compile_world_loop
+from .world_loop import unsupported_reason as world_unsupported_reason
 
 ENGINES = ("auto", "compiled", "reference")
 
@@ -94,17 +95,31 @@ def _no_progress(fraction: float) -> None:
 
 
 def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor],
-                   timing: sim.Timing, **kw: Any) -> Trajectory:
-    """:func:`slidingmodes.sim.link.simulate_sites` on the compiled world loop
-    (:mod:`.world_loop`) when it covers the configuration and no site's controller asks for
-    ``engine="reference"``; else the Python loop with each site's controller stepped by the
-    engine its ``engine`` setting chooses (module docstring); keywords as there."""
-    if all(s.controller.engine != "reference" for s in sites):
+                   timing: sim.Timing, *, engine: str = "auto", **kw: Any) -> Trajectory:
+    """:func:`slidingmodes.sim.link.simulate_sites` on the engine chosen; keywords as there.
+
+    * ``engine="compiled"``: the compiled world loop (:mod:`.world_loop`: world, sensors, link
+      and every site's controller in numba), or a ParameterError naming what it does not cover
+      (a run whose very first step faults goes to the Python loop, as in :func:`simulate`);
+    * ``"auto"`` (default) and ``"reference"``: the Python loop, each site's controller stepped
+      by the engine its own ``engine`` setting chooses (module docstring). The world loop is not
+      the default: it agrees with the Python loop to rounding (about 1e-9 of each channel's
+      scale over 300 control steps), but the compound worlds' 2 x 2 and 3 x 3 levels are
+      ill-conditioned (mass ratio 1e7) and the slave's encoder quantizes, so over a full run
+      the metrics differ from the golden record by up to a few 1e-3 (docs/performance.md).
+    """
+    if engine not in ENGINES:
+        raise ParameterError("engine", engine, f"one of {ENGINES}")
+    if engine == "compiled":
         loop = compile_world_loop(world, sites, sensors, timing, link=kw.get("link"),
                                   seed=kw.get("seed", 0), tau_init=kw.get("tau_init"))
+        if loop is None:
+            reason = world_unsupported_reason(world, sites, sensors, timing, link=kw.get("link"))
+            raise ParameterError("engine", engine, "a configuration the compiled loop supports",
+                                 hint=f"not supported: {reason}; use engine='auto' or 'reference'")
         progress = kw.get("progress")
-        traj = None if loop is None else loop.run(
-            progress=progress if progress is not None else _no_progress, meta=kw.get("meta"))
+        traj = loop.run(progress=progress if progress is not None else _no_progress,
+                        meta=kw.get("meta"))
         if traj is not None:
             return traj
     run_sites = [dataclasses.replace(s, controller=for_run(s.controller)) for s in sites]

@@ -65,7 +65,8 @@ def _run_one(exp: s.Experiment, parts: BuiltRun | BuiltSites, progress: Progress
     if isinstance(parts, BuiltSites):
         return simulate_sites(parts.world, parts.sites, parts.sensors, parts.timing,
                               link=parts.link, seed=exp.seed, tau_init=parts.tau_init,
-                              progress=progress, meta={"scenario": exp.name})
+                              progress=progress, meta={"scenario": exp.name},
+                              engine=exp.simulation.engine)
     return simulate(parts.world, parts.controller, parts.sensors, parts.timing,
                     seed=exp.seed, tau_init=parts.tau_init, record=exp.timing.record,
                     progress=progress, engine=exp.simulation.engine,

@@ -485,7 +485,8 @@ class TimingSpec(Spec):
 
 class SimulationSpec(Spec):
     backend: Literal["analytic", "mujoco"] = f("analytic", "1", "contact physics of robots")
-    engine: Literal["auto", "reference", "compiled"] = f("auto", "1", "1-DOF loop engine")
+    engine: Literal["auto", "reference", "compiled"] = f(
+        "auto", "1", "compiled loop: the 1-DOF loop (auto), the compound worlds' (compiled)")
     contact_frame: str | None = f(None, "1", "robot frame touching the table / read as p_ee")
     baumgarte: float = f(50.0, "1/s", "closed chains: Baumgarte rate", ge=0)
     projection: bool = f(False, "1", "closed chains: project positions after each step")

@@ -1,0 +1,81 @@
+"""The compiled world loop of the compound worlds (engine/world_loop.py) against the Python sites'
+loop (sim/link.py, the definition): every channel, its spec and the metadata, on short runs of
+the built-in bilateral pair (centralized, split over a delayed lossy link) and the multilateral
+dual-slave world, and the configurations it does not cover."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from slidingmodes.engine import simulate_sites
+from slidingmodes.engine.world_loop import compile_world_loop, unsupported_reason
+from slidingmodes.errors import ParameterError
+from slidingmodes.experiment.files import load_builtin
+from slidingmodes.manifolds.bilateral import DesignRuleWarning
+
+# The controllers' 2 x 2 / 3 x 3 level is ill-conditioned (master 0.3 kg, slave 3.95e6 kg): the
+# kernel's eigen-solve and numpy's LAPACK differ by ~1e-11 of the command at the first step, and
+# the loop carries that to ~1e-9 of a channel's scale over 300 steps (measured); 1e-7 leaves margin
+# and is far below any physical effect (the encoder step of the slave is 5e-10 m of 1e-4 m).
+RTOL = 1e-7
+
+
+def _build(name: str, overrides: dict[str, object]):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DesignRuleWarning)
+        built = load_builtin(name).build(overrides)
+    return built.cases[0].parts if getattr(built, "cases", None) else built
+
+
+def _run(parts, engine: str):
+    return simulate_sites(parts.world, parts.sites, parts.sensors, parts.timing, link=parts.link,
+                          seed=0, tau_init=parts.tau_init, engine=engine)
+
+
+def _compare(parts) -> None:
+    assert unsupported_reason(parts.world, parts.sites, parts.sensors, parts.timing,
+                              link=parts.link) is None
+    comp = _run(parts, "compiled")
+    ref = _run(parts, "reference")
+    assert list(comp) == list(ref)
+    assert comp.specs == ref.specs
+    assert comp.meta == ref.meta
+    for key in ref:
+        a, r = np.asarray(comp[key], dtype=float), np.asarray(ref[key], dtype=float)
+        assert a.shape == r.shape, key
+        assert np.array_equal(np.isnan(a), np.isnan(r)), key
+        scale = float(np.nanmax(np.abs(r))) if np.any(np.isfinite(r)) else 0.0
+        np.testing.assert_allclose(a, r, rtol=RTOL, atol=RTOL * scale + 1e-300, err_msg=key)
+    return None
+
+
+def test_bilateral_pair_centralized_matches_the_reference() -> None:
+    _compare(_build("bilateral-1dof", {"duration": 0.2}))
+
+
+def test_bilateral_pair_over_a_delayed_lossy_link_matches_the_reference() -> None:
+    parts = _build("bilateral-1dof", {"duration": 0.2, "delay": 0.002, "loss": 0.2, "seed": 3})
+    assert [s.name for s in parts.sites] == ["master", "slave"]
+    _compare(parts)
+    comp = _run(parts, "compiled")
+    lost = comp["lost_master_slave"]
+    assert 0.1 < float(np.mean(lost)) < 0.3  # the losses happen, on the reference's draws
+
+
+def test_multilateral_dual_slave_with_noise_matches_the_reference() -> None:
+    _compare(_build("multilateral", {"duration": 0.2, "topology": "dual-slave",
+                                     "force_noise": 0.02}))
+
+
+def test_what_the_world_loop_does_not_cover_is_named() -> None:
+    parts = _build("bilateral-1dof", {"duration": 0.05, "manifold": "literal"})
+    why = unsupported_reason(parts.world, parts.sites, parts.sensors, parts.timing,
+                             link=parts.link)
+    assert why is not None and "LiteralForceManifold" in why
+    assert compile_world_loop(parts.world, parts.sites, parts.sensors, parts.timing) is None
+    with pytest.raises(ParameterError, match="LiteralForceManifold"):
+        _run(parts, "compiled")
+    assert _run(parts, "auto")["t"].size == 50  # the Python loop runs it
