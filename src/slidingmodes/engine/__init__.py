@@ -7,6 +7,8 @@
   :mod:`.linalg`, :mod:`.memory`) -- the one controller-step kernel;
 * :mod:`.step` -- the rigid-body step around Pinocchio's Data; :mod:`.loop` /
   :mod:`.loop_kernels` -- the 1-DOF closed loop (plant RK4, sensors, the same step kernel);
+* :mod:`.world_loop` / :mod:`.world_kernels` -- the compound worlds' sites loop (world RK4,
+  sensors, link, every site's step kernel; the couplings' kernel is :mod:`.couplings`);
 * :mod:`.simulate` -- :func:`simulate` / :func:`simulate_sites`, the assembler.
 
 The Python controller (:mod:`slidingmodes.control`) is the readable definition; the engine
@@ -20,17 +22,22 @@ from .loop import CompiledLoop, compile_loop
 from .loop import unsupported_reason as loop_unsupported_reason
 from .simulate import ENGINES, simulate, simulate_sites
 from .step import CompiledController, FastStep, compile_step, require_supported, unsupported_reason
+from .world_loop import CompiledWorldLoop, compile_world_loop
+from .world_loop import unsupported_reason as world_unsupported_reason
 
 __all__ = [
     "ENGINES",
     "CompiledController",
     "CompiledLoop",
+    "CompiledWorldLoop",
     "FastStep",
     "compile_loop",
     "compile_step",
+    "compile_world_loop",
     "loop_unsupported_reason",
     "require_supported",
     "simulate",
     "simulate_sites",
     "unsupported_reason",
+    "world_unsupported_reason",
 ]
