@@ -5,6 +5,7 @@ dual-slave world, and the configurations it does not cover."""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 
 from slidingmodes.engine import simulate_sites
 from slidingmodes.engine.world_loop import compile_world_loop, unsupported_reason
-from slidingmodes.errors import ParameterError
+from slidingmodes.errors import FaultWarning, ParameterError
 from slidingmodes.experiment.files import load_builtin
 from slidingmodes.manifolds.bilateral import DesignRuleWarning
 
@@ -38,8 +39,15 @@ def _run(parts, engine: str):
 def _compare(parts) -> None:
     assert unsupported_reason(parts.world, parts.sites, parts.sensors, parts.timing,
                               link=parts.link) is None
-    comp = _run(parts, "compiled")
-    ref = _run(parts, "reference")
+    with warnings.catch_warnings(record=True) as wc:
+        warnings.simplefilter("always")
+        comp = _run(parts, "compiled")
+    with warnings.catch_warnings(record=True) as wr:
+        warnings.simplefilter("always")
+        ref = _run(parts, "reference")
+    faults = [{str(w.message) for w in ws if issubclass(w.category, FaultWarning)}
+              for ws in (wc, wr)]
+    assert faults[0] == faults[1]
     assert list(comp) == list(ref)
     assert comp.specs == ref.specs
     assert comp.meta == ref.meta
@@ -63,6 +71,22 @@ def test_bilateral_pair_over_a_delayed_lossy_link_matches_the_reference() -> Non
     comp = _run(parts, "compiled")
     lost = comp["lost_master_slave"]
     assert 0.1 < float(np.mean(lost)) < 0.3  # the losses happen, on the reference's draws
+
+
+def test_a_sensor_fault_holds_the_commands_as_the_reference() -> None:
+    """F_h reads NaN for 30 ms: the master side (split, 1 ms delay) and then the slave side,
+    which gets the NaN over the link, hold their last commands and report fault 1. (The running
+    integral of F_h stays NaN after the fault, so neither side recovers: the Python loop's
+    behaviour, which the compiled one reproduces.)"""
+    parts = _build("bilateral-1dof", {"duration": 0.2, "delay": 0.001})
+    parts.sensors = [dataclasses.replace(s, faults=((0.05, 0.08),)) if s.signal == "F_h" else s
+                     for s in parts.sensors]
+    _compare(parts)
+    with pytest.warns(FaultWarning, match="non-finite measurement at t = 0.05 s"):
+        comp = _run(parts, "compiled")
+    t = comp["t"]
+    assert np.all(comp["master_fault"][(t > 0.052) & (t < 0.079)] == 1.0)
+    assert np.all(comp["slave_fault"][(t > 0.053) & (t < 0.080)] == 1.0)
 
 
 def test_multilateral_dual_slave_with_noise_matches_the_reference() -> None:
