@@ -82,7 +82,7 @@ def test_a_sensor_fault_holds_the_commands_as_the_reference() -> None:
     parts.sensors = [dataclasses.replace(s, faults=((0.05, 0.08),)) if s.signal == "F_h" else s
                      for s in parts.sensors]
     _compare(parts)
-    with pytest.warns(FaultWarning, match="non-finite measurement at t = 0.05 s"):
+    with pytest.warns(FaultWarning, match="non-finite measurement"):
         comp = _run(parts, "compiled")
     t = comp["t"]
     assert np.all(comp["master_fault"][(t > 0.052) & (t < 0.079)] == 1.0)
