@@ -44,7 +44,7 @@ from .layout import (
     OK,
 )
 from .loop_kernels import read_sensors, sensor_value
-from .memory import call_step
+from .memory import borrow, call_step
 
 # ---- sensor signal kinds -------------------------------------------------------------------------
 SK_X = 0
@@ -246,6 +246,22 @@ def world_run(k0, k1, resume_site, Tc, h, wi, ci, sens_dev, sens_site, sens_par,
     runs the reference) or LOOP_STOPPED (a site's step returned a code Python handles: L_CODE
     of site L_STOP_SITE at step L_STOP_K).
     """
+    # every array borrowed (memory.borrow): the helpers take no atomic reference counts
+    wi, ci, sens_dev, sens_site, sens_par = (borrow(wi), borrow(ci), borrow(sens_dev),
+                                             borrow(sens_site), borrow(sens_par))
+    faults, noise, noise_off, due, wp = (borrow(faults), borrow(noise), borrow(noise_off),
+                                         borrow(due), borrow(wp))
+    iw_all, fw_all, prog_off, q_idx = borrow(iw_all), borrow(fw_all), borrow(prog_off), borrow(q_idx)
+    sc_idx, sc_int, n_sc, v0, cmd_site = (borrow(sc_idx), borrow(sc_int), borrow(n_sc), borrow(v0),
+                                          borrow(cmd_site))
+    colmap, lost_col, pair_src, pair_dst, draws = (borrow(colmap), borrow(lost_col),
+                                                   borrow(pair_src), borrow(pair_dst), borrow(draws))
+    y, u, out, ss, meas, integ = borrow(y), borrow(u), borrow(out), borrow(ss), borrow(meas), borrow(integ)
+    ring, fifo, last, lost, vval = borrow(ring), borrow(fifo), borrow(last), borrow(lost), borrow(vval)
+    vint, q_prev, ss_site, row, last_row = (borrow(vint), borrow(q_prev), borrow(ss_site),
+                                            borrow(row), borrow(last_row))
+    q, v, F, lst, T, Y, C, MEAS = (borrow(q), borrow(v), borrow(F), borrow(lst), borrow(T), borrow(Y),
+                                   borrow(C), borrow(MEAS))
     n_sites = wi[W_NSITES]
     multi = wi[W_MULTI] != 0
     for k in range(k0, k1):
