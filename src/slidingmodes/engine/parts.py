@@ -74,7 +74,10 @@ def parts_used(iw: np.ndarray) -> list[str]:
         m0 = int(iw[lrow + K.LV_MAN0])
         for mi in range(m0, m0 + int(iw[lrow + K.LV_NMAN])):
             mrow = o_mn + mi * K.MN_W
-            kinds.add(int(iw[mrow + K.MN_KIND]))
+            kind = int(iw[mrow + K.MN_KIND])
+            kinds.add(kind)
+            if kind >= K.MK_POSITION_COUPLING:  # the bilateral couplings: no task map, no reference
+                continue
             terms |= _term_kinds(iw, mrow)
             tasks.add(int(iw[o_tk + int(iw[mrow + K.MN_TASK]) * K.TK_W + K.TK_TYPE]))
     if tasks - {K.T_JOINT}:
