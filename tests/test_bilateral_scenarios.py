@@ -95,8 +95,12 @@ def test_cli_run_json_and_files(tmp_path, capsys):
     rc = main(["run", "bilateral-1dof", "--json", "--quiet", "--out", str(out),
                "--set", "duration=2", "--set", "master_resolution=1e-5",
                "--set", "force_noise=0.02"])
-    assert rc == 0
+    # a 10 um master encoder and 20 mN force noise (notes D.6's coarse row) miss the nominal pass
+    # table and chatter (the slave's force at its bound in ~30 % of the samples): a failed run,
+    # exit 3, with its metrics and files still written
+    assert rc == 3
     m = json.loads(capsys.readouterr().out)
+    assert m["status"] == "failed" and "no chattering" in m["reason"]
     for k in ("rms_ex_free", "rms_ex_contact", "rms_eF_free", "rms_eF_contact",
               "peak_force_ratio"):
         assert k in m

@@ -8,7 +8,11 @@ A run has failed when
 * every control sample was faulted (the ``fault`` channel is never 0: the controller held its
   initial command throughout);
 * its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined;
-* its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held).
+* its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held); a
+  preset that judged its run itself puts ``extra["failure"] = None`` when the run passed;
+* otherwise, one of its pass flags is false (the ``pass`` table, or ``all_pass``): the reason
+  names every false flag. A run whose pass flags say it did not do what it was designed to do
+  is a failed run (exit 3), whatever the other metrics.
 
 Measured channels (``*_meas``, ``*_meas_<i>``) may hold NaN during a sensor fault, which the
 controller handles (``fault = 1``); they are not evidence of divergence.
@@ -95,7 +99,8 @@ def run_failure(result: RunResult) -> str | None:
     reason = divergence(traj)
     if reason is not None:
         return reason
-    told = result.extra.get("failure")  # a preset's own pass flag (e.g. a limit not held)
+    judged = "failure" in result.extra  # the preset judged its own pass flags
+    told = result.extra.get("failure")  # e.g. a limit not held
     if isinstance(told, str) and told:
         return told
     if not result.metrics:
@@ -103,4 +108,18 @@ def run_failure(result: RunResult) -> str | None:
     leaves = list(_numeric_leaves(result.metrics))
     if leaves and all(v is None or not math.isfinite(v) for v in leaves):
         return "the metrics could not be computed (every numeric metric is undefined)"
-    return None
+    return None if judged else false_flags(result.metrics)
+
+
+def false_flags(metrics: dict[str, Any]) -> str | None:
+    """'pass flags not met: ...' naming the false flags of ``metrics`` (its ``pass`` table, or
+    ``all_pass``), or None when every flag holds or there are none."""
+    flags = metrics.get("pass")
+    bad = [k for k, ok in flags.items() if ok is False] if isinstance(flags, dict) else []
+    if not bad and metrics.get("all_pass") is False:  # per-case tables (e.g. multilateral)
+        bad = [f"{case}: {k}" for case, m in metrics.items() if isinstance(m, dict)
+               and isinstance(m.get("pass"), dict) for k, ok in m["pass"].items() if ok is False]
+        if metrics.get("no_chattering") is False:
+            bad.append("no chattering")
+        bad = bad or ["all_pass"]
+    return f"pass flags not met: {'; '.join(bad)}" if bad else None

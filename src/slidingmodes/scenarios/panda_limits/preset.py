@@ -230,9 +230,7 @@ def finish(traj: Trajectory, exp: sch.Experiment, parts: Built, options: dict[st
     metrics = compute_metrics(traj, parts, o, off)
     extra: dict[str, Any] = {}
     if exp.limits is not None and exp.limits.enabled:
-        why = limit_failure(metrics, o.rate_limit)
-        if why:
-            extra["failure"] = why
+        extra["failure"] = limit_failure(metrics, o.rate_limit)  # judged here (None: passed)
     return Finished(traj, metrics, dict(METRIC_SPECS), tables=tables, extra=extra)
 
 

@@ -233,7 +233,7 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     specs = dict(METRIC_SPECS)
     for flag in [*metrics["pass"], chatter.NO_CHATTER_FLAG]:  # each flag its own row
         specs[f"pass.{flag}"] = MetricSpec("1", f"pass flag (physics notes C.4): {flag}")
-    return Finished(traj, metrics, specs, extra={"failure": why} if why else {})
+    return Finished(traj, metrics, specs, extra={"failure": why})  # judged here (None: passed)
 
 
 def figures(result: RunResult, outdir: Path) -> list[Path]:
