@@ -12,6 +12,11 @@
     1 mN (stable) or above 1 N (limit cycle);
   - boundary-layer, D T with e' from the backward difference of e. Onset: max |sigma| over the
     last quarter of a 2 s run above that over the quarter before (growth);
+  - bilateral-1dof, the master's nominal-mass ratio (previous-sample estimate, default
+    observer, and the split pair's free mode over a 1 ms link). Onset: the RMS of the master
+    force's oscillation around its 51-sample mean over t in [1.4, 1.6) s;
+  - bilateral-delay, the wall stiffness at which the delayed pair's contact becomes a limit
+    cycle. Onset: the RMS of e_F minus its 0.2 s mean in contact during the loading phase;
 * the linear closed loop against the simulator: a small actuator-disturbance step in position
   mode, the deviation of the simulated position from the undisturbed run against
   ``ct.step_response`` of the closed loop.
@@ -250,27 +255,79 @@ def test_relay_with_amplifier_lag_describing_function_against_the_simulator() ->
           f"a = {pred.amplitude:.4g} m/s (sim {a_sim:.4g})")
 
 
+def _fast_rms(t: np.ndarray, x: np.ndarray, window: int, t0: float, t1: float,
+              mask: np.ndarray | None = None) -> float:
+    """RMS over t in [t0, t1) of x minus its centred moving average over ``window`` samples
+    (the oscillation around the slow motion)."""
+    fast = x - np.convolve(x, np.ones(window) / window, mode="same")
+    m = (t >= t0) & (t < t1) & (np.ones_like(t, dtype=bool) if mask is None else mask)
+    return float(np.sqrt(np.mean(fast[m] ** 2)))
+
+
+def _bilateral_run(overrides: dict[str, float]):  # type: ignore[no-untyped-def]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr = load_builtin("bilateral-1dof").run(overrides).trajectory
+    return np.asarray(tr["t"]), tr
+
+
+#: the largest master nominal-mass ratio m_n / m of bilateral-1dof's free mode on the linear
+#: model: (overrides, limit) for the previous-sample estimate, the default observer
+#: (1000 rad/s), and the split pair over a 1 ms link with the default observer
+MASS_LIMITS = [({"observer_bandwidth": math.inf}, 1.030), ({}, 1.483),
+               ({"delay": 1e-3}, 1.463)]
+
+
 @pytest.mark.slow
-def test_bilateral_master_mass_limit_against_the_simulator() -> None:
-    """bilateral-1dof: the largest master nominal-mass ratio m_n / m with a stable free mode
-    (1.030 on the model) against the simulation of free motion (t in [1, 1.6] s). Onset: the
-    slave's force at its bound in more than 10 % of the samples (chattering), none below.
-    With the previous-sample estimate of eq. (8) (``observer_bandwidth = inf``): the scenario's
-    default observer (1000 rad/s) moves the limit to about 1.48 on this model."""
-    prev = {"observer_bandwidth": math.inf}
-
+@pytest.mark.parametrize(("overrides", "limit"), MASS_LIMITS, ids=["g_inf", "g_1000", "split_1ms"])
+def test_bilateral_master_mass_limit_against_the_simulator(overrides: dict[str, float],
+                                                           limit: float) -> None:
+    """bilateral-1dof: the largest master nominal-mass ratio m_n / m with a stable free mode on
+    the linear model (stable at 0.99 x, unstable at 1.01 x the stated limit) against the
+    simulator at 0.95 x and 1.05 x. Onset: the master force's oscillation (f_m minus its
+    51-sample centred mean, RMS over t in [1.4, 1.6) s of free motion) below 1 mN (stable: the
+    slave encoder's floor is ~0.03 mN) or above 10 mN (a limit cycle, 165-185 Hz). The
+    ``split_1ms`` case is the split pair's free mode over a 1 ms link (two controllers, the
+    other side's signals one period late)."""
     def stable(r: float) -> bool:
-        return analyze("bilateral-1dof", {**prev, "master_mass_scale": r}, quick=True).stable
+        res = analyze("bilateral-1dof", {**overrides, "master_mass_scale": r}, quick=True)
+        return res.mode("free").stable
 
-    limit = bisect_limit(stable, 1.0, 1.1, rtol=5e-3)
-    assert limit == pytest.approx(1.030, rel=0.01)
-    sc = load_builtin("bilateral-1dof")
+    assert stable(0.99 * limit) and not stable(1.01 * limit)
 
-    def at_bound(r: float) -> float:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            m = sc.run({**prev, "master_mass_scale": r, "duration": 1.6}).metrics
-        return float(m["slave_saturation"])
+    def oscillation(r: float) -> float:
+        t, tr = _bilateral_run({**overrides, "master_mass_scale": r, "duration": 1.7})
+        return _fast_rms(t, np.asarray(tr["f_m"]), 51, 1.4, 1.6)
 
-    assert at_bound(0.95 * limit) == 0.0
-    assert at_bound(1.05 * limit) > 0.1
+    assert oscillation(0.95 * limit) < 1e-3 < 1e-2 < oscillation(1.05 * limit)
+
+
+#: bilateral-delay's contact mode at a 3 ms link and a 5 s stroke: the largest stable wall
+#: stiffness on the linear model [N/m] (the delay boundary resolved in k_e, since the
+#: simulator's delay is a multiple of T)
+DELAY_KE_LIMIT = 160.2e3
+
+
+@pytest.mark.slow
+def test_bilateral_delay_contact_limit_against_the_simulator() -> None:
+    """bilateral-delay: where the delayed pair's contact becomes a limit cycle. On the linear
+    model the contact mode at d = 3 ms (stroke period 5 s, so that contact starts at 1.5 s) is
+    stable below k_e = 160.2 kN/m (checked at 0.99 x and 1.01 x) and at d = 2 ms for the
+    default wall; in simulation at 0.95 x and 1.05 x that k_e, onset: the RMS of e_F minus its
+    0.2 s centred moving average, in contact over t in [1.75, 2.25) s (the loading phase, F_e
+    4-11 N, around the model's operating point), below 0.02 N (no cycle) or above 0.1 N (a
+    limit cycle)."""
+    base = {"delay": 3e-3, "path_period": 5.0}
+
+    def radius(ov: dict[str, float]) -> float:
+        return analyze("bilateral-delay", {**base, **ov}, quick=True).mode("contact").spectral_radius
+
+    assert radius({"k_e": 0.99 * DELAY_KE_LIMIT}) < 1.0 < radius({"k_e": 1.01 * DELAY_KE_LIMIT})
+    assert radius({"delay": 2e-3, "k_e": 2e5}) < 1.0  # the stroke's speed moves the limit
+
+    def cycle(k_e: float) -> float:
+        t, tr = _bilateral_run({**base, "k_e": k_e, "duration": 2.35})
+        F_e = np.asarray(tr["F_e"])
+        return _fast_rms(t, np.asarray(tr["e_F"]), 200, 1.75, 2.25, F_e > 0)
+
+    assert cycle(0.95 * DELAY_KE_LIMIT) < 0.02 < 0.1 < cycle(1.05 * DELAY_KE_LIMIT)

@@ -28,10 +28,7 @@ from slidingmodes.manifolds.bilateral import (
     PositionCoupling,
     bilateral_pair,
     check_design,
-    max_stable_gain,
-    max_stable_mass_ratio,
     modal_matrix,
-    sampled_loop_radius,
 )
 from slidingmodes.plants.models import ConstantInertiaModel
 from slidingmodes.sim.bilateral_world import AxisDevice, CoupledAxesWorld
@@ -219,77 +216,20 @@ def test_singular_modal_map_and_bad_gains_are_refused():
 
 
 # ---- sampled design rules ------------------------------------------------------------------
-def _mode_loop(C, D, T, n_avg, steps, r=1.0):
-    """Independent time-domain run of eq. (8) on a double integrator with averaged sensing
-    (r: nominal / true mass, the plant responds with r times the commanded acceleration)."""
-    z, zd, a = 1e-3, 1e-3, 0.0
-    zb_prev = s_prev = None
-    h = T / n_avg
-    for _ in range(steps):
-        acc = 0.0
-        for _ in range(n_avg):
-            z += zd * h + 0.5 * r * a * h * h
-            zd += r * a * h
-            acc += z
-        zb = acc / n_avg
-        zb_prev = zb if zb_prev is None else zb_prev
-        v = (zb - zb_prev) / T
-        s = C * zb + v
-        s_prev = s if s_prev is None else s_prev
-        a = a - (s - s_prev) / T - D * s
-        zb_prev, s_prev = zb, s
-    return abs(zd) + C * abs(z)
-
-
-def test_stable_gain_range_matches_physics_notes_b2():
-    """Velocity from the backward difference, G T = 0.02: stable for D T < ~0.63 (notes B.2)."""
-    T = 1e-3
-    dt_max = max_stable_gain(20.0, T, 1) * T
-    assert 0.60 < dt_max < 0.66
-    # exact velocity would allow D T < 2; averaging 10 samples shrinks the range much further
-    assert max_stable_gain(20.0, T, 10) < max_stable_gain(20.0, T, 1)
-
-
-def test_mass_mismatch_range_matches_physics_notes_b2():
-    """Backward-difference velocity, G T = 0.02: m_n/m < 1.16 at D T = 0.5, < 1.52 at 0.25."""
-    T = 1e-3
-    assert_allclose(max_stable_mass_ratio(20.0, 0.5 / T, T, 1), 1.16, atol=0.01)
-    assert_allclose(max_stable_mass_ratio(20.0, 0.25 / T, T, 1), 1.52, atol=0.01)
-    # with the bilateral defaults the position loop tolerates only ~8 % of overestimate
-    r = max_stable_mass_ratio(20.0, 100.0, T, 10)
-    assert 1.0 < r < 1.1
-    assert _mode_loop(20.0, 100.0, T, 10, 6000, r=0.95 * r) < 1e-6
-    assert _mode_loop(20.0, 100.0, T, 10, 6000, r=1.05 * r) > 1.0
-
-
-@pytest.mark.parametrize("C,n_avg", [(20.0, 10), (20.0, 1), (0.0, 10), (50.0, 4)])
-def test_spectral_radius_predicts_the_time_domain_loop(C, n_avg):
-    T = 1e-3
-    dmax = max_stable_gain(C, T, n_avg)
-    assert sampled_loop_radius(C, 0.9 * dmax, T, n_avg) < 1.0 < sampled_loop_radius(
-        C, 1.1 * dmax, T, n_avg)
-    assert _mode_loop(C, 0.9 * dmax, T, n_avg, 6000) < 1e-6
-    assert _mode_loop(C, 1.1 * dmax, T, n_avg, 6000) > 1.0
-
-
 def test_design_rules_raise_or_warn():
-    kw = dict(T=1e-3, n_avg=10, C_x=20.0, D_x=100.0, D_F=100.0, M_v=1.0, m_m_nominal=0.3,
-              B_v=100.0, B_h=25.0, C_h=5000.0, k_e=2e5, alpha=ALPHA, beta=1.0)
+    """M_v above the nominal master mass (an error) and the damping margin (a warning); the
+    sampled loops' stability is the linearized loop's (tests/test_analysis_linear.py)."""
+    kw = dict(T=1e-3, M_v=1.0, m_m_nominal=0.3, B_v=100.0, B_h=25.0, C_h=5000.0, k_e=2e5,
+              alpha=ALPHA, beta=1.0)
     margins = check_design(**kw)
-    assert margins["radius_D_x"] < 1.0 and margins["damping_margin"] > 1.0
-    with pytest.raises(ParameterError, match="D_x") as ei:
-        check_design(**{**kw, "D_x": 300.0})
-    assert ei.value.field == "D_x"
-    with pytest.raises(ParameterError, match="D_F"):
-        check_design(**{**kw, "D_F": 400.0})
-    with pytest.raises(ParameterError, match="M_v"):
+    assert margins["damping_margin"] > 1.0
+    with pytest.raises(ParameterError, match="M_v") as ei:
         check_design(**{**kw, "M_v": 0.3})
+    assert ei.value.field == "M_v"
     with pytest.warns(DesignRuleWarning, match="B_v"):
         check_design(**{**kw, "B_v": 0.0})
     with pytest.warns(DesignRuleWarning):
         check_design(**kw, link_delay=5e-3)
-    with pytest.warns(DesignRuleWarning, match="mass ratio"):
-        check_design(**kw, mass_ratio=1.3)
 
 
 # ---- the closed loop on the manifolds ------------------------------------------------------

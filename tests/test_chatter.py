@@ -197,62 +197,22 @@ def test_every_run_reports_its_actuators(tmp_path) -> None:
 
 def test_observer_bandwidth_removes_the_mass_error_limit_cycle() -> None:
     """bilateral-1dof with the master's nominal mass 1.3 x the true one (physics notes D.6: must
-    pass). The sampled-loop model predicts the previous-sample estimate (g = inf) unstable at that
-    ratio and the default observer (g = 1000 rad/s) stable; the simulation (3 s, free motion)
-    shows the same: a limit cycle with the stage force at its bound, or none."""
+    pass). The linearized sampled loop predicts the previous-sample estimate (g = inf) unstable
+    at that ratio and the default observer (g = 1000 rad/s) stable; the simulation (3 s, free
+    motion) shows the same: a limit cycle with the stage force at its bound, or none."""
     from slidingmodes.experiment.files import load_builtin
-    from slidingmodes.manifolds.bilateral import DesignRuleWarning, sampled_loop_radius
+    from slidingmodes.linearize import analyze
 
-    assert sampled_loop_radius(20.0, 100.0, 1e-3, 10, 1.3) > 1.0
-    assert sampled_loop_radius(20.0, 100.0, 1e-3, 10, 1.3, g=1000.0) < 1.0
-    assert sampled_loop_radius(0.0, 60.0, 1e-3, 10, 1.3, g=1000.0) < 1.0
+    ov = {"master_mass_scale": 1.3}
+    assert not analyze("bilateral-1dof", {**ov, "observer_bandwidth": math.inf}, quick=True).stable
+    assert analyze("bilateral-1dof", ov, quick=True).stable
     sc = load_builtin("bilateral-1dof")
     runs = {}
     for g in (math.inf, 1000.0):
-        with pytest.warns(DesignRuleWarning, match="mass ratio") if math.isinf(g) else _no_warning():
-            res = sc.run({"duration": 3.0, "master_mass_scale": 1.3, "observer_bandwidth": g})
+        with _no_warning():
+            res = sc.run({"duration": 3.0, **ov, "observer_bandwidth": g})
         runs[g] = res.metrics["actuators"]
     assert runs[math.inf]["f_s"]["saturation_fraction"] > 0.1
     assert runs[math.inf]["f_m"]["chattering_index"] > 50.0
     assert runs[1000.0]["f_s"]["saturation_fraction"] == 0.0
     assert runs[1000.0]["f_m"]["chattering_index"] < chatter.CHATTER_LIMIT
-
-
-def _observed_loop(C: float, D: float, T: float, n_avg: int, steps: int, r: float,
-                   g: float) -> float:
-    """Independent time-domain run of the law with the filtered equivalent-control estimate of
-    physics notes A.6 on a double integrator with averaged sensing (r: nominal / true mass)."""
-    z, zd, a, d = 1e-3, 1e-3, 0.0, 0.0
-    zb_prev = s_prev = None
-    h = T / n_avg
-    c = 1.0 if math.isinf(g) else 1.0 - math.exp(-g * T)
-    for _ in range(steps):
-        acc = 0.0
-        for _ in range(n_avg):
-            z += zd * h + 0.5 * r * a * h * h
-            zd += r * a * h
-            acc += z
-        zb = acc / n_avg
-        zb_prev = zb if zb_prev is None else zb_prev
-        s = C * zb + (zb - zb_prev) / T
-        s_prev = s if s_prev is None else s_prev
-        d += c * (a - (s - s_prev) / T - d)
-        a = d - D * s
-        zb_prev, s_prev = zb, s
-    return abs(zd) + C * abs(z)
-
-
-@pytest.mark.parametrize("C,D", [(20.0, 100.0), (0.0, 60.0)])
-def test_observer_mass_ratio_limit_matches_a_time_domain_loop(C: float, D: float) -> None:
-    """The sampled-loop radius with the observer bandwidth g (the builder's design rule)
-    against an independent time-domain loop: stable at 0.95 and unstable at 1.05 times the
-    predicted largest mass ratio, at g = 1000 rad/s and at g = inf (eq. (8))."""
-    from slidingmodes.manifolds.bilateral import max_stable_mass_ratio
-
-    T = 1e-3
-    for g in (1000.0, math.inf):
-        r = max_stable_mass_ratio(C, D, T, 10, g)
-        assert 1.0 < r < 2.0
-        assert _observed_loop(C, D, T, 10, 8000, 0.95 * r, g) < 1e-4
-        assert _observed_loop(C, D, T, 10, 8000, 1.05 * r, g) > 1.0
-    assert max_stable_mass_ratio(C, D, T, 10, 1000.0) > 1.3 > max_stable_mass_ratio(C, D, T, 10)

@@ -72,7 +72,6 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, base_dir: Pat
         levels = []
         for i, lv in enumerate(exp.levels):
             mans: list[Manifold] = []
-            to_check: list[tuple[sb.TeleoperationSpec, Coupling, int, str]] = []
             for j, o in enumerate(lv.objectives):
                 where = f"levels[{i}].objectives[{j}]"
                 if isinstance(o, sb.TeleoperationSpec):
@@ -80,7 +79,8 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, base_dir: Pat
                     if first:
                         couplings.append(info)
                         if o.design_checks:
-                            to_check.append((o, info, sum(m.dim for m in mans), where))
+                            checked.append(design_checks(o, info, exp, plant, scales, ops,
+                                                         walls, master_model, where))
                     mans += made
                 elif isinstance(o, COUPLINGS):
                     mans += coupling_objective(o, cc, where)
@@ -89,10 +89,6 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, base_dir: Pat
                 else:
                     raise ConfigError(f"{where}: a compound plant takes coupling objectives and "
                                       "joint tasks")
-            dim = sum(m.dim for m in mans)
-            for o, info, row0, where in to_check:
-                checked.append(design_checks(o, info, lv.law, row0, dim, exp, plant, scales,
-                                             ops, walls, master_model, where))
             levels.append(Level(lv.name, mans, law(lv.law)))
         act = _actuation(c.actuation, plant, master_model)
         ctrl = SlidingModeController(

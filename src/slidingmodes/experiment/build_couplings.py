@@ -234,27 +234,16 @@ def handle_inertia_max(plant: Any, model: Any, path: HarmonicPath, n: int = 16) 
     return hi
 
 
-def design_checks(spec: sb.TeleoperationSpec, info: Coupling, law: Any, row0: int, dim: int,
-                  exp: s.Experiment, plant: CompoundPlant, scales: dict[str, float],
-                  ops: dict[str, Operator], walls: dict[str, UnilateralSpring],
-                  master_model: Any, where: str) -> dict[str, float]:
+def design_checks(spec: sb.TeleoperationSpec, info: Coupling, exp: s.Experiment,
+                  plant: CompoundPlant, scales: dict[str, float], ops: dict[str, Operator],
+                  walls: dict[str, UnilateralSpring], master_model: Any,
+                  where: str) -> dict[str, float]:
     """The design rules of physics notes D.2 (:func:`~slidingmodes.manifolds.bilateral.
-    check_design`) for a teleoperation objective whose rows start at ``row0`` of a level of
-    dimension ``dim`` with reaching law ``law``."""
-    if not isinstance(law, s.LinearLaw):
-        raise ConfigError(f"{where}: design_checks need a linear reaching law on the level "
-                          "(Psi = D sigma); set design_checks = false for another law")
-    S, M = info.n_slaves, info.n_masters
-    D = np.broadcast_to(np.asarray(law.D, dtype=float), (dim,))
-    D_x, D_F = float(np.max(D[row0:row0 + S])), float(np.max(D[row0 + S:row0 + S + M]))
+    check_design`: M_v above the master's nominal inertia, the damping margin) for a
+    teleoperation objective. The stability of the sampled loops is the linearized closed loop's
+    (:mod:`slidingmodes.linearize`), not judged here."""
     T = exp.timing.control_period
     mdevs = [resolve(plant, n, where).device for n in info.masters]
-    sig = plant.position_sensor(mdevs[0])
-    sens = [x for x in exp.sensors if x.signal == sig]
-    if not sens:
-        raise ConfigError(f"sensors: no position sensor of the master ('{sig}')")
-    per = sens[0].period if sens[0].period is not None else T
-    n_avg = round(T / per) if sens[0].average else 1
     nominal = []
     for d in mdevs:
         if d.is_five_bar:
@@ -265,8 +254,6 @@ def design_checks(spec: sb.TeleoperationSpec, info: Coupling, law: Any, row0: in
     C_h = max((o.stiffness for o in held), default=0.0)
     B_h = min((o.damping for o in held), default=0.0)
     k_e = sum(walls[n].k_e for n in info.slaves if n in walls)
-    return check_design(T=T, n_avg=n_avg, C_x=spec.C_x, D_x=D_x, D_F=D_F, M_v=spec.M_v,
-                        m_m_nominal=max(nominal), B_v=spec.B_v, B_h=B_h, C_h=C_h, k_e=k_e,
-                        alpha=info.alpha, beta=info.beta,
-                        link_delay=exp.simulation.link.delay, mass_ratio=max(scales.values()),
-                        g=float(getattr(exp.controller.estimator, "g", math.inf)))
+    return check_design(T=T, M_v=spec.M_v, m_m_nominal=max(nominal), B_v=spec.B_v, B_h=B_h,
+                        C_h=C_h, k_e=k_e, alpha=info.alpha, beta=info.beta,
+                        link_delay=exp.simulation.link.delay)

@@ -214,9 +214,9 @@ class TeleoperationSpec(Spec):
     C_m: float = f(5000.0, "N/m", "C_m of the literal manifold", gt=0)
     Q_m: float = f(25.0, "N s/m", "Q_m of the literal manifold", gt=0)
     design_checks: StrictBool = f(True, "1", "check the design rules of physics notes D.2 before "
-                                  "the run: stable sampled loops for the level's gains, M_v "
-                                  "above the master's nominal inertia (errors), damping margin "
-                                  "and mass-error range (warnings)")
+                                  "the run: M_v above the master's nominal inertia (an error), "
+                                  "the damping margin (a warning); the sampled loops' stability "
+                                  "is the linearized loop's (slidingmodes analyze)")
 
     @model_validator(mode="after")
     def _shape(self) -> TeleoperationSpec:

@@ -30,17 +30,18 @@ master at C_m x_m + Q_m x_m' = -beta F_e, so in free motion the operator cannot 
 
 Design rules (physics notes D.2), checked before a run by :func:`check_design`:
 
-* the sampled modal loops must be stable: with velocities from differences of averaged
-  positions, eq. (8) on a mode with slope C and gain D is stable only for D below a bound that
-  :func:`sampled_loop_radius` / :func:`max_stable_gain` compute exactly (about D T < 0.63 for
-  C T = 0.02 without averaging, physics notes B.2);
 * M_v > the nominal master mass (M_v = 0.2 kg with a 0.3 kg master is unstable, 0.3 kg
   marginal: measured 2.5 um RMS e_x in free motion against 0.09 um at 1 kg);
-* a nominal mass above the true one shrinks the stable range further (with the defaults, a
-  ratio above 1.08 destabilizes the position loop): a :class:`DesignRuleWarning`;
 * B_v + B_h > (C_h + beta k_e / alpha) tau_delay, tau_delay ~ 1.5 T (+ the link round trip):
   a margin, not a hard bound; violated, it is a :class:`DesignRuleWarning` (the delay sweep
   runs such cases on purpose).
+
+Whether the sampled loops are stable -- the reaching gains D_x, D_F with velocities from
+differences of averaged positions, a nominal mass above the true one, the observer bandwidth,
+the link delay -- is not a rule of thumb here: it is the linearized sampled closed loop of the
+whole scenario (:mod:`slidingmodes.linearize`, which ``slidingmodes run`` checks first; an earlier
+modal double-integrator model of that loop ignored the coupling of the modes through the master's
+mass error and put the 1-DOF pair's limit at m_n / m = 1.62 where the simulation's is 1.45-1.5).
 """
 
 from __future__ import annotations
@@ -412,101 +413,9 @@ def bilateral_pair(
 
 # ---------------------------------------------------------------------------------------------
 # design rules
-def _loop_matrix(C: float, D: float, T: float, n_avg: int, r: float = 1.0,
-                 g: float = math.inf) -> FloatArray:
-    """The sampled modal loop of eq. (8), velocity from differences of averaged positions.
-
-    A mode zeta'' = r a (a held over each period; r = nominal / true mass, 1 for an exact
-    model: the actuator applies m_hat a). The controller reads the mean of
-    n_avg samples at t_{k-1} + j T / n_avg (j = 1..n_avg), differences it for the velocity,
-    forms sigma_k = C zbar_k + v_k, estimates the equivalent control through the first-order
-    filter of physics notes A.6, d_k = d_{k-1} + c (a_{k-1} - (sigma_k - sigma_{k-1})/T -
-    d_{k-1}) with c = 1 - exp(-g T) (g = inf: c = 1, the previous-sample estimate of eq. (8)),
-    and applies a_k = d_k - D sigma_k. State [zeta, zeta', zbar, sigma, a, d] after step k
-    (C > 0); for C = 0 the absolute position is not observed and zeta is dropped.
-    """
-    tau = T * np.arange(1, n_avg + 1) / n_avg
-    t1 = float(np.mean(tau))
-    t2 = float(np.mean(tau * tau)) / 2.0
-    c = 1.0 if math.isinf(g) else 1.0 - math.exp(-g * T)
-    e = np.eye(6)
-    # zeta+, zeta'+ and zbar+ as rows over [zeta, zeta', zbar, sigma, a, d]
-    z_n = np.array([1.0, T, 0.0, 0.0, r * T * T / 2.0, 0.0])
-    zd_n = np.array([0.0, 1.0, 0.0, 0.0, r * T, 0.0])
-    zb_n = np.array([1.0, t1, 0.0, 0.0, r * t2, 0.0])
-    v_n = (zb_n - e[2]) / T
-    s_n = C * zb_n + v_n
-    d_n = (1.0 - c) * e[5] + c * (e[4] - (s_n - e[3]) / T)
-    a_n = d_n - D * s_n
-    Phi = np.vstack([z_n, zd_n, zb_n, s_n, a_n, d_n])
-    if C > 0:
-        return Phi
-    # C = 0: coordinates [zeta', zbar - zeta, sigma, a, d]; zeta drops out of every other row
-    S = np.zeros((5, 6))
-    S[0, 1] = 1.0
-    S[1, 0], S[1, 2] = -1.0, 1.0
-    S[2, 3] = S[3, 4] = S[4, 5] = 1.0
-    Sinv = np.zeros((6, 5))  # reconstruct with zeta = 0 (it does not enter)
-    Sinv[1, 0] = Sinv[2, 1] = Sinv[3, 2] = Sinv[4, 3] = Sinv[5, 4] = 1.0
-    return np.asarray(S @ Phi @ Sinv, dtype=float)
-
-
-def sampled_loop_radius(C: float, D: float, T: float, n_avg: int = 1,
-                        mass_ratio: float = 1.0, g: float = math.inf) -> float:
-    """Spectral radius of the sampled modal loop (see :func:`_loop_matrix`); < 1 is stable.
-
-    Args:
-        C: manifold slope [1/s] >= 0 (0 for the force mode, whose sigma is a velocity).
-        D: reaching-law gain [1/s] > 0. T: control period [s] > 0.
-        n_avg: sensor samples averaged per control period (1: the sample at t_k).
-        mass_ratio: nominal / true mass of the mode [1] (model error; 1: exact).
-        g: bandwidth of the equivalent-control estimate [rad/s] (inf: eq. (8)).
-    """
-    if n_avg < 1:
-        raise ParameterError("n_avg", n_avg, "n_avg >= 1 samples per control period")
-    M = _loop_matrix(C, D, T, n_avg, mass_ratio, g)
-    return float(np.max(np.abs(np.linalg.eigvals(M))))
-
-
-def max_stable_mass_ratio(C: float, D: float, T: float, n_avg: int = 1,
-                          g: float = math.inf) -> float:
-    """The largest nominal / true mass ratio above 1 with a stable sampled loop (bisection;
-    0 if even the exact model is unstable)."""
-    lo, hi = 1.0, 10.0
-    if sampled_loop_radius(C, D, T, n_avg, lo, g) >= 1.0:
-        return 0.0
-    if sampled_loop_radius(C, D, T, n_avg, hi, g) < 1.0:
-        return hi
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        if sampled_loop_radius(C, D, T, n_avg, mid, g) < 1.0:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
-def max_stable_gain(C: float, T: float, n_avg: int = 1) -> float:
-    """The largest D [1/s] with a stable sampled loop (bisection on :func:`sampled_loop_radius`)."""
-    lo, hi = 1e-6 / T, 2.0 / T
-    if sampled_loop_radius(C, lo, T, n_avg) >= 1.0:
-        return 0.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if sampled_loop_radius(C, mid, T, n_avg) < 1.0:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
 def check_design(
     *,
     T: float,
-    n_avg: int,
-    C_x: float,
-    D_x: float,
-    D_F: float,
     M_v: float,
     m_m_nominal: float,
     B_v: float,
@@ -516,38 +425,16 @@ def check_design(
     alpha: float,
     beta: float,
     link_delay: float = 0.0,
-    mass_ratio: float = 1.0,
-    g: float = math.inf,
 ) -> dict[str, float]:
     """Check the design rules of the module docstring before a run.
 
-    Raises :class:`ParameterError` for an unstable sampled loop (D_x or D_F) and for
-    M_v <= m_m_nominal; warns (:class:`DesignRuleWarning`) when the damping margin
-    B_v + B_h > (C_h + beta k_e/alpha)(1.5 T + 2 link_delay) is not met, and when the
-    model's mass error (``mass_ratio`` = nominal / true, the largest over the devices) makes a
-    sampled loop unstable; ``g`` [rad/s]: bandwidth of the equivalent-control estimate (inf:
-    eq. (8)). Returns the margins.
+    Raises :class:`ParameterError` for M_v <= m_m_nominal; warns (:class:`DesignRuleWarning`)
+    when the damping margin B_v + B_h > (C_h + beta k_e/alpha)(1.5 T + 2 link_delay) is not met.
+    Returns the margin. Whether the sampled loops are stable (the reaching gains, the mass
+    error, the observer, the delay) is not judged here: that is the linearized closed loop of
+    the whole scenario (``slidingmodes.linearize``, the check ``run`` makes first).
     """
     out: dict[str, float] = {}
-    for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
-        rho = sampled_loop_radius(C, D, T, n_avg, 1.0, g)
-        out[f"radius_{name}"] = rho
-        if rho >= 1.0:
-            dmax = max_stable_gain(C, T, n_avg)
-            raise ParameterError(
-                name, D, f"{name} < {dmax:.4g} 1/s: the sampled loop (T = {T:g} s, velocity from "
-                f"differences of {n_avg}-sample averages) has spectral radius {rho:.3f} >= 1",
-                hint="physics notes D.2 recommend D T ~ 0.1")
-    if mass_ratio != 1.0:
-        for name, C, D in (("D_x", C_x, D_x), ("D_F", 0.0, D_F)):
-            rho = sampled_loop_radius(C, D, T, n_avg, mass_ratio, g)
-            out[f"radius_{name}_mass_error"] = rho
-            if rho >= 1.0:
-                rmax = max_stable_mass_ratio(C, D, T, n_avg, g)
-                warnings.warn(
-                    f"a nominal / true mass ratio of {mass_ratio:g} makes the sampled {name} loop "
-                    f"unstable (spectral radius {rho:.3f}; stable below {rmax:.3g}): expect a "
-                    "limit cycle held by the actuator bounds", DesignRuleWarning, stacklevel=2)
     if M_v <= m_m_nominal:
         raise ParameterError(
             "M_v", M_v, f"M_v > the nominal master mass {m_m_nominal:.4g} kg (a virtual tool "
