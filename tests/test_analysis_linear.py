@@ -302,32 +302,31 @@ def test_bilateral_master_mass_limit_against_the_simulator(overrides: dict[str, 
     assert oscillation(0.95 * limit) < 1e-3 < 1e-2 < oscillation(1.05 * limit)
 
 
-#: bilateral-delay's contact mode at a 3 ms link and a 5 s stroke: the largest stable wall
-#: stiffness on the linear model [N/m] (the delay boundary resolved in k_e, since the
-#: simulator's delay is a multiple of T)
-DELAY_KE_LIMIT = 160.2e3
+#: bilateral-delay's contact mode at a 2 ms link: the largest stable wall stiffness on the
+#: linear model [N/m] (the delay boundary resolved in k_e, since the simulator's delay is a
+#: multiple of T: at the default wall the contact mode is stable at 1 ms, unstable at 2 ms)
+DELAY_KE_LIMIT = 166.6e3
 
 
 @pytest.mark.slow
 def test_bilateral_delay_contact_limit_against_the_simulator() -> None:
     """bilateral-delay: where the delayed pair's contact becomes a limit cycle. On the linear
-    model the contact mode at d = 3 ms (stroke period 5 s, so that contact starts at 1.5 s) is
-    stable below k_e = 160.2 kN/m (checked at 0.99 x and 1.01 x) and at d = 2 ms for the
-    default wall; in simulation at 0.95 x and 1.05 x that k_e, onset: the RMS of e_F minus its
-    0.2 s centred moving average, in contact over t in [1.75, 2.25) s (the loading phase, F_e
-    4-11 N, around the model's operating point), below 0.02 N (no cycle) or above 0.1 N (a
-    limit cycle)."""
-    base = {"delay": 3e-3, "path_period": 5.0}
+    model the contact mode at d = 2 ms is stable below k_e = 166.6 kN/m (checked at 0.99 x and
+    1.01 x); in simulation (the split pair, 8.05 s: contact from 6.1 s) at 0.95 x and 1.05 x
+    that k_e. Onset: the RMS of e_F minus its 0.2 s centred moving average, in contact over t in
+    [7, 8) s (the loading phase, F_e 4-8 N, around the model's operating point), below 0.01 N
+    (no cycle: ~3e-5 N) or above 0.1 N (a limit cycle: ~0.2 N)."""
+    base = {"delay": 2e-3}
 
-    def radius(ov: dict[str, float]) -> float:
-        return analyze("bilateral-delay", {**base, **ov}, quick=True).mode("contact").spectral_radius
+    def radius(k_e: float) -> float:
+        res = analyze("bilateral-delay", {**base, "k_e": k_e}, quick=True)
+        return res.mode("contact").spectral_radius
 
-    assert radius({"k_e": 0.99 * DELAY_KE_LIMIT}) < 1.0 < radius({"k_e": 1.01 * DELAY_KE_LIMIT})
-    assert radius({"delay": 2e-3, "k_e": 2e5}) < 1.0  # the stroke's speed moves the limit
+    assert radius(0.99 * DELAY_KE_LIMIT) < 1.0 < radius(1.01 * DELAY_KE_LIMIT)
 
     def cycle(k_e: float) -> float:
-        t, tr = _bilateral_run({**base, "k_e": k_e, "duration": 2.35})
+        t, tr = _bilateral_run({**base, "k_e": k_e, "duration": 8.05})
         F_e = np.asarray(tr["F_e"])
-        return _fast_rms(t, np.asarray(tr["e_F"]), 200, 1.75, 2.25, F_e > 0)
+        return _fast_rms(t, np.asarray(tr["e_F"]), 200, 7.0, 8.0, F_e > 0)
 
-    assert cycle(0.95 * DELAY_KE_LIMIT) < 0.02 < 0.1 < cycle(1.05 * DELAY_KE_LIMIT)
+    assert cycle(0.95 * DELAY_KE_LIMIT) < 0.01 < 0.1 < cycle(1.05 * DELAY_KE_LIMIT)
