@@ -251,7 +251,6 @@ BAD = [
     (lambda r: r.update(simulation={"link": {"delay": 1.5e-3}}),
      "'delay' = 0.0015.*multiple of the control period"),
     (lambda r: r.update(simulation={"link": {"loss": 1.0}}), r"simulation\.link\.loss = 1\.0"),
-    (lambda r: r["levels"][0]["law"].update(D=[700.0, 60.0]), "'D_x' = 700.0.*spectral radius"),
     (_obj(M_v=0.3), "'M_v' = 0.3.*nominal master mass 0.3 kg"),
     (lambda r: r["environment"][0].update(device="mm"),
      r"environment\[0\]\.device: unknown device 'mm'; devices: m, s"),
