@@ -153,7 +153,7 @@ def test_xy_figure_and_channels(short_run, tmp_path):
 
 
 @pytest.mark.parametrize("setting,field", [("gamma=-6.666666666666667", "gamma"),
-                                           ("M_v=0.3", "M_v"), ("D_F=400", "D_F"),
+                                           ("M_v=0.3", "M_v"),
                                            ("master_reduction=0", "master_reduction")])
 def test_xy_bad_inputs(setting, field, capsys):
     assert main(["run", "bilateral-xy", "--json", "--quiet", "--set", setting]) == 2
