@@ -9,26 +9,30 @@ per-run state and its channels:
   force manifold sigma = x' + eta_F D_F (g - f_ref) on the force axes in contact, the
   free/contact switching rule and the sigma_{k-1} it reports at a switch (:func:`_interaction`);
 * :class:`~slidingmodes.manifolds.force_limit.ForceLimitedTracking`: the position / force
-  modes with their hysteresis and the sigma_{k-1} of the active mode (:func:`_force_limit`).
+  modes with their hysteresis and the sigma_{k-1} of the active mode (:func:`_force_limit`);
+* the bilateral couplings: :func:`~.couplings.eval_coupling`.
 
 All start from :func:`_task_error` (the task map, the reference, e and e').
 """
 
 from __future__ import annotations
 
-from numba import njit
+from numba import carray, njit
 
-from .kinematics import eval_reference, eval_task, joint_task
+from .couplings import eval_coupling
+from .kinematics import eval_reference, joint_task
 from .layout import (
     F_DT,
     F_ERR_VALUE,
+    H_ADDR_INTER,
+    H_ADDR_TASK,
     H_ERR_TASK,
     H_F_CH,
     H_F_SC,
-    H_O_FRAMES,
     H_O_TASKS,
     H_O_TERMS,
     MK_FORCE_LIMIT,
+    MK_POSITION_COUPLING,
     MK_TRACKING,
     MN_CH_CONTACT,
     MN_CH_E,
@@ -66,7 +70,7 @@ from .layout import (
     TK_TYPE,
     TK_W,
 )
-from .memory import ld, st
+from .memory import call_part, ld, st
 
 
 @njit(cache=True, error_model="numpy")
@@ -81,8 +85,8 @@ def _task_error(iw, fw, mrow, t, q, v, nv, oJ, s):  # pragma: no cover - compile
     if ld(iw, trow + TK_TYPE) == T_JOINT:  # the common 1-DOF case without the general call
         joint_task(iw, fw, trow, q, nv, ox, oJ, ojd)
         status = TASK_OK
-    else:
-        status = eval_task(iw, fw, trow, ld(iw, H_O_FRAMES), q, v, nv, ox, oJ, ojd, sc)
+    else:  # eval_task, compiled on its own (kinematics.task_c)
+        status = call_part(ld(iw, H_ADDR_TASK), iw, fw, q, v, v, t, trow, ox, oJ, ojd)
     if status != TASK_OK:
         st(iw, H_ERR_TASK, ld(iw, mrow + MN_TASK))
         st(fw, F_ERR_VALUE, ld(fw, sc))
@@ -326,15 +330,28 @@ def eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr):  # pragma
     flagged by MN_OVR_VALID. Returns a task status."""
     k = ld(iw, mrow + MN_DIM)
     r0 = ld(iw, mrow + MN_ROW)
+    kind = ld(iw, mrow + MN_KIND)
+    if kind >= MK_POSITION_COUPLING:  # the bilateral couplings: a row over q, no task map
+        eval_coupling(iw, fw, mrow, kind, q, v, F, nv, oJl + r0 * nv, r0, osig, odr)
+        return TASK_OK
     s = ld(iw, mrow + MN_F_S)
     status = _task_error(iw, fw, mrow, t, q, v, nv, oJl + r0 * nv, s)
     if status != TASK_OK:
         return status
-    kind = ld(iw, mrow + MN_KIND)
     if kind == MK_TRACKING:
         _tracking(iw, fw, mrow, k, r0, s, osig, odr)
     elif kind == MK_FORCE_LIMIT:
         _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr)
-    else:
-        _interaction(iw, fw, mrow, t, F, k, r0, s, osig, odr, oovr)
+    else:  # compiled on its own (interaction_c)
+        call_part(ld(iw, H_ADDR_INTER), iw, fw, q, v, F, t, mrow, osig, odr, oovr)
     return TASK_OK
+
+
+def interaction_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`_interaction` of the manifold at row ``a`` (sigma at ``b``, drift ``c``, sigma_{k-1}
+    ``d``), as a C block (:func:`~.memory.call_part`)."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    _interaction(iw, fw, a, t, carray(Fp, nF), iw[a + MN_DIM], iw[a + MN_ROW], iw[a + MN_F_S], b,
+                 c, d)
+    return 0
