@@ -21,7 +21,9 @@ from numpy.testing import assert_allclose
 from slidingmodes.analysis.report import si_format, si_prefix
 from slidingmodes.cli import main
 
-SHORT = ["--set", "duration=0.4", "--set", "contact_time=0.05", "--quiet"]
+# the load cell appears at the reference's trough (clear of the stack), x_r = 20 + cos(20 t) um
+SHORT = ["--set", "duration=0.4", "--set", "x_r_omega=20", "--set", "contact_time=0.157",
+         "--quiet"]
 
 
 class PageParser(HTMLParser):
@@ -175,8 +177,9 @@ def test_compare_puts_two_runs_side_by_side(runs: dict[str, Path], tmp_path: Pat
     ma, mb = flat(json.loads((a / "metrics.json").read_text())), \
         flat(json.loads((b / "metrics.json").read_text()))
     for r in rows:
-        va, vb = ma[r[0]], mb[r[0]]
-        if isinstance(va, (int, float)) and isinstance(vb, (int, float)):
+        va, vb = ma.get(r[0]), mb.get(r[0])  # a flag may exist in one run only
+        if (isinstance(va, (int, float)) and isinstance(vb, (int, float))
+                and not isinstance(va, bool) and not isinstance(vb, bool)):  # flags: no difference
             assert_allclose(float(r[3]), float(vb) - float(va), rtol=1e-5, atol=1e-12,
                             err_msg=r[0])
     differ = {r[0]: r for r in page.tables["params-differ"][1:]}

@@ -11,11 +11,32 @@ manifold and the position gives way by about 0.55 um, then returns to position t
 reference retracts. With F_r = 22.5 N the limit is never reached. The controller is eq. (8) with
 Psi = D sigma, the previous-sample equivalent-control estimate, the nominal stiffness fed forward,
 voltages clipped to the amplifier range.
+
+Pass flags (physics notes C.4, what a bench engineer checks): each flag is a criterion with its
+threshold in its name; a flag whose samples do not exist in the run (no free motion before the
+contact, never force-limited) is left out, not passed:
+
+* free motion, t in [0.5, 2 pi) s: RMS(x - x_r) < 5 nm;
+* position mode in contact (t >= contact_time + 0.5 s): RMS(x - x_r) < 10 nm;
+* the force limit held: max F_e <= F_r + 0.1 N over the whole run (true force; the C.4
+  overshoot bound with sensor noise, 20 times the noise-free one);
+* while limited (5 ms after each entry excluded): RMS |F_e - F_r| < 1 mN, or < 20 mN with
+  sensor noise (C.4 item 2);
+* 2 mode switches per contact cycle when the limit is reached (a last cycle cut by the end of
+  the run may have 1 or 0), none when it is never reached;
+* "no chattering (chattering index < 5 /s, every actuator)": added here from the actuator
+  health (:func:`slidingmodes.analysis.chatter.add_actuator_health`, the flag every scenario
+  with pass flags gets). It is shown but does not fail a run shorter than 0.4 s (a single
+  smooth stroke scores 1 / duration, 5 /s for a 0.2 s run) or one with sensor noise (the index
+  scores the noise's jitter of the voltage, 21 /s with 1 nm / 10 mN: about 8 mV a sample).
+
+:func:`failure` turns false flags into the reason of a failed run (exit 3, run.json says why).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +47,7 @@ from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
-from slidingmodes.core.types import ChannelSpec, MetricSpec
+from slidingmodes.core.types import ChannelSpec, FloatArray, MetricSpec
 from slidingmodes.errors import ConfigError
 from slidingmodes.experiment.build_parts import reference
 from slidingmodes.experiment.built import Built
@@ -67,6 +88,8 @@ METRIC_SPECS = {
     "u_max_used": MetricSpec("V", "highest applied voltage"),
     "saturated_samples": MetricSpec("1", "samples with the voltage clipped"),
     "fault_samples": MetricSpec("1", "samples with a sensor or command fault (command held)"),
+    "pass": MetricSpec("1", "criteria of physics notes C.4 (true = met; module docstring); a run "
+                       "with a false flag has failed"),
 }
 
 
@@ -107,6 +130,64 @@ def compute_metrics(traj: Any, F_r: float, contact_time: float) -> dict[str, Any
     return m
 
 
+# ---- pass flags ----------------------------------------------------------------------
+#: allowed excess of the true contact force over F_r [N]
+FORCE_TOLERANCE = 0.1
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and math.isfinite(float(v))
+
+
+def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
+               channels: Mapping[str, FloatArray]) -> dict[str, bool]:
+    """The flags of the module docstring from the metrics ``m`` of compute_metrics, the limit
+    ``F_r`` [N], the sensors' noise (> 0: noisy) and the trajectory's channels."""
+    flags: dict[str, bool] = {}
+    if _finite(m["rms_error_free"]):
+        flags["rms_error_free < 5 nm"] = bool(m["rms_error_free"] < 5e-9)
+    if _finite(m["rms_error_position_contact"]):
+        flags["rms_error_position_contact < 10 nm"] = bool(m["rms_error_position_contact"] < 1e-8)
+    flags[f"force limit held (max F_e <= F_r + {FORCE_TOLERANCE:g} N)"] = bool(
+        m["max_F_e"] <= F_r + FORCE_TOLERANCE)
+    if _finite(m["rms_force_error_limited"]):
+        bound, label = (0.02, "20 mN") if noise > 0 else (1e-3, "1 mN")
+        flags[f"rms_force_error_limited < {label}"] = bool(m["rms_force_error_limited"] < bound)
+    if m["samples_force_mode"] > 0:
+        n = 2 * m["contact_cycles"]
+        ends_in_contact = "F_e" in channels and float(channels["F_e"][-1]) > CONTACT_OFF
+        allowed = {n, n - 1, n - 2} if ends_in_contact else {n}  # the last cycle cut by the end
+        flags["2 mode switches per contact cycle"] = bool(
+            m["contact_cycles"] > 0 and m["mode_switches"] in allowed)
+    else:
+        flags["no mode switch (never limited)"] = bool(m["mode_switches"] == 0)
+    health: dict[str, Any] = {"pass": flags}
+    chatter.add_actuator_health(health, {}, channels)  # the "no chattering" flag joins flags
+    return flags
+
+
+#: runs shorter than this [s] are not failed by the no-chattering flag alone: one smooth stroke
+#: across the command's range scores 1 / duration, which reaches the threshold below 0.2 s
+SHORTEST_CHATTER_RUN = 2.0 / chatter.CHATTER_LIMIT
+
+
+def failure(m: Mapping[str, Any], duration: float = math.inf, noisy: bool = False) -> str | None:
+    """The reason of a failed run from its false flags and the measured values, or None. The
+    no-chattering flag is shown but not judged in a run shorter than
+    :data:`SHORTEST_CHATTER_RUN` or with sensor noise (the shared index then scores the noise's
+    jitter of the command: 21 /s with 1 nm / 10 mN, about 8 mV a sample)."""
+    flags = m.get("pass", {})
+    skip = duration < SHORTEST_CHATTER_RUN or noisy
+    bad = [k for k, ok in flags.items() if not ok and not (k == chatter.NO_CHATTER_FLAG and skip)]
+    if not bad:
+        return None
+    ci = max((h["chattering_index"] for h in m.get("actuators", {}).values()), default=0.0)
+    measured = (f"max F_e = {m['max_F_e']:.4g} N, RMS |F_e - F_r| limited = "
+                f"{m['rms_force_error_limited']:.3g} N, mode switches = {m['mode_switches']} in "
+                f"{m['contact_cycles']} contact cycles, chattering index = {ci:.4g} /s")
+    return f"pass flags not met: {'; '.join(bad)} (measured: {measured})"
+
+
 CHANNELS = {
     "t": ("s", "time of the control sample"),
     "x": ("m", "stack elongation x (true)"),
@@ -142,8 +223,17 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     traj = traj.renamed({"sigma_x": "sigma", "e_x_0": "e_meas"})
     traj = traj.with_channels({"x_ref": x_ref})
     traj.specs.update({k: ChannelSpec(u, d) for k, (u, d) in CHANNELS.items()})
-    metrics = compute_metrics(traj, float(options["F_r"]), float(options["contact_time"]))
-    return Finished(traj, metrics, dict(METRIC_SPECS))
+    F_r = float(options["F_r"])
+    metrics = compute_metrics(traj, F_r, float(options["contact_time"]))
+    noise = max((sn.noise_std for sn in exp.sensors), default=0.0)
+    metrics["pass"] = pass_flags(metrics, F_r, noise, traj)
+    why = failure({**metrics, "actuators": chatter.actuator_health(traj)},
+                  float(traj["t"][-1] - traj["t"][0]) if traj.n else 0.0,
+                  noise > 0)
+    specs = dict(METRIC_SPECS)
+    for flag in [*metrics["pass"], chatter.NO_CHATTER_FLAG]:  # each flag its own row
+        specs[f"pass.{flag}"] = MetricSpec("1", f"pass flag (physics notes C.4): {flag}")
+    return Finished(traj, metrics, specs, extra={"failure": why} if why else {})
 
 
 def figures(result: RunResult, outdir: Path) -> list[Path]:
