@@ -75,14 +75,29 @@ def _impedance(name: str, sets: tuple[str, ...]) -> dict[str, float] | None:
 def check_design(name: str, overrides: dict[str, Any]) -> None:
     """Refuse (exit 2) a design whose linearized sampled loop is unstable in some mode
     (:func:`slidingmodes.linearize.precheck.check_before_run`); a note on stderr when the
-    analysis itself cannot be made."""
+    analysis itself cannot be made. A design checked before with the same parameters and code
+    is not analysed again (:mod:`slidingmodes.analysis.verdicts`)."""
+    from ..analysis import verdicts
+    from ..core.types import jsonable
     from ..errors import ParameterError, SlidingModesError
+
+    sc = resolve(name)
+    key = verdicts.design_key(sc.name, getattr(sc, "source", None),
+                              jsonable(sc.parameters(overrides).model_dump()))
+    known = verdicts.lookup(key)
+    if known is not None:
+        if known[0] == verdicts.NOTE:
+            print(f"note: no linear check before the run ({known[1]})", file=sys.stderr)
+        return
     from ..linearize.precheck import check_before_run
 
-    defaults = resolve(name).parameters({}).model_dump()
+    defaults = sc.parameters({}).model_dump()
     try:
         check_before_run(name, overrides, defaults)
     except ParameterError:
         raise
     except SlidingModesError as e:  # the model cannot be made: say so, and run
         print(f"note: no linear check before the run ({e})", file=sys.stderr)
+        verdicts.record(key, verdicts.NOTE, str(e))
+        return
+    verdicts.record(key, verdicts.STABLE)

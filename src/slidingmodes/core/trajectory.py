@@ -92,7 +92,8 @@ class Trajectory(Mapping[str, FloatArray]):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pa.table({k: pa.array(v) for k, v in self._ch.items()})
+        table = pa.Table.from_arrays([_arrow(v) for v in self._ch.values()],
+                                     names=list(self._ch))
         md = {
             "slidingmodes.specs": json.dumps(
                 {k: [s.unit, s.description] for k, s in self.specs.items()}
@@ -119,3 +120,14 @@ class Trajectory(Mapping[str, FloatArray]):
         specs = {k: ChannelSpec(u, d) for k, (u, d) in specs_raw.items()}
         ch = {name: table.column(name).to_numpy() for name in table.column_names}
         return cls(ch, specs, meta)
+
+
+def _arrow(v: NDArray[Any]) -> Any:
+    """A pyarrow array of a channel: float64 channels wrap their buffer (``pa.array`` would first
+    import pandas to ask whether ``v`` is a pandas object, ~0.5 s of a run); others convert."""
+    import pyarrow as pa
+
+    if v.dtype == np.float64 and v.ndim == 1:
+        c = np.ascontiguousarray(v)
+        return pa.Array.from_buffers(pa.float64(), c.size, [None, pa.py_buffer(c)])
+    return pa.array(v)
