@@ -14,6 +14,7 @@ import platform
 import re
 import shutil
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,11 @@ def check_out_file(path: Path, *, overwrite: bool = False, what: str = "--out") 
 
 def versions() -> dict[str, str]:
     """Versions of Python and of the libraries a run depends on."""
+    return dict(_versions())
+
+
+@lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:  # read once per process (each read parses the metadata)
     from importlib import metadata
 
     out = {"python": platform.python_version()}

@@ -62,6 +62,9 @@ class _SweepProgress:
               help="A parameter value common to every run (repeatable).")
 @click.option("--seeds", type=int, default=None, metavar="N",
               help="Run every combination with seed = 0 .. N-1 (Monte Carlo).")
+@click.option("--vary", "varies", multiple=True, metavar="PARAM=uniform(A,B)|normal(M,S)",
+              help="A parameter drawn anew for every seed from that seed's own stream "
+                   "(repeatable; needs --seeds), e.g. mass_scale=uniform(0.9,1.1).")
 @click.option("--workers", type=int, default=None, metavar="N",
               help="Worker processes of the local cluster (default 2).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
@@ -75,11 +78,17 @@ class _SweepProgress:
               help="Add new --grid values or more --seeds to the sweep stored in --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
+@click.option("--force", is_flag=True,
+              help="Run even designs whose linearized sampled loop is unstable in some mode.")
 def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: int | None,
-              workers: int | None, scheduler: str | None, out: Path, figures: bool,
-              trajectories: bool, retry_failed: bool, extend: bool, as_json: bool,
-              quiet: bool) -> None:
+              varies: tuple[str, ...], workers: int | None, scheduler: str | None, out: Path,
+              figures: bool, trajectories: bool, retry_failed: bool, extend: bool,
+              as_json: bool, quiet: bool, force: bool) -> None:
     """Run scenario NAME (or a scenario FILE) for every combination of the --grid values.
+
+    Before anything runs, every distinct design of the plan is checked as `run` checks one (its
+    linearized sampled loop in each mode; with --vary, at the smallest and largest values
+    drawn): an unstable one refuses the sweep unless --force.
 
     Exit status 2 when the sweep is invalid (nothing has run), 1 when a run failed (the others
     ran; the table records the errors)."""
@@ -87,8 +96,9 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
 
     require_extra("distributed", extra="sweep", feature="slidingmodes sweep (Dask)")
     require_extra("pandas", extra="sweep", feature="slidingmodes sweep (its results table)")
-    from ..sweep.plan import build_plan, parse_grid
+    from ..sweep.plan import build_plan, parse_grid, parse_vary
     from ..sweep.runner import run_sweep, scheduler_address
+    from .analyze import check_design
 
     if scheduler is not None and workers is not None:
         raise UsageFailure("--workers sets the size of the local cluster; with --scheduler the "
@@ -97,7 +107,10 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
         scheduler_address(scheduler)  # a malformed address: exit 2 before anything starts
     sc = resolve(name)
     plan = build_plan(sc, parse_grid(grids), fixed=parse_sets(sets), seeds=seeds,
-                      scenario_ref=name)  # validated before anything is submitted
+                      scenario_ref=name, vary=parse_vary(varies))  # validated before running
+    if not force:
+        for design in plan.designs():  # exit 2 when a design's linearized loop is unstable
+            check_design(name, design)
 
     def _terminate(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt

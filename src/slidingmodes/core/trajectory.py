@@ -44,6 +44,9 @@ class Trajectory(Mapping[str, FloatArray]):
         except KeyError:
             raise UnknownNameError("channel", name, self._ch) from None
 
+    def __contains__(self, name: object) -> bool:  # not Mapping's: no error built per miss
+        return name in self._ch
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._ch)
 

@@ -12,9 +12,10 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ParameterError, UnknownNameError
@@ -60,11 +61,31 @@ class SweepPlan:
     fixed: dict[str, Any]
     seeds: int | None
     runs: tuple[PlannedRun, ...]
+    vary: dict[str, Distribution] = field(default_factory=dict)
 
     @property
     def swept_names(self) -> list[str]:
         """The swept parameters: the grid's, then ``seed`` when seeds are swept."""
         return [*self.grid, *([SEED] if self.seeds is not None else [])]
+
+    def designs(self) -> list[dict[str, Any]]:
+        """The distinct designs the plan runs, as overrides for the check before running: each
+        combination of the grid and the fixed values (the seed left at its default: it only
+        draws noise), with each varied parameter at the smallest and at the largest value drawn
+        for it (every corner of their box)."""
+        groups: dict[str, tuple[dict[str, Any], dict[str, list[float]]]] = {}
+        for r in self.runs:
+            base = {k: v for k, v in r.overrides.items() if k != SEED and k not in self.vary}
+            key = json.dumps(base, sort_keys=True, default=str)
+            _, drawn = groups.setdefault(key, (base, {n: [] for n in self.vary}))
+            for n in self.vary:
+                drawn[n].append(float(r.overrides[n]))
+        out = []
+        for base, drawn in groups.values():
+            ends = [sorted({min(v), max(v)}) for v in drawn.values()]
+            for corner in itertools.product(*ends):
+                out.append({**base, **dict(zip(drawn, corner))})
+        return out
 
     def describe(self) -> dict[str, Any]:
         """JSON description (stored as ``sweep.json`` and in the results' metadata)."""
@@ -76,8 +97,68 @@ class SweepPlan:
             "grid": jsonable(self.grid),
             "fixed": jsonable(self.fixed),
             "seeds": self.seeds,
+            "vary": {n: d.text for n, d in self.vary.items()},
             "runs": len(self.runs),
         }
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """The law of a parameter drawn anew for every seed (``--vary NAME=uniform(a,b)``).
+
+    Attributes:
+        kind: ``"uniform"`` (``a`` <= value < ``b``) or ``"normal"`` (mean ``a``, standard
+            deviation ``b``). a, b: its two numbers. text: as given (stored in ``sweep.json``).
+
+    The value of seed ``s`` is drawn from that seed's own stream for this parameter,
+    ``numpy.random.default_rng(SeedSequence([s, crc32(name)]))``: it depends only on the seed and
+    the parameter's name (not on the other varied parameters, on the grid, or on the order of
+    the runs), and is independent of the sensor noise the seed draws inside the run.
+    """
+
+    kind: str
+    a: float
+    b: float
+    text: str
+
+    def draw(self, seed: int, name: str) -> float:
+        import zlib
+
+        import numpy as np
+
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed),
+                                                            zlib.crc32(name.encode("utf-8"))]))
+        if self.kind == "uniform":
+            return float(rng.uniform(self.a, self.b))
+        return float(rng.normal(self.a, self.b))
+
+
+_DIST = re.compile(r"^\s*(uniform|normal)\s*\(\s*([^,()]+?)\s*,\s*([^,()]+?)\s*\)\s*$")
+
+
+def parse_vary(items: Sequence[str]) -> dict[str, Distribution]:
+    """``["mass_scale=uniform(0.9,1.1)"]`` -> ``{"mass_scale": Distribution("uniform", ...)}``."""
+    out: dict[str, Distribution] = {}
+    for item in items:
+        name, _, text = item.partition("=")
+        name = name.strip()
+        m = _DIST.match(text)
+        if not name or m is None:
+            raise ParameterError("--vary", item, "PARAM=uniform(LOW,HIGH) or "
+                                 "PARAM=normal(MEAN,STD) (for example mass_scale=uniform(0.9,1.1))")
+        if name in out:
+            raise ParameterError(f"--vary {name}", item, "each parameter once")
+        try:
+            a, b = float(m.group(2)), float(m.group(3))
+        except ValueError:
+            raise ParameterError(f"--vary {name}", text, "two numbers in the parentheses") from None
+        kind = m.group(1)
+        if not (math.isfinite(a) and math.isfinite(b)) or (kind == "uniform" and not a < b) \
+                or (kind == "normal" and not b > 0):
+            raise ParameterError(f"--vary {name}", text, "uniform(LOW,HIGH) with LOW < HIGH, or "
+                                 "normal(MEAN,STD) with STD > 0 (finite numbers)")
+        out[name] = Distribution(kind, a, b, f"{kind}({a:g},{b:g})")
+    return out
 
 
 def parse_grid_values(name: str, text: str) -> list[Any]:
@@ -151,6 +232,7 @@ def build_plan(
     fixed: Mapping[str, Any] | None = None,
     seeds: int | None = None,
     scenario_ref: str | None = None,
+    vary: Mapping[str, Distribution] | None = None,
 ) -> SweepPlan:
     """Every combination of ``grid`` (x seeds), each validated by the scenario's parameter model.
 
@@ -161,6 +243,9 @@ def build_plan(
         seeds: sweep ``seed`` over 0 .. seeds-1 (the scenario needs a ``seed`` parameter when
             seeds > 1); None leaves the seed at its default or fixed value.
         scenario_ref: what the user named (default: ``scenario.name``).
+        vary: parameters drawn anew for every seed (:class:`Distribution`; needs ``seeds``);
+            each drawn value is validated as a ``--set`` value and recorded in the run's
+            parameters.
 
     Raises:
         UnknownNameError: a grid or fixed name that is not a parameter (valid names, nearest first).
@@ -168,9 +253,15 @@ def build_plan(
     """
     fixed = dict(fixed or {})
     fields = scenario.Params.model_fields
-    for name in [*grid, *fixed]:
+    vary = dict(vary or {})
+    for name in [*grid, *fixed, *vary]:
         if name not in fields:
             raise UnknownNameError(f"parameter of '{scenario.name}'", name, fields)
+    for name in vary:
+        if name in grid or name in fixed or name == SEED:
+            raise ParameterError(f"--vary {name}", vary[name].text,
+                                 "a parameter that is not also given by --grid or --set (nor "
+                                 "the seed)")
     for name in grid:
         if name in fixed:
             raise ParameterError(name, fixed[name], f"either --grid {name}=... or --set {name}=..., "
@@ -189,6 +280,9 @@ def build_plan(
         elif SEED in grid or SEED in fixed:
             raise ParameterError("--seeds", seeds,
                                  f"no --seeds when '{SEED}' is given by --grid or --set")
+    if vary and seeds is None:
+        raise ParameterError("--vary", ", ".join(vary), "--seeds N with it: each seed draws "
+                             "its own values")
     names = list(grid)
     value_lists = [list(grid[n]) for n in names]
     seed_values: list[int | None] = list(range(seeds)) if seeds is not None else [None]
@@ -201,6 +295,7 @@ def build_plan(
             overrides = {**fixed, **dict(zip(names, combo))}
             if seed is not None:
                 overrides[SEED] = seed
+                overrides.update({n: d.draw(seed, n) for n, d in vary.items()})
             p = scenario.parameters(overrides)  # ParameterError / UnknownNameError, field named
             params = jsonable(p.model_dump())
             swept = {n: params[n] for n in names}
@@ -215,4 +310,4 @@ def build_plan(
             runs.append(PlannedRun(rid, jsonable(overrides), params, swept))
     return SweepPlan(scenario, scenario_ref or scenario.name,
                      {n: list(v) for n, v in zip(names, value_lists)}, jsonable(fixed),
-                     seeds, tuple(runs))
+                     seeds, tuple(runs), vary)

@@ -4,7 +4,8 @@
 
 - ``run_id`` (folder under ``runs/``), ``status`` ("ok", "failed", or "pending" for a run not
   done when the table was written), ``error`` (one line, "" when ok);
-- the parameters: the swept ones first (grid order, then ``seed``), then every other parameter
+- the parameters: the swept ones first (grid order, then ``seed``, then the parameters drawn per
+  seed by ``--vary``), then every other parameter
   (list values as JSON text); SI units, listed in the file's metadata;
 - the numeric metrics, flattened (``a.b`` for nested dicts, ``a.0 ...`` for short lists; a metric
   whose name is also a parameter's gets the prefix ``metric.``); undefined values are NaN;
@@ -75,7 +76,7 @@ def collect(plan: SweepPlan, out: Path) -> tuple[Any, dict[str, Any]]:
     import pandas as pd
 
     param_names = list(plan.runs[0].params) if plan.runs else []
-    swept = plan.swept_names
+    swept = [*plan.swept_names, *plan.vary]  # the varied parameters right after the seed
     rest = [p for p in param_names if p not in swept]
     param_units = {row["name"]: row["unit"] for row in plan.scenario.describe()}
     metric_units: dict[str, str] = {}

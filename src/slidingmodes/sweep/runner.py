@@ -282,7 +282,7 @@ def run_sweep(
     if extend:
         grid, seeds = store.merged_grid(out, plan.grid, plan.fixed, plan.seeds)
         plan = build_plan(plan.scenario, grid, fixed=plan.fixed, seeds=seeds,
-                          scenario_ref=plan.scenario_ref)
+                          scenario_ref=plan.scenario_ref, vary=plan.vary)
     store.check(out, plan, extended=extend)  # before connecting: a wrong folder fails fast
     todo, _, _ = _pending(plan, out, retry_failed)
     ctx: Any = contextlib.nullcontext(client)

@@ -104,13 +104,14 @@ def stored_plan(out: Path) -> dict[str, Any] | None:
     return prev if isinstance(prev, dict) else None
 
 
-_PLAN_KEYS = ("grid", "fixed", "seeds")
+_PLAN_KEYS = ("grid", "fixed", "seeds", "vary")
 
 
 def check(out: Path, plan: SweepPlan, *, extended: bool = False) -> None:
     """Refuse, before anything is written, a file or a folder that is not this sweep's: a file,
     a folder of other files, a sweep of another scenario or with another plan (grid, fixed
-    values, seeds; ``extended``: ``plan`` was made by :func:`merged_grid` from the stored one)."""
+    values, seeds, varied parameters; ``extended``: ``plan`` was made by :func:`merged_grid`
+    from the stored one)."""
     if out.exists() and not out.is_dir():
         raise ParameterError("--out", str(out), "a folder (this path is a file)")
     if (out / PLAN_FILE).is_file():
@@ -121,7 +122,9 @@ def check(out: Path, plan: SweepPlan, *, extended: bool = False) -> None:
                 f"a new folder, or one holding a sweep of '{plan.scenario.name}' (it holds a "
                 f"sweep of '{prev.get('scenario')}')")
         new = plan.describe()
-        differ = [] if extended else [k for k in _PLAN_KEYS if k in prev and prev[k] != new[k]]
+        prev = {"vary": {}, **prev}  # a sweep stored before --vary existed varied nothing
+        keys = ("vary",) if extended else _PLAN_KEYS  # --extend adds grid values and seeds only
+        differ = [k for k in keys if k in prev and prev[k] != new[k]]
         if differ:
             stored = ", ".join(f"{k} = {json.dumps(prev[k])}" for k in differ)
             raise ParameterError(
