@@ -97,7 +97,7 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
     require_extra("distributed", extra="sweep", feature="slidingmodes sweep (Dask)")
     require_extra("pandas", extra="sweep", feature="slidingmodes sweep (its results table)")
     from ..sweep.plan import build_plan, parse_grid, parse_vary
-    from ..sweep.runner import run_sweep, scheduler_address
+    from ..sweep.runner import probe_scheduler, run_sweep, scheduler_address
     from .analyze import check_design
 
     if scheduler is not None and workers is not None:
@@ -108,6 +108,8 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
     sc = resolve(name)
     plan = build_plan(sc, parse_grid(grids), fixed=parse_sets(sets), seeds=seeds,
                       scenario_ref=name, vary=parse_vary(varies))  # validated before running
+    if scheduler is not None:  # an unreachable cluster fails fast, before the design check
+        probe_scheduler(scheduler_address(scheduler), scheduler)
     if not force:
         for design in plan.designs():  # exit 2 when a design's linearized loop is unstable
             check_design(name, design)

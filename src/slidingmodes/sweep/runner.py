@@ -149,7 +149,7 @@ def scheduler_address(text: str) -> str:
     return addr
 
 
-def _probe_scheduler(addr: str, given: str) -> None:
+def probe_scheduler(addr: str, given: str) -> None:
     """Ask the scheduler who it is (Dask's ``identity``), so that a closed port, a server that
     is not a Dask scheduler or a scheduler without workers fails fast and clearly.
 
@@ -198,7 +198,7 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
 
     if scheduler is not None:
         addr = scheduler_address(scheduler)
-        _probe_scheduler(addr, scheduler)
+        probe_scheduler(addr, scheduler)
         try:
             client = Client(addr, timeout=CONNECT_TIMEOUT, set_as_default=False)
         except Exception as e:
