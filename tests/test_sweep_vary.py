@@ -81,6 +81,15 @@ def test_varied_values_are_recorded_in_the_table(tmp_path: Path) -> None:
     assert list(df.columns[3:6]) == ["k", "seed", "x"]
     assert_allclose(df["x"], [r.params["x"] for r in plan.runs], rtol=0, atol=0)
     assert_allclose(df["y"], df["k"] * df["x"] ** 2, rtol=1e-12, atol=0)
+    # the spread of every metric per grid value, against the rows it summarizes
+    sp = pd.read_parquet(tmp_path / "spread.parquet").set_index(["k", "metric"])
+    for k in (1.5, 2.0):
+        y = (k * df.loc[df["k"] == k, "x"] ** 2).to_numpy()
+        row = sp.loc[(k, "y")]
+        assert row["n"] == 3 and row["unit"] == "m"
+        assert_allclose([row["mean"], row["std"], row["min"], row["median"], row["max"]],
+                        [y.mean(), y.std(ddof=1), y.min(), np.median(y), y.max()], rtol=1e-12)
+        assert sp.loc[(k, "positive"), "mean"] == np.mean(df.loc[df["k"] == k, "x"] > 0)
     # resuming with another law of x is refused: the stored runs were drawn from this one
     other = build_plan(Quadratic(), {"k": [1.5, 2.0]}, seeds=3,
                        vary=parse_vary(["x=normal(1,0.4)"]))

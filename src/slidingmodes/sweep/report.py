@@ -74,6 +74,8 @@ def render_sweep_report(out: Path, *, base: Path | None = None) -> str:
     parts.append(html_table(["metric", "min", "mean", "max", "defined", "unit", "meaning"], mrows,
                         table_id="metric-ranges", num_cols=(1, 2, 3, 4)))
 
+    parts += _spread_html(out, grid)
+
     fig_dir = out / FIGURES
     figs = [fig_dir / figure_name(m) for m in meta.get("metric_columns", [])
             if (fig_dir / figure_name(m)).is_file()]
@@ -93,6 +95,28 @@ def render_sweep_report(out: Path, *, base: Path | None = None) -> str:
     parts.append(f'<p>Table of every run with all parameters and metrics: '
                  f'<a href="{relative_href(out / RESULTS, base)}">{RESULTS}</a>.</p>')
     return html_page(f"sweep of {name}", "\n".join(parts))
+
+
+def _spread_html(out: Path, grid: dict[str, Any]) -> list[str]:
+    """The spread table (``spread.parquet``: mean, std, percentiles per grid combination)."""
+    import pyarrow.parquet as pq
+
+    try:
+        sp = pq.read_table(out / store.SPREAD).to_pandas()
+    except (OSError, ValueError):
+        return []
+    rows = []
+    for rec in sp.to_dict("records"):
+        u = str(rec["unit"])
+        cells = [si_format(float(rec[k]), u) if math.isfinite(float(rec[k])) else "undefined"
+                 for k in ("mean", "std", "p05", "median", "p95")]
+        rows.append([*(escape(format_value(_plain(rec[g]))) for g in grid if g in rec),
+                     escape(str(rec["metric"])), *(escape(c) for c in cells),
+                     escape(str(rec["n"])), escape(u)])
+    head = [*(g for g in grid), "metric", "mean", "std", "5 %", "median", "95 %", "n", "unit"]
+    k = len(grid) + 1
+    return ["<h2>Spread over the finished runs (spread.parquet)</h2>",
+            html_table(head, rows, table_id="metric-spread", num_cols=tuple(range(k, k + 6)))]
 
 
 def _plain(v: Any) -> Any:

@@ -11,6 +11,11 @@
   whose name is also a parameter's gets the prefix ``metric.``); undefined values are NaN;
 - ``wall_time_s``, ``n_warnings``, ``finished`` (UTC ISO), ``host``.
 
+``spread.parquet``: the spread of every numeric metric over the finished runs, one row per
+(combination of the grid, metric): the grid values, ``metric``, ``unit``, ``n`` (runs where it is
+defined), ``mean``, ``std`` (ddof = 1; NaN for one run), ``min``, ``p05``, ``median``, ``p95``,
+``max`` (booleans as fractions of true).
+
 The schema metadata key ``slidingmodes`` holds JSON: the sweep plan, ``param_units``,
 ``metric_units`` and ``metric_meanings`` (by column). Figures: ``figures/<metric>.png``, the
 metric against the first swept parameter, one line per combination of the other swept
@@ -29,7 +34,7 @@ from typing import Any
 
 from . import store
 from .plan import SEED, SweepPlan
-from .store import FIGURES, RESULTS, figure_name
+from .store import FIGURES, RESULTS, SPREAD, figure_name
 
 _MAX_LIST = 32  # longer list metrics stay in the run's metrics.json only
 
@@ -148,11 +153,36 @@ def write_table(df: Any, meta: dict[str, Any], path: Path) -> Path:
     return path
 
 
+def spread(df: Any, plan: SweepPlan, meta: dict[str, Any]) -> Any:
+    """The spread table of ``spread.parquet`` (module docstring) from the results table."""
+    import numpy as np
+    import pandas as pd
+
+    grid = list(plan.grid)
+    ok = df[df["status"] == "ok"]
+    groups = list(ok.groupby(grid, sort=False, dropna=False)) if grid else [((), ok)]
+    rows = []
+    for key, sel in groups:
+        gv = dict(zip(grid, key if isinstance(key, tuple) else (key,)))
+        for m in meta["metric_columns"]:
+            v = sel[m].astype(float).to_numpy() if m in sel else np.zeros(0)
+            v = v[np.isfinite(v)]
+            q = np.quantile(v, [0.0, 0.05, 0.5, 0.95, 1.0]) if v.size else np.full(5, math.nan)
+            rows.append({**gv, "metric": m, "unit": meta["metric_units"].get(m, ""),
+                         "n": int(v.size), "mean": float(np.mean(v)) if v.size else math.nan,
+                         "std": float(np.std(v, ddof=1)) if v.size > 1 else math.nan,
+                         "min": q[0], "p05": q[1], "median": q[2], "p95": q[3], "max": q[4]})
+    cols = [*grid, "metric", "unit", "n", "mean", "std", "min", "p05", "median", "p95", "max"]
+    return pd.DataFrame.from_records(rows, columns=cols)
+
+
 def write_results(plan: SweepPlan, out: Path, *, figures: bool = True) -> tuple[Path, list[Path]]:
-    """Write ``results.parquet`` and (``figures``) one figure per numeric metric; the sweep's
-    ``report.html`` is :func:`.report.write_sweep_report`, written from these files."""
+    """Write ``results.parquet``, ``spread.parquet`` and (``figures``) one figure per numeric
+    metric; the sweep's ``report.html`` is :func:`.report.write_sweep_report`, written from these
+    files."""
     df, meta = collect(plan, out)
     path = write_table(df, meta, out / RESULTS)
+    write_table(spread(df, plan, meta), {"sweep": plan.describe()}, out / SPREAD)
     figs = plot_metrics(df, plan, meta, out / FIGURES) if figures else []
     return path, figs
 

@@ -37,6 +37,7 @@ RUNS = "runs"
 LOCK = ".sweep.lock"
 METRICS = "metrics.json"
 RESULTS = "results.parquet"
+SPREAD = "spread.parquet"
 FIGURES = "figures"
 
 
