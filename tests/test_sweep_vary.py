@@ -15,12 +15,12 @@ import numpy as np
 import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
-from test_sweep import Quadratic
 
 from slidingmodes.cli import main
 from slidingmodes.errors import ParameterError, UnknownNameError
 from slidingmodes.sweep.plan import build_plan, parse_vary
 from slidingmodes.sweep.runner import run_sweep
+from test_sweep import Quadratic
 
 
 def _stream(seed: int, name: str) -> np.random.Generator:
