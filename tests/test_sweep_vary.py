@@ -106,3 +106,29 @@ def test_sweep_refuses_an_unstable_design_before_running(
     assert rc == 2 and "spectral radius" in err and "force" in err and "--force" in err
     assert "Traceback" not in err
     assert not out.exists()  # nothing ran, nothing written
+
+
+def test_sweep_checks_each_design_once_and_force_skips_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import slidingmodes.cli.analyze as cli_analyze
+    import slidingmodes.sweep.runner as runner
+
+    checked: list[dict[str, object]] = []
+    monkeypatch.setattr(cli_analyze, "check_design", lambda name, ov: checked.append(dict(ov)))
+    ran: list[int] = []
+
+    def fake_run(plan, out, **kw):  # type: ignore[no-untyped-def]
+        ran.append(len(plan.runs))
+        return runner.SweepSummary(total=len(plan.runs), done=len(plan.runs),
+                                   results=Path(out) / "results.parquet")
+
+    monkeypatch.setattr(runner, "run_sweep", fake_run)
+    argv = ["sweep", "pzt-force-limit", "--grid", "F_r=8,11.5", "--seeds", "4", "--vary",
+            "mass_scale=uniform(0.9,1.1)", "--set", "duration=0.01", "--out", str(tmp_path / "s"),
+            "--quiet"]
+    assert main(argv) == 0 and ran == [8]
+    # two grid values x (smallest, largest) drawn mass_scale; the seed is not part of a design
+    assert len(checked) == 4 and {c["F_r"] for c in checked} == {8, 11.5}
+    assert all("seed" not in c and c["duration"] == 0.01 for c in checked)
+    checked.clear()
+    assert main([*argv, "--force"]) == 0 and checked == [] and ran == [8, 8]
