@@ -118,7 +118,9 @@ def test_the_cli_runs_the_world_loop_with_engine_compiled(tmp_path, capsys) -> N
         out = tmp_path / engine
         argv = ["run", "bilateral-1dof", "--set", "duration=1.1", "--set", f"engine={engine}",
                 "--json", "--quiet", "--no-figures", "--out", str(out)]
-        assert main(argv) == 0
+        # a 1.1 s run never reaches the wall; its free-motion slave force scores the index's
+        # chattering (its range there is small), so both runs fail that flag alike: exit 3
+        assert main(argv) == 3
         capsys.readouterr()
         got[engine] = json.loads((out / "metrics.json").read_text())
     for key in ("rms_ex_free", "max_ex_free", "rms_eF_free", "peak_F_h"):

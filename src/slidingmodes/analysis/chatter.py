@@ -41,6 +41,10 @@ from ..errors import ParameterError
 #: variation is less than 2.5 sweeps of its whole range per second (a smooth stroke scores
 #: about 2 / its period; full-range chattering at f Hz scores 2 f)
 CHATTER_LIMIT = 5.0
+#: runs shorter than this [s] do not get the no-chattering flag: one smooth stroke across the
+#: command's range scores 1 / duration, which reaches the threshold below 0.2 s, and a command
+#: that barely moves in so short a run has a range too small to measure chattering against
+SHORTEST_CHATTER_RUN = 2.0 / CHATTER_LIMIT
 #: the pass flag every run with pass flags gets (its text states the threshold)
 NO_CHATTER_FLAG = f"no chattering (chattering index < {CHATTER_LIMIT:g} /s, every actuator)"
 
@@ -218,7 +222,8 @@ def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
     """Add ``actuators`` (:func:`actuator_health`) to a run's metrics, and the flag
     :data:`NO_CHATTER_FLAG` to its pass flags: to a ``pass`` table of flags, and to an overall
     ``all_pass`` (which then requires it; the flag itself is ``no_chattering``). A run without
-    actuator commands is left as it is."""
+    actuator commands is left as it is; a run shorter than :data:`SHORTEST_CHATTER_RUN` gets the
+    health but not the flag."""
     health = actuator_health(channels)
     if not health:
         return
@@ -227,6 +232,9 @@ def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
     for name in health:  # each value its own unit (the report shows them)
         for key, (unit, what) in HEALTH_SPECS.items():
             specs[f"actuators.{name}.{key}"] = MetricSpec(unit, f"{what} of {name}")
+    t = np.asarray(channels["t"], dtype=float) if "t" in channels else np.zeros(0)
+    if t.size < 2 or t[-1] - t[0] < SHORTEST_CHATTER_RUN:
+        return  # too short to judge (SHORTEST_CHATTER_RUN): the health is shown, not flagged
     ok = all(h["chattering_index"] < CHATTER_LIMIT for h in health.values())
     flags = metrics.get("pass")
     if isinstance(flags, dict):

@@ -59,6 +59,23 @@ TRANSPARENCY_SPECS = {
 }
 
 
+def transparency_flags(m: dict[str, Any], eF_free: float, eF_contact: float) -> dict[str, bool]:
+    """The pass table of a bilateral pair (physics notes D): tracking within 1 um free and 3 um in
+    contact, the force error's RMS within ``eF_free`` / ``eF_contact`` [N] and its peak in
+    contact within 0.3 N, the peak force ratio within 2 %. A flag whose measured value is
+    undefined (NaN: its phase, e.g. contact, never happened in the metric window) is left out,
+    not failed."""
+    checks = {
+        "rms_ex_free < 1 um": (m["rms_ex_free"], 1e-6),
+        "rms_ex_contact < 3 um": (m["rms_ex_contact"], 3e-6),
+        f"rms_eF_free < {eF_free:g} N": (m["rms_eF_free"], eF_free),
+        f"rms_eF_contact < {eF_contact:g} N": (m["rms_eF_contact"], eF_contact),
+        "max_eF_contact < 0.3 N": (m["max_eF_contact"], 0.3),
+        "peak_force_ratio within 2 %": (abs(m["peak_force_ratio"] - 1.0), 0.02),
+    }
+    return {k: bool(v < b) for k, (v, b) in checks.items() if math.isfinite(v)}
+
+
 def peak(x: FloatArray, mask: BoolArray) -> float:
     """max of x over mask; NaN if the mask is empty (a run shorter than metrics_start)."""
     a = np.asarray(x)[mask]

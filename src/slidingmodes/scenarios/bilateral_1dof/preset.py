@@ -43,6 +43,7 @@ from slidingmodes.scenarios.bilateral_common import (
     lost_packets,
     peak,
     saturation_fraction,
+    transparency_flags,
     transparency_metrics,
 )
 
@@ -91,15 +92,7 @@ def compute_metrics(traj: Any, beta: float, x_w: float, metrics_start: float,
     m["master_saturation"] = saturation_fraction(traj, names[0], bounds[0])
     m["slave_saturation"] = saturation_fraction(traj, names[1], bounds[1])
     m["lost_packets"] = lost_packets(traj)
-    ratio = m["peak_force_ratio"]
-    m["pass"] = {
-        "rms_ex_free < 1 um": bool(m["rms_ex_free"] < 1e-6),
-        "rms_ex_contact < 3 um": bool(m["rms_ex_contact"] < 3e-6),
-        "rms_eF_free < 0.2 N": bool(m["rms_eF_free"] < 0.2),
-        "rms_eF_contact < 0.05 N": bool(m["rms_eF_contact"] < 0.05),
-        "max_eF_contact < 0.3 N": bool(m["max_eF_contact"] < 0.3),
-        "peak_force_ratio within 2 %": bool(abs(ratio - 1.0) < 0.02),
-    }
+    m["pass"] = transparency_flags(m, eF_free=0.2, eF_contact=0.05)
     return m
 
 

@@ -57,6 +57,7 @@ from slidingmodes.scenarios.bilateral_common import (
     lost_packets,
     peak,
     saturation_fraction,
+    transparency_flags,
     transparency_metrics,
 )
 
@@ -123,14 +124,7 @@ def compute_metrics(traj: Any, beta: float, y_w: float, metrics_start: float,
     m["max_loop_residual"] = float(np.max(np.hypot(traj["phi_x"], traj["phi_y"])))
     m["joint_resolution"] = joint_resolution
     m["lost_packets"] = lost_packets(traj)
-    m["pass"] = {
-        "rms_ex_free < 1 um": bool(m["rms_ex_free"] < 1e-6),
-        "rms_ex_contact < 3 um": bool(m["rms_ex_contact"] < 3e-6),
-        "rms_eF_free < 0.25 N": bool(m["rms_eF_free"] < 0.25),
-        "rms_eF_contact < 0.25 N": bool(m["rms_eF_contact"] < 0.25),
-        "max_eF_contact < 0.3 N": bool(m["max_eF_contact"] < 0.3),
-        "peak_force_ratio within 2 %": bool(abs(m["peak_force_ratio"] - 1.0) < 0.02),
-    }
+    m["pass"] = transparency_flags(m, eF_free=0.25, eF_contact=0.25)
     return m
 
 

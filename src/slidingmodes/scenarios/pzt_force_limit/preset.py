@@ -166,9 +166,7 @@ def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
     return flags
 
 
-#: runs shorter than this [s] are not failed by the no-chattering flag alone: one smooth stroke
-#: across the command's range scores 1 / duration, which reaches the threshold below 0.2 s
-SHORTEST_CHATTER_RUN = 2.0 / chatter.CHATTER_LIMIT
+SHORTEST_CHATTER_RUN = chatter.SHORTEST_CHATTER_RUN
 
 
 def failure(m: Mapping[str, Any], duration: float = math.inf, noisy: bool = False) -> str | None:
