@@ -236,15 +236,18 @@ def test_rate_box(panda: RigidBodyPlant) -> None:
         _controller(panda, [], rate_limit=-1.0)
 
 
-def test_the_compiled_step_refuses_limits(panda: RigidBodyPlant) -> None:
-    """The engine has no encoding of the limits yet: 'auto' runs the reference step, 'compiled'
-    names the part."""
+def test_the_compiled_step_takes_strict_limits_not_weighted(panda: RigidBodyPlant) -> None:
+    """Strict-priority limits compile (tests/test_engine_limits.py compares the steps); the
+    TSID-style weighted comparison runs on the reference step and 'compiled' names it."""
     from slidingmodes.engine import compile_step, unsupported_reason
 
-    ctl = _controller(panda, [])
-    assert "limits" in (unsupported_reason(ctl) or "")
+    lims = joint_position_limits(7, [3], panda.nominal_model().pin_model.lowerPositionLimit,
+                                 panda.nominal_model().pin_model.upperPositionLimit, margin=0.05)
+    assert unsupported_reason(_controller(panda, lims, rate_limit=1000.0)) is None
+    ctl = _controller(panda, lims, priority="weighted")
+    assert "weighted" in (unsupported_reason(ctl) or "")
     assert compile_step(ctl) is None
-    with pytest.raises(ParameterError, match="limits"):
+    with pytest.raises(ParameterError, match="weighted"):
         compile_step(ctl, required=True)
 
 

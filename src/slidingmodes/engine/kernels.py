@@ -17,7 +17,8 @@ Pinocchio's ``computeAllTerms(q, v)``, and the 1-DOF closed loop of :mod:`.loop_
    physics notes A.6, joint-level disturbance observer eq. (7) / A.7), targets -d - Psi(sigma)
    with the reaching law of each level;
 5. the strict hierarchy of :func:`~slidingmodes.control.hierarchy.solve_hierarchy` (eqs. (23),
-   (29), (36)) with its rank-loss rule;
+   (29), (36)) with its rank-loss rule (a LimitedController: its limits and torque box,
+   :func:`~.limited.limited_hierarchy`);
 6. the actuation map and its bound (eq. (6) or a clip), fault 2 on a non-finite command (the
    estimates are not committed), the rank report, the channels, and the commit.
 
@@ -97,6 +98,7 @@ from .layout import (
     H_HAS_TPREV,
     H_KMAX,
     H_KNOWN,
+    H_LIMITS,
     H_MODEL,
     H_NFRAMES,
     H_NLEV,
@@ -143,6 +145,7 @@ from .layout import (
     TASK_ERROR,
     TASK_OK,
 )
+from .limited import limited_hierarchy
 from .linalg import cholesky, cholesky_inverse
 from .manifolds import eval_manifold
 from .memory import borrowed_f64, borrowed_i64, call_step, ld, peek, st
@@ -502,7 +505,12 @@ def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
     if status != TASK_OK:
         return TASK_ERROR + status
     _estimate(iw, fw, nv, dt)
-    hierarchy(iw, fw, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
+    if ld(iw, H_LIMITS) == 0:
+        hierarchy(iw, fw, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
+    else:  # a LimitedController: limits on top, the torque box inside (.limited)
+        status = limited_hierarchy(iw, fw, q, v, nv)
+        if status != TASK_OK:
+            return TASK_ERROR + status
     if not _actuate(iw, fw, nv):
         return FAULT_COMMAND
     # rank report (a change to a loss goes through Python for the warning), then commit

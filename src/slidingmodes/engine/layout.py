@@ -22,7 +22,7 @@ from pathlib import Path
 
 #: the modules whose numba kernels form the controller step kernel (and this layout)
 STEP_MODULES = ("layout", "memory", "linalg", "kinematics", "manifolds", "laws", "hierarchy",
-                "kernels")
+                "limited", "kernels")
 #: the plants' compiled right-hand sides and their integrator, which the 1-DOF loop inlines
 PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.py",
                  "../environment/contact.py")
@@ -31,7 +31,8 @@ PLANT_SOURCES = ("../sim/integrators.py", "../plants/piezo.py", "../plants/axis.
 #: the 1-DOF loop calls the step kernel by address (:func:`.memory.call_step`), so it does not
 #: depend on the step's modules
 KERNEL_SOURCES: dict[str, tuple[str, ...]] = {
-    **{f"__pycache__/{m}": (*(f"{d}.py" for d in STEP_MODULES), "../manifolds/frame.py")
+    **{f"__pycache__/{m}": (*(f"{d}.py" for d in STEP_MODULES), "../manifolds/frame.py",
+                             "../manifolds/mode_rule.py")
        for m in STEP_MODULES},
     "__pycache__/loop_kernels": ("layout.py", "memory.py", "loop_kernels.py", *PLANT_SOURCES),
     "../sim/__pycache__/integrators": PLANT_SOURCES,
@@ -180,7 +181,8 @@ H_F_GAIN = H_SIZE + 21  # GainActuation gains (nv)
 H_F_CLIP = H_SIZE + 22  # lower (n_u), upper (n_u)
 H_F_AINV = H_SIZE + 23  # kmax x kmax
 H_F_MODEL = H_SIZE + 24  # MODEL_CONSTANT: M, P = M^-1, K, B (nv x nv each)
-H_SIZE_ALL = H_SIZE + 25
+H_LIMITS = H_SIZE + 25  # iw offset of the limit block (LM_*), 0: no limits (a plain controller)
+H_SIZE_ALL = H_SIZE + 26
 # ---- enums ---------------------------------------------------------------------------------------
 FF_FULL = 0
 FF_GRAVITY = 1
@@ -267,6 +269,44 @@ MN_HAS_SPOS = 27
 MN_HAS_SFORCE = 28
 MN_OVR_VALID = 29
 MN_W = 30
+# ---- limit block (LimitedController, :mod:`.limited`; one block at iw[H_LIMITS]) ---------------
+LM_N = 0  # number of limits
+LM_O_ROWS = 1  # iw offset of the limit rows (LR_W each)
+LM_O_VLEV = 2  # iw offset of the virtual level table: the limit level, then every level (LV_W)
+LM_O_VSRC = 3  # iw offset of the virtual levels' buffers (VS_W each)
+LM_CH_NACT = 4
+LM_CH_RANK = 5
+LM_CH_NBOUND = 6
+LM_CH_LOSS = 7  # iw offset of nlev slots (limit_loss_<level>)
+LM_F = 8  # fw offset of the limit and box floats (limited._offsets, limited._box_offsets)
+LM_F_TL = 9  # fw offset of tau_max (nv), -1: no torque limit
+LM_RATE = 10  # fw slot of the rate limit rho [N m/s] (inf: none)
+LM_BOX_TOL = 11  # fw slots of control.limited's BOX_TOL, RATE_TOL and REDUCED_RANK_TOL
+LM_RATE_TOL = 12
+LM_REDUCED_TOL = 13
+LM_I_ACT = 14  # iw offset of n ints: a list of limit indices
+LM_I_FIX = 15  # iw offset of nv ints: the joints fixed at a bound, in order
+LM_I_FREE = 16  # iw offset of nv ints: the joints left free
+LM_I_WAS = 17  # iw offset of n ints: the limits active before this step
+LM_W = 18
+# ---- limit rows ----------------------------------------------------------------------------------
+LR_TASK = 0  # task row index
+LR_KIND = 1  # 0: position (sigma = G e + e'), 1: velocity (sigma = e)
+LR_F = 2  # fw offset: sign, bound, G, D, activation, delta, then x, J' v, e, sigma (this step)
+LR_CH_GAP = 3
+LR_CH_ACT = 4
+LR_ACTIVE = 5  # the mode (run state)
+LR_W = 6
+# ---- virtual level buffers (one row per virtual level) -------------------------------------------
+VS_J = 0  # fw offsets of the full J (k x nv), J P (k x nv) and target (k) the level solves for
+VS_JP = 1
+VS_T = 2
+VS_TINC = 3  # the target of the increment tau - tau_{k-1} (k)
+VS_RJ = 4  # reduced J_f (k x nf), J_f P_f (k x nf), target (k)
+VS_RJP = 5
+VS_RT = 6
+VS_W = 7
+
 # ---- return codes ------------------------------------------------------------------------------
 OK = 0
 FAULT_MEASUREMENT = 1

@@ -18,10 +18,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import encode_laws, encode_manifolds, encode_parts, encode_references, encode_tasks
+from . import (
+    encode_laws,
+    encode_limits,
+    encode_manifolds,
+    encode_parts,
+    encode_references,
+    encode_tasks,
+)
 from . import layout as K
 from .registry import (
     ACTUATIONS,
+    CONTROLLERS,
     ESTIMATORS,
     LAWS,
     MANIFOLDS,
@@ -34,7 +42,8 @@ if TYPE_CHECKING:
     from ..control.controller import SlidingModeController
 
 #: the encoder modules (importing them registers their classes)
-ENCODERS = (encode_laws, encode_manifolds, encode_parts, encode_references, encode_tasks)
+ENCODERS = (encode_laws, encode_limits, encode_manifolds, encode_parts, encode_references,
+            encode_tasks)
 
 
 @dataclass
@@ -70,10 +79,8 @@ def unsupported_reason(controller: SlidingModeController) -> str | None:
     conditions on the model and the world (:mod:`.step`, :mod:`.loop`)."""
     if controller.period is None:
         return "a continuous-time controller (the compiled step is eq. (8), discrete time)"
-    if getattr(controller, "limits", None) is not None:
-        return ("limits (LimitedController: limits and torque bounds inside the hierarchy run "
-                "in the reference step)")
-    why = (MODELS.reason(controller.model, "model", controller)
+    why = (CONTROLLERS.reason(controller, "controller", controller)
+           or MODELS.reason(controller.model, "model", controller)
            or ESTIMATORS.reason(controller.estimator, "estimator", controller)
            or ACTUATIONS.reason(controller.actuation, "actuation", controller)
            or SATURATIONS.reason(controller.actuation.saturation, "actuation.saturation",
@@ -127,6 +134,8 @@ def _levels(enc: Encoding, controller: SlidingModeController) -> tuple[list[list
                           (K.LV_F_ASTORE, k * k + 1)):
             lrow[col] = enc.zeros(size)
         level_rows.append(lrow)
+    # the controller's own part (a LimitedController's limits), slots before the rank losses
+    kmax = max(kmax, CONTROLLERS.encode(controller, enc, level_rows))
     for lrow, lv in zip(level_rows, controller.levels):
         lrow[K.LV_CH_RANK] = enc.slot(f"rank_loss_{lv.name}")
     enc.i[K.H_O_LEVELS] = enc.table(level_rows)

@@ -77,6 +77,8 @@ ESTIMATORS = Registry("estimator")
 ACTUATIONS = Registry("actuation")
 SATURATIONS = Registry("saturation")
 MODELS = Registry("model")
+#: the controller class itself (a LimitedController encodes its limits and torque box)
+CONTROLLERS = Registry("controller")
 
 
 def gains_fit(gains: Callable[[Any], Sequence[NDArray[Any]]]) -> Check:

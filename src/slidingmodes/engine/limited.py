@@ -1,0 +1,610 @@
+"""The compiled step of a :class:`~slidingmodes.control.limited.LimitedController`: limits as
+unilateral manifolds on top of the hierarchy and the torque box inside it (issue 11).
+
+:func:`limited_hierarchy` replaces the plain :func:`~.hierarchy.hierarchy` call of the step
+kernel when the program has a limit block (``H_LIMITS``, encoded by :mod:`.encode_limits`) and
+does what ``LimitedController._solve_step`` does, in the same order:
+
+1. tau_free: the hierarchy of the levels alone (:func:`~.hierarchy.hierarchy`);
+2. every limit (``UnilateralLimit.evaluate``): the gap e, sigma (G e + e' or e), J, drift, J P and
+   the estimator's d (exact model, none, or the joint-level disturbance observer), the push of
+   every limit under the motion with the active limits on top (the same hierarchy with a
+   virtual level of the active limit rows above the levels), and the shared hysteretic mode
+   rule (``hysteretic_mode``);
+3. the torque box [lo, hi] (effort limit, rate limit rho T (1 - RATE_TOL) around tau_{k-1});
+4. ``solve_bounded``: the hierarchy with the active limits on top, solved for the increment
+   tau - tau_{k-1}, fixing the joint furthest outside the box and solving again on the joints
+   left (reduced inverse inertia P_f = S P S^T, J_f = J P S^T P_f^-1, rank threshold and
+   damping at least REDUCED_RANK_TOL), level by level.
+
+Every hierarchy solve is the engine's one :func:`~.hierarchy.hierarchy`, run on a *virtual*
+level table (the limit level, then the levels) whose rows point at the buffers of this step:
+the header's level table, the mass matrix (P_f^-1 for a reduced solve) and the tolerances are
+swapped for the call and restored. The levels' rank loss reported is the final solve's.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ..manifolds.mode_rule import hysteretic_mode
+from .hierarchy import hierarchy
+from .kinematics import eval_task, joint_task
+from .layout import (
+    EST_DOB,
+    EST_EXACT,
+    F_DAMPING,
+    F_DT,
+    F_ERR_VALUE,
+    F_RANK_TOL,
+    H_ERR_TASK,
+    H_EST,
+    H_F_CH,
+    H_F_DOB,
+    H_F_L,
+    H_F_M,
+    H_F_N,
+    H_F_P,
+    H_F_SC,
+    H_F_TAU,
+    H_F_TAU_PREV,
+    H_F_W,
+    H_FIRST,
+    H_LIMITS,
+    H_NLEV,
+    H_O_FRAMES,
+    H_O_LEVELS,
+    H_O_TASKS,
+    LM_BOX_TOL,
+    LM_CH_LOSS,
+    LM_CH_NACT,
+    LM_CH_NBOUND,
+    LM_CH_RANK,
+    LM_F,
+    LM_F_TL,
+    LM_I_ACT,
+    LM_I_FIX,
+    LM_I_FREE,
+    LM_I_WAS,
+    LM_N,
+    LM_O_ROWS,
+    LM_O_VLEV,
+    LM_O_VSRC,
+    LM_RATE,
+    LM_RATE_TOL,
+    LM_REDUCED_TOL,
+    LR_ACTIVE,
+    LR_CH_ACT,
+    LR_CH_GAP,
+    LR_F,
+    LR_KIND,
+    LR_TASK,
+    LR_W,
+    LV_DIM,
+    LV_F_ASTORE,
+    LV_F_D,
+    LV_F_J,
+    LV_F_JP,
+    LV_F_RATIO,
+    LV_LOST,
+    LV_W,
+    T_JOINT,
+    TASK_OK,
+    TK_TYPE,
+    TK_W,
+    VS_J,
+    VS_JP,
+    VS_RJ,
+    VS_RJP,
+    VS_RT,
+    VS_T,
+    VS_TINC,
+    VS_W,
+)
+from .linalg import cholesky, cholesky_inverse
+from .memory import ld, st
+
+#: the reference's mode rule, compiled (one definition: manifolds.mode_rule)
+_mode = njit(cache=True, error_model="numpy")(hysteretic_mode)
+
+
+def float_count(n: int, nv: int) -> int:
+    """Floats of the limit block at ``LM_F`` (n limits, nv joints): :func:`_offsets`."""
+    return 4 * n * nv + 10 * n + 12 * nv + 2 * nv * nv
+
+
+@njit(cache=True, error_model="numpy")
+def _offsets(iw, n, nv):  # pragma: no cover - compiled
+    """fw offsets of the limit rows' J, J P, sigma, drift, d, target, the pushes (final, free,
+    now, one), and the gathered active rows' J, J P and target."""
+    oJ = ld(iw, ld(iw, H_LIMITS) + LM_F)
+    oJP = oJ + n * nv
+    osig = oJP + n * nv
+    odr = osig + n
+    od = odr + n
+    otg = od + n
+    opush = otg + n
+    ofree = opush + n
+    onow = ofree + n
+    oone = onow + n
+    ogJ = oone + n
+    ogJP = ogJ + n * nv
+    ogT = ogJP + n * nv
+    return oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT
+
+
+@njit(cache=True, error_model="numpy")
+def _box_offsets(iw, n, nv):  # pragma: no cover - compiled
+    """fw offsets of the box buffers (nv each, then P_f and P_f^-1, nv x nv), after the limit
+    buffers of :func:`_offsets`."""
+    o = ld(iw, ld(iw, H_LIMITS) + LM_F) + 4 * n * nv + 10 * n
+    return (o, o + nv, o + 2 * nv, o + 3 * nv, o + 4 * nv, o + 5 * nv, o + 6 * nv, o + 7 * nv,
+            o + 8 * nv, o + 9 * nv, o + 10 * nv, o + 11 * nv, o + 12 * nv + nv * nv)
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
+    """sigma, J, drift (UnilateralLimit.evaluate) and J P of every limit; the gap channels.
+    Returns a task status."""
+    blk = ld(iw, H_LIMITS)
+    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    oP = ld(iw, H_F_P)
+    ch = ld(iw, H_F_CH)
+    sc = ld(iw, H_F_SC)
+    for i in range(n):
+        lrow = ld(iw, blk + LM_O_ROWS) + i * LR_W
+        pf = ld(iw, lrow + LR_F)
+        ox = pf + 6
+        ojd = pf + 7
+        rj = oJ + i * nv
+        trow = ld(iw, H_O_TASKS) + ld(iw, lrow + LR_TASK) * TK_W
+        if ld(iw, trow + TK_TYPE) == T_JOINT:
+            joint_task(iw, fw, trow, q, nv, ox, rj, ojd)
+            status = TASK_OK
+        else:
+            status = eval_task(iw, fw, trow, ld(iw, H_O_FRAMES), q, v, nv, ox, rj, ojd, sc)
+        if status != TASK_OK:
+            st(iw, H_ERR_TASK, ld(iw, lrow + LR_TASK))
+            st(fw, F_ERR_VALUE, ld(fw, sc))
+            return status
+        s = ld(fw, pf)
+        b = ld(fw, pf + 1)
+        G = ld(fw, pf + 2)
+        xdot = 0.0
+        for c in range(nv):
+            xdot += ld(fw, rj + c) * ld(v, c)
+        if ld(iw, lrow + LR_KIND) == 0:  # position: sigma = G e + e'
+            e = s * (ld(fw, ox) - b)
+            sigma = G * e + s * xdot
+            drift = s * ld(fw, ojd) + G * s * xdot
+        else:  # velocity: sigma = e on the rate
+            e = s * (xdot - b)
+            sigma = e
+            drift = s * ld(fw, ojd)
+        st(fw, pf + 8, e)
+        st(fw, pf + 9, sigma)
+        st(fw, osig + i, sigma)
+        st(fw, odr + i, drift)
+        for c in range(nv):
+            st(fw, rj + c, s * ld(fw, rj + c))
+        rjp = oJP + i * nv
+        for c in range(nv):
+            st(fw, rjp + c, 0.0)
+        for a in range(nv):
+            x = ld(fw, rj + a)
+            if x != 0.0:
+                rp = oP + a * nv
+                for c in range(nv):
+                    st(fw, rjp + c, ld(fw, rjp + c) + x * ld(fw, rp + c))
+        st(fw, ch + ld(iw, lrow + LR_CH_GAP), e)
+    return TASK_OK
+
+
+@njit(cache=True, error_model="numpy")
+def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
+    """d of every limit row (the estimator's level_disturbance, the limits stacked as one set
+    of level terms) and its target -d - D sigma."""
+    blk = ld(iw, H_LIMITS)
+    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    est = ld(iw, H_EST)
+    odob = ld(iw, H_F_DOB)
+    on = ld(iw, H_F_N)
+    for i in range(n):
+        rjp = oJP + i * nv
+        d = 0.0
+        if est == EST_EXACT:
+            acc = 0.0
+            for c in range(nv):
+                acc += ld(fw, rjp + c) * ld(fw, on + c)
+            d = -acc + ld(fw, odr + i)
+        elif est == EST_DOB:
+            acc = 0.0
+            for c in range(nv):
+                acc += ld(fw, rjp + c) * ld(fw, odob + 3 * nv + c)
+            d = -acc + ld(fw, odr + i)
+        lrow = ld(iw, blk + LM_O_ROWS) + i * LR_W
+        D = ld(fw, ld(iw, lrow + LR_F) + 3)
+        st(fw, od + i, d)
+        st(fw, otg + i, -d - D * ld(fw, osig + i))
+
+
+@njit(cache=True, error_model="numpy")
+def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
+    """The limit level of the virtual table: the rows ``iw[oact:oact + na]`` (J, J P, target)."""
+    blk = ld(iw, H_LIMITS)
+    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    for r in range(na):
+        i = ld(iw, oact + r)
+        for c in range(nv):
+            st(fw, ogJ + r * nv + c, ld(fw, oJ + i * nv + c))
+            st(fw, ogJP + r * nv + c, ld(fw, oJP + i * nv + c))
+        st(fw, ogT + r, ld(fw, otg + i))
+    st(iw, ld(iw, blk + LM_O_VLEV) + LV_DIM, na)
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma: no cover
+    """The engine's hierarchy over the virtual rows first..first + count - 1 (their buffers
+    already pointed at), for ``nvs`` joints with inverse inertia at oP and its inverse at oM;
+    ``reduced``: the thresholds of a reduced solve (at least REDUCED_RANK_TOL)."""
+    blk = ld(iw, H_LIMITS)
+    s_lev = ld(iw, H_O_LEVELS)
+    s_n = ld(iw, H_NLEV)
+    s_m = ld(iw, H_F_M)
+    s_tol = ld(fw, F_RANK_TOL)
+    s_damp = ld(fw, F_DAMPING)
+    st(iw, H_O_LEVELS, ld(iw, blk + LM_O_VLEV) + first * LV_W)
+    st(iw, H_NLEV, count)
+    st(iw, H_F_M, oM)
+    if reduced:
+        rt = ld(fw, ld(iw, blk + LM_REDUCED_TOL))
+        st(fw, F_RANK_TOL, max(s_tol, rt))
+        st(fw, F_DAMPING, max(s_damp, rt))
+    hierarchy(iw, fw, nvs, oP, otau)
+    st(iw, H_O_LEVELS, s_lev)
+    st(iw, H_NLEV, s_n)
+    st(iw, H_F_M, s_m)
+    st(fw, F_RANK_TOL, s_tol)
+    st(fw, F_DAMPING, s_damp)
+
+
+@njit(cache=True, error_model="numpy")
+def _point(iw, first, count, col):  # pragma: no cover - compiled
+    """Point the virtual rows first..first + count - 1 at their full J, J P and the target at
+    VS column ``col`` (VS_T: the targets, VS_TINC: the increment's)."""
+    blk = ld(iw, H_LIMITS)
+    for r in range(first, first + count):
+        vrow = ld(iw, blk + LM_O_VLEV) + r * LV_W
+        srow = ld(iw, blk + LM_O_VSRC) + r * VS_W
+        st(iw, vrow + LV_F_J, ld(iw, srow + VS_J))
+        st(iw, vrow + LV_F_JP, ld(iw, srow + VS_JP))
+        st(iw, vrow + LV_F_D, ld(iw, srow + col))
+
+
+@njit(cache=True, error_model="numpy")
+def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
+    """push = sigma' + D sigma of every limit under the motion with the limits
+    ``iw[oact:oact + na]`` on top (LimitedController._limit_rows.push_of), at oout."""
+    blk = ld(iw, H_LIMITS)
+    nlev = ld(iw, H_NLEV)
+    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
+        iw, n, nv)
+    otau = otfree
+    if na > 0:
+        _gather(iw, fw, nv, n, oact, na)
+        _point(iw, 0, nlev + 1, VS_T)
+        _solve_virtual(iw, fw, nv, 0, nlev + 1, ld(iw, H_F_P), ld(iw, H_F_M), False, otv)
+        otau = otv
+    for i in range(n):
+        acc = 0.0
+        for c in range(nv):
+            acc += ld(fw, oJP + i * nv + c) * ld(fw, otau + c)
+        lrow = ld(iw, blk + LM_O_ROWS) + i * LR_W
+        D = ld(fw, ld(iw, lrow + LR_F) + 3)
+        st(fw, oout + i, acc + ld(fw, od + i) + D * ld(fw, osig + i))
+
+
+@njit(cache=True, error_model="numpy")
+def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
+    """The mode rule of every limit (pushes as LimitedController._limit_rows); the active
+    limits listed at LM_I_ACT. Returns their number."""
+    blk = ld(iw, H_LIMITS)
+    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    orows = ld(iw, blk + LM_O_ROWS)
+    oact = ld(iw, blk + LM_I_ACT)
+    owas = ld(iw, blk + LM_I_WAS)
+    nw = 0
+    for i in range(n):
+        if ld(iw, orows + i * LR_W + LR_ACTIVE) == 1:
+            st(iw, owas + nw, i)
+            nw += 1
+    _push_of(iw, fw, nv, n, owas, 0, ofree)
+    if nw > 0:
+        _push_of(iw, fw, nv, n, owas, nw, onow)
+    for i in range(n):
+        if ld(iw, orows + i * LR_W + LR_ACTIVE) == 1 or nw == 0:
+            st(fw, opush + i, ld(fw, ofree + i))
+        else:
+            st(fw, opush + i, ld(fw, onow + i))
+    if nw > 1:
+        for w in range(nw):
+            i = ld(iw, owas + w)
+            delta = ld(fw, ld(iw, orows + i * LR_W + LR_F) + 5)
+            if ld(fw, ofree + i) <= -delta:
+                m = 0
+                for u in range(nw):
+                    if u != w:
+                        st(iw, oact + m, ld(iw, owas + u))
+                        m += 1
+                _push_of(iw, fw, nv, n, oact, m, oone)
+                st(fw, opush + i, ld(fw, oone + i))
+    ch = ld(iw, H_F_CH)
+    na = 0
+    for i in range(n):
+        lrow = orows + i * LR_W
+        pf = ld(iw, lrow + LR_F)
+        e = ld(fw, pf + 8)
+        sigma = ld(fw, pf + 9)
+        reached = sigma >= 0.0 and (ld(iw, lrow + LR_KIND) == 1 or e >= -ld(fw, pf + 4))
+        active = _mode(ld(iw, lrow + LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
+        st(iw, lrow + LR_ACTIVE, 1 if active else 0)
+        st(fw, ch + ld(iw, lrow + LR_CH_ACT), 1.0 if active else 0.0)
+        if active:
+            st(iw, oact + na, i)
+            na += 1
+    return na
+
+
+@njit(cache=True, error_model="numpy")
+def _box(iw, fw, nv, n):  # pragma: no cover - compiled
+    """The torque box [lo, hi] of this step (LimitedController.box)."""
+    blk = ld(iw, H_LIMITS)
+    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
+        iw, n, nv)
+    otl = ld(iw, blk + LM_F_TL)
+    rho = ld(fw, ld(iw, blk + LM_RATE))
+    otp = ld(iw, H_F_TAU_PREV)
+    step = rho * ld(fw, F_DT) * (1.0 - ld(fw, ld(iw, blk + LM_RATE_TOL)))
+    for i in range(nv):
+        lo = -math.inf
+        hi = math.inf
+        if otl >= 0:
+            lo = -ld(fw, otl + i)
+            hi = ld(fw, otl + i)
+        if not math.isinf(rho):
+            rlo = ld(fw, otp + i) - step
+            rhi = ld(fw, otp + i) + step
+            lo2 = min(max(lo, rlo), rhi)
+            hi2 = max(min(hi, rhi), rlo)
+            lo = lo2
+            hi = hi2
+        st(fw, olo + i, lo)
+        st(fw, ohi + i, hi)
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - compiled
+    """control.limited._solve_reduced: the virtual levels first..first + count - 1 solved for
+    the increment with the joints LM_I_FIX[:nfix] held at d_fix; the increment at otv."""
+    blk = ld(iw, H_LIMITS)
+    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
+        iw, n, nv)
+    oP = ld(iw, H_F_P)
+    ovl = ld(iw, blk + LM_O_VLEV)
+    ovs = ld(iw, blk + LM_O_VSRC)
+    if nfix == 0:
+        _point(iw, first, count, VS_TINC)
+        _solve_virtual(iw, fw, nv, first, count, oP, ld(iw, H_F_M), False, otv)
+        return
+    if nfix == nv:
+        for c in range(nv):
+            st(fw, otv + c, ld(fw, odfix + c))
+        for r in range(first, first + count):  # every direction of every level lost
+            vrow = ovl + r * LV_W
+            k = ld(iw, vrow + LV_DIM)
+            st(iw, vrow + LV_LOST, k)
+            st(fw, ld(iw, vrow + LV_F_RATIO), 0.0)
+            oas = ld(iw, vrow + LV_F_ASTORE)
+            for i in range(k * k):
+                st(fw, oas + i, 0.0)
+            st(fw, oas + k * k, 1.0)
+        return
+    ofix = ld(iw, blk + LM_I_FIX)
+    ofree = ld(iw, blk + LM_I_FREE)
+    nf = 0
+    for c in range(nv):
+        fixed = False
+        for m in range(nfix):
+            if ld(iw, ofix + m) == c:
+                fixed = True
+        if not fixed:
+            st(iw, ofree + nf, c)
+            nf += 1
+    for a in range(nf):
+        ra = ld(iw, ofree + a)
+        for b in range(nf):
+            st(fw, oPf + a * nf + b, ld(fw, oP + ra * nv + ld(iw, ofree + b)))
+    if cholesky(fw, oPf, nf, 0.0, ld(iw, H_F_L)):
+        cholesky_inverse(fw, ld(iw, H_F_L), nf, ld(iw, H_F_W), oMf)
+    else:
+        for i in range(nf * nf):
+            st(fw, oMf + i, math.nan)
+    for r in range(first, first + count):
+        vrow = ovl + r * LV_W
+        srow = ovs + r * VS_W
+        k = ld(iw, vrow + LV_DIM)
+        oJP = ld(iw, srow + VS_JP)
+        oti = ld(iw, srow + VS_TINC)
+        orj = ld(iw, srow + VS_RJ)
+        orjp = ld(iw, srow + VS_RJP)
+        ort = ld(iw, srow + VS_RT)
+        for i in range(k):
+            rjp = oJP + i * nv
+            for b in range(nf):  # J_f = J P S^T P_f^-1
+                acc = 0.0
+                for a in range(nf):
+                    acc += ld(fw, rjp + ld(iw, ofree + a)) * ld(fw, oMf + a * nf + b)
+                st(fw, orj + i * nf + b, acc)
+            for b in range(nf):  # J_f P_f
+                acc = 0.0
+                for a in range(nf):
+                    acc += ld(fw, orj + i * nf + a) * ld(fw, oPf + a * nf + b)
+                st(fw, orjp + i * nf + b, acc)
+            acc = 0.0
+            for c in range(nv):
+                acc += ld(fw, rjp + c) * ld(fw, odfix + c)
+            st(fw, ort + i, ld(fw, oti + i) - acc)
+        st(iw, vrow + LV_F_J, orj)
+        st(iw, vrow + LV_F_JP, orjp)
+        st(iw, vrow + LV_F_D, ort)
+    _solve_virtual(iw, fw, nf, first, count, oPf, oMf, True, ored)
+    for c in range(nv):
+        st(fw, otv + c, ld(fw, odfix + c))
+    for a in range(nf):
+        c = ld(iw, ofree + a)
+        st(fw, otv + c, ld(fw, otv + c) + ld(fw, ored + a))
+
+
+@njit(cache=True, error_model="numpy")
+def _bounded(iw, fw, nv, n, first):  # pragma: no cover - compiled
+    """control.limited.solve_bounded over the virtual levels from ``first`` (0: the limit
+    level on top) with tau_ref = tau_{k-1}; tau at H_F_TAU. Returns the joints fixed."""
+    blk = ld(iw, H_LIMITS)
+    nlev = ld(iw, H_NLEV)
+    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
+        iw, n, nv)
+    oP = ld(iw, H_F_P)
+    otp = ld(iw, H_F_TAU_PREV)
+    ovl = ld(iw, blk + LM_O_VLEV)
+    ovs = ld(iw, blk + LM_O_VSRC)
+    ofix = ld(iw, blk + LM_I_FIX)
+    btol = ld(fw, ld(iw, blk + LM_BOX_TOL))
+    for c in range(nv):
+        st(fw, oref + c, ld(fw, otp + c))
+    for a in range(nv):
+        acc = 0.0
+        for c in range(nv):
+            acc += ld(fw, oP + a * nv + c) * ld(fw, oref + c)
+        st(fw, opref + a, acc)
+    for r in range(first, nlev + 1):  # t_inc = t - J (P ref)
+        srow = ovs + r * VS_W
+        k = ld(iw, ovl + r * LV_W + LV_DIM)
+        oJ = ld(iw, srow + VS_J)
+        ot = ld(iw, srow + VS_T)
+        oti = ld(iw, srow + VS_TINC)
+        for i in range(k):
+            acc = 0.0
+            for c in range(nv):
+                acc += ld(fw, oJ + i * nv + c) * ld(fw, opref + c)
+            st(fw, oti + i, ld(fw, ot + i) - acc)
+    for c in range(nv):
+        st(fw, odlo + c, ld(fw, olo + c) - ld(fw, oref + c))
+        st(fw, odhi + c, ld(fw, ohi + c) - ld(fw, oref + c))
+        st(fw, odfix + c, 0.0)
+    nfix = 0
+    for kk in range(1, nlev + 2 - first):
+        while True:
+            _solve_reduced(iw, fw, nv, n, first, kk, nfix)
+            j = 0
+            best = -math.inf
+            for c in range(nv):
+                x = ld(fw, otv + c)
+                over = max(x - ld(fw, odhi + c), ld(fw, odlo + c) - x)
+                for m in range(nfix):
+                    if ld(iw, ofix + m) == c:
+                        over = -math.inf
+                st(fw, oover + c, over)
+                ratio = over / max(ld(fw, ohi + c) - ld(fw, olo + c), 1e-12)
+                if math.isnan(ratio):  # np.argmax: the first NaN
+                    j = c
+                    break
+                if ratio > best:
+                    best = ratio
+                    j = c
+            lim = btol * max(1.0, abs(ld(fw, ohi + j)), abs(ld(fw, olo + j)))
+            if nfix == nv or not ld(fw, oover + j) > lim:
+                break
+            st(iw, ofix + nfix, j)
+            nfix += 1
+            st(fw, odfix + j, min(max(ld(fw, otv + j), ld(fw, odlo + j)), ld(fw, odhi + j)))
+    otau = ld(iw, H_F_TAU)
+    for c in range(nv):
+        st(fw, otau + c, ld(fw, oref + c) + ld(fw, otv + c))
+    return nfix
+
+
+@njit(cache=True, error_model="numpy")
+def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
+    """LimitedController._solve_step (module docstring): tau at H_F_TAU, the levels' rank loss
+    of the final solve in their rows, the limit channels. Returns a task status."""
+    blk = ld(iw, H_LIMITS)
+    n = ld(iw, blk + LM_N)
+    nlev = ld(iw, H_NLEV)
+    orows = ld(iw, blk + LM_O_ROWS)
+    if ld(iw, H_FIRST) == 1:  # a new run (reset): every limit released
+        for i in range(n):
+            st(iw, orows + i * LR_W + LR_ACTIVE, 0)
+    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
+        iw, n, nv)
+    oP = ld(iw, H_F_P)
+    hierarchy(iw, fw, nv, oP, otfree)
+    otau = ld(iw, H_F_TAU)
+    ch = ld(iw, H_F_CH)
+    na = 0
+    if n > 0:
+        status = _evaluate(iw, fw, q, v, nv, n)
+        if status != TASK_OK:
+            return status
+        _disturbance(iw, fw, nv, n)
+        na = _modes(iw, fw, nv, n)
+        _gather(iw, fw, nv, n, ld(iw, blk + LM_I_ACT), na)
+    _box(iw, fw, nv, n)
+    inside = na == 0
+    for c in range(nv):
+        x = ld(fw, otfree + c)
+        if not (x <= ld(fw, ohi + c) and x >= ld(fw, olo + c)):
+            inside = False
+    nfix = 0
+    ovl = ld(iw, blk + LM_O_VLEV)
+    if inside:
+        for c in range(nv):
+            st(fw, otau + c, ld(fw, otfree + c))
+    else:
+        _point(iw, 0, nlev + 1, VS_T)
+        nfix = _bounded(iw, fw, nv, n, 0 if na > 0 else 1)
+        for li in range(nlev):  # the final solve's rank report
+            lrow = ld(iw, H_O_LEVELS) + li * LV_W
+            vrow = ovl + (li + 1) * LV_W
+            k = ld(iw, lrow + LV_DIM)
+            st(iw, lrow + LV_LOST, ld(iw, vrow + LV_LOST))
+            st(fw, ld(iw, lrow + LV_F_RATIO), ld(fw, ld(iw, vrow + LV_F_RATIO)))
+            oa = ld(iw, lrow + LV_F_ASTORE)
+            ob = ld(iw, vrow + LV_F_ASTORE)
+            for i in range(k * k + 1):
+                st(fw, oa + i, ld(fw, ob + i))
+    st(fw, ch + ld(iw, blk + LM_CH_NACT), float(na))
+    st(fw, ch + ld(iw, blk + LM_CH_RANK), float(ld(iw, ovl + LV_LOST)) if na > 0 else 0.0)
+    st(fw, ch + ld(iw, blk + LM_CH_NBOUND), float(nfix))
+    for c in range(nv):  # limit_loss: |J P (tau - tau_free)|
+        st(fw, oover + c, ld(fw, otau + c) - ld(fw, otfree + c))
+    for a in range(nv):
+        acc = 0.0
+        for c in range(nv):
+            acc += ld(fw, oP + a * nv + c) * ld(fw, oover + c)
+        st(fw, ored + a, acc)
+    ocl = ld(iw, blk + LM_CH_LOSS)
+    for li in range(nlev):
+        lrow = ld(iw, H_O_LEVELS) + li * LV_W
+        k = ld(iw, lrow + LV_DIM)
+        oJ = ld(iw, lrow + LV_F_J)
+        ss = 0.0
+        for i in range(k):
+            acc = 0.0
+            for c in range(nv):
+                acc += ld(fw, oJ + i * nv + c) * ld(fw, ored + c)
+            ss += acc * acc
+        st(fw, ch + ld(iw, ocl + li), math.sqrt(ss))
+    return TASK_OK

@@ -1,0 +1,171 @@
+"""The compiled step of a LimitedController (engine/limited.py) against the reference step
+(LimitedController.step, the definition): limits as unilateral manifolds on top of the hierarchy,
+the shared hysteretic mode rule, and the torque box (effort and rate limits) inside the hierarchy.
+
+The two controllers share every part and see the same measurements: a Panda state swept back and
+forth across its joint bounds, velocity bounds, an elbow plane and a hand-base distance, so that
+limits activate and release and the torque box fixes joints. Every channel (gaps, active flags,
+n_limits_active, n_torque_bound, limit_loss_*, rank losses, commands) is compared sample by sample
+(tests/test_engine_step.assert_same), the switching instants included; and at every switching
+instant the compiled command's rate is checked against the rate limit itself (independent of
+the reference). A closed-loop panda-limits run through the limits is compared as well.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from slidingmodes.control.controller import Level
+from slidingmodes.control.estimators import DisturbanceObserver, ExactModel, NoEstimate
+from slidingmodes.control.limited import LimitedController
+from slidingmodes.control.reaching import Linear
+from slidingmodes.core.types import Measurement
+from slidingmodes.engine import CompiledController, compile_step
+from slidingmodes.errors import RankLossWarning
+from slidingmodes.manifolds.frame import FramePosition
+from slidingmodes.manifolds.limits import (
+    DistanceLimit,
+    PlaneLimit,
+    joint_position_limits,
+    joint_velocity_limits,
+    urdf_limits,
+)
+from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
+from slidingmodes.plants.rigid_body import RigidBodyPlant
+from slidingmodes.references import Constant
+
+from test_engine_step import assert_same
+
+pytest.importorskip("pinocchio")
+
+T = 1e-3
+RATE = 1000.0
+
+
+@pytest.fixture(scope="module")
+def panda() -> RigidBodyPlant:
+    return RigidBodyPlant.from_robot("panda")
+
+
+def limited_pair(panda: RigidBodyPlant, estimator: Any, **kw: Any) -> tuple[Any, Any]:
+    """Reference and compiled LimitedController (hand above posture, every kind of limit)."""
+    mdl = panda.nominal_model()
+    u = urdf_limits(mdl)
+    p0 = panda.frame_position(panda.q0, panda.frame_id("panda_hand_tcp"))
+    elbow = panda.frame_position(panda.q0, panda.frame_id("panda_link4"))
+    lims = [*joint_position_limits(7, range(7), u["lower"], u["upper"], margin=0.05,
+                                   activation=0.3),
+            *joint_velocity_limits(7, range(7), u["velocity"], scale=0.3),
+            PlaneLimit(mdl, "panda_link4", point=elbow - [0.0, 0.0, 0.05], normal=[0, 0, 1],
+                       name="elbow_floor"),
+            DistanceLimit(mdl, "panda_hand_tcp", "panda_link0", distance=0.45, name="hand_base")]
+    levels = [Level("hand", [TrackingManifold(FramePosition(mdl, "panda_hand_tcp"),
+                                              Constant(p0 + [0.05, 0.0, 0.0]), G=10.0,
+                                              name="hand")], Linear(50.0)),
+              Level("posture", [TrackingManifold(JointTask(range(7), 7, unit="rad"),
+                                                 Constant(panda.q0), G=5.0, name="posture")],
+                    Linear(20.0))]
+    args: dict[str, Any] = dict(limits=lims, torque_limit=u["effort"], estimator=estimator,
+                                period=T, velocity_signal="v")
+    args.update(kw)
+    ref = LimitedController(mdl, levels, engine="reference", **args)
+    fast = CompiledController(LimitedController(mdl, levels, engine="compiled", **args))
+    return ref, fast
+
+
+def sweep(panda: RigidBodyPlant, n: int, rng: np.random.Generator) -> list[Measurement]:
+    """States swept across the joint bounds (joint 3 and 5 past theirs) with velocities up to
+    about twice the scaled velocity bounds, plus small noise: limits enter and leave."""
+    t = np.arange(n) * T
+    w = 2 * math.pi * 4.0
+    amp = np.array([0.4, 0.6, 0.4, 1.6, 0.4, 1.4, 0.5])
+    ph = rng.uniform(0, 2 * math.pi, 7)
+    q = panda.q0 + amp * np.sin(w * t[:, None] + ph)
+    v = amp * w * np.cos(w * t[:, None] + ph) * 0.1
+    q = q + 1e-3 * rng.standard_normal(q.shape)
+    return [Measurement(float(tk), {"q": qk, "v": vk}) for tk, qk, vk in zip(t, q, v)]
+
+
+def run(ref: Any, fast: Any, meas: list[Measurement], tau0: Any) -> list[tuple[Any, Any]]:
+    ref.reset(meas[0], tau0)
+    fast.reset(meas[0], tau0)
+    assert fast.fast is not None  # the compiled step runs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankLossWarning)
+        return [(ref.step(m), fast.step(m)) for m in meas]
+
+
+def switches(outs: list[tuple[Any, Any]]) -> np.ndarray:
+    keys = [k for k in outs[0][1].channels if k.startswith("active_")]
+    flags = np.array([[b.channels[k] for k in keys] for _, b in outs])
+    return np.flatnonzero(np.any(np.diff(flags, axis=0) != 0, axis=1)) + 1
+
+
+@pytest.mark.parametrize("estimator", [DisturbanceObserver(math.inf), ExactModel(),
+                                       NoEstimate()], ids=["dob", "exact", "none"])
+def test_limited_step_matches_the_reference(panda: RigidBodyPlant, estimator: Any,
+                                            rng: np.random.Generator) -> None:
+    ref, fast = limited_pair(panda, estimator, rate_limit=RATE)
+    meas = sweep(panda, 240, rng)
+    tau0 = panda.nominal_model().evaluate(panda.q0, np.zeros(7)).n
+    outs = run(ref, fast, meas, tau0)
+    assert_same(outs)
+    ks = switches(outs)
+    ch = [b.channels for _, b in outs]
+    ups = sum(1 for k in ks for key in ch[k] if key.startswith("active_")
+              and ch[k][key] > ch[k - 1][key])
+    downs = sum(1 for k in ks for key in ch[k] if key.startswith("active_")
+                and ch[k][key] < ch[k - 1][key])
+    assert ups >= 5 and downs >= 5  # limits entered and left during the sweep
+    assert max(c["n_limits_active"] for c in ch) >= 2
+    assert any(c["n_torque_bound"] > 0 for c in ch)  # the box fixed joints
+    # the switching instants: the compiled command moves by at most rho T (the rate limit)
+    tau = np.array([[c[f"tau_{j}"] for j in range(7)] for c in ch])
+    rate = np.abs(np.diff(np.vstack([tau0, tau]), axis=0)) / T
+    assert np.max(rate[ks]) <= RATE * (1 + 1e-9)
+    assert np.max(rate) <= RATE * (1 + 1e-9)
+
+
+def test_limited_step_without_rate_or_torque_limit(panda: RigidBodyPlant,
+                                                   rng: np.random.Generator) -> None:
+    """No box at all: the limits alone (the fast path and the limit level on top)."""
+    mdl = panda.nominal_model()
+    ref, fast = limited_pair(panda, ExactModel(), torque_limit=None)
+    outs = run(ref, fast, sweep(panda, 120, rng), mdl.evaluate(panda.q0, np.zeros(7)).n)
+    assert_same(outs)
+    assert all(b.channels["n_torque_bound"] == 0 for _, b in outs)
+    assert max(b.channels["n_limits_active"] for _, b in outs) >= 1
+
+
+def test_panda_limits_closed_loop_same_trajectory() -> None:
+    """panda-limits through the first activations (path_scale 2: joint and velocity limits
+    from t ~ 1.5 s), reference step and compiled step, in closed loop."""
+    from slidingmodes.engine.simulate import simulate
+    from slidingmodes.experiment.files import load_builtin
+
+    sc = load_builtin("panda-limits")
+    trajs = []
+    for engine in ("reference", "auto"):
+        parts = sc.build({"duration": DURATION, "path_scale": 2.0})
+        parts.controller.engine = engine
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RankLossWarning)
+            trajs.append(simulate(parts.world, parts.controller, parts.sensors, parts.timing,
+                                  tau_init=parts.tau_init))
+        assert compile_step(parts.controller) is not None
+    a, b = trajs
+    assert list(a) == list(b)
+    for key in a:
+        x, y = a[key], b[key]
+        assert_allclose(y, x, rtol=1e-9, atol=1e-9 * float(np.max(np.abs(x))) + 1e-12,
+                        err_msg=key)
+    assert max(np.max(a[k]) for k in a if k.startswith("active_")) == 1.0
+
+
+DURATION = 1.6
