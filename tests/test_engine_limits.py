@@ -39,7 +39,6 @@ from slidingmodes.manifolds.limits import (
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.rigid_body import RigidBodyPlant
 from slidingmodes.references import Constant
-
 from test_engine_step import assert_same
 
 pytest.importorskip("pinocchio")
@@ -66,7 +65,7 @@ def limited_pair(panda: RigidBodyPlant, estimator: Any, **kw: Any) -> tuple[Any,
                        name="elbow_floor"),
             DistanceLimit(mdl, "panda_hand_tcp", "panda_link0", distance=0.45, name="hand_base")]
     levels = [Level("hand", [TrackingManifold(FramePosition(mdl, "panda_hand_tcp"),
-                                              Constant(p0 + [0.05, 0.0, 0.0]), G=10.0,
+                                              Constant(p0 + np.array([0.05, 0.0, 0.0])), G=10.0,
                                               name="hand")], Linear(50.0)),
               Level("posture", [TrackingManifold(JointTask(range(7), 7, unit="rad"),
                                                  Constant(panda.q0), G=5.0, name="posture")],
@@ -143,9 +142,10 @@ def test_limited_step_without_rate_or_torque_limit(panda: RigidBodyPlant,
     assert max(b.channels["n_limits_active"] for _, b in outs) >= 1
 
 
+@pytest.mark.slow
 def test_panda_limits_closed_loop_same_trajectory() -> None:
-    """panda-limits through the first activations (path_scale 2: joint and velocity limits
-    from t ~ 1.5 s), reference step and compiled step, in closed loop."""
+    """panda-limits through its first activation (path_scale 2: the elbow plane at t = 2.144 s),
+    reference step and compiled step, in closed loop (about 20 s: the reference step)."""
     from slidingmodes.engine.simulate import simulate
     from slidingmodes.experiment.files import load_builtin
 
@@ -168,4 +168,4 @@ def test_panda_limits_closed_loop_same_trajectory() -> None:
     assert max(np.max(a[k]) for k in a if k.startswith("active_")) == 1.0
 
 
-DURATION = 1.6
+DURATION = 2.3

@@ -7,7 +7,10 @@
    For every limit a motion gives ``sigma' = J P tau + d`` (d from the estimator, as for any
    level) and ``push = sigma' + D sigma``: a released limit is pressed by the motion with the
    limits active so far; an active one is released when the motion without it (the other active
-   limits kept; checked only when tau_free already moves away) no longer presses. The shared
+   limits kept; checked only when tau_free already moves away) no longer presses. Each of these
+   motions is the one the torque box (2.) lets through, tau_free too: a torque change the rate
+   limit does not allow cannot release a limit, nor keep one released while the motion the
+   actuators can give drives through its bound. The shared
    hysteretic mode rule (:func:`~slidingmodes.manifolds.mode_rule.hysteretic_mode`) decides.
    The active ones are stacked into one level above all others, each asking
    ``sigma' = -d - D sigma`` (its own reaching law), and the hierarchy is solved again: the levels
@@ -285,9 +288,12 @@ class LimitedController(SlidingModeController):
     def _limit_rows(
         self, ctx: Context, ms: ModelState, joint: dict[Any, Any], tau_free: FloatArray,
         Js: list[FloatArray], targets: list[FloatArray], channels: dict[str, float],
+        box: tuple[FloatArray, FloatArray],
     ) -> tuple[list[FloatArray], list[FloatArray]]:
         """Evaluate every limit, apply the mode rule; the active rows' J and targets. The
-        limits are stacked into one set of level terms, so the estimator gives their d at once."""
+        limits are stacked into one set of level terms, so the estimator gives their d at once.
+        The pushes are those of the motion the box lets through (``box``: this step's [lo, hi]):
+        a motion the rate limit does not allow cannot release a limit or keep it released."""
         lws = self._lws
         if lws is None:
             raise RuntimeError("call reset() before step()")
@@ -304,15 +310,19 @@ class LimitedController(SlidingModeController):
         d, _ = self.estimator.level_disturbance(-1, lt, ws.est_state, joint, ws.tau_prev, dt)
         Dl = np.array([lim.D for lim in self.limits])
 
+        lo, hi = box
+
         def push_of(active: list[int]) -> FloatArray:
-            """push = sigma' + D sigma of every limit under the motion with ``active`` on top."""
-            if not active:
+            """push = sigma' + D sigma of every limit under the motion with ``active`` on top,
+            inside the torque box."""
+            if not active and np.all(tau_free <= hi) and np.all(tau_free >= lo):
                 tau = tau_free
             else:
                 tl = [np.array([-d[i] - Dl[i] * sigma[i]]) for i in active]
-                tau = solve_hierarchy(ms.P, [J[active], *Js], [np.concatenate(tl), *targets],
-                                      rank_tol=self.rank_tol, damping=self.damping,
-                                      projector=False).tau
+                allJ = ([J[active]] if active else []) + list(Js)
+                allT = ([np.concatenate(tl)] if active else []) + list(targets)
+                tau = solve_bounded(ms.P, allJ, allT, lo, hi, tau_ref=ws.tau_prev,
+                                    rank_tol=self.rank_tol, damping=self.damping).solution.tau
             return np.asarray(JP @ tau + d + Dl * sigma)
 
         # released limits: pressed by the motion with the active ones; active limits: released
@@ -345,8 +355,9 @@ class LimitedController(SlidingModeController):
                    for d, law, s, st in zip(ds, self.laws, sigmas, ws.law_states)]
         free = solve_hierarchy(ms.P, Js, targets, rank_tol=self.rank_tol,
                                damping=self.damping, projector=False)
-        rows, ltargets = self._limit_rows(ctx, ms, joint, free.tau, Js, targets, channels)
         lo, hi = self.box(ws.tau_prev, float(ctx.dt or self.period or 0.0))
+        rows, ltargets = self._limit_rows(ctx, ms, joint, free.tau, Js, targets, channels,
+                                          (lo, hi))
         n_lim = len(rows)
         allJ = ([np.vstack(rows)] if n_lim else []) + list(Js)
         allT = ([np.concatenate(ltargets)] if n_lim else []) + list(targets)

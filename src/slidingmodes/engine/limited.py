@@ -17,10 +17,9 @@ does what ``LimitedController._solve_step`` does, in the same order:
    left (reduced inverse inertia P_f = S P S^T, J_f = J P S^T P_f^-1, rank threshold and
    damping at least REDUCED_RANK_TOL), level by level.
 
-Every hierarchy solve is the engine's one :func:`~.hierarchy.hierarchy`, run on a *virtual*
-level table (the limit level, then the levels) whose rows point at the buffers of this step:
-the header's level table, the mass matrix (P_f^-1 for a reduced solve) and the tolerances are
-swapped for the call and restored. The levels' rank loss reported is the final solve's.
+Every hierarchy solve is the engine's one :func:`~.hierarchy.hierarchy` on a *virtual* level
+table (the limit level, then the levels; the header's table, M (P_f^-1 when reduced) and the
+tolerances swapped for the call). The rank loss reported is the final solve's.
 """
 
 from __future__ import annotations
@@ -119,20 +118,11 @@ def float_count(n: int, nv: int) -> int:
 def _offsets(iw, n, nv):  # pragma: no cover - compiled
     """fw offsets of the limit rows' J, J P, sigma, drift, d, target, the pushes (final, free,
     now, one), and the gathered active rows' J, J P and target."""
-    oJ = ld(iw, ld(iw, H_LIMITS) + LM_F)
-    oJP = oJ + n * nv
-    osig = oJP + n * nv
-    odr = osig + n
-    od = odr + n
-    otg = od + n
-    opush = otg + n
-    ofree = opush + n
-    onow = ofree + n
-    oone = onow + n
-    ogJ = oone + n
-    ogJP = ogJ + n * nv
-    ogT = ogJP + n * nv
-    return oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT
+    o = ld(iw, ld(iw, H_LIMITS) + LM_F)
+    m = 2 * n * nv
+    return (o, o + n * nv, o + m, o + m + n, o + m + 2 * n, o + m + 3 * n, o + m + 4 * n,
+            o + m + 5 * n, o + m + 6 * n, o + m + 7 * n, o + m + 8 * n, o + m + 8 * n + n * nv,
+            o + 2 * m + 8 * n)
 
 
 @njit(cache=True, error_model="numpy")
@@ -149,7 +139,7 @@ def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
     """sigma, J, drift (UnilateralLimit.evaluate) and J P of every limit; the gap channels.
     Returns a task status."""
     blk = ld(iw, H_LIMITS)
-    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    oJ, oJP, osig, odr, _, _, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     ch = ld(iw, H_F_CH)
     sc = ld(iw, H_F_SC)
@@ -207,7 +197,7 @@ def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
     """d of every limit row (the estimator's level_disturbance, the limits stacked as one set
     of level terms) and its target -d - D sigma."""
     blk = ld(iw, H_LIMITS)
-    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    _, oJP, osig, odr, od, otg, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
     est = ld(iw, H_EST)
     odob = ld(iw, H_F_DOB)
     on = ld(iw, H_F_N)
@@ -234,7 +224,7 @@ def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
 def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
     """The limit level of the virtual table: the rows ``iw[oact:oact + na]`` (J, J P, target)."""
     blk = ld(iw, H_LIMITS)
-    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    oJ, oJP, _, _, _, otg, _, _, _, _, ogJ, ogJP, ogT = _offsets(iw, n, nv)
     for r in range(na):
         i = ld(iw, oact + r)
         for c in range(nv):
@@ -272,8 +262,7 @@ def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma:
 
 @njit(cache=True, error_model="numpy")
 def _point(iw, first, count, col):  # pragma: no cover - compiled
-    """Point the virtual rows first..first + count - 1 at their full J, J P and the target at
-    VS column ``col`` (VS_T: the targets, VS_TINC: the increment's)."""
+    """Point virtual rows first.. at their full J, J P and the target at VS column ``col``."""
     blk = ld(iw, H_LIMITS)
     for r in range(first, first + count):
         vrow = ld(iw, blk + LM_O_VLEV) + r * LV_W
@@ -286,18 +275,24 @@ def _point(iw, first, count, col):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
     """push = sigma' + D sigma of every limit under the motion with the limits
-    ``iw[oact:oact + na]`` on top (LimitedController._limit_rows.push_of), at oout."""
+    ``iw[oact:oact + na]`` on top, inside the torque box (LimitedController._limit_rows.push_of),
+    at oout."""
     blk = ld(iw, H_LIMITS)
     nlev = ld(iw, H_NLEV)
-    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
-    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
-        iw, n, nv)
+    _, oJP, osig, _, od, _, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
+    olo, ohi, _, _, _, otfree, _, _, _, _, _, oPf, _ = _box_offsets(iw, n, nv)
     otau = otfree
-    if na > 0:
-        _gather(iw, fw, nv, n, oact, na)
+    inside = na == 0
+    for c in range(nv):
+        x = ld(fw, otfree + c)
+        if not (x <= ld(fw, ohi + c) and x >= ld(fw, olo + c)):
+            inside = False
+    if not inside:
+        if na > 0:
+            _gather(iw, fw, nv, n, oact, na)
         _point(iw, 0, nlev + 1, VS_T)
-        _solve_virtual(iw, fw, nv, 0, nlev + 1, ld(iw, H_F_P), ld(iw, H_F_M), False, otv)
-        otau = otv
+        otau = oPf + nv * nv  # (nv floats between P_f and P_f^-1)
+        _bounded(iw, fw, nv, n, 0 if na > 0 else 1, otau)
     for i in range(n):
         acc = 0.0
         for c in range(nv):
@@ -312,7 +307,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     """The mode rule of every limit (pushes as LimitedController._limit_rows); the active
     limits listed at LM_I_ACT. Returns their number."""
     blk = ld(iw, H_LIMITS)
-    oJ, oJP, osig, odr, od, otg, opush, ofree, onow, oone, ogJ, ogJP, ogT = _offsets(iw, n, nv)
+    _, _, _, _, _, _, opush, ofree, onow, oone, _, _, _ = _offsets(iw, n, nv)
     orows = ld(iw, blk + LM_O_ROWS)
     oact = ld(iw, blk + LM_I_ACT)
     owas = ld(iw, blk + LM_I_WAS)
@@ -361,13 +356,11 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def _box(iw, fw, nv, n):  # pragma: no cover - compiled
     """The torque box [lo, hi] of this step (LimitedController.box)."""
-    blk = ld(iw, H_LIMITS)
-    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
-        iw, n, nv)
-    otl = ld(iw, blk + LM_F_TL)
-    rho = ld(fw, ld(iw, blk + LM_RATE))
+    olo, ohi, _, _, _, _, _, _, _, _, _, _, _ = _box_offsets(iw, n, nv)
+    otl = ld(iw, ld(iw, H_LIMITS) + LM_F_TL)
+    rho = ld(fw, ld(iw, ld(iw, H_LIMITS) + LM_RATE))
     otp = ld(iw, H_F_TAU_PREV)
-    step = rho * ld(fw, F_DT) * (1.0 - ld(fw, ld(iw, blk + LM_RATE_TOL)))
+    step = rho * ld(fw, F_DT) * (1.0 - ld(fw, ld(iw, ld(iw, H_LIMITS) + LM_RATE_TOL)))
     for i in range(nv):
         lo = -math.inf
         hi = math.inf
@@ -377,10 +370,7 @@ def _box(iw, fw, nv, n):  # pragma: no cover - compiled
         if not math.isinf(rho):
             rlo = ld(fw, otp + i) - step
             rhi = ld(fw, otp + i) + step
-            lo2 = min(max(lo, rlo), rhi)
-            hi2 = max(min(hi, rhi), rlo)
-            lo = lo2
-            hi = hi2
+            lo, hi = min(max(lo, rlo), rhi), max(min(hi, rhi), rlo)
         st(fw, olo + i, lo)
         st(fw, ohi + i, hi)
 
@@ -390,8 +380,7 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
     """control.limited._solve_reduced: the virtual levels first..first + count - 1 solved for
     the increment with the joints LM_I_FIX[:nfix] held at d_fix; the increment at otv."""
     blk = ld(iw, H_LIMITS)
-    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
-        iw, n, nv)
+    _, _, _, _, odfix, _, otv, _, _, _, ored, oPf, oMf = _box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     ovl = ld(iw, blk + LM_O_VLEV)
     ovs = ld(iw, blk + LM_O_VSRC)
@@ -469,13 +458,12 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
 
 
 @njit(cache=True, error_model="numpy")
-def _bounded(iw, fw, nv, n, first):  # pragma: no cover - compiled
+def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
     """control.limited.solve_bounded over the virtual levels from ``first`` (0: the limit
-    level on top) with tau_ref = tau_{k-1}; tau at H_F_TAU. Returns the joints fixed."""
+    level on top) with tau_ref = tau_{k-1}; tau at oout. Returns the joints fixed."""
     blk = ld(iw, H_LIMITS)
     nlev = ld(iw, H_NLEV)
-    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
-        iw, n, nv)
+    olo, ohi, odlo, odhi, odfix, _, otv, oref, opref, oover, _, _, _ = _box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     otp = ld(iw, H_F_TAU_PREV)
     ovl = ld(iw, blk + LM_O_VLEV)
@@ -530,9 +518,8 @@ def _bounded(iw, fw, nv, n, first):  # pragma: no cover - compiled
             st(iw, ofix + nfix, j)
             nfix += 1
             st(fw, odfix + j, min(max(ld(fw, otv + j), ld(fw, odlo + j)), ld(fw, odhi + j)))
-    otau = ld(iw, H_F_TAU)
     for c in range(nv):
-        st(fw, otau + c, ld(fw, oref + c) + ld(fw, otv + c))
+        st(fw, oout + c, ld(fw, oref + c) + ld(fw, otv + c))
     return nfix
 
 
@@ -547,8 +534,7 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
     if ld(iw, H_FIRST) == 1:  # a new run (reset): every limit released
         for i in range(n):
             st(iw, orows + i * LR_W + LR_ACTIVE, 0)
-    olo, ohi, odlo, odhi, odfix, otfree, otv, oref, opref, oover, ored, oPf, oMf = _box_offsets(
-        iw, n, nv)
+    olo, ohi, _, _, _, otfree, _, _, _, oover, ored, _, _ = _box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     hierarchy(iw, fw, nv, oP, otfree)
     otau = ld(iw, H_F_TAU)
@@ -558,10 +544,11 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         status = _evaluate(iw, fw, q, v, nv, n)
         if status != TASK_OK:
             return status
+    _box(iw, fw, nv, n)
+    if n > 0:
         _disturbance(iw, fw, nv, n)
         na = _modes(iw, fw, nv, n)
         _gather(iw, fw, nv, n, ld(iw, blk + LM_I_ACT), na)
-    _box(iw, fw, nv, n)
     inside = na == 0
     for c in range(nv):
         x = ld(fw, otfree + c)
@@ -574,7 +561,7 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
             st(fw, otau + c, ld(fw, otfree + c))
     else:
         _point(iw, 0, nlev + 1, VS_T)
-        nfix = _bounded(iw, fw, nv, n, 0 if na > 0 else 1)
+        nfix = _bounded(iw, fw, nv, n, 0 if na > 0 else 1, otau)
         for li in range(nlev):  # the final solve's rank report
             lrow = ld(iw, H_O_LEVELS) + li * LV_W
             vrow = ovl + (li + 1) * LV_W

@@ -25,7 +25,10 @@ tasks; references ``Constant``, ``Sinusoid``, ``Circle``, ``Ramp``, ``Waypoints`
 reaching laws ``Linear`` (and a bound ``SampledLinear``), ``Relay``, ``BoundaryLayerRelay``,
 ``FiniteTime``, ``SuperTwisting``; estimators ``ExactModel``, ``NoEstimate``,
 ``EquivalentControlEstimate``, ``DisturbanceObserver``; actuation ``DirectActuation`` or
-``GainActuation`` with ``NoSaturation``, ``NormSaturation`` or ``ClipSaturation``. The same set
+``GainActuation`` with ``NoSaturation``, ``NormSaturation`` or ``ClipSaturation``; the
+controller ``SlidingModeController`` or a strict-priority ``LimitedController`` (its limits
+``UnilateralLimit``, ``PlaneLimit``, ``DistanceLimit``, torque and rate limits:
+:mod:`.limited`). The same set
 compiles in the 1-DOF loop of :mod:`.loop` (with a ``ConstantInertiaModel``).
 
 Anything else (``ConstraintFunction``, bilateral manifolds, a constrained model...) runs on the
