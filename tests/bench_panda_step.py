@@ -18,7 +18,9 @@ Benchmarks (each stores ``us_per_step`` and ``ratio_to_computeAllTerms`` in its 
   with the full channel dict (59 channels) out, as the simulator uses it;
 * ``compiled_law`` -- :meth:`FastStep.compute <slidingmodes.engine.step.FastStep.compute>`:
   computeAllTerms plus the kernel, arrays in, command array out (what a real-time loop needs);
-* ``kernel`` -- the numba kernel alone, on Pinocchio data already computed.
+* ``kernel`` -- the numba kernel alone, on Pinocchio data already computed;
+* ``limited_step`` -- one step of panda-limits' LimitedController (30 limits, torque box), both
+  engines.
 """
 
 from __future__ import annotations
@@ -147,3 +149,31 @@ def test_kernel(benchmark: Any) -> None:
     T = s["controller"].period
     _run(benchmark, lambda: step_kernel(next(clock) * T, q, v, F, iw, fw, addr))
     _record(benchmark, s)
+
+
+@pytest.mark.parametrize("engine", ["reference", "compiled"])
+def test_limited_step(benchmark: Any, engine: str) -> None:
+    """One step of panda-limits' LimitedController (30 limits, torque and rate box) at home,
+    reference step against the compiled step (engine/limited.py)."""
+    parts = load_builtin("panda-limits").build({})
+    ctl = parts.controller
+    ctl.engine = engine
+    c = CompiledController(ctl) if engine == "compiled" else ctl
+    q0 = parts.plant.q0.copy()
+    m0 = Measurement(0.0, {"q": q0, "v": np.zeros(q0.size)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c.reset(m0, parts.tau_init)
+        c.step(m0)
+    sig = {"q": q0, "v": np.full(q0.size, 0.01)}
+    clock = iter(range(1, 10**9))
+    T = c.period
+
+    def step() -> None:
+        c.step(Measurement(next(clock) * T, sig))
+
+    if engine == "reference":
+        _run(benchmark, step, rounds=10, iterations=20)
+    else:
+        _run(benchmark, step)
+    _record(benchmark, {"controller": c, "q": q0, "v": sig["v"], "model": c.model})
