@@ -181,6 +181,24 @@ def test_ur5_example_holds_its_limits() -> None:
     assert np.all(np.abs(tau) <= np.array([150, 150, 150, 28, 28, 28]) + 1e-9)
 
 
+def test_a_differenced_quantized_velocity_under_the_rate_limit_is_refused(tmp_path: Path
+                                                                         ) -> None:
+    """examples/ur5_limits.toml with the velocity differenced from its quantized encoder: the
+    observer's torque noise alone (a M_jj 2 delta / T^2 = 8.95 N m per sample on joint 1) is
+    above rho T = 1 N m, so the file is refused before running, naming the field (measured
+    when it ran: the rate box active at 99 % of the samples, the tool 0.27 m below the
+    table)."""
+    src = (Path(__file__).resolve().parent.parent / "examples" / "ur5_limits.toml").read_text()
+    text = src.replace('velocity_signal = "v"', 'velocity_signal = ""')
+    assert text != src
+    bad = tmp_path / "ur5_differenced.toml"
+    bad.write_text(text)
+    with pytest.raises(ConfigError, match=r"controller\.velocity_signal.*sensors\[0\]"
+                       r"\.quantization = 5\.992e-06.*8\.95 N m"):
+        load_scenario(bad).build({})
+    assert main(["run", str(bad), "--json", "--quiet", "--out", str(tmp_path / "r")]) == 2
+
+
 @pytest.mark.slow
 def test_panda_limits_shortened() -> None:
     """panda-limits over its arc (joint 2 and the elbow plane), limits on and off."""

@@ -20,6 +20,7 @@ from ..sim.simulate import Timing
 from . import schema as s
 from .build_bilateral import build_compound
 from .build_checks import check_five_bar_workspace
+from .build_limits import check_velocity_noise
 from .build_limits import controller as limited_controller
 from .build_parts import (
     InitialState,
@@ -146,6 +147,10 @@ def _build_single(exp: s.Experiment, base: Path) -> BuiltRun:
         if sig is not None and sig not in measured:
             raise ConfigError(f"{field} = '{sig}' is not measured by any sensor; measured: "
                               f"{', '.join(measured)} (add a [[sensors]] table)")
+    for k, x in enumerate(sensors):
+        if x.label == c.position_signal:
+            check_velocity_noise(controller, x.quantization, f"sensors[{k}].quantization",
+                                 start.q0)
     T = exp.timing.control_period
     periods = [x.period if x.period is not None else T for x in exp.sensors]
     h = min(periods) / exp.timing.substeps

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from ..control.controller import Level, SlidingModeController
+from ..control.estimators import DisturbanceObserver
 from ..control.limited import LimitedController
 from ..core.model import ControlModel
 from ..errors import ConfigError
@@ -109,3 +111,35 @@ def describe_limits(ctl: SlidingModeController) -> list[dict[str, str]]:
                  "bound": "off" if ctl.rate_limit is None else f"{ctl.rate_limit:g} N m/s",
                  "law": "|tau_k - tau_{k-1}| <= rho T"})
     return rows
+
+
+def check_velocity_noise(ctl: SlidingModeController, quantization: float, sensor: str,
+                         q0: np.ndarray) -> None:
+    """Refuse a rate limit that a differenced, quantized velocity makes impossible.
+
+    With ``velocity_signal`` none the velocity is (q_k - q_{k-1}) / T; a position quantized by
+    delta makes it jump by delta / T, so v_k - v_{k-1} reaches 2 delta / T. The disturbance
+    observer (eq. (7)) turns that into a torque step a M_jj 2 delta / T^2 per sample
+    (a = 1 - exp(-g T)) from the noise alone: above rho T the rate box is active at every
+    sample and the limits cannot be held (measured on examples/ur5_limits.toml with a differenced
+    velocity: box active at 99 % of the samples, the plane not held). ``sensor``: the position
+    sensor's field for the message."""
+    if not isinstance(ctl, LimitedController) or ctl.rate_limit is None:
+        return
+    if ctl.velocity_signal is not None or not quantization > 0:
+        return
+    est = ctl.estimator
+    if not isinstance(est, DisturbanceObserver) or ctl.period is None:
+        return
+    T = float(ctl.period)
+    a = 1.0 if math.isinf(est.g) else 1.0 - math.exp(-est.g * T)
+    M = ctl.model.evaluate(q0, np.zeros(ctl.nv)).M
+    step = a * np.diag(M) * 2.0 * quantization / T**2
+    j = int(np.argmax(step))
+    if step[j] > ctl.rate_limit * T:
+        raise ConfigError(
+            f"controller.velocity_signal: a velocity differenced from the position quantized by "
+            f"{sensor} = {quantization:g} moves the disturbance observer's torque by up to "
+            f"{step[j]:.3g} N m per sample on joint {j} (a M_jj 2 delta / T^2), more than "
+            f"limits.rate_limit x T = {ctl.rate_limit * T:.3g} N m: the limits cannot be held "
+            "(measure the velocity: a 'v' sensor and velocity_signal = 'v')")
