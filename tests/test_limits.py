@@ -286,3 +286,17 @@ def test_a_limit_not_held_fails_the_run() -> None:
     res = RunResult("panda-limits", None, tr, bad, {})
     res.extra["failure"] = why
     assert run_failure(res) == why
+
+
+def test_a_slipping_limit_fails_any_run() -> None:
+    """analysis.health: a gap_<name> channel past its bound by more than LIMIT_SLIP fails the
+    run (any file with a [limits] table), naming the limit and the first instant."""
+    from slidingmodes.analysis.health import LIMIT_SLIP, limit_slip
+    from slidingmodes.core.trajectory import Trajectory
+
+    t = np.arange(5) * 1e-3
+    held = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.9 * LIMIT_SLIP, -0.0, -0.2])})
+    assert limit_slip(held) is None
+    slipped = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.02, 0.27, -0.2])})
+    why = limit_slip(slipped)
+    assert why is not None and "plane" in why and "0.27" in why and "t = 0.002 s" in why

@@ -8,7 +8,10 @@ A run has failed when
 * every control sample was faulted (the ``fault`` channel is never 0: the controller held its
   initial command throughout);
 * its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined;
-* its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held).
+* its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held);
+* a limit slipped: a ``gap_<name>`` channel (a LimitedController's gap s (x - b), <= 0 allowed,
+  as the controller measures it) exceeds :data:`LIMIT_SLIP` in its own unit -- any scenario
+  file with a ``[limits]`` table, not only a preset with its own check.
 
 Measured channels (``*_meas``, ``*_meas_<i>``) may hold NaN during a sensor fault, which the
 controller handles (``fault = 1``); they are not evidence of divergence.
@@ -30,6 +33,23 @@ from ..core.trajectory import Trajectory
 EXPLODED = 1e6
 
 _MEASURED = re.compile(r".*_meas(_\d+)?$")
+#: a limit's gap beyond this (m, rad, m/s or rad/s past its bound) is a limit not held
+LIMIT_SLIP = 1e-3
+
+
+def limit_slip(traj: Trajectory) -> str | None:
+    """The first limit whose measured gap exceeds LIMIT_SLIP (module docstring), or None."""
+    for key in traj:
+        if not key.startswith("gap_"):
+            continue
+        g = np.asarray(traj[key], dtype=float)
+        bad = np.flatnonzero(g > LIMIT_SLIP)
+        if bad.size:
+            k = int(bad[0])
+            t = float(traj.t[k])
+            return (f"limit {key[4:]} not held: its gap reached {float(np.max(g)):.4g} (past "
+                    f"its bound by more than {LIMIT_SLIP:g}) from t = {t:.4g} s")
+    return None
 
 
 def _true_channels(traj: Trajectory) -> Iterator[str]:
@@ -98,6 +118,9 @@ def run_failure(result: RunResult) -> str | None:
     told = result.extra.get("failure")  # a preset's own pass flag (e.g. a limit not held)
     if isinstance(told, str) and told:
         return told
+    slip = limit_slip(traj)
+    if slip is not None:
+        return slip
     if not result.metrics:
         return "the run produced no metrics"
     leaves = list(_numeric_leaves(result.metrics))
