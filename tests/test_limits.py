@@ -295,8 +295,13 @@ def test_a_slipping_limit_fails_any_run() -> None:
     from slidingmodes.core.trajectory import Trajectory
 
     t = np.arange(5) * 1e-3
-    held = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.9 * LIMIT_SLIP, -0.0, -0.2])})
+    on = np.array([0.0, 1.0, 1.0, 1.0, 0.0])
+    held = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.9 * LIMIT_SLIP, -0.0, -0.2]),
+                       "active_plane": on})
     assert limit_slip(held) is None
-    slipped = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.02, 0.27, -0.2])})
+    other = Trajectory({"t": t, "gap_true_plane": np.full(5, 0.3)})  # not a limit's pair
+    assert limit_slip(other) is None
+    slipped = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.02, 0.27, -0.2]),
+                          "active_plane": on})
     why = limit_slip(slipped)
     assert why is not None and "plane" in why and "0.27" in why and "t = 0.002 s" in why

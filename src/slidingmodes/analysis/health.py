@@ -9,9 +9,10 @@ A run has failed when
   initial command throughout);
 * its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined;
 * its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held);
-* a limit slipped: a ``gap_<name>`` channel (a LimitedController's gap s (x - b), <= 0 allowed,
-  as the controller measures it) exceeds :data:`LIMIT_SLIP` in its own unit -- any scenario
-  file with a ``[limits]`` table, not only a preset with its own check.
+* a limit slipped: a ``gap_<name>`` channel that has its ``active_<name>`` (a
+  LimitedController's gap s (x - b), <= 0 allowed, as the controller measures it) exceeds
+  :data:`LIMIT_SLIP` in its own unit -- any scenario file with a ``[limits]`` table, not only
+  a preset with its own check.
 
 Measured channels (``*_meas``, ``*_meas_<i>``) may hold NaN during a sensor fault, which the
 controller handles (``fault = 1``); they are not evidence of divergence.
@@ -40,8 +41,8 @@ LIMIT_SLIP = 1e-3
 def limit_slip(traj: Trajectory) -> str | None:
     """The first limit whose measured gap exceeds LIMIT_SLIP (module docstring), or None."""
     for key in traj:
-        if not key.startswith("gap_"):
-            continue
+        if not key.startswith("gap_") or f"active_{key[4:]}" not in traj:
+            continue  # only a limit's own pair of channels (gap_<name>, active_<name>)
         g = np.asarray(traj[key], dtype=float)
         bad = np.flatnonzero(g > LIMIT_SLIP)
         if bad.size:
