@@ -6,12 +6,10 @@ kernel when the program has a limit block (``H_LIMITS``, encoded by :mod:`.encod
 does what ``LimitedController._solve_step`` does, in the same order:
 
 1. tau_free: the hierarchy of the levels alone (:func:`~.hierarchy.hierarchy`);
-2. every limit (``UnilateralLimit.evaluate``): the gap e, sigma (G e + e' or e), J, drift, J P and
-   the estimator's d (exact model, none, or the joint-level disturbance observer), the push of
-   every limit under the motion with the active limits on top (the same hierarchy with a
-   virtual level of the active limit rows above the levels), and the shared hysteretic mode
-   rule (``hysteretic_mode``);
-3. the torque box [lo, hi] (effort limit, rate limit rho T (1 - RATE_TOL) around tau_{k-1});
+2. the torque box [lo, hi] (effort limit, rate limit rho T (1 - RATE_TOL) around tau_{k-1});
+3. every limit (``UnilateralLimit.evaluate``): e, sigma, J, drift, J P, the estimator's d, the
+   pushes under the motions (inside the box) with the active limits on top, and the shared
+   mode rule (``hysteretic_mode``);
 4. ``solve_bounded``: the hierarchy with the active limits on top, solved for the increment
    tau - tau_{k-1}, fixing the joint furthest outside the box and solving again on the joints
    left (reduced inverse inertia P_f = S P S^T, J_f = J P S^T P_f^-1, rank threshold and
@@ -26,7 +24,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import carray, njit
 
 from ..manifolds.mode_rule import hysteretic_mode
 from .hierarchy import hierarchy
@@ -53,6 +51,8 @@ from .layout import (
     H_FIRST,
     H_LIMITS,
     H_NLEV,
+    H_NQ,
+    H_NV,
     H_O_FRAMES,
     H_O_LEVELS,
     H_O_TASKS,
@@ -127,8 +127,7 @@ def _offsets(iw, n, nv):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _box_offsets(iw, n, nv):  # pragma: no cover - compiled
-    """fw offsets of the box buffers (nv each, then P_f and P_f^-1, nv x nv), after the limit
-    buffers of :func:`_offsets`."""
+    """fw offsets of the box buffers (nv each; P_f, P_f^-1: nv x nv) after :func:`_offsets`."""
     o = ld(iw, ld(iw, H_LIMITS) + LM_F) + 4 * n * nv + 10 * n
     return (o, o + nv, o + 2 * nv, o + 3 * nv, o + 4 * nv, o + 5 * nv, o + 6 * nv, o + 7 * nv,
             o + 8 * nv, o + 9 * nv, o + 10 * nv, o + 11 * nv, o + 12 * nv + nv * nv)
@@ -136,8 +135,7 @@ def _box_offsets(iw, n, nv):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
-    """sigma, J, drift (UnilateralLimit.evaluate) and J P of every limit; the gap channels.
-    Returns a task status."""
+    """sigma, J, drift (UnilateralLimit.evaluate), J P, gap channels; a task status."""
     blk = ld(iw, H_LIMITS)
     oJ, oJP, osig, odr, _, _, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
@@ -263,10 +261,9 @@ def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma:
 @njit(cache=True, error_model="numpy")
 def _point(iw, first, count, col):  # pragma: no cover - compiled
     """Point virtual rows first.. at their full J, J P and the target at VS column ``col``."""
-    blk = ld(iw, H_LIMITS)
     for r in range(first, first + count):
-        vrow = ld(iw, blk + LM_O_VLEV) + r * LV_W
-        srow = ld(iw, blk + LM_O_VSRC) + r * VS_W
+        vrow = ld(iw, ld(iw, H_LIMITS) + LM_O_VLEV) + r * LV_W
+        srow = ld(iw, ld(iw, H_LIMITS) + LM_O_VSRC) + r * VS_W
         st(iw, vrow + LV_F_J, ld(iw, srow + VS_J))
         st(iw, vrow + LV_F_JP, ld(iw, srow + VS_JP))
         st(iw, vrow + LV_F_D, ld(iw, srow + col))
@@ -595,3 +592,9 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
             ss += acc * acc
         st(fw, ch + ld(iw, ocl + li), math.sqrt(ss))
     return TASK_OK
+
+
+def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
+    """:func:`limited_hierarchy` (nv ``a``) as a C block of the step kernel (:mod:`.parts`)."""
+    iw = carray(iwp, niw)
+    return limited_hierarchy(iw, carray(fwp, nfw), carray(qp, iw[H_NQ]), carray(vp, iw[H_NV]), a)

@@ -279,6 +279,8 @@ class CompiledWorldLoop:
                                  NDArray[np.int64]]:
         """This run's programs (state as after the reference's reset: tau_{-1} = tau_init,
         u_{-1} its command) end to end, and each one's [iw, iw end, fw, fw end]."""
+        from . import parts
+
         progs = [p.copy() for p in self._plan.progs]
         n = self.world.n
         tau0 = np.zeros(n) if self.tau_init is None else np.asarray(self.tau_init, dtype=float)
@@ -288,6 +290,7 @@ class CompiledWorldLoop:
             u0 = np.asarray(s.controller.actuation.command(tau0), dtype=float)
             fw[iw[K.H_F_U_PREV]:iw[K.H_F_U_PREV] + u0.size] = u0
             iw[K.H_FIRST] = 1
+            parts.bind_parts(iw)
         iw_all = np.concatenate([p.iw for p in progs])
         fw_all = np.concatenate([p.fw for p in progs])
         off = np.zeros((len(progs), 4), dtype=np.int64)
