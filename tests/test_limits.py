@@ -236,15 +236,18 @@ def test_rate_box(panda: RigidBodyPlant) -> None:
         _controller(panda, [], rate_limit=-1.0)
 
 
-def test_the_compiled_step_refuses_limits(panda: RigidBodyPlant) -> None:
-    """The engine has no encoding of the limits yet: 'auto' runs the reference step, 'compiled'
-    names the part."""
+def test_the_compiled_step_takes_strict_limits_not_weighted(panda: RigidBodyPlant) -> None:
+    """Strict-priority limits compile (tests/test_engine_limits.py compares the steps); the
+    TSID-style weighted comparison runs on the reference step and 'compiled' names it."""
     from slidingmodes.engine import compile_step, unsupported_reason
 
-    ctl = _controller(panda, [])
-    assert "limits" in (unsupported_reason(ctl) or "")
+    lims = joint_position_limits(7, [3], panda.nominal_model().pin_model.lowerPositionLimit,
+                                 panda.nominal_model().pin_model.upperPositionLimit, margin=0.05)
+    assert unsupported_reason(_controller(panda, lims, rate_limit=1000.0)) is None
+    ctl = _controller(panda, lims, priority="weighted")
+    assert "weighted" in (unsupported_reason(ctl) or "")
     assert compile_step(ctl) is None
-    with pytest.raises(ParameterError, match="limits"):
+    with pytest.raises(ParameterError, match="weighted"):
         compile_step(ctl, required=True)
 
 
@@ -283,3 +286,22 @@ def test_a_limit_not_held_fails_the_run() -> None:
     res = RunResult("panda-limits", None, tr, bad, {})
     res.extra["failure"] = why
     assert run_failure(res) == why
+
+
+def test_a_slipping_limit_fails_any_run() -> None:
+    """analysis.health: a gap_<name> channel past its bound by more than LIMIT_SLIP fails the
+    run (any file with a [limits] table), naming the limit and the first instant."""
+    from slidingmodes.analysis.health import LIMIT_SLIP, limit_slip
+    from slidingmodes.core.trajectory import Trajectory
+
+    t = np.arange(5) * 1e-3
+    on = np.array([0.0, 1.0, 1.0, 1.0, 0.0])
+    held = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.9 * LIMIT_SLIP, -0.0, -0.2]),
+                       "active_plane": on})
+    assert limit_slip(held) is None
+    other = Trajectory({"t": t, "gap_true_plane": np.full(5, 0.3)})  # not a limit's pair
+    assert limit_slip(other) is None
+    slipped = Trajectory({"t": t, "gap_plane": np.array([-0.1, -1e-3, 0.02, 0.27, -0.2]),
+                          "active_plane": on})
+    why = limit_slip(slipped)
+    assert why is not None and "plane" in why and "0.27" in why and "t = 0.002 s" in why

@@ -10,6 +10,10 @@ A run has failed when
 * its metrics cannot be computed: the metrics are empty, or every numeric metric is undefined;
 * its preset says so (``extra["failure"]``: e.g. ``panda-limits`` when a limit was not held); a
   preset that judged its run itself puts ``extra["failure"] = None`` when the run passed;
+* a limit slipped: a ``gap_<name>`` channel that has its ``active_<name>`` (a
+  LimitedController's gap s (x - b), <= 0 allowed, as the controller measures it) exceeds
+  :data:`LIMIT_SLIP` in its own unit -- any scenario file with a ``[limits]`` table, not only
+  a preset with its own check;
 * otherwise, one of its pass flags is false (the ``pass`` table, or ``all_pass``): the reason
   names every false flag. A run whose pass flags say it did not do what it was designed to do
   is a failed run (exit 3), whatever the other metrics.
@@ -34,6 +38,23 @@ from ..core.trajectory import Trajectory
 EXPLODED = 1e6
 
 _MEASURED = re.compile(r".*_meas(_\d+)?$")
+#: a limit's gap beyond this (m, rad, m/s or rad/s past its bound) is a limit not held
+LIMIT_SLIP = 1e-3
+
+
+def limit_slip(traj: Trajectory) -> str | None:
+    """The first limit whose measured gap exceeds LIMIT_SLIP (module docstring), or None."""
+    for key in traj:
+        if not key.startswith("gap_") or f"active_{key[4:]}" not in traj:
+            continue  # only a limit's own pair of channels (gap_<name>, active_<name>)
+        g = np.asarray(traj[key], dtype=float)
+        bad = np.flatnonzero(g > LIMIT_SLIP)
+        if bad.size:
+            k = int(bad[0])
+            t = float(traj.t[k])
+            return (f"limit {key[4:]} not held: its gap reached {float(np.max(g)):.4g} (past "
+                    f"its bound by more than {LIMIT_SLIP:g}) from t = {t:.4g} s")
+    return None
 
 
 def _true_channels(traj: Trajectory) -> Iterator[str]:
@@ -103,6 +124,9 @@ def run_failure(result: RunResult) -> str | None:
     told = result.extra.get("failure")  # e.g. a limit not held
     if isinstance(told, str) and told:
         return told
+    slip = limit_slip(traj)
+    if slip is not None:
+        return slip
     if not result.metrics:
         return "the run produced no metrics"
     leaves = list(_numeric_leaves(result.metrics))

@@ -17,7 +17,8 @@ Pinocchio's ``computeAllTerms(q, v)``, and the 1-DOF closed loop of :mod:`.loop_
    physics notes A.6, joint-level disturbance observer eq. (7) / A.7), targets -d - Psi(sigma)
    with the reaching law of each level;
 5. the strict hierarchy of :func:`~slidingmodes.control.hierarchy.solve_hierarchy` (eqs. (23),
-   (29), (36)) with its rank-loss rule;
+   (29), (36)) with its rank-loss rule (a LimitedController: its limits and torque box,
+   :func:`~.limited.limited_hierarchy`);
 6. the actuation map and its bound (eq. (6) or a clip), fault 2 on a non-finite command (the
    estimates are not committed), the rank report, the channels, and the commit.
 
@@ -60,6 +61,7 @@ from .layout import (
     H_ACT,
     H_ADDR_FRAMES,
     H_ADDR_G,
+    H_ADDR_LIMITS,
     H_ADDR_M,
     H_ADDR_MODEL,
     H_ADDR_NLE,
@@ -97,6 +99,7 @@ from .layout import (
     H_HAS_TPREV,
     H_KMAX,
     H_KNOWN,
+    H_LIMITS,
     H_MODEL,
     H_NFRAMES,
     H_NLEV,
@@ -513,7 +516,12 @@ def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
     if status != TASK_OK:
         return TASK_ERROR + status
     _estimate(iw, fw, nv, dt)
-    solve_hierarchy(iw, fw, t, q, v, F, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
+    if ld(iw, H_LIMITS) == 0:
+        solve_hierarchy(iw, fw, t, q, v, F, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
+    else:  # a LimitedController: limits on top, the torque box inside (its block, .limited)
+        status = call_part(ld(iw, H_ADDR_LIMITS), iw, fw, q, v, F, t, nv, 0, 0, 0)
+        if status != TASK_OK:
+            return TASK_ERROR + status
     if not _actuate(iw, fw, nv):
         return FAULT_COMMAND
     # rank report (a change to a loss goes through Python for the warning), then commit

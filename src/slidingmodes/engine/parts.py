@@ -15,6 +15,7 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``hierarchy`` | :func:`~.hierarchy.hierarchy` | anything but one scalar joint level |
 | ``model`` | :func:`~.kernels.model_terms` | a ``RigidBodyModel`` (Pinocchio's M, nle, g) |
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
+| ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 
 Each block keeps its body in its module; the C wrapper (``*_c``) beside it reads its arrays
 from (pointer, size) pairs. The addresses are those of this process: :func:`bind_parts` writes
@@ -34,6 +35,7 @@ from . import layout as K
 from .hierarchy import hierarchy_c
 from .kernels import model_c
 from .kinematics import frames_c, task_c, terms_c
+from .limited import limited_c
 from .manifolds import interaction_c
 
 #: the C signature of every block: (iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d) -> int64
@@ -48,6 +50,7 @@ PARTS: dict[str, tuple[Callable[..., Any], int]] = {
     "hierarchy": (hierarchy_c, K.H_ADDR_HIER),
     "model": (model_c, K.H_ADDR_MODEL),
     "terms": (terms_c, K.H_ADDR_TERMS),
+    "limited": (limited_c, K.H_ADDR_LIMITS),
 }
 _compiled: dict[str, Any] = {}
 
@@ -91,6 +94,8 @@ def parts_used(iw: np.ndarray) -> list[str]:
         used.append("model")
     if terms - {K.R_CONSTANT, K.R_SINUSOID}:
         used.append("terms")
+    if int(iw[K.H_LIMITS]) != 0:
+        used.append("limited")
     return used
 
 
