@@ -107,14 +107,14 @@ def test_what_the_world_loop_does_not_cover_is_named() -> None:
 
 def test_the_cli_runs_the_world_loop_with_engine_compiled(tmp_path, capsys) -> None:
     """``--set engine=compiled`` (bilateral-1dof's parameter) runs the compiled loop: the same
-    metrics as the default Python loop on a short run (1e-4: a rounding difference flips an
+    metrics as the Python loop (engine=reference) on a short run (1e-4: a rounding difference flips an
     occasional 0.49 nm step of the slave's encoder, which moves the 14 nm RMS error by ~1e-5)."""
     import json
 
     from slidingmodes.cli import main
 
     got = {}
-    for engine in ("auto", "compiled"):
+    for engine in ("reference", "compiled"):
         out = tmp_path / engine
         argv = ["run", "bilateral-1dof", "--set", "duration=1.1", "--set", f"engine={engine}",
                 "--json", "--quiet", "--no-figures", "--out", str(out)]
@@ -124,4 +124,5 @@ def test_the_cli_runs_the_world_loop_with_engine_compiled(tmp_path, capsys) -> N
         capsys.readouterr()
         got[engine] = json.loads((out / "metrics.json").read_text())
     for key in ("rms_ex_free", "max_ex_free", "rms_eF_free", "peak_F_h"):
-        np.testing.assert_allclose(got["compiled"][key], got["auto"][key], rtol=1e-4, err_msg=key)
+        np.testing.assert_allclose(got["compiled"][key], got["reference"][key], rtol=1e-4,
+                                   err_msg=key)

@@ -98,29 +98,36 @@ def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence
                    timing: sim.Timing, *, engine: str = "auto", **kw: Any) -> Trajectory:
     """:func:`slidingmodes.sim.link.simulate_sites` on the engine chosen; keywords as there.
 
-    * ``engine="compiled"``: the compiled world loop (:mod:`.world_loop`: world, sensors, link
-      and every site's controller in numba), or a ParameterError naming what it does not cover
-      (a run whose very first step faults goes to the Python loop, as in :func:`simulate`);
-    * ``"auto"`` (default) and ``"reference"``: the Python loop, each site's controller stepped
-      by the engine its own ``engine`` setting chooses (module docstring). The world loop is not
-      the default: it agrees with the Python loop to rounding (about 1e-9 of each channel's
-      scale over 300 control steps), but the compound worlds' 2 x 2 and 3 x 3 levels are
-      ill-conditioned (mass ratio 1e7) and the slave's encoder quantizes, so over a full run
-      the metrics differ from the golden record by up to a few 1e-3 (docs/performance.md).
+    * ``engine="auto"`` (default): the compiled world loop (:mod:`.world_loop`: world, sensors,
+      link and every site's controller in numba) when it covers the configuration, else the
+      Python loop;
+    * ``engine="compiled"``: the compiled world loop, or a ParameterError naming what it does
+      not cover (a run whose very first step faults goes to the Python loop, as in
+      :func:`simulate`);
+    * ``engine="reference"``: the Python loop, each site's controller stepped by the engine its
+      own ``engine`` setting chooses (module docstring).
+
+    The world loop agrees with the Python loop to rounding (about 1e-9 of each channel's scale
+    over 300 control steps), not bit for bit: the compound worlds' 2 x 2 and 3 x 3 levels are
+    ill-conditioned (mass ratio 1e7) and the kernel's eigen-solve rounds differently from
+    LAPACK's, and the slave's encoder quantizes, so over a full run the metrics differ from the
+    Python loop's by up to a few 1e-3 -- the size of the Python loop's own change under a 1e-13
+    change of the master's nominal mass (docs/performance.md).
     """
     if engine not in ENGINES:
         raise ParameterError("engine", engine, f"one of {ENGINES}")
-    if engine == "compiled":
+    if engine != "reference":
         loop = compile_world_loop(world, sites, sensors, timing, link=kw.get("link"),
                                   seed=kw.get("seed", 0), tau_init=kw.get("tau_init"))
-        if loop is None:
+        if loop is None and engine == "compiled":
             reason = world_unsupported_reason(world, sites, sensors, timing, link=kw.get("link"))
             raise ParameterError("engine", engine, "a configuration the compiled loop supports",
                                  hint=f"not supported: {reason}; use engine='auto' or 'reference'")
-        progress = kw.get("progress")
-        traj = loop.run(progress=progress if progress is not None else _no_progress,
-                        meta=kw.get("meta"))
-        if traj is not None:
-            return traj
+        if loop is not None:
+            progress = kw.get("progress")
+            traj = loop.run(progress=progress if progress is not None else _no_progress,
+                            meta=kw.get("meta"))
+            if traj is not None:
+                return traj
     run_sites = [dataclasses.replace(s, controller=for_run(s.controller)) for s in sites]
     return sim_link.simulate_sites(world, run_sites, sensors, timing, **kw)

@@ -51,9 +51,9 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, base_dir: Pat
     if c.position_signal != "q" or c.velocity_signal is not None:
         raise ConfigError("controller: a compound plant's positions q are assembled by the world "
                           "from the position sensors: position_signal = 'q', no velocity_signal")
-    if exp.timing.record != "control" or exp.simulation.engine == "reference":
-        raise ConfigError("timing.record / simulation.engine: a compound plant runs the sampled "
-                          "loop of the sites (record = 'control', engine 'auto' or 'compiled')")
+    if exp.timing.record != "control":
+        raise ConfigError("timing.record: a compound plant runs the sampled loop of the sites "
+                          "(record = 'control')")
     scales = plant.mass_scales(c.model.mass_scale, "controller.model.mass_scale")
     ops, walls = environment(exp, plant)
     w = world(exp, plant, ops, walls)

@@ -488,7 +488,9 @@ class TimingSpec(Spec):
 class SimulationSpec(Spec):
     backend: Literal["analytic", "mujoco"] = f("analytic", "1", "contact physics of robots")
     engine: Literal["auto", "reference", "compiled"] = f(
-        "auto", "1", "compiled loop: the 1-DOF loop (auto), the compound worlds' (compiled)")
+        "auto", "1", "the loop: 'auto' the compiled loop (1-DOF world, compound worlds' sites) "
+        "where it covers the run, else the Python loop; 'compiled' or an error; 'reference' "
+        "the Python loop")
     contact_frame: str | None = f(None, "1", "robot frame touching the table / read as p_ee")
     baumgarte: float = f(50.0, "1/s", "closed chains: Baumgarte rate", ge=0)
     projection: bool = f(False, "1", "closed chains: project positions after each step")
