@@ -169,3 +169,32 @@ def test_panda_limits_closed_loop_same_trajectory() -> None:
 
 
 DURATION = 2.3
+
+
+def test_panda_limits_path_scale_1_5_holds_the_velocity_limit() -> None:
+    """panda-limits at path_scale 1.5, compiled, through joint 0's velocity limit (t = 3.47 s)
+    and the instants after it where the run used to diverge (to t = 4.1 s): the velocity limits
+    enter within the margin the effort and rate limits need (``velocity_activation``), so every
+    joint stays within its URDF velocity and position limits (true state). Before that margin:
+    |v|/v_max reached 4.32 and joint positions passed their limits by 0.037 rad."""
+    from slidingmodes.engine.simulate import simulate
+    from slidingmodes.experiment.files import load_builtin
+
+    parts = load_builtin("panda-limits").build({"duration": 4.1, "path_scale": 1.5,
+                                                "compare_limits_off": False})
+    assert compile_step(parts.controller) is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankLossWarning)
+        tr = simulate(parts.world, parts.controller, parts.sensors, parts.timing,
+                      tau_init=parts.tau_init)
+    pm: Any = parts.controller.model.pin_model
+    q = np.stack([tr[f"q_{j}"] for j in range(7)], 1)
+    v = np.stack([tr[f"v_{j}"] for j in range(7)], 1)
+    tau = np.stack([tr[f"tau_{j}"] for j in range(7)], 1)
+    margin = 0.05
+    lo, hi = np.asarray(pm.lowerPositionLimit) + margin, np.asarray(pm.upperPositionLimit) - margin
+    assert np.max(np.abs(v) / np.asarray(pm.velocityLimit)) <= 1.0
+    assert np.max(np.maximum(q - hi, lo - q)) <= 0.0
+    assert np.max(np.abs(tau) / np.asarray(pm.effortLimit)) <= 1.0
+    assert np.max(np.abs(np.diff(tau, axis=0))) / 1e-3 <= 1000.0 + 1e-6
+    assert np.max(tr["active_v0_upper"]) == 1.0

@@ -340,7 +340,8 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
         pf = ld(iw, lrow + LR_F)
         e = ld(fw, pf + 8)
         sigma = ld(fw, pf + 9)
-        reached = sigma >= 0.0 and (ld(iw, lrow + LR_KIND) == 1 or e >= -ld(fw, pf + 4))
+        act = ld(fw, pf + 4)  # velocity type: sigma within act of the bound
+        reached = sigma >= -act if ld(iw, lrow + LR_KIND) == 1 else sigma >= 0.0 and e >= -act
         active = _mode(ld(iw, lrow + LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
         st(iw, lrow + LR_ACTIVE, 1 if active else 0)
         st(fw, ch + ld(iw, lrow + LR_CH_ACT), 1.0 if active else 0.0)

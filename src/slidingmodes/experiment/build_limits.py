@@ -19,6 +19,7 @@ from ..manifolds.limits import (
     joint_position_limits,
     joint_velocity_limits,
     urdf_limits,
+    velocity_activation,
 )
 from .build_parts import InitialState
 from .schema_limits import LimitsSpec
@@ -47,8 +48,9 @@ def limit_manifolds(spec: LimitsSpec, mdl: ControlModel, start: InitialState
                                      activation=spec.activation, **gains)
         if spec.velocity:
             vm = urdf["velocity"] if spec.velocity_max is None else np.asarray(spec.velocity_max)
-            out += joint_velocity_limits(nv, joints, vm, scale=spec.velocity_scale, D=spec.D,
-                                         delta=spec.delta)
+            Dv, av = velocity_gains(spec, mdl, start)
+            out += joint_velocity_limits(nv, joints, vm, scale=spec.velocity_scale, D=Dv,
+                                         delta=spec.delta, activation=av)
     for i, p in enumerate(spec.planes):
         point = start.frame_position(p.frame) if p.point == "initial" else p.point
         kw = dict(gains, activation=p.activation)
@@ -66,6 +68,19 @@ def limit_manifolds(spec: LimitsSpec, mdl: ControlModel, start: InitialState
         out.append(DistanceLimit(mdl, dspec.frame_a, dspec.frame_b, distance=dspec.distance,
                                  **kw))
     return out
+
+
+def velocity_gains(spec: LimitsSpec, mdl: ControlModel, start: InitialState
+                   ) -> tuple[np.ndarray | float, np.ndarray | float]:
+    """The velocity limits' reaching gain and activation margin: derived from the effort and
+    rate limits and the inertia at q_0 (``velocity_activation``) when both limits are on, else
+    the limits' D entering at the bound. D_v is capped at D."""
+    tm = torque_bounds(spec, mdl)
+    if tm is None or spec.rate is None:
+        return spec.D, 0.0
+    P = mdl.evaluate(start.q0, np.zeros(mdl.nv)).P
+    Dv, av = velocity_activation(tm, spec.rate, np.diag(P))
+    return np.minimum(Dv, spec.D), av
 
 
 def torque_bounds(spec: LimitsSpec, mdl: ControlModel) -> np.ndarray | None:

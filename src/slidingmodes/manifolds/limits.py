@@ -74,7 +74,8 @@ class UnilateralLimit(Manifold):
         G: braking-curve slope [1/s] (position type).
         D: the limit's reaching gain [1/s] (sigma' = -D sigma while active).
         activation: activation distance [unit of the task] (position type): the limit can enter
-            only within this distance of its bound.
+            only within this distance of its bound; velocity type: the velocity margin [unit/s]
+            within which it can enter (0: only at the bound; :func:`velocity_activation`).
         delta: hysteresis of the mode rule [unit of sigma per second].
         name: channel prefix (``active_<name>``, ``gap_<name>``).
     """
@@ -109,7 +110,9 @@ class UnilateralLimit(Manifold):
         self.kind = kind
         self.G = _positive("G", G, "1/s")
         self.D = _positive("D", D, "1/s")
-        self.activation = _positive("activation", activation, task.unit)
+        if not (activation >= 0) or not math.isfinite(activation):
+            raise ParameterError("activation", activation, f"activation >= 0 [{task.unit}]")
+        self.activation = float(activation)
         if not (delta >= 0) or not math.isfinite(delta):
             raise ParameterError("delta", delta, "delta >= 0 [unit of sigma per s]")
         self.delta = float(delta)
@@ -142,11 +145,11 @@ class UnilateralLimit(Manifold):
                             channels={f"gap_{self.name}": e})
 
     def reached(self, state: LimitState) -> bool:
-        """The motion has reached the braking curve (sigma >= 0), within the activation
-        distance (position type)."""
-        if state.sigma < 0.0:
-            return False
-        return self.kind == "velocity" or state.e >= -self.activation
+        """Position type: the motion has reached the braking curve (sigma >= 0) within the
+        activation distance; velocity type: the rate is within ``activation`` of its bound."""
+        if self.kind == "velocity":
+            return state.sigma >= -self.activation
+        return state.sigma >= 0.0 and state.e >= -self.activation
 
     def update_mode(self, state: LimitState, push: float) -> bool:
         """Apply the shared hysteretic rule with ``push`` (module docstring); the new mode."""
@@ -221,13 +224,32 @@ def joint_position_limits(
     return out
 
 
+def velocity_activation(effort: ArrayLike, rate_limit: float, P_diag: ArrayLike
+                        ) -> tuple[FloatArray, FloatArray]:
+    """The reaching gain D_v [1/s] and activation margin m_v [rad/s] of each joint's velocity
+    limit under an effort limit tau_max and a torque-rate limit rho (all (nv,) but rho).
+
+    Alone on joint j a torque gives the acceleration P_jj tau (P = M^-1): at most
+    a_max = P_jj tau_max, changed at most at j_max = P_jj rho. On the limit's manifold
+    sigma' = -D_v sigma the velocity approaches its bound along e(t) = e_a exp(-D_v t) with the
+    acceleration D_v |e| and its rate D_v^2 |e|: starting from a_max it needs the jerk D_v a_max,
+    so D_v = j_max / a_max = rho / tau_max, and the acceleration a_max meets the manifold's
+    D_v |e| at |e| = a_max / D_v: m_v = tau_max^2 P_jj / rho."""
+    tm = np.asarray(effort, dtype=float)
+    pd = np.asarray(P_diag, dtype=float)
+    return rate_limit / tm, tm * tm * pd / rate_limit
+
+
 def joint_velocity_limits(
     nv: int, joints: Sequence[int], v_max: ArrayLike, *, scale: float = 1.0, unit: str = "rad",
-    D: float = 100.0, delta: float = 0.5,
+    D: ArrayLike = 100.0, delta: float = 0.5, activation: ArrayLike = 0.0,
 ) -> list[UnilateralLimit]:
     """|v_j| <= scale v_max_j for ``joints`` (v_max: (nv,) [rad/s]), two velocity-type limits
-    each."""
+    each; D [1/s] and activation [rad/s]: a scalar or one per joint (:func:`velocity_activation`;
+    activation 0: the limit enters only at its bound)."""
     vm = np.asarray(v_max, dtype=float)
+    Dv = np.broadcast_to(np.asarray(D, dtype=float), (nv,))
+    av = np.broadcast_to(np.asarray(activation, dtype=float), (nv,))
     if not (0 < scale <= 1):
         raise ParameterError("velocity_scale", scale, "0 < scale <= 1")
     out: list[UnilateralLimit] = []
@@ -236,10 +258,10 @@ def joint_velocity_limits(
             continue
         tk = JointTask([j], nv, unit=unit)
         b = scale * float(vm[j])
-        out.append(UnilateralLimit(tk, b, side="upper", kind="velocity", D=D, delta=delta,
-                                   name=f"v{j}_upper"))
-        out.append(UnilateralLimit(tk, -b, side="lower", kind="velocity", D=D, delta=delta,
-                                   name=f"v{j}_lower"))
+        kw: dict[str, Any] = {"kind": "velocity", "D": float(Dv[j]), "delta": delta,
+                              "activation": float(av[j])}
+        out.append(UnilateralLimit(tk, b, side="upper", name=f"v{j}_upper", **kw))
+        out.append(UnilateralLimit(tk, -b, side="lower", name=f"v{j}_lower", **kw))
     return out
 
 
