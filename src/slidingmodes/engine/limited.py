@@ -338,9 +338,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     for i in range(n):
         lrow = orows + i * LR_W
         pf = ld(iw, lrow + LR_F)
-        e = ld(fw, pf + 8)
-        sigma = ld(fw, pf + 9)
-        act = ld(fw, pf + 4)  # velocity type: sigma within act of the bound
+        e, sigma, act = ld(fw, pf + 8), ld(fw, pf + 9), ld(fw, pf + 4)  # act: activation
         reached = sigma >= -act if ld(iw, lrow + LR_KIND) == 1 else sigma >= 0.0 and e >= -act
         active = _mode(ld(iw, lrow + LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
         st(iw, lrow + LR_ACTIVE, 1 if active else 0)
