@@ -158,15 +158,17 @@ def test_a_chattering_stiff_cell_fails_its_pass_flags(tmp_path, capsys) -> None:
 
 def test_a_short_smooth_run_is_not_failed_by_the_chattering_index_alone() -> None:
     """A 0.2 s run of free motion: one smooth stroke of the voltage scores 1 / 0.2 s = 5 /s, the
-    shared threshold; the flag shows it, the run is not failed for it (shorter than 0.4 s)."""
+    shared threshold; the health shows it, but a run shorter than 0.4 s gets no no-chattering
+    flag (chatter.SHORTEST_CHATTER_RUN) and is not failed for it."""
+    from slidingmodes.analysis.health import run_failure
     from slidingmodes.experiment.files import load_builtin
 
     res = load_builtin("pzt-force-limit").run({"duration": 0.2})
     flags = res.metrics["pass"]
     assert res.metrics["actuators"]["u"]["chattering_index"] == pytest.approx(5.0, rel=1e-2)
-    assert flags["no chattering (chattering index < 5 /s, every actuator)"] is False
-    assert all(v for k, v in flags.items() if not k.startswith("no chattering")), flags
-    assert "failure" not in res.extra
+    assert not any(k.startswith("no chattering") for k in flags), flags
+    assert flags and all(flags.values()), flags
+    assert res.extra.get("failure") is None and run_failure(res) is None
 
 
 def test_pass_flags_of_a_limited_and_an_unlimited_run() -> None:
