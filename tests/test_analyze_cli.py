@@ -55,7 +55,7 @@ def test_analyze_says_what_it_cannot_linearize() -> None:
     rc, out, _ = _cli(["analyze", "fivebar-task", "--json", "--no-limits"])
     assert rc == 0
     d = json.loads(out)
-    assert d["modes"] == {} and d["stable"] is False and "operating points" in d["not_linear"]["all"]
+    assert d["modes"] == {} and d["stable"] is None and "operating points" in d["not_linear"]["all"]
 
 
 def test_run_refuses_an_unstable_design(tmp_path: Path) -> None:

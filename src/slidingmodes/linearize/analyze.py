@@ -78,7 +78,8 @@ class AnalysisResult:
         raise UnknownNameError("mode", name, [m.name for m in self.modes])
 
     def to_json(self) -> dict[str, Any]:
-        return {"scenario": self.scenario, "stable": self.stable,
+        # null when no mode has a linear model: nothing was judged, neither stable nor not
+        return {"scenario": self.scenario, "stable": self.stable if self.modes else None,
                 "modes": {m.name: m.to_json() for m in self.modes},
                 "not_linear": dict(self.not_linear),
                 "limits": {lm.parameter: lm.to_json() for lm in self.limits}}
