@@ -139,6 +139,11 @@ def test_mutated_builtin_files_never_fail_internally(
     assert main(["export", name, "--out", str(exported)]) == 0
     raw = _shortened(read_toml(exported))
     text = dump_toml(raw)
+    # untimed: the unmutated file once, so that a cold kernel cache's one-time compile (minutes
+    # for the limits' kernels on a loaded machine) is not counted as the evaluation of a file
+    base = tmp_path / "base.toml"
+    base.write_text(text)
+    _check(["describe", str(base)], capsys, f"{name} (unmutated, describe)")
     statuses = []
     for i, (kind, mutant) in enumerate(_mutants(name, raw, text)):
         path = tmp_path / f"m{i}.toml"

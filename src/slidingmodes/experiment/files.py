@@ -247,9 +247,9 @@ class ExperimentScenario(Scenario):
     def channel_docs(self) -> dict[str, tuple[str, str]]:
         """Every trajectory column (unit, meaning): the preset's, then each column of a run of
         the defaults over :data:`DESCRIBE_PERIODS` control periods (measured signals, every
-        device's and case's channel families), in the order the run records them. That run is
-        on the Python loop and step (the reference, which records the same channels as the
-        engine), so describing a file never waits for a kernel to compile."""
+        device's and case's channel families), in the order the run records them. On a cold
+        kernel cache that run compiles the kernels it uses once (the Python loop would compile
+        the plant's RK4 too)."""
         pre = self.preset()
         docs = dict(pre.channels) if pre is not None else {}
         exp = self.experiment(self.Params())
@@ -258,11 +258,7 @@ class ExperimentScenario(Scenario):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                # the Python loop and step: describing never compiles a kernel
-                short = exp.model_copy(update={
-                    "timing": timing,
-                    "simulation": exp.simulation.model_copy(update={"engine": "reference"}),
-                    "controller": exp.controller.model_copy(update={"engine": "reference"})})
+                short = exp.model_copy(update={"timing": timing})
                 traj, parts = run_experiment(short, self.base_dir)
                 if pre is not None:  # the columns the preset derives from the run
                     with contextlib.suppress(*UNCOMPUTABLE):
