@@ -20,7 +20,9 @@ from numba.core import event
 t0w, t0c = time.perf_counter(), time.process_time()
 from slidingmodes.cli import cli  # noqa: E402
 
-with event.install_recorder("numba:compile") as rec:
+with event.install_recorder("numba:compile") as rec, \
+        event.install_recorder("numba:run_pass") as passes, \
+        event.install_recorder("numba:llvm_lock") as llvm:
     try:
         cli.main(args=["run", *sys.argv[1:]], standalone_mode=False)
     except SystemExit:
@@ -39,4 +41,31 @@ for ts, ev in rec.buffer:
     inclusive[fn.__qualname__ if fn else str(ev.data["dispatcher"])] += ts - starts.pop(key, ts)
 print(f"TOTAL wall {wall:.1f} s  cpu {cpu:.1f} s  compiles {n}  load {os.getloadavg()[0]:.1f}")
 for name, sec in sorted(inclusive.items(), key=lambda kv: -kv[1])[:25]:
+    print(f"  {sec:7.1f} s  {name}")
+
+# exclusive wall time per compiler pass (nested passes -- a callee compiled while its caller is
+# typed -- subtracted) and the time inside LLVM (numba's LLVM lock: optimization, machine code)
+merged = sorted([(ts, ev.data["name"], ev.is_start) for ts, ev in passes.buffer]
+                + [(ts, "", ev.is_start) for ts, ev in llvm.buffer], key=lambda r: r[0])
+by_pass: dict[str, float] = collections.defaultdict(float)
+by_function: dict[str, float] = collections.defaultdict(float)
+stack: list[list] = []  # [pass name, qualname, start, nested time]
+for ts, label, is_start in merged:
+    if is_start:
+        name, _, qual = label.partition(" [")
+        if not label:  # LLVM: under the function whose pass holds the lock
+            name, qual = "(LLVM)", stack[-1][1] if stack else "?"
+        stack.append([name, qual.rstrip("]"), ts, 0.0])
+    elif stack:
+        name, qual, start, nested = stack.pop()
+        by_pass[name] += ts - start - nested
+        by_function[f"{name} of {qual}"] += ts - start - nested
+        if stack:
+            stack[-1][3] += ts - start
+print("exclusive wall time per compiler pass (a callee's compile inside its caller's typing "
+      "subtracted) and in LLVM (optimization, machine code):")
+for name, sec in sorted(by_pass.items(), key=lambda kv: -kv[1])[:10]:
+    print(f"  {sec:7.1f} s  {name}")
+print("... per pass and function:")
+for name, sec in sorted(by_function.items(), key=lambda kv: -kv[1])[:25]:
     print(f"  {sec:7.1f} s  {name}")

@@ -239,13 +239,21 @@ def _constant_model(iw, fw, q, v, nv):  # pragma: no cover - compiled
             st(fw, on + i, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
-def model_terms(iw, fw, q, v, nv):  # pragma: no cover - compiled
+def model_terms(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: no cover - compiled
     """M (symmetric, from the upper triangle of data.M), P = M^-1 (Cholesky), n; or the
-    constant model's (:func:`_constant_model`)."""
+    constant model's (:func:`_constant_model`): the C block ``model`` (:func:`~.memory.call_part`).
+
+    Compiled only as its C block (:mod:`.parts`): a jitted body under a C wrapper went through
+    LLVM twice (its own library, then linked into the wrapper's).
+    """
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    nv = iw[H_NV]
+    q = carray(qp, iw[H_NQ])
+    v = carray(vp, nv)
     if ld(iw, H_MODEL) == MODEL_CONSTANT:
         _constant_model(iw, fw, q, v, nv)
-        return
+        return 0
     aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
     oM = ld(iw, H_F_M)
     oP = ld(iw, H_F_P)
@@ -268,13 +276,6 @@ def model_terms(iw, fw, q, v, nv):  # pragma: no cover - compiled
             st(fw, on + i, peek(ld(iw, H_ADDR_G), i))
         else:
             st(fw, on + i, 0.0)
-
-
-def model_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
-    """:func:`model_terms` as a C block (:func:`~.memory.call_part`)."""
-    iw = carray(iwp, niw)
-    nv = iw[H_NV]
-    model_terms(iw, carray(fwp, nfw), carray(qp, iw[H_NQ]), carray(vp, nv), nv)
     return 0
 
 
@@ -485,10 +486,19 @@ def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
-    """One discrete step (module docstring) on borrowed arrays; ``v`` is the velocity estimate
-    of this sample. The compiled loops call this; Python calls :func:`step_kernel`."""
+def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - compiled
+    """One discrete step (module docstring) on (pointer, size) pairs: q (H_NQ), the velocity
+    estimate v of this sample (H_NV), F (nF), the program iw (niw) and the workspace fw (nfw).
+
+    Compiled only as the C function of :func:`step_address` (the compiled loops call it by
+    address, Python through :func:`step_kernel`): a jitted function of its own, wrapped by a C
+    function, had its code go through LLVM twice (its library, then linked into the wrapper's).
+    """
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    q = carray(qp, iw[H_NQ])
+    v = carray(vp, iw[H_NV])
+    F = carray(Fp, nF)
     nv = ld(iw, H_NV)
     for i in range(ld(iw, H_NQ)):
         if not math.isfinite(ld(q, i)):
@@ -508,9 +518,9 @@ def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
         st(fw, ovel + i, ld(v, i))
     if ld(iw, H_MODEL) == MODEL_CONSTANT:
         _constant_model(iw, fw, q, v, nv)
-    else:  # model_terms, compiled on its own (model_c)
+    else:  # model_terms, compiled on its own (parts)
         call_part(ld(iw, H_ADDR_MODEL), iw, fw, q, v, F, t, nv, nv, nv, nv)
-    if ld(iw, H_NFRAMES) > 0:  # eval_frames, compiled on its own (kinematics.frames_c)
+    if ld(iw, H_NFRAMES) > 0:  # kinematics.eval_frames, compiled on its own (parts)
         call_part(ld(iw, H_ADDR_FRAMES), iw, fw, q, v, F, t, nv, nv, nv, nv)
     status = _levels(iw, fw, t, q, v, F, nv)
     if status != TASK_OK:
@@ -542,13 +552,6 @@ def step_body(t, q, v, F, iw, fw):  # pragma: no cover - compiled
     return OK
 
 
-def _step_c(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - compiled
-    """:func:`step_body` as a C function on (pointer, size) pairs (:func:`step_address`)."""
-    iw = carray(iwp, niw)
-    fw = carray(fwp, nfw)
-    return step_body(t, carray(qp, iw[H_NQ]), carray(vp, iw[H_NV]), carray(Fp, nF), iw, fw)
-
-
 #: the C signature of the step kernel (what :func:`~.memory.call_step` calls)
 STEP_C_SIGNATURE = ("int64(float64, CPointer(float64), CPointer(float64), CPointer(float64), int64,"
                     " CPointer(int64), int64, CPointer(float64), int64)")
@@ -561,7 +564,7 @@ def step_address() -> int:
     into each caller and optimizes and compiles it again, which for this kernel -- every
     manifold, law, estimator and the hierarchy -- was most of the first run's compile time."""
     if not _compiled:
-        _compiled.append(cfunc(STEP_C_SIGNATURE, cache=True, error_model="numpy")(_step_c))
+        _compiled.append(cfunc(STEP_C_SIGNATURE, cache=True, error_model="numpy")(step_body))
     return int(_compiled[0].address)
 
 

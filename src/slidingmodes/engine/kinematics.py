@@ -80,9 +80,17 @@ PI_MARGIN = 1e-3
 
 
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
-def eval_frames(iw, fw, o_frames, n_frames, o_joints, addr_J, nv):  # pragma: no cover - compiled
-    """Placement, LWA Jacobian and J' v of every frame (see module docstring)."""
+def eval_frames(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: no cover - compiled
+    """Placement, LWA Jacobian and J' v of every frame of the program (see module docstring):
+    the C block ``frames`` (:func:`~.memory.call_part`).
+
+    Compiled only as its C block (:mod:`.parts`): a jitted body under a C wrapper went through
+    LLVM twice (its own library, then linked into the wrapper's).
+    """
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    o_frames, n_frames, o_joints = iw[H_O_FRAMES], iw[H_NFRAMES], iw[H_O_JOINTS]
+    addr_J, nv = iw[H_ADDR_J], iw[H_NV]
     for f in range(n_frames):
         row = o_frames + f * FR_W
         ja = o_joints + ld(iw, row + FR_JOINT) * JA_W
@@ -147,6 +155,7 @@ def eval_frames(iw, fw, o_frames, n_frames, o_joints, addr_J, nv):  # pragma: no
             r2 = peek(aR, a + 6)
             st(fw, oa + a, r0 * clx + r1 * cly + r2 * clz)
             st(fw, oa + 3 + a, r0 * ax + r1 * ay + r2 * az)
+    return 0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -483,14 +492,6 @@ def _other_term(fw, kind, pf, m, dim, t, o_r, o_rd, o_rdd):  # pragma: no cover 
 
 
 # ---- the blocks compiled on their own (C functions, :mod:`.parts`) -----------------------------
-def frames_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
-    """:func:`eval_frames` of the program's frames, as a C block (:func:`~.memory.call_part`)."""
-    iw = carray(iwp, niw)
-    fw = carray(fwp, nfw)
-    eval_frames(iw, fw, iw[H_O_FRAMES], iw[H_NFRAMES], iw[H_O_JOINTS], iw[H_ADDR_J], iw[H_NV])
-    return 0
-
-
 def task_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
     """:func:`eval_task` of the task at row ``a`` into x (``b``), J (``c``), J' v (``d``)."""
     iw = carray(iwp, niw)

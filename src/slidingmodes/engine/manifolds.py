@@ -280,9 +280,18 @@ def _interaction_force(iw, fw, mrow, t, k, r0, s, osig, odr, oovr):  # pragma: n
     return valid
 
 
-@njit(cache=True, error_model="numpy")
-def _interaction(iw, fw, mrow, t, F, k, r0, s, osig, odr, oovr):  # pragma: no cover
-    """InteractionManifold.evaluate after _task_error (see module docstring)."""
+def _interaction(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, mrow, osig, odr, oovr):  # pragma: no cover
+    """InteractionManifold.evaluate after _task_error (see module docstring) of the manifold at
+    row ``mrow`` (sigma at ``osig``, drift ``odr``, sigma_{k-1} ``oovr``): the C block
+    ``interaction`` (:func:`~.memory.call_part`).
+
+    Compiled only as its C block (:mod:`.parts`): a jitted body under a C wrapper went through
+    LLVM twice (its own library, then linked into the wrapper's).
+    """
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    F = carray(Fp, nF)
+    k, r0, s = iw[mrow + MN_DIM], iw[mrow + MN_ROW], iw[mrow + MN_F_S]
     ojd, orr, ord_, ordd = s + k, s + 2 * k, s + 3 * k, s + 4 * k
     oe, oed, og = s + 5 * k, s + 6 * k, s + 8 * k
     osp, ospp = s + 9 * k, s + 11 * k
@@ -323,6 +332,7 @@ def _interaction(iw, fw, mrow, t, F, k, r0, s, osig, odr, oovr):  # pragma: no c
         st(fw, ospp + i, ld(fw, osp + i))
     st(iw, mrow + MN_HAS_SPOS, 1)
     st(iw, mrow + MN_OVR_VALID, valid)
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -344,16 +354,8 @@ def eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr):  # pragma
         _tracking(iw, fw, mrow, k, r0, s, osig, odr)
     elif kind == MK_FORCE_LIMIT:
         _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr)
-    else:  # compiled on its own (interaction_c)
+    else:  # _interaction, compiled on its own (parts)
         call_part(ld(iw, H_ADDR_INTER), iw, fw, q, v, F, t, mrow, osig, odr, oovr)
     return TASK_OK
 
 
-def interaction_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
-    """:func:`_interaction` of the manifold at row ``a`` (sigma at ``b``, drift ``c``, sigma_{k-1}
-    ``d``), as a C block (:func:`~.memory.call_part`)."""
-    iw = carray(iwp, niw)
-    fw = carray(fwp, nfw)
-    _interaction(iw, fw, a, t, carray(Fp, nF), iw[a + MN_DIM], iw[a + MN_ROW], iw[a + MN_F_S], b,
-                 c, d)
-    return 0

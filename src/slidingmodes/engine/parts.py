@@ -17,8 +17,12 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 
-Each block keeps its body in its module; the C wrapper (``*_c``) beside it reads its arrays
-from (pointer, size) pairs. The addresses are those of this process: :func:`bind_parts` writes
+Each block keeps its body in its module. A body with no other caller (``eval_frames``,
+``model_terms``, ``_interaction``) *is* the C function: it reads its arrays from (pointer, size)
+pairs itself, so its code goes through LLVM once (a jitted body under a C wrapper is compiled
+as its own library and then again, linked, in the wrapper's). The bodies that
+:mod:`.limited` also calls (``eval_task``, ``hierarchy``) and ``_other_term`` (inlined) keep a C
+wrapper (``*_c``) beside them. The addresses are those of this process: :func:`bind_parts` writes
 them into a program before each run (the rigid-body step's binding, the 1-DOF loop's run).
 """
 
@@ -33,10 +37,10 @@ from numba import cfunc
 
 from . import layout as K
 from .hierarchy import hierarchy_c
-from .kernels import model_c
-from .kinematics import frames_c, task_c, terms_c
+from .kernels import model_terms
+from .kinematics import eval_frames, task_c, terms_c
 from .limited import limited_c
-from .manifolds import interaction_c
+from .manifolds import _interaction
 
 #: the C signature of every block: (iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d) -> int64
 PART_C_SIGNATURE = ("int64(CPointer(int64), int64, CPointer(float64), int64, CPointer(float64),"
@@ -44,11 +48,11 @@ PART_C_SIGNATURE = ("int64(CPointer(int64), int64, CPointer(float64), int64, CPo
                     " int64)")
 #: block name -> (its C wrapper, the header slot of its address)
 PARTS: dict[str, tuple[Callable[..., Any], int]] = {
-    "frames": (frames_c, K.H_ADDR_FRAMES),
+    "frames": (eval_frames, K.H_ADDR_FRAMES),
     "task": (task_c, K.H_ADDR_TASK),
-    "interaction": (interaction_c, K.H_ADDR_INTER),
+    "interaction": (_interaction, K.H_ADDR_INTER),
     "hierarchy": (hierarchy_c, K.H_ADDR_HIER),
-    "model": (model_c, K.H_ADDR_MODEL),
+    "model": (model_terms, K.H_ADDR_MODEL),
     "terms": (terms_c, K.H_ADDR_TERMS),
     "limited": (limited_c, K.H_ADDR_LIMITS),
 }
