@@ -73,12 +73,15 @@ def test_bilateral_pair_over_a_delayed_lossy_link_matches_the_reference() -> Non
     assert 0.1 < float(np.mean(lost)) < 0.3  # the losses happen, on the reference's draws
 
 
-def test_a_sensor_fault_holds_the_commands_as_the_reference() -> None:
+def test_a_sensor_fault_holds_the_commands_and_both_sides_recover() -> None:
     """F_h reads NaN for 30 ms: the master side (split, 1 ms delay) and then the slave side,
-    which gets the NaN over the link, hold their last commands and report fault 1. (The running
-    integral of F_h stays NaN after the fault, so neither side recovers: the Python loop's
-    behaviour, which the compiled one reproduces.)"""
-    parts = _build("bilateral-1dof", {"duration": 0.2, "delay": 0.001})
+    which gets the NaN over the link, hold their last commands and report fault 1, the same in
+    both loops. The running integral of F_h advances with the last finite sample meanwhile (as
+    over a lost packet), so once the sensor is back both sides leave the fault and the deviation
+    from the same run without the fault decays. (Before, the integral stayed NaN for good and
+    neither side ever recovered.)"""
+    parts = _build("bilateral-1dof", {"duration": 0.3, "delay": 0.001})
+    clean = _run(parts, "reference")
     parts.sensors = [dataclasses.replace(s, faults=((0.05, 0.08),)) if s.signal == "F_h" else s
                      for s in parts.sensors]
     _compare(parts)
@@ -87,6 +90,13 @@ def test_a_sensor_fault_holds_the_commands_as_the_reference() -> None:
     t = comp["t"]
     assert np.all(comp["master_fault"][(t > 0.052) & (t < 0.079)] == 1.0)
     assert np.all(comp["slave_fault"][(t > 0.053) & (t < 0.080)] == 1.0)
+    after = t > 0.082
+    assert np.all(comp["master_fault"][after] == 0.0)
+    assert np.all(comp["slave_fault"][after] == 0.0)
+    assert np.all(np.isfinite(comp["f_m"][after])) and np.all(np.isfinite(comp["f_s"][after]))
+    dev = np.abs(np.asarray(comp["x_s"]) - np.asarray(clean["x_s"]))
+    early, late = dev[(t > 0.1) & (t < 0.15)].max(), dev[(t > 0.25) & (t < 0.3)].max()
+    assert late < 0.8 * early, (early, late)  # measured 3.0e-7 m -> 2.2e-7 m
 
 
 def test_multilateral_dual_slave_with_noise_matches_the_reference() -> None:

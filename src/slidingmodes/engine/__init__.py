@@ -12,8 +12,9 @@
 * :mod:`.simulate` -- :func:`simulate` / :func:`simulate_sites`, the assembler.
 
 The Python controller (:mod:`slidingmodes.control`) is the readable definition; the engine
-reproduces it (tests/test_engine_*.py compare the two). Importing this package does not import
-numba: the kernels compile (or load from their cache) at the first compiled run.
+reproduces it (tests/test_engine_*.py compare the two). Importing this package imports numba
+(the loops' modules define their kernels at import); the kernels compile, or load from numba's
+cache, at their first call.
 """
 
 from __future__ import annotations

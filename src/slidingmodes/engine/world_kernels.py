@@ -105,8 +105,10 @@ def _link(k, wi, Tc, sens_site, meas, integ, ring, fifo, last, pair_src, pair_ds
     """The running integrals, the packets over the link and every site's view (simulate_sites)."""
     n_s = meas.size
     d = wi[W_DELAY]
-    for i in range(n_s):
-        integ[i] = integ[i] + Tc * meas[i]
+    for i in range(n_s):  # integ[n_s + i]: the last finite sample (simulate_sites' held)
+        if math.isfinite(meas[i]):
+            integ[n_s + i] = meas[i]
+        integ[i] = integ[i] + Tc * integ[n_s + i]
     slot = k % (d + 1)
     for i in range(n_s):
         ring[slot, i] = integ[i]

@@ -346,11 +346,12 @@ class CompiledWorldLoop:
         T, Y = np.empty(n_ctrl), np.empty((n_ctrl, y.size))
         C = np.full((n_ctrl, len(p.keys)), np.nan)
         MEAS = np.empty((n_ctrl, n_s))
-        work = [np.zeros(n_s), np.zeros(npairs), np.zeros((n_sites, n_s)), np.zeros((n_sites, n_s)),
+        work = [np.zeros(2 * n_s), np.zeros(npairs), np.zeros((n_sites, n_s)), np.zeros((n_sites, n_s)),
                 np.zeros((n_sites, self.world.n)), np.full((n_sites, nchm), np.nan),
                 np.full((n_sites, nchm), np.nan), np.zeros(self.world.n), np.zeros(self.world.n),
                 np.zeros(2 * max(1, p.sc_idx.shape[1]))]
         integ, lost, vval, vint, q_prev, row, last_row, q, v, F = work
+        integ[n_s:] = np.where(np.isfinite(meas), meas, 0.0)  # the integrals' held samples
         u = np.zeros(self.world.n_u)
         out = np.empty((int(p.ci[K.CI_NTICKS]), y.size))
         lst = np.zeros(W.L_SIZE)

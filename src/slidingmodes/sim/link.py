@@ -15,7 +15,9 @@ devices' sensors fresh and receives the other sites' measurements over a :class:
   and the trajectory marks the sample (channel ``lost_<src>_<dst>`` = 1).
 
 Each site also keeps the running integral ``<label>@integral`` = T sum_{i<=k} of each of its
-signals, sends it with the samples, and uses its own with the same delay d as the remote ones:
+signals (a faulted, non-finite sample is replaced by the last finite one, so the integral resumes
+when the sensor does), sends it with the samples, and uses its own with the same delay d as the
+remote ones:
 the force couplings integrate with it, so both sides integrate the same samples and a lost packet
 only delays the integral (:class:`~slidingmodes.manifolds.bilateral.ForceCoupling`).
 
@@ -315,6 +317,9 @@ def simulate_sites(
     multi = len(sites) > 1
     pairs = [(a, b) for a in range(len(sites)) for b in range(len(sites)) if a != b]
     integ = {lb: np.zeros(1) for lb in labels}
+    # the sample each integral advances with: the last finite one (a faulted sample, NaN, is
+    # held over like a lost packet, so one bad sample cannot poison the integral for good)
+    held = {lb: np.where(np.isfinite(meas[lb]), meas[lb], 0.0) for lb in labels}
     zero_int = [{lb + INTEGRAL_SUFFIX: integ[lb] for lb in site_labels[a]}
                 for a in range(len(sites))]
     hist = [deque([zero_int[a]] * (d + 1), maxlen=d + 1) for a in range(len(sites))]
@@ -339,7 +344,8 @@ def simulate_sites(
         channels: dict[str, float] = {}
         if multi:
             for lb in labels:
-                integ[lb] = integ[lb] + Tc * meas[lb]
+                held[lb] = np.where(np.isfinite(meas[lb]), meas[lb], held[lb])
+                integ[lb] = integ[lb] + Tc * held[lb]
             pkts = []
             views: list[dict[str, FloatArray]] = []
             for a in range(len(sites)):
