@@ -128,3 +128,11 @@ def test_module_entry_point_and_console_script():
         r = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=120,
                            check=False)
         assert r.returncode == 0 and "0.1" in r.stdout
+
+
+def test_an_unknown_parameter_lists_the_valid_ones_nearest_first(capsys) -> None:
+    rc = main(["run", "--set", "Dx=1", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "unknown parameter of 'pzt-force-limit' 'Dx'; valid parameters of " \
+           "'pzt-force-limit': D, " in err, err

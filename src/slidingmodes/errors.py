@@ -58,7 +58,8 @@ class UnknownNameError(SlidingModesError, KeyError):
 
     def __str__(self) -> str:
         listing = ", ".join(self.suggestions) if self.suggestions else "(none)"
-        return f"unknown {self.kind} '{self.name}'; valid {self.kind}s: {listing}"
+        head, sep, tail = self.kind.partition(" of ")  # "parameter of 'x'" -> "parameters of 'x'"
+        return f"unknown {self.kind} '{self.name}'; valid {head}s{sep}{tail}: {listing}"
 
 
 class ModelError(SlidingModesError, RuntimeError):
