@@ -159,6 +159,29 @@ def test_actuator_health_of_a_command_chattering_at_its_bound() -> None:
     assert chatter.actuator_health(ch)["f_a"]["chattering_index"] == pytest.approx(4.0, rel=0.01)
 
 
+def test_a_short_run_chattering_at_its_bound_fails_its_flag() -> None:
+    """A 0.05 s run is too short for the index alone (one smooth stroke scores 20 /s), so it
+    gets the at-the-bound flag instead: a request banging between +-30 at 165 Hz, clipped at
+    +-20 (16.5 sweeps... of which 2 per period: 16.5 periods -> 33 sweeps, at the bound in every
+    sample) fails it; a smooth stroke into the clip that stays there (at the bound in most
+    samples, one sweep), and sensor noise on a still command clipped now and then (hundreds of
+    sweeps of its tiny range, at the bound in < 5 % of the samples), pass it."""
+    t = _t(0.1)
+    buzz = np.where(np.sin(2 * math.pi * 165.0 * t + 0.1) >= 0, 30.0, -30.0)
+    stroke = np.minimum(30.0 * t / 0.02, 30.0)
+    noise = 19.9 + 0.03 * np.random.default_rng(0).standard_normal(t.size)
+    for u, ok in ((buzz, False), (stroke, True), (noise, True)):
+        metrics = {"pass": {"rms < 2": True}}
+        chatter.add_actuator_health(metrics, {}, _channels(t, u, 20.0))
+        assert chatter.NO_CHATTER_FLAG not in metrics["pass"]
+        assert metrics["pass"][chatter.BOUND_CHATTER_FLAG] is ok, (u[:5], metrics)
+        overall = {"all_pass": True}
+        chatter.add_actuator_health(overall, {}, _channels(t, u, 20.0))
+        assert overall["all_pass"] is ok and overall["no_chattering"] is ok
+    h = chatter.actuator_health(_channels(t, noise, 20.0))["f_a"]
+    assert h["chattering_index"] > 1000.0 and h["saturation_fraction"] < 0.05  # index alone: no
+
+
 def test_the_no_chattering_flag_joins_the_pass_flags() -> None:
     t = _t(1.0)
     buzz = np.where(np.sin(2 * math.pi * 165.0 * t) >= 0, 30.0, -30.0)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from slidingmodes.analysis import chatter
 from slidingmodes.errors import FaultWarning
 from slidingmodes.experiment.files import load_builtin
 from slidingmodes.plants.piezo import PiezoStack
@@ -158,17 +161,36 @@ def test_a_chattering_stiff_cell_fails_its_pass_flags(tmp_path, capsys) -> None:
 
 def test_a_short_smooth_run_is_not_failed_by_the_chattering_index_alone() -> None:
     """A 0.2 s run of free motion: one smooth stroke of the voltage scores 1 / 0.2 s = 5 /s, the
-    shared threshold; the health shows it, but a run shorter than 0.4 s gets no no-chattering
-    flag (chatter.SHORTEST_CHATTER_RUN) and is not failed for it."""
+    shared threshold; the health shows it, but a run shorter than 0.4 s
+    (chatter.SHORTEST_CHATTER_RUN) gets the at-the-bound flag instead of the index's, which it
+    passes, and is not failed."""
     from slidingmodes.analysis.health import run_failure
     from slidingmodes.experiment.files import load_builtin
 
     res = load_builtin("pzt-force-limit").run({"duration": 0.2})
     flags = res.metrics["pass"]
     assert res.metrics["actuators"]["u"]["chattering_index"] == pytest.approx(5.0, rel=1e-2)
-    assert not any(k.startswith("no chattering") for k in flags), flags
+    assert chatter.NO_CHATTER_FLAG not in flags and flags[chatter.BOUND_CHATTER_FLAG], flags
     assert flags and all(flags.values()), flags
     assert res.extra.get("failure") is None and run_failure(res) is None
+
+
+def test_a_short_run_chattering_at_the_clip_is_a_failed_run(tmp_path, capsys) -> None:
+    """D T = 2 (refused by the pre-run check, forced): the voltage bangs between its clips at
+    about 4.5 kHz. A 0.05 s run is too short for the chattering index's flag, but the
+    at-the-bound flag fails it: exit 3 (before, it passed: every flag of the run held)."""
+    from slidingmodes.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["run", "--force", "--set", "D=39999", "--set", "duration=0.05", "--quiet",
+               "--json", "--no-figures", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    assert "no chattering at the bound" in err, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["pass"][chatter.BOUND_CHATTER_FLAG] is False
+    assert m["actuators"]["u"]["saturation_fraction"] > 0.3  # measured 0.58, at 4470 Hz
+    assert m["actuators"]["u"]["oscillation_frequency"] > 1000.0
 
 
 def test_pass_flags_of_a_limited_and_an_unlimited_run() -> None:

@@ -22,7 +22,9 @@ Every run gets the actuator health of its commands (:func:`add_actuator_health`,
 actuator is a channel ``X`` recorded with its request ``X_req`` (the controller writes both:
 applied after the bound, requested before it), so the health needs no per-scenario code. A run
 with pass flags gets the flag :data:`NO_CHATTER_FLAG` (every actuator's chattering index below
-:data:`CHATTER_LIMIT`).
+:data:`CHATTER_LIMIT`); a run shorter than :data:`SHORTEST_CHATTER_RUN` gets
+:data:`BOUND_CHATTER_FLAG` instead (:func:`chatters_at_bound`: a command banging at its bound is
+chattering however short the run).
 """
 
 from __future__ import annotations
@@ -47,6 +49,29 @@ CHATTER_LIMIT = 5.0
 SHORTEST_CHATTER_RUN = 2.0 / CHATTER_LIMIT
 #: the pass flag every run with pass flags gets (its text states the threshold)
 NO_CHATTER_FLAG = f"no chattering (chattering index < {CHATTER_LIMIT:g} /s, every actuator)"
+#: chattering *at the bound* (:func:`chatters_at_bound`): an actuator at its bound in at least
+#: this fraction of the samples ...
+BOUND_FRACTION = 0.05
+#: ... whose command sweeps its range at least this many times in the run (and at least
+#: CHATTER_LIMIT times a second). The range is then the actuator's own (from its bound), so
+#: neither sensor noise on a still command nor one smooth stroke can reach it
+BOUND_SWEEPS = 20.0
+#: the pass flag a run shorter than SHORTEST_CHATTER_RUN gets instead of NO_CHATTER_FLAG
+BOUND_CHATTER_FLAG = (f"no chattering at the bound (no actuator at its bound in >= "
+                      f"{100 * BOUND_FRACTION:g} % of the samples sweeps its range >= "
+                      f"{BOUND_SWEEPS:g} times)")
+
+
+def chatters_at_bound(health: Mapping[str, float], duration: float) -> bool:
+    """Does one actuator's health (:func:`actuator_health`) over a run of ``duration`` [s] show
+    chattering at its bound: at the bound in >= :data:`BOUND_FRACTION` of the samples, and
+    ``chattering_index * duration`` (sweeps of its range) >= max(:data:`BOUND_SWEEPS`,
+    :data:`CHATTER_LIMIT` * duration)? Judged where the index alone is not (runs shorter than
+    :data:`SHORTEST_CHATTER_RUN`, runs with sensor noise): a command banging between its bounds
+    at f Hz scores 2 f sweeps a second."""
+    sweeps = float(health["chattering_index"]) * duration
+    return (float(health["saturation_fraction"]) >= BOUND_FRACTION
+            and sweeps >= max(BOUND_SWEEPS, CHATTER_LIMIT * duration))
 
 
 def _columns(u: ArrayLike) -> tuple[FloatArray, bool]:
@@ -222,8 +247,8 @@ def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
     """Add ``actuators`` (:func:`actuator_health`) to a run's metrics, and the flag
     :data:`NO_CHATTER_FLAG` to its pass flags: to a ``pass`` table of flags, and to an overall
     ``all_pass`` (which then requires it; the flag itself is ``no_chattering``). A run without
-    actuator commands is left as it is; a run shorter than :data:`SHORTEST_CHATTER_RUN` gets the
-    health but not the flag."""
+    actuator commands is left as it is; a run shorter than :data:`SHORTEST_CHATTER_RUN` gets
+    :data:`BOUND_CHATTER_FLAG` (:func:`chatters_at_bound`) instead of the flag."""
     health = actuator_health(channels)
     if not health:
         return
@@ -233,19 +258,25 @@ def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
         for key, (unit, what) in HEALTH_SPECS.items():
             specs[f"actuators.{name}.{key}"] = MetricSpec(unit, f"{what} of {name}")
     t = np.asarray(channels["t"], dtype=float) if "t" in channels else np.zeros(0)
-    if t.size < 2 or t[-1] - t[0] < SHORTEST_CHATTER_RUN:
-        return  # too short to judge (SHORTEST_CHATTER_RUN): the health is shown, not flagged
-    ok = all(h["chattering_index"] < CHATTER_LIMIT for h in health.values())
+    if t.size < 2:
+        return
+    duration = float(t[-1] - t[0])
+    if duration < SHORTEST_CHATTER_RUN:  # the index alone cannot judge a short run
+        flag = BOUND_CHATTER_FLAG
+        ok = not any(chatters_at_bound(h, duration) for h in health.values())
+    else:
+        flag = NO_CHATTER_FLAG
+        ok = all(h["chattering_index"] < CHATTER_LIMIT for h in health.values())
     flags = metrics.get("pass")
     if isinstance(flags, dict):
-        flags[NO_CHATTER_FLAG] = ok
+        flags[flag] = ok
     if isinstance(metrics.get("all_pass"), bool):
         metrics["no_chattering"] = ok
-        specs["no_chattering"] = MetricSpec("1", NO_CHATTER_FLAG)
+        specs["no_chattering"] = MetricSpec("1", flag)
         metrics["all_pass"] = bool(metrics["all_pass"] and ok)
         if "all_pass" in specs:
             old = specs["all_pass"]
-            specs["all_pass"] = MetricSpec(old.unit, f"{old.description}; and {NO_CHATTER_FLAG}")
+            specs["all_pass"] = MetricSpec(old.unit, f"{old.description}; and {flag}")
 
 
 def _merge_short(segs: list[tuple[int, int]], t: FloatArray, min_duration: float

@@ -26,9 +26,11 @@ contact, never force-limited) is left out, not passed:
   the run may have 1 or 0), none when it is never reached;
 * "no chattering (chattering index < 5 /s, every actuator)": added here from the actuator
   health (:func:`slidingmodes.analysis.chatter.add_actuator_health`, the flag every scenario
-  with pass flags gets). It is shown but does not fail a run shorter than 0.4 s (a single
-  smooth stroke scores 1 / duration, 5 /s for a 0.2 s run) or one with sensor noise (the index
-  scores the noise's jitter of the voltage, 21 /s with 1 nm / 10 mN: about 8 mV a sample).
+  with pass flags gets). It is shown but does not fail a run with sensor noise (the index
+  scores the noise's jitter of the voltage, 21 /s with 1 nm / 10 mN: about 8 mV a sample)
+  unless the voltage chatters at its bound (at the clip in >= 5 % of the samples, >= 20 sweeps
+  of its range and >= 5 a second). A run shorter than 0.4 s (where one smooth stroke scores
+  1 / duration, 5 /s for a 0.2 s run) has "no chattering at the bound (...)" instead, judged.
 
 :func:`failure` turns false flags into the reason of a failed run (exit 3, run.json says why).
 """
@@ -171,11 +173,14 @@ SHORTEST_CHATTER_RUN = chatter.SHORTEST_CHATTER_RUN
 
 def failure(m: Mapping[str, Any], duration: float = math.inf, noisy: bool = False) -> str | None:
     """The reason of a failed run from its false flags and the measured values, or None. The
-    no-chattering flag is shown but not judged in a run shorter than
-    :data:`SHORTEST_CHATTER_RUN` or with sensor noise (the shared index then scores the noise's
-    jitter of the command: 21 /s with 1 nm / 10 mN, about 8 mV a sample)."""
+    no-chattering flag is shown but not judged in a run with sensor noise (the shared index then
+    scores the noise's jitter of the command: 21 /s with 1 nm / 10 mN, about 8 mV a sample),
+    unless the voltage chatters at its bound (chatter.chatters_at_bound); a run shorter than
+    :data:`SHORTEST_CHATTER_RUN` has chatter.BOUND_CHATTER_FLAG instead, judged."""
     flags = m.get("pass", {})
-    skip = duration < SHORTEST_CHATTER_RUN or noisy
+    at_bound = any(chatter.chatters_at_bound(h, duration)
+                   for h in m.get("actuators", {}).values())
+    skip = (duration < SHORTEST_CHATTER_RUN or noisy) and not at_bound
     bad = [k for k, ok in flags.items() if not ok and not (k == chatter.NO_CHATTER_FLAG and skip)]
     if not bad:
         return None
