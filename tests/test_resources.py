@@ -67,3 +67,23 @@ def test_cli_refuses_before_running(sets: list[str], expected: str, tmp_path: Pa
 
 def test_machine_memory_is_known() -> None:
     assert resources.machine_memory() > 100e6
+
+
+@pytest.mark.parametrize("name, sets, expected", [
+    # the studies' own runs (each of boundary-layer's records every integration substep)
+    ("boundary-layer", ["duration=1e4"], "boundary-layer (law 'relay', T = 0.0001 s): timing: "
+                                         "the trajectory would need about"),
+    ("boundary-layer", ["duration=1e9"], "integration steps (more than"),
+    ("bilateral-delay", ["duration=1e7"], "bilateral-delay (delay = 0 s): timing: the run needs"),
+])
+def test_a_study_refuses_a_run_beyond_the_limits_before_running(
+        name: str, sets: list[str], expected: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Before, these allocated until a MemoryError (an internal error, exit 1)."""
+    args = ["run", name, "--quiet", "--json", "--no-figures", "--out", str(tmp_path / "r")]
+    for s in sets:
+        args += ["--set", s]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "internal error" not in err, err
+    assert not (tmp_path / "r").exists()

@@ -275,7 +275,7 @@ class CompiledWorldLoop:
         """Number of control steps of a run."""
         return self._plan.n_ctrl
 
-    def _programs(self) -> tuple[list[program.Program], FloatArray, FloatArray,
+    def _programs(self) -> tuple[list[program.Program], NDArray[np.int64], FloatArray,
                                  NDArray[np.int64]]:
         """This run's programs (state as after the reference's reset: tau_{-1} = tau_init,
         u_{-1} its command) end to end, and each one's [iw, iw end, fw, fw end]."""

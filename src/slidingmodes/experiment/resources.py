@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from ..errors import ConfigError
+from ..sim.sampling import Timing
 from .built import Built, BuiltCases, BuiltRun, BuiltSites
 
 #: share of the machine's memory a run's trajectory may take
@@ -52,18 +55,25 @@ def machine_memory() -> int:
         return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
 
 
-def _one(parts: BuiltRun | BuiltSites, record: str) -> Estimate:
-    tm = parts.timing
+def run_estimate(timing: Timing, world: Any, sensors: Sequence[Any],
+                 controllers: Sequence[Any], record: str = "control") -> Estimate:
+    """The size of one simulated run (:class:`Estimate`) of ``world`` with these sensors and
+    controllers (each with ``channel_specs()``) over ``timing``; for a study's own runs, which
+    are not built experiments (e.g. ``boundary-layer``'s)."""
+    tm = timing
     n_ctrl = max(1, math.floor(tm.duration / tm.control_period + 1e-9))
     substeps = max(1, round(tm.control_period / tm.integration_step))
     rows = n_ctrl * substeps + 1 if record == "integration" else n_ctrl
-    controllers = ([s.controller for s in parts.sites] if isinstance(parts, BuiltSites)
-                   else [parts.controller])
-    world = parts.world
-    channels = 1 + max(int(world.n_state), len(world.signal_specs())) + len(parts.sensors)
+    channels = 1 + max(int(world.n_state), len(world.signal_specs())) + len(sensors)
     for c in controllers:
         channels += len(c.channel_specs())
     return Estimate(rows, channels, n_ctrl * substeps, substeps, rows * channels * 8 * COPIES)
+
+
+def _one(parts: BuiltRun | BuiltSites, record: str) -> Estimate:
+    controllers = ([s.controller for s in parts.sites] if isinstance(parts, BuiltSites)
+                   else [parts.controller])
+    return run_estimate(parts.timing, parts.world, parts.sensors, controllers, record)
 
 
 def estimate(parts: Built, record: str = "control") -> Estimate:
@@ -91,7 +101,13 @@ def check_resources(parts: Built, record: str = "control", *, where: str = "",
                     memory_limit: float | None = None) -> Estimate:
     """Refuse a run that would exceed the memory limit (default :data:`MEMORY_FRACTION` of the
     machine's memory) or the work limits; returns the estimate otherwise."""
-    est = estimate(parts, record)
+    return check_estimate(estimate(parts, record), record, where=where,
+                          memory_limit=memory_limit)
+
+
+def check_estimate(est: Estimate, record: str = "control", *, where: str = "",
+                   memory_limit: float | None = None) -> Estimate:
+    """:func:`check_resources` of an estimate (:func:`run_estimate` for a study's own runs)."""
     at = f"{where}: " if where else ""
     if est.substeps > MAX_SUBSTEPS:
         raise ConfigError(f"{at}timing: {est.substeps} integration steps per control period "

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..analysis.chatter import add_actuator_health
 from ..control.controller import SlidingModeController
@@ -146,7 +147,7 @@ def warm_controller(dp: DeployPlan) -> SlidingModeController:
 
 
 # ------------------------------------------------------------------------------- outputs
-def _runtime_channels(res: RuntimeResult, rows: FloatArray) -> tuple[
+def _runtime_channels(res: RuntimeResult, rows: NDArray[np.intp]) -> tuple[
         dict[str, FloatArray], dict[str, ChannelSpec]]:
     tel = res.telemetry
     ch: dict[str, FloatArray] = {}

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..core.types import FloatArray
 
@@ -88,7 +89,7 @@ class Telemetry:
         if channels is not None:
             self.values[i, : channels.size] = channels
 
-    def rows(self) -> slice | FloatArray:
+    def rows(self) -> slice | NDArray[np.intp]:
         """Indices of the kept rows in time order."""
         if self.count <= self.capacity:
             return slice(0, self.count)

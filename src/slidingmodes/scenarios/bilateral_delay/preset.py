@@ -50,6 +50,7 @@ from slidingmodes.experiment.build import build_experiment
 from slidingmodes.experiment.build_run import run_experiment
 from slidingmodes.experiment.files import ExperimentScenario, load_home
 from slidingmodes.experiment.homes import home_folder
+from slidingmodes.experiment.resources import check_resources
 from slidingmodes.experiment.scenario import ProgressFn, Scenario, param
 from slidingmodes.manifolds.bilateral import DesignRuleWarning
 from slidingmodes.sim.link import Link
@@ -167,7 +168,10 @@ class BilateralDelay(Scenario):
         with warnings.catch_warnings():  # the sweep crosses the damping margin on purpose
             warnings.simplefilter("ignore", DesignRuleWarning)
             for d in p.delays:  # type: ignore[attr-defined]
-                build_experiment(pair.experiment(self._run_params(p, float(d))), pair.base_dir)
+                exp = pair.experiment(self._run_params(p, float(d)))
+                built = build_experiment(exp, pair.base_dir)
+                check_resources(built, exp.timing.record,
+                                where=f"{self.name} (delay = {float(d):g} s)")
         return p
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,7 @@ from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.core.types import ChannelSpec, MetricSpec
 from slidingmodes.engine import simulate
 from slidingmodes.errors import FaultWarning, ParameterError, UnknownNameError
+from slidingmodes.experiment.resources import check_estimate, run_estimate
 from slidingmodes.experiment.scenario import ProgressFn, Scenario, param
 from slidingmodes.manifolds.tracking import JointTask, TrackingManifold
 from slidingmodes.plants.axis import Axis1D, axis_nonlinearity
@@ -231,6 +233,19 @@ class BoundaryLayer(Scenario):
             docs[f"sigma_{law}"] = ("m/s", f"true sigma(t) of law '{law}' at representative_T")
         docs["study.parquet"] = ("", "table: law_index, T, sup_sigma, sup_sigma_samples, predicted")
         return docs
+
+    def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
+        """The study's parameters; every run's size is checked here, before any runs (each
+        records every integration step: issue 13.8)."""
+        p = super().parameters(overrides)
+        assert isinstance(p, BoundaryLayerParams)
+        for law in p.laws:
+            for T in p.T_values:
+                parts = build_law(law, T, p)
+                est = run_estimate(parts["timing"], parts["world"], parts["sensors"],
+                                   [parts["controller"]], "integration")
+                check_estimate(est, where=f"{self.name} (law {law!r}, T = {T:g} s)")
+        return p
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         Ts = list(p.T_values)
