@@ -131,6 +131,29 @@ def test_refusals_name_the_fix(tmp_path):
                  "1", "--out", str(tmp_path / "a")]) == 2  # T = 50 us: infeasible
     assert main(["deploy", "pzt-force-limit", "--robot", "udp://10.0.0.1:9", "--duration",
                  "1", "--out", str(tmp_path / "b"), *SETS]) == 2  # not loopback
+    for url in ("udp://127.0.0.1:99999", "udp://127.0.0.1:0", "udp://127.0.0.1:x"):
+        assert main(["deploy", "pzt-force-limit", "--robot", url, "--duration", "1", "--out",
+                     str(tmp_path / "c"), *SETS]) == 2, url  # was an internal error (exit 1)
+    for opt in (["--rate-limit", "-1"], ["--rate-limit", "nan"], ["--max-missed", "0"],
+                ["--safe-damping", "-1"], ["--safe-damping", "inf"]):
+        assert main(["deploy", "pzt-force-limit", "--robot", "udp://127.0.0.1:9", "--duration",
+                     "1", "--out", str(tmp_path / "d"), *SETS, *opt]) == 2, opt
+    assert not any((tmp_path / x).exists() for x in "bcd")
+
+
+@pytest.mark.parametrize("opt", [
+    ["--port", "99999"], ["--port", "-1"], ["--loss", "nan"], ["--seed", "-1"],
+    ["--burst-at", "nan", "--burst", "3"], ["--delay", "inf"], ["--jitter", "nan"],
+    ["--max-duration", "-1"]])
+def test_robot_sim_refuses_bad_options_before_serving(opt, tmp_path):
+    """Each was an internal error (port, seed) or accepted (NaN times) before."""
+    from slidingmodes.cli import main
+
+    args = ["robot-sim", "pzt-force-limit", *SETS, "--once", "--out", str(tmp_path / "r")]
+    if "--port" not in opt:
+        args += ["--port", "0"]
+    assert main([*args, *opt]) == 2, opt
+    assert not (tmp_path / "r").exists()
 
 
 def test_refusal_message_names_the_feasible_minimum(capsys, tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -50,6 +51,7 @@ def deploy_cmd(name: str, robot: str, duration: float, out: Path, sets: tuple[st
     from ..runtime.safety import COMPLETED, INTERRUPTED
     from ..runtime.udp import UdpRobot, parse_robot_url
 
+    _check_options(rate_limit, max_missed, safe_damping)
     check_out_folder(out, overwrite=overwrite)
     host, port = parse_robot_url(robot)
     dp = plan(resolve(name), parse_sets(sets), duration=duration)
@@ -94,3 +96,17 @@ def deploy_cmd(name: str, robot: str, duration: float, out: Path, sets: tuple[st
     failure = run_failure(result)
     if failure is not None:  # completed, but the deployed run itself failed (diverged ...)
         raise FailedRun(f"{failure} (run folder: {out})")
+
+
+def _check_options(rate_limit: float, max_missed: int, safe_damping: float) -> None:
+    """The runtime's options, named as the user typed them, before anything is built."""
+    from ..errors import ParameterError
+
+    if not (math.isfinite(rate_limit) and rate_limit > 0):
+        raise ParameterError("--rate-limit", rate_limit, "a finite rate > 0 [command unit/s] "
+                             "(N m/s for torques; the Franka interface's is 1000)")
+    if max_missed < 1:
+        raise ParameterError("--max-missed", max_missed, "an integer >= 1")
+    if not (math.isfinite(safe_damping) and safe_damping >= 0):
+        raise ParameterError("--safe-damping", safe_damping, "a finite damping >= 0 [N m s/rad] "
+                             "(0: zero torque with gravity compensation)")

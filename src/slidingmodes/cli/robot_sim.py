@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -13,7 +14,8 @@ from .common import parse_sets, resolve
 
 @click.command("robot-sim")
 @click.argument("name")
-@click.option("--port", type=int, required=True, help="UDP port on 127.0.0.1 (0: a free one, "
+@click.option("--port", type=click.IntRange(0, 65535), required=True,
+              help="UDP port on 127.0.0.1 (0: a free one, "
               "printed).")
 @click.option("--set", "sets", multiple=True, metavar="PARAM=VALUE",
               help="Override a scenario parameter (the same on both sides).")
@@ -49,6 +51,10 @@ def robot_sim_cmd(name: str, port: int, sets: tuple[str, ...], loss: float,
     from ..runtime.emulator import Emulator, Faults
     from ..runtime.realtime import set_realtime
 
+    if max_duration is not None and not (math.isfinite(max_duration) and max_duration > 0):
+        from ..errors import ParameterError
+
+        raise ParameterError("--max-duration", max_duration, "a finite time > 0 [s]")
     if out is not None:
         check_out_folder(out, overwrite=overwrite)
     faults = Faults(loss=loss, burst_at=burst_at, burst=burst, delay=delay, jitter=jitter,

@@ -59,8 +59,14 @@ class Faults:
             raise ParameterError("--burst", self.burst, "a count >= 0")
         if self.burst > 0 and self.burst_at is None:
             raise ParameterError("--burst", self.burst, "with --burst-at S")
-        if not (self.delay >= 0 and self.jitter >= 0):
-            raise ParameterError("--delay/--jitter", (self.delay, self.jitter), "times >= 0 [s]")
+        if self.burst_at is not None and not (math.isfinite(self.burst_at) and self.burst_at >= 0):
+            raise ParameterError("--burst-at", self.burst_at, "a finite time >= 0 [s]")
+        if not (math.isfinite(self.delay) and self.delay >= 0):
+            raise ParameterError("--delay", self.delay, "a finite time >= 0 [s]")
+        if not (math.isfinite(self.jitter) and self.jitter >= 0):
+            raise ParameterError("--jitter", self.jitter, "a finite time >= 0 [s]")
+        if self.seed < 0:
+            raise ParameterError("--seed", self.seed, "an integer >= 0")
 
 
 class _Record:

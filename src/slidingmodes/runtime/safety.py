@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +81,11 @@ class SafeCommand:
     position_signal: str
     velocity_signal: str | None
     damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.damping) and self.damping >= 0):
+            raise ParameterError("damping", self.damping, "a finite joint damping K_d >= 0 "
+                                 "(0: zero torque with gravity compensation)")
 
     def hold(self, signals: dict[str, FloatArray]) -> SafeTarget:
         """The safe command's parts at the configuration where the stop begins: the model is

@@ -24,10 +24,14 @@ LOOPBACK = ("127.0.0.1", "localhost")
 def parse_robot_url(url: str) -> tuple[str, int]:
     """(host, port) of ``udp://127.0.0.1:PORT``; a ParameterError for anything else."""
     u = urlparse(url)
-    if u.scheme != "udp" or u.hostname not in LOOPBACK or u.port is None:
-        raise ParameterError("--robot", url, "udp://127.0.0.1:PORT (the emulator's protocol is "
-                             "loopback only)")
-    return "127.0.0.1", int(u.port)
+    try:
+        port = u.port
+    except ValueError:  # urlparse's own check: not a number, or beyond 65535
+        port = None
+    if u.scheme != "udp" or u.hostname not in LOOPBACK or port is None or not 0 < port:
+        raise ParameterError("--robot", url, "udp://127.0.0.1:PORT with PORT in 1..65535 (the "
+                             "emulator's protocol is loopback only)")
+    return "127.0.0.1", int(port)
 
 
 class UdpRobot:
