@@ -87,7 +87,7 @@ class Linear(ReachingLaw):
             if dt >= 2.0:
                 raise ParameterError(
                     "D",
-                    self.D.tolist(),
+                    float(self.D[0]) if self.D.size == 1 else self.D.tolist(),
                     f"D*T < 2 for the discrete-time law (T = {period:g} s: D < {2 / period:g} 1/s)",
                     hint="lower D or use SampledLinear(c) with 0 < c < 2",
                 )
