@@ -129,3 +129,26 @@ def test_a_boolean_for_a_number_names_the_field_and_the_fix(
     assert main(["describe", str(f)]) == 2
     err = capsys.readouterr().err
     assert "levels[0].objectives[0].G = [true]: a number is expected, not a boolean" in err, err
+
+
+def test_a_load_cell_appearing_inside_the_stack_is_refused(tmp_path, capsys) -> None:
+    """contact_time = 1 s: x_r(1) = 20 + cos(0.5) um = 20.88 um, 1.58 um past the cell at
+    x_e = 19.3 um, so the force would jump to k_e (x_r - x_e) = 15.8 N > F_r = 11.5 N in one
+    step: refused, naming the parameter and a time at which the reference is clear (before,
+    the run failed its force-limit flag with max F_e = 15.8 N). In contact from t = 0 (an
+    initial preload) and a cell appearing after the run are run; the default (t_on = 2 pi s,
+    x_r = 19 um) is clear."""
+    from slidingmodes.cli import main
+    from slidingmodes.experiment.files import load_builtin
+
+    rc = main(["run", "--set", "contact_time=1", "--set", "duration=3", "--quiet", "--json",
+               "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "environment[0].t_on (set by parameter 'contact_time')" in err, err
+    assert "15.78 N > F_r = 11.5 N" in err and "e.g. t_on = 2.209 s" in err, err
+    assert not (tmp_path / "r").exists()
+    sc = load_builtin("pzt-force-limit")
+    sc.parameters({"contact_time": 0.0})  # preloaded from the start: run, judged by its flags
+    sc.parameters({"contact_time": 1.0, "duration": 0.5})  # appears after the run
+    sc.parameters({})

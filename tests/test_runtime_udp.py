@@ -19,7 +19,8 @@ import pyarrow.parquet as pq
 import pytest
 
 SETS = ["--set", "T=0.002", "--set", "D=500", "--set", "D_F=500", "--set", "substeps=120",
-        "--set", "contact_time=0.1"]
+        "--set", "contact_time=0"]  # in contact from the start (a cell appearing inside the
+#                                         stack's path, as contact_time=0.1 did, is refused)
 CLI = [sys.executable, "-c", "import sys; from slidingmodes.cli import main; sys.exit(main())"]
 
 

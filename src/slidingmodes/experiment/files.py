@@ -55,6 +55,7 @@ from .scenario import ProgressFn, Scenario, ScenarioParams
 from .schema import Experiment, RobotPlant
 from .schema_base import BOOL_FOR_NUMBER
 from .schema_checks import check_built, check_experiment, check_urdf, check_windows
+from .schema_contact import check_contact_onset
 from .schema_sampling import check_approach_speed, check_sampling, set_by, user_field
 from .toml_write import dump_toml, study_file
 
@@ -210,6 +211,7 @@ class ExperimentScenario(Scenario):
             raise schema_error(exc, self.where, self.template, values) from None
         check_sampling(exp, self.template, values, self.where)
         check_approach_speed(exp, self.template, values, self.where)
+        check_contact_onset(exp, self.template, values, self.where)
         check_experiment(exp, self.where)
         return exp
 
