@@ -211,8 +211,8 @@ class ExperimentScenario(Scenario):
             raise schema_error(exc, self.where, self.template, values) from None
         check_sampling(exp, self.template, values, self.where)
         check_approach_speed(exp, self.template, values, self.where)
-        check_contact_onset(exp, self.template, values, self.where)
         check_experiment(exp, self.where)
+        check_contact_onset(exp, self.template, values, self.where)  # on checked references
         return exp
 
     def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
