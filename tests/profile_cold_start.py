@@ -1,6 +1,9 @@
 """Where a cold start's compile time goes: ``slidingmodes run ARGS`` in this process with a
 listener on numba's compile events; prints the CPU and wall time in all, the number of
-compiles and the inclusive compile time of each function (wall), largest first.
+compiles and the inclusive compile time of each function (wall), largest first; then the
+exclusive wall time of each compiler pass (a callee compiled while its caller is typed is
+subtracted from the caller) and inside LLVM (numba's LLVM lock: optimization, machine code), in
+all and per pass and function.
 
 Not collected by pytest. With an empty numba cache (a new folder), for example::
 
