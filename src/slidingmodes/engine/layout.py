@@ -151,7 +151,7 @@ H_NF_SIG = 38  # components of the force signal the manifolds read (3 or 1; 0: n
 # addresses of the kernel's blocks compiled on their own, on first use (:mod:`.parts`; 0: unused)
 H_ADDR_FRAMES = 39  # frame kinematics (kinematics.eval_frames)
 H_ADDR_TASK = 40  # task maps other than JointTask (kinematics.eval_task)
-H_ADDR_INTER = 41  # the InteractionManifold family (manifolds._interaction)
+H_ADDR_INTER = 41  # the InteractionManifold family (manifolds.eval_interaction)
 H_ADDR_HIER = 42  # the hierarchy other than one scalar joint level (hierarchy.hierarchy)
 H_ADDR_MODEL = 43  # M, P = M^-1 and n of a RigidBodyModel from Pinocchio (kernels.model_terms)
 H_ADDR_TERMS = 44  # Circle, Ramp and Waypoints reference terms (kinematics._other_term)

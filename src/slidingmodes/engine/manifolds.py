@@ -7,7 +7,7 @@ per-run state and its channels:
   G e' + J' v - x_ref'' (:func:`_tracking`);
 * :class:`~slidingmodes.manifolds.interaction.InteractionManifold`: the compliance Gamma g, the
   force manifold sigma = x' + eta_F D_F (g - f_ref) on the force axes in contact, the
-  free/contact switching rule and the sigma_{k-1} it reports at a switch (:func:`_interaction`);
+  free/contact switching rule and the sigma_{k-1} it reports at a switch (:func:`eval_interaction`);
 * :class:`~slidingmodes.manifolds.force_limit.ForceLimitedTracking`: the position / force
   modes with their hysteresis and overrun band and the sigma_{k-1} of the active mode
   (:func:`_force_limit`);
@@ -280,7 +280,8 @@ def _interaction_force(iw, fw, mrow, t, k, r0, s, osig, odr, oovr):  # pragma: n
     return valid
 
 
-def _interaction(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, mrow, osig, odr, oovr):  # pragma: no cover
+def eval_interaction(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, mrow, osig, odr,
+                     oovr):  # pragma: no cover - compiled
     """InteractionManifold.evaluate after _task_error (see module docstring) of the manifold at
     row ``mrow`` (sigma at ``osig``, drift ``odr``, sigma_{k-1} ``oovr``): the C block
     ``interaction`` (:func:`~.memory.call_part`).
@@ -354,7 +355,7 @@ def eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr):  # pragma
         _tracking(iw, fw, mrow, k, r0, s, osig, odr)
     elif kind == MK_FORCE_LIMIT:
         _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr)
-    else:  # _interaction, compiled on its own (parts)
+    else:  # eval_interaction, compiled on its own (parts)
         call_part(ld(iw, H_ADDR_INTER), iw, fw, q, v, F, t, mrow, osig, odr, oovr)
     return TASK_OK
 

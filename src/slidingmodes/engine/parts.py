@@ -11,18 +11,18 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 |---|---|---|
 | ``frames`` | :func:`~.kinematics.eval_frames` | the program has frames |
 | ``task`` | :func:`~.kinematics.eval_task` | a manifold's task map is not a ``JointTask`` |
-| ``interaction`` | :func:`~.manifolds._interaction` | an ``InteractionManifold`` |
+| ``interaction`` | :func:`~.manifolds.eval_interaction` | an ``InteractionManifold`` |
 | ``hierarchy`` | :func:`~.hierarchy.hierarchy` | anything but one scalar joint level |
 | ``model`` | :func:`~.kernels.model_terms` | a ``RigidBodyModel`` (Pinocchio's M, nle, g) |
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 
 Each block keeps its body in its module. A body with no other caller (``eval_frames``,
-``model_terms``, ``_interaction``) *is* the C function: it reads its arrays from (pointer, size)
-pairs itself, so its code goes through LLVM once (a jitted body under a C wrapper is compiled
-as its own library and then again, linked, in the wrapper's). The bodies that
-:mod:`.limited` also calls (``eval_task``, ``hierarchy``) and ``_other_term`` (inlined) keep a C
-wrapper (``*_c``) beside them. The addresses are those of this process: :func:`bind_parts` writes
+``model_terms``, ``eval_interaction``) *is* the C function: it reads its arrays from (pointer,
+size) pairs itself, so its code goes through LLVM once (a jitted body under a C wrapper is
+compiled as its own library and then again, linked, in the wrapper's). The bodies that
+:mod:`.limited` also calls (``eval_task``, ``hierarchy``) and ``_other_term`` (inlined) keep a
+C wrapper (``*_c``) beside them. The addresses are those of this process: :func:`bind_parts` writes
 them into a program before each run (the rigid-body step's binding, the 1-DOF loop's run).
 """
 
@@ -40,7 +40,7 @@ from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
 from .limited import limited_c
-from .manifolds import _interaction
+from .manifolds import eval_interaction
 
 #: the C signature of every block: (iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d) -> int64
 PART_C_SIGNATURE = ("int64(CPointer(int64), int64, CPointer(float64), int64, CPointer(float64),"
@@ -50,7 +50,7 @@ PART_C_SIGNATURE = ("int64(CPointer(int64), int64, CPointer(float64), int64, CPo
 PARTS: dict[str, tuple[Callable[..., Any], int]] = {
     "frames": (eval_frames, K.H_ADDR_FRAMES),
     "task": (task_c, K.H_ADDR_TASK),
-    "interaction": (_interaction, K.H_ADDR_INTER),
+    "interaction": (eval_interaction, K.H_ADDR_INTER),
     "hierarchy": (hierarchy_c, K.H_ADDR_HIER),
     "model": (model_terms, K.H_ADDR_MODEL),
     "terms": (terms_c, K.H_ADDR_TERMS),
