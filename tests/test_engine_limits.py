@@ -198,3 +198,26 @@ def test_panda_limits_path_scale_1_5_holds_the_velocity_limit() -> None:
     assert np.max(np.abs(tau) / np.asarray(pm.effortLimit)) <= 1.0
     assert np.max(np.abs(np.diff(tau, axis=0))) / 1e-3 <= 1000.0 + 1e-6
     assert np.max(tr["active_v0_upper"]) == 1.0
+
+
+def test_panda_limits_path_scale_1_5_holds_the_position_limits() -> None:
+    """panda-limits at path_scale 1.5, compiled, the whole 8.5 s: past t = 3.742 s (where the
+    elbow floor was passed by 7.3 mm when joint 0 reached its upper limit at its velocity
+    limit) and t = 7.745 s (joint 3 passed its lower limit by 3.1e-4 rad). The position limits
+    brake along the curve the effort, rate and velocity limits allow (``braking_gains``) and
+    the planes and distances are held above the joint limits (priority groups): every joint
+    limit, the elbow floor and the hand-base distance hold on the true state, with the
+    velocity, torque and rate bounds (the preset's metrics)."""
+    from slidingmodes.experiment.files import load_builtin
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankLossWarning)
+        res = load_builtin("panda-limits").run({"path_scale": 1.5, "compare_limits_off": False})
+    m = res.metrics
+    assert m["max_joint_violation"] <= 0.0
+    assert m["min_distance_margin"] >= 0.0
+    assert m["max_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0
+    assert m["max_torque_rate"] <= RATE + 1e-6
+    tr = res.trajectory
+    assert float(tr.t[-1]) >= 8.4
+    assert np.max(tr["active_elbow_floor"]) == 1.0 and np.max(tr["active_q0_upper"]) == 1.0

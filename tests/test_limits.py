@@ -4,6 +4,8 @@ limit, and the torque box. Closed-loop runs are in tests/test_limits_runs.py."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -305,3 +307,71 @@ def test_a_slipping_limit_fails_any_run() -> None:
                           "active_plane": on})
     why = limit_slip(slipped)
     assert why is not None and "plane" in why and "0.27" in why and "t = 0.002 s" in why
+
+
+def test_braking_gains_of_a_joint_stop_it_within_its_limits() -> None:
+    """braking_gains on one joint (J = e_0): the derived G, D, braking distance checked against
+    the law integrated numerically (independent of the closed forms): entering where the free
+    sigma' meets the law at the speed bound, the gap closes by the braking distance without
+    passing the bound, the deceleration stays within a_max and the jerk within j_max."""
+    from slidingmodes.manifolds.limits import braking_gains
+
+    P = np.diag([0.8, 2.0])
+    tau_max, g, rho, vb = np.array([87.0, 12.0]), np.array([30.0, 0.0]), 1000.0, 2.0
+    b = braking_gains([1.0, 0.0], P, g, tau_max, rho, [vb, 5.0], G=10.0, D=100.0,
+                      activation=0.1)
+    assert b.a_max == pytest.approx(0.8 * (87.0 - 30.0))
+    assert b.j_max == pytest.approx(0.8 * rho)
+    assert b.G == pytest.approx(min(10.0, b.a_max / vb))
+    assert b.D == pytest.approx(min(100.0, b.j_max / (b.G * vb)))
+    assert b.activation == pytest.approx(vb * (1 / b.G + 1 / b.D))
+    # the law sigma' = -D sigma from the matching point sigma = -G v / D at speed v = vb
+    G, D, dt = b.G, b.D, 1e-6
+    n = int(2.0 / dt)
+    t = np.arange(n) * dt
+    sigma = -(G * vb / D) * np.exp(-D * t)
+    # e' obeys e'' = sigma' - G e' (sigma = G e + e'): integrate it (exponential Euler)
+    ed = np.empty(n)
+    ed[0] = vb
+    sd = -D * sigma
+    for k in range(n - 1):
+        ed[k + 1] = ed[k] * math.exp(-G * dt) + sd[k] * (1 - math.exp(-G * dt)) / G
+    e = -b.activation + np.concatenate([[0.0], np.cumsum(0.5 * (ed[1:] + ed[:-1]) * dt)])
+    assert np.max(e) <= 1e-6 and e[-1] == pytest.approx(0.0, abs=1e-4)
+    acc = np.diff(ed) / dt
+    assert -np.min(acc) <= b.a_max * (1 + 1e-3)
+    assert np.max(np.abs(np.diff(acc))) / dt <= b.j_max * (1 + 1e-2)
+    assert abs(acc[0]) < 1e-3 * G * vb  # no acceleration step at entry
+
+
+def test_braking_gains_keep_a_coordinate_the_effort_cannot_brake() -> None:
+    from slidingmodes.manifolds.limits import braking_gains
+
+    b = braking_gains([1.0], np.eye(1), [90.0], [87.0], 1000.0, [2.0], G=10.0, D=100.0,
+                      activation=0.3)
+    assert (b.G, b.D, b.reach, b.activation) == (10.0, 100.0, 0.0, 0.3)
+
+
+def test_limit_priority_groups(panda: RigidBodyPlant) -> None:
+    """The active limits form one level per priority group (safety planes and distances, joint
+    positions, joint velocities), highest first, each with its rows and targets."""
+    from slidingmodes.manifolds.limits import joint_velocity_limits
+
+    mdl = panda.nominal_model()
+    u = urdf_limits(mdl)
+    elbow = panda.frame_position(panda.q0, panda.frame_id("panda_link4"))
+    lims = [*joint_velocity_limits(7, [1], u["velocity"]),
+            *joint_position_limits(7, [1], u["lower"], u["upper"], margin=0.05),
+            PlaneLimit(mdl, "panda_link4", point=elbow, normal=[0, 0, 1], name="floor")]
+    assert [lim.priority for lim in lims] == [2, 2, 1, 1, 0]
+    lv = Level("posture", [TrackingManifold(JointTask(range(7), 7, unit="rad"),
+                                            Constant(panda.q0), G=5.0, name="posture")],
+               Linear(20.0))
+    ctl = LimitedController(mdl, [lv], limits=lims, estimator=ExactModel(), period=1e-3)
+    ms = mdl.evaluate(panda.q0, np.zeros(7))
+    ctx = Context(0.0, 1e-3, panda.q0, np.zeros(7), {}, ms)
+    J = np.vstack([lim.evaluate(ctx, lim.new_state()).J for lim in lims])
+    target = np.arange(1.0, 6.0)
+    gJ, gT = ctl.limit_levels([0, 2, 4], J, target)
+    assert [g.shape[0] for g in gJ] == [1, 1, 1]
+    assert np.array_equal(gT[0], [5.0]) and np.array_equal(gT[2], [1.0])

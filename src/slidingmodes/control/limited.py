@@ -131,6 +131,7 @@ def solve_bounded(
     fixed: list[int] = []
     d_fix = np.zeros(nv)
     width = np.maximum(hi - lo, 1e-12)
+    bounded = np.isfinite(width)  # a joint with an unbounded side is never outside its box
     sol = HierarchySolution(np.zeros(nv), [], None)
     for k in range(1, len(Js) + 1):
         while True:
@@ -138,7 +139,9 @@ def solve_bounded(
             dtau = sol.tau
             over = np.maximum(dtau - dhi, dlo - dtau)
             over[fixed] = -np.inf
-            j = int(np.argmax(over / width))
+            ratio = np.full(nv, -np.inf)
+            np.divide(over, width, out=ratio, where=bounded)
+            j = int(np.argmax(ratio))
             if len(fixed) == nv or not over[j] > BOX_TOL * max(1.0, abs(hi[j]), abs(lo[j])):
                 break
             fixed.append(j)
@@ -312,17 +315,18 @@ class LimitedController(SlidingModeController):
 
         lo, hi = box
 
+        tgt = -d - Dl * sigma
+
         def push_of(active: list[int]) -> FloatArray:
-            """push = sigma' + D sigma of every limit under the motion with ``active`` on top,
-            inside the torque box."""
+            """push = sigma' + D sigma of every limit under the motion with ``active`` on top
+            (in their priority groups), inside the torque box."""
             if not active and np.all(tau_free <= hi) and np.all(tau_free >= lo):
                 tau = tau_free
             else:
-                tl = [np.array([-d[i] - Dl[i] * sigma[i]]) for i in active]
-                allJ = ([J[active]] if active else []) + list(Js)
-                allT = ([np.concatenate(tl)] if active else []) + list(targets)
-                tau = solve_bounded(ms.P, allJ, allT, lo, hi, tau_ref=ws.tau_prev,
-                                    rank_tol=self.rank_tol, damping=self.damping).solution.tau
+                gJ, gT = self.limit_levels(active, J, tgt)
+                tau = solve_bounded(ms.P, gJ + list(Js), gT + list(targets), lo, hi,
+                                    tau_ref=ws.tau_prev, rank_tol=self.rank_tol,
+                                    damping=self.damping).solution.tau
             return np.asarray(JP @ tau + d + Dl * sigma)
 
         # released limits: pressed by the motion with the active ones; active limits: released
@@ -335,16 +339,25 @@ class LimitedController(SlidingModeController):
         for i in was:
             if push_free[i] <= -self.limits[i].delta and len(was) > 1:
                 push[i] = push_of([a for a in was if a != i])[i]
-        rows: list[FloatArray] = []
-        targets_l: list[FloatArray] = []
         for i, (lim, st, ev) in enumerate(zip(self.limits, lws.states, evs)):
             lws.active[i] = lim.update_mode(st, float(push[i]))
             channels.update(ev.channels)
             channels[f"active_{lim.name}"] = float(lws.active[i])
-            if lws.active[i]:
-                rows.append(J[i : i + 1])
-                targets_l.append(np.array([-d[i] - Dl[i] * sigma[i]]))
-        return rows, targets_l
+        return self.limit_levels([i for i, a in enumerate(lws.active) if a], J, tgt)
+
+    def limit_levels(self, active: Sequence[int], J: FloatArray, target: FloatArray
+                     ) -> tuple[list[FloatArray], list[FloatArray]]:
+        """The levels of the active limits ``active`` (indices), highest priority first: one
+        level per priority group that has an active limit (``UnilateralLimit.priority``: 0 the
+        planes and distances, 1 the joint positions, 2 the joint velocities), its rows in the
+        limits' order. J (n, nv) and target (n,): every limit's row and sigma' target."""
+        gJ: list[FloatArray] = []
+        gT: list[FloatArray] = []
+        for g in sorted({self.limits[i].priority for i in active}):
+            idx = [i for i in active if self.limits[i].priority == g]
+            gJ.append(J[idx])
+            gT.append(np.asarray(target[idx], dtype=float))
+        return gJ, gT
 
     def _solve_step(
         self, ctx: Context, ws: Any, joint: dict[Any, Any], sigmas: list[FloatArray],
@@ -356,23 +369,25 @@ class LimitedController(SlidingModeController):
         free = solve_hierarchy(ms.P, Js, targets, rank_tol=self.rank_tol,
                                damping=self.damping, projector=False)
         lo, hi = self.box(ws.tau_prev, float(ctx.dt or self.period or 0.0))
-        rows, ltargets = self._limit_rows(ctx, ms, joint, free.tau, Js, targets, channels,
-                                          (lo, hi))
-        n_lim = len(rows)
-        allJ = ([np.vstack(rows)] if n_lim else []) + list(Js)
-        allT = ([np.concatenate(ltargets)] if n_lim else []) + list(targets)
+        gJ, gT = self._limit_rows(ctx, ms, joint, free.tau, Js, targets, channels, (lo, hi))
+        ng = len(gJ)
+        n_lim = sum(Jg.shape[0] for Jg in gJ)
         if self.priority == "weighted":
-            w = (self.weights[:1] if n_lim else []) + self.weights[1:]
+            w = (self.weights[:1] if ng else []) + self.weights[1:]
+            allJ = ([np.vstack(gJ)] if ng else []) + list(Js)
+            allT = ([np.concatenate(gT)] if ng else []) + list(targets)
             bounded = solve_weighted(ms.P, allJ, allT, w, lo, hi)
+            ng = min(ng, 1)
         elif n_lim == 0 and np.all(free.tau <= hi) and np.all(free.tau >= lo):
             bounded = BoundedSolution(free)
         else:
-            bounded = solve_bounded(ms.P, allJ, allT, lo, hi, tau_ref=ws.tau_prev,
-                                    rank_tol=self.rank_tol, damping=self.damping)
+            bounded = solve_bounded(ms.P, gJ + list(Js), gT + list(targets), lo, hi,
+                                    tau_ref=ws.tau_prev, rank_tol=self.rank_tol,
+                                    damping=self.damping)
         sol = bounded.solution
-        levels = sol.levels[1:] if n_lim else sol.levels
+        levels = sol.levels[ng:]
         channels["n_limits_active"] = float(n_lim)
-        channels["rank_loss_limits"] = float(sol.levels[0].rank_loss) if n_lim else 0.0
+        channels["rank_loss_limits"] = float(sum(ls.rank_loss for ls in sol.levels[:ng]))
         channels["n_torque_bound"] = float(len(bounded.fixed))
         dtau = sol.tau - free.tau
         for lv, J in zip(self.levels, Js):

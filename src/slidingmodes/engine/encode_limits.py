@@ -1,6 +1,6 @@
 """Encoders of the controller class: a plain :class:`SlidingModeController` has no limit block;
 a :class:`~slidingmodes.control.limited.LimitedController` writes its limits (one limit row each:
-task row, kind, sign, bound, G, D, activation, hysteresis, channel slots, mode), its torque and
+task row, kind, sign, bound, G, D, activation, hysteresis, reach, channel slots, mode), its torque and
 rate limits, the reference's tolerances and a virtual level table (the limit level, then every
 level) that the kernel (:mod:`.limited`) solves the hierarchy on.
 
@@ -19,6 +19,7 @@ from ..control.controller import SlidingModeController
 from ..control.limited import LimitedController
 from ..manifolds.limits import DistanceLimit, PlaneLimit, UnilateralLimit
 from . import layout as K
+from . import limited as lim_kernel
 from .limited import float_count
 from .registry import CONTROLLERS, TASKS, Encoding
 
@@ -57,7 +58,8 @@ def _limited(ctl: LimitedController, enc: Encoding, level_rows: list[list[int]])
         row[K.LR_TASK] = enc.task(lim.task)
         row[K.LR_KIND] = 0 if lim.kind == "position" else 1
         row[K.LR_F] = enc.floats([lim.sign, lim.bound, lim.G, lim.D, lim.activation, lim.delta,
-                                  0.0, 0.0, 0.0, 0.0])
+                                  0.0, 0.0, 0.0, 0.0, lim.reach, float(lim.priority)])
+        # slots 10, 11: limited.REACH, limited.PRIORITY
         row[K.LR_CH_GAP] = enc.slot(f"gap_{lim.name}")
         row[K.LR_CH_ACT] = enc.slot(f"active_{lim.name}")
         rows.append(row)
@@ -79,14 +81,15 @@ def _limited(ctl: LimitedController, enc: Encoding, level_rows: list[list[int]])
     b[blk + K.LM_I_WAS] = enc.ints([0] * max(n, 1))
     b[blk + K.LM_I_FIX] = enc.ints([0] * nv)
     b[blk + K.LM_I_FREE] = enc.ints([0] * nv)
-    # the virtual levels: the limit level (the gathered active rows), then every level
+    # the virtual levels: the limit levels (one per priority group, pointed at the gathered
+    # active rows each step by limited._gather), then every level
     gJ = of + 2 * n * nv + 8 * n  # limited._offsets
-    sources = [(0, gJ, gJ + n * nv, gJ + 2 * n * nv)] + [
+    sources = [(0, gJ, gJ + n * nv, gJ + 2 * n * nv)] * lim_kernel.NG + [
         (lr[K.LV_DIM], lr[K.LV_F_J], lr[K.LV_F_JP], lr[K.LV_F_D]) for lr in level_rows]
     vrows: list[list[int]] = []
     srows: list[list[int]] = []
     for r, (k, oJ, oJP, oT) in enumerate(sources):
-        kk = n if r == 0 else k
+        kk = n if r < lim_kernel.NG else k
         vrow = [0] * K.LV_W
         vrow[K.LV_DIM] = k
         vrow[K.LV_F_ASTORE] = enc.zeros(kk * kk + 1)

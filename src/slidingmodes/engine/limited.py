@@ -26,6 +26,7 @@ import math
 
 from numba import carray, njit
 
+from ..manifolds.limits import PRIORITY_GROUPS
 from ..manifolds.mode_rule import hysteretic_mode
 from .hierarchy import hierarchy
 from .kinematics import eval_task, joint_task
@@ -104,6 +105,12 @@ from .layout import (
 )
 from .linalg import cholesky, cholesky_inverse
 from .memory import ld, st
+
+#: a limit row's float slots (after LR_F) of UnilateralLimit.reach and .priority (encode_limits)
+REACH = 10
+PRIORITY = 11
+#: the limit levels of the virtual table (one per priority group), before the levels
+NG = len(PRIORITY_GROUPS)
 
 #: the reference's mode rule, compiled (one definition: manifolds.mode_rule)
 _mode = njit(cache=True, error_model="numpy")(hysteretic_mode)
@@ -220,16 +227,44 @@ def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
-    """The limit level of the virtual table: the rows ``iw[oact:oact + na]`` (J, J P, target)."""
+    """The limit levels of the virtual table (LimitedController.limit_levels): the rows
+    ``iw[oact:oact + na]`` (J, J P, target) grouped by priority, one level per group with an
+    active limit, in the last of the NG limit slots. Returns the first slot used (NG: none)."""
     blk = ld(iw, H_LIMITS)
     oJ, oJP, _, _, _, otg, _, _, _, _, ogJ, ogJP, ogT = _offsets(iw, n, nv)
-    for r in range(na):
-        i = ld(iw, oact + r)
-        for c in range(nv):
-            st(fw, ogJ + r * nv + c, ld(fw, oJ + i * nv + c))
-            st(fw, ogJP + r * nv + c, ld(fw, oJP + i * nv + c))
-        st(fw, ogT + r, ld(fw, otg + i))
-    st(iw, ld(iw, blk + LM_O_VLEV) + LV_DIM, na)
+    orows = ld(iw, blk + LM_O_ROWS)
+    ovl = ld(iw, blk + LM_O_VLEV)
+    ovs = ld(iw, blk + LM_O_VSRC)
+    ng = 0
+    for g in range(NG):
+        for r in range(na):
+            if int(ld(fw, ld(iw, orows + ld(iw, oact + r) * LR_W + LR_F) + PRIORITY)) == g:
+                ng += 1
+                break
+    first = NG - ng
+    for r in range(first):
+        st(iw, ovl + r * LV_W + LV_DIM, 0)
+    m = 0
+    slot = first
+    for g in range(NG):
+        start = m
+        for r in range(na):
+            i = ld(iw, oact + r)
+            if int(ld(fw, ld(iw, orows + i * LR_W + LR_F) + PRIORITY)) != g:
+                continue
+            for c in range(nv):
+                st(fw, ogJ + m * nv + c, ld(fw, oJ + i * nv + c))
+                st(fw, ogJP + m * nv + c, ld(fw, oJP + i * nv + c))
+            st(fw, ogT + m, ld(fw, otg + i))
+            m += 1
+        if m > start:
+            srow = ovs + slot * VS_W
+            st(iw, ovl + slot * LV_W + LV_DIM, m - start)
+            st(iw, srow + VS_J, ogJ + start * nv)
+            st(iw, srow + VS_JP, ogJP + start * nv)
+            st(iw, srow + VS_T, ogT + start)
+            slot += 1
+    return first
 
 
 @njit(cache=True, error_model="numpy")
@@ -285,11 +320,12 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
         if not (x <= ld(fw, ohi + c) and x >= ld(fw, olo + c)):
             inside = False
     if not inside:
+        first = NG
         if na > 0:
-            _gather(iw, fw, nv, n, oact, na)
-        _point(iw, 0, nlev + 1, VS_T)
+            first = _gather(iw, fw, nv, n, oact, na)
+        _point(iw, 0, nlev + NG, VS_T)
         otau = oPf + nv * nv  # (nv floats between P_f and P_f^-1)
-        _bounded(iw, fw, nv, n, 0 if na > 0 else 1, otau)
+        _bounded(iw, fw, nv, n, first, otau)
     for i in range(n):
         acc = 0.0
         for c in range(nv):
@@ -339,7 +375,10 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
         lrow = orows + i * LR_W
         pf = ld(iw, lrow + LR_F)
         e, sigma, act = ld(fw, pf + 8), ld(fw, pf + 9), ld(fw, pf + 4)  # act: activation
-        reached = sigma >= -act if ld(iw, lrow + LR_KIND) == 1 else sigma >= 0.0 and e >= -act
+        if ld(iw, lrow + LR_KIND) == 1:
+            reached = sigma >= -act
+        else:  # UnilateralLimit.reached: within reach of the braking curve
+            reached = sigma >= -ld(fw, pf + REACH) and e >= -act
         active = _mode(ld(iw, lrow + LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
         st(iw, lrow + LR_ACTIVE, 1 if active else 0)
         st(fw, ch + ld(iw, lrow + LR_CH_ACT), 1.0 if active else 0.0)
@@ -455,8 +494,8 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
 
 @njit(cache=True, error_model="numpy")
 def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
-    """control.limited.solve_bounded over the virtual levels from ``first`` (0: the limit
-    level on top) with tau_ref = tau_{k-1}; tau at oout. Returns the joints fixed."""
+    """control.limited.solve_bounded over the virtual levels from ``first`` (the first limit
+    level used; NG: no limit) with tau_ref = tau_{k-1}; tau at oout. Returns the joints fixed."""
     blk = ld(iw, H_LIMITS)
     nlev = ld(iw, H_NLEV)
     olo, ohi, odlo, odhi, odfix, _, otv, oref, opref, oover, _, _, _ = _box_offsets(iw, n, nv)
@@ -473,7 +512,7 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
         for c in range(nv):
             acc += ld(fw, oP + a * nv + c) * ld(fw, oref + c)
         st(fw, opref + a, acc)
-    for r in range(first, nlev + 1):  # t_inc = t - J (P ref)
+    for r in range(first, nlev + NG):  # t_inc = t - J (P ref)
         srow = ovs + r * VS_W
         k = ld(iw, ovl + r * LV_W + LV_DIM)
         oJ = ld(iw, srow + VS_J)
@@ -489,7 +528,7 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
         st(fw, odhi + c, ld(fw, ohi + c) - ld(fw, oref + c))
         st(fw, odfix + c, 0.0)
     nfix = 0
-    for kk in range(1, nlev + 2 - first):
+    for kk in range(1, nlev + NG + 1 - first):
         while True:
             _solve_reduced(iw, fw, nv, n, first, kk, nfix)
             j = 0
@@ -501,7 +540,8 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
                     if ld(iw, ofix + m) == c:
                         over = -math.inf
                 st(fw, oover + c, over)
-                ratio = over / max(ld(fw, ohi + c) - ld(fw, olo + c), 1e-12)
+                width = max(ld(fw, ohi + c) - ld(fw, olo + c), 1e-12)
+                ratio = over / width if math.isfinite(width) else -math.inf
                 if math.isnan(ratio):  # np.argmax: the first NaN
                     j = c
                     break
@@ -541,10 +581,11 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         if status != TASK_OK:
             return status
     _box(iw, fw, nv, n)
+    first = NG
     if n > 0:
         _disturbance(iw, fw, nv, n)
         na = _modes(iw, fw, nv, n)
-        _gather(iw, fw, nv, n, ld(iw, blk + LM_I_ACT), na)
+        first = _gather(iw, fw, nv, n, ld(iw, blk + LM_I_ACT), na)
     inside = na == 0
     for c in range(nv):
         x = ld(fw, otfree + c)
@@ -556,11 +597,11 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         for c in range(nv):
             st(fw, otau + c, ld(fw, otfree + c))
     else:
-        _point(iw, 0, nlev + 1, VS_T)
-        nfix = _bounded(iw, fw, nv, n, 0 if na > 0 else 1, otau)
+        _point(iw, 0, nlev + NG, VS_T)
+        nfix = _bounded(iw, fw, nv, n, first, otau)
         for li in range(nlev):  # the final solve's rank report
             lrow = ld(iw, H_O_LEVELS) + li * LV_W
-            vrow = ovl + (li + 1) * LV_W
+            vrow = ovl + (li + NG) * LV_W
             k = ld(iw, lrow + LV_DIM)
             st(iw, lrow + LV_LOST, ld(iw, vrow + LV_LOST))
             st(fw, ld(iw, lrow + LV_F_RATIO), ld(fw, ld(iw, vrow + LV_F_RATIO)))
@@ -569,7 +610,11 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
             for i in range(k * k + 1):
                 st(fw, oa + i, ld(fw, ob + i))
     st(fw, ch + ld(iw, blk + LM_CH_NACT), float(na))
-    st(fw, ch + ld(iw, blk + LM_CH_RANK), float(ld(iw, ovl + LV_LOST)) if na > 0 else 0.0)
+    lost = 0
+    if na > 0:  # the limit levels' rank loss, summed
+        for r in range(first, NG):
+            lost += ld(iw, ovl + r * LV_W + LV_LOST)
+    st(fw, ch + ld(iw, blk + LM_CH_RANK), float(lost))
     st(fw, ch + ld(iw, blk + LM_CH_NBOUND), float(nfix))
     for c in range(nv):  # limit_loss: |J P (tau - tau_free)|
         st(fw, oover + c, ld(fw, otau + c) - ld(fw, otfree + c))

@@ -10,12 +10,13 @@ import numpy as np
 from ..control.controller import Level, SlidingModeController
 from ..control.estimators import DisturbanceObserver
 from ..control.limited import LimitedController
-from ..core.model import ControlModel
+from ..core.model import Context, ControlModel
 from ..errors import ConfigError
 from ..manifolds.limits import (
     DistanceLimit,
     PlaneLimit,
     UnilateralLimit,
+    braking_gains,
     joint_position_limits,
     joint_velocity_limits,
     urdf_limits,
@@ -67,7 +68,31 @@ def limit_manifolds(spec: LimitsSpec, mdl: ControlModel, start: InitialState
             kw["name"] = dspec.name
         out.append(DistanceLimit(mdl, dspec.frame_a, dspec.frame_b, distance=dspec.distance,
                                  **kw))
+    apply_braking(out, spec, mdl, start)
     return out
+
+
+def apply_braking(limits: list[UnilateralLimit], spec: LimitsSpec, mdl: ControlModel,
+                  start: InitialState) -> None:
+    """Give every position-type limit the braking curve the effort, rate and velocity limits
+    allow (``braking_gains`` at q_0: G, D, reach, activation), when all three are on; the
+    velocity bound of each joint is its velocity limit (URDF x velocity_scale)."""
+    tm = torque_bounds(spec, mdl)
+    if tm is None or spec.rate is None or not spec.velocity:
+        return
+    vm = (urdf_limits(mdl)["velocity"] if spec.velocity_max is None
+          else np.asarray(spec.velocity_max, dtype=float))
+    if vm.size != mdl.nv:
+        raise ConfigError(f"limits.velocity_max: {vm.size} values, the robot has {mdl.nv} joints")
+    ms = mdl.evaluate(start.q0, np.zeros(mdl.nv))
+    ctx = Context(0.0, start.period, start.q0, np.zeros(mdl.nv), {}, ms)
+    for lim in limits:
+        if lim.kind != "position":
+            continue
+        J = np.asarray(lim.task.compute(ctx).J, dtype=float)[0]
+        b = braking_gains(J, ms.P, ms.n, tm, spec.rate, spec.velocity_scale * vm, G=lim.G,
+                          D=lim.D, activation=lim.activation)
+        lim.G, lim.D, lim.reach, lim.activation = b.G, b.D, b.reach, b.activation
 
 
 def velocity_gains(spec: LimitsSpec, mdl: ControlModel, start: InitialState
@@ -114,8 +139,9 @@ def describe_limits(ctl: SlidingModeController) -> list[dict[str, str]]:
     for lim in ctl.limits:
         unit = lim.task.unit if lim.kind == "position" else f"{lim.task.unit}/s"
         rel = "<=" if lim.side == "upper" else ">="
-        gains = (f"G = {lim.G:g} 1/s, D = {lim.D:g} 1/s, activation {lim.activation:g} "
-                 f"{lim.task.unit}" if lim.kind == "position" else f"D = {lim.D:g} 1/s")
+        gains = (f"G = {lim.G:.4g} 1/s, D = {lim.D:.4g} 1/s, activation {lim.activation:.4g} "
+                 f"{lim.task.unit}, reach {lim.reach:.4g} {lim.task.unit}/s"
+                 if lim.kind == "position" else f"D = {lim.D:.4g} 1/s")
         rows.append({"name": lim.name, "kind": f"{lim.kind} ({type(lim.task).__name__})",
                      "bound": f"{rel} {lim.bound:.6g} {unit}", "law": gains})
     if ctl.torque_limit is not None:

@@ -46,6 +46,12 @@ from .virtual_constraint import FrameDistance, PointOnPlane
 
 KINDS = ("position", "velocity")
 SIDES = ("upper", "lower")
+#: priority groups of the limits, highest first: each group with an active limit is one level
+#: above the levels (control.limited), so where the active limits cannot all be held the lower
+#: groups give way: the safety planes and distances (0), then the joint positions (1), then
+#: the joint velocities (2)
+PRIORITY_SAFETY, PRIORITY_POSITION, PRIORITY_VELOCITY = 0, 1, 2
+PRIORITY_GROUPS = (PRIORITY_SAFETY, PRIORITY_POSITION, PRIORITY_VELOCITY)
 
 
 @dataclass
@@ -77,6 +83,10 @@ class UnilateralLimit(Manifold):
             only within this distance of its bound; velocity type: the velocity margin [unit/s]
             within which it can enter (0: only at the bound; :func:`velocity_activation`).
         delta: hysteresis of the mode rule [unit of sigma per second].
+        reach: position type: the braking curve may be entered from sigma >= -reach [unit/s]
+            (0: only on it; :func:`braking_gains`); ignored for the velocity type.
+        priority: its priority group (``PRIORITY_GROUPS``; default: joint position 1,
+            velocity 2; :class:`PlaneLimit` and :class:`DistanceLimit`: 0).
         name: channel prefix (``active_<name>``, ``gap_<name>``).
     """
 
@@ -93,6 +103,8 @@ class UnilateralLimit(Manifold):
         D: float = 100.0,
         activation: float = 0.2,
         delta: float = 0.5,
+        reach: float = 0.0,
+        priority: int | None = None,
         name: str,
     ) -> None:
         if task.dim != 1:
@@ -116,6 +128,15 @@ class UnilateralLimit(Manifold):
         if not (delta >= 0) or not math.isfinite(delta):
             raise ParameterError("delta", delta, "delta >= 0 [unit of sigma per s]")
         self.delta = float(delta)
+        if not (reach >= 0):
+            raise ParameterError("reach", reach, f"reach >= 0 [{task.unit}/s] (inf: the push "
+                                 "alone decides within the activation distance)")
+        self.reach = float(reach) if kind == "position" else 0.0
+        if priority is None:
+            priority = PRIORITY_POSITION if kind == "position" else PRIORITY_VELOCITY
+        if priority not in PRIORITY_GROUPS:
+            raise ParameterError("priority", priority, f"one of {PRIORITY_GROUPS}")
+        self.priority = int(priority)
         self.name = name
 
     def new_state(self) -> LimitState:
@@ -145,11 +166,12 @@ class UnilateralLimit(Manifold):
                             channels={f"gap_{self.name}": e})
 
     def reached(self, state: LimitState) -> bool:
-        """Position type: the motion has reached the braking curve (sigma >= 0) within the
-        activation distance; velocity type: the rate is within ``activation`` of its bound."""
+        """Position type: the motion is within ``reach`` of its braking curve
+        (sigma >= -reach) and within the activation distance; velocity type: the rate is
+        within ``activation`` of its bound."""
         if self.kind == "velocity":
             return state.sigma >= -self.activation
-        return state.sigma >= 0.0 and state.e >= -self.activation
+        return state.sigma >= -self.reach and state.e >= -self.activation
 
     def update_mode(self, state: LimitState, push: float) -> bool:
         """Apply the shared hysteretic rule with ``push`` (module docstring); the new mode."""
@@ -240,6 +262,63 @@ def velocity_activation(effort: ArrayLike, rate_limit: float, P_diag: ArrayLike
     return rate_limit / tm, tm * tm * pd / rate_limit
 
 
+@dataclass(frozen=True)
+class Braking:
+    """A position limit's braking gains (:func:`braking_gains`): G [1/s], D [1/s], reach
+    [unit/s], activation [unit]; and what they came from: the coordinate's speed bound v_x
+    [unit/s], its available deceleration a_max [unit/s^2] and jerk j_max [unit/s^3]."""
+
+    G: float
+    D: float
+    reach: float
+    activation: float
+    v_x: float
+    a_max: float
+    j_max: float
+
+
+def braking_gains(J: ArrayLike, P: ArrayLike, bias: ArrayLike, effort: ArrayLike,
+                  rate_limit: float, v_bound: ArrayLike, *, G: float, D: float,
+                  activation: float) -> Braking:
+    """The braking curve of a position limit that the effort, rate and velocity limits allow.
+
+    x: the limit's coordinate, J (nv,) its Jacobian at q_0, P = M^-1 (nv, nv), ``bias`` the
+    gravity/bias torque at q_0 (nv,), ``effort`` tau_max (nv,), ``rate_limit`` rho, ``v_bound``
+    the joint velocity bounds (nv,). Alone on x, a task force f (tau = J^T f) gives
+    x'' = (J P J^T) f; the joints allow |J_j f| <= tau_max_j - |bias_j| and |J_j f'| <= rho:
+
+        a_max = (J P J^T) min_j (tau_max_j - |bias_j|) / |J_j|,
+        j_max = (J P J^T) rho / max_j |J_j|,        v_x = sum_j |J_j| v_bound_j
+
+    (a joint: a_max = P_jj (tau_max_j - |g_j|), j_max = P_jj rho, v_x its velocity bound).
+    On the braking curve sigma = G e + e' = 0 the deceleration is G |e'| <= G v_x, so G is
+    lowered to a_max / v_x where that is less. Entering from sigma = -m with its law
+    sigma' = -D sigma, the limit meets the free motion where the free sigma' = G e' + e''
+    (G v_x at the speed bound with e'' = 0) equals D m: from m = reach = G v_x / D the
+    acceleration is continuous at entry, and the jerk asked there is D G v_x, so
+    D = j_max / (G v_x) (capped at the limit's D). On that law e' = v (D exp(-G t) -
+    G exp(-D t)) / (D - G), never a deceleration above G v; the gap closes by its integral,
+    v_x (1/G + 1/D), the braking distance, and the activation distance is raised to it where
+    it is shorter. A coordinate the effort cannot brake (a_max <= 0) or that no joint moves
+    keeps G, D and activation, with reach 0 (entry on the braking curve)."""
+    Jr = np.asarray(J, dtype=float).ravel()
+    aJ = np.abs(Jr)
+    nz = aJ > 1e-9 * max(float(aJ.max(initial=0.0)), 1e-300)
+    lam = float(Jr @ np.asarray(P, dtype=float) @ Jr)
+    spare = np.asarray(effort, dtype=float) - np.abs(np.asarray(bias, dtype=float))
+    v_x = float(aJ @ np.asarray(v_bound, dtype=float))
+    if not nz.any() or not lam > 0 or not v_x > 0 or not math.isfinite(v_x):
+        return Braking(G, D, 0.0, activation, v_x, 0.0, 0.0)
+    a_max = lam * float(np.min(spare[nz] / aJ[nz]))
+    j_max = lam * float(rate_limit) / float(aJ.max())
+    if not a_max > 0:
+        return Braking(G, D, 0.0, activation, v_x, a_max, j_max)
+    Gb = min(G, a_max / v_x)
+    Db = min(D, j_max / (Gb * v_x))
+    return Braking(Gb, Db, math.inf, max(activation, v_x * (1.0 / Gb + 1.0 / Db)),
+                   v_x, a_max, j_max)
+
+
 def joint_velocity_limits(
     nv: int, joints: Sequence[int], v_max: ArrayLike, *, scale: float = 1.0, unit: str = "rad",
     D: ArrayLike = 100.0, delta: float = 0.5, activation: ArrayLike = 0.0,
@@ -280,6 +359,7 @@ class PlaneLimit(UnilateralLimit):
         if not (margin >= 0) or not math.isfinite(margin):
             raise ParameterError("margin", margin, "margin >= 0 [m]")
         kw.setdefault("name", f"plane_{frame}")
+        kw.setdefault("priority", PRIORITY_SAFETY)
         super().__init__(PointOnPlane(model, frame, point=point, normal=normal), float(margin),
                          side="lower", **kw)
         self.frame = frame
@@ -298,6 +378,7 @@ class DistanceLimit(UnilateralLimit):
     def __init__(self, model: Any, frame_a: str, frame_b: str, *, distance: float,
                  **kw: Any) -> None:
         kw.setdefault("name", f"distance_{frame_a}_{frame_b}")
+        kw.setdefault("priority", PRIORITY_SAFETY)
         super().__init__(FrameDistance(model, frame_a, frame_b, distance=distance), 0.0,
                          side="lower", **kw)
         self.frames = (frame_a, frame_b)
