@@ -141,7 +141,9 @@ def describe_limits(ctl: SlidingModeController) -> list[dict[str, str]]:
         rel = "<=" if lim.side == "upper" else ">="
         gains = (f"G = {lim.G:.4g} 1/s, D = {lim.D:.4g} 1/s, activation {lim.activation:.4g} "
                  f"{lim.task.unit}, reach {lim.reach:.4g} {lim.task.unit}/s"
-                 if lim.kind == "position" else f"D = {lim.D:.4g} 1/s")
+                 if lim.kind == "position" else f"D = {lim.D:.4g} 1/s, margin "
+                 f"{lim.activation:.4g} {lim.task.unit}/s")
+        gains += f", priority group {lim.priority}"
         rows.append({"name": lim.name, "kind": f"{lim.kind} ({type(lim.task).__name__})",
                      "bound": f"{rel} {lim.bound:.6g} {unit}", "law": gains})
     if ctl.torque_limit is not None:
