@@ -1,25 +1,19 @@
-"""The compiled step of a :class:`~slidingmodes.control.limited.LimitedController`: limits as
-unilateral manifolds on top of the hierarchy and the torque box inside it (issue 11).
+"""The compiled step of a :class:`~slidingmodes.control.limited.LimitedController` (issue 11).
 
-:func:`limited_hierarchy` replaces the plain :func:`~.hierarchy.hierarchy` call of the step
-kernel when the program has a limit block (``H_LIMITS``, encoded by :mod:`.encode_limits`) and
-does what ``LimitedController._solve_step`` does, in the same order:
-
-1. tau_free: the hierarchy of the levels alone (:func:`~.hierarchy.hierarchy`);
-2. the torque box [lo, hi] (effort limit, rate limit rho T (1 - RATE_TOL) around tau_{k-1});
-3. every limit (``UnilateralLimit.evaluate``): e, sigma, J, drift, J P, the estimator's d, the
-   pushes under the motions (inside the box) with the active limits on top, and the shared
-   mode rule (``hysteretic_mode``);
-4. ``solve_bounded``: the hierarchy with the active limits on top, solved for the increment
-   tau - tau_{k-1}, fixing the joint furthest outside the box and solving again on the joints
-   left (reduced inverse inertia P_f = S P S^T, J_f = J P S^T P_f^-1, rank threshold and
-   damping at least REDUCED_RANK_TOL), level by level.
+:func:`limited_hierarchy` replaces the step kernel's :func:`~.hierarchy.hierarchy` call when the
+program has a limit block (``H_LIMITS``, :mod:`.encode_limits`) and does what
+``LimitedController._solve_step`` does, in the same order: tau_free (the levels alone); the
+torque box (effort limit, rate limit rho T (1 - RATE_TOL) around tau_{k-1}); every limit's e,
+sigma, J, drift, J P, the estimator's d, the pushes under the motions (inside the box) with the
+active limits on top and the shared mode rule (``hysteretic_mode``); ``solve_bounded``: the
+hierarchy with the active limits on top (one level per priority group) solved for the increment
+tau - tau_{k-1}, fixing the joint furthest outside the box and solving again on the joints left
+(P_f = S P S^T, J_f = J P S^T P_f^-1, rank threshold and damping >= REDUCED_RANK_TOL).
 
 Every hierarchy solve is the engine's one :func:`~.hierarchy.hierarchy` on a *virtual* level
-table (the limit level, then the levels; the header's table, M (P_f^-1 when reduced) and the
-tolerances swapped for the call). The rank loss reported is the final solve's.
+table (NG limit-level slots, then the levels; the header's table, M (P_f^-1 when reduced) and
+the tolerances swapped for the call). The rank loss reported is the final solve's.
 """
-
 from __future__ import annotations
 
 import math
@@ -28,6 +22,7 @@ from numba import carray, njit
 
 from ..manifolds.limits import PRIORITY_GROUPS
 from ..manifolds.mode_rule import hysteretic_mode
+from . import layout as K
 from .hierarchy import hierarchy
 from .kinematics import eval_task, joint_task
 from .layout import (
@@ -57,56 +52,15 @@ from .layout import (
     H_O_FRAMES,
     H_O_LEVELS,
     H_O_TASKS,
-    LM_BOX_TOL,
-    LM_CH_LOSS,
-    LM_CH_NACT,
-    LM_CH_NBOUND,
-    LM_CH_RANK,
-    LM_F,
-    LM_F_TL,
-    LM_I_ACT,
-    LM_I_FIX,
-    LM_I_FREE,
-    LM_I_WAS,
-    LM_N,
-    LM_O_ROWS,
-    LM_O_VLEV,
-    LM_O_VSRC,
-    LM_RATE,
-    LM_RATE_TOL,
-    LM_REDUCED_TOL,
-    LR_ACTIVE,
-    LR_CH_ACT,
-    LR_CH_GAP,
-    LR_F,
-    LR_KIND,
-    LR_TASK,
-    LR_W,
-    LV_DIM,
-    LV_F_ASTORE,
-    LV_F_D,
-    LV_F_J,
-    LV_F_JP,
-    LV_F_RATIO,
-    LV_LOST,
-    LV_W,
     T_JOINT,
     TASK_OK,
     TK_TYPE,
     TK_W,
-    VS_J,
-    VS_JP,
-    VS_RJ,
-    VS_RJP,
-    VS_RT,
-    VS_T,
-    VS_TINC,
-    VS_W,
 )
 from .linalg import cholesky, cholesky_inverse
 from .memory import ld, st
 
-#: a limit row's float slots (after LR_F) of UnilateralLimit.reach and .priority (encode_limits)
+#: a limit row's float slots (after K.LR_F) of UnilateralLimit.reach and .priority (encode_limits)
 REACH = 10
 PRIORITY = 11
 #: the limit levels of the virtual table (one per priority group), before the levels
@@ -117,7 +71,7 @@ _mode = njit(cache=True, error_model="numpy")(hysteretic_mode)
 
 
 def float_count(n: int, nv: int) -> int:
-    """Floats of the limit block at ``LM_F`` (n limits, nv joints): :func:`_offsets`."""
+    """Floats of the limit block at ``K.LM_F`` (n limits, nv joints): :func:`_offsets`."""
     return 4 * n * nv + 10 * n + 12 * nv + 2 * nv * nv
 
 
@@ -125,7 +79,7 @@ def float_count(n: int, nv: int) -> int:
 def _offsets(iw, n, nv):  # pragma: no cover - compiled
     """fw offsets of the limit rows' J, J P, sigma, drift, d, target, the pushes (final, free,
     now, one), and the gathered active rows' J, J P and target."""
-    o = ld(iw, ld(iw, H_LIMITS) + LM_F)
+    o = ld(iw, ld(iw, H_LIMITS) + K.LM_F)
     m = 2 * n * nv
     return (o, o + n * nv, o + m, o + m + n, o + m + 2 * n, o + m + 3 * n, o + m + 4 * n,
             o + m + 5 * n, o + m + 6 * n, o + m + 7 * n, o + m + 8 * n, o + m + 8 * n + n * nv,
@@ -135,7 +89,7 @@ def _offsets(iw, n, nv):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def _box_offsets(iw, n, nv):  # pragma: no cover - compiled
     """fw offsets of the box buffers (nv each; P_f, P_f^-1: nv x nv) after :func:`_offsets`."""
-    o = ld(iw, ld(iw, H_LIMITS) + LM_F) + 4 * n * nv + 10 * n
+    o = ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n
     return (o, o + nv, o + 2 * nv, o + 3 * nv, o + 4 * nv, o + 5 * nv, o + 6 * nv, o + 7 * nv,
             o + 8 * nv, o + 9 * nv, o + 10 * nv, o + 11 * nv, o + 12 * nv + nv * nv)
 
@@ -149,19 +103,19 @@ def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
     ch = ld(iw, H_F_CH)
     sc = ld(iw, H_F_SC)
     for i in range(n):
-        lrow = ld(iw, blk + LM_O_ROWS) + i * LR_W
-        pf = ld(iw, lrow + LR_F)
+        lrow = ld(iw, blk + K.LM_O_ROWS) + i * K.LR_W
+        pf = ld(iw, lrow + K.LR_F)
         ox = pf + 6
         ojd = pf + 7
         rj = oJ + i * nv
-        trow = ld(iw, H_O_TASKS) + ld(iw, lrow + LR_TASK) * TK_W
+        trow = ld(iw, H_O_TASKS) + ld(iw, lrow + K.LR_TASK) * TK_W
         if ld(iw, trow + TK_TYPE) == T_JOINT:
             joint_task(iw, fw, trow, q, nv, ox, rj, ojd)
             status = TASK_OK
         else:
             status = eval_task(iw, fw, trow, ld(iw, H_O_FRAMES), q, v, nv, ox, rj, ojd, sc)
         if status != TASK_OK:
-            st(iw, H_ERR_TASK, ld(iw, lrow + LR_TASK))
+            st(iw, H_ERR_TASK, ld(iw, lrow + K.LR_TASK))
             st(fw, F_ERR_VALUE, ld(fw, sc))
             return status
         s = ld(fw, pf)
@@ -170,7 +124,7 @@ def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
         xdot = 0.0
         for c in range(nv):
             xdot += ld(fw, rj + c) * ld(v, c)
-        if ld(iw, lrow + LR_KIND) == 0:  # position: sigma = G e + e'
+        if ld(iw, lrow + K.LR_KIND) == 0:  # position: sigma = G e + e'
             e = s * (ld(fw, ox) - b)
             sigma = G * e + s * xdot
             drift = s * ld(fw, ojd) + G * s * xdot
@@ -193,7 +147,7 @@ def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
                 rp = oP + a * nv
                 for c in range(nv):
                     st(fw, rjp + c, ld(fw, rjp + c) + x * ld(fw, rp + c))
-        st(fw, ch + ld(iw, lrow + LR_CH_GAP), e)
+        st(fw, ch + ld(iw, lrow + K.LR_CH_GAP), e)
     return TASK_OK
 
 
@@ -219,8 +173,8 @@ def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
             for c in range(nv):
                 acc += ld(fw, rjp + c) * ld(fw, odob + 3 * nv + c)
             d = -acc + ld(fw, odr + i)
-        lrow = ld(iw, blk + LM_O_ROWS) + i * LR_W
-        D = ld(fw, ld(iw, lrow + LR_F) + 3)
+        lrow = ld(iw, blk + K.LM_O_ROWS) + i * K.LR_W
+        D = ld(fw, ld(iw, lrow + K.LR_F) + 3)
         st(fw, od + i, d)
         st(fw, otg + i, -d - D * ld(fw, osig + i))
 
@@ -232,25 +186,25 @@ def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
     active limit, in the last of the NG limit slots. Returns the first slot used (NG: none)."""
     blk = ld(iw, H_LIMITS)
     oJ, oJP, _, _, _, otg, _, _, _, _, ogJ, ogJP, ogT = _offsets(iw, n, nv)
-    orows = ld(iw, blk + LM_O_ROWS)
-    ovl = ld(iw, blk + LM_O_VLEV)
-    ovs = ld(iw, blk + LM_O_VSRC)
+    orows = ld(iw, blk + K.LM_O_ROWS)
+    ovl = ld(iw, blk + K.LM_O_VLEV)
+    ovs = ld(iw, blk + K.LM_O_VSRC)
     ng = 0
     for g in range(NG):
         for r in range(na):
-            if int(ld(fw, ld(iw, orows + ld(iw, oact + r) * LR_W + LR_F) + PRIORITY)) == g:
+            if int(ld(fw, ld(iw, orows + ld(iw, oact + r) * K.LR_W + K.LR_F) + PRIORITY)) == g:
                 ng += 1
                 break
     first = NG - ng
     for r in range(first):
-        st(iw, ovl + r * LV_W + LV_DIM, 0)
+        st(iw, ovl + r * K.LV_W + K.LV_DIM, 0)
     m = 0
     slot = first
     for g in range(NG):
         start = m
         for r in range(na):
             i = ld(iw, oact + r)
-            if int(ld(fw, ld(iw, orows + i * LR_W + LR_F) + PRIORITY)) != g:
+            if int(ld(fw, ld(iw, orows + i * K.LR_W + K.LR_F) + PRIORITY)) != g:
                 continue
             for c in range(nv):
                 st(fw, ogJ + m * nv + c, ld(fw, oJ + i * nv + c))
@@ -258,11 +212,11 @@ def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
             st(fw, ogT + m, ld(fw, otg + i))
             m += 1
         if m > start:
-            srow = ovs + slot * VS_W
-            st(iw, ovl + slot * LV_W + LV_DIM, m - start)
-            st(iw, srow + VS_J, ogJ + start * nv)
-            st(iw, srow + VS_JP, ogJP + start * nv)
-            st(iw, srow + VS_T, ogT + start)
+            srow = ovs + slot * K.VS_W
+            st(iw, ovl + slot * K.LV_W + K.LV_DIM, m - start)
+            st(iw, srow + K.VS_J, ogJ + start * nv)
+            st(iw, srow + K.VS_JP, ogJP + start * nv)
+            st(iw, srow + K.VS_T, ogT + start)
             slot += 1
     return first
 
@@ -278,11 +232,11 @@ def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma:
     s_m = ld(iw, H_F_M)
     s_tol = ld(fw, F_RANK_TOL)
     s_damp = ld(fw, F_DAMPING)
-    st(iw, H_O_LEVELS, ld(iw, blk + LM_O_VLEV) + first * LV_W)
+    st(iw, H_O_LEVELS, ld(iw, blk + K.LM_O_VLEV) + first * K.LV_W)
     st(iw, H_NLEV, count)
     st(iw, H_F_M, oM)
     if reduced:
-        rt = ld(fw, ld(iw, blk + LM_REDUCED_TOL))
+        rt = ld(fw, ld(iw, blk + K.LM_REDUCED_TOL))
         st(fw, F_RANK_TOL, max(s_tol, rt))
         st(fw, F_DAMPING, max(s_damp, rt))
     hierarchy(iw, fw, nvs, oP, otau)
@@ -297,11 +251,11 @@ def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma:
 def _point(iw, first, count, col):  # pragma: no cover - compiled
     """Point virtual rows first.. at their full J, J P and the target at VS column ``col``."""
     for r in range(first, first + count):
-        vrow = ld(iw, ld(iw, H_LIMITS) + LM_O_VLEV) + r * LV_W
-        srow = ld(iw, ld(iw, H_LIMITS) + LM_O_VSRC) + r * VS_W
-        st(iw, vrow + LV_F_J, ld(iw, srow + VS_J))
-        st(iw, vrow + LV_F_JP, ld(iw, srow + VS_JP))
-        st(iw, vrow + LV_F_D, ld(iw, srow + col))
+        vrow = ld(iw, ld(iw, H_LIMITS) + K.LM_O_VLEV) + r * K.LV_W
+        srow = ld(iw, ld(iw, H_LIMITS) + K.LM_O_VSRC) + r * K.VS_W
+        st(iw, vrow + K.LV_F_J, ld(iw, srow + K.VS_J))
+        st(iw, vrow + K.LV_F_JP, ld(iw, srow + K.VS_JP))
+        st(iw, vrow + K.LV_F_D, ld(iw, srow + col))
 
 
 @njit(cache=True, error_model="numpy")
@@ -323,44 +277,44 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
         first = NG
         if na > 0:
             first = _gather(iw, fw, nv, n, oact, na)
-        _point(iw, 0, nlev + NG, VS_T)
+        _point(iw, 0, nlev + NG, K.VS_T)
         otau = oPf + nv * nv  # (nv floats between P_f and P_f^-1)
         _bounded(iw, fw, nv, n, first, otau)
     for i in range(n):
         acc = 0.0
         for c in range(nv):
             acc += ld(fw, oJP + i * nv + c) * ld(fw, otau + c)
-        lrow = ld(iw, blk + LM_O_ROWS) + i * LR_W
-        D = ld(fw, ld(iw, lrow + LR_F) + 3)
+        lrow = ld(iw, blk + K.LM_O_ROWS) + i * K.LR_W
+        D = ld(fw, ld(iw, lrow + K.LR_F) + 3)
         st(fw, oout + i, acc + ld(fw, od + i) + D * ld(fw, osig + i))
 
 
 @njit(cache=True, error_model="numpy")
 def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     """The mode rule of every limit (pushes as LimitedController._limit_rows); the active
-    limits listed at LM_I_ACT. Returns their number."""
+    limits listed at K.LM_I_ACT. Returns their number."""
     blk = ld(iw, H_LIMITS)
     _, _, _, _, _, _, opush, ofree, onow, oone, _, _, _ = _offsets(iw, n, nv)
-    orows = ld(iw, blk + LM_O_ROWS)
-    oact = ld(iw, blk + LM_I_ACT)
-    owas = ld(iw, blk + LM_I_WAS)
+    orows = ld(iw, blk + K.LM_O_ROWS)
+    oact = ld(iw, blk + K.LM_I_ACT)
+    owas = ld(iw, blk + K.LM_I_WAS)
     nw = 0
     for i in range(n):
-        if ld(iw, orows + i * LR_W + LR_ACTIVE) == 1:
+        if ld(iw, orows + i * K.LR_W + K.LR_ACTIVE) == 1:
             st(iw, owas + nw, i)
             nw += 1
     _push_of(iw, fw, nv, n, owas, 0, ofree)
     if nw > 0:
         _push_of(iw, fw, nv, n, owas, nw, onow)
     for i in range(n):
-        if ld(iw, orows + i * LR_W + LR_ACTIVE) == 1 or nw == 0:
+        if ld(iw, orows + i * K.LR_W + K.LR_ACTIVE) == 1 or nw == 0:
             st(fw, opush + i, ld(fw, ofree + i))
         else:
             st(fw, opush + i, ld(fw, onow + i))
     if nw > 1:
         for w in range(nw):
             i = ld(iw, owas + w)
-            delta = ld(fw, ld(iw, orows + i * LR_W + LR_F) + 5)
+            delta = ld(fw, ld(iw, orows + i * K.LR_W + K.LR_F) + 5)
             if ld(fw, ofree + i) <= -delta:
                 m = 0
                 for u in range(nw):
@@ -372,16 +326,16 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     ch = ld(iw, H_F_CH)
     na = 0
     for i in range(n):
-        lrow = orows + i * LR_W
-        pf = ld(iw, lrow + LR_F)
+        lrow = orows + i * K.LR_W
+        pf = ld(iw, lrow + K.LR_F)
         e, sigma, act = ld(fw, pf + 8), ld(fw, pf + 9), ld(fw, pf + 4)  # act: activation
-        if ld(iw, lrow + LR_KIND) == 1:
+        if ld(iw, lrow + K.LR_KIND) == 1:
             reached = sigma >= -act
         else:  # UnilateralLimit.reached: within reach of the braking curve
             reached = sigma >= -ld(fw, pf + REACH) and e >= -act
-        active = _mode(ld(iw, lrow + LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
-        st(iw, lrow + LR_ACTIVE, 1 if active else 0)
-        st(fw, ch + ld(iw, lrow + LR_CH_ACT), 1.0 if active else 0.0)
+        active = _mode(ld(iw, lrow + K.LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
+        st(iw, lrow + K.LR_ACTIVE, 1 if active else 0)
+        st(fw, ch + ld(iw, lrow + K.LR_CH_ACT), 1.0 if active else 0.0)
         if active:
             st(iw, oact + na, i)
             na += 1
@@ -392,10 +346,10 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
 def _box(iw, fw, nv, n):  # pragma: no cover - compiled
     """The torque box [lo, hi] of this step (LimitedController.box)."""
     olo, ohi, _, _, _, _, _, _, _, _, _, _, _ = _box_offsets(iw, n, nv)
-    otl = ld(iw, ld(iw, H_LIMITS) + LM_F_TL)
-    rho = ld(fw, ld(iw, ld(iw, H_LIMITS) + LM_RATE))
+    otl = ld(iw, ld(iw, H_LIMITS) + K.LM_F_TL)
+    rho = ld(fw, ld(iw, ld(iw, H_LIMITS) + K.LM_RATE))
     otp = ld(iw, H_F_TAU_PREV)
-    step = rho * ld(fw, F_DT) * (1.0 - ld(fw, ld(iw, ld(iw, H_LIMITS) + LM_RATE_TOL)))
+    step = rho * ld(fw, F_DT) * (1.0 - ld(fw, ld(iw, ld(iw, H_LIMITS) + K.LM_RATE_TOL)))
     for i in range(nv):
         lo = -math.inf
         hi = math.inf
@@ -413,31 +367,31 @@ def _box(iw, fw, nv, n):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - compiled
     """control.limited._solve_reduced: the virtual levels first..first + count - 1 solved for
-    the increment with the joints LM_I_FIX[:nfix] held at d_fix; the increment at otv."""
+    the increment with the joints K.LM_I_FIX[:nfix] held at d_fix; the increment at otv."""
     blk = ld(iw, H_LIMITS)
     _, _, _, _, odfix, _, otv, _, _, _, ored, oPf, oMf = _box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
-    ovl = ld(iw, blk + LM_O_VLEV)
-    ovs = ld(iw, blk + LM_O_VSRC)
+    ovl = ld(iw, blk + K.LM_O_VLEV)
+    ovs = ld(iw, blk + K.LM_O_VSRC)
     if nfix == 0:
-        _point(iw, first, count, VS_TINC)
+        _point(iw, first, count, K.VS_TINC)
         _solve_virtual(iw, fw, nv, first, count, oP, ld(iw, H_F_M), False, otv)
         return
     if nfix == nv:
         for c in range(nv):
             st(fw, otv + c, ld(fw, odfix + c))
         for r in range(first, first + count):  # every direction of every level lost
-            vrow = ovl + r * LV_W
-            k = ld(iw, vrow + LV_DIM)
-            st(iw, vrow + LV_LOST, k)
-            st(fw, ld(iw, vrow + LV_F_RATIO), 0.0)
-            oas = ld(iw, vrow + LV_F_ASTORE)
+            vrow = ovl + r * K.LV_W
+            k = ld(iw, vrow + K.LV_DIM)
+            st(iw, vrow + K.LV_LOST, k)
+            st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
+            oas = ld(iw, vrow + K.LV_F_ASTORE)
             for i in range(k * k):
                 st(fw, oas + i, 0.0)
             st(fw, oas + k * k, 1.0)
         return
-    ofix = ld(iw, blk + LM_I_FIX)
-    ofree = ld(iw, blk + LM_I_FREE)
+    ofix = ld(iw, blk + K.LM_I_FIX)
+    ofree = ld(iw, blk + K.LM_I_FREE)
     nf = 0
     for c in range(nv):
         fixed = False
@@ -457,14 +411,14 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
         for i in range(nf * nf):
             st(fw, oMf + i, math.nan)
     for r in range(first, first + count):
-        vrow = ovl + r * LV_W
-        srow = ovs + r * VS_W
-        k = ld(iw, vrow + LV_DIM)
-        oJP = ld(iw, srow + VS_JP)
-        oti = ld(iw, srow + VS_TINC)
-        orj = ld(iw, srow + VS_RJ)
-        orjp = ld(iw, srow + VS_RJP)
-        ort = ld(iw, srow + VS_RT)
+        vrow = ovl + r * K.LV_W
+        srow = ovs + r * K.VS_W
+        k = ld(iw, vrow + K.LV_DIM)
+        oJP = ld(iw, srow + K.VS_JP)
+        oti = ld(iw, srow + K.VS_TINC)
+        orj = ld(iw, srow + K.VS_RJ)
+        orjp = ld(iw, srow + K.VS_RJP)
+        ort = ld(iw, srow + K.VS_RT)
         for i in range(k):
             rjp = oJP + i * nv
             for b in range(nf):  # J_f = J P S^T P_f^-1
@@ -481,9 +435,9 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
             for c in range(nv):
                 acc += ld(fw, rjp + c) * ld(fw, odfix + c)
             st(fw, ort + i, ld(fw, oti + i) - acc)
-        st(iw, vrow + LV_F_J, orj)
-        st(iw, vrow + LV_F_JP, orjp)
-        st(iw, vrow + LV_F_D, ort)
+        st(iw, vrow + K.LV_F_J, orj)
+        st(iw, vrow + K.LV_F_JP, orjp)
+        st(iw, vrow + K.LV_F_D, ort)
     _solve_virtual(iw, fw, nf, first, count, oPf, oMf, True, ored)
     for c in range(nv):
         st(fw, otv + c, ld(fw, odfix + c))
@@ -501,10 +455,10 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
     olo, ohi, odlo, odhi, odfix, _, otv, oref, opref, oover, _, _, _ = _box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     otp = ld(iw, H_F_TAU_PREV)
-    ovl = ld(iw, blk + LM_O_VLEV)
-    ovs = ld(iw, blk + LM_O_VSRC)
-    ofix = ld(iw, blk + LM_I_FIX)
-    btol = ld(fw, ld(iw, blk + LM_BOX_TOL))
+    ovl = ld(iw, blk + K.LM_O_VLEV)
+    ovs = ld(iw, blk + K.LM_O_VSRC)
+    ofix = ld(iw, blk + K.LM_I_FIX)
+    btol = ld(fw, ld(iw, blk + K.LM_BOX_TOL))
     for c in range(nv):
         st(fw, oref + c, ld(fw, otp + c))
     for a in range(nv):
@@ -513,11 +467,11 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
             acc += ld(fw, oP + a * nv + c) * ld(fw, oref + c)
         st(fw, opref + a, acc)
     for r in range(first, nlev + NG):  # t_inc = t - J (P ref)
-        srow = ovs + r * VS_W
-        k = ld(iw, ovl + r * LV_W + LV_DIM)
-        oJ = ld(iw, srow + VS_J)
-        ot = ld(iw, srow + VS_T)
-        oti = ld(iw, srow + VS_TINC)
+        srow = ovs + r * K.VS_W
+        k = ld(iw, ovl + r * K.LV_W + K.LV_DIM)
+        oJ = ld(iw, srow + K.VS_J)
+        ot = ld(iw, srow + K.VS_T)
+        oti = ld(iw, srow + K.VS_TINC)
         for i in range(k):
             acc = 0.0
             for c in range(nv):
@@ -564,12 +518,12 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
     """LimitedController._solve_step (module docstring): tau at H_F_TAU, the levels' rank loss
     of the final solve in their rows, the limit channels. Returns a task status."""
     blk = ld(iw, H_LIMITS)
-    n = ld(iw, blk + LM_N)
+    n = ld(iw, blk + K.LM_N)
     nlev = ld(iw, H_NLEV)
-    orows = ld(iw, blk + LM_O_ROWS)
+    orows = ld(iw, blk + K.LM_O_ROWS)
     if ld(iw, H_FIRST) == 1:  # a new run (reset): every limit released
         for i in range(n):
-            st(iw, orows + i * LR_W + LR_ACTIVE, 0)
+            st(iw, orows + i * K.LR_W + K.LR_ACTIVE, 0)
     olo, ohi, _, _, _, otfree, _, _, _, oover, ored, _, _ = _box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     hierarchy(iw, fw, nv, oP, otfree)
@@ -585,37 +539,37 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
     if n > 0:
         _disturbance(iw, fw, nv, n)
         na = _modes(iw, fw, nv, n)
-        first = _gather(iw, fw, nv, n, ld(iw, blk + LM_I_ACT), na)
+        first = _gather(iw, fw, nv, n, ld(iw, blk + K.LM_I_ACT), na)
     inside = na == 0
     for c in range(nv):
         x = ld(fw, otfree + c)
         if not (x <= ld(fw, ohi + c) and x >= ld(fw, olo + c)):
             inside = False
     nfix = 0
-    ovl = ld(iw, blk + LM_O_VLEV)
+    ovl = ld(iw, blk + K.LM_O_VLEV)
     if inside:
         for c in range(nv):
             st(fw, otau + c, ld(fw, otfree + c))
     else:
-        _point(iw, 0, nlev + NG, VS_T)
+        _point(iw, 0, nlev + NG, K.VS_T)
         nfix = _bounded(iw, fw, nv, n, first, otau)
         for li in range(nlev):  # the final solve's rank report
-            lrow = ld(iw, H_O_LEVELS) + li * LV_W
-            vrow = ovl + (li + NG) * LV_W
-            k = ld(iw, lrow + LV_DIM)
-            st(iw, lrow + LV_LOST, ld(iw, vrow + LV_LOST))
-            st(fw, ld(iw, lrow + LV_F_RATIO), ld(fw, ld(iw, vrow + LV_F_RATIO)))
-            oa = ld(iw, lrow + LV_F_ASTORE)
-            ob = ld(iw, vrow + LV_F_ASTORE)
+            lrow = ld(iw, H_O_LEVELS) + li * K.LV_W
+            vrow = ovl + (li + NG) * K.LV_W
+            k = ld(iw, lrow + K.LV_DIM)
+            st(iw, lrow + K.LV_LOST, ld(iw, vrow + K.LV_LOST))
+            st(fw, ld(iw, lrow + K.LV_F_RATIO), ld(fw, ld(iw, vrow + K.LV_F_RATIO)))
+            oa = ld(iw, lrow + K.LV_F_ASTORE)
+            ob = ld(iw, vrow + K.LV_F_ASTORE)
             for i in range(k * k + 1):
                 st(fw, oa + i, ld(fw, ob + i))
-    st(fw, ch + ld(iw, blk + LM_CH_NACT), float(na))
+    st(fw, ch + ld(iw, blk + K.LM_CH_NACT), float(na))
     lost = 0
     if na > 0:  # the limit levels' rank loss, summed
         for r in range(first, NG):
-            lost += ld(iw, ovl + r * LV_W + LV_LOST)
-    st(fw, ch + ld(iw, blk + LM_CH_RANK), float(lost))
-    st(fw, ch + ld(iw, blk + LM_CH_NBOUND), float(nfix))
+            lost += ld(iw, ovl + r * K.LV_W + K.LV_LOST)
+    st(fw, ch + ld(iw, blk + K.LM_CH_RANK), float(lost))
+    st(fw, ch + ld(iw, blk + K.LM_CH_NBOUND), float(nfix))
     for c in range(nv):  # limit_loss: |J P (tau - tau_free)|
         st(fw, oover + c, ld(fw, otau + c) - ld(fw, otfree + c))
     for a in range(nv):
@@ -623,11 +577,11 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         for c in range(nv):
             acc += ld(fw, oP + a * nv + c) * ld(fw, oover + c)
         st(fw, ored + a, acc)
-    ocl = ld(iw, blk + LM_CH_LOSS)
+    ocl = ld(iw, blk + K.LM_CH_LOSS)
     for li in range(nlev):
-        lrow = ld(iw, H_O_LEVELS) + li * LV_W
-        k = ld(iw, lrow + LV_DIM)
-        oJ = ld(iw, lrow + LV_F_J)
+        lrow = ld(iw, H_O_LEVELS) + li * K.LV_W
+        k = ld(iw, lrow + K.LV_DIM)
+        oJ = ld(iw, lrow + K.LV_F_J)
         ss = 0.0
         for i in range(k):
             acc = 0.0
