@@ -31,13 +31,12 @@ PZT_PARAMS = 9
 
 
 @nb.njit(cache=True, inline="always")
-def pzt_rhs(t: float, y: np.ndarray, u: np.ndarray, p: np.ndarray, dy: np.ndarray) -> None:
-    """State y = [x, v, u_p, h]; p = [contact (5 slots), PZT params]."""
+def pzt_derivative(t, x, v, up, h, u, p):  # type: ignore[no-untyped-def]
+    """The PZT's right-hand side on scalars: (x', v', u_p', h') at state (x, v, u_p, h) with the
+    command u; p = [contact (5 slots), PZT params]. The one definition: :func:`pzt_rhs` (arrays)
+    and the RK4 of :func:`~slidingmodes.sim.integrators.rk4_steps` (scalars held in registers)
+    both call it."""
     o = CONTACT_PARAMS
-    x = y[0]
-    v = y[1]
-    up = y[2]
-    h = y[3]
     m = p[o]
     b = p[o + 1]
     k = p[o + 2]
@@ -48,11 +47,20 @@ def pzt_rhs(t: float, y: np.ndarray, u: np.ndarray, p: np.ndarray, dy: np.ndarra
     d = p[o + 7]
     tau_a = p[o + 8]
     fe = contact_force(x, v, t, p, 0)
-    upd = (u[0] - up) / tau_a
-    dy[0] = v
-    dy[1] = (ku * up - k * h - b * v - k * x - fe) / m
-    dy[2] = upd
-    dy[3] = a * d * upd - beta * abs(upd) * h - gamma * upd * abs(h)
+    upd = (u - up) / tau_a
+    dv = (ku * up - k * h - b * v - k * x - fe) / m
+    dh = a * d * upd - beta * abs(upd) * h - gamma * upd * abs(h)
+    return v, dv, upd, dh
+
+
+@nb.njit(cache=True, inline="always")
+def pzt_rhs(t: float, y: np.ndarray, u: np.ndarray, p: np.ndarray, dy: np.ndarray) -> None:
+    """State y = [x, v, u_p, h]; p = [contact (5 slots), PZT params] (:func:`pzt_derivative`)."""
+    dx, dv, dup, dh = pzt_derivative(t, y[0], y[1], y[2], y[3], u[0], p)
+    dy[0] = dx
+    dy[1] = dv
+    dy[2] = dup
+    dy[3] = dh
 
 
 class PiezoStack(Plant):

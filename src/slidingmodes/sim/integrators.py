@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.types import FloatArray
 from ..plants.axis import axis_rhs
-from ..plants.piezo import pzt_rhs
+from ..plants.piezo import pzt_derivative, pzt_rhs
 
 
 def rk4_reference(
@@ -66,9 +66,48 @@ def compiled_rhs(kind, t, y, u, p, dy):
 
 
 @nb.njit(cache=True, inline="always")
+def _pzt_rk4_steps(y, t, u, h, n, p, record, row0, do_record):
+    """The RK4 steps of :func:`rk4_steps` for the PZT, its state held in scalars: the same
+    operations in the same order as the array loop (so the same numbers, bit for bit), but
+    without the stores and reloads of the stage arrays (which the compiler must keep: it cannot
+    prove that ``y``, the stages and ``p`` do not overlap), and with ``p`` read once."""
+    x0 = y[0]
+    x1 = y[1]
+    x2 = y[2]
+    x3 = y[3]
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for i in range(n):
+        a0, a1, a2, a3 = pzt_derivative(t, x0, x1, x2, x3, u, p)
+        b0, b1, b2, b3 = pzt_derivative(t + 0.5 * h, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2,
+                                        x3 + hh * a3, u, p)
+        c0, c1, c2, c3 = pzt_derivative(t + 0.5 * h, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2,
+                                        x3 + hh * b3, u, p)
+        d0, d1, d2, d3 = pzt_derivative(t + h, x0 + h * c0, x1 + h * c1, x2 + h * c2,
+                                        x3 + h * c3, u, p)
+        x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        t = t + h
+        if do_record:
+            record[row0 + i, 0] = x0
+            record[row0 + i, 1] = x1
+            record[row0 + i, 2] = x2
+            record[row0 + i, 3] = x3
+    y[0] = x0
+    y[1] = x1
+    y[2] = x2
+    y[3] = x3
+
+
+@nb.njit(cache=True, inline="always")
 def rk4_steps(kind, y, t, u, h, n, p, work, record, row0, do_record):
     """n RK4 steps of the rhs ``kind`` in place on ``y``; ``work`` is (5, size) scratch;
     with ``do_record`` the state after step i goes to ``record[row0 + i]``."""
+    if kind == RHS_PZT:
+        _pzt_rk4_steps(y, t, u[0], h, n, p, record, row0, do_record)
+        return
     m = y.size
     k1 = work[0]
     k2 = work[1]
