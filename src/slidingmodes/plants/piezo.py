@@ -47,8 +47,10 @@ def pzt_derivative(t, x, v, up, h, u, p):  # type: ignore[no-untyped-def]
     d = p[o + 7]
     tau_a = p[o + 8]
     fe = contact_force(x, v, t, p, 0)
-    upd = (u - up) / tau_a
-    dv = (ku * up - k * h - b * v - k * x - fe) / m
+    # multiplied by the reciprocals (loop-invariant: the compiled RK4 forms them once), so that
+    # no division is on the integration's dependency chain
+    upd = (u - up) * (1.0 / tau_a)
+    dv = (ku * up - k * h - b * v - k * x - fe) * (1.0 / m)
     dh = a * d * upd - beta * abs(upd) * h - gamma * upd * abs(h)
     return v, dv, upd, dh
 

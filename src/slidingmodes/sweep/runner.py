@@ -83,7 +83,9 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
 
     Returns a dict with ``status`` ("ok" | "failed"), ``error`` (one line, "" when ok),
     ``traceback``, ``warnings`` (distinct warning messages, at most 10), ``n_warnings``,
-    ``started``/``finished`` (UTC ISO), ``wall_time_s``, ``host``, ``pid`` and ``files``
+    ``started``/``finished`` (UTC ISO), ``wall_time_s``, ``cpu_time_s`` (the worker process's
+    CPU time for this run: on a shared machine the figure that compares), ``host``, ``pid`` and
+    ``files``
     (file name -> bytes of the run folder written by :func:`slidingmodes.runs.write_run`)."""
     import os
     import socket
@@ -94,7 +96,7 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     from ..analysis.health import run_failure
     from ..runs import write_run
 
-    started, t0 = _now(), time.perf_counter()
+    started, t0, c0 = _now(), time.perf_counter(), time.process_time()
     remove_stale_temp_folders()
     files: dict[str, bytes] = {}
     status, error, tb = "ok", "", ""
@@ -123,6 +125,7 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
         "started": started,
         "finished": _now(),
         "wall_time_s": time.perf_counter() - t0,
+        "cpu_time_s": time.process_time() - c0,
         "host": socket.gethostname(),
         "pid": os.getpid(),
         "files": files,
@@ -133,7 +136,8 @@ def _lost(run: PlannedRun, exc: BaseException) -> dict[str, Any]:
     """The outcome of a run whose worker died or whose result could not be fetched."""
     return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "traceback": "",
             "warnings": [], "n_warnings": 0, "started": "", "finished": _now(),
-            "wall_time_s": float("nan"), "host": "", "pid": -1, "files": {}}
+            "wall_time_s": float("nan"), "cpu_time_s": float("nan"), "host": "", "pid": -1,
+            "files": {}}
 
 
 def scheduler_address(text: str) -> str:
