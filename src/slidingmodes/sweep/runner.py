@@ -35,6 +35,19 @@ LOOPBACK: dict[str, Any] = {
     "scheduler_kwargs": {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
 }
 
+#: Dask settings of a local cluster's worker processes. Dask starts its workers with
+#: MALLOC_TRIM_THRESHOLD_ = 64 KiB (memory handed back to the system at every free); a run allocates
+#: and frees some 400 MB of arrays (the trajectory, the metrics' spectra), so every run page-faulted
+#: all of it in again: ~220 k page faults and 0.7-0.9 s of system CPU per pzt-force-limit run. With
+#: large arrays from the heap (not a fresh mmap each: MALLOC_MMAP_THRESHOLD_, the setting that
+#: matters) and the freed memory kept, the next run reuses it (~2 k page faults). Each worker then
+#: holds about one run's peak memory.
+WORKER_CONFIG: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 2**33,
+    "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": 2**32,
+    "distributed.worker.profile.enabled": False,  # its stack sampling every 10 ms
+}
+
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted over the whole plan
 
 
@@ -215,7 +228,7 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
             client.close()
         return
     # a run that kills its worker is retried once on another, then recorded as failed
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_CONFIG}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
                                **LOOPBACK, silence_logs=logging.ERROR)
         client = Client(cluster, set_as_default=False)
