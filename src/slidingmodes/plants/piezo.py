@@ -31,7 +31,8 @@ PZT_PARAMS = 9
 
 
 @nb.njit(cache=True, inline="always")
-def pzt_derivative(t, x, v, up, h, u, p):  # type: ignore[no-untyped-def]
+def pzt_derivative(t: float, x: float, v: float, up: float, h: float, u: float,
+                   p: np.ndarray) -> tuple[float, float, float, float]:
     """The PZT's right-hand side on scalars: (x', v', u_p', h') at state (x, v, u_p, h) with the
     command u; p = [contact (5 slots), PZT params]. The one definition: :func:`pzt_rhs` (arrays)
     and the RK4 of :func:`~slidingmodes.sim.integrators.rk4_steps` (scalars held in registers)

@@ -7,8 +7,11 @@ first-class function argument costs several microseconds per call); the tests co
 the reference. The PZT's right-hand side (and :func:`compiled_rhs`, :func:`rk4_steps`) are
 inlined into their callers (``inline="always"``, numba's IR inlining: the same operations in the
 same order): a call per stage, with five arrays passed, cost about as much as the arithmetic of
-the stage. The Axis1D's rhs (a loop of sines) stays a call: inlined four times per RK4 step into
-the 1-DOF loop it multiplied the loop's compile time.
+the stage. For the PZT, :func:`rk4_steps` holds the state in scalars (``_pzt_rk4_steps`` on
+:func:`~slidingmodes.plants.piezo.pzt_derivative`, the rhs's scalar form): the same operations
+in the same order as the array loop, without storing and reloading the stages. The Axis1D's rhs
+(a loop of sines) stays a call: inlined four times per RK4 step into the 1-DOF loop it
+multiplied the loop's compile time.
 """
 
 from __future__ import annotations
