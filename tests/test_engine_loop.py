@@ -329,3 +329,21 @@ def test_stale_kernel_caches_are_dropped():
     os.utime(stale, (1.0, 1.0))  # older than every source
     assert layout.drop_stale_caches() >= 1
     assert not stale.exists()
+
+
+def test_pzt_scalar_rk4_equals_the_python_rk4_bit_for_bit():
+    """Both loops integrate the PZT with rk4_steps' scalar branch (the state in registers, the
+    rhs's scalar form pzt_derivative): it must give the Python RK4 (rk4_reference over the
+    array rhs) bit for bit, in free motion, into the contact and recording every substep."""
+    from slidingmodes.plants.piezo import PiezoStack
+    from slidingmodes.sim.world import OneDofWorld
+
+    w = OneDofWorld(PiezoStack(), UnilateralSpring(22e-6, 10e6, 1.0))
+    y0 = w.initial_state()
+    rec_c, rec_p = np.zeros((2000, 4)), np.zeros((2000, 4))
+    yc = w.integrate(y0, 0.0, np.array([70.0]), 5e-6, 2000, rec_c, compiled=True)
+    yp = w.integrate(y0, 0.0, np.array([70.0]), 5e-6, 2000, rec_p, compiled=False)
+    np.testing.assert_array_equal(yc, yp)
+    np.testing.assert_array_equal(rec_c, rec_p)
+    fe = w.signals(np.zeros(2000), rec_c)["F_e"]
+    assert fe[0] == 0.0 and np.any(fe > 0)  # starts free, reaches the contact
