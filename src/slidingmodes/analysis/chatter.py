@@ -34,6 +34,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import scipy.fft
 from numpy.typing import ArrayLike
 
 from ..core.types import FloatArray, MetricSpec
@@ -161,7 +162,7 @@ def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     for j in range(a.shape[1]):
         x = a[:, j] - np.mean(a[:, j])
         x = x - s * (s @ x) / (s @ s)
-        spec = np.abs(np.fft.rfft(x * w))
+        spec = np.abs(scipy.fft.rfft(x * w))  # scipy's: 2x numpy's at awkward lengths
         spec[0] = 0.0
         if not np.any(spec > 1e-12 * max(1e-300, float(np.max(np.abs(a[:, j]))) * n)):
             continue
@@ -243,13 +244,21 @@ ACTUATOR_SPEC = MetricSpec(
 
 
 def add_actuator_health(metrics: dict[str, Any], specs: dict[str, MetricSpec],
-                        channels: Mapping[str, FloatArray]) -> None:
+                        channels: Mapping[str, FloatArray],
+                        health: dict[str, dict[str, float]] | None = None) -> None:
     """Add ``actuators`` (:func:`actuator_health`) to a run's metrics, and the flag
     :data:`NO_CHATTER_FLAG` to its pass flags: to a ``pass`` table of flags, and to an overall
     ``all_pass`` (which then requires it; the flag itself is ``no_chattering``). A run without
     actuator commands is left as it is; a run shorter than :data:`SHORTEST_CHATTER_RUN` gets
-    :data:`BOUND_CHATTER_FLAG` (:func:`chatters_at_bound`) instead of the flag."""
-    health = actuator_health(channels)
+    :data:`BOUND_CHATTER_FLAG` (:func:`chatters_at_bound`) instead of the flag.
+
+    ``health``: :func:`actuator_health` of these channels when the caller has it already;
+    otherwise ``metrics["actuators"]`` when a preset left it there (computed from the same
+    trajectory), else it is computed here (its FFTs are most of a long run's metric time)."""
+    if health is None and isinstance(metrics.get("actuators"), dict):
+        health = metrics["actuators"]
+    if health is None:
+        health = actuator_health(channels)
     if not health:
         return
     metrics["actuators"] = health

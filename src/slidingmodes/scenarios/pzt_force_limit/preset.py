@@ -142,9 +142,11 @@ def _finite(v: Any) -> bool:
 
 
 def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
-               channels: Mapping[str, FloatArray]) -> dict[str, bool]:
+               channels: Mapping[str, FloatArray],
+               actuators: dict[str, dict[str, float]] | None = None) -> dict[str, bool]:
     """The flags of the module docstring from the metrics ``m`` of compute_metrics, the limit
-    ``F_r`` [N], the sensors' noise (> 0: noisy) and the trajectory's channels."""
+    ``F_r`` [N], the sensors' noise (> 0: noisy) and the trajectory's channels (``actuators``:
+    their chatter.actuator_health, when computed already)."""
     flags: dict[str, bool] = {}
     if _finite(m["rms_error_free"]):
         flags["rms_error_free < 5 nm"] = bool(m["rms_error_free"] < 5e-9)
@@ -163,8 +165,8 @@ def pass_flags(m: Mapping[str, Any], F_r: float, noise: float,
             m["contact_cycles"] > 0 and m["mode_switches"] in allowed)
     else:
         flags["no mode switch (never limited)"] = bool(m["mode_switches"] == 0)
-    health: dict[str, Any] = {"pass": flags}
-    chatter.add_actuator_health(health, {}, channels)  # the "no chattering" flag joins flags
+    probe: dict[str, Any] = {"pass": flags}
+    chatter.add_actuator_health(probe, {}, channels, actuators)  # "no chattering" joins flags
     return flags
 
 
@@ -229,8 +231,10 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     F_r = float(options["F_r"])
     metrics = compute_metrics(traj, F_r, float(options["contact_time"]))
     noise = max((sn.noise_std for sn in exp.sensors), default=0.0)
-    metrics["pass"] = pass_flags(metrics, F_r, noise, traj)
-    why = failure({**metrics, "actuators": chatter.actuator_health(traj)},
+    health = chatter.actuator_health(traj)  # once: Scenario.run reuses metrics["actuators"]
+    metrics["pass"] = pass_flags(metrics, F_r, noise, traj, health)
+    metrics["actuators"] = health
+    why = failure(metrics,
                   float(traj["t"][-1] - traj["t"][0]) if traj.n else 0.0,
                   noise > 0)
     specs = dict(METRIC_SPECS)
