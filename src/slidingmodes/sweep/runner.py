@@ -35,6 +35,19 @@ LOOPBACK: dict[str, Any] = {
     "scheduler_kwargs": {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
 }
 
+#: Dask settings of a local cluster's worker processes. Dask starts its workers with
+#: MALLOC_TRIM_THRESHOLD_ = 64 KiB (memory handed back to the system at every free); a run allocates
+#: and frees some 400 MB of arrays (the trajectory, the metrics' spectra), so every run page-faulted
+#: all of it in again: ~220 k page faults and 0.7-0.9 s of system CPU per pzt-force-limit run. With
+#: large arrays from the heap (not a fresh mmap each: MALLOC_MMAP_THRESHOLD_, the setting that
+#: matters) and the freed memory kept, the next run reuses it (~2 k page faults). Each worker then
+#: holds about one run's peak memory.
+WORKER_CONFIG: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 2**33,
+    "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": 2**32,
+    "distributed.worker.profile.enabled": False,  # its stack sampling every 10 ms
+}
+
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted over the whole plan
 
 
@@ -83,7 +96,9 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
 
     Returns a dict with ``status`` ("ok" | "failed"), ``error`` (one line, "" when ok),
     ``traceback``, ``warnings`` (distinct warning messages, at most 10), ``n_warnings``,
-    ``started``/``finished`` (UTC ISO), ``wall_time_s``, ``host``, ``pid`` and ``files``
+    ``started``/``finished`` (UTC ISO), ``wall_time_s``, ``cpu_time_s`` (the worker process's
+    CPU time for this run: on a shared machine the figure that compares), ``host``, ``pid`` and
+    ``files``
     (file name -> bytes of the run folder written by :func:`slidingmodes.runs.write_run`)."""
     import os
     import socket
@@ -94,7 +109,7 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     from ..analysis.health import run_failure
     from ..runs import write_run
 
-    started, t0 = _now(), time.perf_counter()
+    started, t0, c0 = _now(), time.perf_counter(), time.process_time()
     remove_stale_temp_folders()
     files: dict[str, bytes] = {}
     status, error, tb = "ok", "", ""
@@ -123,6 +138,7 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
         "started": started,
         "finished": _now(),
         "wall_time_s": time.perf_counter() - t0,
+        "cpu_time_s": time.process_time() - c0,
         "host": socket.gethostname(),
         "pid": os.getpid(),
         "files": files,
@@ -133,7 +149,8 @@ def _lost(run: PlannedRun, exc: BaseException) -> dict[str, Any]:
     """The outcome of a run whose worker died or whose result could not be fetched."""
     return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "traceback": "",
             "warnings": [], "n_warnings": 0, "started": "", "finished": _now(),
-            "wall_time_s": float("nan"), "host": "", "pid": -1, "files": {}}
+            "wall_time_s": float("nan"), "cpu_time_s": float("nan"), "host": "", "pid": -1,
+            "files": {}}
 
 
 def scheduler_address(text: str) -> str:
@@ -211,7 +228,7 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
             client.close()
         return
     # a run that kills its worker is retried once on another, then recorded as failed
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_CONFIG}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
                                **LOOPBACK, silence_logs=logging.ERROR)
         client = Client(cluster, set_as_default=False)
