@@ -49,3 +49,8 @@ def test_the_comparison_can_fail() -> None:
     assert differences(want, {**want, "ok": False}) != []
     assert differences(want, {**want, "nested": {"x": 2.1}}) != []
     assert differences(want, {k: v for k, v in want.items() if k != "n"}) == ["n: missing"]
+    listed = {"f": [1.0, 2.0], "s": ["a"]}  # lists element by element, floats to 1e-9
+    assert differences(listed, {"f": [1.0 + 1e-15, 2.0], "s": ["a"]}) == []
+    assert differences(listed, {"f": [1.0 + 2e-9, 2.0], "s": ["a"]}) != []
+    assert differences(listed, {"f": [1.0], "s": ["a"]}) != []
+    assert differences(listed, {"f": [1.0, 2.0], "s": ["b"]}) != []

@@ -10,8 +10,9 @@ must not change behaviour).
 prints every difference (the changes to explain), then replaces the tags' metrics in the record.
 
 Each entry of ``metrics.json`` here is ``tag -> {"argv": [...], "metrics": {...}}``; a float must
-agree to 1e-9 relative (1e-300 absolute), every other value (ints, booleans, strings, None)
-exactly. Exit status 1 when anything differs or is missing. The full set takes several minutes
+agree to 1e-9 relative (1e-300 absolute), also inside a list (element by element), every other
+value (ints, booleans, strings, None) exactly. Exit status 1 when anything differs or is
+missing. The full set takes several minutes
 (bilateral-xy alone is the longest), so it is a CLI check, not a test; tests/test_golden.py runs
 the quick ones in the suite.
 """
@@ -44,6 +45,10 @@ def differences(expected: dict, got: dict, path: str = "") -> list[str]:
         have = got[key]
         if isinstance(want, dict) and isinstance(have, dict):
             out += differences(want, have, where + ".")
+        elif isinstance(want, list) and isinstance(have, list) and len(want) == len(have):
+            # each element as a value of its own (a list of floats agrees to 1e-9 too)
+            out += differences({str(i): w for i, w in enumerate(want)},
+                               {str(i): h for i, h in enumerate(have)}, where + ".")
         elif isinstance(want, bool) or isinstance(have, bool) or want is None or have is None:
             if want is not have and want != have:
                 out.append(f"{where}: {have!r} != {want!r}")
