@@ -258,8 +258,9 @@ MN_REF0 = 4
 MN_NREF = 5
 MN_F_G = 6
 MN_RATE = 7
-MN_F_S = 8  # per-manifold floats: x, jdv, r, rd, rdd, e, ed, e_prev, g, sigma_pos, sigma_force,
-#             spos_prev, sforce_prev (k each), fr, frd, frdd (nf each), lost_since
+MN_F_S = 8  # per-manifold floats: x, jdv, r, rd, rdd, e, ed, e_prev, g (force limit: r_{k-1}),
+#             sigma_pos, sigma_force, spos_prev, sforce_prev (k each), fr, frd, frdd (nf each),
+#             lost_since
 MN_HAS_EPREV = 9
 MN_CH_E = 10  # iw offset of k slots
 MN_CH_REF = 11

@@ -9,7 +9,8 @@ per-run state and its channels:
   force manifold sigma = x' + eta_F D_F (g - f_ref) on the force axes in contact, the
   free/contact switching rule and the sigma_{k-1} it reports at a switch (:func:`_interaction`);
 * :class:`~slidingmodes.manifolds.force_limit.ForceLimitedTracking`: the position / force
-  modes with their hysteresis and overrun band and the sigma_{k-1} of the active mode
+  modes (the compiled shared mode rule, the overrun band with its predicted force, the
+  reference-free speed of the force manifold) and the sigma_{k-1} of the active mode
   (:func:`_force_limit`);
 * the bilateral couplings: :func:`~.couplings.eval_coupling`.
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 from numba import carray, njit
 
+from ..manifolds.mode_rule import hysteretic_mode
 from .couplings import eval_coupling
 from .kinematics import eval_reference, joint_task
 from .layout import (
@@ -72,6 +74,9 @@ from .layout import (
     TK_W,
 )
 from .memory import call_part, ld, st
+
+#: the reference's mode rule, compiled (one definition: manifolds.mode_rule)
+_mode = njit(cache=True, error_model="numpy")(hysteretic_mode)
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,7 +144,8 @@ def _tracking(iw, fw, mrow, k, r0, s, osig, odr):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy", inline="always")
 def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - compiled
     """ForceLimitedTracking.evaluate (1-D) after _task_error: the mode logic with its
-    hysteresis, sigma and drift of the active mode, its sigma_{k-1}, the channels."""
+    hysteresis and overrun band, sigma and drift of the active mode, its sigma_{k-1}, the
+    channels (the same operations in the same order as the reference)."""
     ox, ojd, orr, ord_, ordd = s, s + 1, s + 2, s + 3, s + 4
     oe, oed = s + 5, s + 6
     osp, osf, ospp, osfp = s + 9, s + 10, s + 11, s + 12
@@ -154,17 +160,24 @@ def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - 
     fr = ld(fw, ofr)
     x = ld(fw, ox)
     xr = ld(fw, orr)
-    overrun = f >= fr + ld(fw, sw + 2)  # the overrun band delta_F: on whatever the push
-    if ld(iw, mrow + MN_MODE) == 0:
-        if (f >= fr and xr >= x - 0.5 * dx) or overrun:
-            st(iw, mrow + MN_MODE, 1)
-    elif xr <= x - dx and not overrun:
-        st(iw, mrow + MN_MODE, 0)
     G = ld(fw, ld(iw, mrow + MN_F_G))
     e = ld(fw, oe)
     ed = ld(fw, oed)
     sigma_pos = G * e + ed
-    sigma_force = ed + ld(fw, ord_) + kf * (f - fr)
+    orp = s + 8  # r_{k-1} (the slot g of the interaction manifold)
+    if ld(iw, mrow + MN_RATE) == RATE_DIFFERENCE and ld(iw, mrow + MN_HAS_SFORCE) == 1:
+        rate_r = (xr - ld(fw, orp)) / ld(fw, F_DT)
+    else:
+        rate_r = ld(fw, ord_)
+    st(fw, orp, xr)
+    sigma_force = ed + rate_r + kf * (f - fr)
+    dfb = ld(fw, sw + 2)
+    # the overrun band delta_F, on whatever the push and never released: the force is beyond
+    # F_r + delta_F, or in contact it will be (the force manifold's prediction F + x' / k)
+    overrun = f >= fr + dfb or (f > dfb and sigma_force >= kf * dfb)
+    push = xr - x + ld(fw, ord_) / G
+    on = _mode(ld(iw, mrow + MN_MODE) == 1, f >= fr, push, dx) or overrun
+    st(iw, mrow + MN_MODE, 1 if on else 0)
     if ld(iw, mrow + MN_MODE) == 1:
         st(fw, osig + r0, sigma_force)
         st(fw, odr + r0, -kf * ld(fw, ofr + 1))  # F_e' is unknown: left to the estimate

@@ -7,23 +7,33 @@ Force mode   (alpha = 1):  sigma = G dx + dx' - theta_F,  theta_F = theta_Feq - 
 
 On sigma = 0 in force mode sigma_F' = -k_e eta_F D_F sigma_F: the force converges to F_r with the
 pole -eta_F D_F k_e, whatever k_e is, and the motion gives way. alpha is a force *limit*, not
-"alpha = 1 whenever in contact" (which would push the stack past x_r for a high F_r). The mode
-logic, with hysteresis delta_x:
+"alpha = 1 whenever in contact" (which would push the stack past x_r for a high F_r).
 
-    enter force mode when F_e >= F_r and x_r >= x - delta_x / 2,  or when F_e >= F_r + delta_F
-    leave force mode when x_r <= x - delta_x and F_e < F_r + delta_F
-                                              (reference retracted below the limited position)
+The stack's speed in the force manifold is the backward difference of the measured position,
+x'_k = (x_k - x_{k-1}) / T = e'_k + (x_r,k - x_r,k-1) / T, not e'_k + x_r'(t_k): the latter carries
+the reference's bias x_r'' T / 2 into a manifold that has no reference in it, a force error of
+x_r'' T / (2 eta_F D_F) (A w^2 T / (2 eta_F D_F): 2.1 N with T = 20 us at 1e4 rad/s, 0.05 N at
+1000 rad/s; docs/limits.md). The mode logic, with hysteresis delta_x and overrun band delta_F:
 
-The x_r condition on entry stops sensor noise on F_e from toggling the mode. The overrun band
-delta_F (default 0.1 N, the tolerance of the pass flag) makes the limit safe when the stack is
-ahead of its reference: a force beyond F_r + delta_F is not noise, so it enters force mode
-whatever x_r - x says, and force mode is never released while the force is that far above the
-limit (without it a fast reference released force mode at 19.7 N, and entry was blocked while
-F_e rose past F_r with the stack ahead of x_r; docs/limits.md).
+    push = x_r + x_r' / G - x     (where the position manifold sends the stack within 1 / G)
+    enter force mode when F_e >= F_r and push >= -delta_x / 2,   or when overrun
+    leave force mode when push <= -delta_x and not overrun
+    overrun: F_e >= F_r + delta_F,  or  F_e > delta_F and F_e + x' / (eta_F D_F) >= F_r + delta_F
 
-How fast a reference may be is bounded by the sampling, not by this rule: the contact is seen
-only at the samples, so the force limit holds only for approach speeds
-v < F_r / (c_e + k_e (1.5 T + tau_a)) (the refusal in experiment/schema_sampling.py).
+The push condition on entry stops sensor noise on F_e from toggling the mode. Its x_r' / G term
+(0.6 nm in the paper's run) matters only for a fast reference: x_r - x alone released force mode
+while a reference faster than the stack came back up into the cell. The overrun band delta_F
+(default 0.1 N, the tolerance of the pass flag) makes the limit safe whatever x_r - x says: a
+force beyond F_r + delta_F is not noise, and neither is a contact the force manifold predicts
+beyond it, F_e + x' / (eta_F D_F) being where sigma = x' + eta_F D_F (F_e - F_r) = 0 would bring
+the force if the stack kept its speed for 1 / (eta_F D_F k_e) (the manifold's own braking
+curve). Entering there, not at F_e >= F_r, leaves the force loop the distance to F_r + delta_F to
+stop a fast stack in; a slow one (x' < eta_F D_F delta_F = 48 um/s in the paper's design) still
+enters at F_e >= F_r as before.
+
+How fast a reference may be is bounded by the sampling: the contact is seen only at the samples,
+so the check refuses approach speeds v >= F_r / (c_e + k_e (1.5 T + tau_a)) (the refusal in
+experiment/schema_sampling.py; with this rule a conservative bound, docs/limits.md).
 """
 
 from __future__ import annotations
@@ -47,6 +57,7 @@ from .tracking import ERROR_RATES
 class _ForceLimitState:
     mode: int = 0
     e_prev: FloatArray | None = None
+    r_prev: float | None = None
     sigma_pos_prev: float | None = None
     sigma_force_prev: float | None = None
 
@@ -63,8 +74,9 @@ class ForceLimitedTracking(Manifold):
         eta_F: force-manifold compliance [m/N] (paper: 0.25 um/N = 2.5e-7 m/N).
         D_F: force-manifold gain [1/s] (paper: 1900); eta_F D_F [m/(N s)] is the admittance.
         delta_x: mode-switch hysteresis [m] (20 nm).
-        delta_F: overrun band [N] (0.1): from F_r + delta_F on force mode is entered whatever
-            the push and not released.
+        delta_F: overrun band [N] (0.1): from F_r + delta_F on (measured, or predicted by the
+            force manifold, module docstring) force mode is entered whatever the push and not
+            released.
         error_rate: ``"difference"`` (backward difference of the error) or ``"velocity"``.
     """
 
@@ -124,14 +136,25 @@ class ForceLimitedTracking(Manifold):
         Fr, Frd, _ = self.F_r.evaluate(ctx.t)
         x = float(te.x[0])
         xr = float(r[0])
-        # mode logic (physics notes C.2): the shared hysteretic rule with push = x_r - x, and
-        # the overrun band: from F_r + delta_F on the limit is on whatever the push
-        overrun = F >= Fr[0] + self.delta_F
-        state.mode = int(hysteretic_mode(state.mode == 1, F >= Fr[0], xr - x, self.delta_x)
-                         or overrun)
+        # mode logic (module docstring): the shared hysteretic rule with push = x_r + x_r'/G - x
+        # and the overrun band
         k = self.eta_F * self.D_F
         sigma_pos = self.G * float(e[0]) + float(ed[0])
-        sigma_force = float(ed[0]) + float(rd[0]) + k * (F - float(Fr[0]))
+        # the stack's speed x' = e' + r' with the reference's own backward difference, so that
+        # the reference cancels and the force manifold sees (x_k - x_{k-1}) / T
+        if self.error_rate == "difference" and ctx.dt is not None and state.r_prev is not None:
+            rate_r = (xr - state.r_prev) / ctx.dt
+        else:
+            rate_r = float(rd[0])
+        state.r_prev = xr
+        sigma_force = float(ed[0]) + rate_r + k * (F - float(Fr[0]))
+        # the overrun band: beyond F_r + delta_F, or in contact predicted beyond it by the force
+        # manifold (F + x' / k >= F_r + delta_F), the limit is on whatever the push
+        overrun = F >= Fr[0] + self.delta_F or (F > self.delta_F
+                                                and sigma_force >= k * self.delta_F)
+        push = xr - x + float(rd[0]) / self.G
+        state.mode = int(hysteretic_mode(state.mode == 1, F >= Fr[0], push, self.delta_x)
+                         or overrun)
         if state.mode == 1:
             sigma = sigma_force
             drift = -k * float(Frd[0])  # F_e' is unknown: left to the estimate
