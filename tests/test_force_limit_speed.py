@@ -12,16 +12,22 @@ bounded by F_r / (k_e (T + tau_a)) = 19.8 mm/s, so 2e4 and 4e4 rad/s (the earlie
 peaks 20.3 and 12.8 N) cannot be held by any controller sampling every 50 us.
 
 Below the limit the PZT run (paper Sec. II-D, F_r = 11.5 N, T = 50 us) is driven with
-x_r = 20 + cos(w t) um against the load cell, which appears at one of three reference phases
-around the trough (stack clear of the cell), and the peak simulated contact force is compared
-with F_r. Measured (this file's runs): peaks 7.3-9.4 N up to 1e4 rad/s and 10.8 N at
-0.97 w_max = 13447 rad/s (the stack lags the reference and presses less); the simulated onset is
-between 14000 rad/s (11.3 N) and 15000 rad/s (19-25 N), 1-8 % above the predicted 13862.
+x_r = 20 + cos(w t) um against the load cell, which is switched on at one of three phases around
+the *stack's* trough (measured in a contact-free run: the stack lags the reference, and at the
+reference's trough it was still up to 0.7 um inside the cell, a force step no law can prevent),
+and the peak simulated contact force is compared with F_r. Measured (`pytest
+tests/test_force_limit_speed.py -s`): peaks 11.53 N at 50 rad/s, 6.9-9.2 N from 500 rad/s to
+0.97 w_max = 13447 rad/s (the lagging stack swings less than x_r and often does not reach F_r).
+The bound is conservative: with the refusal bypassed the limit still holds at 1.1 w_max (9.86 N)
+and is lost at 1.45 w_max (15.5 N).
 
-Known gaps, recorded as strict xfails: other designs lose the limit at speeds far below their
-v_max, for a reason this speed bound does not capture (the force loop's transient, not the
-approach): F_r = 5 N at 1000 rad/s (peak 5.9 N), T = 20 us at 1e4 rad/s (15.1 N; 25.0 N before
-the overrun band delta_F of the mode rule), k_e = 20 N/um at 2000 rad/s (12.8 N).
+Three other designs lost the limit far below their v_max (the earlier strict xfails, now held):
+F_r = 5 N at 1000 rad/s (5.89 N, the cell switched on inside the stack, and 5.14 N from the
+reference's bias x_r'' T / 2 in the force manifold's speed; now 4.97 N), T = 20 us at 1e4 rad/s
+(15.1 N: force mode entered at F_e >= F_r too late to stop a fast stack, and released while a
+fast reference came back; now 7.59 N with the predicted overrun and push x_r + x_r'/G - x),
+k_e = 20 N/um at 2000 rad/s (12.75 N, only the switch-on step; now 10.93 N). The law and its
+derivation: slidingmodes.manifolds.force_limit and docs/limits.md.
 """
 
 from __future__ import annotations
@@ -147,9 +153,10 @@ def test_a_zero_amplitude_reference_has_no_content() -> None:
 
 def test_the_overrun_band_never_releases_the_limit_far_above_it() -> None:
     """The mode rule's overrun band: with T = 20 us at 1e4 rad/s the stack runs ahead of its
-    reference while the force rises past F_r. Without the band (delta_F = 1e9 N) force mode is
-    entered late and released with the force far above F_r (peak 25.0 N); with the default
-    0.1 N band it is entered and held (peak 15.1 N, still above F_r: a known gap above)."""
+    reference while the force rises. Without the band (delta_F = 1e9 N: neither the measured
+    nor the predicted overrun) force mode is entered late and released with the force far above
+    F_r (peak 16.2 N); with the default 0.1 N band a fast stack is caught on the force
+    manifold's prediction F_e + x' / (eta_F D_F) >= F_r + delta_F and held (peak 7.6 N)."""
     off = max(peak_force(1e4, ph, T=2e-5, delta_F=1e9) for ph in PHASES)
     on = max(peak_force(1e4, ph, T=2e-5) for ph in PHASES)
     print(f"T = 20 us, 1e4 rad/s: peak F_e {off:.2f} N without the band, {on:.2f} N with it")
