@@ -19,7 +19,7 @@ and the peak simulated contact force is compared with F_r. Measured (`pytest
 tests/test_force_limit_speed.py -s`): peaks 11.53 N at 50 rad/s, 6.9-9.2 N from 500 rad/s to
 0.97 w_max = 13447 rad/s (the lagging stack swings less than x_r and often does not reach F_r).
 The bound is conservative: with the refusal bypassed the limit still holds at 1.1 w_max (9.86 N)
-and is lost at 1.45 w_max (15.5 N).
+and is lost at 1.45 w_max (15.4 N).
 
 Three other designs lost the limit far below their v_max (the earlier strict xfails, now held):
 F_r = 5 N at 1000 rad/s (5.89 N, the cell switched on inside the stack, and 5.14 N from the
@@ -70,11 +70,22 @@ def stack_trough(omega: float, **params: float) -> float:
     return float(t[second][np.argmin(x[second])])
 
 
-def peak_force(omega: float, phase: float = 0.0, **params: float) -> float:
-    """Peak F_e after the load cell appears at the stack's trough + phase periods, over four
-    periods."""
-    sc = load_builtin("pzt-force-limit")
+def switch_on_time(omega: float, phase: float, **params: float) -> float:
+    """The stack's trough + phase periods, moved earlier (towards the reference's trough) while
+    the reference there would press the cell beyond F_r: such a switch-on is refused before
+    running (experiment/schema_contact.py), being a force step, not an approach."""
+    p = load_builtin("pzt-force-limit").parameters({"F_r": F_R, **params, "x_r_omega": omega,
+                                                    "contact_time": 1e9})
     ct = stack_trough(omega, **params) + 2 * math.pi / omega * phase
+    while p.k_e * (p.x_r_offset + p.x_r_amplitude * math.cos(omega * ct) - p.x_e) > 0.999 * p.F_r:
+        ct -= 2 * math.pi / omega / 400
+    return ct
+
+
+def peak_force(omega: float, phase: float = 0.0, **params: float) -> float:
+    """Peak F_e after the load cell appears at :func:`switch_on_time`, over four periods."""
+    sc = load_builtin("pzt-force-limit")
+    ct = switch_on_time(omega, phase, **params)
     dur = ct + min(8 * math.pi / omega, 0.5)
     res = sc.run({"F_r": F_R, **params, "x_r_omega": omega, "contact_time": ct,
                   "duration": dur})
@@ -104,7 +115,7 @@ def test_the_speed_limit_is_where_the_simulated_limit_is_lost(
     lost = max(peak_force(1.45 * OMEGA_MAX, ph) for ph in PHASES)
     print(f"refused speeds: peak F_e = {held:.3f} N at 1.1 w_max, {lost:.3f} N at 1.45 w_max")
     assert held <= F_R + TOLERANCE  # measured 9.86 N
-    assert lost > F_R + 1.0  # measured 14.6 N
+    assert lost > F_R + 1.0  # measured 15.4 N
 
 
 @pytest.mark.parametrize("omega", [2e4, 4e4, 1.001 * OMEGA_MAX])
