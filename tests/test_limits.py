@@ -49,8 +49,9 @@ def test_mode_rule_truth_table() -> None:
 
 
 def test_force_limit_uses_the_shared_rule() -> None:
-    """The PZT force limit (physics notes C.2: enter F >= F_r and x_r >= x - dx/2, leave
-    x_r <= x - dx) switches exactly where the shared rule says."""
+    """The PZT force limit (physics notes C.2: enter F >= F_r and push >= -dx/2, leave
+    push <= -dx, push = x_r + x_r'/G - x; the overrun band on top) switches exactly where the
+    shared rule says."""
     import inspect
 
     from slidingmodes.manifolds import force_limit

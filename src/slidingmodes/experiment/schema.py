@@ -372,7 +372,8 @@ class ForceLimitedSpec(Spec):
     eta_F: float = f(..., "m/N", "force-manifold compliance", gt=0)
     D_F: float = f(..., "1/s", "force-manifold gain", gt=0)
     delta_x: float = f(20e-9, "m", "mode-switch hysteresis", ge=0)
-    delta_F: float = f(0.1, "N", "overrun band: from F_r + delta_F on the limit is entered "
+    delta_F: float = f(0.1, "N", "overrun band: from F_r + delta_F (measured, or predicted from "
+                       "the speed: F_e + x'/(eta_F D_F)) on the limit is entered "
                        "whatever the push and not released", ge=0)
     error_rate: Literal["velocity", "difference"] = f("difference", "1", "how e' is obtained")
     reference_origin: Literal["absolute", "initial"] = origin_field()
