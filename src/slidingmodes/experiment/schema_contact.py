@@ -17,6 +17,10 @@ times at which it would not press. The approach *speed* at which the limit holds
 that is in the way all along is :func:`.schema_sampling.check_approach_speed`'s refusal. A
 contact present from t = 0 (t_on = 0) is an initial condition, not an event: a run that starts
 preloaded beyond F_r is run, and its pass flags judge it (the force-limit flag fails: exit 3).
+x_r(t_on) stands for the stack's position, which it is only while the stack tracks: a fast
+reference's lagging stack (about 0.7 um behind at 1e4 rad/s) can meet a cell appearing at the
+reference's trough already pressed, which this check does not see and the run's force-limit flag
+then fails.
 """
 
 from __future__ import annotations
