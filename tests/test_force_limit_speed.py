@@ -26,7 +26,7 @@ F_r = 5 N at 1000 rad/s (5.89 N, the cell switched on inside the stack, and 5.14
 reference's bias x_r'' T / 2 in the force manifold's speed; now 4.97 N), T = 20 us at 1e4 rad/s
 (15.1 N: force mode entered at F_e >= F_r too late to stop a fast stack, and released while a
 fast reference came back; now 7.59 N with the predicted overrun and push x_r + x_r'/G - x),
-k_e = 20 N/um at 2000 rad/s (12.75 N, only the switch-on step; now 10.93 N). The law and its
+k_e = 20 N/um at 2000 rad/s (12.75 N, only the switch-on step; now 11.37 N). The law and its
 derivation: slidingmodes.manifolds.force_limit and docs/limits.md.
 """
 

@@ -173,9 +173,10 @@ def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - 
     sigma_force = ed + rate_r + kf * (f - fr)
     dfb = ld(fw, sw + 2)
     # the overrun band delta_F, on whatever the push and never released: the force is beyond
-    # F_r + delta_F, or in contact it will be (the force manifold's prediction F + x' / k)
-    overrun = f >= fr + dfb or (f > dfb and sigma_force >= kf * dfb)
+    # F_r + delta_F, or in contact and pushed it will be (the force manifold's prediction
+    # F + x' / k, judged only while the reference pushes: noise on x' cannot re-enter)
     push = xr - x + ld(fw, ord_) / G
+    overrun = f >= fr + dfb or (f > dfb and sigma_force >= kf * dfb and push >= -0.5 * dx)
     on = _mode(ld(iw, mrow + MN_MODE) == 1, f >= fr, push, dx) or overrun
     st(iw, mrow + MN_MODE, 1 if on else 0)
     if ld(iw, mrow + MN_MODE) == 1:

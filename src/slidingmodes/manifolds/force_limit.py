@@ -19,6 +19,10 @@ x_r'' T / (2 eta_F D_F) (A w^2 T / (2 eta_F D_F): 2.1 N with T = 20 us at 1e4 ra
     enter force mode when F_e >= F_r and push >= -delta_x / 2,   or when overrun
     leave force mode when push <= -delta_x and not overrun
     overrun: F_e >= F_r + delta_F,  or  F_e > delta_F and F_e + x' / (eta_F D_F) >= F_r + delta_F
+             and push >= -delta_x / 2  (the prediction only while the reference pushes: with
+             1 nm position noise x' = (x_k - x_{k-1}) / T carries 28 um/s of noise, 0.06 N of
+             predicted force, which re-entered force mode after a release in 3 of 100 noisy
+             Monte Carlo seeds)
 
 The push condition on entry stops sensor noise on F_e from toggling the mode. Its x_r' / G term
 (0.6 nm in the paper's run) matters only for a fast reference: x_r - x alone released force mode
@@ -148,11 +152,13 @@ class ForceLimitedTracking(Manifold):
             rate_r = float(rd[0])
         state.r_prev = xr
         sigma_force = float(ed[0]) + rate_r + k * (F - float(Fr[0]))
-        # the overrun band: beyond F_r + delta_F, or in contact predicted beyond it by the force
-        # manifold (F + x' / k >= F_r + delta_F), the limit is on whatever the push
-        overrun = F >= Fr[0] + self.delta_F or (F > self.delta_F
-                                                and sigma_force >= k * self.delta_F)
+        # the overrun band: beyond F_r + delta_F, or in contact and pushed predicted beyond it
+        # by the force manifold (F + x' / k >= F_r + delta_F), the limit is on whatever the push
+        # (the prediction only while the push is on: sensor noise on x' cannot re-enter)
         push = xr - x + float(rd[0]) / self.G
+        overrun = F >= Fr[0] + self.delta_F or (F > self.delta_F
+                                                and sigma_force >= k * self.delta_F
+                                                and push >= -0.5 * self.delta_x)
         state.mode = int(hysteretic_mode(state.mode == 1, F >= Fr[0], push, self.delta_x)
                          or overrun)
         if state.mode == 1:
