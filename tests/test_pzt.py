@@ -226,3 +226,17 @@ def test_pass_flags_of_a_limited_and_an_unlimited_run() -> None:
     bad = pass_flags(m, 11.5, 0.0, buzz)
     assert not bad["no chattering (chattering index < 5 /s, every actuator)"]
     assert "no chattering" in (failure({**m, "pass": bad}) or "")
+
+
+@pytest.mark.parametrize(("seed", "mass_scale"), [
+    (14, 0.9269204146476621), (39, 1.0940341434865597), (87, 1.0142832649295865)])
+def test_noisy_monte_carlo_seeds_switch_twice_per_cycle(seed: int, mass_scale: float) -> None:
+    """Seeds of the issue-9 Monte Carlo (1 nm / 10 mN noise, mass error) in which the force
+    limit's predicted overrun, judged whatever the push, re-entered force mode right after a
+    release (6 switches in 2 contact cycles: a failed run). The prediction now needs the push."""
+    res = load_builtin("pzt-force-limit").run({
+        "seed": seed, "mass_scale": mass_scale, "position_noise": 1e-9, "force_noise": 0.01})
+    m = res.metrics
+    assert m["contact_cycles"] == 2 and m["mode_switches"] == 4, m
+    assert m["max_F_e"] <= 11.5 + 0.1
+    assert res.extra.get("failure") is None
