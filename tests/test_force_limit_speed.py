@@ -12,16 +12,22 @@ bounded by F_r / (k_e (T + tau_a)) = 19.8 mm/s, so 2e4 and 4e4 rad/s (the earlie
 peaks 20.3 and 12.8 N) cannot be held by any controller sampling every 50 us.
 
 Below the limit the PZT run (paper Sec. II-D, F_r = 11.5 N, T = 50 us) is driven with
-x_r = 20 + cos(w t) um against the load cell, which appears at one of three reference phases
-around the trough (stack clear of the cell), and the peak simulated contact force is compared
-with F_r. Measured (this file's runs): peaks 7.3-9.4 N up to 1e4 rad/s and 10.8 N at
-0.97 w_max = 13447 rad/s (the stack lags the reference and presses less); the simulated onset is
-between 14000 rad/s (11.3 N) and 15000 rad/s (19-25 N), 1-8 % above the predicted 13862.
+x_r = 20 + cos(w t) um against the load cell, which is switched on at one of three phases around
+the *stack's* trough (measured in a contact-free run: the stack lags the reference, and at the
+reference's trough it was still up to 0.7 um inside the cell, a force step no law can prevent),
+and the peak simulated contact force is compared with F_r. Measured (`pytest
+tests/test_force_limit_speed.py -s`): peaks 11.53 N at 50 rad/s, 6.9-9.2 N from 500 rad/s to
+0.97 w_max = 13447 rad/s (the lagging stack swings less than x_r and often does not reach F_r).
+The bound is conservative: with the refusal bypassed the limit still holds at 1.1 w_max (9.86 N)
+and is lost at 1.45 w_max (15.4 N).
 
-Known gaps, recorded as strict xfails: other designs lose the limit at speeds far below their
-v_max, for a reason this speed bound does not capture (the force loop's transient, not the
-approach): F_r = 5 N at 1000 rad/s (peak 5.9 N), T = 20 us at 1e4 rad/s (15.1 N; 25.0 N before
-the overrun band delta_F of the mode rule), k_e = 20 N/um at 2000 rad/s (12.8 N).
+Three other designs lost the limit far below their v_max (the earlier strict xfails, now held):
+F_r = 5 N at 1000 rad/s (5.89 N, the cell switched on inside the stack, and 5.14 N from the
+reference's bias x_r'' T / 2 in the force manifold's speed; now 4.97 N), T = 20 us at 1e4 rad/s
+(15.1 N: force mode entered at F_e >= F_r too late to stop a fast stack, and released while a
+fast reference came back; now 7.59 N with the predicted overrun and push x_r + x_r'/G - x),
+k_e = 20 N/um at 2000 rad/s (12.75 N, only the switch-on step; now 11.37 N). The law and its
+derivation: slidingmodes.manifolds.force_limit and docs/limits.md.
 """
 
 from __future__ import annotations
@@ -47,14 +53,39 @@ NYQUIST = math.pi / T
 #: the approach-speed limit at the paper's values: F_r / (k_e (1.5 T + tau_a)) / A [rad/s]
 TAU_A = 1.0 / (2 * math.pi * 2e4)
 OMEGA_MAX = F_R / (1e7 * (1.5 * T + TAU_A)) / 1e-6
-#: where the load cell appears: a fraction of a reference period after the trough t = pi / w
+#: where the load cell appears: a fraction of a reference period after the stack's trough
 PHASES = (-0.1, 0.0, 0.1)
 
 
-def peak_force(omega: float, phase: float = 0.0, **params: float) -> float:
-    """Peak F_e after the load cell appears at t = (pi / w)(1 + 2 phase), over four periods."""
+def stack_trough(omega: float, **params: float) -> float:
+    """Time of the stack's lowest position in its second period, without the load cell: the
+    stack lags x_r by up to 90 degrees (the position manifold's pole C), so the reference's trough
+    would switch the cell on with the stack inside it (a force step no law can prevent)."""
     sc = load_builtin("pzt-force-limit")
-    ct = math.pi / omega * (1 + 2 * phase)
+    per = 2 * math.pi / omega
+    res = sc.run({"F_r": F_R, **params, "x_r_omega": omega, "contact_time": 1e9,
+                  "duration": 2 * per})
+    t, x = np.asarray(res.trajectory["t"]), np.asarray(res.trajectory["x"])
+    second = t >= per
+    return float(t[second][np.argmin(x[second])])
+
+
+def switch_on_time(omega: float, phase: float, **params: float) -> float:
+    """The stack's trough + phase periods, moved earlier (towards the reference's trough) while
+    the reference there would press the cell beyond F_r: such a switch-on is refused before
+    running (experiment/schema_contact.py), being a force step, not an approach."""
+    p = load_builtin("pzt-force-limit").parameters({"F_r": F_R, **params, "x_r_omega": omega,
+                                                    "contact_time": 1e9})
+    ct = stack_trough(omega, **params) + 2 * math.pi / omega * phase
+    while p.k_e * (p.x_r_offset + p.x_r_amplitude * math.cos(omega * ct) - p.x_e) > 0.999 * p.F_r:
+        ct -= 2 * math.pi / omega / 400
+    return ct
+
+
+def peak_force(omega: float, phase: float = 0.0, **params: float) -> float:
+    """Peak F_e after the load cell appears at :func:`switch_on_time`, over four periods."""
+    sc = load_builtin("pzt-force-limit")
+    ct = switch_on_time(omega, phase, **params)
     dur = ct + min(8 * math.pi / omega, 0.5)
     res = sc.run({"F_r": F_R, **params, "x_r_omega": omega, "contact_time": ct,
                   "duration": dur})
@@ -71,17 +102,20 @@ def test_force_limit_holds_for_every_accepted_speed(omega: float) -> None:
 
 def test_the_speed_limit_is_where_the_simulated_limit_is_lost(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """The predicted limit against the simulated onset: the limit is held at 0.97 w_max (the
-    test above) and lost at 1.1 w_max, run here with the refusal bypassed (it is needed)."""
+    """The predicted limit against the simulated onset, run here with the refusal bypassed (it
+    is needed): the limit is held at 0.97 w_max (the test above) and still at 1.1 w_max (the
+    bound is conservative: the law stops the stack faster than the half sample it allows for),
+    and lost at 1.45 w_max."""
     assert OMEGA_MAX == pytest.approx(13862.5, rel=1e-4)
     sc = load_builtin("pzt-force-limit")
-    omega = 1.1 * OMEGA_MAX
     with pytest.raises(ConfigError, match="x_r_omega"):
-        sc.parameters({"x_r_omega": omega})
+        sc.parameters({"x_r_omega": 1.1 * OMEGA_MAX})
     monkeypatch.setattr(files, "check_approach_speed", lambda *a, **k: None)
-    peak = max(peak_force(omega, ph) for ph in PHASES)
-    print(f"omega = {omega:g} rad/s (refused): peak F_e = {peak:.3f} N")
-    assert peak > F_R + 1.0  # measured 20.4 N
+    held = max(peak_force(1.1 * OMEGA_MAX, ph) for ph in PHASES)
+    lost = max(peak_force(1.45 * OMEGA_MAX, ph) for ph in PHASES)
+    print(f"refused speeds: peak F_e = {held:.3f} N at 1.1 w_max, {lost:.3f} N at 1.45 w_max")
+    assert held <= F_R + TOLERANCE  # measured 9.86 N
+    assert lost > F_R + 1.0  # measured 15.4 N
 
 
 @pytest.mark.parametrize("omega", [2e4, 4e4, 1.001 * OMEGA_MAX])
@@ -95,12 +129,12 @@ def test_reference_faster_than_the_limit_can_stop_is_refused(
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.xfail(strict=True, reason="the force loop's transient loses the limit far below "
-                   "v_max in these designs (module docstring): an open gap")
 @pytest.mark.parametrize(("omega", "params"), [
     (1000.0, {"F_r": 5.0}), (1e4, {"T": 2e-5}), (2000.0, {"k_e": 2e7})])
-def test_force_limit_gaps_of_other_designs(omega: float, params: dict[str, float]) -> None:
+def test_force_limit_holds_for_other_designs(omega: float, params: dict[str, float]) -> None:
+    """The three designs that lost the limit far below their v_max (module docstring)."""
     peak = max(peak_force(omega, ph, **params) for ph in PHASES)
+    print(f"{params}, omega = {omega:g} rad/s: peak F_e = {peak:.3f} N")
     assert peak <= params.get("F_r", F_R) + TOLERANCE
 
 
@@ -130,9 +164,10 @@ def test_a_zero_amplitude_reference_has_no_content() -> None:
 
 def test_the_overrun_band_never_releases_the_limit_far_above_it() -> None:
     """The mode rule's overrun band: with T = 20 us at 1e4 rad/s the stack runs ahead of its
-    reference while the force rises past F_r. Without the band (delta_F = 1e9 N) force mode is
-    entered late and released with the force far above F_r (peak 25.0 N); with the default
-    0.1 N band it is entered and held (peak 15.1 N, still above F_r: a known gap above)."""
+    reference while the force rises. Without the band (delta_F = 1e9 N: neither the measured
+    nor the predicted overrun) force mode is entered late and released with the force far above
+    F_r (peak 16.2 N); with the default 0.1 N band a fast stack is caught on the force
+    manifold's prediction F_e + x' / (eta_F D_F) >= F_r + delta_F and held (peak 7.6 N)."""
     off = max(peak_force(1e4, ph, T=2e-5, delta_F=1e9) for ph in PHASES)
     on = max(peak_force(1e4, ph, T=2e-5) for ph in PHASES)
     print(f"T = 20 us, 1e4 rad/s: peak F_e {off:.2f} N without the band, {on:.2f} N with it")
