@@ -160,12 +160,12 @@ def test_actuator_health_of_a_command_chattering_at_its_bound() -> None:
 
 
 def test_a_short_run_chattering_at_its_bound_fails_its_flag() -> None:
-    """A 0.05 s run is too short for the index alone (one smooth stroke scores 20 /s), so it
+    """A 0.1 s run is too short for the index alone (one smooth stroke scores 10 /s), so it
     gets the at-the-bound flag instead: a request banging between +-30 at 165 Hz, clipped at
-    +-20 (16.5 sweeps... of which 2 per period: 16.5 periods -> 33 sweeps, at the bound in every
-    sample) fails it; a smooth stroke into the clip that stays there (at the bound in most
-    samples, one sweep), and sensor noise on a still command clipped now and then (hundreds of
-    sweeps of its tiny range, at the bound in < 5 % of the samples), pass it."""
+    +-20 (16.5 periods of 2 full-range sweeps: 33 sweeps, at the bound in every sample) fails
+    it; a smooth stroke into the clip that stays there (at the bound in most samples, one
+    sweep), and sensor noise on a still command clipped now and then (hundreds of sweeps of its
+    tiny range, at the bound in < 5 % of the samples), pass it."""
     t = _t(0.1)
     buzz = np.where(np.sin(2 * math.pi * 165.0 * t + 0.1) >= 0, 30.0, -30.0)
     stroke = np.minimum(30.0 * t / 0.02, 30.0)

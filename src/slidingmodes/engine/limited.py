@@ -21,7 +21,6 @@ import math
 from numba import carray, njit
 
 from ..manifolds.limits import PRIORITY_GROUPS
-from ..manifolds.mode_rule import hysteretic_mode
 from . import layout as K
 from .hierarchy import hierarchy
 from .kinematics import eval_task, joint_task
@@ -58,6 +57,7 @@ from .layout import (
     TK_W,
 )
 from .linalg import cholesky, cholesky_inverse
+from .manifolds import mode_rule
 from .memory import ld, st
 
 #: a limit row's float slots (after K.LR_F) of UnilateralLimit.reach and .priority (encode_limits)
@@ -66,8 +66,6 @@ PRIORITY = 11
 #: the limit levels of the virtual table (one per priority group), before the levels
 NG = len(PRIORITY_GROUPS)
 
-#: the reference's mode rule, compiled (one definition: manifolds.mode_rule)
-_mode = njit(cache=True, error_model="numpy")(hysteretic_mode)
 
 
 def float_count(n: int, nv: int) -> int:
@@ -333,7 +331,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
             reached = sigma >= -act
         else:  # UnilateralLimit.reached: within reach of the braking curve
             reached = sigma >= -ld(fw, pf + REACH) and e >= -act
-        active = _mode(ld(iw, lrow + K.LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
+        active = mode_rule(ld(iw, lrow + K.LR_ACTIVE) == 1, reached, ld(fw, opush + i), ld(fw, pf + 5))
         st(iw, lrow + K.LR_ACTIVE, 1 if active else 0)
         st(fw, ch + ld(iw, lrow + K.LR_CH_ACT), 1.0 if active else 0.0)
         if active:

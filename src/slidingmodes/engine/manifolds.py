@@ -75,8 +75,9 @@ from .layout import (
 )
 from .memory import call_part, ld, st
 
-#: the reference's mode rule, compiled (one definition: manifolds.mode_rule)
-_mode = njit(cache=True, error_model="numpy")(hysteretic_mode)
+#: the reference's mode rule, compiled once (one definition: manifolds.mode_rule); also the
+#: limits' (engine/limited.py)
+mode_rule = njit(cache=True, error_model="numpy")(hysteretic_mode)
 
 
 @njit(cache=True, error_model="numpy")
@@ -177,7 +178,7 @@ def _force_limit(iw, fw, mrow, t, F, s, osig, odr, oovr):  # pragma: no cover - 
     # F + x' / k, judged only while the reference pushes: noise on x' cannot re-enter)
     push = xr - x + ld(fw, ord_) / G
     overrun = f >= fr + dfb or (f > dfb and sigma_force >= kf * dfb and push >= -0.5 * dx)
-    on = _mode(ld(iw, mrow + MN_MODE) == 1, f >= fr, push, dx) or overrun
+    on = mode_rule(ld(iw, mrow + MN_MODE) == 1, f >= fr, push, dx) or overrun
     st(iw, mrow + MN_MODE, 1 if on else 0)
     if ld(iw, mrow + MN_MODE) == 1:
         st(fw, osig + r0, sigma_force)
