@@ -88,3 +88,10 @@ def test_a_bad_expression_in_a_file_exits_2_naming_the_field(tmp_path: Path, cap
     assert elapsed < REFUSAL_TIME + 3.0  # includes loading the file and its parameter model
     assert "seed" in err and "refused" in err
     assert "Traceback" not in err
+
+
+def test_an_unknown_name_lists_the_nearest_names_first() -> None:
+    names = {"D_FF": 1.0, "alpha": 2.0, "T": 5e-5}
+    with pytest.raises(ConfigError, match=r"unknown name 'D_F'.*nearest first: D_FF, ") as exc:
+        evaluate("2 * D_F", names, where="f.toml: x")
+    assert str(exc.value).index("D_FF") < str(exc.value).index("alpha")

@@ -29,7 +29,7 @@ import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from ..errors import ConfigError
+from ..errors import ConfigError, nearest_first
 
 #: longest expression text [characters]
 MAX_TEXT = 2000
@@ -156,9 +156,9 @@ class _Evaluator:
         self.operations = 0
 
     def unknown(self, name: str) -> ConfigError:
-        valid = sorted([*self.names, *_CONSTS])
+        valid = nearest_first(name, sorted({*self.names, *_CONSTS}))
         return ConfigError(f"{self.where}: unknown name '{name}' in '${{{self.expr}}}'; "
-                           f"parameters and constants: {', '.join(valid)}")
+                           f"parameters and constants, nearest first: {', '.join(valid)}")
 
     def ev(self, node: ast.AST) -> Any:
         self.operations += 1
