@@ -13,6 +13,11 @@ the compiled step of :mod:`.step` when it supports the controller (else the refe
 ``"compiled"`` that step or a ParameterError, ``"reference"`` the Python step.
 :func:`simulate_sites` does the same for the sites of a split controller; with
 ``engine="compiled"`` it runs the compiled world loop of :mod:`.world_loop` instead.
+
+Both install the compiled integrator of :mod:`.constrained` on a five-bar world
+(``ConstrainedWorld``, or a ``TeleoperatorWorld``'s master) for the Python loop unless
+``engine="reference"`` (or, in :func:`simulate`, ``compiled=False``) asks for the definition;
+the values agree with the Python world's to rounding.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from ..sim import simulate as sim
 from ..sim.sensors import Sensor
 from ..sim.stability import check_integration_step
 from ..sim.world import World
+from . import constrained
 from .loop import compile_loop, unsupported_reason
 from .step import for_run
 from .world_loop import compile_world_loop
@@ -84,6 +90,7 @@ def simulate(
                 "engine", engine, "a configuration the compiled loop supports",
                 hint=f"not supported: {reason}; use engine='auto' or 'reference'",
             )
+    constrained.install(world, on=engine != "reference" and compiled)
     return sim.simulate(
         world, for_run(controller), sensors, timing, seed=seed, tau_init=tau_init, record=record,
         progress=progress, compiled=compiled, meta=meta,
@@ -129,5 +136,6 @@ def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence
                             meta=kw.get("meta"))
             if traj is not None:
                 return traj
+    constrained.install(world, on=engine != "reference")
     run_sites = [dataclasses.replace(s, controller=for_run(s.controller)) for s in sites]
     return sim_link.simulate_sites(world, run_sites, sensors, timing, **kw)

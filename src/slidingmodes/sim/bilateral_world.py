@@ -485,6 +485,10 @@ class TeleoperatorWorld(World):
         out = np.empty((n_ticks, self.n_state))
         out[:, m:] = self.slaves.integrate_ticks(y[m:], t, u[2:], h, n_sub, n_ticks)
         ym = y[:m]
+        cd = self.master.compiled_dynamics  # the engine's compiled integrator, if installed
+        if cd is not None:
+            cd.integrate_ticks(ym, t, u[:2], h, n_sub, n_ticks, out[:, :m])
+            return out
         for j in range(n_ticks):
             ym = self.master.integrate(ym, t + j * n_sub * h, u[:2], h, n_sub)
             out[j, :m] = ym
@@ -493,8 +497,12 @@ class TeleoperatorWorld(World):
     # -- signals --------------------------------------------------------------------------------
     def _master_tick(self, t: float, ym: FloatArray) -> dict[str, FloatArray]:
         q, v = ym[: self.nvm], ym[self.nvm :]
-        P, Pd = self.handle(q, v)
-        F = self.operator.force(np.array([t]), P, Pd)[0]
+        cd = self.master.compiled_dynamics  # the engine's, if installed (same values to rounding)
+        if cd is not None and cd.operator is self.operator:
+            P, Pd, F = cd.handle_state(t, ym)
+        else:
+            P, Pd = self.handle(q, v)
+            F = self.operator.force(np.array([t]), P, Pd)[0]
         xm = P - self.home
         return {"q_a1": q[0:1].copy(), "q_a2": q[2:3].copy(),
                 "F_h_x": F[0:1], "F_h_y": F[1:2], "x_m_x": xm[0:1], "x_m_y": xm[1:2],

@@ -34,6 +34,11 @@ commands it was integrated with (the held command of each ZOH interval, or each 
 force at each instant (right-continuous: at a control instant, the command that starts there).
 Where no command was logged (before any integration) the command is taken as zero.
 
+Compiled integrator: the engine may install one as :attr:`compiled_dynamics`
+(``slidingmodes.engine.constrained``: Pinocchio once per evaluation, the rest compiled; the same
+values to rounding); ``integrate(..., compiled=True)`` and ``signals`` then run it. This module
+stays the definition: ``compiled=False``, or no installed integrator, runs the code below.
+
 Faults: a non-finite acceleration (a singular loop closure, a non-finite command or handle
 force) stops the run with :class:`~slidingmodes.errors.ModelError` naming the time and state.
 """
@@ -139,6 +144,8 @@ class ConstrainedWorld(World):
         self.projections = 0  # number of projections applied in the current run
         self._key: tuple[bytes, bytes] | None = None
         self._ms: ModelState | None = None
+        #: the engine's compiled integrator (module docstring), None: the code below runs
+        self.compiled_dynamics: Any = None
 
     # -- state ----------------------------------------------------------------------------
     def initial_state(self) -> FloatArray:
@@ -244,8 +251,10 @@ class ConstrainedWorld(World):
         compiled: bool = True,
     ) -> FloatArray:
         """n RK4 steps of size h with u held (ZOH), each followed by the optional projection.
-        (There is no compiled path: every evaluation goes through Pinocchio.)"""
+        ``compiled``: run the installed :attr:`compiled_dynamics` if there is one."""
         self._log(t, u)
+        if compiled and self.compiled_dynamics is not None:
+            return self.compiled_dynamics.integrate(y, t, u, h, n, record)
         y = np.array(y, dtype=float)
         f = self._rhs
         for i in range(n):
@@ -306,6 +315,8 @@ class ConstrainedWorld(World):
     def sample(self, t: float, y: FloatArray) -> dict[str, FloatArray]:
         """True signals at one instant; lambda with the latest logged command."""
         u = self._log_u[-1] if self._log_u else np.zeros(self.n_u)
+        if self.compiled_dynamics is not None:
+            return self.compiled_dynamics.sample(t, y, u)
         return self._instant(t, y, u)
 
     def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
@@ -317,6 +328,8 @@ class ConstrainedWorld(World):
             empty: dict[str, FloatArray] = {k: np.zeros((0, n)) for k, n in shapes.items()}
             empty["kinetic_energy"] = np.zeros(0)
             return empty
+        if self.compiled_dynamics is not None:
+            return self.compiled_dynamics.signals(tt, Y)
         rows = [self._instant(float(ti), yi, self.command_at(float(ti))) for ti, yi in zip(tt, Y)]
         out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
         out["kinetic_energy"] = out["kinetic_energy"][:, 0]

@@ -1,0 +1,295 @@
+"""The five-bar world's compiled integrator: Pinocchio once per evaluation, the rest compiled.
+
+:class:`~slidingmodes.sim.constrained_world.ConstrainedWorld` is the definition: every
+right-hand side evaluates its ``ConstrainedRigidBodyModel`` (``computeAllTerms``, M^-1, the
+constraint terms with L, J~, N_phi, P) and then eqs. (15)-(16) in NumPy, some 250 us per
+evaluation. :class:`CompiledConstrainedDynamics` asks Pinocchio (on its own Data) for exactly what
+q'' needs -- ``computeAllTerms``, the frame placements, the two tips' (and, with a handle force,
+the handle's) LOCAL_WORLD_ALIGNED Jacobians and classical accelerations -- and does the
+friction, the handle force's J_P^T F, eqs. (15)-(16) with the Baumgarte terms and the RK4
+bookkeeping in :mod:`.constrained_kernels`. The world's ``integrate`` and ``signals`` run it when
+it is installed (:func:`install`, done by :func:`slidingmodes.engine.simulate` and
+``simulate_sites`` unless the reference engine is asked for); the values agree with the
+reference to rounding (tests/test_engine_constrained.py).
+
+Not covered (the reference runs, :func:`unsupported_reason` names it): a world that is not
+exactly a ``ConstrainedWorld`` (or a ``TeleoperatorWorld`` around one), a model whose
+configuration space has nq != nv.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from ..core.types import FloatArray
+from ..errors import ModelError
+from ..sim.constrained_world import ConstrainedWorld
+from . import layout as K
+
+
+def unsupported_reason(world: Any) -> str | None:
+    """Why the compiled integrator does not cover this world (None: it does)."""
+    if type(world) is not ConstrainedWorld:
+        return f"the world is a {type(world).__name__} (a ConstrainedWorld needed)"
+    if world.model.nq != world.model.nv:
+        return "a configuration space with nq != nv"
+    return None
+
+
+def constrained_worlds(world: Any) -> list[ConstrainedWorld]:
+    """The constrained worlds inside ``world``: itself, or a teleoperator's master."""
+    from ..sim.bilateral_world import TeleoperatorWorld
+
+    if type(world) is TeleoperatorWorld:
+        return [world.master]
+    if isinstance(world, ConstrainedWorld):
+        return [world]
+    return []
+
+
+def install(world: Any, on: bool = True) -> list[str]:
+    """Install (``on``) or remove the compiled integrator on every constrained world inside
+    ``world``; returns why it was not installed where it could not be (empty: all covered)."""
+    from ..sim.bilateral_world import TeleoperatorWorld
+
+    why = []
+    operator = world.operator if type(world) is TeleoperatorWorld else None
+    for w in constrained_worlds(world):
+        reason = unsupported_reason(w)
+        if on and reason is None:
+            cd = w.compiled_dynamics
+            if not isinstance(cd, CompiledConstrainedDynamics) or cd.operator is not operator:
+                try:
+                    w.compiled_dynamics = CompiledConstrainedDynamics(w, operator)
+                except ModelError as exc:  # Pinocchio's buffers are not readable in place
+                    w.compiled_dynamics = None
+                    why.append(str(exc))
+        else:
+            w.compiled_dynamics = None
+            if on and reason is not None:
+                why.append(reason)
+    return why
+
+
+class CompiledConstrainedDynamics:
+    """q'' of a :class:`ConstrainedWorld` with Pinocchio called once per evaluation (module
+    docstring); the world calls :meth:`integrate`, :meth:`sample` and :meth:`signals`, a
+    teleoperator :meth:`integrate_ticks`.
+
+    Args:
+        world: the constrained world (its plant's friction, Baumgarte rate, handle force).
+        operator: the :class:`~slidingmodes.environment.operator.Operator` whose force the
+            world's ``handle_force`` is (a ``TeleoperatorWorld``'s): computed compiled.
+
+    Raises:
+        ModelError: Pinocchio's Data buffers, read in place, disagree with Pinocchio's own
+            frame answers (checked once, as the rigid-body step checks its binding).
+    """
+
+    def __init__(self, world: ConstrainedWorld, operator: Any = None) -> None:
+        from . import constrained_kernels as ck
+        from . import parts, program, step
+        from .registry import Encoding
+
+        # the rigid-body step's checked view address and the program's frame table (private
+        # there: the one implementation of each, shared; see docs/performance.md)
+        _address = step._address
+
+        self._ck = ck
+        self.world = world
+        model = world.model
+        self._pin = model._pin
+        self._pm = pm = model.pin_model
+        self._pd = d = pm.createData()  # its own Data: the world's model keeps its cache
+        self.nv = nv = world.nv
+        fids = (model.constraint.a.fid, model.constraint.b.fid, world.handle.fid)
+        # the frame table of the engine's frame block (program._frames' layout), bound here
+        enc = Encoding(SimpleNamespace(nv=nv))  # type: ignore[arg-type]
+        rows = [enc.frame_row(f) for f in fids]
+        joints = program._frames(enc, model)
+        iw = np.asarray(enc.i, dtype=np.int64)
+        iw[K.H_NV] = nv
+        iw[K.H_NQ] = model.nq
+        iw[K.H_ADDR_J] = _address(d.J, (6, nv), "J")
+        for r, jid in enumerate(joints):
+            base = int(iw[K.H_O_JOINTS]) + r * K.JA_W
+            iw[base + K.JA_R] = _address(d.oMi[jid].rotation, (3, 3), f"oMi[{jid}].rotation")
+            iw[base + K.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
+            iw[base + K.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
+            iw[base + K.JA_A] = _address(d.a[jid].vector, (6,), f"a[{jid}]")
+        _address(d.M, (nv, nv), "M")
+        _address(d.nle, (nv,), "nle")
+        self._iw, self._fw = iw, np.asarray(enc.f, dtype=np.float64)
+        self._M, self._nle = d.M, d.nle  # views of the Data's buffers
+        self._faddr = parts.part_address("frames")
+        self._out = [int(iw[int(iw[K.H_O_FRAMES]) + r * K.FR_W + K.FR_OUT]) for r in rows[:3]]
+        plant = world.plant
+        o_s, o_hp, o_tau, n_pw = (int(x) for x in ck.pw_offsets(nv))
+        pw = np.zeros(n_pw)
+        pw[:nv] = np.broadcast_to(np.asarray(plant.viscous_friction, dtype=float), (nv,))
+        pw[nv:2 * nv] = np.broadcast_to(np.asarray(plant.coulomb, dtype=float), (nv,))
+        pw[o_s + ck.P_CVEL] = float(plant.coulomb_velocity)
+        pw[o_s + ck.P_WB] = world.baumgarte
+        pw[o_s + ck.P_CLOSED] = float(world.closed)
+        pw[o_s + ck.P_HROW] = rows[2]
+        self.operator = operator
+        if operator is not None:
+            pw[o_hp:o_tau] = np.concatenate([operator.kernel_params(0),
+                                             operator.kernel_params(1)])
+        self._pw, self._tau = pw, pw[o_tau:o_tau + nv]
+        o_y, o_yt, _, o_qdd, o_lam, o_pd, o_f, n_ws = (int(x) for x in ck.ws_offsets(nv))
+        self._ws = ws = np.zeros(n_ws)
+        self._y = ws[o_y:o_y + 2 * nv]
+        self._yt = ws[o_yt:o_yt + 2 * nv]
+        self._q, self._v = self._yt[:nv], self._yt[nv:]  # views: Pinocchio's arguments
+        self._acc = ws[o_qdd:o_qdd + nv]
+        self._lam = ws[o_lam:o_lam + 2]
+        self._pdot = ws[o_pd:o_pd + 2]
+        self._F = ws[o_f:o_f + 2]
+        self._o_yt = o_yt
+        self._check(fids)
+
+    def _check(self, fids: tuple[int, int, int]) -> None:
+        """The frame block's answers against Pinocchio's at a state the Data never held."""
+        pin, m, d, nv = self._pin, self._pm, self._pd, self.nv
+        q0, _, _ = self.world.plant.initial_state()
+        self._yt[:nv] = np.asarray(q0, dtype=float) + np.linspace(0.05, -0.04, nv)
+        self._yt[nv:] = np.linspace(-0.5, 0.4, nv)
+        pin.computeAllTerms(m, d, self._q, self._v)
+        self._ck.frames(self._faddr, self._iw, self._fw, self._yt)
+        pin.updateFramePlacements(m, d)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        err = 0.0
+        for o, fid in zip(self._out, fids):
+            acc = pin.getFrameClassicalAcceleration(m, d, fid, lwa)
+            fw = self._fw
+            for mine, theirs in ((fw[o:o + 3], d.oMf[fid].translation),
+                                 (fw[o + 12:o + 12 + 6 * nv].reshape(6, nv),
+                                  pin.getFrameJacobian(m, d, fid, lwa)),
+                                 (fw[o + 12 + 6 * nv:o + 15 + 6 * nv], acc.linear)):
+                err = max(err, float(np.max(np.abs(np.asarray(mine) - np.asarray(theirs)))))
+        if not err <= 1e-9:
+            raise ModelError(f"the frames read from Pinocchio's Data in place disagree with "
+                             f"Pinocchio by {err:.3g} (a pin/eigenpy version that does not "
+                             "expose its buffers as views)")
+
+    # ---- one evaluation ---------------------------------------------------------------------
+    def _mode(self) -> int:
+        if self.operator is not None:
+            return int(self._ck.HF_OPERATOR)
+        return int(self._ck.HF_GIVEN if self.world.handle_force is not None else self._ck.HF_NONE)
+
+    def _given(self, t: float) -> None:
+        """The frames at the Data's state and the world's handle force there, into ``_F``."""
+        ck, nv, fw = self._ck, self.nv, self._fw
+        ck.frames(self._faddr, self._iw, self._fw, self._yt)
+        oh = self._out[2]
+        Jh = fw[oh + 12:oh + 12 + 2 * nv].reshape(2, nv)
+        F = self.world.handle_force(t, fw[oh:oh + 2].copy(), Jh @ self._v)  # type: ignore[misc]
+        self._F[:] = np.asarray(F, dtype=float).reshape(2)
+
+    def _fail(self, t: float, u: FloatArray) -> None:
+        self.world._evaluate(t, self._yt.copy(), u, full=False)  # the reference's ModelError
+        raise ModelError(f"the five-bar's dynamics are not finite at t = {t:.6g} s")
+
+    def _steps(self, y: FloatArray, t: float, h: float, ua: FloatArray, n: int,
+               record: FloatArray | None) -> FloatArray:
+        """n RK4 steps from (t, y) with the tau in ``_tau``; returns the new state."""
+        w, ck = self.world, self._ck
+        cat, m, d, q, v = self._pin.computeAllTerms, self._pm, self._pd, self._q, self._v
+        Mv, nle, fa, iw, fw, pw, ws = (self._M, self._nle, self._faddr, self._iw, self._fw,
+                                       self._pw, self._ws)
+        mode = self._mode()
+        given = mode == ck.HF_GIVEN
+        stage = ck.stage
+        yy, yt = self._y, self._yt
+        yy[:] = y
+        yt[:] = y
+        half = 0.5 * h
+        for i in range(n):
+            for s, ts in ((0, t), (1, t + half), (2, t + half), (3, t + h)):
+                cat(m, d, q, v)
+                if given:
+                    self._given(ts)
+                if not stage(s, ts, h, Mv, nle, fa, iw, fw, pw, mode, ws):
+                    self._fail(ts, ua)
+            if w.projection:
+                yy[:] = w.project(yy.copy())
+                yt[:] = yy
+            t = t + h
+            if record is not None:
+                record[i] = yy
+        return yy.copy()
+
+    # ---- the world's calls ------------------------------------------------------------------
+    def integrate(self, y: FloatArray, t: float, u: FloatArray, h: float, n: int,
+                  record: FloatArray | None = None) -> FloatArray:
+        """``ConstrainedWorld.integrate`` (the world logged u): n RK4 steps with u held."""
+        ua = np.asarray(u, dtype=float).reshape(-1)
+        self._tau[:] = self.world._tau(ua)
+        return self._steps(y, t, h, ua, n, record)
+
+    def integrate_ticks(self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int,
+                        n_ticks: int, out: FloatArray) -> FloatArray:
+        """The teleoperator's master over n_ticks ticks of n_sub steps (its integrate_ticks:
+        one ``integrate`` per tick, logged as there); the state after each tick into ``out``."""
+        w = self.world
+        ua = np.asarray(u, dtype=float).reshape(-1)
+        self._tau[:] = w._tau(ua)
+        for j in range(n_ticks):
+            tj = t + j * n_sub * h
+            w._log(tj, ua)
+            y = self._steps(y, tj, h, ua, n_sub, None)
+            out[j] = y
+        return np.asarray(y)
+
+    def _row(self, t: float, y: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
+        """Every signal of ``ConstrainedWorld._instant`` at one instant."""
+        ck, nv, fw = self._ck, self.nv, self._fw
+        ua = np.asarray(u, dtype=float).reshape(-1)
+        self._yt[:] = y
+        self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
+        mode = self._mode()
+        if mode == ck.HF_GIVEN:
+            self._given(t)
+        else:
+            ck.frames(self._faddr, self._iw, fw, self._yt)
+            self._F[:] = 0.0
+        self._tau[:] = self.world._tau(ua)
+        if not ck.dynamics(t, self._o_yt, self._M, self._nle, self._iw, fw, self._pw, mode,
+                           self._ws):
+            self._fail(t, ua)
+        oa, ob, oh = self._out
+        v = self._yt[nv:]
+        Mu = self._M
+        M = np.triu(Mu) + np.triu(Mu, 1).T
+        return {"q": self._yt[:nv].copy(), "v": v.copy(), "lambda": self._lam.copy(),
+                "phi": fw[oa:oa + 2] - fw[ob:ob + 2], "p_handle": fw[oh:oh + 2].copy(),
+                "v_handle": self._pdot.copy(), "F_h": self._F.copy(),
+                "kinetic_energy": np.array([0.5 * float(v @ M @ v)])}
+
+    def handle_state(self, t: float, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The handle's position P, velocity P' (world x, y) and the operator's force at (t, y)
+        (a teleoperator's tick signals; F is zero without the operator)."""
+        ck = self._ck
+        self._yt[:] = y
+        self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
+        mode = ck.HF_OPERATOR if self.operator is not None else ck.HF_NONE
+        self._F[:] = 0.0
+        oh = int(ck.handle_state(t, self._faddr, self._iw, self._fw, self._pw, mode, self._ws))
+        return self._fw[oh:oh + 2].copy(), self._pdot.copy(), self._F.copy()
+
+    def sample(self, t: float, y: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
+        """``ConstrainedWorld.sample`` with the command u."""
+        return self._row(t, y, u)
+
+    def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
+        """``ConstrainedWorld.signals`` for rows Y (nonempty) at times t."""
+        w = self.world
+        rows = [self._row(float(ti), yi, w.command_at(float(ti))) for ti, yi in zip(t, Y)]
+        out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        out["kinetic_energy"] = out["kinetic_energy"][:, 0]
+        return out
