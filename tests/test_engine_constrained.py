@@ -163,3 +163,14 @@ def test_the_teleoperators_compiled_operator_force_is_the_operators():
     F = op.force(0.01, s["p_handle"], s["v_handle"])[0]
     np.testing.assert_allclose(s["F_h"], F, rtol=1e-12, atol=1e-15)
     assert float(np.max(np.abs(F))) > 1e-3
+
+
+def test_the_world_loop_names_what_the_teleoperator_still_lacks():
+    from slidingmodes.engine import world_unsupported_reason
+    from slidingmodes.errors import ParameterError
+
+    p = _build("bilateral-xy", {"duration": 0.01})
+    why = world_unsupported_reason(p.world, p.sites, p.sensors, p.timing, link=p.link)
+    assert why is not None and "TeleoperatorWorld" in why and "TeleoperatorModel" in why
+    with pytest.raises(ParameterError, match="TeleoperatorModel"):
+        simulate_sites(p.world, p.sites, p.sensors, p.timing, link=p.link, engine="compiled")

@@ -196,8 +196,10 @@ class CompiledConstrainedDynamics:
         raise ModelError(f"the five-bar's dynamics are not finite at t = {t:.6g} s")
 
     def _steps(self, y: FloatArray, t: float, h: float, ua: FloatArray, n: int,
-               record: FloatArray | None) -> FloatArray:
-        """n RK4 steps from (t, y) with the tau in ``_tau``; returns the new state."""
+               record: FloatArray | None, n_ticks: int = 1) -> FloatArray:
+        """n RK4 steps from (t, y) with the tau in ``_tau``, ``n_ticks`` times, each tick from
+        t + j n h (as one ``integrate`` per tick); ``record``: each step's state (one tick) or
+        each tick's last (several). Returns the final state."""
         w, ck = self.world, self._ck
         cat, m, d, q, v = self._pin.computeAllTerms, self._pm, self._pd, self._q, self._v
         Mv, nle, fa, iw, fw, pw, ws = (self._M, self._nle, self._faddr, self._iw, self._fw,
@@ -209,19 +211,24 @@ class CompiledConstrainedDynamics:
         yy[:] = y
         yt[:] = y
         half = 0.5 * h
-        for i in range(n):
-            for s, ts in ((0, t), (1, t + half), (2, t + half), (3, t + h)):
-                cat(m, d, q, v)
-                if given:
-                    self._given(ts)
-                if not stage(s, ts, h, Mv, nle, fa, iw, fw, pw, mode, ws):
-                    self._fail(ts, ua)
-            if w.projection:
-                yy[:] = w.project(yy.copy())
-                yt[:] = yy
-            t = t + h
-            if record is not None:
-                record[i] = yy
+        t0 = t
+        for j in range(n_ticks):
+            t = t0 + j * n * h
+            for i in range(n):
+                for s, ts in ((0, t), (1, t + half), (2, t + half), (3, t + h)):
+                    cat(m, d, q, v)
+                    if given:
+                        self._given(ts)
+                    if not stage(s, ts, h, Mv, nle, fa, iw, fw, pw, mode, ws):
+                        self._fail(ts, ua)
+                if w.projection:
+                    yy[:] = w.project(yy.copy())
+                    yt[:] = yy
+                t = t + h
+                if record is not None and n_ticks == 1:
+                    record[i] = yy
+            if record is not None and n_ticks > 1:
+                record[j] = yy
         return yy.copy()
 
     # ---- the world's calls ------------------------------------------------------------------
@@ -235,16 +242,16 @@ class CompiledConstrainedDynamics:
     def integrate_ticks(self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int,
                         n_ticks: int, out: FloatArray) -> FloatArray:
         """The teleoperator's master over n_ticks ticks of n_sub steps (its integrate_ticks:
-        one ``integrate`` per tick, logged as there); the state after each tick into ``out``."""
-        w = self.world
+        one ``integrate`` per tick from t + j n_sub h); the state after each tick into ``out``.
+        The command is logged once: the ticks after the first log the same u, which leaves the
+        world's log as it is."""
         ua = np.asarray(u, dtype=float).reshape(-1)
-        self._tau[:] = w._tau(ua)
-        for j in range(n_ticks):
-            tj = t + j * n_sub * h
-            w._log(tj, ua)
-            y = self._steps(y, tj, h, ua, n_sub, None)
-            out[j] = y
-        return np.asarray(y)
+        self.world._log(t, ua)
+        self._tau[:] = self.world._tau(ua)
+        if n_ticks == 1:
+            out[0] = self._steps(y, t, h, ua, n_sub, None)
+            return np.asarray(out[0])
+        return self._steps(y, t, h, ua, n_sub, out, n_ticks)
 
     def _row(self, t: float, y: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
         """Every signal of ``ConstrainedWorld._instant`` at one instant."""

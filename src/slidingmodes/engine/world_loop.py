@@ -25,9 +25,11 @@ Supported (exact types; anything else gives ``None`` from :func:`compile_world_l
   the disturbance observer with a finite bandwidth included; no measured velocity signal;
 * the link: any delay (a multiple of T) and loss.
 
-Not covered (the reference runs): the x-y teleoperator
-(:class:`~slidingmodes.sim.bilateral_world.TeleoperatorWorld`: the five-bar master's
-constrained dynamics and its handle-task couplings), the paper's literal force manifold.
+Not covered (the Python sites' loop runs): the x-y teleoperator
+(:class:`~slidingmodes.sim.bilateral_world.TeleoperatorWorld`: the step kernel has no model code
+for its compound five-bar model ``TeleoperatorModel`` (P = N_phi M^-1 from Pinocchio), its
+``HandleTask`` and its ``TeleoperatorActuation``; the Python loop integrates its five-bar master
+with the compiled integrator of :mod:`.constrained`), the paper's literal force manifold.
 
 Defined differences (as the 1-DOF loop's): the controllers' Python workspaces are not advanced;
 FaultWarnings are issued after the run, once per kind and site; if a site's very first step
@@ -195,11 +197,18 @@ def _columns(world: CoupledAxesWorld, sites: Sequence[sim_link.Site],
 def _plan(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor], timing: Timing,
           link: sim_link.Link) -> _Plan:
     """Check the configuration and pack it; raises _Unsupported with the reason."""
-    from ..sim.bilateral_world import CoupledAxesWorld
+    from ..sim.bilateral_world import CoupledAxesWorld, TeleoperatorWorld
 
+    if type(world) is TeleoperatorWorld:
+        why = "; ".join(f"sites[{st.name}]: {r}" for st in sites
+                        if (r := program.unsupported_reason(st.controller)))
+        raise _Unsupported(
+            "the world is a TeleoperatorWorld: the Python sites' loop runs it, its five-bar "
+            "master integrated compiled (engine.constrained); the compiled world loop needs the "
+            "five-bar's constrained dynamics in its kernels and every site's controller "
+            f"compiled ({why or 'the controllers are supported'})")
     if type(world) is not CoupledAxesWorld:
-        raise _Unsupported(f"the world is a {type(world).__name__} (a CoupledAxesWorld needed; "
-                           "the five-bar master of the x-y teleoperator runs on the reference)")
+        raise _Unsupported(f"the world is a {type(world).__name__} (a CoupledAxesWorld needed)")
     Tc = timing.control_period
     owner_site = sim_link.site_owners(world, sites, sensors, Tc)
     d = link.delay_steps(Tc)
