@@ -23,6 +23,7 @@ the values agree with the Python world's to rounding.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,13 +37,14 @@ from ..sim import simulate as sim
 from ..sim.sensors import Sensor
 from ..sim.stability import check_integration_step
 from ..sim.world import World
-from . import constrained
 from .loop import compile_loop, unsupported_reason
 from .step import for_run
 from .world_loop import compile_world_loop
 from .world_loop import unsupported_reason as world_unsupported_reason
 
 ENGINES = ("auto", "compiled", "reference")
+#: the module of the five-bar world (imported wherever one was built)
+_CONSTRAINED_WORLD = __name__.rsplit(".", 2)[0] + ".sim.constrained_world"
 
 
 def simulate(
@@ -90,11 +92,21 @@ def simulate(
                 "engine", engine, "a configuration the compiled loop supports",
                 hint=f"not supported: {reason}; use engine='auto' or 'reference'",
             )
-    constrained.install(world, on=engine != "reference" and compiled)
+    _install_constrained(world, on=engine != "reference" and compiled)
     return sim.simulate(
         world, for_run(controller), sensors, timing, seed=seed, tau_init=tau_init, record=record,
         progress=progress, compiled=compiled, meta=meta,
     )
+
+
+def _install_constrained(world: Any, on: bool) -> None:
+    """The compiled integrator of :mod:`.constrained` on the five-bar worlds inside ``world``
+    (on) or off; nothing to do (and nothing imported) where no five-bar world was ever built."""
+    if sys.modules.get(_CONSTRAINED_WORLD) is None:
+        return
+    from . import constrained
+
+    constrained.install(world, on)
 
 
 def _no_progress(fraction: float) -> None:
@@ -136,6 +148,6 @@ def simulate_sites(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence
                             meta=kw.get("meta"))
             if traj is not None:
                 return traj
-    constrained.install(world, on=engine != "reference")
+    _install_constrained(world, on=engine != "reference")
     run_sites = [dataclasses.replace(s, controller=for_run(s.controller)) for s in sites]
     return sim_link.simulate_sites(world, run_sites, sensors, timing, **kw)
