@@ -174,3 +174,29 @@ def test_elapsed_time_is_measured_and_clamped():
     assert_allclose(dt[:49], dp.period, rtol=1e-9)
     assert res.counters["clamped"] > 0
     assert dt.max() <= 5 * dp.period * (1 + 1e-9)  # clamped at the default 5 T
+
+
+def test_emulated_plant_keeps_the_simulators_clock_at_a_contact_onset():
+    """The emulated plant's clock is t_k = k T like the simulator's, never a running sum: a
+    load cell appearing exactly on a sample instant (t_on = 1150 T) is seen at that sample.
+    With t += T the clock read 2.2999999999999 there, the cell was still absent at the sample
+    and the deployed record missed its 12.75 N onset (docs/runtime.md)."""
+    sets = {"T": 0.002, "substeps": 120, "D": 500, "D_F": 500, "contact_time": 2.3,
+            "duration": 2.31}
+    dp = plan(resolve_scenario("pzt-force-limit"), sets, min_period=0.0)
+    plant = dp.plant()
+    for k in range(1, 1151):
+        plant.advance(plant.u)
+        assert plant.t == k * dp.period
+    robot = PlantRobot(dp.plant())
+    ctrl, rt = _runtime(dp, robot, rate_limit=1e12)
+    res = rt.run(tau_init=dp.tau_init, u_init=dp.u_init)
+    assert res.stop_reason == COMPLETED
+    from slidingmodes.runtime.deploy import deployed_trajectory
+
+    traj = deployed_trajectory(dp, ctrl, res)
+    ref = simulate(dp.world, dp.controller, dp.sensors, dp.timing, tau_init=dp.tau_init)
+    assert traj.n == ref.n == 1155
+    assert ref["F_e"][1149] == 0.0 and ref["F_e"][1150] > 10.0  # the onset, on the sample
+    for ch in ("x", "F_e", "u", "force_mode"):
+        assert_allclose(traj[ch], ref[ch], rtol=1e-7, atol=1e-12, err_msg=ch)

@@ -48,6 +48,7 @@ class EmulatedPlant:
     def reset(self) -> None:
         """Back to the initial state (a new session)."""
         self.y = np.asarray(self.world.initial_state(), dtype=float)
+        self.k = 0  # periods advanced: t = k T, as the simulator's t_k (never a running sum)
         self.t = 0.0
         self.bank = SensorBank(self.sensors, self.seed)
         self.bank.sample(0.0, self.world.sample(0.0, self.y), range(len(self.sensors)))
@@ -84,4 +85,5 @@ class EmulatedPlant:
                     self.bank.sample(tn, self.world.sample(tn, y), self.due[j])
             self.y = y
         self.meas = self.bank.read()
-        self.t = t + T
+        self.k += 1
+        self.t = self.k * T
