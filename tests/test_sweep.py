@@ -128,6 +128,14 @@ def test_plan_validation() -> None:
         build_plan(NoSeed(), {"a": [1, 2]}, seeds=3)
     assert len(build_plan(NoSeed(), {"a": [1, 2]}, seeds=1).runs) == 2
 
+    # a plan too large to validate and hold is refused before any run is validated
+    from slidingmodes.sweep.plan import MAX_RUNS
+
+    with pytest.raises(ParameterError, match=f"at most {MAX_RUNS} runs.*2 x x 1000000 seeds"):
+        build_plan(sc, {"x": [1, 2]}, seeds=10**6)
+    with pytest.raises(ParameterError, match=r"'--grid' = 1000000 .*1000 x x 1000 k"):
+        build_plan(sc, {"x": list(range(1000)), "k": list(range(1000))})
+
 
 def test_flatten_numeric() -> None:
     f = flatten_numeric({"a": 1, "b": {"c": 2.5, "d": [1, 2]}, "e": None, "s": "x",
@@ -214,6 +222,13 @@ def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "PARAM=v1,v2" in capsys.readouterr().err
     assert main([*base, "--grid", "F_r=8", "--seeds", "0"]) == 2
     assert "--seeds" in capsys.readouterr().err
+    assert main([*base, "--grid", "F_r=8", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+    many = (os.cpu_count() or 1) + 1  # more local workers than cores: refused, nothing started
+    assert main([*base, "--grid", "F_r=8", "--workers", str(many)]) == 2
+    assert f"'--workers' = {many}" in (err := capsys.readouterr().err) and "--scheduler" in err
+    assert main([*base, "--seeds", str(10**12)]) == 2
+    assert "split it into several sweeps" in capsys.readouterr().err
     assert main([*base, "--grid", "F_r=8", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
     assert main(["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--grid", "F_r=8"]) == 2

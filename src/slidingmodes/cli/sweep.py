@@ -97,7 +97,7 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
     require_extra("distributed", extra="sweep", feature="slidingmodes sweep (Dask)")
     require_extra("pandas", extra="sweep", feature="slidingmodes sweep (its results table)")
     from ..sweep.plan import build_plan, parse_grid, parse_vary
-    from ..sweep.runner import probe_scheduler, run_sweep, scheduler_address
+    from ..sweep.runner import check_workers, probe_scheduler, run_sweep, scheduler_address
     from .analyze import check_design
 
     if scheduler is not None and workers is not None:
@@ -105,6 +105,8 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
                            "cluster's own workers run the sweep: give one of the two")
     if scheduler is not None:
         scheduler_address(scheduler)  # a malformed address: exit 2 before anything starts
+    if workers is not None:
+        check_workers(workers)  # too many local workers: exit 2 before anything starts
     sc = resolve(name)
     plan = build_plan(sc, parse_grid(grids), fixed=parse_sets(sets), seeds=seeds,
                       scenario_ref=name, vary=parse_vary(varies))  # validated before running

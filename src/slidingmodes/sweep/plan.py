@@ -22,6 +22,7 @@ from ..errors import ParameterError, UnknownNameError
 from ..experiment.scenario import Scenario
 
 SEED = "seed"
+MAX_RUNS = 100_000  # runs in one plan: each is validated (~3 ms) and held (~2 kB) before any runs
 
 
 @dataclass(frozen=True)
@@ -285,6 +286,13 @@ def build_plan(
                              "its own values")
     names = list(grid)
     value_lists = [list(grid[n]) for n in names]
+    total = math.prod(len(v) for v in value_lists) * (seeds if seeds is not None else 1)
+    if total > MAX_RUNS:
+        what = " x ".join([*(f"{len(v)} {n}" for n, v in zip(names, value_lists)),
+                           *([f"{seeds} seeds"] if seeds is not None else [])])
+        raise ParameterError("--seeds" if seeds is not None and not names else "--grid", total,
+                             f"at most {MAX_RUNS} runs in one sweep (this plan: {what}); split "
+                             "it into several sweeps with their own --out")
     seed_values: list[int | None] = list(range(seeds)) if seeds is not None else [None]
     runs: list[PlannedRun] = []
     seen: dict[str, dict[str, Any]] = {}

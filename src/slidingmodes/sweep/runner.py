@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import logging
+import os
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -197,6 +198,19 @@ def probe_scheduler(addr: str, given: str) -> None:
                              f"(dask worker {addr}) before the sweep")
 
 
+def check_workers(workers: int, *, local: bool = True) -> None:
+    """Refuses a worker count that is not an integer >= 1 or, for a local cluster, more than
+    this machine's cores (each local worker is a process with a few hundred MB)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("--workers", workers, "an integer >= 1")
+    cores = os.cpu_count() or 1
+    if local and workers > cores:
+        raise ParameterError("--workers", workers,
+                             f"at most {cores}, the cores of this machine (each local worker is "
+                             "a process of its own with a few hundred MB; more than the cores "
+                             "only share them); for more, --scheduler on a Dask cluster")
+
+
 @contextlib.contextmanager
 def connect(*, workers: int = 2, scheduler: str | None = None,
             processes: bool = True) -> Iterator[Any]:
@@ -208,8 +222,7 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
         SchedulerError: the scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds,
             is not a Dask scheduler, or has no workers.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError("--workers", workers, "an integer >= 1")
+    check_workers(workers, local=scheduler is None)
     import dask
     from distributed import Client, LocalCluster
 
