@@ -384,3 +384,37 @@ def test_sweep_killed_and_restarted_does_not_rerun_finished_runs(tmp_path: Path)
             assert_allclose(g["max_F_e"], 17.0, rtol=0.01, atol=0)
     meta = json.loads(pq.read_schema(out / "results.parquet").metadata[b"slidingmodes"])
     assert len(list((out / "figures").glob("*.png"))) == len(meta["metric_columns"])
+
+
+def test_sweep_refuses_a_server_that_is_not_a_dask_scheduler(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Something listens at the address but answers garbage (here a frame header announcing
+    2.6 EiB): a clear error that says so, exit 1, nothing written."""
+    import struct
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+
+    def serve() -> None:
+        for _ in range(2):  # the plain probe, then Dask's connection
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            c.sendall(struct.pack("Q", 3 * 10**18) + b"garbage")
+            time.sleep(0.5)
+            c.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    out = tmp_path / "s"
+    try:
+        rc = main(["sweep", "pzt-force-limit", "--out", str(out), "--grid", "F_r=8",
+                   "--scheduler", f"tcp://127.0.0.1:{port}"])
+    finally:
+        srv.close()
+    err = capsys.readouterr().err
+    assert rc == 1 and "did not answer as a Dask scheduler" in err and "Traceback" not in err
+    assert not out.exists()

@@ -173,8 +173,16 @@ def probe_scheduler(addr: str, given: str) -> None:
 
     Raises :class:`SchedulerError` within about :data:`CONNECT_TIMEOUT` seconds."""
     import asyncio
+    import socket
 
     from distributed.comm import connect as comm_connect
+
+    host, _, port = addr.partition("://")[2].rpartition(":")
+    try:  # a plain TCP connection first: nothing listening and "not Dask" are told apart
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
+        connected = True
+    except OSError:
+        connected = False
 
     async def ask() -> Any:
         comm = await comm_connect(addr, timeout=CONNECT_TIMEOUT)
@@ -187,6 +195,11 @@ def probe_scheduler(addr: str, given: str) -> None:
     try:
         ident = asyncio.run(asyncio.wait_for(ask(), CONNECT_TIMEOUT + 1.0))
     except Exception as e:
+        if connected:  # something listens there, and its answer is not Dask's (or none came)
+            raise SchedulerError(
+                f"'{given}' accepted the connection but did not answer as a Dask scheduler "
+                f"within {CONNECT_TIMEOUT / 2:g} s ({type(e).__name__}); is it the "
+                "scheduler's address (dask scheduler prints it)?") from None
         raise SchedulerError(
             f"cannot reach the Dask scheduler at '{given}' within {CONNECT_TIMEOUT:g} s "
             f"({type(e).__name__}: {e}); start one (dask scheduler) and its workers, or omit "
