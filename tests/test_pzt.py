@@ -240,3 +240,22 @@ def test_noisy_monte_carlo_seeds_switch_twice_per_cycle(seed: int, mass_scale: f
     assert m["contact_cycles"] == 2 and m["mode_switches"] == 4, m
     assert m["max_F_e"] <= 11.5 + 0.1
     assert res.extra.get("failure") is None
+
+
+def test_a_short_run_is_judged_on_its_tracking_from_the_start(tmp_path):
+    """A run whose free motion ends before 1 s has its tracking judged from t = 0 (it had no
+    window at all from 0.5 s, so a 0.5 s run of a stack that cannot move passed). At the
+    defaults the stack starts on its reference: 0.16 nm RMS over [0, 0.5) s, far inside 5 nm;
+    with a 1e30 kg stack the voltage is pinned at its bound and the error grows to 31 nm."""
+    from slidingmodes.cli import main
+
+    ok = main(["run", "pzt-force-limit", "--set", "duration=0.5", "--json", "--quiet",
+               "--no-figures", "--out", str(tmp_path / "ok")])
+    m = json.loads((tmp_path / "ok" / "metrics.json").read_text())
+    assert ok == 0 and 0 < m["rms_error_free"] < 1e-9 and m["pass"]["rms_error_free < 5 nm"]
+    stuck = main(["run", "pzt-force-limit", "--set", "duration=0.5", "--set", "mass=1e30",
+                  "--json", "--quiet", "--no-figures", "--out", str(tmp_path / "stuck")])
+    m = json.loads((tmp_path / "stuck" / "metrics.json").read_text())
+    assert stuck == 3 and m["rms_error_free"] > 5e-9 and not m["pass"]["rms_error_free < 5 nm"]
+    run = json.loads((tmp_path / "stuck" / "run.json").read_text())
+    assert "rms_error_free < 5 nm" in json.dumps(run) and "RMS error free = " in json.dumps(run)

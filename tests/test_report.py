@@ -22,7 +22,9 @@ from slidingmodes.analysis.report import si_format, si_prefix
 from slidingmodes.cli import main
 
 # the load cell appears at the reference's trough (clear of the stack), x_r = 20 + cos(20 t) um
-SHORT = ["--set", "duration=0.4", "--set", "x_r_omega=20", "--set", "contact_time=0.157",
+# 40 times the paper's reference speed: the manifold's slope C 10 times the paper's keeps the lag
+# x_r'/C (29 nm at C = 800) inside the free-motion flag's 5 nm (2.9 nm)
+SHORT = ["--set", "duration=0.4", "--set", "x_r_omega=20", "--set", "C=8000", "--set", "contact_time=0.157",
          "--quiet"]
 
 

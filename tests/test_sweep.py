@@ -284,7 +284,7 @@ def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFi
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, **LOOPBACK) as cluster:
         rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
-                   "--set", "x_r_omega=20", "--set", "contact_time=0.157",
+                   "--set", "x_r_omega=20", "--set", "C=8000", "--set", "contact_time=0.157",
                    "--scheduler", cluster.scheduler_address, "--out", str(tmp_path), "--quiet", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
@@ -302,7 +302,8 @@ def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[
     example = tmp_path / "file" / "pzt_force_limit.toml"
     assert main(["export", "pzt-force-limit", "--out", str(example)]) == 0
     rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
-               "--set", "x_r_omega=20", "--set", "contact_time=0.157", "--workers", "1",
+               "--set", "x_r_omega=20", "--set", "C=8000", "--set", "contact_time=0.157",
+               "--workers", "1",
                "--out", str(tmp_path / "sweep"), "--quiet", "--json"])
     # (the file's scenario object travels to a worker process)
     assert rc == 0, capsys.readouterr().err

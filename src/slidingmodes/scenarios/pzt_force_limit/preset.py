@@ -16,7 +16,9 @@ Pass flags (physics notes C.4, what a bench engineer checks): each flag is a cri
 threshold in its name; a flag whose samples do not exist in the run (no free motion before the
 contact, never force-limited) is left out, not passed:
 
-* free motion, t in [0.5, 2 pi) s: RMS(x - x_r) < 5 nm;
+* free motion, t in [0.5, 2 pi) s: RMS(x - x_r) < 5 nm; in a run whose free motion ends
+  before 1 s (``duration`` or ``contact_time`` < 1 s) from t = 0 (the stack starts at rest on
+  its reference: 0.16 nm RMS over [0, 0.5) s at the defaults), so a short run is judged too;
 * position mode in contact (t >= contact_time + 0.5 s): RMS(x - x_r) < 10 nm;
 * the force limit held: max F_e <= F_r + 0.1 N over the whole run (true force; the C.4
   overshoot bound with sensor noise, 20 times the noise-free one);
@@ -62,13 +64,18 @@ TWO_PI = 2.0 * math.pi
 #: band exceeds the ~0.06 N peak-to-peak that 1 nm / 10 mN sensor noise gives F_e); events and
 #: gaps shorter than MIN_EVENT [s] do not count (mode switches too)
 CONTACT_ON, CONTACT_OFF, MIN_EVENT = 0.1, 0.02, 5e-3
+#: free-motion window: from FREE_START [s]; from t = 0 when the free motion (the run, or the time
+#: before the contact) ends before SHORT_FREE [s], so that a short run's tracking is judged too
+FREE_START, SHORT_FREE = 0.5, 1.0
 
 
 
 
 METRIC_SPECS = {
-    "rms_error_free": MetricSpec("m", "RMS(x - x_r), free motion t in [0.5, 2 pi) s (true x)"),
-    "max_error_free": MetricSpec("m", "max |x - x_r|, free motion t in [0.5, 2 pi) s"),
+    "rms_error_free": MetricSpec("m", "RMS(x - x_r), free motion t in [0.5, 2 pi) s (true x); "
+                                 "from t = 0 when the free motion ends before 1 s"),
+    "max_error_free": MetricSpec("m", "max |x - x_r|, free motion t in [0.5, 2 pi) s (from "
+                                 "t = 0 when it ends before 1 s)"),
     "rms_error_position_contact": MetricSpec(
         "m", "RMS(x - x_r) in position mode, t >= contact_time + 0.5 s, without the 10 ms after "
         "each force-to-position switch"),
@@ -101,7 +108,9 @@ def compute_metrics(traj: Any, F_r: float, contact_time: float) -> dict[str, Any
     e = traj["x"] - traj["x_ref"]
     fm = traj["force_mode"] > 0.5
     Fe = traj["F_e"]
-    free = (t >= 0.5) & (t < min(contact_time, TWO_PI))
+    free_end = min(contact_time, TWO_PI)
+    free_start = FREE_START if min(free_end, float(t[-1]) if t.size else 0.0) >= SHORT_FREE else 0.0
+    free = (t >= free_start) & (t < free_end)
     entries = t[1:][np.diff(fm.astype(int)) == 1]
     exits = t[1:][np.diff(fm.astype(int)) == -1]
     limited = fm & mt.exclude_after(t, entries, 5e-3)
@@ -187,7 +196,10 @@ def failure(m: Mapping[str, Any], duration: float = math.inf, noisy: bool = Fals
     if not bad:
         return None
     ci = max((h["chattering_index"] for h in m.get("actuators", {}).values()), default=0.0)
-    measured = (f"max F_e = {m['max_F_e']:.4g} N, RMS |F_e - F_r| limited = "
+    tracking = "".join(f"{label} = {m[k] * 1e9:.3g} nm, " for k, label in (
+        ("rms_error_free", "RMS error free"), ("rms_error_position_contact",
+                                               "RMS error in contact")) if _finite(m.get(k)))
+    measured = (f"{tracking}max F_e = {m['max_F_e']:.4g} N, RMS |F_e - F_r| limited = "
                 f"{m['rms_force_error_limited']:.3g} N, mode switches = {m['mode_switches']} in "
                 f"{m['contact_cycles']} contact cycles, chattering index = {ci:.4g} /s")
     return f"pass flags not met: {'; '.join(bad)} (measured: {measured})"
