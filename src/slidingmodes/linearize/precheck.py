@@ -11,14 +11,28 @@ model is not checked (``analyze`` says why).
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Mapping
+import warnings
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from ..analysis.linear.bisect import bisect_bracket
 from ..errors import ModelError, ParameterError
 from .analyze import AnalysisResult, analyze
+
+
+@contextlib.contextmanager
+def _quiet_numerics() -> Iterator[None]:
+    """NumPy's / SciPy's overflow and invalid-value warnings off: at extreme parameter values
+    (C = 1e300, a 1e-30 kg mass) the linear model's matrices overflow, the spectral radius says
+    so (inf or a huge number) and the verdict is the same; the warnings only cluttered stderr."""
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
 
 
 @dataclass(frozen=True)
@@ -41,7 +55,8 @@ def nearest_stable(ref: str, overrides: Mapping[str, Any], param: str, default: 
         ov = dict(overrides)
         ov[param] = type(overrides[param])(v) if isinstance(overrides[param], int) else v
         try:
-            return analyze(ref, ov, quick=True).stable
+            with _quiet_numerics():
+                return analyze(ref, ov, quick=True).stable
         except (ParameterError, ModelError):
             return False
 
@@ -56,7 +71,8 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
     """Raise :class:`ParameterError` when a linearized mode is unstable (module docstring);
     returns the analysis otherwise. ``overrides``: the parameters the user set; ``defaults``: the
     scenario's defaults (the end of the search for the nearest stable value)."""
-    res = analyze(ref, overrides, quick=True)
+    with _quiet_numerics():
+        res = analyze(ref, overrides, quick=True)
     bad = [m for m in res.modes if not m.stable]
     if not bad:
         return res
@@ -72,6 +88,6 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
     field = changed[0] if changed else "(design)"
     value = overrides.get(field, "defaults")
     allowed = (f"a design whose linearized sampled loop is stable: mode '{worst.name}' has "
-               f"spectral radius {worst.spectral_radius:.4f} >= 1")
+               f"spectral radius {worst.spectral_radius:.5g} >= 1")
     hint = "; ".join([*hints, "'slidingmodes analyze' shows every mode; --force runs it anyway"])
     raise ParameterError(field, value, allowed, hint=hint)
