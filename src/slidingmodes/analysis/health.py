@@ -15,8 +15,9 @@ A run has failed when
   :data:`LIMIT_SLIP` in its own unit -- any scenario file with a ``[limits]`` table, not only
   a preset with its own check;
 * otherwise, one of its pass flags is false (the ``pass`` table, or ``all_pass``): the reason
-  names every false flag. A run whose pass flags say it did not do what it was designed to do
-  is a failed run (exit 3), whatever the other metrics.
+  names every false flag, and the measured value of each flag named after a metric
+  (``"<metric> < <threshold>"``, :func:`threshold_flags`). A run whose pass flags say it did not
+  do what it was designed to do is a failed run (exit 3), whatever the other metrics.
 
 Measured channels (``*_meas``, ``*_meas_<i>``) may hold NaN during a sensor fault, which the
 controller handles (``fault = 1``); they are not evidence of divergence.
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -135,11 +136,43 @@ def run_failure(result: RunResult) -> str | None:
     return None if judged else false_flags(result.metrics)
 
 
+def threshold_flags(metrics: dict[str, Any],
+                    rules: Iterable[tuple[str, Callable[[float], bool]]]) -> dict[str, bool]:
+    """Pass flags named ``"<metric> <criterion>"`` (the metric's key first, dotted for a nested
+    one: ``"push_recovery_deviation.with_observer < 0.1"``), each ``test(value)`` of that
+    metric. A flag whose metric is undefined (None or NaN: its samples do not exist in the run,
+    e.g. no contact in a short run) is left out, not passed."""
+    flags: dict[str, bool] = {}
+    for name, test in rules:
+        v = _metric(metrics, name.split(" ", 1)[0])
+        if v is not None and math.isfinite(v):
+            flags[name] = bool(test(v))
+    return flags
+
+
+def _metric(metrics: dict[str, Any], key: str) -> float | None:
+    """The numeric metric at a dotted ``key`` of ``metrics``, or None."""
+    v: Any = metrics
+    for part in key.split("."):
+        if not isinstance(v, dict) or part not in v:
+            return None
+        v = v[part]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    return float(v)
+
+
 def false_flags(metrics: dict[str, Any]) -> str | None:
     """'pass flags not met: ...' naming the false flags of ``metrics`` (its ``pass`` table, or
-    ``all_pass``), or None when every flag holds or there are none."""
+    ``all_pass``) and the measured value of each flag named after a metric, or None when every
+    flag holds or there are none."""
     flags = metrics.get("pass")
     bad = [k for k, ok in flags.items() if ok is False] if isinstance(flags, dict) else []
+    measured = [f"{key} = {v:.4g}" for key, v in
+                ((k.split(" ", 1)[0], _metric(metrics, k.split(" ", 1)[0])) for k in bad)
+                if v is not None]
+    if bad and measured:
+        return f"pass flags not met: {'; '.join(bad)} (measured: {', '.join(measured)})"
     if not bad and metrics.get("all_pass") is False:  # per-case tables (e.g. multilateral)
         bad = [f"{case}: {k}" for case, m in metrics.items() if isinstance(m, dict)
                and isinstance(m.get("pass"), dict) for k, ok in m["pass"].items() if ok is False]

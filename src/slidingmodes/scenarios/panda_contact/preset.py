@@ -32,6 +32,13 @@ Metrics after the contact transient (from first contact + ``settle_time``): the 
 error (relative to the mean force reference), the tangential tracking error (x and y) and
 ``max_constraint_error`` (m), the largest cross-track error |e_y| from contact on (the hand stays
 on its line).
+
+Pass flags (a false one fails the run, exit 3; a flag whose samples the run lacks -- no contact
+yet -- is left out): the normal force tracked (``force_error_rms_relative`` < 2 %), the hand on
+its path in contact (``tangential_error_max`` < 1 mm, the designed compliance included), on its
+line (``max_constraint_error`` < 1 mm), the orientation held (< 0.01 rad), the contact made once
+and kept (1 mode switch), torques at their effort limits in under 1 % of the samples, and the
+shared "no chattering" flag.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ from pydantic import BaseModel, ConfigDict
 from slidingmodes.analysis import chatter
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.analysis.health import threshold_flags
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.core.types import ChannelSpec, FloatArray, MetricSpec
@@ -156,6 +164,26 @@ def compute_metrics(tr: Trajectory, p: ContactOptions, normal: FloatArray) -> di
     return m
 
 
+#: the pass flags' thresholds (the default run, analytic / MuJoCo: 0.48 % / 0.47 %, 0.19 mm,
+#: 3.5 um, 8.0e-5 rad, no saturated sample; deployed at T = 4 ms: 0.64 %)
+FORCE_RMS_REL, PATH_MAX, LINE_MAX, ORIENTATION_MAX, SATURATED = 0.02, 1e-3, 1e-3, 0.01, 0.01
+
+
+def pass_flags(m: dict[str, Any], n_samples: int) -> dict[str, bool]:
+    """What a bench engineer checks on this run (module docstring), from the metrics ``m``."""
+    flags = threshold_flags(m, [
+        ("force_error_rms_relative < 0.02", lambda v: v < FORCE_RMS_REL),
+        ("tangential_error_max < 1 mm", lambda v: v < PATH_MAX),
+        ("max_constraint_error < 1 mm", lambda v: v < LINE_MAX),
+        ("saturated_samples < 1 % of the samples", lambda v: v < SATURATED * max(n_samples, 1)),
+    ])
+    if math.isfinite(m["contact_time"]):  # in contact at some time: then once, and kept
+        flags.update(threshold_flags(m, [
+            ("orientation_error_max < 0.01 rad", lambda v: v < ORIENTATION_MAX),
+            ("mode_switches = 1 (contact made once and kept)", lambda v: v == 1)]))
+    return flags
+
+
 def channel_docs(nv: int = 7) -> dict[str, tuple[str, str]]:
     ch = multibody_channels(nv)
     ch.update({
@@ -190,8 +218,12 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     traj.meta.update({"backend": o.backend, "table_point": tb.point.tolist(),
                       "table_normal": tb.normal.tolist(), "G": o.G, "compliance": o.compliance})
     metrics = compute_metrics(traj, o, tb.normal)
+    metrics["pass"] = pass_flags(metrics, traj.n)
+    specs = dict(METRIC_SPECS)
+    for flag in metrics["pass"]:
+        specs[f"pass.{flag}"] = MetricSpec("1", f"pass flag: {flag}")
     extra = {"backend": o.backend, "table_point": tb.point.tolist()}
-    return Finished(traj, metrics, dict(METRIC_SPECS), extra=extra)
+    return Finished(traj, metrics, specs, extra=extra)
 
 
 def figures(result: RunResult, outdir: Path) -> list[Path]:

@@ -28,6 +28,12 @@ Metrics (from the true states): ``max_constraint_error`` (m) is the largest |phi
 observer run outside the push window, from push_start to push_start + push_duration + recovery_window;
 the designed transients use the sampled reaching law's rate D' = -ln(1 - D T) / T (eq. (8):
 sigma_{k+1} = (1 - D T) sigma_k) in e(t) = e_0 e^(-G t) + sigma_0 (e^(-D' t) - e^(-G t)) / (G - D').
+
+Pass flags (a false one fails the run, exit 3; a flag whose samples the run lacks is left out):
+the plane held outside the push (``max_constraint_error`` < 0.1 mm), the hand in the plane after
+its transient (``in_plane_error_rms`` < 1 mm), the in-plane transient as designed (deviation
+< 5 %), the recovery from the push as designed with the observer (< 10 %), torques at their
+effort limits in under 1 % of the samples, and the shared "no chattering" flag.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from pydantic import BaseModel, ConfigDict
 
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save, shade
+from slidingmodes.analysis.health import threshold_flags
 from slidingmodes.analysis.metrics import BoolArray
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
@@ -201,6 +208,25 @@ def compute_metrics(tr: Trajectory, p: PlaneOptions, other: Trajectory | None) -
     return m
 
 
+#: the pass flags' thresholds: the plane held to 0.1 mm outside the push (the default run: 99 nm;
+#: deployed at 1 ms over UDP: 18 um), the hand in the plane to 1 mm RMS after its transient
+#: (0.28 um), the designed transients to 5 % (in-plane: 0.04 %) and 10 % (push recovery with the
+#: observer: 1.1 %), torques at their effort limits in under 1 % of the samples (none)
+PLANE_HELD, IN_PLANE_RMS, TRANSIENT_DEV, RECOVERY_DEV, SATURATED = 1e-4, 1e-3, 0.05, 0.10, 0.01
+
+
+def pass_flags(m: dict[str, Any], n_samples: int) -> dict[str, bool]:
+    """What a bench engineer checks on this run (module docstring), from the metrics ``m``; a
+    flag whose samples the run does not have (no push, no transient) is left out."""
+    return threshold_flags(m, [
+        ("max_constraint_error < 0.1 mm", lambda v: v < PLANE_HELD),
+        ("in_plane_error_rms < 1 mm", lambda v: v < IN_PLANE_RMS),
+        ("in_plane_transient_deviation < 0.05", lambda v: v < TRANSIENT_DEV),
+        ("push_recovery_deviation.with_observer < 0.1", lambda v: v < RECOVERY_DEV),
+        ("saturated_samples < 1 % of the samples", lambda v: v < SATURATED * max(n_samples, 1)),
+    ])
+
+
 def designed_in_plane(tr: Trajectory, p: PlaneOptions) -> FloatArray:
     """The designed in-plane transient (n, 2) for the whole run (for figures)."""
     t = tr.t
@@ -250,7 +276,11 @@ def finish(traj: Trajectory, exp: sch.Experiment, parts: Built, options: dict[st
     traj.meta["observer"] = True
     traj.meta["preset_options"] = o.model_dump()
     metrics = compute_metrics(traj, o, other)
-    return Finished(traj, metrics, dict(METRIC_SPECS), tables=tables)
+    metrics["pass"] = pass_flags(metrics, traj.n)
+    specs = dict(METRIC_SPECS)
+    for flag in metrics["pass"]:
+        specs[f"pass.{flag}"] = MetricSpec("1", f"pass flag: {flag}")
+    return Finished(traj, metrics, specs, tables=tables)
 
 
 def runs(options: dict[str, Any]) -> int:
