@@ -174,3 +174,37 @@ def test_the_world_loop_names_what_the_teleoperator_still_lacks():
     assert why is not None and "TeleoperatorWorld" in why and "TeleoperatorModel" in why
     with pytest.raises(ParameterError, match="TeleoperatorModel"):
         simulate_sites(p.world, p.sites, p.sensors, p.timing, link=p.link, engine="compiled")
+
+
+@pytest.mark.parametrize("options", [{"projection": True, "projection_tol": 1e-15},
+                                     {"closed": False}, {"baumgarte": 0.0}])
+def test_projection_open_chain_and_no_baumgarte_match_the_world(options):
+    """The projection (the world's own, after each compiled step), the open 2R + 2R chain (no
+    multipliers, every joint actuated) and the unstabilized closure."""
+    world = ConstrainedWorld(FiveBarPlant(gravity=(0.0, -9.81, 0.0)), **options)
+    y0 = world.initial_state()
+    u = np.full(world.n_u, 0.02)
+
+    def run():
+        y, rows = y0.copy(), []
+        for k in range(100):
+            rec = np.empty((4, world.n_state))
+            y = world.integrate(y, k * 1e-3, u * np.cos(0.02 * k), 2.5e-4, 4, rec)
+            rows.append(rec)
+        return np.concatenate(rows)
+
+    ref = run()
+    n_proj = world.projections
+    constrained.install(world)
+    world.initial_state()  # clears the log and the projection count
+    comp = run()
+    np.testing.assert_allclose(comp, ref, rtol=1e-11, atol=1e-13)
+    assert world.projections == n_proj
+    if options.get("projection"):
+        assert n_proj > 0  # the projection acted
+    t = np.arange(400) * 2.5e-4
+    lam = world.signals(t, comp)["lambda"]
+    if options.get("closed") is False:
+        assert np.all(lam == 0.0)
+    else:
+        assert float(np.max(np.abs(lam))) > 1e-3
