@@ -2,19 +2,21 @@
 
 :class:`~slidingmodes.sim.constrained_world.ConstrainedWorld` is the definition: every
 right-hand side evaluates its ``ConstrainedRigidBodyModel`` (``computeAllTerms``, M^-1, the
-constraint terms with L, J~, N_phi, P) and then eqs. (15)-(16) in NumPy, some 250 us per
-evaluation. :class:`CompiledConstrainedDynamics` asks Pinocchio (on its own Data) for exactly what
-q'' needs -- ``computeAllTerms``, the frame placements, the two tips' (and, with a handle force,
-the handle's) LOCAL_WORLD_ALIGNED Jacobians and classical accelerations -- and does the
-friction, the handle force's J_P^T F, eqs. (15)-(16) with the Baumgarte terms and the RK4
-bookkeeping in :mod:`.constrained_kernels`. The world's ``integrate`` and ``signals`` run it when
-it is installed (:func:`install`, done by :func:`slidingmodes.engine.simulate` and
-``simulate_sites`` unless the reference engine is asked for); the values agree with the
-reference to rounding (tests/test_engine_constrained.py).
+constraint terms with L, J~, N_phi, P, the handle through the bindings) and then eqs. (15)-(16)
+in NumPy, 48-160 us per evaluation here. :class:`CompiledConstrainedDynamics` makes one
+evaluation two calls: Pinocchio's ``computeAllTerms`` on its own Data, then
+:func:`.constrained_kernels.stage`, which reads that Data in place (the engine's frame block on a
+frame table of tip 1, tip 2 and the handle; M and nle) and does the friction, the handle force's
+J_P^T F, eqs. (15)-(16) with the Baumgarte terms and the RK4 stage (3.3 us per evaluation in all,
+docs/performance.md). The world's ``integrate``, ``sample`` and ``signals`` and the
+teleoperator's ``integrate_ticks`` and tick signals run it when it is installed (:func:`install`,
+done by :func:`slidingmodes.engine.simulate` and ``simulate_sites`` unless the reference engine
+is asked for; it is built from the world's parameters at that moment); the values agree with the
+Python world to rounding (tests/test_engine_constrained.py).
 
-Not covered (the reference runs, :func:`unsupported_reason` names it): a world that is not
+Not covered (the Python world runs, :func:`unsupported_reason` names it): a world that is not
 exactly a ``ConstrainedWorld`` (or a ``TeleoperatorWorld`` around one), a model whose
-configuration space has nq != nv.
+configuration space has nq != nv, Pinocchio buffers that are not views (checked once).
 """
 
 from __future__ import annotations
