@@ -63,7 +63,8 @@ def install(world: Any, on: bool = True) -> list[str]:
         reason = unsupported_reason(w)
         if on and reason is None:
             cd = w.compiled_dynamics
-            if not isinstance(cd, CompiledConstrainedDynamics) or cd.operator is not operator:
+            if (not isinstance(cd, CompiledConstrainedDynamics) or cd.world is not w
+                    or cd.operator is not operator):
                 try:
                     w.compiled_dynamics = CompiledConstrainedDynamics(w, operator)
                 except ModelError as exc:  # Pinocchio's buffers are not readable in place
