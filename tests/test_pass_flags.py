@@ -57,3 +57,12 @@ def test_panda_contact_flags(tmp_path: Path) -> None:
     rc, m, run = _run(tmp_path, "panda-contact", "force_noise=2", "duration=2")
     assert rc == 3 and m["pass"]["force_error_rms_relative < 0.02"] is False
     assert m["force_error_rms_relative"] > 0.02 and "force_error_rms_relative = " in run["failure"]
+
+
+def test_fivebar_task_fails_when_its_motors_sit_at_their_bound(tmp_path: Path) -> None:
+    """tau_max = 0.01 N m: the motors are at their bound in 257 of 1000 samples (the default
+    run: none), the run fails on that flag; the loop closure still holds (1.4e-15 m)."""
+    rc, m, run = _run(tmp_path, "fivebar-task", "tau_max=0.01", "duration=1")
+    assert rc == 3 and m["pass"]["saturated_samples < 1 % of the samples"] is False
+    assert m["pass"]["max_constraint_error < 1 um"] is True
+    assert "saturated_samples = " in run["failure"]

@@ -21,10 +21,17 @@ e'' + (G + D) e' + G D e = 0. The builder checks before the run that the whole c
 workspace, away from singular postures
 (:func:`~slidingmodes.experiment.build_checks.check_five_bar_workspace`).
 ``max_constraint_error`` is the largest loop-closure residual |phi| over the run, in metres.
+
+Pass flags (a false one fails the run, exit 3; a flag whose samples the run lacks is left out):
+the loop closed (``max_constraint_error`` < 1 um), the handle on its designed transient and then
+its circle after the settling time (``max_tracking_deviation`` < 0.1 mm), the handle level never
+singular (no rank loss), the motor torques at their bound in under 1 % of the samples, and the
+shared "no chattering" flag.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -33,16 +40,18 @@ from pydantic import BaseModel, ConfigDict
 
 from slidingmodes.analysis import metrics as mt
 from slidingmodes.analysis.figures import decimate, pyplot, save
+from slidingmodes.analysis.health import threshold_flags
 from slidingmodes.control.constrained_actuation import ConstrainedActuation
 from slidingmodes.core.results import RunResult
 from slidingmodes.core.trajectory import Trajectory
-from slidingmodes.core.types import ChannelSpec, MetricSpec
+from slidingmodes.core.types import ChannelSpec, FloatArray, MetricSpec
 from slidingmodes.errors import ConfigError
 from slidingmodes.experiment.build_checks import preset_options
 from slidingmodes.experiment.built import Built, BuiltRun
 from slidingmodes.experiment.presets import Finished, Preset
 from slidingmodes.experiment.scenario import ProgressFn
 from slidingmodes.experiment.schema import Experiment
+from slidingmodes.scenarios.panda_plane.preset import designed_error, sampled_rate
 from slidingmodes.sim.constrained_world import ConstrainedWorld
 
 FILE = "fivebar-task"
@@ -55,6 +64,9 @@ class FiveBarOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     settle_time: float = 0.5
+    G: float = 20.0
+    D: float = 50.0
+    T: float = 1e-3
 
 
 METRIC_SPECS = {
@@ -62,6 +74,9 @@ METRIC_SPECS = {
     "rms_tracking_error": MetricSpec("m", "RMS |p_handle - p_ref| for t >= settle_time (true p)"),
     "max_tracking_error": MetricSpec("m", "max |p_handle - p_ref| for t >= settle_time"),
     "max_tracking_error_all": MetricSpec("m", "max |p_handle - p_ref| over the whole run"),
+    "max_tracking_deviation": MetricSpec(
+        "m", "max |(p_handle - p_ref) - e_designed| for t >= settle_time; e_designed: the designed "
+        "transient from the initial error and sigma (poles -G, -D' = ln(1 - D T) / T)"),
     "max_abs_tau_a": MetricSpec("N m", "largest applied motor torque |tau_a,i|"),
     "saturated_samples": MetricSpec("1", "control samples with the torque bound active"),
     "max_abs_lambda": MetricSpec("N", "largest constraint force |lambda| (handle joint)"),
@@ -72,9 +87,26 @@ METRIC_SPECS = {
 }
 
 
-def compute_metrics(traj: Any, settle_time: float, projections: int) -> dict[str, Any]:
+def designed_tracking(traj: Any, G: float, D: float, T: float) -> FloatArray:
+    """The designed handle error (n, 2): e'' + (G + D') e' + G D' e = 0 per axis from the first
+    sample's error and sigma (D' the sampled law's rate; D T >= 1 reaches sigma = 0 in a step)."""
+    t = traj["t"] - traj["t"][0]
+    e = traj.stack("p_handle") - traj.stack("p_ref")
+    Dp = sampled_rate(D, T) if D * T < 1.0 else math.inf
+    cols = []
+    for i in (0, 1):
+        e0 = float(e[0, i])
+        ed0 = float(traj[f"sigma_handle_{i}"][0]) - G * e0
+        cols.append(designed_error(e0, ed0, G, Dp, t) if math.isfinite(Dp)
+                    else e0 * np.exp(-G * t))
+    return np.column_stack(cols)
+
+
+def compute_metrics(traj: Any, settle_time: float, projections: int,
+                    designed: FloatArray | None = None) -> dict[str, Any]:
     """The scenario metrics from the trajectory (true handle position and residual);
-    ``settle_time`` [s]: start of the tracking window; ``projections``: the world's count."""
+    ``settle_time`` [s]: start of the tracking window; ``projections``: the world's count;
+    ``designed``: :func:`designed_tracking` (None: max_tracking_deviation undefined)."""
     t = traj["t"]
     e = traj.stack("p_handle") - traj.stack("p_ref")
     en = np.sqrt(np.sum(e * e, axis=1))
@@ -87,6 +119,8 @@ def compute_metrics(traj: Any, settle_time: float, projections: int) -> dict[str
         "rms_tracking_error": mt.rms(en, late),
         "max_tracking_error": mt.max_abs(en, late),
         "max_tracking_error_all": float(np.max(en)),
+        "max_tracking_deviation": (mt.max_abs(np.sqrt(np.sum((e - designed) ** 2, axis=1)), late)
+                                   if designed is not None else math.nan),
         "max_abs_tau_a": float(np.max(np.abs(traj.stack("tau_a")))),
         "saturated_samples": int(np.count_nonzero(traj["saturated"] > 0.5)),
         "max_abs_lambda": float(np.max(lam)),
@@ -141,9 +175,29 @@ def finish(traj: Trajectory, exp: Experiment, parts: Built, options: dict[str, A
     traj.meta["actuation"] = parts.actuation.describe()
     if ref is not None and hasattr(ref, "center"):
         traj.meta["reference_center"] = np.asarray(ref.center).tolist()
-    metrics = compute_metrics(traj, o.settle_time, parts.world.projections)
+    metrics = compute_metrics(traj, o.settle_time, parts.world.projections,
+                              designed_tracking(traj, o.G, o.D, o.T))
+    metrics["pass"] = pass_flags(metrics, traj.n)
+    specs = dict(METRIC_SPECS)
+    for flag in metrics["pass"]:
+        specs[f"pass.{flag}"] = MetricSpec("1", f"pass flag: {flag}")
     extra: dict[str, Any] = {k: traj.meta[k] for k in ("actuation", "reference_center") if k in traj.meta}
-    return Finished(traj, metrics, dict(METRIC_SPECS), extra=extra)
+    return Finished(traj, metrics, specs, extra=extra)
+
+
+#: the pass flags' thresholds (the default run: |phi| 1.3e-15 m, the handle 3.0 um off its
+#: designed transient after the settling time, no rank loss, no torque at its bound)
+CLOSURE, TRACKING_MAX, SATURATED = 1e-6, 1e-4, 0.01
+
+
+def pass_flags(m: dict[str, Any], n_samples: int) -> dict[str, bool]:
+    """What a bench engineer checks on this run (module docstring), from the metrics ``m``."""
+    return threshold_flags(m, [
+        ("max_constraint_error < 1 um", lambda v: v < CLOSURE),
+        ("max_tracking_deviation < 0.1 mm", lambda v: v < TRACKING_MAX),
+        ("rank_loss_samples = 0 (the handle level never singular)", lambda v: v == 0),
+        ("saturated_samples < 1 % of the samples", lambda v: v < SATURATED * max(n_samples, 1)),
+    ])
 
 
 def figures(result: RunResult, outdir: Path) -> list[Path]:
