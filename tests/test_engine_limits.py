@@ -109,12 +109,20 @@ def switches(outs: list[tuple[Any, Any]]) -> np.ndarray:
 @pytest.mark.parametrize("estimator", [DisturbanceObserver(math.inf), ExactModel(),
                                        NoEstimate()], ids=["dob", "exact", "none"])
 def test_limited_step_matches_the_reference(panda: RigidBodyPlant, estimator: Any,
-                                            rng: np.random.Generator) -> None:
+                                            rng: np.random.Generator,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    from slidingmodes.control import limited as lim_mod
+
+    scaled = []  # the reference's calls of the scaled path (a level kept out of the box)
+    orig = lim_mod._scaled
+    monkeypatch.setattr(lim_mod, "_scaled", lambda *a: scaled.append(1) or orig(*a))
     ref, fast = limited_pair(panda, estimator, rate_limit=RATE)
     meas = sweep(panda, 240, rng)
     tau0 = panda.nominal_model().evaluate(panda.q0, np.zeros(7)).n
     outs = run(ref, fast, meas, tau0)
     assert_same(outs)
+    if not isinstance(estimator, DisturbanceObserver):  # (this sweep's dob run: no such step)
+        assert scaled  # the compiled step took the scaled path where the reference did
     ks = switches(outs)
     ch = [b.channels for _, b in outs]
     ups = sum(1 for k in ks for key in ch[k] if key.startswith("active_")

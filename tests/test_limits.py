@@ -11,6 +11,7 @@ import pytest
 
 from slidingmodes.control.controller import Level
 from slidingmodes.control.estimators import ExactModel
+from slidingmodes.control.hierarchy import solve_hierarchy
 from slidingmodes.control.limited import LimitedController, solve_bounded
 from slidingmodes.control.reaching import Linear
 from slidingmodes.core.model import Context
@@ -179,9 +180,12 @@ def test_null_space_property_with_an_active_limit(panda: RigidBodyPlant) -> None
     m = panda.pin_model
     d = m.createData()
     qdd = pin.aba(m, d, q, v, tau)
-    # (1) the limit: sigma_L = G e + e', e = -(q3 - b)
+    # (1) the limit: sigma_L = G (e + inset) + e', e = -(q3 - b); its manifold lies
+    # delta / (G D) = 0.5 / 1000 inside the bound (ride_inset)
+    assert lim.inset == pytest.approx(0.5 / (10.0 * 100.0), rel=1e-12)
     e, ed = -(q[3] + 2.95), -v[3]
-    sig_l = 10.0 * e + ed
+    sig_l = 10.0 * (e + 0.5 / 1000.0) + ed
+    assert out.channels["gap_q3"] == pytest.approx(e, abs=1e-12)  # the gap: the bound itself
     np.testing.assert_allclose(-qdd[3] + 10.0 * ed, -100.0 * sig_l, rtol=1e-9, atol=1e-9)
     # (2) the hand in the free directions
     pin.computeJointJacobians(m, d, q)
@@ -225,6 +229,39 @@ def test_torque_box_is_held_inside_the_hierarchy(rng: np.random.Generator) -> No
     free = np.ones(n, bool)
     free[sol.fixed] = False
     assert np.all(np.abs(tau[~free]) == pytest.approx(4.0))
+
+
+def test_a_lower_level_never_costs_a_level_above_its_directions(rng: np.random.Generator
+                                                                ) -> None:
+    """Where the joints a lower level pushes out of the box would cost a level above it
+    directions, solve_bounded keeps the upper level exact and scales the lower level's
+    increment into the box instead. Checked against the unbounded hierarchy
+    (solve_hierarchy): tau = tau_1 + alpha (tau_12 - tau_1) with alpha the largest value
+    in [0, 1] (found here by bisection) that stays in the box."""
+    n = 3
+    B = rng.normal(size=(n, n))
+    M = B @ B.T + n * np.eye(n)
+    P = np.linalg.inv(M)
+    J1 = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # needs joints 0 and 1
+    J2 = np.array([[1.0, 1.0, 1.0]])
+    t1, t2 = np.array([0.1, -0.05]), np.array([200.0])
+    lo, hi = -np.full(n, 5.0), np.full(n, 5.0)
+    tau1 = solve_hierarchy(P, [J1], [t1]).tau
+    tau12 = solve_hierarchy(P, [J1, J2], [t1, t2]).tau
+    assert np.all(np.abs(tau1) < 5.0) and np.any(np.abs(tau12) > 5.0)  # level 2 leaves the box
+    sol = solve_bounded(P, [J1, J2], [t1, t2], lo, hi)
+    tau = sol.solution.tau
+    np.testing.assert_allclose(J1 @ P @ tau, t1, rtol=1e-9, atol=1e-12)  # level 1 exact
+    assert sol.solution.levels[0].rank_loss == 0
+    assert sol.solution.levels[1].rank_loss == 1  # level 2: scaled, reported lost
+    assert np.all(tau <= hi + 1e-12) and np.all(tau >= lo - 1e-12)
+    a_lo, a_hi = 0.0, 1.0
+    for _ in range(80):
+        a = 0.5 * (a_lo + a_hi)
+        x = tau1 + a * (tau12 - tau1)
+        a_lo, a_hi = (a, a_hi) if np.all(np.abs(x) <= 5.0) else (a_lo, a)
+    np.testing.assert_allclose(tau, tau1 + a_lo * (tau12 - tau1), rtol=1e-9, atol=1e-9)
+    assert 0.0 < a_lo < 1.0
 
 
 def test_rate_box(panda: RigidBodyPlant) -> None:

@@ -120,8 +120,12 @@ def solve_bounded(
     while tau_ref + dtau_{1..k} leaves the box the joint furthest outside (relative to the box
     width) is fixed at its bound and levels 1..k are solved again; then level k + 1 is added.
     In increments a partial solution is meaningful (what levels 1..k need changed, the rest of
-    the torque kept), so a level's demand never takes authority from a level above it: the
-    levels below see what is left, and their rank loss reports what they lost. Where nothing is
+    the torque kept), so a level's demand never takes authority from a level above it: where
+    the joints fixed for level k would cost levels 1..k-1 directions (their summed rank loss
+    rises), those joints are freed again, levels 1..k-1 keep their solution and level k's
+    increment is scaled by the largest alpha in [0, 1] that stays in the box; level k and the
+    levels below it then report every direction lost. The levels below see what is left, and
+    their rank loss reports what they lost. Where nothing is
     bounded the result is the hierarchy's own solution (the increment form changes only the
     minimum-norm choice in directions no level asks for)."""
     nv = P.shape[0]
@@ -134,8 +138,18 @@ def solve_bounded(
     bounded = np.isfinite(width)  # a joint with an unbounded side is never outside its box
     sol = HierarchySolution(np.zeros(nv), [], None)
     for k in range(1, len(Js) + 1):
+        prev, n_prev = sol, len(fixed)
+        above = sum(ls.rank_loss for ls in prev.levels)
         while True:
             sol = _solve_reduced(P, Js[:k], t_inc[:k], fixed, d_fix, rank_tol, damping)
+            if k > 1 and sum(ls.rank_loss for ls in sol.levels[:k - 1]) > above:
+                # the joints level k pushed out of the box would cost a level above it
+                # directions: keep levels 1..k-1 and scale level k into the box
+                for j in fixed[n_prev:]:
+                    d_fix[j] = 0.0
+                del fixed[n_prev:]
+                return _scaled(P, Js, t_inc, k, prev, fixed, d_fix, dlo, dhi, ref, rank_tol,
+                               damping)
             dtau = sol.tau
             over = np.maximum(dtau - dhi, dlo - dtau)
             over[fixed] = -np.inf
@@ -148,6 +162,34 @@ def solve_bounded(
             d_fix[j] = min(max(dtau[j], dlo[j]), dhi[j])
     tau = ref + sol.tau
     return BoundedSolution(HierarchySolution(tau, sol.levels, None), fixed)
+
+
+def _scaled(
+    P: FloatArray, Js: list[FloatArray], t_inc: list[FloatArray], k: int,
+    prev: HierarchySolution, fixed: list[int], d_fix: FloatArray, dlo: FloatArray,
+    dhi: FloatArray, ref: FloatArray, rank_tol: float, damping: float,
+) -> BoundedSolution:
+    """Levels 1..k-1 as solved (``prev``, on the joints ``fixed`` at ``d_fix``) and level k's
+    increment on the same joints scaled by the largest alpha in [0, 1] that keeps the torque in
+    its box; level k and the levels below report every direction lost (solve_bounded)."""
+    full = _solve_reduced(P, Js[:k], t_inc[:k], fixed, d_fix, rank_tol, damping)
+    step = full.tau - prev.tau
+    alpha = 1.0
+    for c in range(P.shape[0]):
+        x = float(step[c])
+        if x > 0.0:
+            alpha = min(alpha, (dhi[c] - prev.tau[c]) / x)
+        elif x < 0.0:
+            alpha = min(alpha, (dlo[c] - prev.tau[c]) / x)
+    alpha = max(alpha, 0.0)
+    nv = P.shape[0]
+    lk = full.levels[k - 1]
+    levels = list(prev.levels) + [LevelSolution(alpha * lk.f, alpha * lk.tau, Js[k - 1].shape[0],
+                                                0.0)]
+    levels += [LevelSolution(np.zeros(J.shape[0]), np.zeros(nv), J.shape[0], 0.0)
+               for J in Js[k:]]
+    tau = ref + prev.tau + alpha * step
+    return BoundedSolution(HierarchySolution(tau, levels, None), list(fixed))
 
 
 def solve_weighted(

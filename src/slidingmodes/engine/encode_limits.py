@@ -1,6 +1,6 @@
 """Encoders of the controller class: a plain :class:`SlidingModeController` has no limit block;
 a :class:`~slidingmodes.control.limited.LimitedController` writes its limits (one limit row each:
-task row, kind, sign, bound, G, D, activation, hysteresis, reach, channel slots, mode), its torque and
+task row, kind, sign, bound, G, D, activation, hysteresis, reach, priority, inset, channel slots, mode), its torque and
 rate limits, the reference's tolerances and a virtual level table (the limit level, then every
 level) that the kernel (:mod:`.limited`) solves the hierarchy on.
 
@@ -58,8 +58,9 @@ def _limited(ctl: LimitedController, enc: Encoding, level_rows: list[list[int]])
         row[K.LR_TASK] = enc.task(lim.task)
         row[K.LR_KIND] = 0 if lim.kind == "position" else 1
         row[K.LR_F] = enc.floats([lim.sign, lim.bound, lim.G, lim.D, lim.activation, lim.delta,
-                                  0.0, 0.0, 0.0, 0.0, lim.reach, float(lim.priority)])
-        # slots 10, 11: limited.REACH, limited.PRIORITY
+                                  0.0, 0.0, 0.0, 0.0, lim.reach, float(lim.priority),
+                                  lim.inset])
+        # slots 10, 11, 12: limited.REACH, limited.PRIORITY, limited.INSET
         row[K.LR_CH_GAP] = enc.slot(f"gap_{lim.name}")
         row[K.LR_CH_ACT] = enc.slot(f"active_{lim.name}")
         rows.append(row)

@@ -60,9 +60,11 @@ from .linalg import cholesky, cholesky_inverse
 from .manifolds import mode_rule
 from .memory import ld, st
 
-#: a limit row's float slots (after K.LR_F) of UnilateralLimit.reach and .priority (encode_limits)
+#: a limit row's float slots (after K.LR_F) of UnilateralLimit.reach, .priority and .inset
+#: (encode_limits)
 REACH = 10
 PRIORITY = 11
+INSET = 12
 #: the limit levels of the virtual table (one per priority group), before the levels
 NG = len(PRIORITY_GROUPS)
 
@@ -70,7 +72,7 @@ NG = len(PRIORITY_GROUPS)
 
 def float_count(n: int, nv: int) -> int:
     """Floats of the limit block at ``K.LM_F`` (n limits, nv joints): :func:`_offsets`."""
-    return 4 * n * nv + 10 * n + 12 * nv + 2 * nv * nv
+    return 4 * n * nv + 10 * n + 13 * nv + 2 * nv * nv
 
 
 @njit(cache=True, error_model="numpy")
@@ -90,6 +92,13 @@ def _box_offsets(iw, n, nv):  # pragma: no cover - compiled
     o = ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n
     return (o, o + nv, o + 2 * nv, o + 3 * nv, o + 4 * nv, o + 5 * nv, o + 6 * nv, o + 7 * nv,
             o + 8 * nv, o + 9 * nv, o + 10 * nv, o + 11 * nv, o + 12 * nv + nv * nv)
+
+
+@njit(cache=True, error_model="numpy")
+def _save_offset(iw, n, nv):  # pragma: no cover - compiled
+    """fw offset of the nv floats after :func:`_box_offsets`' buffers: the increment levels
+    1..k-1 accepted (:func:`_bounded`)."""
+    return ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n + 12 * nv + 2 * nv * nv
 
 
 @njit(cache=True, error_model="numpy")
@@ -119,16 +128,17 @@ def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
         s = ld(fw, pf)
         b = ld(fw, pf + 1)
         G = ld(fw, pf + 2)
+        mu = ld(fw, pf + INSET)
         xdot = 0.0
         for c in range(nv):
             xdot += ld(fw, rj + c) * ld(v, c)
-        if ld(iw, lrow + K.LR_KIND) == 0:  # position: sigma = G e + e'
+        if ld(iw, lrow + K.LR_KIND) == 0:  # position: sigma = G (e + inset) + e'
             e = s * (ld(fw, ox) - b)
-            sigma = G * e + s * xdot
+            sigma = G * (e + mu) + s * xdot
             drift = s * ld(fw, ojd) + G * s * xdot
-        else:  # velocity: sigma = e on the rate
+        else:  # velocity: sigma = e + inset on the rate
             e = s * (xdot - b)
-            sigma = e
+            sigma = e + mu
             drift = s * ld(fw, ojd)
         st(fw, pf + 8, e)
         st(fw, pf + 9, sigma)
@@ -479,10 +489,30 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
         st(fw, odlo + c, ld(fw, olo + c) - ld(fw, oref + c))
         st(fw, odhi + c, ld(fw, ohi + c) - ld(fw, oref + c))
         st(fw, odfix + c, 0.0)
+    osave = _save_offset(iw, n, nv)
+    for c in range(nv):
+        st(fw, osave + c, 0.0)
+        st(fw, otv + c, 0.0)
     nfix = 0
     for kk in range(1, nlev + NG + 1 - first):
+        n_prev = nfix
+        above = 0
+        for r in range(first, first + kk - 1):
+            above += ld(iw, ovl + r * K.LV_W + K.LV_LOST)
+        for c in range(nv):
+            st(fw, osave + c, ld(fw, otv + c))
         while True:
             _solve_reduced(iw, fw, nv, n, first, kk, nfix)
+            if kk > 1:
+                cur = 0
+                for r in range(first, first + kk - 1):
+                    cur += ld(iw, ovl + r * K.LV_W + K.LV_LOST)
+                if cur > above:  # level kk's fixed joints would cost a level above: scale it
+                    for m in range(n_prev, nfix):
+                        st(fw, odfix + ld(iw, ofix + m), 0.0)
+                    nfix = n_prev
+                    _scaled(iw, fw, nv, n, first, kk, nfix, oout)
+                    return nfix
             j = 0
             best = -math.inf
             for c in range(nv):
@@ -509,6 +539,39 @@ def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
     for c in range(nv):
         st(fw, oout + c, ld(fw, oref + c) + ld(fw, otv + c))
     return nfix
+
+
+@njit(cache=True, error_model="numpy")
+def _scaled(iw, fw, nv, n, first, kk, nfix, oout):  # pragma: no cover - compiled
+    """control.limited._scaled: levels 1..kk-1 as accepted (their increment at the save
+    buffer), level kk's increment on the same joints scaled by the largest alpha in [0, 1]
+    inside the box; level kk and the levels below report every direction lost. tau at oout."""
+    blk = ld(iw, H_LIMITS)
+    nlev = ld(iw, H_NLEV)
+    _, _, odlo, odhi, _, _, otv, oref, _, _, _, _, _ = _box_offsets(iw, n, nv)
+    osave = _save_offset(iw, n, nv)
+    ovl = ld(iw, blk + K.LM_O_VLEV)
+    _solve_reduced(iw, fw, nv, n, first, kk, nfix)
+    alpha = 1.0
+    for c in range(nv):
+        x = ld(fw, otv + c) - ld(fw, osave + c)
+        if x > 0.0:
+            alpha = min(alpha, (ld(fw, odhi + c) - ld(fw, osave + c)) / x)
+        elif x < 0.0:
+            alpha = min(alpha, (ld(fw, odlo + c) - ld(fw, osave + c)) / x)
+    alpha = max(alpha, 0.0)
+    for c in range(nv):
+        x = ld(fw, otv + c) - ld(fw, osave + c)
+        st(fw, oout + c, ld(fw, oref + c) + ld(fw, osave + c) + alpha * x)
+    for r in range(first + kk - 1, nlev + NG):
+        vrow = ovl + r * K.LV_W
+        k = ld(iw, vrow + K.LV_DIM)
+        st(iw, vrow + K.LV_LOST, k)
+        st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
+        oas = ld(iw, vrow + K.LV_F_ASTORE)
+        for i in range(k * k):
+            st(fw, oas + i, 0.0)
+        st(fw, oas + k * k, 1.0)
 
 
 @njit(cache=True, error_model="numpy")

@@ -85,6 +85,11 @@ class UnilateralLimit(Manifold):
         delta: hysteresis of the mode rule [unit of sigma per second].
         reach: position type: the braking curve may be entered from sigma >= -reach [unit/s]
             (0: only on it; :func:`braking_gains`); ignored for the velocity type.
+        inset: the manifold's own bound lies this far inside ``bound`` [unit of the task;
+            per second for the velocity type]: it brakes before the bound with a designed
+            margin (:attr:`inset`; None: :func:`ride_inset` of the limit's delta, G and D,
+            so an error on sigma' up to delta / 2 rides inside the bound; 0: at the bound).
+            The gap (channel ``gap_<name>``) is always measured against ``bound``.
         priority: its priority group (``PRIORITY_GROUPS``; default: joint position 1,
             velocity 2; :class:`PlaneLimit` and :class:`DistanceLimit`: 0).
         name: channel prefix (``active_<name>``, ``gap_<name>``).
@@ -105,6 +110,7 @@ class UnilateralLimit(Manifold):
         delta: float = 0.5,
         reach: float = 0.0,
         priority: int | None = None,
+        inset: float | None = None,
         name: str,
     ) -> None:
         if task.dim != 1:
@@ -137,7 +143,20 @@ class UnilateralLimit(Manifold):
         if priority not in PRIORITY_GROUPS:
             raise ParameterError("priority", priority, f"one of {PRIORITY_GROUPS}")
         self.priority = int(priority)
+        if inset is not None and (not (inset >= 0) or not math.isfinite(inset)):
+            raise ParameterError("inset", inset, f"inset >= 0 [{task.unit}"
+                                 f"{'/s' if kind == 'velocity' else ''}] (none: derived)")
+        self._inset = None if inset is None else float(inset)
         self.name = name
+
+    @property
+    def inset(self) -> float:
+        """How far inside its bound the limit's manifold sits (the ``inset`` argument, else
+        :func:`ride_inset` of the current delta, G and D: the gains may be set after
+        construction, e.g. by :func:`braking_gains`)."""
+        if self._inset is not None:
+            return self._inset
+        return ride_inset(self.kind, self.delta, self.G, self.D)
 
     def new_state(self) -> LimitState:
         return LimitState()
@@ -152,12 +171,13 @@ class UnilateralLimit(Manifold):
         xdot = float(te.J[0] @ ctx.v)
         e = self.gap(float(te.x[0]), xdot)
         s = self.sign
+        mu = self.inset
         if self.kind == "position":
-            sigma = self.G * e + s * xdot
+            sigma = self.G * (e + mu) + s * xdot
             J = s * te.J
             drift = np.array([s * float(te.Jdot_v[0]) + self.G * s * xdot])
         else:
-            sigma = e
+            sigma = e + mu
             J = s * te.J
             drift = np.array([s * float(te.Jdot_v[0])])
         state.e = e
@@ -185,6 +205,22 @@ class UnilateralLimit(Manifold):
                                             "allowed (measured)"),
             f"active_{self.name}": ChannelSpec("1", f"limit {self.name}: 1 while active"),
         }
+
+
+def ride_inset(kind: str, delta: float, G: float, D: float) -> float:
+    """The designed margin of a limit's manifold inside its bound [unit, or unit/s].
+
+    The sampled law with a one-sample-old estimate leaves an error on sigma' (the estimate's
+    lag); against a constant error eps the law sigma' = -D sigma + eps rides at sigma = eps / D,
+    i.e. past its manifold by e = eps / D (velocity type, sigma = e) or eps / (G D) (position
+    type, sigma = G e + e' with e' = 0). The mode rule already allows the push an error of
+    delta / 2 (enter at push >= -delta / 2); the manifold is placed that ride error inside
+    the bound, so an error up to delta / 2 rides inside it:
+
+        inset = delta / (2 D)   (velocity),      inset = delta / (2 G D)   (position)."""
+    if kind == "velocity":
+        return delta / D
+    return delta / (G * D)
 
 
 def _joint_bounds(values: ArrayLike | None, default: FloatArray, name: str) -> FloatArray:
