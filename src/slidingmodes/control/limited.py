@@ -28,6 +28,10 @@
    (``rank_loss_<level>``), and ``limit_loss_<level>`` = |J P (tau - tau_free)| is how much of
    its requested sigma' the limits and bounds took.
 
+3. **inequalities** -- where a limit level lost directions, the active limits that the solved
+   motion moves away from their bound faster than their law (push <= -delta) are set aside for
+   the step and the hierarchy is solved again (:meth:`LimitedController._set_aside`).
+
 Because the command may change by at most rho T per sample, no activation or release of a limit
 makes it jump. The estimators supported are those with a joint-level (stateless per level) d:
 :class:`~.estimators.ExactModel`, :class:`~.estimators.NoEstimate` and the disturbance observer
@@ -184,8 +188,7 @@ def _scaled(
     alpha = max(alpha, 0.0)
     nv = P.shape[0]
     lk = full.levels[k - 1]
-    levels = list(prev.levels) + [LevelSolution(alpha * lk.f, alpha * lk.tau, Js[k - 1].shape[0],
-                                                0.0)]
+    levels = [*prev.levels, LevelSolution(alpha * lk.f, alpha * lk.tau, Js[k - 1].shape[0], 0.0)]
     levels += [LevelSolution(np.zeros(J.shape[0]), np.zeros(nv), J.shape[0], 0.0)
                for J in Js[k:]]
     tau = ref + prev.tau + alpha * step
@@ -225,6 +228,7 @@ def solve_weighted(
 class _LimitWorkspace:
     states: list[LimitState]
     active: list[bool]
+    rows: tuple[FloatArray, FloatArray] | None = None  # this step's J (n, nv), target (n,)
 
 
 class LimitedController(SlidingModeController):
@@ -342,6 +346,7 @@ class LimitedController(SlidingModeController):
         lws = self._lws
         if lws is None:
             raise RuntimeError("call reset() before step()")
+        lws.rows = None
         if not self.limits:
             return [], []
         ws = self.workspace
@@ -385,7 +390,38 @@ class LimitedController(SlidingModeController):
             lws.active[i] = lim.update_mode(st, float(push[i]))
             channels.update(ev.channels)
             channels[f"active_{lim.name}"] = float(lws.active[i])
+        lws.rows = (J, tgt)
         return self.limit_levels([i for i, a in enumerate(lws.active) if a], J, tgt)
+
+    def _set_aside(self, P: FloatArray, bounded: BoundedSolution, ng: int, Js: list[FloatArray],
+                   targets: list[FloatArray], box: tuple[FloatArray, FloatArray]
+                   ) -> tuple[BoundedSolution, int]:
+        """Where a limit level lost directions, the active limits whose push under the solved
+        motion (J P tau - target = sigma' + D sigma) is at most -delta -- moved away from their
+        bound faster than their own law, the release condition of the mode rule -- are set aside
+        for this step and the hierarchy is solved again without them, so the rows that press get
+        the directions back; kept only if no row set aside then presses (push <= 0). A limit is
+        an inequality: a row moving away needs no equality. Their modes are unchanged."""
+        lws = self._lws
+        if lws is None or lws.rows is None or ng == 0:
+            return bounded, ng
+        if sum(ls.rank_loss for ls in bounded.solution.levels[:ng]) == 0:
+            return bounded, ng
+        J, tgt = lws.rows
+        JP = J @ P
+        act = [i for i, a in enumerate(lws.active) if a]
+        push = JP @ bounded.solution.tau - tgt
+        aside = [i for i in act if push[i] <= -self.limits[i].delta]
+        if not aside:
+            return bounded, ng
+        gJ, gT = self.limit_levels([i for i in act if i not in aside], J, tgt)
+        ws = self.workspace
+        again = solve_bounded(P, gJ + list(Js), gT + list(targets), box[0], box[1],
+                              tau_ref=ws.tau_prev, rank_tol=self.rank_tol, damping=self.damping)
+        push2 = JP @ again.solution.tau - tgt
+        if any(push2[i] > 0.0 for i in aside):
+            return bounded, ng
+        return again, len(gJ)
 
     def limit_levels(self, active: Sequence[int], J: FloatArray, target: FloatArray
                      ) -> tuple[list[FloatArray], list[FloatArray]]:
@@ -426,6 +462,7 @@ class LimitedController(SlidingModeController):
             bounded = solve_bounded(ms.P, gJ + list(Js), gT + list(targets), lo, hi,
                                     tau_ref=ws.tau_prev, rank_tol=self.rank_tol,
                                     damping=self.damping)
+            bounded, ng = self._set_aside(ms.P, bounded, ng, Js, targets, (lo, hi))
         sol = bounded.solution
         levels = sol.levels[ng:]
         channels["n_limits_active"] = float(n_lim)

@@ -1,8 +1,8 @@
 """Encoders of the controller class: a plain :class:`SlidingModeController` has no limit block;
 a :class:`~slidingmodes.control.limited.LimitedController` writes its limits (one limit row each:
-task row, kind, sign, bound, G, D, activation, hysteresis, reach, priority, inset, channel slots, mode), its torque and
-rate limits, the reference's tolerances and a virtual level table (the limit level, then every
-level) that the kernel (:mod:`.limited`) solves the hierarchy on.
+task row, kind, sign, bound, G, D, activation, hysteresis, reach, priority, inset, channel
+slots, mode), its torque and rate limits, the reference's tolerances and a virtual level table
+(the limit levels, then every level) that the kernel (:mod:`.limited`) solves the hierarchy on.
 
 Channel slots follow ``LimitedController._solve_step``'s insertion order: per limit
 ``gap_<name>``, ``active_<name>``; then ``n_limits_active``, ``rank_loss_limits``,

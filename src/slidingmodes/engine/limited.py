@@ -575,6 +575,67 @@ def _scaled(iw, fw, nv, n, first, kk, nfix, oout):  # pragma: no cover - compile
 
 
 @njit(cache=True, error_model="numpy")
+def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - compiled
+    """LimitedController._set_aside: where a limit level lost directions, the active limits
+    with push J P tau - target <= -delta are set aside for this step and the hierarchy solved
+    again (kept only if none of them then presses, push <= 0; else the first solve is done
+    again). Returns the first limit slot and the joints fixed of the solve kept."""
+    blk = ld(iw, H_LIMITS)
+    nlev = ld(iw, H_NLEV)
+    ovl = ld(iw, blk + K.LM_O_VLEV)
+    lost = 0
+    for r in range(first, NG):
+        lost += ld(iw, ovl + r * K.LV_W + K.LV_LOST)
+    if lost == 0:
+        return first, nfix
+    _, oJP, _, _, _, otg, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
+    _, _, _, _, _, _, _, _, _, _, _, oPf, _ = _box_offsets(iw, n, nv)
+    orows = ld(iw, blk + K.LM_O_ROWS)
+    oact = ld(iw, blk + K.LM_I_ACT)
+    okeep = ld(iw, blk + K.LM_I_WAS)  # (the pushes are done: its list is free)
+    m = 0
+    for r in range(na):
+        i = ld(iw, oact + r)
+        acc = 0.0
+        for c in range(nv):
+            acc += ld(fw, oJP + i * nv + c) * ld(fw, otau + c)
+        if not acc - ld(fw, otg + i) <= -ld(fw, ld(iw, orows + i * K.LR_W + K.LR_F) + 5):
+            st(iw, okeep + m, i)
+            m += 1
+    if m == na:
+        return first, nfix
+    otry = oPf + nv * nv  # (the pushes' buffer, free now)
+    first2 = NG
+    if m > 0:
+        first2 = _gather(iw, fw, nv, n, okeep, m)
+    else:
+        for r in range(NG):
+            st(iw, ovl + r * K.LV_W + K.LV_DIM, 0)
+    _point(iw, 0, nlev + NG, K.VS_T)
+    nfix2 = _bounded(iw, fw, nv, n, first2, otry)
+    ok = True
+    k = 0
+    for r in range(na):
+        i = ld(iw, oact + r)
+        if k < m and ld(iw, okeep + k) == i:
+            k += 1
+            continue
+        acc = 0.0
+        for c in range(nv):
+            acc += ld(fw, oJP + i * nv + c) * ld(fw, otry + c)
+        if acc - ld(fw, otg + i) > 0.0:
+            ok = False
+    if ok:
+        for c in range(nv):
+            st(fw, otau + c, ld(fw, otry + c))
+        return first2, nfix2
+    first = _gather(iw, fw, nv, n, oact, na)
+    _point(iw, 0, nlev + NG, K.VS_T)
+    nfix = _bounded(iw, fw, nv, n, first, otau)
+    return first, nfix
+
+
+@njit(cache=True, error_model="numpy")
 def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
     """LimitedController._solve_step (module docstring): tau at H_F_TAU, the levels' rank loss
     of the final solve in their rows, the limit channels. Returns a task status."""
@@ -614,6 +675,8 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
     else:
         _point(iw, 0, nlev + NG, K.VS_T)
         nfix = _bounded(iw, fw, nv, n, first, otau)
+        if na > 0:
+            first, nfix = _set_aside(iw, fw, nv, n, na, first, nfix, otau)
         for li in range(nlev):  # the final solve's rank report
             lrow = ld(iw, H_O_LEVELS) + li * K.LV_W
             vrow = ovl + (li + NG) * K.LV_W

@@ -13,6 +13,10 @@ is a sliding manifold at its boundary with its own reaching law sigma' = -D sigm
 * velocity type (joint velocities): ``sigma = e = s (x' - b)``; on sigma = 0 the rate sits at its
   bound.
 
+Both manifolds lie the limit's *inset* mu inside the bound (sigma = G (e + mu) + e',
+sigma = e + mu; :func:`ride_inset`: mu = delta / D or delta / (G D), so an error on sigma' up to
+the hysteresis delta rides inside the bound); the gap e is always measured against the bound.
+
 Mode rule (:func:`~slidingmodes.manifolds.mode_rule.hysteretic_mode`, the one rule of the force
 limit, Sec. II-D): ``reached`` = sigma >= 0 (the motion has reached the braking curve) and, for the
 position type, e >= -activation (within the activation distance of the boundary); ``push`` =
