@@ -128,6 +128,14 @@ def test_plan_validation() -> None:
         build_plan(NoSeed(), {"a": [1, 2]}, seeds=3)
     assert len(build_plan(NoSeed(), {"a": [1, 2]}, seeds=1).runs) == 2
 
+    # a plan too large to validate and hold is refused before any run is validated
+    from slidingmodes.sweep.plan import MAX_RUNS
+
+    with pytest.raises(ParameterError, match=f"at most {MAX_RUNS} runs.*2 x x 1000000 seeds"):
+        build_plan(sc, {"x": [1, 2]}, seeds=10**6)
+    with pytest.raises(ParameterError, match=r"'--grid' = 1000000 .*1000 x x 1000 k"):
+        build_plan(sc, {"x": list(range(1000)), "k": list(range(1000))})
+
 
 def test_flatten_numeric() -> None:
     f = flatten_numeric({"a": 1, "b": {"c": 2.5, "d": [1, 2]}, "e": None, "s": "x",
@@ -216,6 +224,13 @@ def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "--seeds" in capsys.readouterr().err
     assert main([*base, "--grid", "F_r=8", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
+    many = (os.cpu_count() or 1) + 1  # more local workers than cores: refused, nothing started
+    assert main([*base, "--grid", "F_r=8", "--workers", str(many)]) == 2
+    assert f"'--workers' = {many}" in (err := capsys.readouterr().err) and "--scheduler" in err
+    assert main([*base, "--seeds", str(10**12)]) == 2
+    assert "split it into several sweeps" in capsys.readouterr().err
+    assert main([*base, "--grid", "F_r=8", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "--scheduler" in capsys.readouterr().err
     assert main(["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--grid", "F_r=8"]) == 2
     assert "study.toml" in capsys.readouterr().err
     assert not out.exists()  # nothing started
@@ -269,7 +284,7 @@ def test_sweep_on_an_existing_scheduler(tmp_path: Path, capsys: pytest.CaptureFi
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, **LOOPBACK) as cluster:
         rc = main(["sweep", "pzt-force-limit", "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
-                   "--set", "x_r_omega=20", "--set", "contact_time=0.157",
+                   "--set", "x_r_omega=20", "--set", "C=8000", "--set", "contact_time=0.157",
                    "--scheduler", cluster.scheduler_address, "--out", str(tmp_path), "--quiet", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
@@ -287,7 +302,8 @@ def test_sweep_of_a_scenario_file(tmp_path: Path, capsys: pytest.CaptureFixture[
     example = tmp_path / "file" / "pzt_force_limit.toml"
     assert main(["export", "pzt-force-limit", "--out", str(example)]) == 0
     rc = main(["sweep", str(example), "--grid", "F_r=11.5,22.5", "--set", "duration=0.4",
-               "--set", "x_r_omega=20", "--set", "contact_time=0.157", "--workers", "1",
+               "--set", "x_r_omega=20", "--set", "C=8000", "--set", "contact_time=0.157",
+               "--workers", "1",
                "--out", str(tmp_path / "sweep"), "--quiet", "--json"])
     # (the file's scenario object travels to a worker process)
     assert rc == 0, capsys.readouterr().err
@@ -369,3 +385,37 @@ def test_sweep_killed_and_restarted_does_not_rerun_finished_runs(tmp_path: Path)
             assert_allclose(g["max_F_e"], 17.0, rtol=0.01, atol=0)
     meta = json.loads(pq.read_schema(out / "results.parquet").metadata[b"slidingmodes"])
     assert len(list((out / "figures").glob("*.png"))) == len(meta["metric_columns"])
+
+
+def test_sweep_refuses_a_server_that_is_not_a_dask_scheduler(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Something listens at the address but answers garbage (here a frame header announcing
+    2.6 EiB): a clear error that says so, exit 1, nothing written."""
+    import struct
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+
+    def serve() -> None:
+        for _ in range(2):  # the plain probe, then Dask's connection
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            c.sendall(struct.pack("Q", 3 * 10**18) + b"garbage")
+            time.sleep(0.5)
+            c.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    out = tmp_path / "s"
+    try:
+        rc = main(["sweep", "pzt-force-limit", "--out", str(out), "--grid", "F_r=8",
+                   "--scheduler", f"tcp://127.0.0.1:{port}"])
+    finally:
+        srv.close()
+    err = capsys.readouterr().err
+    assert rc == 1 and "did not answer as a Dask scheduler" in err and "Traceback" not in err
+    assert not out.exists()
