@@ -12,7 +12,9 @@ tau - tau_{k-1}, fixing the joint furthest outside the box and solving again on 
 
 Every hierarchy solve is the engine's one :func:`~.hierarchy.hierarchy` on a *virtual* level
 table (NG limit-level slots, then the levels; the header's table, M (P_f^-1 when reduced) and
-the tolerances swapped for the call). The rank loss reported is the final solve's.
+the tolerances swapped for the call). The rank loss reported is the final solve's. The box and
+the solve inside it (``solve_bounded``, its scaled path) are :mod:`.limited_box`; the set-aside
+rule (``LimitedController._set_aside``) is :func:`_set_aside` here.
 """
 from __future__ import annotations
 
@@ -20,29 +22,21 @@ import math
 
 from numba import carray, njit
 
-from ..manifolds.limits import PRIORITY_GROUPS
 from . import layout as K
 from .hierarchy import hierarchy
 from .kinematics import eval_task, joint_task
 from .layout import (
     EST_DOB,
     EST_EXACT,
-    F_DAMPING,
-    F_DT,
     F_ERR_VALUE,
-    F_RANK_TOL,
     H_ERR_TASK,
     H_EST,
     H_F_CH,
     H_F_DOB,
-    H_F_L,
-    H_F_M,
     H_F_N,
     H_F_P,
     H_F_SC,
     H_F_TAU,
-    H_F_TAU_PREV,
-    H_F_W,
     H_FIRST,
     H_LIMITS,
     H_NLEV,
@@ -56,7 +50,13 @@ from .layout import (
     TK_TYPE,
     TK_W,
 )
-from .linalg import cholesky, cholesky_inverse
+from .limited_box import (
+    NG,
+    box_offsets,
+    point_rows,
+    solve_in_box,
+    torque_box,
+)
 from .manifolds import mode_rule
 from .memory import ld, st
 
@@ -65,8 +65,6 @@ from .memory import ld, st
 REACH = 10
 PRIORITY = 11
 INSET = 12
-#: the limit levels of the virtual table (one per priority group), before the levels
-NG = len(PRIORITY_GROUPS)
 
 
 
@@ -84,21 +82,6 @@ def _offsets(iw, n, nv):  # pragma: no cover - compiled
     return (o, o + n * nv, o + m, o + m + n, o + m + 2 * n, o + m + 3 * n, o + m + 4 * n,
             o + m + 5 * n, o + m + 6 * n, o + m + 7 * n, o + m + 8 * n, o + m + 8 * n + n * nv,
             o + 2 * m + 8 * n)
-
-
-@njit(cache=True, error_model="numpy")
-def _box_offsets(iw, n, nv):  # pragma: no cover - compiled
-    """fw offsets of the box buffers (nv each; P_f, P_f^-1: nv x nv) after :func:`_offsets`."""
-    o = ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n
-    return (o, o + nv, o + 2 * nv, o + 3 * nv, o + 4 * nv, o + 5 * nv, o + 6 * nv, o + 7 * nv,
-            o + 8 * nv, o + 9 * nv, o + 10 * nv, o + 11 * nv, o + 12 * nv + nv * nv)
-
-
-@njit(cache=True, error_model="numpy")
-def _save_offset(iw, n, nv):  # pragma: no cover - compiled
-    """fw offset of the nv floats after :func:`_box_offsets`' buffers: the increment levels
-    1..k-1 accepted (:func:`_bounded`)."""
-    return ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n + 12 * nv + 2 * nv * nv
 
 
 @njit(cache=True, error_model="numpy")
@@ -230,43 +213,6 @@ def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma: no cover
-    """The engine's hierarchy over the virtual rows first..first + count - 1 (their buffers
-    already pointed at), for ``nvs`` joints with inverse inertia at oP and its inverse at oM;
-    ``reduced``: the thresholds of a reduced solve (at least REDUCED_RANK_TOL)."""
-    blk = ld(iw, H_LIMITS)
-    s_lev = ld(iw, H_O_LEVELS)
-    s_n = ld(iw, H_NLEV)
-    s_m = ld(iw, H_F_M)
-    s_tol = ld(fw, F_RANK_TOL)
-    s_damp = ld(fw, F_DAMPING)
-    st(iw, H_O_LEVELS, ld(iw, blk + K.LM_O_VLEV) + first * K.LV_W)
-    st(iw, H_NLEV, count)
-    st(iw, H_F_M, oM)
-    if reduced:
-        rt = ld(fw, ld(iw, blk + K.LM_REDUCED_TOL))
-        st(fw, F_RANK_TOL, max(s_tol, rt))
-        st(fw, F_DAMPING, max(s_damp, rt))
-    hierarchy(iw, fw, nvs, oP, otau)
-    st(iw, H_O_LEVELS, s_lev)
-    st(iw, H_NLEV, s_n)
-    st(iw, H_F_M, s_m)
-    st(fw, F_RANK_TOL, s_tol)
-    st(fw, F_DAMPING, s_damp)
-
-
-@njit(cache=True, error_model="numpy")
-def _point(iw, first, count, col):  # pragma: no cover - compiled
-    """Point virtual rows first.. at their full J, J P and the target at VS column ``col``."""
-    for r in range(first, first + count):
-        vrow = ld(iw, ld(iw, H_LIMITS) + K.LM_O_VLEV) + r * K.LV_W
-        srow = ld(iw, ld(iw, H_LIMITS) + K.LM_O_VSRC) + r * K.VS_W
-        st(iw, vrow + K.LV_F_J, ld(iw, srow + K.VS_J))
-        st(iw, vrow + K.LV_F_JP, ld(iw, srow + K.VS_JP))
-        st(iw, vrow + K.LV_F_D, ld(iw, srow + col))
-
-
-@njit(cache=True, error_model="numpy")
 def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
     """push = sigma' + D sigma of every limit under the motion with the limits
     ``iw[oact:oact + na]`` on top, inside the torque box (LimitedController._limit_rows.push_of),
@@ -274,7 +220,7 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
     blk = ld(iw, H_LIMITS)
     nlev = ld(iw, H_NLEV)
     _, oJP, osig, _, od, _, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
-    olo, ohi, _, _, _, otfree, _, _, _, _, _, oPf, _ = _box_offsets(iw, n, nv)
+    olo, ohi, _, _, _, otfree, _, _, _, _, _, oPf, _ = box_offsets(iw, n, nv)
     otau = otfree
     inside = na == 0
     for c in range(nv):
@@ -285,9 +231,9 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
         first = NG
         if na > 0:
             first = _gather(iw, fw, nv, n, oact, na)
-        _point(iw, 0, nlev + NG, K.VS_T)
+        point_rows(iw, 0, nlev + NG, K.VS_T)
         otau = oPf + nv * nv  # (nv floats between P_f and P_f^-1)
-        _bounded(iw, fw, nv, n, first, otau)
+        solve_in_box(iw, fw, nv, n, first, otau)
     for i in range(n):
         acc = 0.0
         for c in range(nv):
@@ -351,230 +297,6 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _box(iw, fw, nv, n):  # pragma: no cover - compiled
-    """The torque box [lo, hi] of this step (LimitedController.box)."""
-    olo, ohi, _, _, _, _, _, _, _, _, _, _, _ = _box_offsets(iw, n, nv)
-    otl = ld(iw, ld(iw, H_LIMITS) + K.LM_F_TL)
-    rho = ld(fw, ld(iw, ld(iw, H_LIMITS) + K.LM_RATE))
-    otp = ld(iw, H_F_TAU_PREV)
-    step = rho * ld(fw, F_DT) * (1.0 - ld(fw, ld(iw, ld(iw, H_LIMITS) + K.LM_RATE_TOL)))
-    for i in range(nv):
-        lo = -math.inf
-        hi = math.inf
-        if otl >= 0:
-            lo = -ld(fw, otl + i)
-            hi = ld(fw, otl + i)
-        if not math.isinf(rho):
-            rlo = ld(fw, otp + i) - step
-            rhi = ld(fw, otp + i) + step
-            lo, hi = min(max(lo, rlo), rhi), max(min(hi, rhi), rlo)
-        st(fw, olo + i, lo)
-        st(fw, ohi + i, hi)
-
-
-@njit(cache=True, error_model="numpy")
-def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - compiled
-    """control.limited._solve_reduced: the virtual levels first..first + count - 1 solved for
-    the increment with the joints K.LM_I_FIX[:nfix] held at d_fix; the increment at otv."""
-    blk = ld(iw, H_LIMITS)
-    _, _, _, _, odfix, _, otv, _, _, _, ored, oPf, oMf = _box_offsets(iw, n, nv)
-    oP = ld(iw, H_F_P)
-    ovl = ld(iw, blk + K.LM_O_VLEV)
-    ovs = ld(iw, blk + K.LM_O_VSRC)
-    if nfix == 0:
-        _point(iw, first, count, K.VS_TINC)
-        _solve_virtual(iw, fw, nv, first, count, oP, ld(iw, H_F_M), False, otv)
-        return
-    if nfix == nv:
-        for c in range(nv):
-            st(fw, otv + c, ld(fw, odfix + c))
-        for r in range(first, first + count):  # every direction of every level lost
-            vrow = ovl + r * K.LV_W
-            k = ld(iw, vrow + K.LV_DIM)
-            st(iw, vrow + K.LV_LOST, k)
-            st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
-            oas = ld(iw, vrow + K.LV_F_ASTORE)
-            for i in range(k * k):
-                st(fw, oas + i, 0.0)
-            st(fw, oas + k * k, 1.0)
-        return
-    ofix = ld(iw, blk + K.LM_I_FIX)
-    ofree = ld(iw, blk + K.LM_I_FREE)
-    nf = 0
-    for c in range(nv):
-        fixed = False
-        for m in range(nfix):
-            if ld(iw, ofix + m) == c:
-                fixed = True
-        if not fixed:
-            st(iw, ofree + nf, c)
-            nf += 1
-    for a in range(nf):
-        ra = ld(iw, ofree + a)
-        for b in range(nf):
-            st(fw, oPf + a * nf + b, ld(fw, oP + ra * nv + ld(iw, ofree + b)))
-    if cholesky(fw, oPf, nf, 0.0, ld(iw, H_F_L)):
-        cholesky_inverse(fw, ld(iw, H_F_L), nf, ld(iw, H_F_W), oMf)
-    else:
-        for i in range(nf * nf):
-            st(fw, oMf + i, math.nan)
-    for r in range(first, first + count):
-        vrow = ovl + r * K.LV_W
-        srow = ovs + r * K.VS_W
-        k = ld(iw, vrow + K.LV_DIM)
-        oJP = ld(iw, srow + K.VS_JP)
-        oti = ld(iw, srow + K.VS_TINC)
-        orj = ld(iw, srow + K.VS_RJ)
-        orjp = ld(iw, srow + K.VS_RJP)
-        ort = ld(iw, srow + K.VS_RT)
-        for i in range(k):
-            rjp = oJP + i * nv
-            for b in range(nf):  # J_f = J P S^T P_f^-1
-                acc = 0.0
-                for a in range(nf):
-                    acc += ld(fw, rjp + ld(iw, ofree + a)) * ld(fw, oMf + a * nf + b)
-                st(fw, orj + i * nf + b, acc)
-            for b in range(nf):  # J_f P_f
-                acc = 0.0
-                for a in range(nf):
-                    acc += ld(fw, orj + i * nf + a) * ld(fw, oPf + a * nf + b)
-                st(fw, orjp + i * nf + b, acc)
-            acc = 0.0
-            for c in range(nv):
-                acc += ld(fw, rjp + c) * ld(fw, odfix + c)
-            st(fw, ort + i, ld(fw, oti + i) - acc)
-        st(iw, vrow + K.LV_F_J, orj)
-        st(iw, vrow + K.LV_F_JP, orjp)
-        st(iw, vrow + K.LV_F_D, ort)
-    _solve_virtual(iw, fw, nf, first, count, oPf, oMf, True, ored)
-    for c in range(nv):
-        st(fw, otv + c, ld(fw, odfix + c))
-    for a in range(nf):
-        c = ld(iw, ofree + a)
-        st(fw, otv + c, ld(fw, otv + c) + ld(fw, ored + a))
-
-
-@njit(cache=True, error_model="numpy")
-def _bounded(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
-    """control.limited.solve_bounded over the virtual levels from ``first`` (the first limit
-    level used; NG: no limit) with tau_ref = tau_{k-1}; tau at oout. Returns the joints fixed."""
-    blk = ld(iw, H_LIMITS)
-    nlev = ld(iw, H_NLEV)
-    olo, ohi, odlo, odhi, odfix, _, otv, oref, opref, oover, _, _, _ = _box_offsets(iw, n, nv)
-    oP = ld(iw, H_F_P)
-    otp = ld(iw, H_F_TAU_PREV)
-    ovl = ld(iw, blk + K.LM_O_VLEV)
-    ovs = ld(iw, blk + K.LM_O_VSRC)
-    ofix = ld(iw, blk + K.LM_I_FIX)
-    btol = ld(fw, ld(iw, blk + K.LM_BOX_TOL))
-    for c in range(nv):
-        st(fw, oref + c, ld(fw, otp + c))
-    for a in range(nv):
-        acc = 0.0
-        for c in range(nv):
-            acc += ld(fw, oP + a * nv + c) * ld(fw, oref + c)
-        st(fw, opref + a, acc)
-    for r in range(first, nlev + NG):  # t_inc = t - J (P ref)
-        srow = ovs + r * K.VS_W
-        k = ld(iw, ovl + r * K.LV_W + K.LV_DIM)
-        oJ = ld(iw, srow + K.VS_J)
-        ot = ld(iw, srow + K.VS_T)
-        oti = ld(iw, srow + K.VS_TINC)
-        for i in range(k):
-            acc = 0.0
-            for c in range(nv):
-                acc += ld(fw, oJ + i * nv + c) * ld(fw, opref + c)
-            st(fw, oti + i, ld(fw, ot + i) - acc)
-    for c in range(nv):
-        st(fw, odlo + c, ld(fw, olo + c) - ld(fw, oref + c))
-        st(fw, odhi + c, ld(fw, ohi + c) - ld(fw, oref + c))
-        st(fw, odfix + c, 0.0)
-    osave = _save_offset(iw, n, nv)
-    for c in range(nv):
-        st(fw, osave + c, 0.0)
-        st(fw, otv + c, 0.0)
-    nfix = 0
-    for kk in range(1, nlev + NG + 1 - first):
-        n_prev = nfix
-        above = 0
-        for r in range(first, first + kk - 1):
-            above += ld(iw, ovl + r * K.LV_W + K.LV_LOST)
-        for c in range(nv):
-            st(fw, osave + c, ld(fw, otv + c))
-        while True:
-            _solve_reduced(iw, fw, nv, n, first, kk, nfix)
-            if kk > 1:
-                cur = 0
-                for r in range(first, first + kk - 1):
-                    cur += ld(iw, ovl + r * K.LV_W + K.LV_LOST)
-                if cur > above:  # level kk's fixed joints would cost a level above: scale it
-                    for m in range(n_prev, nfix):
-                        st(fw, odfix + ld(iw, ofix + m), 0.0)
-                    nfix = n_prev
-                    _scaled(iw, fw, nv, n, first, kk, nfix, oout)
-                    return nfix
-            j = 0
-            best = -math.inf
-            for c in range(nv):
-                x = ld(fw, otv + c)
-                over = max(x - ld(fw, odhi + c), ld(fw, odlo + c) - x)
-                for m in range(nfix):
-                    if ld(iw, ofix + m) == c:
-                        over = -math.inf
-                st(fw, oover + c, over)
-                width = max(ld(fw, ohi + c) - ld(fw, olo + c), 1e-12)
-                ratio = over / width if math.isfinite(width) else -math.inf
-                if math.isnan(ratio):  # np.argmax: the first NaN
-                    j = c
-                    break
-                if ratio > best:
-                    best = ratio
-                    j = c
-            lim = btol * max(1.0, abs(ld(fw, ohi + j)), abs(ld(fw, olo + j)))
-            if nfix == nv or not ld(fw, oover + j) > lim:
-                break
-            st(iw, ofix + nfix, j)
-            nfix += 1
-            st(fw, odfix + j, min(max(ld(fw, otv + j), ld(fw, odlo + j)), ld(fw, odhi + j)))
-    for c in range(nv):
-        st(fw, oout + c, ld(fw, oref + c) + ld(fw, otv + c))
-    return nfix
-
-
-@njit(cache=True, error_model="numpy")
-def _scaled(iw, fw, nv, n, first, kk, nfix, oout):  # pragma: no cover - compiled
-    """control.limited._scaled: levels 1..kk-1 as accepted (their increment at the save
-    buffer), level kk's increment on the same joints scaled by the largest alpha in [0, 1]
-    inside the box; level kk and the levels below report every direction lost. tau at oout."""
-    blk = ld(iw, H_LIMITS)
-    nlev = ld(iw, H_NLEV)
-    _, _, odlo, odhi, _, _, otv, oref, _, _, _, _, _ = _box_offsets(iw, n, nv)
-    osave = _save_offset(iw, n, nv)
-    ovl = ld(iw, blk + K.LM_O_VLEV)
-    _solve_reduced(iw, fw, nv, n, first, kk, nfix)
-    alpha = 1.0
-    for c in range(nv):
-        x = ld(fw, otv + c) - ld(fw, osave + c)
-        if x > 0.0:
-            alpha = min(alpha, (ld(fw, odhi + c) - ld(fw, osave + c)) / x)
-        elif x < 0.0:
-            alpha = min(alpha, (ld(fw, odlo + c) - ld(fw, osave + c)) / x)
-    alpha = max(alpha, 0.0)
-    for c in range(nv):
-        x = ld(fw, otv + c) - ld(fw, osave + c)
-        st(fw, oout + c, ld(fw, oref + c) + ld(fw, osave + c) + alpha * x)
-    for r in range(first + kk - 1, nlev + NG):
-        vrow = ovl + r * K.LV_W
-        k = ld(iw, vrow + K.LV_DIM)
-        st(iw, vrow + K.LV_LOST, k)
-        st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
-        oas = ld(iw, vrow + K.LV_F_ASTORE)
-        for i in range(k * k):
-            st(fw, oas + i, 0.0)
-        st(fw, oas + k * k, 1.0)
-
-
-@njit(cache=True, error_model="numpy")
 def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - compiled
     """LimitedController._set_aside: where a limit level lost directions, the active limits
     with push J P tau - target <= -delta are set aside for this step and the hierarchy solved
@@ -589,7 +311,7 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
     if lost == 0:
         return first, nfix
     _, oJP, _, _, _, otg, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
-    _, _, _, _, _, _, _, _, _, _, _, oPf, _ = _box_offsets(iw, n, nv)
+    _, _, _, _, _, _, _, _, _, _, _, oPf, _ = box_offsets(iw, n, nv)
     orows = ld(iw, blk + K.LM_O_ROWS)
     oact = ld(iw, blk + K.LM_I_ACT)
     okeep = ld(iw, blk + K.LM_I_WAS)  # (the pushes are done: its list is free)
@@ -611,8 +333,8 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
     else:
         for r in range(NG):
             st(iw, ovl + r * K.LV_W + K.LV_DIM, 0)
-    _point(iw, 0, nlev + NG, K.VS_T)
-    nfix2 = _bounded(iw, fw, nv, n, first2, otry)
+    point_rows(iw, 0, nlev + NG, K.VS_T)
+    nfix2 = solve_in_box(iw, fw, nv, n, first2, otry)
     ok = True
     k = 0
     for r in range(na):
@@ -630,8 +352,8 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
             st(fw, otau + c, ld(fw, otry + c))
         return first2, nfix2
     first = _gather(iw, fw, nv, n, oact, na)
-    _point(iw, 0, nlev + NG, K.VS_T)
-    nfix = _bounded(iw, fw, nv, n, first, otau)
+    point_rows(iw, 0, nlev + NG, K.VS_T)
+    nfix = solve_in_box(iw, fw, nv, n, first, otau)
     return first, nfix
 
 
@@ -646,7 +368,7 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
     if ld(iw, H_FIRST) == 1:  # a new run (reset): every limit released
         for i in range(n):
             st(iw, orows + i * K.LR_W + K.LR_ACTIVE, 0)
-    olo, ohi, _, _, _, otfree, _, _, _, oover, ored, _, _ = _box_offsets(iw, n, nv)
+    olo, ohi, _, _, _, otfree, _, _, _, oover, ored, _, _ = box_offsets(iw, n, nv)
     oP = ld(iw, H_F_P)
     hierarchy(iw, fw, nv, oP, otfree)
     otau = ld(iw, H_F_TAU)
@@ -656,7 +378,7 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         status = _evaluate(iw, fw, q, v, nv, n)
         if status != TASK_OK:
             return status
-    _box(iw, fw, nv, n)
+    torque_box(iw, fw, nv, n)
     first = NG
     if n > 0:
         _disturbance(iw, fw, nv, n)
@@ -673,8 +395,8 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         for c in range(nv):
             st(fw, otau + c, ld(fw, otfree + c))
     else:
-        _point(iw, 0, nlev + NG, K.VS_T)
-        nfix = _bounded(iw, fw, nv, n, first, otau)
+        point_rows(iw, 0, nlev + NG, K.VS_T)
+        nfix = solve_in_box(iw, fw, nv, n, first, otau)
         if na > 0:
             first, nfix = _set_aside(iw, fw, nv, n, na, first, nfix, otau)
         for li in range(nlev):  # the final solve's rank report
