@@ -28,6 +28,10 @@
    (``rank_loss_<level>``), and ``limit_loss_<level>`` = |J P (tau - tau_free)| is how much of
    its requested sigma' the limits and bounds took.
 
+3. **inequalities** -- where a limit level lost directions, the active limits that the solved
+   motion moves away from their bound faster than their law (push <= -delta) are set aside for
+   the step and the hierarchy is solved again (:meth:`LimitedController._set_aside`).
+
 Because the command may change by at most rho T per sample, no activation or release of a limit
 makes it jump. The estimators supported are those with a joint-level (stateless per level) d:
 :class:`~.estimators.ExactModel`, :class:`~.estimators.NoEstimate` and the disturbance observer
@@ -120,8 +124,12 @@ def solve_bounded(
     while tau_ref + dtau_{1..k} leaves the box the joint furthest outside (relative to the box
     width) is fixed at its bound and levels 1..k are solved again; then level k + 1 is added.
     In increments a partial solution is meaningful (what levels 1..k need changed, the rest of
-    the torque kept), so a level's demand never takes authority from a level above it: the
-    levels below see what is left, and their rank loss reports what they lost. Where nothing is
+    the torque kept), so a level's demand never takes authority from a level above it: where
+    the joints fixed for level k would cost levels 1..k-1 directions (their summed rank loss
+    rises), those joints are freed again, levels 1..k-1 keep their solution and level k's
+    increment is scaled by the largest alpha in [0, 1] that stays in the box; level k and the
+    levels below it then report every direction lost. The levels below see what is left, and
+    their rank loss reports what they lost. Where nothing is
     bounded the result is the hierarchy's own solution (the increment form changes only the
     minimum-norm choice in directions no level asks for)."""
     nv = P.shape[0]
@@ -134,8 +142,18 @@ def solve_bounded(
     bounded = np.isfinite(width)  # a joint with an unbounded side is never outside its box
     sol = HierarchySolution(np.zeros(nv), [], None)
     for k in range(1, len(Js) + 1):
+        prev, n_prev = sol, len(fixed)
+        above = sum(ls.rank_loss for ls in prev.levels)
         while True:
             sol = _solve_reduced(P, Js[:k], t_inc[:k], fixed, d_fix, rank_tol, damping)
+            if k > 1 and sum(ls.rank_loss for ls in sol.levels[:k - 1]) > above:
+                # the joints level k pushed out of the box would cost a level above it
+                # directions: keep levels 1..k-1 and scale level k into the box
+                for j in fixed[n_prev:]:
+                    d_fix[j] = 0.0
+                del fixed[n_prev:]
+                return _scaled(P, Js, t_inc, k, prev, fixed, d_fix, dlo, dhi, ref, rank_tol,
+                               damping)
             dtau = sol.tau
             over = np.maximum(dtau - dhi, dlo - dtau)
             over[fixed] = -np.inf
@@ -148,6 +166,33 @@ def solve_bounded(
             d_fix[j] = min(max(dtau[j], dlo[j]), dhi[j])
     tau = ref + sol.tau
     return BoundedSolution(HierarchySolution(tau, sol.levels, None), fixed)
+
+
+def _scaled(
+    P: FloatArray, Js: list[FloatArray], t_inc: list[FloatArray], k: int,
+    prev: HierarchySolution, fixed: list[int], d_fix: FloatArray, dlo: FloatArray,
+    dhi: FloatArray, ref: FloatArray, rank_tol: float, damping: float,
+) -> BoundedSolution:
+    """Levels 1..k-1 as solved (``prev``, on the joints ``fixed`` at ``d_fix``) and level k's
+    increment on the same joints scaled by the largest alpha in [0, 1] that keeps the torque in
+    its box; level k and the levels below report every direction lost (solve_bounded)."""
+    full = _solve_reduced(P, Js[:k], t_inc[:k], fixed, d_fix, rank_tol, damping)
+    step = full.tau - prev.tau
+    alpha = 1.0
+    for c in range(P.shape[0]):
+        x = float(step[c])
+        if x > 0.0:
+            alpha = min(alpha, (dhi[c] - prev.tau[c]) / x)
+        elif x < 0.0:
+            alpha = min(alpha, (dlo[c] - prev.tau[c]) / x)
+    alpha = max(alpha, 0.0)
+    nv = P.shape[0]
+    lk = full.levels[k - 1]
+    levels = [*prev.levels, LevelSolution(alpha * lk.f, alpha * lk.tau, Js[k - 1].shape[0], 0.0)]
+    levels += [LevelSolution(np.zeros(J.shape[0]), np.zeros(nv), J.shape[0], 0.0)
+               for J in Js[k:]]
+    tau = ref + prev.tau + alpha * step
+    return BoundedSolution(HierarchySolution(tau, levels, None), list(fixed))
 
 
 def solve_weighted(
@@ -183,6 +228,7 @@ def solve_weighted(
 class _LimitWorkspace:
     states: list[LimitState]
     active: list[bool]
+    rows: tuple[FloatArray, FloatArray] | None = None  # this step's J (n, nv), target (n,)
 
 
 class LimitedController(SlidingModeController):
@@ -300,6 +346,7 @@ class LimitedController(SlidingModeController):
         lws = self._lws
         if lws is None:
             raise RuntimeError("call reset() before step()")
+        lws.rows = None
         if not self.limits:
             return [], []
         ws = self.workspace
@@ -343,7 +390,38 @@ class LimitedController(SlidingModeController):
             lws.active[i] = lim.update_mode(st, float(push[i]))
             channels.update(ev.channels)
             channels[f"active_{lim.name}"] = float(lws.active[i])
+        lws.rows = (J, tgt)
         return self.limit_levels([i for i, a in enumerate(lws.active) if a], J, tgt)
+
+    def _set_aside(self, P: FloatArray, bounded: BoundedSolution, ng: int, Js: list[FloatArray],
+                   targets: list[FloatArray], box: tuple[FloatArray, FloatArray]
+                   ) -> tuple[BoundedSolution, int]:
+        """Where a limit level lost directions, the active limits whose push under the solved
+        motion (J P tau - target = sigma' + D sigma) is at most -delta -- moved away from their
+        bound faster than their own law, the release condition of the mode rule -- are set aside
+        for this step and the hierarchy is solved again without them, so the rows that press get
+        the directions back; kept only if no row set aside then presses (push <= 0). A limit is
+        an inequality: a row moving away needs no equality. Their modes are unchanged."""
+        lws = self._lws
+        if lws is None or lws.rows is None or ng == 0:
+            return bounded, ng
+        if sum(ls.rank_loss for ls in bounded.solution.levels[:ng]) == 0:
+            return bounded, ng
+        J, tgt = lws.rows
+        JP = J @ P
+        act = [i for i, a in enumerate(lws.active) if a]
+        push = JP @ bounded.solution.tau - tgt
+        aside = [i for i in act if push[i] <= -self.limits[i].delta]
+        if not aside:
+            return bounded, ng
+        gJ, gT = self.limit_levels([i for i in act if i not in aside], J, tgt)
+        ws = self.workspace
+        again = solve_bounded(P, gJ + list(Js), gT + list(targets), box[0], box[1],
+                              tau_ref=ws.tau_prev, rank_tol=self.rank_tol, damping=self.damping)
+        push2 = JP @ again.solution.tau - tgt
+        if any(push2[i] > 0.0 for i in aside):
+            return bounded, ng
+        return again, len(gJ)
 
     def limit_levels(self, active: Sequence[int], J: FloatArray, target: FloatArray
                      ) -> tuple[list[FloatArray], list[FloatArray]]:
@@ -384,6 +462,7 @@ class LimitedController(SlidingModeController):
             bounded = solve_bounded(ms.P, gJ + list(Js), gT + list(targets), lo, hi,
                                     tau_ref=ws.tau_prev, rank_tol=self.rank_tol,
                                     damping=self.damping)
+            bounded, ng = self._set_aside(ms.P, bounded, ng, Js, targets, (lo, hi))
         sol = bounded.solution
         levels = sol.levels[ng:]
         channels["n_limits_active"] = float(n_lim)
