@@ -229,3 +229,46 @@ def test_panda_limits_path_scale_1_5_holds_the_position_limits() -> None:
     tr = res.trajectory
     assert float(tr.t[-1]) >= 8.4
     assert np.max(tr["active_elbow_floor"]) == 1.0 and np.max(tr["active_q0_upper"]) == 1.0
+
+
+
+@pytest.mark.parametrize("scale, t_end", [(1.85, 7.18), (1.98, 5.37)])
+def test_panda_limits_modes_judged_under_the_motion_applied(scale: float, t_end: float) -> None:
+    """panda-limits to t_end, reference step and compiled step in closed loop (about 20 s: the
+    reference step), through two instants where a limit's mode was judged under a motion other
+    than the one applied (docs/limits.md). 1.85, t = 7.167-7.169 s: the set-aside rule
+    (``LimitedController._set_aside``) set v4_lower aside and its second solve drove joint 6
+    at 150-460 rad/s^2 toward v6_upper, which the mode rule had judged under the first solve;
+    v6_upper entered late and v4_lower passed its bound by 0.0133 rad/s at 7.172 s. Now a second
+    solve that presses a released, reached limit the first did not is not kept. 1.98,
+    t = 5.355 s: v2_lower and v6_lower were released together, each judged with the other
+    kept; without both v6_lower pressed (+172 rad/s^2), re-entered with a deceleration step
+    the box could not give and v4_lower passed its bound by 0.0147 rad/s. Now such a release is
+    judged again under the motion applied. Both steps agree sample by sample and every velocity
+    limit's measured gap stays inside its bound."""
+    from slidingmodes.engine.simulate import simulate
+    from slidingmodes.experiment.files import load_builtin
+
+    sc = load_builtin("panda-limits")
+    trajs = []
+    for engine in ("reference", "auto"):
+        parts = sc.build({"duration": t_end, "path_scale": scale, "compare_limits_off": False})
+        parts.controller.engine = engine
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RankLossWarning)
+            trajs.append(simulate(parts.world, parts.controller, parts.sensors, parts.timing,
+                                  tau_init=parts.tau_init))
+    a, b = trajs
+    assert list(a) == list(b)
+    for key in a:
+        x, y = a[key], b[key]
+        assert_allclose(y, x, rtol=1e-8, atol=1e-8 * float(np.max(np.abs(x))) + 1e-12,
+                        err_msg=key)
+    t = np.asarray(a.t)
+    win = (t >= t_end - 0.02) & (t <= t_end)
+    # the regime: several velocity limits active together at the end
+    n_vel = sum(np.asarray(a[k][win]) for k in a if k.startswith("active_v"))
+    assert np.max(n_vel) >= 3
+    for k in a:
+        if k.startswith("gap_v"):
+            assert np.max(a[k]) < 0.0, k

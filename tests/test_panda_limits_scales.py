@@ -4,7 +4,9 @@ health check's tolerance, analysis/health.limit_slip) and the preset's bounds on
 (max_joint_violation <= 0, |v|/v_max <= 1, |tau|/tau_max <= 1, the rate limit, the distances).
 Before the insets, the strict box rule and the set-aside rule (docs/limits.md) 1.75 and 2.0 had
 velocity limits past their bound by 1.3e-3-1.9e-2 rad/s and 2.0 joint 3 1.9e-5 rad past its
-lower limit. A few seconds CPU each."""
+lower limit; 1.85 had v4_lower 0.0133 rad/s past its bound (a set-aside solve that pressed
+a released limit, docs/limits.md), 1.98 v4_lower 0.0147 rad/s (two limits released together,
+each judged with the other kept). A few seconds CPU each."""
 
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from slidingmodes.experiment.files import load_builtin
 pytest.importorskip("pinocchio")
 
 
-@pytest.mark.parametrize("scale", [1.75, 2.0])
+@pytest.mark.parametrize("scale", [1.75, 1.85, 1.98, 2.0])
 def test_panda_limits_holds_its_limits_at_larger_path_scale(scale: float) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RankLossWarning)

@@ -390,6 +390,18 @@ class LimitedController(SlidingModeController):
             lws.active[i] = lim.update_mode(st, float(push[i]))
             channels.update(ev.channels)
             channels[f"active_{lim.name}"] = float(lws.active[i])
+        # a release was judged under the motion with the other active limits kept; where this
+        # step also released another or entered one, the motion applied is a different one: a
+        # released limit that this motion does not move away (push > -delta) stays active
+        released = [i for i in was if not lws.active[i]]
+        n_in = sum(1 for i, a in enumerate(lws.active) if a and i not in was)
+        if released and (n_in > 0 or len(released) > 1):
+            pf = push_of([i for i, a in enumerate(lws.active) if a])
+            for i in released:
+                lim = self.limits[i]
+                if pf[i] > -lim.delta:
+                    lws.active[i] = lws.states[i].active = True
+                    channels[f"active_{lim.name}"] = 1.0
         lws.rows = (J, tgt)
         return self.limit_levels([i for i, a in enumerate(lws.active) if a], J, tgt)
 
@@ -400,7 +412,9 @@ class LimitedController(SlidingModeController):
         motion (J P tau - target = sigma' + D sigma) is at most -delta -- moved away from their
         bound faster than their own law, the release condition of the mode rule -- are set aside
         for this step and the hierarchy is solved again without them, so the rows that press get
-        the directions back; kept only if no row set aside then presses (push <= 0). A limit is
+        the directions back; kept only if no row set aside then presses (push <= 0) and it
+        presses no released, reached limit that the first solve did not (push >= -delta / 2, the
+        entry rule: the mode rule judged the released limits under the first motion). A limit is
         an inequality: a row moving away needs no equality. Their modes are unchanged."""
         lws = self._lws
         if lws is None or lws.rows is None or ng == 0:
@@ -421,6 +435,13 @@ class LimitedController(SlidingModeController):
         push2 = JP @ again.solution.tau - tgt
         if any(push2[i] > 0.0 for i in aside):
             return bounded, ng
+        # nor may it press a released limit that the first solve did not (its entry rule,
+        # push >= -delta / 2, where it is reached): the mode rule judged it under that motion
+        for i, (lim, st) in enumerate(zip(self.limits, lws.states)):
+            if lws.active[i] or not lim.reached(st):
+                continue
+            if push2[i] >= -0.5 * lim.delta and push[i] < -0.5 * lim.delta:
+                return bounded, ng
         return again, len(gJ)
 
     def limit_levels(self, active: Sequence[int], J: FloatArray, target: FloatArray

@@ -293,6 +293,25 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
         if active:
             st(iw, oact + na, i)
             na += 1
+    # a release judged again under the motion applied where this step released another limit
+    # or entered one (LimitedController._limit_rows): not moved away (push > -delta), it stays
+    nrel = 0
+    for w in range(nw):
+        if ld(iw, orows + ld(iw, owas + w) * K.LR_W + K.LR_ACTIVE) == 0:
+            nrel += 1
+    if nrel > 0 and (na - (nw - nrel) > 0 or nrel > 1):
+        _push_of(iw, fw, nv, n, oact, na, oone)
+        for w in range(nw):
+            i = ld(iw, owas + w)
+            lrow = orows + i * K.LR_W
+            if ld(iw, lrow + K.LR_ACTIVE) == 0 and ld(fw, oone + i) > -ld(fw, ld(iw, lrow + K.LR_F) + 5):
+                st(iw, lrow + K.LR_ACTIVE, 1)
+                st(fw, ch + ld(iw, lrow + K.LR_CH_ACT), 1.0)
+        na = 0
+        for i in range(n):
+            if ld(iw, orows + i * K.LR_W + K.LR_ACTIVE) == 1:
+                st(iw, oact + na, i)
+                na += 1
     return na
 
 
@@ -300,7 +319,8 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
 def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - compiled
     """LimitedController._set_aside: where a limit level lost directions, the active limits
     with push J P tau - target <= -delta are set aside for this step and the hierarchy solved
-    again (kept only if none of them then presses, push <= 0; else the first solve is done
+    again (kept only if none of them then presses, push <= 0, and it presses no released,
+    reached limit the first solve did not, push >= -delta / 2; else the first solve is done
     again). Returns the first limit slot and the joints fixed of the solve kept."""
     blk = ld(iw, H_LIMITS)
     nlev = ld(iw, H_NLEV)
@@ -346,6 +366,26 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
         for c in range(nv):
             acc += ld(fw, oJP + i * nv + c) * ld(fw, otry + c)
         if acc - ld(fw, otg + i) > 0.0:
+            ok = False
+    for i in range(n):  # nor a released limit the first solve did not press (its entry rule)
+        lrow = orows + i * K.LR_W
+        if not ok or ld(iw, lrow + K.LR_ACTIVE) == 1:
+            continue
+        pf = ld(iw, lrow + K.LR_F)
+        e, sigma, act = ld(fw, pf + 8), ld(fw, pf + 9), ld(fw, pf + 4)
+        if ld(iw, lrow + K.LR_KIND) == 1:
+            reached = sigma >= -act
+        else:
+            reached = sigma >= -ld(fw, pf + REACH) and e >= -act
+        if not reached:
+            continue
+        a1 = 0.0
+        a2 = 0.0
+        for c in range(nv):
+            a1 += ld(fw, oJP + i * nv + c) * ld(fw, otau + c)
+            a2 += ld(fw, oJP + i * nv + c) * ld(fw, otry + c)
+        half = -0.5 * ld(fw, pf + 5)
+        if a2 - ld(fw, otg + i) >= half and a1 - ld(fw, otg + i) < half:
             ok = False
     if ok:
         for c in range(nv):
