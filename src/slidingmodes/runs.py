@@ -103,6 +103,13 @@ def new_run_dir(base: Path, scenario: str) -> Path:
     return d
 
 
+class _Unknown:
+    """The default of :func:`write_run`'s ``failure``: not judged by the caller."""
+
+
+_UNKNOWN = _Unknown()
+
+
 def _animation(result: RunResult, outdir: Path, spec: dict[str, Any]) -> Path | None:
     """A short MuJoCo replay of a multibody run (``result.extra["animation"]``: robot and
     optionally table_point / table_normal)."""
@@ -120,6 +127,7 @@ def _animation(result: RunResult, outdir: Path, spec: dict[str, Any]) -> Path | 
 def write_run(
     scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True,
     trajectory: bool = True, report: bool = True, overwrite: bool = False,
+    failure: str | None | _Unknown = _UNKNOWN,
 ) -> dict[str, Path]:
     """Write a run folder (see module docstring); returns the written files by role.
 
@@ -127,13 +135,15 @@ def write_run(
     ``report=False`` leaves out ``report.html`` (written last, from the folder's files). A folder
     holding files is refused unless ``overwrite``, which replaces it entirely. A failed run
     (:func:`~slidingmodes.analysis.health.run_failure`) is written too, with ``"status":
-    "failed"`` and the reason in ``run.json`` and ``metrics.json``."""
+    "failed"`` and the reason in ``run.json`` and ``metrics.json``; ``failure``: that reason
+    (None: not failed) when the caller has judged the run already."""
     check_out_folder(outdir, overwrite=overwrite)
     if overwrite and outdir.is_dir() and any(outdir.iterdir()):
         shutil.rmtree(outdir)  # replaced entirely: nothing of the earlier run remains
     outdir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    failure = run_failure(result)
+    if isinstance(failure, _Unknown):
+        failure = run_failure(result)
     metrics = dict(result.metrics)
     if failure is not None:
         metrics = {"status": "failed", "reason": failure, **metrics}

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -142,6 +143,17 @@ def chattering_index(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     return _out(np.asarray(idx, dtype=float), scalar)
 
 
+@lru_cache(maxsize=4)
+def _trend_and_window(n: int) -> tuple[FloatArray, float, FloatArray]:
+    """The centred sample index s, s @ s and the Hann window of n samples (read-only; kept
+    for the next run of the same length, e.g. a Monte Carlo's seeds)."""
+    s = np.arange(n) - (n - 1) / 2.0
+    w = np.hanning(n)
+    s.flags.writeable = False
+    w.flags.writeable = False
+    return s, float(s @ s), w
+
+
 def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     """Frequency [Hz] of the largest spectral peak of each command's oscillation.
 
@@ -156,12 +168,11 @@ def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     if n < 4:
         return _out(np.zeros(a.shape[1]), scalar)
     dt = float(np.median(np.diff(tt)))
-    s = np.arange(n) - (n - 1) / 2.0
+    s, ss, w = _trend_and_window(n)
     out = np.zeros(a.shape[1])
-    w = np.hanning(n)
     for j in range(a.shape[1]):
         x = a[:, j] - np.mean(a[:, j])
-        x = x - s * (s @ x) / (s @ s)
+        x = x - s * (s @ x) / ss
         spec = np.abs(scipy.fft.rfft(x * w))  # scipy's: 2x numpy's at awkward lengths
         spec[0] = 0.0
         if not np.any(spec > 1e-12 * max(1e-300, float(np.max(np.abs(a[:, j]))) * n)):
@@ -206,6 +217,14 @@ def command_channels(channels: Mapping[str, FloatArray]) -> list[str]:
     return [k for k in channels if not k.endswith("_req") and f"{k}_req" in channels]
 
 
+def _stack(cols: list[FloatArray]) -> FloatArray:
+    """The columns as an (n, k) array: one contiguous column is viewed as (n, 1), the same
+    memory layout as ``np.column_stack`` gives it, without the copy."""
+    if len(cols) == 1 and cols[0].ndim == 1 and cols[0].flags.c_contiguous:
+        return cols[0][:, None]
+    return np.column_stack(cols)
+
+
 def actuator_health(channels: Mapping[str, FloatArray]) -> dict[str, dict[str, float]]:
     """Per actuator command of a trajectory (:func:`command_channels`, time ``t``):
     ``saturation_fraction`` [1] (:func:`bound_active`), ``chattering_index`` [1/s] and
@@ -215,14 +234,17 @@ def actuator_health(channels: Mapping[str, FloatArray]) -> dict[str, dict[str, f
     if not names or "t" not in channels:
         return {}
     t = np.asarray(channels["t"], dtype=float)
-    ok = np.ones(t.shape, dtype=bool)
+    ok: Any = slice(None)  # every sample (no copies), unless a fault or a non-finite one
     if "fault" in channels:
-        ok = np.asarray(channels["fault"], dtype=float) == 0
+        no_fault = np.asarray(channels["fault"], dtype=float) == 0
+        if not no_fault.all():
+            ok = no_fault
     t = t[ok]
-    u = np.column_stack([np.asarray(channels[k], dtype=float)[ok] for k in names])
-    req = np.column_stack([np.asarray(channels[f"{k}_req"], dtype=float)[ok] for k in names])
+    u = _stack([np.asarray(channels[k], dtype=float)[ok] for k in names])
+    req = _stack([np.asarray(channels[f"{k}_req"], dtype=float)[ok] for k in names])
     good = np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(req), axis=1)
-    t, u, req = t[good], u[good], req[good]
+    if not good.all():
+        t, u, req = t[good], u[good], req[good]
     sat = np.atleast_1d(np.asarray(bound_active(u, req), dtype=float))
     ci = np.atleast_1d(np.asarray(chattering_index(t, u), dtype=float))
     freq = np.atleast_1d(np.asarray(oscillation_frequency(t, u), dtype=float))

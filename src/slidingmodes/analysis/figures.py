@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
@@ -24,6 +27,32 @@ def pyplot() -> ModuleType:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _warm() -> None:
+    """Import pyplot (Agg) and draw a small text with math into a throwaway figure: the fonts,
+    the math-text parser (its grammar takes ~0.3 s to build) and the Agg renderer are then ready
+    for the first real figure of the process."""
+    pyplot()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1, 1), dpi=50)
+    fig.text(0.5, 0.5, "$x_r$ F")
+    FigureCanvasAgg(fig).draw()
+
+
+def warm_in_background() -> Callable[[], None]:
+    """Start :func:`_warm` in a thread, while the caller simulates (the compiled loops and the
+    FFTs run without the GIL, on the second core); returns the function that waits for it. A
+    failure there is left for the real figure to report."""
+    def run() -> None:
+        with contextlib.suppress(Exception):
+            _warm()
+
+    th = threading.Thread(target=run, name="slidingmodes-figures-warm", daemon=True)
+    th.start()
+    return th.join
 
 
 def decimate(n: int, max_points: int = 20000) -> slice:

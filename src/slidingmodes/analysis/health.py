@@ -63,6 +63,15 @@ def _true_channels(traj: Trajectory) -> Iterator[str]:
             yield name
 
 
+def _all_sound(x: np.ndarray, positional: bool) -> bool:
+    """Is every sample finite (and, ``positional``, within EXPLODED)? Without a temporary
+    array: a finite sum has no NaN or infinite term (a sum that overflows is answered False, and
+    the caller then looks at the samples one by one, as for any False)."""
+    if positional:  # a NaN makes max and min NaN, an infinity is beyond EXPLODED
+        return float(np.max(x)) <= EXPLODED and float(np.min(x)) >= -EXPLODED
+    return math.isfinite(float(np.sum(x)))
+
+
 def divergence(traj: Trajectory) -> str | None:
     """The first sign of a diverged simulation in ``traj`` (module docstring), or None."""
     t = np.asarray(traj["t"], dtype=float) if "t" in traj else None
@@ -77,9 +86,12 @@ def divergence(traj: Trajectory) -> str | None:
         x = np.asarray(traj[name], dtype=float)
         if x.ndim != 1 or x.size == 0:
             continue
+        spec = traj.specs.get(name)
+        positional = spec is not None and spec.unit in ("m", "rad")
+        if _all_sound(x, positional):
+            continue  # nothing non-finite, nothing beyond EXPLODED: the tests below find nothing
         bad = ~np.isfinite(x)
         bad[:start] = False
-        spec = traj.specs.get(name)
         what = "non-finite"
         if spec is not None and spec.unit in ("m", "rad"):
             huge = np.abs(np.where(bad, 0.0, x)) > EXPLODED

@@ -104,6 +104,7 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
     """Run scenario NAME (a built-in or a TOML file; default: pzt-force-limit) and write its run
     folder. Exit status 3 when the run failed (diverged, faulted throughout, no metrics): the
     folder is written, with the reason in run.json and metrics.json."""
+    from ..analysis.figures import warm_in_background
     from ..analysis.health import run_failure
     from ..core.types import jsonable
     from ..runs import check_out_folder, new_run_dir, write_run
@@ -115,10 +116,14 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
     if not force:
         check_design(name, parse_sets(sets))  # exit 2 when a linearized mode is unstable
     outdir = out if out is not None else new_run_dir(Path("runs"), sc.name)
+    warmed = None if no_figures else warm_in_background()  # matplotlib, beside the simulation
     with Progress(f"{sc.name}", enabled=not quiet) as prog:
         result = sc.run(params.model_dump(), progress=prog)
-    paths = write_run(sc, result, outdir, figures=not no_figures, overwrite=overwrite)
     failure = run_failure(result)
+    if warmed is not None:
+        warmed()
+    paths = write_run(sc, result, outdir, figures=not no_figures, overwrite=overwrite,
+                      failure=failure)
     if as_json:
         shown = result.metrics if failure is None else {"status": "failed", "reason": failure,
                                                          **result.metrics}

@@ -60,6 +60,10 @@ from .reports import Reports, fault_message
 
 ProgressFn = Callable[[float], None]
 
+#: the fewest control steps of one call of the loop kernel when progress is reported (a chunk
+#: takes ~10 ms; the interrupt of Ctrl-C is seen between chunks)
+MIN_CHUNK = 20000
+
 _SIGNALS = {"x": K.SIG_X, "v": K.SIG_V, "F_e": K.SIG_FE}
 _PZT_SIGNALS = {"u_p": K.SIG_UP, "h": K.SIG_H}
 
@@ -283,7 +287,8 @@ class CompiledLoop:
         (None when the very first control step faulted: run the reference instead).
 
         Args:
-            progress: called with the fraction done, about 200 times per run.
+            progress: called with the fraction done, about 200 times per run (at most once
+                per :data:`MIN_CHUNK` control steps).
             meta: extra metadata for the trajectory.
         """
         from . import kernels, loop_kernels, parts
@@ -297,12 +302,15 @@ class CompiledLoop:
         y = np.array(self.world.initial_state(), dtype=float)
         T = np.empty(n_rows)
         Y = np.empty((n_rows, y.size))
-        C = np.full((n_ctrl, len(p.keys)), np.nan)
-        MEAS = np.empty((n_ctrl, n_sens))
+        nch = len(prog.keys)
+        # channel-major (a channel's samples contiguous: the trajectory's channels are its rows,
+        # no copies); the kernel writes every step's first nch channels, the others stay NaN
+        C = np.empty((len(p.keys), n_ctrl))
+        C[nch:] = np.nan
+        MEAS = np.empty((n_sens, n_ctrl))
         st = np.zeros(K.S_SIZE)
         ss = np.zeros((n_sens, K.SS_SIZE))
         meas = np.empty(n_sens)
-        nch = len(prog.keys)
         row = np.empty(nch)
         last_row = np.full(nch, np.nan)
         work = np.empty((6, y.size))  # RK4 stages (5 rows) and the held command
@@ -312,7 +320,9 @@ class CompiledLoop:
                                st, ss, meas, T, Y)
         step = kernels.step_address()
         parts.bind_parts(prog.iw)
-        chunk = n_ctrl if progress is None else max(1, n_ctrl // 200)
+        # about 200 reports, but chunks of at least MIN_CHUNK steps (~10 ms): each call of the
+        # kernel from Python dispatches its 29 arguments
+        chunk = n_ctrl if progress is None else max(MIN_CHUNK, n_ctrl // 200)
         k, resume = 0, 0
         while k < n_ctrl:
             k1 = min(n_ctrl, k + chunk)
@@ -337,10 +347,10 @@ class CompiledLoop:
             if progress is not None:
                 progress(k / n_ctrl)
         self._warn(st)
-        meas_buf = {s.label: MEAS[:, i : i + 1] for i, s in enumerate(self.sensors)}
+        meas_buf = {s.label: MEAS[i : i + 1] for i, s in enumerate(self.sensors)}
         return assemble_trajectory(
             self.world, self.controller, self.sensors, self.timing, T, Y, C,
-            p.keys, meas_buf, seed=self.seed, record=self.record, meta=meta,
+            p.keys, meas_buf, seed=self.seed, record=self.record, meta=meta, channel_major=True,
         )
 
     @staticmethod

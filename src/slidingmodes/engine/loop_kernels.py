@@ -227,7 +227,7 @@ def _plant(k, t, ci, cp, sens_sig, sens_par, faults, noise, noise_off, due, rhs_
                 sample_sensor(i, tj, y, ci, cp, sens_sig, sens_par, faults, noise, noise_off, ss)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy", nogil=True)
 def loop_run(
     k0, k1, resume, ci, cp, iw, fw, sens_sig, sens_par, faults, noise, noise_off, due, rhs_p,
     y, st, ss, meas, row, last_row, work, T, Y, C, MEAS, q, v, F, step,
@@ -240,8 +240,14 @@ def loop_run(
     LOOP_STOPPED when the step returned a code Python handles (S_CODE, at step S_STOP_K).
     ``step`` is the address of the step kernel (:func:`~.kernels.step_address`).
 
+    The controller's channels and the measurements are recorded channel-major: ``C[c, k]`` and
+    ``MEAS[i, k]`` (each channel one contiguous row, the trajectory's channel without a copy).
+
     Every array is borrowed (:data:`~.memory.borrow`): the helpers it is passed to, some 50 calls
-    per control period, then take no atomic reference counts.
+    per control period, then take no atomic reference counts. ``error_model="numpy"``: no
+    zero-divisor test before each float division (every divisor here is a positive period, step,
+    resolution or sample count; the quotients are the same). ``nogil``: another thread (the
+    CLI's warm-up of matplotlib) runs meanwhile.
     """
     ci, cp, iw, fw, sens_sig = borrow(ci), borrow(cp), borrow(iw), borrow(fw), borrow(sens_sig)
     sens_par, faults, noise, noise_off = borrow(sens_par), borrow(faults), borrow(noise), borrow(noise_off)
@@ -265,9 +271,9 @@ def loop_run(
         if st[S_HAS_LAST] == 0:
             return LOOP_FAULT_AT_FIRST_STEP
         for c in range(nch):
-            C[k, c] = row[c]
+            C[c, k] = row[c]
         for i in range(ci[CI_NSENS]):
-            MEAS[k, i] = meas[i]
+            MEAS[i, k] = meas[i]
         if not fine:
             for j in range(y.size):
                 Y[k, j] = y[j]

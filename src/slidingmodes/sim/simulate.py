@@ -209,27 +209,39 @@ def assemble_trajectory(
     seed: int,
     record: str,
     meta: dict[str, Any] | None,
+    channel_major: bool = False,
 ) -> Trajectory:
     """The trajectory of a run (the Python loop and the compiled loops): recorded instants T,
     world states Y (rows of T), controller channels C (n_ctrl, len(keys)) and measurements
-    (n_ctrl, size) per sensor."""
+    (n_ctrl, size) per sensor.
+
+    ``channel_major``: C is (len(keys), n_ctrl) and each measurement (size, n_ctrl), every
+    channel a contiguous row; with ``record="control"`` the trajectory's channels are those rows
+    themselves (no copy; the values are the same as the copies of the other layout)."""
     Tc = timing.control_period
     h = timing.integration_step
-    n_ctrl = C.shape[0]
+    n_ctrl = C.shape[1] if channel_major else C.shape[0]
     fine = record == "integration"
+    idx: Any = slice(None)  # record = "control": every row, as it is
     if fine:
         per_ctrl = (T.shape[0] - 1) // n_ctrl
         idx = np.concatenate([[0], np.repeat(np.arange(n_ctrl), per_ctrl)])
-    else:
+    elif not channel_major:
         idx = np.arange(n_ctrl)
     channels: dict[str, FloatArray] = {"t": T}
     for name, arr in world.signals(T, Y).items():
         channels.update(_flatten(name, arr))
     for nm, arr in meas_buf.items():
+        if channel_major:
+            if arr.shape[0] == 1:
+                channels[f"{nm}_meas"] = arr[0, idx]
+            else:
+                channels.update({f"{nm}_meas_{i}": arr[i, idx] for i in range(arr.shape[0])})
+            continue
         vals = arr[idx]
         channels.update(_flatten(f"{nm}_meas", vals if vals.shape[1] > 1 else vals[:, 0]))
     for j, key in enumerate(keys):
-        channels[key] = C[idx, j]
+        channels[key] = C[j, idx] if channel_major else C[idx, j]
     specs: dict[str, ChannelSpec] = {"t": ChannelSpec("s", "time")}
     specs.update(world.signal_specs())
     specs.update(_measured_specs(sensors, specs, channels))

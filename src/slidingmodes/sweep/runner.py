@@ -122,7 +122,7 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
                 status, error = "failed", failure
             with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
                 write_run(scenario, result, Path(tmp), figures=figures, trajectory=trajectory,
-                          report=True)
+                          report=True, failure=failure)
                 files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
                          if p.is_file()}
         except Exception as e:
