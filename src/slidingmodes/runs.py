@@ -127,7 +127,7 @@ def _animation(result: RunResult, outdir: Path, spec: dict[str, Any]) -> Path | 
 def write_run(
     scenario: Scenario, result: RunResult, outdir: Path, *, figures: bool = True,
     trajectory: bool = True, report: bool = True, overwrite: bool = False,
-    failure: str | None | _Unknown = _UNKNOWN,
+    failure: str | _Unknown | None = _UNKNOWN,
 ) -> dict[str, Path]:
     """Write a run folder (see module docstring); returns the written files by role.
 

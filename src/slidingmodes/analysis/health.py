@@ -67,9 +67,10 @@ def _all_sound(x: np.ndarray, positional: bool) -> bool:
     """Is every sample finite (and, ``positional``, within EXPLODED)? Without a temporary
     array: a finite sum has no NaN or infinite term (a sum that overflows is answered False, and
     the caller then looks at the samples one by one, as for any False)."""
-    if positional:  # a NaN makes max and min NaN, an infinity is beyond EXPLODED
-        return float(np.max(x)) <= EXPLODED and float(np.min(x)) >= -EXPLODED
-    return math.isfinite(float(np.sum(x)))
+    with np.errstate(all="ignore"):  # an overflow of the sum is an answer, not a warning
+        if positional:  # a NaN makes max and min NaN, an infinity is beyond EXPLODED
+            return float(np.max(x)) <= EXPLODED and float(np.min(x)) >= -EXPLODED
+        return math.isfinite(float(np.sum(x)))
 
 
 def divergence(traj: Trajectory) -> str | None:
