@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import logging
+import os
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -172,8 +173,16 @@ def probe_scheduler(addr: str, given: str) -> None:
 
     Raises :class:`SchedulerError` within about :data:`CONNECT_TIMEOUT` seconds."""
     import asyncio
+    import socket
 
     from distributed.comm import connect as comm_connect
+
+    host, _, port = addr.partition("://")[2].rpartition(":")
+    try:  # a plain TCP connection first: nothing listening and "not Dask" are told apart
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
+        connected = True
+    except OSError:
+        connected = False
 
     async def ask() -> Any:
         comm = await comm_connect(addr, timeout=CONNECT_TIMEOUT)
@@ -186,6 +195,11 @@ def probe_scheduler(addr: str, given: str) -> None:
     try:
         ident = asyncio.run(asyncio.wait_for(ask(), CONNECT_TIMEOUT + 1.0))
     except Exception as e:
+        if connected:  # something listens there, and its answer is not Dask's (or none came)
+            raise SchedulerError(
+                f"'{given}' accepted the connection but did not answer as a Dask scheduler "
+                f"within {CONNECT_TIMEOUT / 2:g} s ({type(e).__name__}); is it the "
+                "scheduler's address (dask scheduler prints it)?") from None
         raise SchedulerError(
             f"cannot reach the Dask scheduler at '{given}' within {CONNECT_TIMEOUT:g} s "
             f"({type(e).__name__}: {e}); start one (dask scheduler) and its workers, or omit "
@@ -195,6 +209,19 @@ def probe_scheduler(addr: str, given: str) -> None:
     if not ident.get("n_workers"):
         raise SchedulerError(f"the Dask scheduler at '{given}' has no workers: start some "
                              f"(dask worker {addr}) before the sweep")
+
+
+def check_workers(workers: int, *, local: bool = True) -> None:
+    """Refuses a worker count that is not an integer >= 1 or, for a local cluster, more than
+    this machine's cores (each local worker is a process with a few hundred MB)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("--workers", workers, "an integer >= 1")
+    cores = os.cpu_count() or 1
+    if local and workers > cores:
+        raise ParameterError("--workers", workers,
+                             f"at most {cores}, the cores of this machine (each local worker is "
+                             "a process of its own with a few hundred MB; more than the cores "
+                             "only share them); for more, --scheduler on a Dask cluster")
 
 
 @contextlib.contextmanager
@@ -208,8 +235,7 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
         SchedulerError: the scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds,
             is not a Dask scheduler, or has no workers.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError("--workers", workers, "an integer >= 1")
+    check_workers(workers, local=scheduler is None)
     import dask
     from distributed import Client, LocalCluster
 
