@@ -147,8 +147,8 @@ def chattering_index(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
 def _trend_and_window(n: int) -> tuple[FloatArray, float, FloatArray]:
     """The centred sample index s, s @ s and the Hann window of n samples (read-only; kept
     for the next run of the same length, e.g. a Monte Carlo's seeds)."""
-    s = np.arange(n) - (n - 1) / 2.0
-    w = np.hanning(n)
+    s = np.asarray(np.arange(n) - (n - 1) / 2.0, dtype=np.float64)
+    w = np.asarray(np.hanning(n), dtype=np.float64)
     s.flags.writeable = False
     w.flags.writeable = False
     return s, float(s @ s), w
