@@ -191,6 +191,8 @@ class ExperimentScenario(Scenario):
         self.source: str | None = None
         self.template = {k: v for k, v in raw.items() if k not in ("parameters", "__text__")}
         self.Params = params_model(table, where)  # type: ignore[misc]
+        #: the values and experiment :meth:`parameters` last checked (for the run that follows)
+        self._validated: tuple[dict[str, Any], Experiment] | None = None
         defaults = self.Params().model_dump()
         self.name = str(substitute(raw.get("name", Path(where).stem), defaults))  # type: ignore[misc]
         self.summary = str(raw.get("description", ""))  # type: ignore[misc]
@@ -229,7 +231,16 @@ class ExperimentScenario(Scenario):
         check_windows(exp, self.where)
         check_built(exp, parts, self.where)
         check_resources(parts, exp.timing.record, where=self.where)
+        self._validated = (p.model_dump(), exp)  # the run that follows need not resolve it again
         return p
+
+    def _experiment_of_run(self, p: BaseModel) -> Experiment:
+        """The experiment :meth:`parameters` just resolved and checked for these values (taken
+        once), else resolved now: a run resolves and validates its experiment once."""
+        done, self._validated = self._validated, None
+        if done is not None and done[0] == p.model_dump():
+            return done[1]
+        return self.experiment(p)
 
     def build(self, overrides: Mapping[str, Any] | None = None) -> Built:
         """Every object of the experiment for the defaults with ``overrides`` (validated), ready
@@ -277,7 +288,7 @@ class ExperimentScenario(Scenario):
         return docs
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
-        exp = self.experiment(p)
+        exp = self._experiment_of_run(p)
         pre = self.preset(exp)
         options = dict(exp.preset_options)
         n = pre.runs(options) if pre is not None else 1
