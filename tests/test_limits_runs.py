@@ -153,7 +153,7 @@ def test_describe_lists_the_limits(pendulum_file: Path, capsys: pytest.CaptureFi
                                    ) -> None:
     assert main(["describe", str(pendulum_file)]) == 0
     out = capsys.readouterr().out
-    assert "q0_upper" in out and "rate_limit" in out and "0.55" in out
+    assert "q0_upper" in out and "rate_limit" in out and "0.55" in out and "inset" in out
 
 
 def test_a_bad_limits_table_is_refused(tmp_path: Path) -> None:

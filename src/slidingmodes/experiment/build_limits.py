@@ -143,7 +143,7 @@ def describe_limits(ctl: SlidingModeController) -> list[dict[str, str]]:
                  f"{lim.task.unit}, reach {lim.reach:.4g} {lim.task.unit}/s"
                  if lim.kind == "position" else f"D = {lim.D:.4g} 1/s, margin "
                  f"{lim.activation:.4g} {lim.task.unit}/s")
-        gains += f", priority group {lim.priority}"
+        gains += f", inset {lim.inset:.4g} {unit}, priority group {lim.priority}"
         rows.append({"name": lim.name, "kind": f"{lim.kind} ({type(lim.task).__name__})",
                      "bound": f"{rel} {lim.bound:.6g} {unit}", "law": gains})
     if ctl.torque_limit is not None:
