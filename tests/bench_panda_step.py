@@ -13,11 +13,14 @@ Benchmarks (each stores ``us_per_step`` and ``ratio_to_computeAllTerms`` in its 
 * ``pinocchio_floor`` -- the binding calls the Python reference makes for this controller:
   computeAllTerms, updateFramePlacements, computeMinverse, getFrameJacobian and
   getFrameClassicalAcceleration (the frame's, once, as the model caches them);
+* ``step_dynamics`` -- the Pinocchio calls the compiled step makes instead (``crba`` in the world
+  convention and ``rnea(q, v, 0)``: what the kernel reads, bit for bit as computeAllTerms gives it);
 * ``reference`` -- ``SlidingModeController.step`` with ``engine="reference"``;
 * ``compiled_step`` -- ``step`` with the compiled engine: Measurement in, ``ControlOutput``
   with the full channel dict (59 channels) out, as the simulator uses it;
 * ``compiled_law`` -- :meth:`FastStep.compute <slidingmodes.engine.step.FastStep.compute>`:
-  computeAllTerms plus the kernel, arrays in, command array out (what a real-time loop needs);
+  the step's Pinocchio calls plus the kernel, arrays in, command array out (what a real-time loop
+  needs);
 * ``kernel`` -- the numba kernel alone, on Pinocchio data already computed;
 * ``limited_step`` -- one step of panda-limits' LimitedController (30 limits, torque box), both
   engines.
@@ -105,6 +108,14 @@ def test_pinocchio_floor(benchmark: Any) -> None:
     _record(benchmark, s)
 
 
+def test_step_dynamics(benchmark: Any) -> None:
+    s = _controller("compiled")
+    fast = s["controller"].fast
+    q, v = s["q"], s["v"]
+    _run(benchmark, lambda: fast._dynamics(q, v))
+    _record(benchmark, s)
+
+
 @pytest.mark.parametrize("engine", ["reference", "compiled"])
 def test_step(benchmark: Any, engine: str) -> None:
     s = _controller(engine)
@@ -136,15 +147,16 @@ def test_compiled_law(benchmark: Any) -> None:
 
 
 def test_kernel(benchmark: Any) -> None:
-    from slidingmodes.engine.kernels import step_address, step_kernel
+    from slidingmodes.engine.kernels import step_address, step_entry
 
     s = _controller("compiled")
     fast = s["controller"].fast
     q, v = s["q"], s["v"]
     F = np.zeros(3)
-    pin.computeAllTerms(fast._pm, fast._pd, q, v)
+    fast._dynamics(q, v)  # the Pinocchio calls of the step
     iw, fw = fast.iw, fast.fw
     addr = step_address()
+    step_kernel = step_entry()
     clock = iter(range(1, 10**9))
     T = s["controller"].period
     _run(benchmark, lambda: step_kernel(next(clock) * T, q, v, F, iw, fw, addr))

@@ -1,6 +1,6 @@
 """The controller step of the compiled engine: one numba kernel for eq. (8) over a strict
 hierarchy of levels, used by every compiled loop (the rigid-body step of :mod:`.step` after
-Pinocchio's ``computeAllTerms(q, v)``, and the 1-DOF closed loop of :mod:`.loop_kernels`).
+Pinocchio's ``crba`` and ``rnea``, and the 1-DOF closed loop of :mod:`.loop_kernels`).
 
 :func:`step_body` does, for a controller that :mod:`.program` encoded into an integer program
 ``iw`` and a float workspace ``fw``, exactly what :meth:`SlidingModeController.step
@@ -36,6 +36,7 @@ Return value: 0 (ok, possibly with ``RANK_CHANGED`` added), ``FAULT_MEASUREMENT`
 
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Any
 
@@ -69,6 +70,7 @@ from .layout import (
     H_CH_FAULT,
     H_CH_SAT,
     H_CH_TAU,
+    H_COMMIT_ONLY,
     H_DOB_HAS_N,
     H_DOB_HAS_V,
     H_DOB_HAS_Z,
@@ -146,7 +148,7 @@ from .layout import (
 )
 from .linalg import cholesky, cholesky_inverse
 from .manifolds import eval_manifold
-from .memory import borrowed_f64, borrowed_i64, call_part, call_step, ld, peek, st
+from .memory import call_part, call_step, ld, peek, st
 
 
 @njit(cache=True, error_model="numpy")
@@ -206,11 +208,17 @@ def _commit(iw, fw, t):  # pragma: no cover - compiled
     st(iw, H_FIRST, 0)
 
 
-@njit(cache=True, error_model="numpy")
-def commit_kernel(t, iw, fw):  # pragma: no cover - compiled
-    """The commit of a step that returned ``RANK_CHANGED`` (after the Python rank report);
-    compiled on its first call (no signature), as few runs need it."""
-    _commit(borrowed_i64(iw), borrowed_f64(fw), t)
+def commit_kernel(t: float, iw: Any, fw: Any) -> None:
+    """The commit of a step that returned ``RANK_CHANGED`` (after the Python rank report):
+    the step kernel's own C function (:func:`step_address`) with ``H_COMMIT_ONLY`` set, called
+    through ctypes, so nothing is compiled for it (a jitted entry linked ``_commit`` again).
+    ``iw`` int64 and ``fw`` float64, contiguous."""
+    step_address()
+    f64p = ctypes.POINTER(ctypes.c_double)
+    iw[H_COMMIT_ONLY] = 1
+    p = fw.ctypes.data_as(f64p)  # q, v and F are not read
+    _compiled[0].ctypes(float(t), p, p, p, 0, iw.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+                        iw.size, p, fw.size)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -491,11 +499,16 @@ def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - comp
     estimate v of this sample (H_NV), F (nF), the program iw (niw) and the workspace fw (nfw).
 
     Compiled only as the C function of :func:`step_address` (the compiled loops call it by
-    address, Python through :func:`step_kernel`): a jitted function of its own, wrapped by a C
+    address, Python through :func:`step_entry`; with ``H_COMMIT_ONLY`` set it only commits:
+    :func:`commit_kernel`): a jitted function of its own, wrapped by a C
     function, had its code go through LLVM twice (its library, then linked into the wrapper's).
     """
     iw = carray(iwp, niw)
     fw = carray(fwp, nfw)
+    if ld(iw, H_COMMIT_ONLY) == 1:  # commit_kernel: the commit after a rank report
+        st(iw, H_COMMIT_ONLY, 0)
+        _commit(iw, fw, t)
+        return OK
     q = carray(qp, iw[H_NQ])
     v = carray(vp, iw[H_NV])
     F = carray(Fp, nF)
@@ -568,9 +581,21 @@ def step_address() -> int:
     return int(_compiled[0].address)
 
 
-@njit("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1], float64[::1], int64)",
-      cache=True, error_model="numpy")
-def step_kernel(t, q_, v_, F_, iw_, fw_, addr):  # pragma: no cover - compiled
-    """:func:`step_body` on (owned) arrays: the entry point of the rigid-body step; ``addr`` is
-    :func:`step_address`."""
+#: the signature of :func:`step_entry` (typed: other arrays raise a TypeError, never compile)
+STEP_ENTRY_SIGNATURE = ("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1],"
+                        " float64[::1], int64)")
+_entry: list[Any] = []
+
+
+def _step_entry(t, q_, v_, F_, iw_, fw_, addr):  # pragma: no cover - compiled
     return call_step(addr, t, q_, v_, F_, iw_, fw_)
+
+
+def step_entry() -> Any:
+    """The rigid-body step's entry from Python: ``step_entry()(t, q, v, F, iw, fw, addr)`` is
+    :func:`step_body` on (owned, contiguous float64 / int64) arrays, ``addr`` =
+    :func:`step_address`. Compiled (or loaded from numba's cache) on the first call of a
+    process, so that a run without a rigid-body step (the 1-DOF loop) never compiles it."""
+    if not _entry:
+        _entry.append(njit(STEP_ENTRY_SIGNATURE, cache=True, error_model="numpy")(_step_entry))
+    return _entry[0]

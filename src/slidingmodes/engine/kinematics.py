@@ -1,6 +1,7 @@
 """Compiled kinematic ingredients of the fast controller step: frames, task maps, references.
 
-These numba kernels read the Pinocchio ``Data`` that ``computeAllTerms(q, v)`` filled (through
+These numba kernels read the Pinocchio ``Data`` that ``crba`` (world convention) and ``rnea(q, v, 0)``
+filled (:meth:`~.step.FastStep.compute`; through
 raw addresses of its Eigen buffers, checked once by :mod:`.step`) and write into the flat
 workspace ``fw`` (float64) described by the integer program ``iw`` (int64). They reproduce, term
 for term, what the Python task maps compute through the Pinocchio bindings:
@@ -9,7 +10,7 @@ for term, what the Python task maps compute through the Pinocchio bindings:
   LOCAL_WORLD_ALIGNED (``getFrameJacobian``: the world joint Jacobians ``data.J`` shifted to the
   frame origin, columns outside the frame's support set to zero) and J' v, the classical
   acceleration of the frame at q'' = 0 in LOCAL_WORLD_ALIGNED (``getFrameClassicalAcceleration``
-  from ``data.v`` and ``data.a`` of the parent joint);
+  from ``data.v`` and ``data.a`` of the parent joint; here ``data.a`` = ``data.a_gf`` + R^T g);
 * task maps (:func:`eval_task`): ``JointTask``, ``FramePosition``, ``FrameOrientation``
   (SO(3) log and the left-Jacobian inverse of :mod:`slidingmodes.manifolds.frame`), ``FramePose``,
   ``PointOnPlane``, ``FrameDistance``, ``AxisAlignment`` -- x (k,), J (k, nv), J' v (k,);
@@ -132,22 +133,30 @@ def eval_frames(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
             st(fw, oj + 3 * nv + c, wx)
             st(fw, oj + 4 * nv + c, wy)
             st(fw, oj + 5 * nv + c, wz)
-        # J' v: classical acceleration of the frame origin at q'' = 0 (joint axes, then world)
+        # J' v: classical acceleration of the frame origin at q'' = 0 (joint axes, then world).
+        # The joint's bias acceleration a = a_gf + R^T g: rnea's a_gf (which starts from -g at
+        # the root) without the gravity term (the angular parts are equal).
         tx = ld(fw, pl + 9)
         ty = ld(fw, pl + 10)
         tz = ld(fw, pl + 11)
+        g0 = ld(fw, pl + 12)
+        g1 = ld(fw, pl + 13)
+        g2 = ld(fw, pl + 14)
         wx = peek(aV, 3)
         wy = peek(aV, 4)
         wz = peek(aV, 5)
         ax = peek(aA, 3)
         ay = peek(aA, 4)
         az = peek(aA, 5)
+        alx = peek(aA, 0) + (peek(aR, 0) * g0 + peek(aR, 1) * g1 + peek(aR, 2) * g2)
+        aly = peek(aA, 1) + (peek(aR, 3) * g0 + peek(aR, 4) * g1 + peek(aR, 5) * g2)
+        alz = peek(aA, 2) + (peek(aR, 6) * g0 + peek(aR, 7) * g1 + peek(aR, 8) * g2)
         vlx = peek(aV, 0) + (wy * tz - wz * ty)
         vly = peek(aV, 1) + (wz * tx - wx * tz)
         vlz = peek(aV, 2) + (wx * ty - wy * tx)
-        clx = peek(aA, 0) + (ay * tz - az * ty) + (wy * vlz - wz * vly)
-        cly = peek(aA, 1) + (az * tx - ax * tz) + (wz * vlx - wx * vlz)
-        clz = peek(aA, 2) + (ax * ty - ay * tx) + (wx * vly - wy * vlx)
+        clx = alx + (ay * tz - az * ty) + (wy * vlz - wz * vly)
+        cly = aly + (az * tx - ax * tz) + (wz * vlx - wx * vlz)
+        clz = alz + (ax * ty - ay * tx) + (wx * vly - wy * vlx)
         oa = oj + 6 * nv
         for a in range(3):
             r0 = peek(aR, a)

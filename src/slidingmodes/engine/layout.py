@@ -67,14 +67,15 @@ drop_stale_caches()
 # ---- frame table (one row of FR_W ints per frame used by a task) ------------------------------
 FR_JOINT = 0  # row of the joint address table (parent joint of the frame)
 FR_COLS = 1  # iw offset of nv ints: 1 where the column is in the frame's support
-FR_PLACE = 2  # fw offset of iMf: rotation (9, row-major) then translation (3)
+FR_PLACE = 2  # fw offset of iMf: rotation (9, row-major), translation (3), then the model's gravity
+#              (3, world: the linear part of pin_model.gravity; J' v from data.a_gf, see JA_A)
 FR_OUT = 3  # fw offset of the outputs: p (3), R (9, row-major), J6 (6 x nv, row-major), a6 (6)
 FR_W = 4
 # ---- joint address table (one row per parent joint) ----------------------------------------------
 JA_R = 0  # address of oMi[i].rotation (3 x 3, column-major)
 JA_P = 1  # address of oMi[i].translation (3,)
 JA_V = 2  # address of data.v[i].vector ([linear; angular], joint frame)
-JA_A = 3  # address of data.a[i].vector
+JA_A = 3  # address of data.a_gf[i].vector (rnea's bias acceleration with gravity: a = a_gf + R^T g)
 JA_W = 4
 # ---- task table ---------------------------------------------------------------------------------
 TK_TYPE = 0
@@ -156,7 +157,8 @@ H_ADDR_HIER = 42  # the hierarchy other than one scalar joint level (hierarchy.h
 H_ADDR_MODEL = 43  # M, P = M^-1 and n of a RigidBodyModel from Pinocchio (kernels.model_terms)
 H_ADDR_TERMS = 44  # Circle, Ramp and Waypoints reference terms (kinematics._other_term)
 H_ADDR_LIMITS = 45  # a LimitedController's limits and torque box (limited.limited_hierarchy)
-H_SIZE = 46
+H_COMMIT_ONLY = 46  # 1: the step kernel only commits (kernels.commit_kernel, after a rank report)
+H_SIZE = 47
 # ---- float header fw[0:F_SIZE] and fw offsets kept in the int header --------------------------
 F_T = 0
 F_RANK_TOL = 1

@@ -168,7 +168,8 @@ def _frames(enc: Encoding, model: Any) -> list[int]:
             row[K.FR_JOINT] = joints[jid]
             row[K.FR_COLS] = enc.ints(cols)
             row[K.FR_PLACE] = enc.floats(np.concatenate(
-                [np.asarray(fr.placement.rotation).ravel(), np.asarray(fr.placement.translation)]))
+                [np.asarray(fr.placement.rotation).ravel(), np.asarray(fr.placement.translation),
+                 np.asarray(pm.gravity.linear, dtype=float)]))
             row[K.FR_OUT] = enc.zeros(18 + 6 * enc.nv)  # p, R, J6, a6
             frame_rows.append(row)
     enc.i[K.H_NFRAMES] = len(frame_rows)

@@ -6,9 +6,13 @@ objects. When every part of a discrete-time controller on a
 (:func:`unsupported_reason`), :func:`compile_step` encodes it (:mod:`.program`: each part's
 parameters written into an integer program and a float workspace, once per run) into a
 :class:`FastStep`, and the engine's one step kernel (:mod:`.kernels`) evaluates it at every
-sample, after one Pinocchio call ``computeAllTerms(q, v)`` whose results (M, b + g, the joint
-Jacobians and the joints' placements, velocities and bias accelerations) the kernel reads in
-place. ``step`` then gives the same command and the same channels as the Python reference
+sample, after two Pinocchio calls whose results the kernel reads in place: ``crba(q)`` in the
+world convention (M, the joint placements and the world joint Jacobians) and ``rnea(q, v, 0)``
+(b + g, the joints' velocities and bias accelerations). Both give what ``computeAllTerms(q, v)``
+gives for these, bit for bit, without its centroidal terms, energies, ``dJ`` and com; the joint
+accelerations without gravity are ``a_gf + R^T g`` (:func:`~.kinematics.eval_frames`; this
+rounds differently from ``data.a``, ~1e-15 m/s^2). ``step`` then gives the same command and the
+same channels as the Python reference
 :meth:`SlidingModeController.step <slidingmodes.control.controller.SlidingModeController.step>`
 (to rounding, ~1e-13 relative), with the same fault handling (fault 1 and 2, held commands, one
 :class:`~slidingmodes.errors.FaultWarning` per kind), the same rank-loss report (channels and
@@ -120,8 +124,13 @@ class FastStep:
         self._n_used = len(used)
         self._dummy_force = np.zeros(max(self._force_size, 1))
         self._gravity = model.feedforward == "gravity"
-        self._cat = self._pin.computeAllTerms
-        self._kernel = kernels.step_kernel
+        self._crba = self._pin.crba
+        self._world = self._pin.Convention.WORLD
+        self._rnea = self._pin.rnea
+        # rnea's b + g, joint velocities and accelerations: for the full feedforward and frames
+        self._need_rnea = model.feedforward == "full" or len(prog.frames) > 0
+        self._zero = np.zeros(self.nv)
+        self._kernel = kernels.step_entry()
         self._addr = kernels.step_address()
         self._q_prev: FloatArray | None = None
         self._ws: Any = None
@@ -135,7 +144,7 @@ class FastStep:
         nv = self.nv
         iw = self.iw
         iw[K.H_ADDR_M] = _address(d.M, (nv, nv), "M")
-        iw[K.H_ADDR_NLE] = _address(d.nle, (nv,), "nle")
+        iw[K.H_ADDR_NLE] = _address(d.tau, (nv,), "tau")  # rnea(q, v, 0) = b + g
         iw[K.H_ADDR_J] = _address(d.J, (6, nv), "J")
         iw[K.H_ADDR_G] = _address(d.g, (nv,), "g")
         o = int(iw[K.H_O_JOINTS])
@@ -144,28 +153,39 @@ class FastStep:
             iw[base + KK.JA_R] = _address(d.oMi[jid].rotation, (3, 3), f"oMi[{jid}].rotation")
             iw[base + KK.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
             iw[base + KK.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
-            iw[base + KK.JA_A] = _address(d.a[jid].vector, (6,), f"a[{jid}]")
+            iw[base + KK.JA_A] = _address(d.a_gf[jid].vector, (6,), f"a_gf[{jid}]")
         from . import parts
 
         parts.bind_parts(iw)
 
+    def _dynamics(self, q: FloatArray, v: FloatArray) -> None:
+        """The Pinocchio calls of a sample (module docstring), into the bound Data."""
+        pm, d = self._pm, self._pd
+        if self._gravity:
+            self._pin.computeGeneralizedGravity(pm, d, q)
+        self._crba(pm, d, q, self._world)
+        if self._need_rnea:
+            self._rnea(pm, d, q, v, self._zero)
+
     def check_binding(self, q: FloatArray, v: FloatArray) -> float:
         """Largest difference between what the kernel reads and derives from the Data at
-        (q, v) and Pinocchio's own answers: M (upper triangle), b + g (``nle``), and for every
-        frame ``updateFramePlacement``, ``getFrameJacobian`` and
-        ``getFrameClassicalAcceleration`` (LOCAL_WORLD_ALIGNED). Leaves the Data at (q, v)."""
+        (q, v) after the step's Pinocchio calls and Pinocchio's own answers after
+        ``computeAllTerms(q, v)``: M (upper triangle), b + g (``nle``), and for every frame
+        ``updateFramePlacement``, ``getFrameJacobian`` and ``getFrameClassicalAcceleration``
+        (LOCAL_WORLD_ALIGNED). Leaves the Data at (q, v)."""
         from . import parts  # the kernel's own blocks (eval_frames, model_terms), as it calls them
 
         pin = self._pin
         m, d = self._pm, self._pd
         nv = self.nv
-        pin.computeAllTerms(m, d, q, v)
-        iw, fw = self.iw, self.fw
         qf = np.ascontiguousarray(q, dtype=float)
         vf = np.ascontiguousarray(v, dtype=float)
+        self._dynamics(qf, vf)
+        iw, fw = self.iw, self.fw
         parts.run_part("frames", iw, fw, qf, vf)
         saved = fw.copy()  # model_terms writes M, P, n of the run's workspace: put them back after
         parts.run_part("model", iw, fw, qf, vf)
+        pin.computeAllTerms(m, d, q, v)  # Pinocchio's answers (data.a for the accelerations)
         Mk = fw[iw[K.H_F_M]:iw[K.H_F_M] + nv * nv].reshape(nv, nv)
         nk = fw[iw[K.H_F_N]:iw[K.H_F_N] + nv]
         Md = np.triu(d.M) + np.triu(d.M, 1).T
@@ -185,6 +205,7 @@ class FastStep:
                        np.concatenate([acc.linear, acc.angular]))]
         err = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in pairs)
         fw[:] = saved
+        self._dynamics(qf, vf)  # the Data as the step leaves it (data.tau, data.g)
         return err
 
     def verify_binding(self) -> str | None:
@@ -242,8 +263,8 @@ class FastStep:
 
     def compute(self, t: float, q: FloatArray, v: FloatArray,
                 force: FloatArray | None = None) -> int:
-        """The control law on arrays (no Measurement, no channel dict): Pinocchio's
-        ``computeAllTerms(q, v)`` then the kernel. ``q`` (nq,) [rad or m], ``v`` (nv,) the
+        """The control law on arrays (no Measurement, no channel dict): Pinocchio's ``crba``
+        and ``rnea`` (module docstring) then the kernel. ``q`` (nq,) [rad or m], ``v`` (nv,) the
         velocity estimate, ``force`` (3,) the interaction force signal [N] if the controller
         reads one, all float64. Returns the kernel code: 0 ok (the command is :attr:`u`, the
         channel values :attr:`channel_values`, in the order of :attr:`keys`), 1 or 2 a fault
@@ -255,9 +276,12 @@ class FastStep:
             self._bind()
         if force is None:
             force = self._dummy_force
-        self._cat(self._pm, d, q, v)
+        pm = self._pm
         if self._gravity:
-            self._pin.computeGeneralizedGravity(self._pm, d, q)
+            self._pin.computeGeneralizedGravity(pm, d, q)
+        self._crba(pm, d, q, self._world)
+        if self._need_rnea:
+            self._rnea(pm, d, q, v, self._zero)
         try:
             code = self._kernel(t, q, v, force, self.iw, self.fw, self._addr)
         except TypeError:  # not float64 contiguous arrays (or t not a float): convert once
