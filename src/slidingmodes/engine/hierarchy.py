@@ -79,7 +79,7 @@ def _solve_scalar(iw, fw, lrow, scale, oA, oAinv, ov):  # pragma: no cover - com
     return 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: no cover
     """f (at ov + k) of one level from A (k x k at oA, symmetrized) and r (at ov), the kept
     inverse Ainv (oAinv) if not the lowest level, and the lost rank (solve_hierarchy's rule:
@@ -257,9 +257,13 @@ def _scalar_level(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
         st(fw, otau + c, ld(fw, otau + c) + (ld(fw, oJ + c) * fj))
 
 
-@njit(cache=True, error_model="numpy")
-def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
-    """control.hierarchy.solve_hierarchy(P, Js, targets, projector=False): tau at ``otau``.
+def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pragma: no cover
+    """control.hierarchy.solve_hierarchy(P, Js, targets, projector=False): tau at ``otau`` for
+    ``nv`` joints with the inverse inertia P at ``oP`` (q, v, F, t unused): the C block
+    ``hierarchy`` (:mod:`.parts`; called by address from the step kernel and, through
+    :func:`hierarchy`, from :mod:`.limited`). Compiled only as its C function: its code goes
+    through LLVM once (a jitted body under a C wrapper went through twice, and again in every
+    caller that linked it).
 
     Written with PN = P N_{<i}^T (symmetric, since P N^T = N P N^T) in place of N_{<i}^T: the
     torque columns C_i = N_{<i}^T J_i^T give P C_i = PN J_i^T =: PC, hence A_i = J_i P C_i =
@@ -267,11 +271,13 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     P N_{<=i}^T = PN - PC A_i^+ PC^T: the reference's quantities in fewer products. PC is
     kept transposed (k x nv) so that every inner loop runs over contiguous rows.
     """
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
     nlev = ld(iw, H_NLEV)
     lrow0 = ld(iw, H_O_LEVELS)
     if nlev == 1 and ld(iw, lrow0 + LV_DIM) == 1 and ld(iw, lrow0 + LV_SEL) == 1:
         _scalar_level(iw, fw, nv, oP, otau)
-        return
+        return 0
     km = ld(iw, H_KMAX)
     for i in range(nv):
         st(fw, otau + i, 0.0)
@@ -354,11 +360,20 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
         if last:
             break
         _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv)
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
+    """:func:`hierarchy_c` on arrays, by address (``H_ADDR_HIER``, bound by :mod:`.parts` for
+    every program that may call it): the entry of :mod:`.limited`, which so does not link the
+    hierarchy's code into its own block."""
+    call_part(ld(iw, H_ADDR_HIER), iw, fw, fw, fw, fw, 0.0, nv, oP, otau, nv)
 
 
 @njit(cache=True, error_model="numpy")
 def solve_hierarchy(iw, fw, t, q, v, F, nv, oP, otau):  # pragma: no cover - compiled
-    """:func:`hierarchy` as the step kernel calls it: one scalar joint level here, any other
+    """The hierarchy as the step kernel calls it: one scalar joint level here, any other
     hierarchy through its C block (:func:`hierarchy_c`, compiled on first use)."""
     lrow0 = ld(iw, H_O_LEVELS)
     if ld(iw, H_NLEV) == 1 and ld(iw, lrow0 + LV_DIM) == 1 and ld(iw, lrow0 + LV_SEL) == 1:
@@ -366,8 +381,3 @@ def solve_hierarchy(iw, fw, t, q, v, F, nv, oP, otau):  # pragma: no cover - com
     else:
         call_part(ld(iw, H_ADDR_HIER), iw, fw, q, v, F, t, nv, oP, otau, nv)
 
-
-def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
-    """:func:`hierarchy` (nv ``a``, P at ``b``, tau at ``c``) as a C block."""
-    hierarchy(carray(iwp, niw), carray(fwp, nfw), a, b, c)
-    return 0

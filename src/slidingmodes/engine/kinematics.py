@@ -11,7 +11,7 @@ for term, what the Python task maps compute through the Pinocchio bindings:
   frame origin, columns outside the frame's support set to zero) and J' v, the classical
   acceleration of the frame at q'' = 0 in LOCAL_WORLD_ALIGNED (``getFrameClassicalAcceleration``
   from ``data.v`` and ``data.a`` of the parent joint; here ``data.a`` = ``data.a_gf`` + R^T g);
-* task maps (:func:`eval_task`): ``JointTask``, ``FramePosition``, ``FrameOrientation``
+* task maps (:func:`task_c`): ``JointTask``, ``FramePosition``, ``FrameOrientation``
   (SO(3) log and the left-Jacobian inverse of :mod:`slidingmodes.manifolds.frame`), ``FramePose``,
   ``PointOnPlane``, ``FrameDistance``, ``AxisAlignment`` -- x (k,), J (k, nv), J' v (k,);
 * references (:func:`eval_reference`): ``Constant``, ``Sinusoid``, ``Circle``, ``Ramp``,
@@ -35,6 +35,7 @@ from .layout import (
     FR_PLACE,
     FR_W,
     H_ADDR_J,
+    H_ADDR_TASK,
     H_ADDR_TERMS,
     H_F_SC,
     H_NFRAMES,
@@ -312,10 +313,18 @@ def _distance(iw, fw, row, o_frames, v, nv, out, pf, ox, oJ, ojd):  # pragma: no
     return TASK_OK
 
 
-@njit(cache=True, error_model="numpy")
-def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no cover - compiled
+def task_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t_, row, ox, oJ, ojd):  # pragma: no cover
     """Task coordinates x (k, at ox), J (k x nv, row-major at oJ) and J' v (k, at ojd) of the
-    task at iw offset ``row``; ``sc``: offset of 64 floats of scratch. Returns a status."""
+    task at iw offset ``row`` (64 floats of scratch at ``H_F_SC``; F and t unused). Returns a
+    status. The C block ``task`` (:mod:`.parts`; called by address from the manifolds and,
+    through :func:`eval_task`, from :mod:`.limited`), compiled only as its C function."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    nv = iw[H_NV]
+    q = carray(qp, iw[H_NQ])
+    v = carray(vp, nv)
+    o_frames = iw[H_O_FRAMES]
+    sc = iw[H_F_SC]
     kind = ld(iw, row + TK_TYPE)
     dim = ld(iw, row + TK_DIM)
     pf = ld(iw, row + TK_PF)
@@ -500,16 +509,16 @@ def _other_term(fw, kind, pf, m, dim, t, o_r, o_rd, o_rdd):  # pragma: no cover 
                 st(fw, o_rdd + i, ld(fw, o_rdd + i) + (6.0 * c0 * dx + 2.0 * c1))
 
 
+@njit(cache=True, error_model="numpy")
+def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no cover - compiled
+    """:func:`task_c` on arrays, by address (``H_ADDR_TASK``, bound by :mod:`.parts` for every
+    program that may call it): the entry of :mod:`.limited`, which so does not link the task
+    maps' code into its own block. ``o_frames``, ``nv`` and ``sc`` must be the program's own
+    (``H_O_FRAMES``, ``H_NV``, ``H_F_SC``: what :func:`task_c` reads)."""
+    return call_part(ld(iw, H_ADDR_TASK), iw, fw, q, v, v, 0.0, row, ox, oJ, ojd)
+
+
 # ---- the blocks compiled on their own (C functions, :mod:`.parts`) -----------------------------
-def task_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
-    """:func:`eval_task` of the task at row ``a`` into x (``b``), J (``c``), J' v (``d``)."""
-    iw = carray(iwp, niw)
-    fw = carray(fwp, nfw)
-    nv = iw[H_NV]
-    return eval_task(iw, fw, a, iw[H_O_FRAMES], carray(qp, iw[H_NQ]), carray(vp, nv), nv, b, c, d,
-                     iw[H_F_SC])
-
-
 def terms_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
     """:func:`_other_term` of the reference term at row ``a`` into r (``b``), r' (``c``), r''
     (``d``) at time ``t``, as a C block."""

@@ -10,19 +10,20 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | block | body | used when |
 |---|---|---|
 | ``frames`` | :func:`~.kinematics.eval_frames` | the program has frames |
-| ``task`` | :func:`~.kinematics.eval_task` | a manifold's task map is not a ``JointTask`` |
+| ``task`` | :func:`~.kinematics.task_c` | a task map other than ``JointTask`` (of a manifold or a limit) |
 | ``interaction`` | :func:`~.manifolds.eval_interaction` | an ``InteractionManifold`` |
-| ``hierarchy`` | :func:`~.hierarchy.hierarchy` | anything but one scalar joint level |
+| ``hierarchy`` | :func:`~.hierarchy.hierarchy_c` | anything but one scalar joint level, or limits |
 | ``model`` | :func:`~.kernels.model_terms` | a ``RigidBodyModel`` (Pinocchio's M, nle, g) |
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 
-Each block keeps its body in its module. A body with no other caller (``eval_frames``,
-``model_terms``, ``eval_interaction``) *is* the C function: it reads its arrays from (pointer,
-size) pairs itself, so its code goes through LLVM once (a jitted body under a C wrapper is
-compiled as its own library and then again, linked, in the wrapper's). The bodies that
-:mod:`.limited` also calls (``eval_task``, ``hierarchy``) and ``_other_term`` (inlined) keep a
-C wrapper (``*_c``) beside them. The addresses are those of this process: :func:`bind_parts` writes
+Each block keeps its body in its module, and the body *is* the C function (``_other_term`` is
+inlined into its wrapper ``terms_c``): it reads its arrays from (pointer, size) pairs itself, so
+its code goes through LLVM once (a jitted body under a C wrapper is compiled as its own library
+and then again, linked, in the wrapper's, and in every other caller that links it). The jitted
+``kinematics.eval_task`` and ``hierarchy.hierarchy`` that :mod:`.limited` calls are calls of
+the ``task`` and ``hierarchy`` blocks by address, so a program with limits binds them too.
+The addresses are those of this process: :func:`bind_parts` writes
 them into a program before each run (the rigid-body step's binding, the 1-DOF loop's run).
 """
 
@@ -87,18 +88,25 @@ def parts_used(iw: np.ndarray) -> list[str]:
                 continue
             terms |= _term_kinds(iw, mrow)
             tasks.add(int(iw[o_tk + int(iw[mrow + K.MN_TASK]) * K.TK_W + K.TK_TYPE]))
+    limited = int(iw[K.H_LIMITS]) != 0
+    if limited:  # engine.limited calls eval_task on its limits' tasks (by address)
+        blk = int(iw[K.H_LIMITS])
+        o_rows = int(iw[blk + K.LM_O_ROWS])
+        for i in range(int(iw[blk + K.LM_N])):
+            trow = o_tk + int(iw[o_rows + i * K.LR_W + K.LR_TASK]) * K.TK_W
+            tasks.add(int(iw[trow + K.TK_TYPE]))
     if tasks - {K.T_JOINT}:
         used.append("task")
     if K.MK_INTERACTION in kinds:
         used.append("interaction")
     scalar = (nlev == 1 and int(iw[o_lv + K.LV_DIM]) == 1 and int(iw[o_lv + K.LV_SEL]) == 1)
-    if not scalar:
+    if not scalar or limited:  # engine.limited calls the hierarchy (by address)
         used.append("hierarchy")
     if int(iw[K.H_MODEL]) != K.MODEL_CONSTANT:
         used.append("model")
     if terms - {K.R_CONSTANT, K.R_SINUSOID}:
         used.append("terms")
-    if int(iw[K.H_LIMITS]) != 0:
+    if limited:
         used.append("limited")
     return used
 
