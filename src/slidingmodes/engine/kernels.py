@@ -582,8 +582,7 @@ def step_address() -> int:
 
 
 #: the signature of :func:`step_entry` (typed: other arrays raise a TypeError, never compile)
-STEP_ENTRY_SIGNATURE = ("int64(float64, float64[::1], float64[::1], float64[::1], int64[::1],"
-                        " float64[::1], int64)")
+STEP_ENTRY_SIGNATURE = "int64(float64, f8[::1], f8[::1], f8[::1], i8[::1], f8[::1], int64)"
 _entry: list[Any] = []
 
 
