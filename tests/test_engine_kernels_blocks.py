@@ -4,9 +4,9 @@ binds (engine/step.py, engine/parts.py).
 The step calls ``crba`` (world convention) and ``rnea(q, v, 0)`` instead of ``computeAllTerms``;
 the module docstring of engine/step.py says they give computeAllTerms' M, b + g, joint Jacobians,
 placements and velocities bit for bit. That is checked here against computeAllTerms on a second
-Data, at random states of the Panda and the UR5. The frames' J' v (from ``a_gf + R^T g``) is
-checked against Pinocchio's getFrameClassicalAcceleration by tests/test_engine_step.py
-(``check_binding``).
+Data, at random states of the Panda (the controllers of panda-plane and panda-limits). The frames'
+J' v (from ``a_gf + R^T g``) is checked against Pinocchio's getFrameClassicalAcceleration for
+several robots by tests/test_engine_step.py (``check_binding``).
 """
 
 from __future__ import annotations
