@@ -64,6 +64,7 @@ from .layout import (
     H_ADDR_G,
     H_ADDR_LIMITS,
     H_ADDR_M,
+    H_ADDR_MANIFOLD,
     H_ADDR_MODEL,
     H_ADDR_NLE,
     H_CH_CMD,
@@ -147,7 +148,6 @@ from .layout import (
     TASK_OK,
 )
 from .linalg import cholesky, cholesky_inverse
-from .manifolds import eval_manifold
 from .memory import call_part, call_step, ld, peek, st
 
 
@@ -299,14 +299,13 @@ def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
         k = ld(iw, lrow + LV_DIM)
         osig = ld(iw, lrow + LV_F_SIGMA)
         oJl = ld(iw, lrow + LV_F_J)
-        odr = ld(iw, lrow + LV_F_DRIFT)
         oovr = ld(iw, lrow + LV_F_OVR)
         m0 = ld(iw, lrow + LV_MAN0)
         nm = ld(iw, lrow + LV_NMAN)
         any_ovr = False
         for mi in range(m0, m0 + nm):
             mrow = ld(iw, H_O_MANS) + mi * MN_W
-            status = eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr)
+            status = call_part(ld(iw, H_ADDR_MANIFOLD), iw, fw, q, v, F, t, mrow, lrow, 0, 0)
             if status != TASK_OK:
                 return status
             if ld(iw, mrow + MN_OVR_VALID) == 1:

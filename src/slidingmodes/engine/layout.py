@@ -158,7 +158,8 @@ H_ADDR_MODEL = 43  # M, P = M^-1 and n of a RigidBodyModel from Pinocchio (kerne
 H_ADDR_TERMS = 44  # Circle, Ramp and Waypoints reference terms (kinematics._other_term)
 H_ADDR_LIMITS = 45  # a LimitedController's limits and torque box (limited.limited_hierarchy)
 H_COMMIT_ONLY = 46  # 1: the step kernel only commits (kernels.commit_kernel, after a rank report)
-H_SIZE = 47
+H_ADDR_MANIFOLD = 47  # every manifold (manifolds.eval_manifold), bound for every program
+H_SIZE = 48
 # ---- float header fw[0:F_SIZE] and fw offsets kept in the int header --------------------------
 F_T = 0
 F_RANK_TOL = 1

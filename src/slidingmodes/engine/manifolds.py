@@ -32,8 +32,14 @@ from .layout import (
     H_ERR_TASK,
     H_F_CH,
     H_F_SC,
+    H_NQ,
+    H_NV,
     H_O_TASKS,
     H_O_TERMS,
+    LV_F_DRIFT,
+    LV_F_J,
+    LV_F_OVR,
+    LV_F_SIGMA,
     MK_FORCE_LIMIT,
     MK_POSITION_COUPLING,
     MK_TRACKING,
@@ -351,11 +357,22 @@ def eval_interaction(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, mrow, osig, odr,
     return 0
 
 
-@njit(cache=True, error_model="numpy")
-def eval_manifold(iw, fw, mrow, t, q, v, F, nv, oJl, osig, odr, oovr):  # pragma: no cover
-    """One manifold into rows MN_ROW.. of its level's sigma (osig), J (oJl, rows of nv) and
-    drift (odr); the sigma_{k-1} it gives (interaction and force-limited manifolds) into oovr,
-    flagged by MN_OVR_VALID. Returns a task status."""
+def eval_manifold(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, mrow, lrow, c_, d_):  # pragma: no cover
+    """The manifold at row ``mrow`` of the level at row ``lrow`` into rows MN_ROW.. of its
+    level's sigma, J (rows of nv) and drift; the sigma_{k-1} it gives (interaction and
+    force-limited manifolds) into the level's override, flagged by MN_OVR_VALID. Returns a task
+    status. Compiled only as a C function (:mod:`.parts`, always bound), called by address from
+    the step kernel's ``_levels``: its code goes through LLVM once, not in every level above."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    nv = iw[H_NV]
+    q = carray(qp, iw[H_NQ])
+    v = carray(vp, nv)
+    F = carray(Fp, nF)
+    oJl = ld(iw, lrow + LV_F_J)
+    osig = ld(iw, lrow + LV_F_SIGMA)
+    odr = ld(iw, lrow + LV_F_DRIFT)
+    oovr = ld(iw, lrow + LV_F_OVR)
     k = ld(iw, mrow + MN_DIM)
     r0 = ld(iw, mrow + MN_ROW)
     kind = ld(iw, mrow + MN_KIND)

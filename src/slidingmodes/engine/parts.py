@@ -23,6 +23,9 @@ its code goes through LLVM once (a jitted body under a C wrapper is compiled as 
 and then again, linked, in the wrapper's, and in every other caller that links it). The jitted
 ``kinematics.eval_task`` and ``hierarchy.hierarchy`` that :mod:`.limited` calls are calls of
 the ``task`` and ``hierarchy`` blocks by address, so a program with limits binds them too.
+Every manifold is evaluated by one more C function, :func:`~.manifolds.eval_manifold` (``ALWAYS``:
+bound for every program, called by address from the step kernel's ``_levels``), so that its code
+is not linked into ``_levels`` and again into the step kernel's C function.
 The addresses are those of this process: :func:`bind_parts` writes
 them into a program before each run (the rigid-body step's binding, the 1-DOF loop's run).
 """
@@ -41,7 +44,7 @@ from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
 from .limited import limited_c
-from .manifolds import eval_interaction
+from .manifolds import eval_interaction, eval_manifold
 
 #: the C signature of every block: (iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d) -> int64
 PART_C_SIGNATURE = ("int64(CPointer(int64), int64, CPointer(float64), int64, CPointer(float64),"
@@ -57,6 +60,10 @@ PARTS: dict[str, tuple[Callable[..., Any], int]] = {
     "terms": (terms_c, K.H_ADDR_TERMS),
     "limited": (limited_c, K.H_ADDR_LIMITS),
 }
+#: compiled like the blocks but bound for every program (:func:`bind_parts`)
+ALWAYS: dict[str, tuple[Callable[..., Any], int]] = {
+    "manifold": (eval_manifold, K.H_ADDR_MANIFOLD),
+}
 _compiled: dict[str, Any] = {}
 
 
@@ -64,7 +71,7 @@ def part_address(name: str) -> int:
     """The address of block ``name`` (:data:`PARTS`), compiled on the first call of this process
     (or loaded from numba's cache)."""
     if name not in _compiled:
-        fn = PARTS[name][0]
+        fn = (PARTS | ALWAYS)[name][0]
         _compiled[name] = cfunc(PART_C_SIGNATURE, cache=True, error_model="numpy")(fn)
     return int(_compiled[name].address)
 
@@ -125,10 +132,12 @@ def _term_kinds(iw: np.ndarray, mrow: int) -> set[int]:
 
 def bind_parts(iw: np.ndarray) -> None:
     """Write into ``iw`` the addresses of the blocks it uses (compiling them on first use) and
-    0 for the others (never called)."""
+    0 for the others (never called), and the address of the manifolds' C function (every
+    program's)."""
     used = parts_used(iw)
     for name, (_, slot) in PARTS.items():
         iw[slot] = part_address(name) if name in used else 0
+    iw[K.H_ADDR_MANIFOLD] = part_address("manifold")
 
 
 def run_part(name: str, iw: np.ndarray, fw: np.ndarray, q: np.ndarray, v: np.ndarray) -> int:
