@@ -68,14 +68,15 @@ drop_stale_caches()
 FR_JOINT = 0  # row of the joint address table (parent joint of the frame)
 FR_COLS = 1  # iw offset of nv ints: 1 where the column is in the frame's support
 FR_PLACE = 2  # fw offset of iMf: rotation (9, row-major), translation (3), then the model's gravity
-#              (3, world: the linear part of pin_model.gravity; J' v from data.a_gf, see JA_A)
+#              (3, world: pin_model.gravity's linear part where JA_A is data.a_gf, else zeros)
 FR_OUT = 3  # fw offset of the outputs: p (3), R (9, row-major), J6 (6 x nv, row-major), a6 (6)
 FR_W = 4
 # ---- joint address table (one row per parent joint) ----------------------------------------------
 JA_R = 0  # address of oMi[i].rotation (3 x 3, column-major)
 JA_P = 1  # address of oMi[i].translation (3,)
 JA_V = 2  # address of data.v[i].vector ([linear; angular], joint frame)
-JA_A = 3  # address of data.a_gf[i].vector (rnea's bias acceleration with gravity: a = a_gf + R^T g)
+JA_A = 3  # address of data.a_gf[i].vector (the rigid-body step's rnea: a = a_gf + R^T g) or of
+#          data.a[i].vector (after computeAllTerms, with zero gravity in FR_PLACE)
 JA_W = 4
 # ---- task table ---------------------------------------------------------------------------------
 TK_TYPE = 0

@@ -149,8 +149,11 @@ def _levels(enc: Encoding, controller: SlidingModeController) -> tuple[list[list
     return level_rows, kmax
 
 
-def _frames(enc: Encoding, model: Any) -> list[int]:
-    """Frame rows (placement in the parent joint, support columns) and the joint rows."""
+def _frames(enc: Encoding, model: Any, a_gf: bool = False) -> list[int]:
+    """Frame rows (placement in the parent joint, support columns) and the joint rows.
+    ``a_gf``: the joints' JA_A will be bound to ``data.a_gf`` (the rigid-body step's rnea: the
+    model's gravity is written with each placement, a = a_gf + R^T g); else to ``data.a``
+    (after computeAllTerms: zeros, a + R^T 0 = a)."""
     frame_rows = []
     joints: dict[int, int] = {}
     if enc.frames:
@@ -169,7 +172,7 @@ def _frames(enc: Encoding, model: Any) -> list[int]:
             row[K.FR_COLS] = enc.ints(cols)
             row[K.FR_PLACE] = enc.floats(np.concatenate(
                 [np.asarray(fr.placement.rotation).ravel(), np.asarray(fr.placement.translation),
-                 np.asarray(pm.gravity.linear, dtype=float)]))
+                 np.asarray(pm.gravity.linear, dtype=float) if a_gf else np.zeros(3)]))
             row[K.FR_OUT] = enc.zeros(18 + 6 * enc.nv)  # p, R, J6, a6
             frame_rows.append(row)
     enc.i[K.H_NFRAMES] = len(frame_rows)
@@ -199,7 +202,7 @@ def encode(controller: SlidingModeController) -> Program:
     MODELS.encode(controller.model, enc)
     _, kmax = _levels(enc, controller)
     _commands(enc, controller, n_u)
-    joints = _frames(enc, controller.model)
+    joints = _frames(enc, controller.model, a_gf=True)  # bound by step.FastStep._bind
     hi[K.H_O_TASKS] = enc.table(enc.task_rows)
     hi[K.H_O_TERMS] = enc.table(enc.term_rows)
     hi[K.H_NV] = nv
