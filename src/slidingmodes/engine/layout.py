@@ -315,8 +315,8 @@ LM_W = 18
 # ---- limit rows ----------------------------------------------------------------------------------
 LR_TASK = 0  # task row index
 LR_KIND = 1  # 0: position (sigma = G e + e'), 1: velocity (sigma = e)
-LR_F = 2  # fw offset of 12 floats: sign, bound, G, D, activation, delta, then x, J' v, e, sigma
-#                (this step), reach, priority (engine/limited.py REACH, PRIORITY)
+LR_F = 2  # fw offset of 13 floats: sign, bound, G, D, activation, delta, then x, J' v, e, sigma
+#                (this step), reach, priority, inset (engine/limited.py REACH, PRIORITY, INSET)
 LR_CH_GAP = 3
 LR_CH_ACT = 4
 LR_ACTIVE = 5  # the mode (run state)
