@@ -19,12 +19,15 @@ cache, at their first call.
 
 from __future__ import annotations
 
+from ..core.numba_cache import ensure_fresh as _ensure_fresh
 from .loop import CompiledLoop, compile_loop
 from .loop import unsupported_reason as loop_unsupported_reason
 from .simulate import ENGINES, simulate, simulate_sites
 from .step import CompiledController, FastStep, compile_step, require_supported, unsupported_reason
 from .world_loop import CompiledWorldLoop, compile_world_loop
 from .world_loop import unsupported_reason as world_unsupported_reason
+
+_ensure_fresh()  # stale cached kernels removed before any of this package's loads
 
 __all__ = [
     "ENGINES",
