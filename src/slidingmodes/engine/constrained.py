@@ -97,9 +97,9 @@ class CompiledConstrainedDynamics:
         from . import parts, program, step
         from .registry import Encoding
 
-        # the rigid-body step's checked view address and the program's frame table (private
-        # there: the one implementation of each, shared; see docs/performance.md)
-        _address = step._address
+        # the rigid-body step's checked view address and the program's frame table: the one
+        # implementation of each, shared (docs/performance.md)
+        _address = step.buffer_address
 
         self._ck = ck
         self.world = world
@@ -109,10 +109,10 @@ class CompiledConstrainedDynamics:
         self._pd = d = pm.createData()  # its own Data: the world's model keeps its cache
         self.nv = nv = world.nv
         fids = (model.constraint.a.fid, model.constraint.b.fid, world.handle.fid)
-        # the frame table of the engine's frame block (program._frames' layout), bound here
+        # the frame table of the engine's frame block (program.frame_table's layout), bound here
         enc = Encoding(SimpleNamespace(nv=nv))  # type: ignore[arg-type]
         rows = [enc.frame_row(f) for f in fids]
-        joints = program._frames(enc, model)
+        joints = program.frame_table(enc, model)
         iw = np.asarray(enc.i, dtype=np.int64)
         iw[K.H_NV] = nv
         iw[K.H_NQ] = model.nq

@@ -149,7 +149,7 @@ def _levels(enc: Encoding, controller: SlidingModeController) -> tuple[list[list
     return level_rows, kmax
 
 
-def _frames(enc: Encoding, model: Any, a_gf: bool = False) -> list[int]:
+def frame_table(enc: Encoding, model: Any, a_gf: bool = False) -> list[int]:
     """Frame rows (placement in the parent joint, support columns) and the joint rows.
     ``a_gf``: the joints' JA_A will be bound to ``data.a_gf`` (the rigid-body step's rnea: the
     model's gravity is written with each placement, a = a_gf + R^T g); else to ``data.a``
@@ -202,7 +202,7 @@ def encode(controller: SlidingModeController) -> Program:
     MODELS.encode(controller.model, enc)
     _, kmax = _levels(enc, controller)
     _commands(enc, controller, n_u)
-    joints = _frames(enc, controller.model, a_gf=True)  # bound by step.FastStep._bind
+    joints = frame_table(enc, controller.model, a_gf=True)  # bound by step.FastStep._bind
     hi[K.H_O_TASKS] = enc.table(enc.task_rows)
     hi[K.H_O_TERMS] = enc.table(enc.term_rows)
     hi[K.H_NV] = nv

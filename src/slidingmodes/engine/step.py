@@ -63,7 +63,7 @@ if TYPE_CHECKING:
 _F64 = np.dtype(np.float64)
 
 
-def _address(arr: Any, shape: tuple[int, ...], what: str) -> int:
+def buffer_address(arr: Any, shape: tuple[int, ...], what: str) -> int:
     """The address of a Pinocchio Eigen buffer seen as a numpy view (column-major)."""
     a = arr if isinstance(arr, np.ndarray) else np.asarray(arr)
     if a.dtype != _F64 or a.shape != shape or a.flags.owndata:
@@ -143,17 +143,17 @@ class FastStep:
         d = self._pd
         nv = self.nv
         iw = self.iw
-        iw[K.H_ADDR_M] = _address(d.M, (nv, nv), "M")
-        iw[K.H_ADDR_NLE] = _address(d.tau, (nv,), "tau")  # rnea(q, v, 0) = b + g
-        iw[K.H_ADDR_J] = _address(d.J, (6, nv), "J")
-        iw[K.H_ADDR_G] = _address(d.g, (nv,), "g")
+        iw[K.H_ADDR_M] = buffer_address(d.M, (nv, nv), "M")
+        iw[K.H_ADDR_NLE] = buffer_address(d.tau, (nv,), "tau")  # rnea(q, v, 0) = b + g
+        iw[K.H_ADDR_J] = buffer_address(d.J, (6, nv), "J")
+        iw[K.H_ADDR_G] = buffer_address(d.g, (nv,), "g")
         o = int(iw[K.H_O_JOINTS])
         for r, jid in enumerate(self._joints):
             base = o + r * KK.JA_W
-            iw[base + KK.JA_R] = _address(d.oMi[jid].rotation, (3, 3), f"oMi[{jid}].rotation")
-            iw[base + KK.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
-            iw[base + KK.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
-            iw[base + KK.JA_A] = _address(d.a_gf[jid].vector, (6,), f"a_gf[{jid}]")
+            iw[base + KK.JA_R] = buffer_address(d.oMi[jid].rotation, (3, 3), f"oMi[{jid}].rotation")
+            iw[base + KK.JA_P] = buffer_address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
+            iw[base + KK.JA_V] = buffer_address(d.v[jid].vector, (6,), f"v[{jid}]")
+            iw[base + KK.JA_A] = buffer_address(d.a_gf[jid].vector, (6,), f"a_gf[{jid}]")
         from . import parts
 
         parts.bind_parts(iw)
