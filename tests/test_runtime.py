@@ -93,16 +93,22 @@ def test_rate_limiter_clips_in_place():
         RateLimiter(0.0, 1e-3, 1)
 
 
-def test_ideal_robot_reproduces_the_simulator():
-    dp = plan(resolve_scenario("pzt-force-limit"), PZT, min_period=0.0)
+def _deployed_and_simulated(dp):
+    """The run on an ideal robot (completed, nothing missed) and the simulator's run."""
+    from slidingmodes.runtime.deploy import deployed_trajectory
+
     robot = PlantRobot(dp.plant())
     ctrl, rt = _runtime(dp, robot, rate_limit=1e12)
     res = rt.run(tau_init=dp.tau_init, u_init=dp.u_init)
     assert res.stop_reason == COMPLETED
-    from slidingmodes.runtime.deploy import deployed_trajectory
-
     traj = deployed_trajectory(dp, ctrl, res)
     ref = simulate(dp.world, dp.controller, dp.sensors, dp.timing, tau_init=dp.tau_init)
+    return traj, ref, res
+
+
+def test_ideal_robot_reproduces_the_simulator():
+    dp = plan(resolve_scenario("pzt-force-limit"), PZT, min_period=0.0)
+    traj, ref, res = _deployed_and_simulated(dp)
     assert traj.n == ref.n == 400
     for ch in ("x", "F_e", "u", "sigma_x", "sigma_F", "x_meas", "force_mode"):
         assert_allclose(traj[ch], ref[ch], rtol=RTOL, atol=ATOL, err_msg=ch)
@@ -188,14 +194,7 @@ def test_emulated_plant_keeps_the_simulators_clock_at_a_contact_onset():
     for k in range(1, 1151):
         plant.advance(plant.u)
         assert plant.t == k * dp.period
-    robot = PlantRobot(dp.plant())
-    ctrl, rt = _runtime(dp, robot, rate_limit=1e12)
-    res = rt.run(tau_init=dp.tau_init, u_init=dp.u_init)
-    assert res.stop_reason == COMPLETED
-    from slidingmodes.runtime.deploy import deployed_trajectory
-
-    traj = deployed_trajectory(dp, ctrl, res)
-    ref = simulate(dp.world, dp.controller, dp.sensors, dp.timing, tau_init=dp.tau_init)
+    traj, ref, _ = _deployed_and_simulated(dp)
     assert traj.n == ref.n == 1155
     assert ref["F_e"][1149] == 0.0 and ref["F_e"][1150] > 10.0  # the onset, on the sample
     for ch in ("x", "F_e", "u", "force_mode"):
