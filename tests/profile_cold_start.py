@@ -1,6 +1,8 @@
 """Where a cold start's compile time goes: ``slidingmodes run ARGS`` in this process with a
 listener on numba's compile events; prints the CPU and wall time in all, the number of
-compiles and the inclusive compile time of each function (wall), largest first; then the
+compiles and the inclusive compile time of each function (wall), largest first (the first-run
+helper processes of ``engine/precompile.py``: how many, their CPU time, the wall time this
+process waited for them; their compiles are not listed); then the
 exclusive wall time of each compiler pass (a callee compiled while its caller is typed is
 subtracted from the caller) and inside LLVM (numba's LLVM lock: optimization, machine code), in
 all and per pass and function.
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import os
+import resource
 import sys
 import time
 
@@ -31,6 +34,11 @@ with event.install_recorder("numba:compile") as rec, \
     except SystemExit:
         pass
 wall, cpu = time.perf_counter() - t0w, time.process_time() - t0c
+from slidingmodes.engine import precompile  # noqa: E402
+
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(f"HELPERS {precompile.stats['helpers']}  their cpu {kids.ru_utime + kids.ru_stime:.1f} s  "
+      f"waited for them {precompile.stats['waited']:.1f} s wall")
 starts: dict[tuple[int, str], float] = {}
 inclusive: dict[str, float] = collections.defaultdict(float)
 n = 0

@@ -258,6 +258,39 @@ def presampled_noise(sensors: Sequence[Sensor], seed: int, n_ctrl: int,
     return noise, off
 
 
+def loop_signatures() -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """The argument types of :func:`~.loop_kernels.loop_run` and
+    :func:`~.loop_kernels.loop_init` as :meth:`CompiledLoop.run` calls them (its arrays are all
+    new, C-contiguous; tests/test_engine_loop.py checks that a run compiles no other)."""
+    from numba import types
+
+    i64, f64 = types.int64, types.float64
+    i1, f1 = types.Array(i64, 1, "C"), types.Array(f64, 1, "C")
+    i2, f2 = types.Array(i64, 2, "C"), types.Array(f64, 2, "C")
+    # ci, cp, (iw, fw), sens_sig, sens_par, faults, noise, noise_off
+    config = (i1, f1, i1, f2, f2, f1, i1)
+    run = (i64, i64, i64, i1, f1, i1, f1, *config[2:], i2, f1,  # due, rhs_p
+           f1, f1, f2, f1, f1, f1, f2, f1, f2, f2, f2,  # y st ss meas row last_row work T Y C MEAS
+           f1, f1, f1, i64)  # q, v, F, step
+    init = (*config, f1, f1, f2, f1, f1, f2)  # y, st, ss, meas, T, Y
+    return run, init
+
+
+def compile_loop_run() -> None:
+    """Compile :func:`~.loop_kernels.loop_run` (or load it from numba's cache) for the types
+    :meth:`CompiledLoop.run` passes (the helper of :mod:`.precompile` calls this)."""
+    from . import loop_kernels
+
+    loop_kernels.loop_run.compile(loop_signatures()[0])
+
+
+def compile_loop_init() -> None:
+    """:func:`compile_loop_run` for :func:`~.loop_kernels.loop_init`."""
+    from . import loop_kernels
+
+    loop_kernels.loop_init.compile(loop_signatures()[1])
+
+
 class CompiledLoop:
     """A closed loop packed for the kernels; :meth:`run` simulates it (see module docstring)."""
 
@@ -291,9 +324,16 @@ class CompiledLoop:
                 per :data:`MIN_CHUNK` control steps).
             meta: extra metadata for the trajectory.
         """
-        from . import kernels, loop_kernels, parts
+        from . import kernels, loop_kernels, parts, precompile
 
         p = self._plan
+        # the loop's kernels compile in a helper process while this one compiles the step
+        # kernel and the blocks (each is called by address: none contains another)
+        blocks = ["part:" + name for name in (*parts.parts_used(p.prog.iw), *parts.ALWAYS)]
+        helper = precompile.start(["loop", "loop_init", "step", *blocks], here=["step"])
+        step = kernels.step_address()
+        helper.compile_others(blocks)
+        helper.wait()  # then the helper's kernels load from the cache
         prog = p.prog.copy()  # this run's state
         n_ctrl = p.n_ctrl
         n_sens = len(self.sensors)
@@ -318,7 +358,6 @@ class CompiledLoop:
         noise, noise_off = self._noise()
         loop_kernels.loop_init(p.ci, p.cp, p.sens_sig, p.sens_par, p.faults, noise, noise_off, y,
                                st, ss, meas, T, Y)
-        step = kernels.step_address()
         parts.bind_parts(prog.iw)
         # about 200 reports, but chunks of at least MIN_CHUNK steps (~10 ms): each call of the
         # kernel from Python dispatches its 29 arguments

@@ -130,8 +130,16 @@ class FastStep:
         # rnea's b + g, joint velocities and accelerations: for the full feedforward and frames
         self._need_rnea = model.feedforward == "full" or len(prog.frames) > 0
         self._zero = np.zeros(self.nv)
+        from . import parts, precompile
+
+        # the blocks compile in a helper process while this one compiles the step kernel (each
+        # is called by address: none contains another), then load from numba's cache
+        blocks = ["part:" + name for name in (*parts.parts_used(iw), *parts.ALWAYS)]
+        helper = precompile.start(["step", "entry", *blocks], here=["step", "entry"])
         self._kernel = kernels.step_entry()
         self._addr = kernels.step_address()
+        helper.compile_others(blocks)
+        helper.wait()
         self._q_prev: FloatArray | None = None
         self._ws: Any = None
         self._bind()

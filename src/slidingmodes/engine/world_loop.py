@@ -329,10 +329,17 @@ class CompiledWorldLoop:
             meta: dict[str, Any] | None = None) -> Trajectory | None:
         """Simulate: the Trajectory of :func:`~slidingmodes.sim.link.simulate_sites` (None when a
         site's very first step faulted: run the reference instead)."""
-        from . import kernels
+        from . import kernels, parts, precompile
         from . import world_kernels as W
 
         p = self._plan
+        # the sites' blocks compile in a helper process while this one compiles the step kernel
+        blocks = ["part:" + name for pr in p.progs for name in (*parts.parts_used(pr.iw),
+                                                                 *parts.ALWAYS)]
+        helper = precompile.start(["step", *blocks], here=["step"])
+        kernels.step_address()
+        helper.compile_others(blocks)
+        helper.wait()
         progs, iw_all, fw_all, off = self._programs()
         n_ctrl, n_s, n_sites = p.n_ctrl, len(self.sensors), len(self.sites)
         y = np.array(self.world.initial_state(), dtype=float)

@@ -1,0 +1,195 @@
+"""The first run's kernels compiled on both cores (issue 9, target 2).
+
+Every kernel a run uses is compiled on its own (each is called by address or from Python:
+:func:`~.kernels.step_address`, the blocks of :mod:`.parts`, the 1-DOF loop's
+:func:`~.loop_kernels.loop_run`), so none waits for another: while this process compiles the
+step kernel, a short-lived helper process compiles the others into numba's cache, and this
+process then loads them from there. Only what is not cached yet is handed out, so a warm run
+starts no helper.
+
+:func:`start` splits the kernels between this process and the helper (the longest first, each
+to the less loaded one, by the measured costs :data:`COST`) and starts the helper
+(``python -m slidingmodes.engine.precompile TASK ...``, its own numba, the same cache folder);
+:meth:`Helper.wait` waits for it before this process loads the helper's kernels. Robust by
+construction: the helper writes nothing but numba's cache files (written to a temporary file
+and renamed by numba, so a kernel compiled by both processes is one of two complete files);
+if it fails, is killed or is still running after :data:`TIMEOUT` s, this process compiles what
+is missing itself (the run is the same, only slower); Ctrl-C stops the helper with the run (it
+is killed when :meth:`Helper.wait` is interrupted and when this process exits).
+``SLIDINGMODES_PRECOMPILE=0`` turns the helper off (everything compiles here, in order).
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+#: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache):
+#: only the split between the two processes reads them
+COST = {
+    "loop": 12.0, "loop_init": 1.5, "step": 7.0, "entry": 0.5,
+    "part:manifold": 3.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 18.0,
+    "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
+}
+#: the longest a run waits for the helper (s, wall) before it compiles the rest itself
+TIMEOUT = 900.0
+#: the environment variable that turns the helper off ("0")
+ENV = "SLIDINGMODES_PRECOMPILE"
+#: the kernels :func:`start` has seen in this process (the cache is checked once for each)
+_seen: set[str] = set()
+#: this process's helpers: how many were started, and the wall time spent waiting for them
+#: (tests/profile_cold_start.py prints it)
+stats = {"helpers": 0, "waited": 0.0}
+
+
+def _compile(task: str) -> None:
+    """Compile (or load from the cache) the kernel ``task``."""
+    from . import kernels, loop, parts
+
+    if task == "step":
+        kernels.step_address()
+    elif task == "entry":
+        kernels.step_entry()
+    elif task == "loop":
+        loop.compile_loop_run()
+    elif task == "loop_init":
+        loop.compile_loop_init()
+    elif task.startswith("part:"):
+        parts.part_address(task[5:])
+    else:
+        raise ValueError(f"unknown kernel '{task}'")
+
+
+def _functions(task: str) -> list[Callable[..., Any]]:
+    """The Python functions whose numba cache holds ``task``."""
+    from . import kernels, loop_kernels, parts
+
+    if task == "step":
+        return [kernels.step_body]
+    if task == "entry":
+        return [kernels.step_entry_function]
+    if task == "loop":
+        return [loop_kernels.loop_run.py_func]
+    if task == "loop_init":
+        return [loop_kernels.loop_init.py_func]
+    if task.startswith("part:"):
+        return [(parts.PARTS | parts.ALWAYS)[task[5:]][0]]
+    raise ValueError(f"unknown kernel '{task}'")
+
+
+def cached(task: str) -> bool:
+    """Whether numba's cache holds a current entry of ``task`` (its index exists and was written
+    from the present source; numba then loads it instead of compiling)."""
+    from numba.core.caching import FunctionCache
+
+    try:
+        return all(bool(FunctionCache(fn)._cache_file._load_index()) for fn in _functions(task))
+    except Exception:  # an uncachable function, another numba: no helper
+        return True
+
+
+def split(tasks: Iterable[str], here: Iterable[str]) -> list[str]:
+    """The kernels of ``tasks`` for the helper: the longest first, each to the less loaded of
+    the helper and this process, which compiles ``here`` anyway (by :data:`COST`)."""
+    load_here = sum(COST.get(t, 1.0) for t in here)
+    load_helper = 0.0
+    out: list[str] = []
+    for t in sorted(set(tasks) - set(here), key=lambda t: -COST.get(t, 1.0)):
+        if load_helper <= load_here:
+            out.append(t)
+            load_helper += COST.get(t, 1.0)
+        else:
+            load_here += COST.get(t, 1.0)
+    return out
+
+
+class Helper:
+    """A helper process compiling kernels into numba's cache (module docstring)."""
+
+    def __init__(self, tasks: list[str]) -> None:
+        self.tasks = tasks
+        self.proc: subprocess.Popen[bytes] | None = None
+        if not tasks:
+            return
+        import slidingmodes
+
+        env = dict(os.environ)
+        env[ENV] = "0"  # the helper starts no helper
+        root = str(Path(slidingmodes.__file__).resolve().parents[1])  # this very source
+        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "slidingmodes.engine.precompile", *tasks],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                env=env)
+        except OSError:  # no interpreter to start: compile here
+            self.proc = None
+            return
+        stats["helpers"] += 1
+        atexit.register(self.stop)
+
+    def compile_others(self, tasks: Iterable[str]) -> None:
+        """Compile here (or load) the kernels of ``tasks`` that are not the helper's."""
+        for t in tasks:
+            if t not in self.tasks:
+                _compile(t)
+
+    def wait(self, timeout: float = TIMEOUT) -> bool:
+        """Wait until the helper has finished (True: it succeeded); stop it after ``timeout``
+        s or on Ctrl-C. Whatever it did not compile is compiled here on first use."""
+        if self.proc is None:
+            return False
+        t0 = time.perf_counter()
+        try:
+            return self.proc.wait(timeout) == 0
+        except subprocess.TimeoutExpired:
+            self.stop()
+            return False
+        except BaseException:
+            self.stop()
+            raise
+        finally:
+            stats["waited"] += time.perf_counter() - t0
+
+    def stop(self) -> None:
+        """Kill the helper if it still runs (numba writes each cache file whole, by a rename)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
+    """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached and
+    that :func:`split` gives it (this process compiles ``here`` and the rest on first use).
+    Call :meth:`Helper.wait` before the first use of a kernel of ``Helper.tasks``."""
+    if os.environ.get(ENV, "") == "0" or (os.cpu_count() or 1) < 2:
+        return Helper([])
+    tasks = [t for t in dict.fromkeys(tasks) if t not in _seen]
+    _seen.update(tasks)  # compiled or loaded in this process from here on: checked once
+    todo = [t for t in tasks if not cached(t)]
+    mine = [t for t in dict.fromkeys(here) if t in todo]
+    return Helper(split(todo, mine) if todo else [])
+
+
+def main(argv: list[str]) -> int:
+    """The helper: compile the kernels named in ``argv`` in order; 0 when all compiled."""
+    status = 0
+    try:
+        for task in argv:
+            try:
+                _compile(task)
+            except Exception:  # the run compiles it itself
+                status = 1
+    except KeyboardInterrupt:  # Ctrl-C reaches the whole process group
+        return 130
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
