@@ -34,11 +34,18 @@ with event.install_recorder("numba:compile") as rec, \
     except SystemExit:
         pass
 wall, cpu = time.perf_counter() - t0w, time.process_time() - t0c
-from slidingmodes.engine import precompile  # noqa: E402
-
+try:  # a source without engine/precompile.py (an A/B against an older main): no helpers
+    from slidingmodes.engine.precompile import stats as ps
+except ImportError:
+    ps = {"helpers": 0, "waited": 0.0, "cpu_at_start": 0.0, "cpu_at_wait": 0.0}
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-print(f"HELPERS {precompile.stats['helpers']}  their cpu {kids.ru_utime + kids.ru_stime:.1f} s  "
-      f"waited for them {precompile.stats['waited']:.1f} s wall")
+helper_cpu = kids.ru_utime + kids.ru_stime
+print(f"HELPERS {ps['helpers']}  their cpu {helper_cpu:.1f} s  waited for them "
+      f"{ps['waited']:.1f} s wall  (this process's cpu {ps['cpu_at_start']:.1f} s at the start, "
+      f"{ps['cpu_at_wait']:.1f} s at the wait)")
+if ps["helpers"] == 1:  # both processes on a core of their own: the CPU times' critical path
+    idle_wait = max(0.0, ps["cpu_at_start"] + helper_cpu - ps["cpu_at_wait"])
+    print(f"  on two idle cores: about {cpu + idle_wait:.1f} s wall (cpu here + the wait)")
 starts: dict[tuple[int, str], float] = {}
 inclusive: dict[str, float] = collections.defaultdict(float)
 n = 0

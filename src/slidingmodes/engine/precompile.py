@@ -15,7 +15,8 @@ construction: the helper writes nothing but numba's cache files (written to a te
 and renamed by numba, so a kernel compiled by both processes is one of two complete files);
 if it fails, is killed or is still running after :data:`TIMEOUT` s, this process compiles what
 is missing itself (the run is the same, only slower); Ctrl-C stops the helper with the run (it
-is killed when :meth:`Helper.wait` is interrupted and when this process exits).
+is killed when :meth:`Helper.wait` is interrupted and when this process exits; if this process
+is killed, the helper stops after the kernel it is compiling).
 ``SLIDINGMODES_PRECOMPILE=0`` turns the helper off (everything compiles here, in order).
 """
 
@@ -41,11 +42,14 @@ COST = {
 TIMEOUT = 900.0
 #: the environment variable that turns the helper off ("0")
 ENV = "SLIDINGMODES_PRECOMPILE"
+#: the environment variable naming the helper's run (the helper stops when that process ends)
+PARENT = "SLIDINGMODES_PRECOMPILE_PARENT"
 #: the kernels :func:`start` has seen in this process (the cache is checked once for each)
 _seen: set[str] = set()
-#: this process's helpers: how many were started, and the wall time spent waiting for them
-#: (tests/profile_cold_start.py prints it)
-stats = {"helpers": 0, "waited": 0.0}
+#: this process's helpers: how many were started, the wall time spent waiting for them, this
+#: process's CPU time when the last one started and when it was waited for
+#: (tests/profile_cold_start.py prints them)
+stats = {"helpers": 0, "waited": 0.0, "cpu_at_start": 0.0, "cpu_at_wait": 0.0}
 
 
 def _compile(task: str) -> None:
@@ -121,6 +125,7 @@ class Helper:
 
         env = dict(os.environ)
         env[ENV] = "0"  # the helper starts no helper
+        env[PARENT] = str(os.getpid())
         root = str(Path(slidingmodes.__file__).resolve().parents[1])  # this very source
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         try:
@@ -132,6 +137,7 @@ class Helper:
             self.proc = None
             return
         stats["helpers"] += 1
+        stats["cpu_at_start"] = time.process_time()
         atexit.register(self.stop)
 
     def compile_others(self, tasks: Iterable[str]) -> None:
@@ -146,6 +152,7 @@ class Helper:
         if self.proc is None:
             return False
         t0 = time.perf_counter()
+        stats["cpu_at_wait"] = time.process_time()
         try:
             return self.proc.wait(timeout) == 0
         except subprocess.TimeoutExpired:
@@ -178,10 +185,14 @@ def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
 
 
 def main(argv: list[str]) -> int:
-    """The helper: compile the kernels named in ``argv`` in order; 0 when all compiled."""
+    """The helper: compile the kernels named in ``argv`` in order; 0 when all compiled. It
+    stops before the next kernel when the run that started it has ended (killed)."""
     status = 0
+    parent = os.environ.get(PARENT, "")
     try:
         for task in argv:
+            if parent and str(os.getppid()) != parent:
+                return 1
             try:
                 _compile(task)
             except Exception:  # the run compiles it itself
