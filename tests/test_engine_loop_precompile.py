@@ -75,6 +75,6 @@ def test_a_run_compiles_the_loop_for_the_helper_signature_only() -> None:
         compiled = loop.compile_loop(built.world, built.controller, built.sensors, built.timing,
                                      record=record)
         assert compiled is not None and compiled.run() is not None
-    run_sig, init_sig = loop.loop_signatures()
+    run_sig, init_sig = loop_kernels.loop_signatures()
     assert [tuple(s) for s in loop_kernels.loop_run.signatures] == [tuple(run_sig)]
     assert [tuple(s) for s in loop_kernels.loop_init.signatures] == [tuple(init_sig)]

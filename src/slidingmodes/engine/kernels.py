@@ -589,10 +589,6 @@ def _step_entry(t, q_, v_, F_, iw_, fw_, addr):  # pragma: no cover - compiled
     return call_step(addr, t, q_, v_, F_, iw_, fw_)
 
 
-#: the Python function of :func:`step_entry` (whose numba cache holds it)
-step_entry_function = _step_entry
-
-
 def step_entry() -> Any:
     """The rigid-body step's entry from Python: ``step_entry()(t, q, v, F, iw, fw, addr)`` is
     :func:`step_body` on (owned, contiguous float64 / int64) arrays, ``addr`` =

@@ -258,39 +258,6 @@ def presampled_noise(sensors: Sequence[Sensor], seed: int, n_ctrl: int,
     return noise, off
 
 
-def loop_signatures() -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-    """The argument types of :func:`~.loop_kernels.loop_run` and
-    :func:`~.loop_kernels.loop_init` as :meth:`CompiledLoop.run` calls them (its arrays are all
-    new, C-contiguous; tests/test_engine_loop.py checks that a run compiles no other)."""
-    from numba import types
-
-    i64, f64 = types.int64, types.float64
-    i1, f1 = types.Array(i64, 1, "C"), types.Array(f64, 1, "C")
-    i2, f2 = types.Array(i64, 2, "C"), types.Array(f64, 2, "C")
-    # ci, cp, (iw, fw), sens_sig, sens_par, faults, noise, noise_off
-    config = (i1, f1, i1, f2, f2, f1, i1)
-    run = (i64, i64, i64, i1, f1, i1, f1, *config[2:], i2, f1,  # due, rhs_p
-           f1, f1, f2, f1, f1, f1, f2, f1, f2, f2, f2,  # y st ss meas row last_row work T Y C MEAS
-           f1, f1, f1, i64)  # q, v, F, step
-    init = (*config, f1, f1, f2, f1, f1, f2)  # y, st, ss, meas, T, Y
-    return run, init
-
-
-def compile_loop_run() -> None:
-    """Compile :func:`~.loop_kernels.loop_run` (or load it from numba's cache) for the types
-    :meth:`CompiledLoop.run` passes (the helper of :mod:`.precompile` calls this)."""
-    from . import loop_kernels
-
-    loop_kernels.loop_run.compile(loop_signatures()[0])
-
-
-def compile_loop_init() -> None:
-    """:func:`compile_loop_run` for :func:`~.loop_kernels.loop_init`."""
-    from . import loop_kernels
-
-    loop_kernels.loop_init.compile(loop_signatures()[1])
-
-
 class CompiledLoop:
     """A closed loop packed for the kernels; :meth:`run` simulates it (see module docstring)."""
 

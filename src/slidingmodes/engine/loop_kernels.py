@@ -16,6 +16,7 @@ The loop's configuration is passed as flat arrays indexed by the ``CI_*``, ``CP_
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -283,3 +284,21 @@ def loop_run(
                work, ua, T, Y)
         read_sensors(ci, sens_par, ss, meas)
     return LOOP_DONE
+
+
+def loop_signatures() -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """The argument types of :func:`loop_run` and :func:`loop_init` as
+    :meth:`~.loop.CompiledLoop.run` passes them (its arrays are all new, C-contiguous): what the
+    first run's helper process compiles (:mod:`.precompile`;
+    tests/test_engine_loop_precompile.py checks that a run compiles no other)."""
+    types = nb.types
+    i64 = types.int64
+    i1, f1 = types.Array(i64, 1, "C"), types.Array(types.float64, 1, "C")
+    i2, f2 = types.Array(i64, 2, "C"), types.Array(types.float64, 2, "C")
+    # ci, cp, (iw, fw,) sens_sig, sens_par, faults, noise, noise_off
+    config = (i1, f1, i1, f2, f2, f1, i1)
+    run = (i64, i64, i64, i1, f1, i1, f1, *config[2:], i2, f1,  # due, rhs_p
+           f1, f1, f2, f1, f1, f1, f2, f1, f2, f2, f2,  # y st ss meas row last_row work T Y C MEAS
+           f1, f1, f1, i64)  # q, v, F, step
+    init = (*config, f1, f1, f2, f1, f1, f2)  # y, st, ss, meas, T, Y
+    return run, init

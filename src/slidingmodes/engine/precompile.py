@@ -34,7 +34,7 @@ from typing import Any
 #: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache):
 #: only the split between the two processes reads them
 COST = {
-    "loop": 12.0, "loop_init": 1.5, "step": 7.0, "entry": 0.5,
+    "loop": 12.0, "loop_init": 1.5, "step": 7.5,
     "part:manifold": 3.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 18.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
 }
@@ -54,16 +54,14 @@ stats = {"helpers": 0, "waited": 0.0, "cpu_at_start": 0.0, "cpu_at_wait": 0.0}
 
 def _compile(task: str) -> None:
     """Compile (or load from the cache) the kernel ``task``."""
-    from . import kernels, loop, parts
+    from . import kernels, loop_kernels, parts
 
     if task == "step":
         kernels.step_address()
-    elif task == "entry":
-        kernels.step_entry()
     elif task == "loop":
-        loop.compile_loop_run()
+        loop_kernels.loop_run.compile(loop_kernels.loop_signatures()[0])
     elif task == "loop_init":
-        loop.compile_loop_init()
+        loop_kernels.loop_init.compile(loop_kernels.loop_signatures()[1])
     elif task.startswith("part:"):
         parts.part_address(task[5:])
     else:
@@ -76,8 +74,6 @@ def _functions(task: str) -> list[Callable[..., Any]]:
 
     if task == "step":
         return [kernels.step_body]
-    if task == "entry":
-        return [kernels.step_entry_function]
     if task == "loop":
         return [loop_kernels.loop_run.py_func]
     if task == "loop_init":
@@ -121,12 +117,10 @@ class Helper:
         self.proc: subprocess.Popen[bytes] | None = None
         if not tasks:
             return
-        import slidingmodes
-
         env = dict(os.environ)
         env[ENV] = "0"  # the helper starts no helper
         env[PARENT] = str(os.getpid())
-        root = str(Path(slidingmodes.__file__).resolve().parents[1])  # this very source
+        root = str(Path(__file__).resolve().parents[2])  # the folder of this very package
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         try:
             self.proc = subprocess.Popen(
