@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..control.actuation import DirectActuation, GainActuation
+from ..control.constrained_actuation import ConstrainedActuation
 from ..control.estimators import (
     DisturbanceObserver,
     EquivalentControlEstimate,
@@ -16,9 +17,11 @@ from ..control.estimators import (
     NoEstimate,
 )
 from ..control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from ..plants.five_bar import ConstrainedRigidBodyModel
 from ..plants.models import ConstantInertiaModel, LinearForce
 from ..plants.rigid_body import RigidBodyModel
 from . import layout as K
+from .constrained_model import block_offsets
 from .registry import ACTUATIONS, ESTIMATORS, MODELS, SATURATIONS, Encoding
 
 # ---- models --------------------------------------------------------------------------------------
@@ -38,6 +41,36 @@ def _rigid(model: RigidBodyModel, enc: Encoding) -> None:
     enc.i[K.H_FF] = {"full": K.FF_FULL, "gravity": K.FF_GRAVITY, "none": K.FF_NONE}[
         model.feedforward]
     enc.i[K.H_F_MODEL] = enc.zeros(0)
+
+
+def _constrained_check(model: ConstrainedRigidBodyModel, path: str, controller: Any) -> str | None:
+    if model.nq != model.nv:
+        return "model: a ConstrainedRigidBodyModel with nq != nv"
+    if model.m != 2:
+        return f"model: a constraint of dimension {model.m} (the compiled L is 2 x 2)"
+    if type(controller).__name__ != "SlidingModeController":
+        return (f"model: a ConstrainedRigidBodyModel under a {type(controller).__name__} (its "
+                "limits' torque box assumes P = M^-1)")
+    if len(controller.levels) > 1:
+        return ("model: a ConstrainedRigidBodyModel under more than one level (the compiled "
+                "hierarchy forms a lower level's torque as M P N^T J^T, which needs P = M^-1)")
+    return None
+
+
+@MODELS.encodes(ConstrainedRigidBodyModel, check=_constrained_check)
+def _constrained(model: ConstrainedRigidBodyModel, enc: Encoding) -> None:
+    """The rigid-body model's terms, then P = N_phi M^-1 and a0 from the loop closure's two
+    tip frames (:mod:`.constrained_model`; the frame rows are read from the same Data)."""
+    _rigid(model, enc)
+    enc.i[K.H_MODEL] = K.MODEL_CONSTRAINED
+    m, nv = model.m, enc.nv
+    block = [0] * K.CB_W
+    block[K.CB_FA] = enc.frame_row(model.constraint.a.fid)
+    block[K.CB_FB] = enc.frame_row(model.constraint.b.fid)
+    block[K.CB_M] = m
+    block[K.CB_F] = len(enc.f)
+    enc.zeros(block_offsets(0, m, nv)[-1])
+    enc.i[K.H_CONSTRAINED] = enc.ints(block)
 
 
 def _matrix(value: Any, nv: int) -> np.ndarray[Any, Any] | None:
@@ -133,27 +166,56 @@ def _gain(act: GainActuation, enc: Encoding) -> None:
     enc.i[K.H_F_GAIN] = enc.floats(np.broadcast_to(act.gain, (enc.nv,)))
 
 
+def _constrained_act_check(act: ConstrainedActuation, path: str, controller: Any) -> str | None:
+    if act.model is not controller.model:
+        return f"{path}: a ConstrainedActuation on another model than the controller's"
+    if len(controller.command_names(controller.nv)) != act.n_a:
+        return (f"{path}: a ConstrainedActuation whose controller does not name its {act.n_a} "
+                "commands (command_names)")
+    return None
+
+
+@ACTUATIONS.encodes(ConstrainedActuation, check=_constrained_act_check)
+def _constrained_act(act: ConstrainedActuation, enc: Encoding) -> None:
+    """tau_a = S_a (tau + J_phi^T mu) and the applied S_a^T tau_a (:mod:`.constrained_model`):
+    n_a commands, the actuated and passive indices in the model's block."""
+    enc.i[K.H_ACT] = K.ACT_CONSTRAINED
+    enc.i[K.H_F_GAIN] = enc.floats(np.ones(enc.nv))
+    enc.i[K.H_NU] = act.n_a
+    cb = enc.i[K.H_CONSTRAINED]
+    enc.i[cb + K.CB_NA] = act.n_a
+    enc.i[cb + K.CB_O_ACT] = enc.ints([*act.actuated, *act.passive])
+
+
+def _n_commands(enc: Encoding, n_u: int) -> int:
+    """The commands a bound acts on: the actuation's (a ConstrainedActuation's n_a) or n_u."""
+    return int(enc.i[K.H_NU]) if enc.i[K.H_ACT] == K.ACT_CONSTRAINED else n_u
+
+
 @SATURATIONS.encodes(NoSaturation)
 def _no_bound(sat: NoSaturation, enc: Encoding, n_u: int) -> None:
     enc.i[K.H_SAT] = K.SAT_NONE
-    enc.i[K.H_F_CLIP] = enc.zeros(2 * n_u)
+    enc.i[K.H_F_CLIP] = enc.zeros(2 * _n_commands(enc, n_u))
 
 
 @SATURATIONS.encodes(NormSaturation)
 def _norm(sat: NormSaturation, enc: Encoding, n_u: int) -> None:
     enc.i[K.H_SAT] = K.SAT_NORM
     enc.f[K.F_NORM_BOUND] = float(sat.bound)
-    enc.i[K.H_F_CLIP] = enc.zeros(2 * n_u)
+    enc.i[K.H_F_CLIP] = enc.zeros(2 * _n_commands(enc, n_u))
 
 
 def _clip_check(sat: ClipSaturation, path: str, controller: Any) -> str | None:
-    if sat.lower.size not in (1, controller.nv) or sat.upper.size not in (1, controller.nv):
+    act = controller.actuation
+    n = act.n_a if type(act) is ConstrainedActuation else controller.nv
+    if sat.lower.size not in (1, n) or sat.upper.size not in (1, n):
         return "a ClipSaturation whose bounds do not match the commands"
     return None
 
 
 @SATURATIONS.encodes(ClipSaturation, check=_clip_check)
 def _clip(sat: ClipSaturation, enc: Encoding, n_u: int) -> None:
+    n_u = _n_commands(enc, n_u)
     enc.i[K.H_SAT] = K.SAT_CLIP
     enc.i[K.H_F_CLIP] = enc.floats(np.concatenate([np.broadcast_to(sat.lower, (n_u,)),
                                                    np.broadcast_to(sat.upper, (n_u,))]))

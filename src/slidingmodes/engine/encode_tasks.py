@@ -11,6 +11,7 @@ import numpy as np
 from ..manifolds.frame import FrameOrientation, FramePose, FramePosition
 from ..manifolds.tracking import JointTask
 from ..manifolds.virtual_constraint import AxisAlignment, FrameDistance, PointOnPlane
+from ..plants.five_bar import PlanarFramePosition
 from . import layout as K
 from .registry import TASKS, Encoding
 
@@ -87,4 +88,13 @@ def _distance(task: FrameDistance, enc: Encoding) -> TaskRow:
 def _axis(task: AxisAlignment, enc: Encoding) -> TaskRow:
     row = _row(task, K.T_AXIS, enc, task.fid)
     row[K.TK_PF] = enc.floats(np.concatenate([task.axis, task.B.ravel()]))
+    return row, (task.frame,)
+
+
+@TASKS.encodes(PlanarFramePosition, check=_same_model)
+def _planar(task: PlanarFramePosition, enc: Encoding) -> TaskRow:
+    """The x, y rows of a frame position: a FramePosition along the world's x and y axes (the
+    same values: each row is 1 x p_i + 0 x the others)."""
+    row = _row(task, K.T_POSITION, enc, task.fid)
+    row[K.TK_PF] = enc.floats(np.eye(3)[:2])
     return row, (task.frame,)

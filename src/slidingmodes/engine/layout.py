@@ -197,7 +197,8 @@ H_F_CLIP = H_SIZE + 22  # lower (n_u), upper (n_u)
 H_F_AINV = H_SIZE + 23  # kmax x kmax
 H_F_MODEL = H_SIZE + 24  # MODEL_CONSTANT: M, P = M^-1, K, B (nv x nv each)
 H_LIMITS = H_SIZE + 25  # iw offset of the limit block (LM_*), 0: no limits (a plain controller)
-H_SIZE_ALL = H_SIZE + 26
+H_CONSTRAINED = H_SIZE + 26  # iw offset of the constrained-model block (CB_*), 0: none
+H_SIZE_ALL = H_SIZE + 27
 # ---- enums ---------------------------------------------------------------------------------------
 FF_FULL = 0
 FF_GRAVITY = 1
@@ -208,6 +209,7 @@ EST_EQUIVALENT = 2
 EST_DOB = 3
 ACT_DIRECT = 0
 ACT_GAIN = 1
+ACT_CONSTRAINED = 2  # ConstrainedActuation: tau_a = S_a (tau + J_phi^T mu) (.constrained_model)
 SAT_NONE = 0
 SAT_NORM = 1
 SAT_CLIP = 2
@@ -223,6 +225,7 @@ MK_POSITION_COUPLING = 3  # bilateral couplings (couplings.py): no task map, a r
 MK_FORCE_COUPLING = 4
 MODEL_PINOCCHIO = 0  # M, b + g, Jacobians read from Pinocchio's Data (RigidBodyModel)
 MODEL_CONSTANT = 1  # constant M and P, n = K q + B v (ConstantInertiaModel)
+MODEL_CONSTRAINED = 2  # ConstrainedRigidBodyModel: P = N_phi M^-1, a0 (.constrained_model)
 RATE_VELOCITY = 0
 RATE_DIFFERENCE = 1
 # ---- level table ---------------------------------------------------------------------------------
@@ -330,6 +333,19 @@ VS_RJ = 4  # reduced J_f (k x nf), J_f P_f (k x nf), target (k)
 VS_RJP = 5
 VS_RT = 6
 VS_W = 7
+
+# ---- constrained-model block (ConstrainedRigidBodyModel, :mod:`.constrained_model`) -----------
+CB_ADDR_RIGID = 0  # address of the rigid-body model block (kernels.model_terms: M, M^-1, n)
+CB_ADDR_A0 = 1  # address of the block adding J a0 to every level's drift
+CB_ADDR_ACT = 2  # address of the ConstrainedActuation block (0: another actuation)
+CB_FA = 3  # frame rows of the loop closure's two tips (phi = p_a - p_b)
+CB_FB = 4
+CB_M = 5  # constraint dimension m (2)
+CB_NA = 6  # actuated joints n_a (ConstrainedActuation; 0: none)
+CB_O_ACT = 7  # iw offset of the actuated velocity indices (n_a), then the passive ones (m)
+CB_F = 8  # fw offset: phi (m), J (m x nv), Jdot_v (m), L (m x m), Jt (nv x m), MiJt (nv x m),
+#           a0 (nv), mu (m), tau' (nv)
+CB_W = 9
 
 # ---- return codes ------------------------------------------------------------------------------
 OK = 0

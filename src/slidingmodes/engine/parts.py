@@ -16,6 +16,7 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``model`` | :func:`~.kernels.model_terms` | a ``RigidBodyModel`` (Pinocchio's M, nle, g) |
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
+| ``constrained_*`` | :mod:`.constrained_model` | a ``ConstrainedRigidBodyModel`` (and its actuation) |
 
 Each block keeps its body in its module, and the body *is* the C function (``_other_term`` is
 inlined into its wrapper ``terms_c``): it reads its arrays from (pointer, size) pairs itself, so
@@ -40,6 +41,7 @@ import numpy as np
 from numba import cfunc
 
 from . import layout as K
+from .constrained_model import actuation_c, drift_c, model_c
 from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
@@ -64,6 +66,14 @@ PARTS: dict[str, tuple[Callable[..., Any], int]] = {
 ALWAYS: dict[str, tuple[Callable[..., Any], int]] = {
     "manifold": (eval_manifold, K.H_ADDR_MANIFOLD),
 }
+#: a constrained model's blocks (:mod:`.constrained_model`), bound into its block (``CB_*``):
+#: name -> (body, the block's slot); the model's own block takes the header's ``H_ADDR_MODEL``
+#: and calls the rigid-body ``model`` block by address
+CONSTRAINED: dict[str, tuple[Callable[..., Any], int]] = {
+    "constrained_model": (model_c, -1),
+    "constrained_drift": (drift_c, K.CB_ADDR_A0),
+    "constrained_actuation": (actuation_c, K.CB_ADDR_ACT),
+}
 _compiled: dict[str, Any] = {}
 
 
@@ -71,7 +81,7 @@ def part_address(name: str) -> int:
     """The address of block ``name`` (:data:`PARTS`), compiled on the first call of this process
     (or loaded from numba's cache)."""
     if name not in _compiled:
-        fn = (PARTS | ALWAYS)[name][0]
+        fn = (PARTS | ALWAYS | CONSTRAINED)[name][0]
         _compiled[name] = cfunc(PART_C_SIGNATURE, cache=True, error_model="numpy")(fn)
     return int(_compiled[name].address)
 
@@ -138,6 +148,13 @@ def bind_parts(iw: np.ndarray) -> None:
     for name, (_, slot) in PARTS.items():
         iw[slot] = part_address(name) if name in used else 0
     iw[K.H_ADDR_MANIFOLD] = part_address("manifold")
+    if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:  # its block around the rigid-body one
+        cb = int(iw[K.H_CONSTRAINED])
+        iw[cb + K.CB_ADDR_RIGID] = iw[K.H_ADDR_MODEL]
+        iw[K.H_ADDR_MODEL] = part_address("constrained_model")
+        iw[cb + K.CB_ADDR_A0] = part_address("constrained_drift")
+        iw[cb + K.CB_ADDR_ACT] = (part_address("constrained_actuation")
+                                  if int(iw[K.H_ACT]) == K.ACT_CONSTRAINED else 0)
 
 
 def run_part(name: str, iw: np.ndarray, fw: np.ndarray, q: np.ndarray, v: np.ndarray) -> int:
