@@ -18,6 +18,10 @@ task maps built on the controller's model, every supported estimator, law and bo
 Not covered: the teleoperator's ``TeleoperatorModel`` / ``HandleTask`` / ``TeleoperatorActuation``
 (bilateral-xy: a compound model whose Pinocchio part has fewer velocities than the controller).
 
+Where it runs: :func:`for_run` is :func:`.step.for_run` with this step for a constrained model;
+the assembler (:mod:`.simulate`) still calls :func:`.step.for_run`, so a default run steps the
+Python controller until it calls this one (docs/performance.md, branch ``fivebar``).
+
 The step agrees with the Python controller to rounding (tests/test_engine_constrained_step.py):
 P, a0, L and J~ to ~1e-15 relative, the commands and channels to ~1e-12. Defined differences:
 those of :mod:`.step`, and an exactly singular S_p J_phi^T gives fault 2 (the command held)
@@ -37,7 +41,8 @@ from ..errors import ModelError
 from . import layout as K
 from . import program
 from .constrained_model import block_offsets
-from .step import CompiledController, FastStep
+from .step import CompiledController, FastStep, require_supported
+from .step import for_run as step_for_run
 
 
 def unsupported_reason(controller: SlidingModeController) -> str | None:
@@ -100,13 +105,21 @@ class CompiledConstrainedController(CompiledController):
         c.reset(measurement, tau_init)
         ws = c.workspace
         self.fast = compile_constrained_step(c, tau_init=ws.tau_prev)
+        if self.fast is None and c.engine == "compiled":
+            why = unsupported_reason(c) or "Pinocchio's buffers cannot be read in place"
+            require_supported(c, why)
         if self.fast is not None:
             self.fast.reset(ws.tau_prev, ws.u_prev)
 
 
 def for_run(controller: SlidingModeController) -> SlidingModeController:
-    """What a run steps: ``controller`` wrapped in a :class:`CompiledConstrainedController`
-    unless its ``engine`` is ``"reference"`` (typed as the controller: the same interface)."""
-    if controller.engine == "reference":
-        return controller
+    """What a run steps (:func:`.step.for_run` for every controller, and the constrained step
+    for a constrained model): ``controller`` itself when its ``engine`` is ``"reference"``, a
+    :class:`CompiledConstrainedController` when its model is a ``ConstrainedRigidBodyModel``,
+    else :func:`.step.for_run`'s :class:`~.step.CompiledController` (typed as the controller:
+    the same interface)."""
+    from ..plants.five_bar import ConstrainedRigidBodyModel
+
+    if controller.engine == "reference" or type(controller.model) is not ConstrainedRigidBodyModel:
+        return step_for_run(controller)
     return cast(SlidingModeController, CompiledConstrainedController(controller))
