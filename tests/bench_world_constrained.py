@@ -1,6 +1,7 @@
 """Per-step cost of the five-bar worlds: the Python world (sim/constrained_world.py) against its
 compiled integrator (engine/constrained.py), in fivebar-task's Python loop and bilateral-xy's
-Python sites' loop, and the integrator alone (16 evaluations: 4 RK4 steps).
+Python sites' loop, fivebar-task's Python controller against its compiled step
+(engine/constrained_step.py), and the integrator alone (16 evaluations: 4 RK4 steps).
 
 Not collected by default. Run with::
 
@@ -49,6 +50,32 @@ def test_five_bar_loop_per_step(benchmark, name, engine):
     traj = benchmark.pedantic(run, rounds=3, iterations=1)
     benchmark.extra_info["control_steps"] = traj.n
     benchmark.extra_info["us_per_step"] = benchmark.stats.stats.median / traj.n * 1e6
+
+
+@pytest.mark.parametrize("step", ["python", "compiled"])
+def test_fivebar_task_controller_step(benchmark, step):
+    """fivebar-task's Python loop (compiled integrator) with the Python controller or the
+    compiled constrained step (engine/constrained_step.py), CPU time per control step."""
+    import time
+
+    from slidingmodes.engine import constrained_step
+    from slidingmodes.sim import simulate as sim
+
+    def run():
+        p = _build("fivebar-task")
+        constrained.install(p.world)
+        ctrl = constrained_step.for_run(p.controller) if step == "compiled" else p.controller
+        t0 = time.process_time()
+        traj = sim.simulate(p.world, ctrl, p.sensors, p.timing, tau_init=p.tau_init)
+        run.cpu.append(time.process_time() - t0)
+        return traj
+
+    run.cpu = []  # type: ignore[attr-defined]
+    run()  # warm-up (numba cache load)
+    traj = benchmark.pedantic(run, rounds=3, iterations=1)
+    benchmark.extra_info["control_steps"] = traj.n
+    benchmark.extra_info["us_per_step"] = benchmark.stats.stats.median / traj.n * 1e6
+    benchmark.extra_info["cpu_us_per_step_min"] = min(run.cpu[1:]) / traj.n * 1e6  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("compiled", [False, True])

@@ -127,6 +127,7 @@ class CompiledConstrainedDynamics:
         _address(d.nle, (nv,), "nle")
         self._iw, self._fw = iw, np.asarray(enc.f, dtype=np.float64)
         self._M, self._nle = d.M, d.nle  # views of the Data's buffers
+        self._lower = np.tril_indices(nv, -1)  # M's lower triangle from its upper (crba's)
         self._faddr = parts.part_address("frames")
         self._out = [int(iw[int(iw[K.H_O_FRAMES]) + r * K.FR_W + K.FR_OUT]) for r in rows[:3]]
         plant = world.plant
@@ -274,8 +275,8 @@ class CompiledConstrainedDynamics:
             self._fail(t, ua)
         oa, ob, oh = self._out
         v = self._yt[nv:]
-        Mu = self._M
-        M = np.triu(Mu) + np.triu(Mu, 1).T
+        M = np.array(self._M)
+        M[self._lower] = M.T[self._lower]
         return {"q": self._yt[:nv].copy(), "v": v.copy(), "lambda": self._lam.copy(),
                 "phi": fw[oa:oa + 2] - fw[ob:ob + 2], "p_handle": fw[oh:oh + 2].copy(),
                 "v_handle": self._pdot.copy(), "F_h": self._F.copy(),
