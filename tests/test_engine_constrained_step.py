@@ -193,3 +193,26 @@ def test_for_run_steps_a_constrained_model_compiled_and_leaves_the_others_to_the
     run = cs.for_run(c)
     with pytest.raises(ParameterError, match="more than one level"):
         run.reset(next(_measurements(q, 1)), q.tau_init)
+
+
+def test_a_constrained_program_binds_its_blocks_around_the_rigid_body_model():
+    from slidingmodes.engine import layout as K
+
+    p = _build()
+    fast = cs.compile_constrained_step(p.controller)
+    iw = fast.iw
+    assert parts.parts_used(iw) == ["frames", "task", "hierarchy", "model", "terms"]
+    cb = int(iw[K.H_CONSTRAINED])
+    assert cb > 0 and int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED
+    assert int(iw[K.H_ACT]) == K.ACT_CONSTRAINED and int(iw[K.H_NU]) == 2
+    assert int(iw[K.H_ADDR_MODEL]) == parts.part_address("constrained_model")
+    assert int(iw[cb + K.CB_ADDR_RIGID]) == parts.part_address("model")
+    assert int(iw[K.H_ADDR_MANIFOLD]) == parts.part_address("constrained_manifold")
+    assert int(iw[cb + K.CB_ADDR_MANIFOLD]) == parts.part_address("manifold")
+    # the loop closure's tips are frame rows of the program, beside the handle's
+    assert len(fast._frame_order) == 3
+    # a plain rigid-body program has no constrained block
+    plain = load_builtin("panda-plane").build({"duration": 0.01}).controller
+    from slidingmodes.engine import program
+
+    assert int(program.encode(plain).iw[K.H_CONSTRAINED]) == 0

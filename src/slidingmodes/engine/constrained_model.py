@@ -6,18 +6,20 @@ address (:func:`~.memory.call_part`), and computes what its Python class compute
 order of operations:
 
 * :func:`model_c` -- :class:`~slidingmodes.plants.five_bar.ConstrainedRigidBodyModel`
-  ``evaluate``: the rigid-body model's M, M^-1 and n (the ``model`` block, by address), the
-  frame block (tips a and b, by address), then phi = p_a - p_b, J_phi = J_a - J_b (the x, y rows
-  of the LOCAL_WORLD_ALIGNED Jacobians), J_phi' v, M^-1 J^T, L = (J M^-1 J^T)^-1 (2 x 2 in
-  closed form with the reference's singularity test ``SINGULAR_RCOND``; NaN when singular, so
-  that the step holds its command: fault 2), J~ = M^-1 J^T L, P = M^-1 - J~ (M^-1 J^T)^T
-  (written where the step reads P) and a0 = -J~ J_phi' v;
-* :func:`drift_c` -- J_i a0 added to every level's drift after the manifolds (the
-  estimators' ``Ja0 + drift``, :mod:`slidingmodes.control.estimators`);
-* :func:`actuation_c` -- :class:`~slidingmodes.control.constrained_actuation.
-  ConstrainedActuation`: phase 0 (before the bound) u_req = S_a (tau + J^T mu) with
-  mu = -(S_p J^T)^-1 S_p tau (a zero tau gives a zero command, as ``command``); phase 1 (after
-  it) the applied force S_a^T u.
+  ``evaluate`` (bound at ``H_ADDR_MODEL``): the rigid-body model's M, M^-1 and n (the ``model``
+  block, by address), the frame block (tips a and b, by address), then phi = p_a - p_b,
+  J_phi = J_a - J_b (the x, y rows of the LOCAL_WORLD_ALIGNED Jacobians), J_phi' v, M^-1 J^T,
+  L = (J M^-1 J^T)^-1 (2 x 2 in closed form with the reference's singularity test
+  ``SINGULAR_RCOND``; NaN when singular, so that the step holds its command: fault 2),
+  J~ = M^-1 J^T L, P = M^-1 - J~ (M^-1 J^T)^T (written where the step reads P) and
+  a0 = -J~ J_phi' v. Called with ``a_`` = -1 or -2 by the step's actuation (``kernels._actuate``
+  for ``ACT_CONSTRAINED``) it is :class:`~slidingmodes.control.constrained_actuation.
+  ConstrainedActuation`: -1 (before the bound) u_req = S_a (tau + J^T mu) with
+  mu = -(S_p J^T)^-1 S_p tau (a zero tau gives a zero command, as ``command``), -2 (after it)
+  the applied force S_a^T u; both return 0 (the kernel's own loops then do nothing);
+* :func:`manifold_c` -- bound at ``H_ADDR_MANIFOLD`` around the manifolds' block: J a0 added to
+  each manifold's drift rows (the estimators' ``Ja0 + drift``,
+  :mod:`slidingmodes.control.estimators`).
 
 The one difference from the reference: an *exactly* singular S_p J^T (a zero pivot) gives a NaN
 command (fault 2, the command held) where ``numpy.linalg.solve`` raises ``LinAlgError``.
@@ -27,10 +29,11 @@ from __future__ import annotations
 
 import math
 
-from numba import carray
+from numba import carray, njit
 
 from ..plants.five_bar import SINGULAR_RCOND
 from .layout import (
+    CB_ADDR_MANIFOLD,
     CB_ADDR_RIGID,
     CB_F,
     CB_FA,
@@ -47,15 +50,14 @@ from .layout import (
     H_F_TAU_APP,
     H_F_U,
     H_F_UREQ,
-    H_NLEV,
     H_NQ,
     H_NV,
     H_O_FRAMES,
-    H_O_LEVELS,
-    LV_DIM,
     LV_F_DRIFT,
     LV_F_J,
-    LV_W,
+    MN_DIM,
+    MN_ROW,
+    TASK_OK,
 )
 from .memory import call_part, ld, st
 
@@ -77,9 +79,12 @@ def block_offsets(cb_f: int, m: int, nv: int) -> tuple[int, ...]:
 
 def model_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: no cover - compiled
     """ConstrainedRigidBodyModel.evaluate (module docstring): the C block at ``H_ADDR_MODEL``
-    of a constrained program. M^-1 (from the rigid-body block) is replaced by P in place."""
+    of a constrained program. M^-1 (from the rigid-body block) is replaced by P in place;
+    ``a_`` < 0: the ConstrainedActuation's phase (-1, -2)."""
     iw = carray(iwp, niw)
     fw = carray(fwp, nfw)
+    if a_ < 0:  # the actuation's phases (module docstring)
+        return _actuation(iw, fw, a_)
     nv = iw[H_NV]
     q = carray(qp, iw[H_NQ])
     v = carray(vp, nv)
@@ -149,38 +154,41 @@ def model_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: n
     return 0
 
 
-def drift_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: no cover - compiled
-    """Every level's drift += J_i a0 (the estimators' J a0, module docstring)."""
+def manifold_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: no cover - compiled
+    """The manifold at row ``a_`` of level row ``b_`` (the manifolds' block, by address), then
+    J a0 added to its drift rows (module docstring)."""
     iw = carray(iwp, niw)
     fw = carray(fwp, nfw)
     nv = iw[H_NV]
     cb = ld(iw, H_CONSTRAINED)
+    status = call_part(ld(iw, cb + CB_ADDR_MANIFOLD), iw, fw, carray(qp, iw[H_NQ]),
+                       carray(vp, nv), carray(Fp, nF), t, a_, b_, c_, d_)
+    if status != TASK_OK:
+        return status
     m = ld(iw, cb + CB_M)
     o_a0 = ld(iw, cb + CB_F) + m + m * nv + m + m * m + 2 * nv * m
-    for li in range(ld(iw, H_NLEV)):
-        lrow = ld(iw, H_O_LEVELS) + li * LV_W
-        oJ = ld(iw, lrow + LV_F_J)
-        odr = ld(iw, lrow + LV_F_DRIFT)
-        for i in range(ld(iw, lrow + LV_DIM)):
-            acc = 0.0
-            for c in range(nv):
-                acc += ld(fw, oJ + i * nv + c) * ld(fw, o_a0 + c)
-            st(fw, odr + i, ld(fw, odr + i) + acc)
-    return 0
+    oJ = ld(iw, b_ + LV_F_J)
+    odr = ld(iw, b_ + LV_F_DRIFT)
+    r0 = ld(iw, a_ + MN_ROW)
+    for r in range(r0, r0 + ld(iw, a_ + MN_DIM)):
+        acc = 0.0
+        for c in range(nv):
+            acc += ld(fw, oJ + r * nv + c) * ld(fw, o_a0 + c)
+        st(fw, odr + r, ld(fw, odr + r) + acc)
+    return TASK_OK
 
 
-def actuation_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: no cover - compiled
-    """ConstrainedActuation (module docstring): ``a_`` = 0 u_req from tau, 1 the applied force
-    from u."""
-    iw = carray(iwp, niw)
-    fw = carray(fwp, nfw)
-    nv = iw[H_NV]
+@njit(cache=True, error_model="numpy", inline="always")
+def _actuation(iw, fw, phase):  # pragma: no cover - compiled
+    """ConstrainedActuation (module docstring): ``phase`` -1 u_req from tau, -2 the applied
+    force from u. Returns 0."""
+    nv = ld(iw, H_NV)
     cb = ld(iw, H_CONSTRAINED)
     m = ld(iw, cb + CB_M)
     na = ld(iw, cb + CB_NA)
     oact = ld(iw, cb + CB_O_ACT)
     opas = oact + na
-    if a_ == 1:
+    if phase == -2:
         otapp = ld(iw, H_F_TAU_APP)
         ou = ld(iw, H_F_U)
         for c in range(nv):
@@ -235,8 +243,4 @@ def actuation_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
 
 
 #: the blocks (name -> body), compiled and bound by :mod:`.parts` for a constrained program
-BLOCKS = {
-    "constrained_model": model_c,
-    "constrained_drift": drift_c,
-    "constrained_actuation": actuation_c,
-}
+BLOCKS = {"constrained_model": model_c, "constrained_manifold": manifold_c}

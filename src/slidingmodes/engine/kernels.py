@@ -45,10 +45,7 @@ from numba import carray, cfunc, njit
 from .hierarchy import solve_hierarchy
 from .laws import commit_law, reaching_law
 from .layout import (
-    ACT_CONSTRAINED,
     ACT_GAIN,
-    CB_ADDR_A0,
-    CB_ADDR_ACT,
     EST_DOB,
     EST_EQUIVALENT,
     EST_EXACT,
@@ -75,7 +72,6 @@ from .layout import (
     H_CH_SAT,
     H_CH_TAU,
     H_COMMIT_ONLY,
-    H_CONSTRAINED,
     H_DOB_HAS_N,
     H_DOB_HAS_V,
     H_DOB_HAS_Z,
@@ -453,10 +449,8 @@ def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     otapp = ld(iw, H_F_TAU_APP)
     og = ld(iw, H_F_GAIN)
     gain = ld(iw, H_ACT) == ACT_GAIN
-    cons = ld(iw, H_ACT) == ACT_CONSTRAINED  # its block (constrained_model), by address
-    if cons:
-        call_part(ld(iw, ld(iw, H_CONSTRAINED) + CB_ADDR_ACT), iw, fw, fw, fw, fw, 0.0, 0, 0, 0, 0)
-    for i in range(0 if cons else nu):
+    cons = ld(iw, H_ACT) > ACT_GAIN  # ConstrainedActuation: the model's block, phases -1 and -2
+    for i in range(call_part(ld(iw, H_ADDR_MODEL), iw, fw, fw, fw, fw, 0.0, -1, 0, 0, 0) if cons else nu):
         st(fw, oureq + i, ld(fw, otau + i) / ld(fw, og + i) if gain else ld(fw, otau + i))
     sat = ld(iw, H_SAT)
     active = False
@@ -488,9 +482,7 @@ def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     else:
         for i in range(nu):
             st(fw, ou + i, ld(fw, oureq + i))
-    if cons:
-        call_part(ld(iw, ld(iw, H_CONSTRAINED) + CB_ADDR_ACT), iw, fw, fw, fw, fw, 0.0, 1, 0, 0, 0)
-    for i in range(0 if cons else nv):
+    for i in range(call_part(ld(iw, H_ADDR_MODEL), iw, fw, fw, fw, fw, 0.0, -2, 0, 0, 0) if cons else nv):
         st(fw, otapp + i, ld(fw, ou + i) * ld(fw, og + i) if gain else ld(fw, ou + i))
     st(iw, H_SATURATED, 1 if active else 0)
     for i in range(nu):
@@ -546,8 +538,6 @@ def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - comp
     status = _levels(iw, fw, t, q, v, F, nv)
     if status != TASK_OK:
         return TASK_ERROR + status
-    if ld(iw, H_CONSTRAINED) != 0:  # a constrained model's J a0 in the drift (constrained_model)
-        call_part(ld(iw, ld(iw, H_CONSTRAINED) + CB_ADDR_A0), iw, fw, q, v, F, t, nv, nv, nv, nv)
     _estimate(iw, fw, nv, dt)
     if ld(iw, H_LIMITS) == 0:
         solve_hierarchy(iw, fw, t, q, v, F, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))

@@ -336,16 +336,16 @@ VS_W = 7
 
 # ---- constrained-model block (ConstrainedRigidBodyModel, :mod:`.constrained_model`) -----------
 CB_ADDR_RIGID = 0  # address of the rigid-body model block (kernels.model_terms: M, M^-1, n)
-CB_ADDR_A0 = 1  # address of the block adding J a0 to every level's drift
-CB_ADDR_ACT = 2  # address of the ConstrainedActuation block (0: another actuation)
-CB_FA = 3  # frame rows of the loop closure's two tips (phi = p_a - p_b)
-CB_FB = 4
-CB_M = 5  # constraint dimension m (2)
-CB_NA = 6  # actuated joints n_a (ConstrainedActuation; 0: none)
-CB_O_ACT = 7  # iw offset of the actuated velocity indices (n_a), then the passive ones (m)
-CB_F = 8  # fw offset: phi (m), J (m x nv), Jdot_v (m), L (m x m), Jt (nv x m), MiJt (nv x m),
+CB_ADDR_MANIFOLD = 1  # address of the manifolds' block (manifolds.eval_manifold), which the
+#                       constrained one wraps (J a0 added to each manifold's drift rows)
+CB_FA = 2  # frame rows of the loop closure's two tips (phi = p_a - p_b)
+CB_FB = 3
+CB_M = 4  # constraint dimension m (2)
+CB_NA = 5  # actuated joints n_a (ConstrainedActuation; 0: none)
+CB_O_ACT = 6  # iw offset of the actuated velocity indices (n_a), then the passive ones (m)
+CB_F = 7  # fw offset: phi (m), J (m x nv), Jdot_v (m), L (m x m), Jt (nv x m), MiJt (nv x m),
 #           a0 (nv), mu (m), tau' (nv)
-CB_W = 9
+CB_W = 8
 
 # ---- return codes ------------------------------------------------------------------------------
 OK = 0

@@ -41,7 +41,7 @@ import numpy as np
 from numba import cfunc
 
 from . import layout as K
-from .constrained_model import actuation_c, drift_c, model_c
+from .constrained_model import manifold_c, model_c
 from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
@@ -66,13 +66,12 @@ PARTS: dict[str, tuple[Callable[..., Any], int]] = {
 ALWAYS: dict[str, tuple[Callable[..., Any], int]] = {
     "manifold": (eval_manifold, K.H_ADDR_MANIFOLD),
 }
-#: a constrained model's blocks (:mod:`.constrained_model`), bound into its block (``CB_*``):
-#: name -> (body, the block's slot); the model's own block takes the header's ``H_ADDR_MODEL``
-#: and calls the rigid-body ``model`` block by address
+#: a constrained model's blocks (:mod:`.constrained_model`): its model block takes the header's
+#: ``H_ADDR_MODEL`` and calls the rigid-body ``model`` block by address (``CB_ADDR_RIGID``), its
+#: manifold block ``H_ADDR_MANIFOLD`` around the manifolds' (``CB_ADDR_MANIFOLD``)
 CONSTRAINED: dict[str, tuple[Callable[..., Any], int]] = {
-    "constrained_model": (model_c, -1),
-    "constrained_drift": (drift_c, K.CB_ADDR_A0),
-    "constrained_actuation": (actuation_c, K.CB_ADDR_ACT),
+    "constrained_model": (model_c, K.H_ADDR_MODEL),
+    "constrained_manifold": (manifold_c, K.H_ADDR_MANIFOLD),
 }
 _compiled: dict[str, Any] = {}
 
@@ -148,13 +147,12 @@ def bind_parts(iw: np.ndarray) -> None:
     for name, (_, slot) in PARTS.items():
         iw[slot] = part_address(name) if name in used else 0
     iw[K.H_ADDR_MANIFOLD] = part_address("manifold")
-    if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:  # its block around the rigid-body one
+    if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:  # its blocks around the rigid-body ones
         cb = int(iw[K.H_CONSTRAINED])
         iw[cb + K.CB_ADDR_RIGID] = iw[K.H_ADDR_MODEL]
-        iw[K.H_ADDR_MODEL] = part_address("constrained_model")
-        iw[cb + K.CB_ADDR_A0] = part_address("constrained_drift")
-        iw[cb + K.CB_ADDR_ACT] = (part_address("constrained_actuation")
-                                  if int(iw[K.H_ACT]) == K.ACT_CONSTRAINED else 0)
+        iw[cb + K.CB_ADDR_MANIFOLD] = iw[K.H_ADDR_MANIFOLD]
+        for name, (_, slot) in CONSTRAINED.items():
+            iw[slot] = part_address(name)
 
 
 def run_part(name: str, iw: np.ndarray, fw: np.ndarray, q: np.ndarray, v: np.ndarray) -> int:
