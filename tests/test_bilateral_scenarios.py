@@ -85,9 +85,30 @@ def test_delay_sweep_finds_the_contact_stability_limit(tmp_path):
     assert m["contact_oscillation"][2] > 10 * m["contact_oscillation"][0]
     # the damping rule with the link round trip predicts the boundary between 1 and 5 ms
     assert 1e-3 <= m["predicted_contact_delay"] < 5e-3
+    # the study's verdict: both claims hold on this grid (d* = 1.04 ms in [1, 5) ms)
+    assert r.metrics["pass"] == {
+        "zero-delay run transparent": True,
+        "predicted_contact_delay in [1, 5) ms (the last delay without a contact limit cycle, "
+        "the first with one)": True}
     figs = sc.figures(r, tmp_path)
     assert figs and all(f.stat().st_size > 10_000 for f in figs)
     assert "sweep" in r.tables
+
+
+def test_delay_study_flags_a_prediction_the_measurement_contradicts():
+    """The study passes on what it claims: d* between the last delay without a contact limit
+    cycle and the first with one; a flag is left out where the sweep cannot show it."""
+    from slidingmodes.scenarios.bilateral_delay.preset import pass_flags
+    grid = [0.0, 1e-3, 2e-3]
+    ok = pass_flags(grid, ["transparent", "transparent", "contact-unstable"], 1.04e-3)
+    assert all(ok.values()) and len(ok) == 2
+    # B_v = 300 N s/m (measured: the boundary stays between 1 and 2 ms, d* = 3.9 ms)
+    bad = pass_flags(grid, ["stable", "stable", "contact-unstable"], 3.89e-3)
+    assert list(bad.values()) == [False, False]
+    # no limit cycle on the grid: nothing to bracket; no zero delay: no reference run
+    assert pass_flags([1e-3, 2e-3], ["transparent", "stable"], 1e-3) == {}
+    # the first delay already oscillates: nothing below it to bracket with
+    assert list(pass_flags([0.0], ["contact-unstable"], 0.0)) == ["zero-delay run transparent"]
 
 
 def test_cli_run_json_and_files(tmp_path, capsys):

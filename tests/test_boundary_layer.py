@@ -50,3 +50,31 @@ def test_deadbeat_with_differenced_velocity_is_unstable():
     assert r.metrics["stable"]["deadbeat_diff"] is False
     assert r.metrics["stable"]["DT_0.5"] is True
     assert math.isnan(r.metrics["slope"]["deadbeat_diff"])
+
+
+def test_study_passes_on_the_claims_it_measures(study):
+    """Every law that should be stable is, each slope within 0.2 of the order the paper claims,
+    each analytic layer of physics notes B.1 within 10 % (the default study: all hold)."""
+    flags = study.metrics["pass"]
+    assert all(flags.values()), flags
+    for law in ("relay", "relay_eq", "fixed_D", "DT_0.5", "deadbeat", "deadbeat_m0.8",
+                "deadbeat_m1.2"):
+        assert f"stable[{law}] (sup |sigma| bounded at every T)" in flags
+    assert "slope[deadbeat] = 2 +- 0.2 (O(T^2))" in flags
+    assert "slope[fixed_D] = 1 +- 0.2 (O(T^1))" in flags
+    assert "prediction_error[DT_0.5] < 0.1" in flags
+    assert study.metrics["prediction_error"]["fixed_D"] < 0.01
+
+
+def test_coarse_sampling_fails_the_claims(tmp_path, capsys):
+    """At T = 5-20 ms the relay with equivalent control leaves O(T) (its layer 45 % off its
+    analytic value) and DT_0.5 diverges: the study exits 3 and names the false flags."""
+    from slidingmodes.cli import main
+    rc = main(["run", "boundary-layer", "--json", "--quiet", "--no-figures",
+               "--out", str(tmp_path / "o"), "--set", "T_values=[0.005,0.01,0.02]",
+               "--set", 'laws=["relay_eq","DT_0.5","deadbeat"]'])
+    assert rc == 3
+    err = capsys.readouterr().err
+    assert "prediction_error[relay_eq] < 0.1" in err
+    assert "stable[DT_0.5]" in err
+    assert "slope[deadbeat]" not in err  # deadbeat keeps O(T^2) there

@@ -111,6 +111,25 @@ def classify(m: dict[str, Any], osc: float, osc_free: float, bound: float) -> st
     return "stable"
 
 
+def pass_flags(delays: list[float], status: list[str], predicted: float) -> dict[str, bool]:
+    """What the study claims, checked on what it measured: the pair without delay is
+    transparent (when the sweep has d = 0), and the damping rule's d* lies between the last
+    delay of the sweep without a contact limit cycle and the first with one (when the sweep has
+    both). The sweep crosses the stability limit on purpose: an unstable delay is a result, not
+    a failure; a prediction the measurement contradicts is."""
+    flags: dict[str, bool] = {}
+    if 0.0 in delays:
+        flags["zero-delay run transparent"] = status[delays.index(0.0)] == "transparent"
+    first = next((d for d, s in zip(delays, status) if s in ("contact-unstable", "unstable")),
+                 None)
+    below = [d for d in delays if first is not None and d < first]
+    if first is not None and below:
+        lo = max(below)
+        flags[f"predicted_contact_delay in [{lo * 1e3:g}, {first * 1e3:g}) ms (the last delay "
+              "without a contact limit cycle, the first with one)"] = lo <= predicted < first
+    return flags
+
+
 METRIC_SPECS = {
     "delays": MetricSpec("s", "one-way link delays of the sweep"),
     "rms_ex_free": MetricSpec("m", "RMS e_x free, per delay"),
@@ -131,6 +150,7 @@ METRIC_SPECS = {
     "first_contact_unstable_delay": MetricSpec("s", "smallest delay with a contact limit cycle"),
     "first_unstable_delay": MetricSpec("s", "smallest delay where free motion fails too"),
     "predicted_contact_delay": MetricSpec("s", "d* of the damping rule (module docstring)"),
+    "pass": MetricSpec("1", "the study's claims checked on its measurements (pass_flags)"),
 }
 
 
@@ -235,6 +255,7 @@ class BilateralDelay(Scenario):
         metrics["first_unstable_delay"] = min(un) if un else math.nan
         k_felt = p.C_h + p.beta * p.k_e / p.alpha
         metrics["predicted_contact_delay"] = max(((p.B_v + p.B_h) / k_felt - 1.5 * p.T) / 2, 0.0)
+        metrics["pass"] = pass_flags(delays, status, metrics["predicted_contact_delay"])
         table = Trajectory({"delay": np.asarray(delays),
                             **{k: np.asarray(metrics[k], dtype=float) for k in keys},
                             "status": np.asarray([STATUSES.index(s) for s in status], float)},

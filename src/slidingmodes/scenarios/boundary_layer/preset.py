@@ -194,6 +194,61 @@ def max_tau_eq_rate(p: BoundaryLayerParams) -> float:
     return float(np.max(np.abs(np.gradient(tau, ts))))
 
 
+#: the order the paper claims for each law's layer (Sec. II-A after eq. (9), physics notes B.1):
+#: sup |sigma| = O(T^order); the finite-time law is claimed NOT to reach O(T^2)
+ORDER = {"relay": 1, "relay_eq": 1, "fixed_D": 1, "DT_0.5": 2, "deadbeat": 2,
+         "deadbeat_m0.8": 2, "deadbeat_m1.2": 2}
+#: a fitted slope within this of its order confirms it
+SLOPE_TOLERANCE = 0.2
+#: a layer within this relative deviation of its analytic value (physics notes B.1) confirms it
+PREDICTION_TOLERANCE = 0.1
+
+
+def prediction_error(sup: list[float | None], pred: list[float | None]) -> float:
+    """max over T of |sup / predicted - 1| (NaN when the law has no analytic layer; inf when
+    a run diverged)."""
+    devs = []
+    for v, pr in zip(sup, pred):
+        if pr is None:
+            continue
+        devs.append(math.inf if v is None else abs(v / pr - 1.0))
+    return max(devs) if devs else math.nan
+
+
+def pass_flags(m: dict[str, Any], laws: list[str]) -> dict[str, bool]:
+    """What the study claims, checked on what it measured: every law that should be stable is
+    (deadbeat_diff, the negative test, diverges by design and fails the run through the
+    divergence screen), each fitted slope is within SLOPE_TOLERANCE of the order the paper
+    claims for it (finite_time: below 2 - SLOPE_TOLERANCE), and each analytic layer of
+    physics notes B.1 agrees with the measured one within PREDICTION_TOLERANCE at every T.
+    A flag whose value is undefined (a slope from fewer than two sample times, a diverged
+    law's slope: its ``stable`` flag fails instead) is left out. Flags are named
+    ``"<metric>[<law>] <criterion>"`` (the laws' names hold dots)."""
+    flags: dict[str, bool] = {}
+
+    def check(name: str, value: Any, test: Any) -> None:
+        if isinstance(value, (int, float)) and math.isfinite(value):
+            flags[name] = bool(test(float(value)))
+
+    for law in laws:
+        if law == "deadbeat_diff":
+            continue
+        flags[f"stable[{law}] (sup |sigma| bounded at every T)"] = bool(m["stable"][law])
+        slope = m["slope"][law]
+        if law in ORDER:
+            k = ORDER[law]
+            check(f"slope[{law}] = {k} +- {SLOPE_TOLERANCE:g} (O(T^{k}))", slope,
+                  lambda v, k=k: abs(v - k) < SLOPE_TOLERANCE)
+        elif law == "finite_time":
+            check(f"slope[{law}] < {2 - SLOPE_TOLERANCE:g} (not O(T^2))", slope,
+                  lambda v: v < 2 - SLOPE_TOLERANCE)
+        err = m["prediction_error"].get(law)
+        if err is not None and not math.isnan(err):
+            flags[f"prediction_error[{law}] < {PREDICTION_TOLERANCE:g}"] = (
+                err < PREDICTION_TOLERANCE)
+    return flags
+
+
 def predicted(law: str, T: float, p: BoundaryLayerParams, rate: float) -> float:
     """The analytic layer thickness of physics notes B.1 (NaN where none is stated)."""
     m = p.mass
@@ -219,6 +274,9 @@ METRIC_SPECS = {
     "max_tau_eq_rate": MetricSpec("N/s", "max |d tau_eq/dt| on the manifold over the window"),
     "fault_runs": MetricSpec("1", "runs of the law in which a non-finite state made the controller "
                              "hold its command (a diverged loop)"),
+    "prediction_error": MetricSpec("1", "max over T of |sup|sigma| / predicted - 1|, for the laws "
+                                   "with an analytic layer (inf: a run diverged)"),
+    "pass": MetricSpec("1", "the study's claims checked on its measurements (pass_flags)"),
 }
 
 
@@ -317,7 +375,10 @@ class BoundaryLayer(Scenario):
             "stable": stable,
             "max_tau_eq_rate": rate,
             "fault_runs": {law: faults.get(law, 0) for law in p.laws},
+            "prediction_error": {law: prediction_error(sup[law], pred[law]) for law in p.laws
+                                 if any(v is not None for v in pred[law])},
         }
+        metrics["pass"] = pass_flags(metrics, list(p.laws))
         if rep_t is None:  # pragma: no cover - T_rep is one of Ts
             raise RuntimeError("representative run missing")
         ch = {"t": rep_t}
