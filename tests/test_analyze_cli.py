@@ -69,6 +69,26 @@ def test_run_refuses_an_unstable_design(tmp_path: Path) -> None:
     print(f"refused in {time.perf_counter() - t0:.2f} s: {err.strip()}")
 
 
+def test_run_refuses_a_design_whose_linear_model_overflows(tmp_path: Path) -> None:
+    """A 1e-300 kg stack: 1/m overflows, the linearized loop's matrices hold inf (the analysis
+    raised numpy's LinAlgError, an internal error); refused naming the parameter."""
+    rc, out, err = _cli(["run", "pzt-force-limit", "--set", "mass=1e-300", "--out",
+                         str(tmp_path / "r"), "--quiet", "--no-figures"])
+    assert rc == 2 and out == ""
+    assert "parameter 'mass' = 1e-300" in err and "finite" in err
+    assert "internal error" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_long_link_delay_runs_without_a_linear_check(tmp_path: Path) -> None:
+    """50 control periods of delay: beyond what the linear analysis models (its cost grows with
+    the delay: minutes); run says there is no check, and runs (it chatters: exit 3)."""
+    rc, _, err = _cli(["run", "bilateral-1dof", "--set", "delay=0.05", "--set", "duration=1",
+                       "--out", str(tmp_path / "r"), "--quiet", "--no-figures"])
+    assert "no linear check before the run (the link delay of 50 control periods" in err
+    assert rc == 3 and (tmp_path / "r" / "metrics.json").exists()
+
+
 def test_check_before_the_default_run_is_quick() -> None:
     from slidingmodes.linearize.precheck import check_before_run
 

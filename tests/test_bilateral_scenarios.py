@@ -145,6 +145,8 @@ def test_cli_describe_lists_units(capsys):
     ("C_h=-5000", "C_h"),
     ("B_h=0", "B_h"),
     ("delay=0.0015", "delay"),
+    ("delay=100", "a one-way delay shorter than the run"),  # was a 75 GiB analysis: MemoryError
+    ("delay=1e300", "a one-way delay shorter than the run"),  # was an internal ValueError
     ("D_x=2500", "D_x"),  # D T >= 2
     ("D_x=700", "nearest stable D_x"),  # the linearized loop: D_x < 452.7 with the observer
     ("M_v=0.3", "M_v"),  # = the master mass: marginal, refused

@@ -53,6 +53,7 @@ def test_memory_limit_refuses_with_the_estimate_and_remedy() -> None:
     (["duration=5e4", "substeps=1"], "the trajectory would need about"),  # ~1e9 rows
     (["substeps=1000000"], "1000000 integration steps per control period"),
     (["duration=1e7"], "integration steps (more than"),
+    (["duration=1e308"], "the run needs 1e+301 integration steps"),  # was an OverflowError
 ])
 def test_cli_refuses_before_running(sets: list[str], expected: str, tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:

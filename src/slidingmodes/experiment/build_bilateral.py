@@ -61,6 +61,10 @@ def build_compound(exp: s.Experiment, pspec: sb.CompoundPlantSpec, base_dir: Pat
     lk = exp.simulation.link
     link = Link(lk.delay, lk.loss, lk.seed)
     link.delay_steps(T)
+    if lk.delay >= exp.timing.duration:
+        raise ParameterError("simulation.link.delay", lk.delay,
+                             f"a one-way delay shorter than the run ({exp.timing.duration:g} s: "
+                             "nothing would arrive)")
     cmd_default, tau_default = plant.default_names()
     couplings: list[Coupling] = []
     checked: list[dict[str, float]] = []

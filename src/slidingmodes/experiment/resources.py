@@ -61,7 +61,8 @@ def run_estimate(timing: Timing, world: Any, sensors: Sequence[Any],
     controllers (each with ``channel_specs()``) over ``timing``; for a study's own runs, which
     are not built experiments (e.g. ``boundary-layer``'s)."""
     tm = timing
-    n_ctrl = max(1, math.floor(tm.duration / tm.control_period + 1e-9))
+    # the ratio can overflow a float (duration 1e308 s): clamp it, the check refuses it anyway
+    n_ctrl = max(1, math.floor(min(tm.duration / tm.control_period, 1e300) + 1e-9))
     substeps = max(1, round(tm.control_period / tm.integration_step))
     rows = n_ctrl * substeps + 1 if record == "integration" else n_ctrl
     channels = 1 + max(int(world.n_state), len(world.signal_specs())) + len(sensors)

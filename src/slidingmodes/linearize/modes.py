@@ -22,11 +22,16 @@ import numpy as np
 from ..analysis.linear.mode import ModeSpec, SiteSpec
 from ..analysis.linear.plant import OperatingPoint
 from ..core.types import FloatArray
-from ..errors import ParameterError
+from ..errors import ModelError, ParameterError
 from ..experiment.built import BuiltRun, BuiltSites
 from ..plants.piezo import PiezoStack
 from ..sim.bilateral_world import CoupledAxesWorld
 from .adapter import LawParts
+
+#: the longest one-way link delay [control periods] the linear analysis models (one state per
+#: period per delayed signal; its controller identification grows with it: 5 periods ~12 s of
+#: CPU for ``analyze``, 10 ~30 s, 50 ~7 min); beyond it ``run`` says there is no linear check
+MAX_DELAY_STEPS = 10
 
 
 def _pzt_time(p: Any, x: float, after: float) -> float | None:
@@ -134,6 +139,10 @@ def bilateral_modes(parts: BuiltSites, bp: Any) -> list[ModeSpec]:
     T = parts.timing.control_period
     sites = parts.sites
     d = parts.link.delay_steps(T) if len(sites) > 1 else 0
+    if d > MAX_DELAY_STEPS:
+        raise ModelError(
+            f"the link delay of {d} control periods is beyond what the linear analysis models "
+            f"(at most {MAX_DELAY_STEPS}: its cost grows with the delay)")
     labels = [s.label for s in sensors]
     if len(sites) > 1:
         site_specs = []

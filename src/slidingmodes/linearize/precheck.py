@@ -71,15 +71,26 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
     """Raise :class:`ParameterError` when a linearized mode is unstable (module docstring);
     returns the analysis otherwise. ``overrides``: the parameters the user set; ``defaults``: the
     scenario's defaults (the end of the search for the nearest stable value)."""
-    with _quiet_numerics():
-        res = analyze(ref, overrides, quick=True)
+    changed = [k for k, v in overrides.items() if isinstance(v, (int, float))
+               and not isinstance(v, bool) and k in defaults
+               and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
+    try:
+        with _quiet_numerics():
+            res = analyze(ref, overrides, quick=True)
+    except (np.linalg.LinAlgError, OverflowError, ZeroDivisionError) as exc:
+        # e.g. a 1e-300 kg mass: the linear model's matrices overflow to inf/NaN before any
+        # spectral radius exists; a design that far out of range is refused, not run
+        field = changed[0] if changed else "(design)"
+        raise ParameterError(
+            field, overrides.get(field, "defaults"),
+            "a design whose linearized sampled loop is finite (its matrices overflowed: "
+            f"{type(exc).__name__}: {exc})",
+            hint="bring the changed parameters back toward their defaults; 'slidingmodes "
+                 "analyze' shows the modes; --force runs it anyway") from None
     bad = [m for m in res.modes if not m.stable]
     if not bad:
         return res
     worst = max(bad, key=lambda m: m.spectral_radius)
-    changed = [k for k, v in overrides.items() if isinstance(v, (int, float))
-               and not isinstance(v, bool) and k in defaults
-               and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
     hints = []
     for k in changed:
         nr = nearest_stable(ref, overrides, k, float(defaults[k]))

@@ -81,6 +81,10 @@ def study_params(pair: type[ScenarioParams]) -> type[ScenarioParams]:
             for d in self.delays:
                 if not (d >= 0):
                     raise ParameterError("delays", self.delays, "delays >= 0 [s]")
+                if d >= self.duration:
+                    raise ParameterError("delays", self.delays,
+                                         f"delays shorter than each run ({self.duration:g} s: "
+                                         "nothing would arrive) [s]")
                 Link(d).delay_steps(self.T)
             return self
 
