@@ -67,12 +67,18 @@ def test_study_passes_on_the_claims_it_measures(study):
 
 
 def test_coarse_sampling_fails_the_claims(tmp_path, capsys):
-    """At T = 5-20 ms the relay with equivalent control leaves O(T) (its layer 45 % off its
-    analytic value) and DT_0.5 diverges: the study exits 3 and names the false flags."""
+    """At T = 5-20 ms DT_0.5's linearized loop is unstable at 10 and 20 ms: the check before the
+    run covers every T of the grid (it took representative_T only) and refuses, exit 2; forced,
+    the relay with equivalent control leaves O(T) (its layer 45 % off its analytic value) and
+    DT_0.5 diverges: the study exits 3 and names the false flags."""
     from slidingmodes.cli import main
-    rc = main(["run", "boundary-layer", "--json", "--quiet", "--no-figures",
-               "--out", str(tmp_path / "o"), "--set", "T_values=[0.005,0.01,0.02]",
-               "--set", 'laws=["relay_eq","DT_0.5","deadbeat"]'])
+    args = ["run", "boundary-layer", "--json", "--quiet", "--no-figures",
+            "--set", "T_values=[0.005,0.01,0.02]", "--set", 'laws=["relay_eq","DT_0.5","deadbeat"]']
+    assert main([*args, "--out", str(tmp_path / "checked")]) == 2
+    err = capsys.readouterr().err
+    assert "parameter 'T_values'" in err and "mode 'law DT_0.5' at T = 0.02 s" in err
+    assert not (tmp_path / "checked").exists()
+    rc = main([*args, "--force", "--out", str(tmp_path / "o")])
     assert rc == 3
     err = capsys.readouterr().err
     assert "prediction_error[relay_eq] < 0.1" in err

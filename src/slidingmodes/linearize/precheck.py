@@ -22,6 +22,7 @@ import numpy as np
 
 from ..analysis.linear.bisect import bisect_bracket
 from ..errors import ModelError, ParameterError
+from ..experiment.files import resolve_scenario
 from .analyze import AnalysisResult, analyze
 
 
@@ -33,6 +34,17 @@ def _quiet_numerics() -> Iterator[None]:
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         yield
+
+
+def _study_periods(ref: str, overrides: Mapping[str, Any]) -> list[float]:
+    """The sample times a study runs at beyond the one its analysis is made at: for
+    ``boundary-layer`` every ``T_values`` entry (``analyze`` takes ``representative_T``);
+    nothing for the others."""
+    sc = resolve_scenario(ref)
+    if sc.name != "boundary-layer":
+        return []
+    p = sc.parameters(overrides).model_dump()
+    return [float(T) for T in p["T_values"] if float(T) != float(p["representative_T"])]
 
 
 @dataclass(frozen=True)
@@ -87,7 +99,12 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
             f"{type(exc).__name__}: {exc})",
             hint="bring the changed parameters back toward their defaults; 'slidingmodes "
                  "analyze' shows the modes; --force runs it anyway") from None
-    bad = [m for m in res.modes if not m.stable]
+    modes = list(res.modes)
+    periods = _study_periods(ref, overrides)
+    for T in periods:  # boundary-layer runs every law at each T: check each, not one
+        with _quiet_numerics():
+            modes += analyze(ref, {**overrides, "representative_T": T}, quick=True).modes
+    bad = [m for m in modes if not m.stable]
     if not bad:
         return res
     worst = max(bad, key=lambda m: m.spectral_radius)
@@ -97,8 +114,11 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
         if math.isfinite(nr.value):
             hints.append(f"nearest stable {k} = {nr.value:.4g} (default {nr.default:g})")
     field = changed[0] if changed else "(design)"
+    if periods and worst.T in periods and "T_values" in overrides:
+        field = "T_values"  # the study's own grid holds the unstable period
     value = overrides.get(field, "defaults")
-    allowed = (f"a design whose linearized sampled loop is stable: mode '{worst.name}' has "
+    at = f" at T = {worst.T:g} s" if periods else ""
+    allowed = (f"a design whose linearized sampled loop is stable: mode '{worst.name}'{at} has "
                f"spectral radius {worst.spectral_radius:.5g} >= 1")
     hint = "; ".join([*hints, "'slidingmodes analyze' shows every mode; --force runs it anyway"])
     raise ParameterError(field, value, allowed, hint=hint)
