@@ -80,6 +80,26 @@ def test_run_refuses_a_design_whose_linear_model_overflows(tmp_path: Path) -> No
     assert not (tmp_path / "r").exists()
 
 
+def test_analyze_refuses_an_overflowing_design_and_an_earlier_analysis(tmp_path: Path) -> None:
+    """analyze: the 1e-300 kg stack named (was an internal LinAlgError, exit 1); --out holding
+    an earlier analysis is refused before any analysis unless --overwrite (it was replaced
+    silently); a file as --out is refused."""
+    rc, _, err = _cli(["analyze", "pzt-force-limit", "--no-limits", "--set", "mass=1e-300"])
+    assert rc == 2 and "parameter 'mass' = 1e-300" in err and "internal error" not in err
+    out = tmp_path / "a"
+    assert _cli(["analyze", "pzt-force-limit", "--no-limits", "--out", str(out)])[0] == 0
+    before = (out / "analysis.json").read_bytes()
+    (out / "analysis.json").write_text("mine")
+    rc, _, err = _cli(["analyze", "pzt-force-limit", "--no-limits", "--out", str(out)])
+    assert rc == 2 and "--overwrite" in err and (out / "analysis.json").read_text() == "mine"
+    rc, _, _ = _cli(["analyze", "pzt-force-limit", "--no-limits", "--out", str(out),
+                     "--overwrite"])
+    assert rc == 0 and (out / "analysis.json").read_bytes() == before
+    (tmp_path / "f").write_text("x")
+    rc, _, err = _cli(["analyze", "pzt-force-limit", "--no-limits", "--out", str(tmp_path / "f")])
+    assert rc == 2 and "a folder" in err
+
+
 def test_a_long_link_delay_runs_without_a_linear_check(tmp_path: Path) -> None:
     """50 control periods of delay: beyond what the linear analysis models (its cost grows with
     the delay: minutes); run says there is no check, and runs (it chatters: exit 3)."""

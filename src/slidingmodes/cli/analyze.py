@@ -28,14 +28,19 @@ def _num(x: float) -> str:
               help="Skip the stability limits (bisection on the linear model).")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None,
               help="Folder for analysis.json and the figure analysis.png.")
+@click.option("--overwrite", is_flag=True,
+              help="Replace analysis.json / analysis.png already in --out.")
 def analyze_cmd(name: str, sets: tuple[str, ...], as_json: bool, no_limits: bool,
-                out: Path | None) -> None:
+                out: Path | None, overwrite: bool) -> None:
     """Linearized sampled closed loop of scenario NAME (or FILE) in each of its modes: spectral
     radius, poles, gain / phase / delay margins at the actuator inputs (python-control), and the
     largest stable T, contact stiffness, link delay and nominal-mass error."""
-    from ..linearize import analyze
+    from ..linearize.precheck import analyze_finite
 
-    res = analyze(name, parse_sets(sets), limits=not no_limits)
+    if out is not None:
+        _check_analysis_folder(out, overwrite)
+    defaults = resolve(name).parameters({}).model_dump()
+    res = analyze_finite(name, parse_sets(sets), defaults, limits=not no_limits)
     data = res.to_json()
     if out is not None:
         from ..analysis.linear.figure import draw
@@ -61,6 +66,23 @@ def analyze_cmd(name: str, sets: tuple[str, ...], as_json: bool, no_limits: bool
                    f"{lm.unit} (nominal {fmt(lm.nominal)})")
     if out is not None:
         click.echo(f"analysis folder: {out}")
+
+
+#: the files ``analyze --out`` writes
+ANALYSIS_FILES = ("analysis.json", "analysis.png")
+
+
+def _check_analysis_folder(out: Path, overwrite: bool) -> None:
+    """Refuse (exit 2, before any analysis) an --out that is a file, or that holds an earlier
+    analysis, without --overwrite (nothing is overwritten silently)."""
+    from ..errors import ParameterError
+
+    if out.exists() and not out.is_dir():
+        raise ParameterError("--out", str(out), "a folder (this is a file)")
+    present = [f for f in ANALYSIS_FILES if (out / f).exists()]
+    if present and not overwrite:
+        raise ParameterError("--out", str(out), "a folder without an earlier analysis (it holds "
+                             f"{', '.join(present)})", hint="--overwrite replaces them")
 
 
 def _impedance(name: str, sets: tuple[str, ...]) -> dict[str, float] | None:

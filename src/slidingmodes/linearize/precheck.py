@@ -36,6 +36,32 @@ def _quiet_numerics() -> Iterator[None]:
         yield
 
 
+def _changed(overrides: Mapping[str, Any], defaults: Mapping[str, Any]) -> list[str]:
+    """The numeric parameters ``overrides`` sets to other values than ``defaults``."""
+    return [k for k, v in overrides.items() if isinstance(v, (int, float))
+            and not isinstance(v, bool) and k in defaults
+            and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
+
+
+def analyze_finite(ref: str, overrides: Mapping[str, Any], defaults: Mapping[str, Any],
+                   **kw: Any) -> AnalysisResult:
+    """:func:`.analyze.analyze` (``kw`` passed on), with a design so far out of range that the
+    linear model's matrices overflow to inf/NaN before any spectral radius exists (a 1e-300 kg
+    mass: 1/m) refused as a :class:`ParameterError` naming the first changed parameter."""
+    try:
+        with _quiet_numerics():
+            return analyze(ref, overrides, **kw)
+    except (np.linalg.LinAlgError, OverflowError, ZeroDivisionError) as exc:
+        changed = _changed(overrides, defaults)
+        field = changed[0] if changed else "(design)"
+        raise ParameterError(
+            field, overrides.get(field, "defaults"),
+            "a design whose linearized sampled loop is finite (its matrices overflowed: "
+            f"{type(exc).__name__}: {exc})",
+            hint="bring the changed parameters back toward their defaults; 'run --force' runs "
+                 "it without the check") from None
+
+
 def _study_periods(ref: str, overrides: Mapping[str, Any]) -> list[float]:
     """The sample times a study runs at beyond the one its analysis is made at: for
     ``boundary-layer`` every ``T_values`` entry (``analyze`` takes ``representative_T``);
@@ -83,22 +109,8 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
     """Raise :class:`ParameterError` when a linearized mode is unstable (module docstring);
     returns the analysis otherwise. ``overrides``: the parameters the user set; ``defaults``: the
     scenario's defaults (the end of the search for the nearest stable value)."""
-    changed = [k for k, v in overrides.items() if isinstance(v, (int, float))
-               and not isinstance(v, bool) and k in defaults
-               and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
-    try:
-        with _quiet_numerics():
-            res = analyze(ref, overrides, quick=True)
-    except (np.linalg.LinAlgError, OverflowError, ZeroDivisionError) as exc:
-        # e.g. a 1e-300 kg mass: the linear model's matrices overflow to inf/NaN before any
-        # spectral radius exists; a design that far out of range is refused, not run
-        field = changed[0] if changed else "(design)"
-        raise ParameterError(
-            field, overrides.get(field, "defaults"),
-            "a design whose linearized sampled loop is finite (its matrices overflowed: "
-            f"{type(exc).__name__}: {exc})",
-            hint="bring the changed parameters back toward their defaults; 'slidingmodes "
-                 "analyze' shows the modes; --force runs it anyway") from None
+    changed = _changed(overrides, defaults)
+    res = analyze_finite(ref, overrides, defaults, quick=True)
     modes = list(res.modes)
     periods = _study_periods(ref, overrides)
     for T in periods:  # boundary-layer runs every law at each T: check each, not one
