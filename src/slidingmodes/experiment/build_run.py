@@ -10,7 +10,7 @@ import numpy as np
 
 from ..core.trajectory import Trajectory
 from ..engine import simulate, simulate_sites
-from ..errors import ConfigError
+from ..errors import ConfigError, ModelError, RunFailedError
 from ..sim.simulate import ProgressFn
 from . import schema as s
 from .build import build_experiment
@@ -62,6 +62,17 @@ def run_experiment(
 
 def _run_one(exp: s.Experiment, parts: BuiltRun | BuiltSites, progress: ProgressFn | None
              ) -> Trajectory:
+    """The simulated run; a model that stops it midway (a frame task's orientation chart
+    reached at pi rad, a constraint losing rank where the world cannot integrate through)
+    is a failed run (:class:`RunFailedError`, exit 3), not a set-up error."""
+    try:
+        return _simulate(exp, parts, progress)
+    except ModelError as e:
+        raise RunFailedError(f"{exp.name}: the simulation stopped: {e}") from e
+
+
+def _simulate(exp: s.Experiment, parts: BuiltRun | BuiltSites, progress: ProgressFn | None
+              ) -> Trajectory:
     if isinstance(parts, BuiltSites):
         return simulate_sites(parts.world, parts.sites, parts.sensors, parts.timing,
                               link=parts.link, seed=exp.seed, tau_init=parts.tau_init,
