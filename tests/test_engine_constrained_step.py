@@ -84,9 +84,14 @@ def _measurements(p, n, seed=1):
         yield Measurement(k * p.timing.control_period, {"q": q, "v": v})
 
 
-@pytest.mark.parametrize("options", OPTIONS)
+@pytest.mark.parametrize("options", [*OPTIONS, {"feedforward": "gravity", "gravity_y": -9.81},
+                                     {"feedforward": "none", "gravity_y": -9.81}])
 def test_the_compiled_step_gives_the_controllers_commands_and_channels(options):
+    options = dict(options)
+    feedforward = options.pop("feedforward", None)
     ref, mine = _build(**options), _build(**options)
+    if feedforward is not None:  # the model's known forces: b + g, g only, or none
+        ref.controller.model.feedforward = mine.controller.model.feedforward = feedforward
     comp = cs.for_run(mine.controller)
     m0 = next(_measurements(ref, 1))
     ref.controller.reset(m0, ref.tau_init)
