@@ -19,8 +19,7 @@ Not covered: the teleoperator's ``TeleoperatorModel`` / ``HandleTask`` / ``Teleo
 (bilateral-xy: a compound model whose Pinocchio part has fewer velocities than the controller).
 
 Where it runs: :func:`for_run` is :func:`.step.for_run` with this step for a constrained model;
-the assembler (:mod:`.simulate`) still calls :func:`.step.for_run`, so a default run steps the
-Python controller until it calls this one (docs/performance.md, branch ``fivebar``).
+the assembler (:mod:`.simulate`) calls it, so a default ``fivebar-task`` run steps this one.
 
 The step agrees with the Python controller to rounding (tests/test_engine_constrained_step.py):
 P, a0, L and J~ to ~1e-15 relative, the commands and channels to ~1e-12. Defined differences:

@@ -37,8 +37,8 @@ from ..sim import simulate as sim
 from ..sim.sensors import Sensor
 from ..sim.stability import check_integration_step
 from ..sim.world import World
+from .constrained_step import for_run
 from .loop import compile_loop, unsupported_reason
-from .step import for_run
 from .world_loop import compile_world_loop
 from .world_loop import unsupported_reason as world_unsupported_reason
 
