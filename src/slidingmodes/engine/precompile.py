@@ -31,11 +31,11 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-#: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache):
-#: only the split between the two processes reads them
+#: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache;
+#: ``limited``: in panda-limits' helper): only the split between the two processes reads them
 COST = {
     "loop": 12.0, "loop_init": 1.5, "step": 7.5,
-    "part:manifold": 3.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 18.0,
+    "part:manifold": 3.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
 }
 #: the longest a run waits for the helper (s, wall) before it compiles the rest itself
