@@ -33,6 +33,8 @@ with event.install_recorder("numba:compile") as rec, \
         cli.main(args=["run", *sys.argv[1:]], standalone_mode=False)
     except SystemExit:
         pass
+    except Exception as exc:  # a failed run (exit 3) still compiled everything
+        print(f"the run ended with {type(exc).__name__}: {exc}")
 wall, cpu = time.perf_counter() - t0w, time.process_time() - t0c
 try:  # a source without engine/precompile.py (an A/B against an older main): no helpers
     from slidingmodes.engine.precompile import stats as ps
