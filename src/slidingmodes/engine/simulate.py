@@ -45,6 +45,9 @@ from .world_loop import unsupported_reason as world_unsupported_reason
 ENGINES = ("auto", "compiled", "reference")
 #: the module of the five-bar world (imported wherever one was built)
 _CONSTRAINED_WORLD = __name__.rsplit(".", 2)[0] + ".sim.constrained_world"
+#: the modules of the Panda worlds (the compiled multibody loop's, and the MuJoCo backend's)
+_MULTIBODY_WORLDS = tuple(__name__.rsplit(".", 2)[0] + f".sim.{m}"
+                          for m in ("multibody_world", "mujoco_backend"))
 
 
 def simulate(
@@ -71,11 +74,16 @@ def simulate(
     sim.check_run(controller, sensors, timing, record)
     check_integration_step(world, timing.control_period, timing.integration_step)
     if engine != "reference":
-        loop = None
+        loop: Any = None
         if compiled:
             loop = compile_loop(
                 world, controller, sensors, timing, record=record, tau_init=tau_init, seed=seed
             )
+            if loop is None and _multibody(world):
+                from . import multibody
+
+                loop = multibody.compile_multibody(world, controller, sensors, timing,
+                                                   record=record, tau_init=tau_init, seed=seed)
         # the loop runs in chunks whenever it reports progress: Ctrl-C (KeyboardInterrupt) is
         # seen between chunks, so a run without a progress bar still reports to a no-op
         chunked = progress if progress is not None else _no_progress
@@ -84,7 +92,7 @@ def simulate(
             return traj
         if engine == "compiled" and loop is None:
             reason = (
-                unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
+                _unsupported(world, controller, sensors, timing, record, tau_init)
                 if compiled
                 else "compiled=False asks for the reference integrator"
             )
@@ -97,6 +105,25 @@ def simulate(
         world, for_run(controller), sensors, timing, seed=seed, tau_init=tau_init, record=record,
         progress=progress, compiled=compiled, meta=meta,
     )
+
+
+def _multibody(world: Any) -> bool:
+    """A Panda world (the analytic MultibodyWorld, or the MuJoCo backend's): the compiled
+    multibody loop of :mod:`.multibody` is tried, or names why not."""
+    return any(sys.modules.get(m) is not None and type(world).__module__ == m
+               for m in _MULTIBODY_WORLDS)
+
+
+def _unsupported(world: Any, controller: SlidingModeController, sensors: Sequence[Sensor],
+                 timing: sim.Timing, record: str, tau_init: ArrayLike | None) -> str | None:
+    """Why no compiled loop covers this run: the multibody loop's reason for a Panda world,
+    the 1-DOF loop's otherwise."""
+    if _multibody(world):
+        from . import multibody
+
+        return multibody.unsupported_reason(world, controller, sensors, timing, record=record,
+                                            tau_init=tau_init)
+    return unsupported_reason(world, controller, sensors, timing, tau_init=tau_init)
 
 
 def _install_constrained(world: Any, on: bool) -> None:
