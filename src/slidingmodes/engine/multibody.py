@@ -41,7 +41,7 @@ import math
 import warnings
 from collections.abc import Callable, Sequence
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -341,101 +341,146 @@ class CompiledMultibodyLoop:
             noise=noise, noise_off=noise_off, ci=ci, sel=sel, first=first, sizes=comp_sizes, m=m)
 
     # ---- run ----------------------------------------------------------------------------------
-    def run(self, progress: ProgressFn | None = None,
-            meta: dict[str, Any] | None = None) -> Trajectory | None:
-        """Simulate: the Trajectory of :func:`~slidingmodes.sim.simulate.simulate` (None when
-        the very first control step faulted: run the Python loop instead)."""
-        from . import kernels
+    def _start(self, tb: SimpleNamespace) -> SimpleNamespace | None:
+        """The t = 0 sample (the Data left at y(0)), the reference's reset on its measurement and
+        this run's compiled step and records (None: the compiled step does not cover it)."""
         from . import multibody_kernels as MK
         from .step import CompiledController
 
-        nv, ws, pi, iwf, fwf = self.nv, self._ws, self._pi, self._iwf, self._fwf
-        tb = self._sensor_tables()
+        nv, ws = self.nv, self._ws
         y0 = self.world.initial_state()
         ws[:2 * nv] = y0
         ws[2 * nv:4 * nv] = y0
-        pin, m, d, qv, vv = self._pin, self._pm, self._pd, self._q, self._v
-        cat = pin.computeAllTerms
-        ss = np.zeros((tb.m, K.SS_SIZE))
-        meas = np.zeros(tb.m)
-        sv = np.zeros(2 * nv + MK.SIG_SIZE)
-        q, v, F = np.zeros(nv), np.zeros(nv), np.zeros(1)
-        args = (iwf, fwf, pi, ws, sv, tb.ci, tb.par, tb.faults, tb.noise, tb.noise_off, ss,
-                tb.src, tb.due, meas, tb.sel)
-        cat(m, d, qv, vv)
-        code = MK.sample(-1, 0.0, True, True, *args, q, v, F)
-        # the reference's reset on the t = 0 measurement, then this run's compiled step
-        meas0 = {s.label: meas[tb.first[s.label]:tb.first[s.label] + size].copy()
+        r = SimpleNamespace(ss=np.zeros((tb.m, K.SS_SIZE)), meas=np.zeros(tb.m),
+                            sv=np.zeros(2 * nv + MK.SIG_SIZE), q=np.zeros(nv), v=np.zeros(nv),
+                            F=np.zeros(1))
+        args = (self._iwf, self._fwf, self._pi, ws, r.sv, tb.ci, tb.par, tb.faults, tb.noise,
+                tb.noise_off, r.ss, tb.src, tb.due, r.meas, tb.sel)
+        self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
+        r.code = MK.sample(-1, 0.0, True, True, *args, r.q, r.v, r.F)
+        meas0 = {s.label: r.meas[tb.first[s.label]:tb.first[s.label] + size].copy()
                  for s, size in zip(self.sensors, tb.sizes)}
         cc = CompiledController(self.controller)
         cc.reset(Measurement(0.0, meas0), self.tau_init)
-        fast = cc.fast
+        fast = r.fast = cc.fast
         if fast is None:
             return None
         if fast.force_signal is not None:  # the force the manifolds read, from now on
             f0, nf = tb.first[fast.force_signal], len(meas0[fast.force_signal])
             tb.sel[2 * nv:2 * nv + nf] = f0 + np.arange(nf)
-            F = meas[f0:f0 + nf].copy()
-        iwc, fwc = fast.iw, fast.fw
+            r.F = r.meas[f0:f0 + nf].copy()
         keys = list(fast.keys)
-        keys += [k for k in self.controller.channel_specs(self.world.n_u) if k not in keys]
-        n_ctrl, nch = self.n_ctrl, len(fast.keys)
-        T, Y = np.empty(n_ctrl), np.empty((n_ctrl, 2 * nv))
-        C = np.full((n_ctrl, len(keys)), np.nan)
-        MEAS = np.empty((n_ctrl, tb.m))
-        st = np.zeros(K.S_SIZE)
-        st[K.S_FAULT1_T] = st[K.S_FAULT2_T] = np.nan
-        row, last_row = np.full(nch, np.nan), np.full(nch, np.nan)
-        step_addr = kernels.step_address()
-        cm, cd = fast.model.pin_model, fast.model.data
-        crba, rnea, world_conv = pin.crba, pin.rnea, pin.Convention.WORLD
-        gravity = fast.model.feedforward == "gravity"
-        zero = np.zeros(nv)
+        r.keys = keys + [k for k in self.controller.channel_specs(self.world.n_u)
+                         if k not in keys]
+        n, nch = self.n_ctrl, len(fast.keys)
+        r.T, r.Y, r.S = np.empty(n), np.empty((n, 2 * nv)), np.empty((n, MK.SIG_SIZE))
+        r.C = np.full((n, len(r.keys)), np.nan)
+        r.MEAS = np.empty((n, tb.m))
+        r.st = np.zeros(K.S_SIZE)
+        r.st[K.S_FAULT1_T] = r.st[K.S_FAULT2_T] = np.nan
+        r.row, r.last_row = np.full(nch, np.nan), np.full(nch, np.nan)
+        return r
+
+    def run(self, progress: ProgressFn | None = None,
+            meta: dict[str, Any] | None = None) -> Trajectory | None:
+        """Simulate: the Trajectory of :func:`~slidingmodes.sim.simulate.simulate` (None when
+        the very first control step faulted: run the Python loop instead).
+
+        The loop's Data is at the state y_k at each control instant (``computeAllTerms`` at
+        the end of the period before): the record of the world's signals at t_k and the first
+        evaluation of the period read it there."""
+        from . import kernels
+        from . import multibody_kernels as MK
+
+        tb = self._sensor_tables()
+        r = self._start(tb)
+        if r is None:
+            return None
+        nv, ws, pi, iwf, fwf = self.nv, self._ws, self._pi, self._iwf, self._fwf
+        m, d, qv, vv, cat = self._pm, self._pd, self._q, self._v, self._pin.computeAllTerms
+        q, v, F, st, fast = r.q, r.v, r.F, r.st, r.fast
+        iwc, fwc, step_addr = fast.iw, fast.fw, kernels.step_address()
+        control_terms = self._control_terms(fast)
         reports: list[Reports] = []
         stage, sample, control = MK.stage, MK.sample, MK.control
         Tc, h, n_sub = self.timing.control_period, self.timing.integration_step, self._n_sub
-        n_ticks = len(self._due_lists)
-        per_tick = 4 * n_sub
+        n_ticks, per_tick = len(self._due_lists), 4 * n_sub
         o_t = int(MK.offsets(nv)[0]) + MK.W_T
         kin = [bool(x) for x in tb.kin]
+        due = [bool(x.any()) for x in tb.due]
+        n_ctrl = self.n_ctrl
         report_every = max(1, n_ctrl // 200)
+        code = r.code
+        args = (iwf, fwf, pi, ws, r.sv, tb.ci, tb.par, tb.faults, tb.noise, tb.noise_off, r.ss,
+                tb.src, tb.due, r.meas, tb.sel)
+        rec = (iwc, fwc, st, r.row, r.last_row, q, v, F, step_addr, r.meas, iwf, fwf, pi, ws,
+               r.sv, r.T, r.Y, r.S, r.C, r.MEAS)
         for k in range(n_ctrl):
             t = k * Tc
             if code == K.OK:
-                if gravity:
-                    pin.computeGeneralizedGravity(cm, cd, q)
-                crba(cm, cd, q, world_conv)
-                rnea(cm, cd, q, v, zero)
-            status = control(k, t, code, 0, iwc, fwc, st, row, last_row, q, v, F, step_addr,
-                             meas, pi, ws, T, Y, C, MEAS)
+                control_terms(q, v)
+            status = control(k, t, code, 0, *rec)
             while status == K.LOOP_STOPPED:
-                self._stopped(reports, fast, iwc, fwc, int(st[K.S_CODE]), t)
-                status = control(k, t, code, 1, iwc, fwc, st, row, last_row, q, v, F,
-                                 step_addr, meas, pi, ws, T, Y, C, MEAS)
+                self._stopped(reports, iwc, fwc, int(st[K.S_CODE]), t)
+                status = control(k, t, code, 1, *rec)
             if status == K.LOOP_FAULT_AT_FIRST_STEP:
                 return None
             for j in range(n_ticks):
                 ws[o_t] = t + j * n_sub * h
-                for _ in range(per_tick):
+                if j == 0:  # the Data is at y_k
+                    stage(iwf, fwf, pi, ws)
+                for _ in range(per_tick - 1 if j == 0 else per_tick):
                     cat(m, d, qv, vv)
                     stage(iwf, fwf, pi, ws)
-                tj = t + (j + 1) * n_sub * h
                 last = j == n_ticks - 1
-                if last or tb.due[j].any():
-                    if kin[j]:
-                        cat(m, d, qv, vv)
-                    code = sample(j, tj, kin[j], last, *args, q, v, F)
+                if last or (due[j] and kin[j]):
+                    cat(m, d, qv, vv)  # the Data at the tick's end (the next y_k when last)
+                if last or due[j]:
+                    code = sample(j, t + (j + 1) * n_sub * h, kin[j], last, *args, q, v, F)
             if progress is not None and (k % report_every == 0 or k == n_ctrl - 1):
                 progress((k + 1) / n_ctrl)
         self._warn(st)
-        meas_buf = {s.label: np.ascontiguousarray(MEAS[:, tb.first[s.label]:
-                                                       tb.first[s.label] + size])
-                    for s, size in zip(self.sensors, tb.sizes)}
-        return sim.assemble_trajectory(self.world, self.controller, self.sensors, self.timing,
-                                       T, Y, C, keys, meas_buf, seed=self.seed, record="control",
-                                       meta=meta)
+        return self._trajectory(tb, r, meta)
 
-    def _stopped(self, reports: list[Reports], fast: Any, iwc: NDArray[np.int64], fwc: FloatArray,
+    def _control_terms(self, fast: Any) -> Callable[[FloatArray, FloatArray], None]:
+        """The Pinocchio calls of a control step on the controller model's Data (as
+        :class:`~.step.FastStep` makes them: its gravity for a gravity feedforward, ``crba`` in
+        the world convention, ``rnea(q, v, 0)``)."""
+        pin = self._pin
+        cm, cd = fast.model.pin_model, fast.model.data
+        crba, rnea, world_conv = pin.crba, pin.rnea, pin.Convention.WORLD
+        zero = np.zeros(self.nv)
+        if fast.model.feedforward == "gravity":
+            def terms(q: FloatArray, v: FloatArray) -> None:
+                pin.computeGeneralizedGravity(cm, cd, q)
+                crba(cm, cd, q, world_conv)
+                rnea(cm, cd, q, v, zero)
+            return terms
+
+        def terms_full(q: FloatArray, v: FloatArray) -> None:
+            crba(cm, cd, q, world_conv)
+            rnea(cm, cd, q, v, zero)
+        return terms_full
+
+    def _trajectory(self, tb: SimpleNamespace, r: SimpleNamespace,
+                    meta: dict[str, Any] | None) -> Trajectory:
+        """The Python loop's trajectory from the records: the world's signals at the recorded
+        states as the kernels computed them (``MultibodyWorld.signals``' keys and shapes)."""
+        from . import multibody_kernels as MK
+
+        nv, S = self.nv, r.S
+        sig = {"q": r.Y[:, :nv], "v": r.Y[:, nv:], "F_e": S[:, MK.SIG_FE:MK.SIG_FE + 3],
+               "p_ee": S[:, MK.SIG_P:MK.SIG_P + 3], "F_n": S[:, MK.SIG_FN],
+               "F_push": S[:, MK.SIG_FP:MK.SIG_FP + 3]}
+        meas_buf = {s.label: np.ascontiguousarray(r.MEAS[:, tb.first[s.label]:
+                                                         tb.first[s.label] + size])
+                    for s, size in zip(self.sensors, tb.sizes)}
+        world = cast(MultibodyWorld, _Recorded(self.world, sig))
+        return sim.assemble_trajectory(world, self.controller, self.sensors, self.timing,
+                                       r.T, r.Y, r.C, r.keys, meas_buf, seed=self.seed,
+                                       record="control", meta=meta)
+
+    def _stopped(self, reports: list[Reports], iwc: NDArray[np.int64], fwc: FloatArray,
                  code: int, t: float) -> None:
         """A step code Python handles: the rank report and the commit, or the task's error."""
         from . import kernels, program
@@ -456,3 +501,18 @@ class CompiledMultibodyLoop:
                        if not math.isnan(float(st[slot])))
         for t, kind in found:
             warnings.warn(fault_message(kind, t), FaultWarning, stacklevel=4)
+
+
+class _Recorded:
+    """A world as :func:`~slidingmodes.sim.simulate.assemble_trajectory` reads it, whose
+    ``signals`` are those the kernels recorded (every other attribute the world's)."""
+
+    def __init__(self, world: MultibodyWorld, signals: dict[str, FloatArray]) -> None:
+        self._world = world
+        self._signals = signals
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._world, name)
+
+    def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
+        return self._signals

@@ -264,13 +264,14 @@ def sample(j, t, kin, last, iwf, fwf, pi, ws, sv, ci, sens_par, faults, noise, n
 
 
 @njit(cache=True, error_model="numpy")
-def control(k, t, code, resume, iwc, fwc, st, row, last_row, q, v, F, step, meas, pi, ws,
-            T, Y, C, MEAS):  # pragma: no cover - compiled
+def control(k, t, code, resume, iwc, fwc, st, row, last_row, q, v, F, step, meas, iwf, fwf,
+            pi, ws, sv, T, Y, S, C, MEAS):  # pragma: no cover - compiled
     """Control step k at t: the step kernel at address ``step`` (unless the measurement
     faulted, ``code``, or Python handled its rank report, ``resume``), its outcome (the
     channels, or the last ones held with ``fault`` set: SlidingModeController._fault), the
-    records of the instant and the command held over the period (the committed one, or the
-    held one after a fault). Returns LOOP_DONE, LOOP_STOPPED (Python handles S_CODE) or
+    records of the instant (the world's signals at (t, y) into ``S[k]``: the loop's Data is
+    at y) and the command held over the period (the committed one, or the held one after a
+    fault). Returns LOOP_DONE, LOOP_STOPPED (Python handles S_CODE) or
     LOOP_FAULT_AT_FIRST_STEP."""
     if resume != 0:
         code = OK
@@ -304,6 +305,9 @@ def control(k, t, code, resume, iwc, fwc, st, row, last_row, q, v, F, step, meas
     for i in range(2 * nv):
         Y[k, i] = ws[i]
     T[k] = t
+    signals(t, True, iwf, fwf, pi, ws, sv)
+    for i in range(SIG_SIZE):
+        S[k, i] = sv[2 * nv + i]
     o_s, _, _, _, _, o_u, _, _, _, _, _, _, _, _, _ = offsets(nv)
     u0 = iwc[H_F_U_PREV]
     for i in range(nv):

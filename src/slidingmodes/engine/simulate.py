@@ -2,7 +2,8 @@
 
 :func:`simulate` is :func:`slidingmodes.sim.simulate.simulate` with the compiled engine:
 
-* ``engine="auto"`` (default): the compiled 1-DOF closed loop (:mod:`.loop`) when it covers the
+* ``engine="auto"`` (default): the compiled 1-DOF closed loop (:mod:`.loop`) or, for a Panda
+  world (``MultibodyWorld``), the compiled multibody loop (:mod:`.multibody`) when it covers the
   configuration, else the Python loop of :mod:`slidingmodes.sim.simulate`;
 * ``engine="compiled"``: the compiled loop, or a ParameterError naming what it does not cover;
 * ``engine="reference"``: the Python loop.

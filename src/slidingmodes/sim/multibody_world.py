@@ -27,6 +27,11 @@ Trajectories flatten them to q_0..q_{n-1}, v_*, F_e_0..2, p_ee_0..2, F_n, F_push
 the Python RK4 reference (:func:`~slidingmodes.sim.integrators.rk4_reference`); pick the step from
 the contact: h well below 1/sqrt(K_P / m_eff) and the push edges (a few 1e-4 s for a 1e4 N/m table
 under a Panda hand).
+
+This class is the definition. ``slidingmodes.engine.simulate`` runs a closed loop on it in the
+compiled multibody loop (``engine/multibody.py``: the same right-hand side and signals, Pinocchio's
+``computeAllTerms`` per evaluation and the rest compiled, equal to rounding) unless the reference
+engine is asked for.
 """
 
 from __future__ import annotations
