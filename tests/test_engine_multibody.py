@@ -124,6 +124,12 @@ def test_panda_plane_under_the_push_with_vector_sensors_matches_the_python_loop(
     ref = run("reference")
     comp = run("compiled")
     _same(comp, ref)
+    # before the push nothing acts on the arm: the loop's evaluations are the world's own aba
+    # (u - friction v, the same RK4 arithmetic), so the states are the same numbers
+    before = ref.t < 0.05
+    for i in range(7):
+        assert np.array_equal(comp[f"q_{i}"][before], ref[f"q_{i}"][before])
+        assert np.array_equal(comp[f"v_{i}"][before], ref[f"v_{i}"][before])
     assert float(np.max(np.abs(ref["push_meas_2"]))) > 1.0
     assert float(np.max(np.abs(ref["e_plane_0"]))) > 1e-6  # the push moved the hand
 

@@ -217,10 +217,12 @@ class CompiledMultibodyLoop:
         pi[MK.P_ROW_C] = rows[0]
         pi[MK.P_ROW_P] = rows[-1]
         pi[MK.P_SAME] = int(len(rows) == 1)
+        pi[MK.P_ADDR_DDQ] = buffer_address(d.ddq, (nv,), "ddq")
         self._pi = pi
         self._ws = self._workspace()
         o_yt = 2 * nv
         self._q, self._v = self._ws[o_yt:o_yt + nv], self._ws[o_yt + nv:o_yt + 2 * nv]
+        self._tau = self._ws[-nv:]  # views: Pinocchio's arguments
         self._check()
 
     def _workspace(self) -> FloatArray:
@@ -228,7 +230,7 @@ class CompiledMultibodyLoop:
 
         w, nv = self.world, self.nv
         o_s, o_n, o_c, o_pf, o_fr, *_, size = (int(x) for x in MK.offsets(nv))
-        ws = np.zeros(size)
+        ws = np.zeros(size + nv)  # then the free evaluation's tau
         ws[o_s + MK.W_H] = self.timing.integration_step
         if w.table is not None:
             tb = w.table
@@ -403,6 +405,8 @@ class CompiledMultibodyLoop:
         control_terms = self._control_terms(fast)
         reports: list[Reports] = []
         stage, sample, control = MK.stage, MK.sample, MK.control
+        aba, free_stage, tau = self._pin.aba, MK.free_stage, self._tau
+        free, p0, p1 = self._free_window()
         Tc, h, n_sub = self.timing.control_period, self.timing.integration_step, self._n_sub
         n_ticks, per_tick = len(self._due_lists), 4 * n_sub
         o_t = int(MK.offsets(nv)[0]) + MK.W_T
@@ -426,12 +430,18 @@ class CompiledMultibodyLoop:
             if status == K.LOOP_FAULT_AT_FIRST_STEP:
                 return None
             for j in range(n_ticks):
-                ws[o_t] = t + j * n_sub * h
-                if j == 0:  # the Data is at y_k
-                    stage(iwf, fwf, pi, ws)
-                for _ in range(per_tick - 1 if j == 0 else per_tick):
-                    cat(m, d, qv, vv)
-                    stage(iwf, fwf, pi, ws)
+                ts = t + j * n_sub * h
+                ws[o_t] = ts
+                if free and not (p0 <= ts + (n_sub + 1) * h and ts - h < p1):  # nothing acts: the
+                    for _ in range(per_tick):  # world's own aba (the same q'')
+                        aba(m, d, qv, vv, tau)
+                        free_stage(pi, ws)
+                else:
+                    if j == 0:  # the Data is at y_k
+                        stage(iwf, fwf, pi, ws)
+                    for _ in range(per_tick - 1 if j == 0 else per_tick):
+                        cat(m, d, qv, vv)
+                        stage(iwf, fwf, pi, ws)
                 last = j == n_ticks - 1
                 if last or (due[j] and kin[j]):
                     cat(m, d, qv, vv)  # the Data at the tick's end (the next y_k when last)
@@ -441,6 +451,14 @@ class CompiledMultibodyLoop:
                 progress((k + 1) / n_ctrl)
         self._warn(st)
         return self._trajectory(tb, r, meta)
+
+    def _free_window(self) -> tuple[bool, float, float]:
+        """(no table, the push's window [p0, p1)): a tick outside the window has no
+        interaction, and its evaluations are Pinocchio's ``aba`` as in the world."""
+        w = self.world
+        if w.push is None:
+            return w.table is None, math.inf, -math.inf
+        return w.table is None, float(w.push.start), float(w.push.start + w.push.duration)
 
     def _control_terms(self, fast: Any) -> Callable[[FloatArray, FloatArray], None]:
         """The Pinocchio calls of a control step on the controller model's Data (as

@@ -63,7 +63,8 @@ P_ROW_C = 6  # frame row of the contact frame
 P_ROW_P = 7  # frame row of the push frame
 P_SAME = 8  # 1: the push acts on the contact frame
 P_STAGE = 9  # the next evaluation's RK4 stage (0..3)
-P_SIZE = 10
+P_ADDR_DDQ = 10  # the Data's ddq (Pinocchio's aba)
+P_SIZE = 11
 #: scalar slots of ``ws`` (after the five-bar layout)
 W_T = 0  # start time of the current RK4 step
 W_H = 1  # integration step
@@ -85,7 +86,8 @@ SIG_SIZE = 10
 @njit(cache=True, error_model="numpy")
 def offsets(nv):  # pragma: no cover - compiled
     """Offsets in ``ws``: (scalars, normal, point, push force, friction, command, M, factor L,
-    rhs b, solution x, F_e, p_ee, F_push, J^T F, size)."""
+    rhs b, solution x, F_e, p_ee, F_push, J^T F, size); the generalized force of the free
+    evaluation, u - friction v at yt (``aba``'s argument), follows at ``size``."""
     o_s = ws_offsets(nv)[7]
     o_n = o_s + W_SIZE
     o_c = o_n + 3
@@ -101,6 +103,50 @@ def offsets(nv):  # pragma: no cover - compiled
     o_fp = o_p + 3
     o_tx = o_fp + 3
     return o_s, o_n, o_c, o_pf, o_fr, o_u, o_m, o_l, o_b, o_x, o_fe, o_p, o_fp, o_tx, o_tx + nv
+
+
+@njit(cache=True, error_model="numpy")
+def free_tau(pi, ws):  # pragma: no cover - compiled
+    """u - friction v at yt into the free evaluation's tau (the world's ``aba`` argument
+    without an interaction, element by element as there)."""
+    nv = pi[P_NV]
+    o = offsets(nv)
+    o_fr, o_u, o_t = o[4], o[5], o[14]
+    o_v = 3 * nv
+    for i in range(nv):
+        ws[o_t + i] = ws[o_u + i] - ws[o_fr + i] * ws[o_v + i]
+
+
+@njit(cache=True, error_model="numpy")
+def _advance(s, t0, h, pi, ws):  # pragma: no cover - compiled
+    """The RK4 stage bookkeeping after q'' at yt (``rk4_stage``) and the stage counter."""
+    nv = pi[P_NV]
+    rk4_stage(s, h, ws, nv)
+    if s == 3:
+        ws[offsets(nv)[0] + W_T] = t0 + h
+        pi[P_STAGE] = 0
+    else:
+        pi[P_STAGE] = s + 1
+    free_tau(pi, ws)
+
+
+@njit(cache=True, error_model="numpy")
+def free_stage(pi, ws):  # pragma: no cover - compiled
+    """One evaluation without an interaction (no table, no push then): the q'' Pinocchio's
+    ``aba(q, v, u - friction v)`` just wrote at yt (the world's own call, so the same numbers),
+    then the RK4 stage as :func:`stage`. Returns True when q'' is finite."""
+    nv = pi[P_NV]
+    o_s = offsets(nv)[0]
+    o_qdd = ws_offsets(nv)[3]
+    a = pi[P_ADDR_DDQ]
+    ok = True
+    for i in range(nv):
+        x = peek(a, i)
+        ws[o_qdd + i] = x
+        if not math.isfinite(x):
+            ok = False
+    _advance(pi[P_STAGE], ws[o_s + W_T], ws[o_s + W_H], pi, ws)
+    return ok
 
 
 @njit(cache=True, error_model="numpy")
@@ -201,12 +247,7 @@ def stage(iwf, fwf, pi, ws):  # pragma: no cover - compiled
         ws[o_qdd + i] = x
         if not math.isfinite(x):
             ok = False
-    rk4_stage(s, h, ws, nv)
-    if s == 3:
-        ws[o_s + W_T] = t0 + h
-        pi[P_STAGE] = 0
-    else:
-        pi[P_STAGE] = s + 1
+    _advance(s, t0, h, pi, ws)
     return ok
 
 
@@ -314,4 +355,5 @@ def control(k, t, code, resume, iwc, fwc, st, row, last_row, q, v, F, step, meas
         ws[o_u + i] = fwc[u0 + i]
     ws[o_s + W_T] = t
     pi[P_STAGE] = 0
+    free_tau(pi, ws)
     return LOOP_DONE
