@@ -229,7 +229,8 @@ class CompiledMultibodyLoop:
         from . import multibody_kernels as MK
 
         w, nv = self.world, self.nv
-        o_s, o_n, o_c, o_pf, o_fr, *_, size = (int(x) for x in MK.offsets(nv))
+        # the kernels' offsets from their Python source (no compiled function to load for it)
+        o_s, o_n, o_c, o_pf, o_fr, *_, size = (int(x) for x in MK.offsets.py_func(nv))
         ws = np.zeros(size + nv)  # then the free evaluation's tau
         ws[o_s + MK.W_H] = self.timing.integration_step
         if w.table is not None:
@@ -277,7 +278,7 @@ class CompiledMultibodyLoop:
         from . import multibody_kernels as MK
 
         nv, ws = self.nv, self._ws
-        o = MK.offsets(nv)
+        o = MK.offsets.py_func(nv)
         ws[:2 * nv] = y
         ws[2 * nv:4 * nv] = y
         ws[int(o[5]):int(o[5]) + nv] = u
@@ -409,7 +410,7 @@ class CompiledMultibodyLoop:
         free, p0, p1 = self._free_window()
         Tc, h, n_sub = self.timing.control_period, self.timing.integration_step, self._n_sub
         n_ticks, per_tick = len(self._due_lists), 4 * n_sub
-        o_t = int(MK.offsets(nv)[0]) + MK.W_T
+        o_t = int(MK.offsets.py_func(nv)[0]) + MK.W_T
         kin = [bool(x) for x in tb.kin]
         due = [bool(x.any()) for x in tb.due]
         n_ctrl = self.n_ctrl
