@@ -22,6 +22,7 @@ import numpy as np
 
 from ..analysis.linear.bisect import bisect_bracket
 from ..errors import ModelError, ParameterError
+from ..experiment.files import resolve_scenario
 from .analyze import AnalysisResult, analyze
 
 
@@ -33,6 +34,43 @@ def _quiet_numerics() -> Iterator[None]:
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         yield
+
+
+def _changed(overrides: Mapping[str, Any], defaults: Mapping[str, Any]) -> list[str]:
+    """The numeric parameters ``overrides`` sets to other values than ``defaults``."""
+    return [k for k, v in overrides.items() if isinstance(v, (int, float))
+            and not isinstance(v, bool) and k in defaults
+            and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
+
+
+def analyze_finite(ref: str, overrides: Mapping[str, Any], defaults: Mapping[str, Any],
+                   **kw: Any) -> AnalysisResult:
+    """:func:`.analyze.analyze` (``kw`` passed on), with a design so far out of range that the
+    linear model's matrices overflow to inf/NaN before any spectral radius exists (a 1e-300 kg
+    mass: 1/m) refused as a :class:`ParameterError` naming the first changed parameter."""
+    try:
+        with _quiet_numerics():
+            return analyze(ref, overrides, **kw)
+    except (np.linalg.LinAlgError, OverflowError, ZeroDivisionError) as exc:
+        changed = _changed(overrides, defaults)
+        field = changed[0] if changed else "(design)"
+        raise ParameterError(
+            field, overrides.get(field, "defaults"),
+            "a design whose linearized sampled loop is finite (its matrices overflowed: "
+            f"{type(exc).__name__}: {exc})",
+            hint="bring the changed parameters back toward their defaults; 'run --force' runs "
+                 "it without the check") from None
+
+
+def _study_periods(ref: str, overrides: Mapping[str, Any]) -> list[float]:
+    """The sample times a study runs at beyond the one its analysis is made at: for
+    ``boundary-layer`` every ``T_values`` entry (``analyze`` takes ``representative_T``);
+    nothing for the others."""
+    sc = resolve_scenario(ref)
+    if sc.name != "boundary-layer":
+        return []
+    p = sc.parameters(overrides).model_dump()
+    return [float(T) for T in p["T_values"] if float(T) != float(p["representative_T"])]
 
 
 @dataclass(frozen=True)
@@ -71,23 +109,28 @@ def check_before_run(ref: str, overrides: Mapping[str, Any],
     """Raise :class:`ParameterError` when a linearized mode is unstable (module docstring);
     returns the analysis otherwise. ``overrides``: the parameters the user set; ``defaults``: the
     scenario's defaults (the end of the search for the nearest stable value)."""
-    with _quiet_numerics():
-        res = analyze(ref, overrides, quick=True)
-    bad = [m for m in res.modes if not m.stable]
+    changed = _changed(overrides, defaults)
+    res = analyze_finite(ref, overrides, defaults, quick=True)
+    modes = list(res.modes)
+    periods = _study_periods(ref, overrides)
+    for T in periods:  # boundary-layer runs every law at each T: check each, not one
+        with _quiet_numerics():
+            modes += analyze(ref, {**overrides, "representative_T": T}, quick=True).modes
+    bad = [m for m in modes if not m.stable]
     if not bad:
         return res
     worst = max(bad, key=lambda m: m.spectral_radius)
-    changed = [k for k, v in overrides.items() if isinstance(v, (int, float))
-               and not isinstance(v, bool) and k in defaults
-               and isinstance(defaults[k], (int, float)) and float(v) != float(defaults[k])]
     hints = []
     for k in changed:
         nr = nearest_stable(ref, overrides, k, float(defaults[k]))
         if math.isfinite(nr.value):
             hints.append(f"nearest stable {k} = {nr.value:.4g} (default {nr.default:g})")
     field = changed[0] if changed else "(design)"
+    if periods and worst.T in periods and "T_values" in overrides:
+        field = "T_values"  # the study's own grid holds the unstable period
     value = overrides.get(field, "defaults")
-    allowed = (f"a design whose linearized sampled loop is stable: mode '{worst.name}' has "
+    at = f" at T = {worst.T:g} s" if periods else ""
+    allowed = (f"a design whose linearized sampled loop is stable: mode '{worst.name}'{at} has "
                f"spectral radius {worst.spectral_radius:.5g} >= 1")
     hint = "; ".join([*hints, "'slidingmodes analyze' shows every mode; --force runs it anyway"])
     raise ParameterError(field, value, allowed, hint=hint)
