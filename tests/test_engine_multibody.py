@@ -188,3 +188,15 @@ def test_the_presampled_noise_is_the_sensor_banks(size):
     assert off[:size].tolist() == [0] * size
     comp = np.column_stack([noise[o:o + n] for o in off[size:]])
     np.testing.assert_array_equal(comp, np.array(drawn))
+
+
+def test_a_buffer_that_is_not_the_datas_is_refused():
+    from slidingmodes.engine import multibody_kernels as MK
+    from slidingmodes.errors import ModelError
+
+    p = _build("panda-contact", {"duration": 0.01})
+    loop = multibody.CompiledMultibodyLoop(p.world, p.controller, p.sensors, p.timing, None, 0)
+    stale = np.array(loop._pm.createData().M)  # a copy of another Data's M, not the loop's
+    loop._pi[MK.P_ADDR_M] = stale.__array_interface__["data"][0]
+    with pytest.raises(ModelError, match="disagree"):
+        loop._check()

@@ -252,24 +252,51 @@ class CompiledMultibodyLoop:
         return ws
 
     def _check(self) -> None:
-        """The frame block's contact frame against the world's ``frame_state`` at a state the
-        Data never held (a stale copy of a buffer would disagree)."""
+        """What the kernels read from the Data in place against the world's own answers at a
+        state the Data never held (a stale copy of a buffer would disagree): the contact
+        frame's position and Jacobian (``frame_state``), q'' after ``computeAllTerms`` (M, nle)
+        and after ``aba`` (ddq), against ``MultibodyWorld.derivative`` without an interaction."""
         from . import multibody_kernels as MK
 
-        nv, ws = self.nv, self._ws
-        q0 = self.world.initial_state()[:nv]
-        self._q[:] = q0 + np.linspace(0.05, -0.04, nv)
-        self._v[:] = np.linspace(-0.5, 0.4, nv)
+        nv, ws, w = self.nv, self._ws, self.world
+        y = w.initial_state()
+        y[:nv] += np.linspace(0.05, -0.04, nv)
+        y[nv:] = np.linspace(-0.5, 0.4, nv)
+        u = np.linspace(-2.0, 3.0, nv)
+        self._q[:], self._v[:] = y[:nv], y[nv:]
         self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
         sv = np.zeros(2 * nv + MK.SIG_SIZE)
         MK.signals(0.0, True, self._iwf, self._fwf, self._pi, ws, sv)
-        p, _, _ = self.world.plant.frame_state(self._q.copy(), self._v.copy(), self.world.fid)
-        sz = signal_sizes(nv)["p_ee"]
-        err = float(np.max(np.abs(sv[sz[0]:sz[0] + 3] - p)))
-        if not err <= 1e-9:
-            raise ModelError(f"the frames read from Pinocchio's Data in place disagree with "
-                             f"Pinocchio by {err:.3g} (a pin/eigenpy version that does not "
-                             "expose its buffers as views)")
+        p, _, J = w.plant.frame_state(y[:nv].copy(), y[nv:].copy(), w.fid)
+        o = int(self._iwf[int(self._iwf[K.H_O_FRAMES]) + int(self._pi[MK.P_ROW_C]) * K.FR_W
+                          + K.FR_OUT])
+        o_p = signal_sizes(nv)["p_ee"][0]
+        errs = [float(np.max(np.abs(sv[o_p:o_p + 3] - p))),
+                float(np.max(np.abs(self._fwf[o + 12:o + 12 + 3 * nv].reshape(3, nv) - J)))]
+        # q'' without an interaction: the plant's acceleration, aba(q, v, u - friction v)
+        ref = np.concatenate([y[nv:], w.plant.acceleration(y[:nv], y[nv:], np.zeros(0), u, 0.0)])
+        pi = self._pi.copy()
+        self._pi[MK.P_TABLE] = self._pi[MK.P_PUSH] = 0
+        try:
+            comp = self.derivative(0.0, y, u)  # computeAllTerms, then the stage kernel
+            ws[:2 * nv] = y
+            ws[2 * nv:4 * nv] = y
+            ws[4 * nv:6 * nv] = 0.0
+            self._tau[:] = u - w.plant.viscous_friction * y[nv:]
+            self._pin.aba(self._pm, self._pd, self._q, self._v, self._tau)
+            self._pi[MK.P_STAGE] = 0
+            MK.free_stage(self._pi, ws)  # q'' read from data.ddq
+            free = ws[4 * nv:6 * nv].copy()
+        finally:
+            self._pi[:] = pi
+        scale = 1.0 + float(np.max(np.abs(ref)))
+        errs += [float(np.max(np.abs(comp - ref))) / scale,
+                 float(np.max(np.abs(free - ref))) / scale]
+        bad = [e for e in errs if not e <= 1e-9]  # NaN (a buffer of zeros, say) included
+        if bad:
+            raise ModelError(f"the Pinocchio Data buffers read in place disagree with "
+                             f"Pinocchio by {bad[0]:.3g} (a pin/eigenpy version that does not "
+                             "expose them as views)")
 
     # ---- one evaluation (what the loop does per stage and per sample) ---------------------------
     def derivative(self, t: float, y: FloatArray, u: FloatArray) -> FloatArray:
