@@ -59,10 +59,13 @@ def test_the_split_gives_the_longest_kernels_to_the_less_loaded_process() -> Non
     assert precompile.split(["step"], here=["step"]) == []
 
 
-def test_no_helper_when_turned_off_or_already_seen(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_no_helper_when_turned_off_busy_or_already_seen(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(precompile.ENV, "0")
     assert precompile.start(["loop", "step"]).proc is None
     monkeypatch.delenv(precompile.ENV)
+    monkeypatch.setattr(precompile.os, "getloadavg", lambda: (99.0, 99.0, 99.0))
+    monkeypatch.setattr(precompile, "cached", lambda task: False)
+    assert precompile.start(["part:frames"]).tasks == []  # no core to spare
     monkeypatch.setattr(precompile, "_seen", {"loop", "step"})
     assert precompile.start(["loop", "step"]).tasks == []
 

@@ -299,7 +299,7 @@ class CompiledLoop:
         blocks = ["part:" + name for name in (*parts.parts_used(p.prog.iw), *parts.ALWAYS)]
         helper = precompile.start(["loop", "loop_init", "step", *blocks], here=["step"])
         step = kernels.step_address()
-        helper.compile_others(blocks)
+        helper.compile_others([*blocks, "loop_init"])
         helper.wait()  # then the helper's kernels load from the cache
         prog = p.prog.copy()  # this run's state
         n_ctrl = p.n_ctrl

@@ -17,7 +17,10 @@ if it fails, is killed or is still running after :data:`TIMEOUT` s, this process
 is missing itself (the run is the same, only slower); Ctrl-C stops the helper with the run (it
 is killed when :meth:`Helper.wait` is interrupted and when this process exits; if this process
 is killed, the helper stops after the kernel it is compiling).
-``SLIDINGMODES_PRECOMPILE=0`` turns the helper off (everything compiles here, in order).
+No helper is started while the machine has no core to spare (the 1-minute load average above
+``cores - 1 +`` :data:`FREE_CORE`): there it would only add its own work.
+``SLIDINGMODES_PRECOMPILE=0`` turns the helper off (everything compiles here, in order),
+``SLIDINGMODES_PRECOMPILE=1`` starts it whatever the load.
 """
 
 from __future__ import annotations
@@ -40,8 +43,12 @@ COST = {
 }
 #: the longest a run waits for the helper (s, wall) before it compiles the rest itself
 TIMEOUT = 900.0
-#: the environment variable that turns the helper off ("0")
+#: the environment variable that turns the helper off ("0") or on whatever the load ("1")
 ENV = "SLIDINGMODES_PRECOMPILE"
+#: a helper is started only while the 1-minute load average is at most ``cores - 1`` plus this
+#: (a core to spare; on a busy machine the two processes got no more CPU than one, and the
+#: helper's own imports and shared callees cost 1-5 s of CPU more)
+FREE_CORE = 0.5
 #: the environment variable naming the helper's run (the helper stops when that process ends)
 PARENT = "SLIDINGMODES_PRECOMPILE_PARENT"
 #: the kernels :func:`start` has seen in this process (the cache is checked once for each)
@@ -169,8 +176,12 @@ def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
     """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached and
     that :func:`split` gives it (this process compiles ``here`` and the rest on first use).
     Call :meth:`Helper.wait` before the first use of a kernel of ``Helper.tasks``."""
-    if os.environ.get(ENV, "") == "0" or (os.cpu_count() or 1) < 2:
+    mode = os.environ.get(ENV, "")
+    cores = os.cpu_count() or 1
+    if mode == "0" or cores < 2:
         return Helper([])
+    if mode != "1" and os.getloadavg()[0] > cores - 1 + FREE_CORE:
+        return Helper([])  # no core to spare: a helper would only add its own work
     tasks = [t for t in dict.fromkeys(tasks) if t not in _seen]
     _seen.update(tasks)  # compiled or loaded in this process from here on: checked once
     todo = [t for t in tasks if not cached(t)]
