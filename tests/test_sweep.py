@@ -31,6 +31,7 @@ from slidingmodes.core.trajectory import Trajectory
 from slidingmodes.core.types import MetricSpec
 from slidingmodes.errors import ConfigError, ParameterError, UnknownNameError
 from slidingmodes.experiment.scenario import Scenario, param
+from slidingmodes.sweep import runner
 from slidingmodes.sweep.plan import build_plan, parse_grid, parse_grid_values
 from slidingmodes.sweep.resolve import resolve_scenario
 from slidingmodes.sweep.results import flatten_numeric
@@ -200,14 +201,31 @@ def test_sweep_table_failures_and_resume_in_process(tmp_path: Path) -> None:
     assert {p.parent.name for p in changed} == set(failed["run_id"])
 
 
-def test_a_run_that_kills_its_worker_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
-    plan = build_plan(Killer(), {"x": [1.0, 2.0, 3.0]})
+def test_a_run_that_kills_its_worker_is_recorded_and_the_others_finish(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # two runs a task (one task per worker): the batch that holds x = 2 dies with its worker,
+    # and its runs are then submitted one by one, so that only x = 2 is lost
+    monkeypatch.setattr(runner, "BATCHES_PER_WORKER", 1)
+    assert runner.batch_size(4, 2) == 2
+    plan = build_plan(Killer(), {"x": [1.0, 2.0, 3.0, 4.0]})
     s = run_sweep(plan, tmp_path, workers=2, metric_figures=False)  # worker processes
-    assert (s.done, s.failed) == (2, 1)
+    assert (s.done, s.failed) == (3, 1)
     df = pd.read_parquet(tmp_path / "results.parquet").set_index("x")
     assert df.loc[2.0, "status"] == "failed" and df.loc[2.0, "error"].startswith("KilledWorker")
-    assert (df.loc[[1.0, 3.0], "status"] == "ok").all()
-    assert_allclose(df.loc[[1.0, 3.0], "y"], 2.0 * np.array([1.0, 9.0]), rtol=RTOL, atol=0)
+    assert (df.loc[[1.0, 3.0, 4.0], "status"] == "ok").all()
+    assert_allclose(df.loc[[1.0, 3.0, 4.0], "y"], 2.0 * np.array([1.0, 9.0, 16.0]), rtol=RTOL,
+                    atol=0)
+
+
+def test_batch_size() -> None:
+    """One run a task for a short plan, several for a long one, never more than MAX_BATCH, and
+    at least BATCHES_PER_WORKER tasks per worker while that allows more than one run a task."""
+    assert runner.batch_size(0, 2) == 1 and runner.batch_size(15, 2) == 1
+    assert runner.batch_size(16, 2) == 2 and runner.batch_size(40, 2) == 5
+    assert runner.batch_size(1000, 2) == runner.MAX_BATCH == runner.batch_size(10**5, 64)
+    for n, w in [(40, 2), (100, 3), (1000, 16)]:
+        b = runner.batch_size(n, w)
+        assert b == 1 or -(-n // b) >= runner.BATCHES_PER_WORKER * w
 
 
 def test_sweep_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

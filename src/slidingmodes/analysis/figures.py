@@ -73,8 +73,11 @@ def shade(ax: Axes, t: FloatArray, mask: NDArray[np.bool_], *, color: str = "tab
         first = False
 
 
-def save(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` as a PNG to ``path`` and close it; returns ``path``."""
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+def save(fig: Figure, path: Path, *, tight: bool = True) -> Path:
+    """Write ``fig`` as a PNG to ``path`` and close it; returns ``path``.
+
+    ``tight``: crop the PNG to what is drawn (``bbox_inches="tight"``, which draws the figure
+    twice); a figure already laid out by ``fig.tight_layout()`` passes False and is drawn once."""
+    fig.savefig(path, dpi=110, bbox_inches="tight" if tight else None)
     pyplot().close(fig)
     return path

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -85,6 +86,32 @@ def export_cmd(name: str, out: Path | None, overwrite: bool) -> None:
     click.echo(f"wrote {out}", err=True)
 
 
+class _WarmDuringRun:
+    """The run's progress function that, at the simulation's first report, starts matplotlib's
+    warm-up (:func:`~slidingmodes.analysis.figures.warm_in_background`) beside it: the compiled
+    loop and the metrics' FFT run without the GIL, so the import has the interpreter to itself
+    while they run (started before the run, it competed with the run's own imports and numba's
+    set-up instead, and was over before the loop began)."""
+
+    def __init__(self, progress: Progress, *, enabled: bool) -> None:
+        self._progress = progress
+        self._enabled = enabled
+        self._wait: Callable[[], None] | None = None
+
+    def __call__(self, fraction: float) -> None:
+        if self._enabled and self._wait is None:
+            from ..analysis.figures import warm_in_background
+
+            self._wait = warm_in_background()
+        self._progress(fraction)
+
+    def wait(self) -> None:
+        """Wait for the warm-up, if it was started (a run that never reported draws its figure
+        without it)."""
+        if self._wait is not None:
+            self._wait()
+
+
 @click.command("run")
 @click.argument("name", required=False, default=DEFAULT_SCENARIO)
 @click.option("--set", "sets", multiple=True, metavar="PARAM=VALUE",
@@ -104,7 +131,6 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
     """Run scenario NAME (a built-in or a TOML file; default: pzt-force-limit) and write its run
     folder. Exit status 3 when the run failed (diverged, faulted throughout, no metrics): the
     folder is written, with the reason in run.json and metrics.json."""
-    from ..analysis.figures import warm_in_background
     from ..analysis.health import run_failure
     from ..core.types import jsonable
     from ..runs import check_out_folder, new_run_dir, write_run
@@ -116,12 +142,11 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
     if not force:
         check_design(name, parse_sets(sets))  # exit 2 when a linearized mode is unstable
     outdir = out if out is not None else new_run_dir(Path("runs"), sc.name)
-    warmed = None if no_figures else warm_in_background()  # matplotlib, beside the simulation
     with Progress(f"{sc.name}", enabled=not quiet) as prog:
-        result = sc.run(params.model_dump(), progress=prog)
+        warm = _WarmDuringRun(prog, enabled=not no_figures)
+        result = sc.run(params.model_dump(), progress=warm)
     failure = run_failure(result)
-    if warmed is not None:
-        warmed()
+    warm.wait()
     paths = write_run(sc, result, outdir, figures=not no_figures, overwrite=overwrite,
                       failure=failure)
     if as_json:

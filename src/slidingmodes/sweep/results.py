@@ -212,6 +212,18 @@ def plot_metrics(df: Any, plan: SweepPlan, meta: dict[str, Any], outdir: Path) -
     n_failed = int((df["status"] == "failed").sum())
     n_pending = int((df["status"] == "pending").sum())
     outdir.mkdir(parents=True, exist_ok=True)
+    # the rows of each (group, x value), found once: a table of 1000 seeds filtered anew for every
+    # metric and value was most of the figures' time
+    rows: list[dict[Any, Any]] = []
+    for g in groups:
+        keep = np.ones(len(ok), dtype=bool)
+        for name, v in zip(others, g):
+            keep &= (ok[name] == v).to_numpy()
+        by_x: dict[Any, list[int]] = {}
+        for i, v in enumerate(ok[x_name].tolist()):
+            if keep[i]:
+                by_x.setdefault(v, []).append(i)
+        rows.append({v: np.asarray(ix, dtype=np.intp) for v, ix in by_x.items()})
     plt = pyplot()
     paths = []
     for metric in meta["metric_columns"]:
@@ -220,15 +232,13 @@ def plot_metrics(df: Any, plan: SweepPlan, meta: dict[str, Any], outdir: Path) -
         finite = col[np.isfinite(col)] if col is not None else col
         scale, shown = si_prefix(float(np.max(np.abs(finite))) if finite is not None and len(finite)
                                  else 0.0, unit)
+        values = col.to_numpy() if col is not None else np.full(len(ok), np.nan)
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
         drew = False
-        for g in groups:
-            sel = ok
-            for name, v in zip(others, g):
-                sel = sel[sel[name] == v]
+        for g, g_rows in zip(groups, rows):
             xs, means, stds = [], [], []
             for v in x_values:
-                vals = sel.loc[sel[x_name] == v, metric].astype(float).to_numpy()
+                vals = values[g_rows.get(v, np.zeros(0, dtype=np.intp))]
                 vals = vals[np.isfinite(vals)]
                 if vals.size == 0:
                     continue
@@ -265,10 +275,13 @@ def plot_metrics(df: Any, plan: SweepPlan, meta: dict[str, Any], outdir: Path) -
             title += " (" + ", ".join(notes) + ")"
         meaning = meta["metric_meanings"].get(metric, "")
         if meaning:
-            title += "\n" + textwrap.shorten(meaning, 90, placeholder=" …")
+            title += "\n" + textwrap.shorten(meaning, 80, placeholder=" …")
         ax.set_title(title, fontsize=9)
         if drew and others:
             ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-        paths.append(save(fig, outdir / figure_name(metric)))
+        # fixed margins (room for tick labels, the axis labels and a two-line title): the figure
+        # is drawn once (a tight layout or a tight crop each draws it once more)
+        fig.subplots_adjust(left=0.15, right=0.97, bottom=0.12, top=0.87)
+        paths.append(save(fig, outdir / figure_name(metric), tight=False))
     return paths

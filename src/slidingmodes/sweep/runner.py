@@ -92,7 +92,7 @@ def _now() -> str:
 
 
 def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
-                trajectory: bool) -> dict[str, Any]:
+                trajectory: bool, *, clean: bool = True) -> dict[str, Any]:
     """Run one combination (on a worker) and return its run folder as bytes plus its status.
 
     Returns a dict with ``status`` ("ok" | "failed"), ``error`` (one line, "" when ok),
@@ -100,7 +100,9 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     ``started``/``finished`` (UTC ISO), ``wall_time_s``, ``cpu_time_s`` (the worker process's
     CPU time for this run: on a shared machine the figure that compares), ``host``, ``pid`` and
     ``files``
-    (file name -> bytes of the run folder written by :func:`slidingmodes.runs.write_run`)."""
+    (file name -> bytes of the run folder written by :func:`slidingmodes.runs.write_run`).
+    ``clean``: first remove the temporary folders that dead workers left
+    (:func:`remove_stale_temp_folders`; :func:`execute_runs` does it once for its batch)."""
     import os
     import socket
     import tempfile
@@ -111,7 +113,8 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     from ..runs import write_run
 
     started, t0, c0 = _now(), time.perf_counter(), time.process_time()
-    remove_stale_temp_folders()
+    if clean:
+        remove_stale_temp_folders()
     files: dict[str, bytes] = {}
     status, error, tb = "ok", "", ""
     with warnings.catch_warnings(record=True) as caught:
@@ -144,6 +147,31 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
         "pid": os.getpid(),
         "files": files,
     }
+
+
+def execute_runs(scenario: Scenario, batch: list[dict[str, Any]], figures: bool,
+                 trajectory: bool) -> list[dict[str, Any]]:
+    """:func:`execute_run` for each overrides of ``batch`` in turn (one Dask task for several
+    runs of a long sweep: :func:`batch_size`); their outcomes in the same order."""
+    remove_stale_temp_folders()
+    return [execute_run(scenario, o, figures, trajectory, clean=False) for o in batch]
+
+
+#: runs in one Dask task at most. A task costs the client, the scheduler and the worker some
+#: milliseconds each (its messages, its result, the worker's bookkeeping), ~30 ms of CPU a run
+#: on this machine with one run a task, measured with 300 runs of 10 ms; a batch of runs shares
+#: them. Small enough that the last batches still spread over the workers and that a restart
+#: after an interruption repeats little.
+MAX_BATCH = 8
+#: batches per worker at least (the plan is split finer when it is short)
+BATCHES_PER_WORKER = 4
+
+
+def batch_size(pending: int, workers: int) -> int:
+    """Runs per task for ``pending`` runs on ``workers`` worker threads: :data:`MAX_BATCH` at
+    most, and at least :data:`BATCHES_PER_WORKER` tasks per worker (one run a task for a short
+    plan)."""
+    return max(1, min(MAX_BATCH, pending // max(1, BATCHES_PER_WORKER * workers)))
 
 
 def _lost(run: PlannedRun, exc: BaseException) -> dict[str, Any]:
@@ -387,28 +415,55 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
 
 def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, figures: bool,
              trajectories: bool, summary: SweepSummary, report: Callable[[], None]) -> None:
+    """Submit the pending runs in batches (:func:`batch_size`; the scenario is sent to every
+    worker once) and write each run folder as its batch completes. The runs of a batch whose
+    worker died are submitted again one by one, so that only the run that kills a worker is
+    recorded as failed."""
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]
-    futures = {}
-    for r in todo:
-        fut = client.submit(execute_run, plan.scenario, r.overrides, figures, trajectories,
-                            key=f"slidingmodes-{token}-{r.run_id}", pure=False, retries=0)
-        futures[fut] = r
+    workers = sum(client.nthreads().values()) or 1
+    size = batch_size(len(todo), workers)
+    scenario = client.scatter(plan.scenario, broadcast=True, hash=False) if size > 1 \
+        else plan.scenario
+    futures: dict[Any, list[PlannedRun]] = {}
+
+    def submit(batch: list[PlannedRun]) -> None:
+        key = f"slidingmodes-{token}-{batch[0].run_id}" + (f"-{len(batch)}" if len(batch) > 1
+                                                          else "")
+        if len(batch) == 1:
+            fut = client.submit(execute_run, scenario, batch[0].overrides, figures,
+                                trajectories, key=key, pure=False, retries=0)
+        else:
+            fut = client.submit(execute_runs, scenario, [r.overrides for r in batch], figures,
+                                trajectories, key=key, pure=False, retries=0)
+        futures[fut] = batch
+        pending.add(fut)
+
+    pending = as_completed(loop=client.loop)
+    for i in range(0, len(todo), size):
+        submit(todo[i:i + size])
     try:
-        for fut in as_completed(list(futures), loop=client.loop):
-            r = futures.pop(fut)
+        for fut in pending:
+            batch = futures.pop(fut)
             try:
-                outcome = fut.result()
+                res = fut.result()
+                outcomes = [res] if len(batch) == 1 else list(res)
             except Exception as e:  # the worker died, or the result could not be sent back
-                outcome = _lost(r, e)
+                fut.release()
+                if len(batch) > 1:  # again one by one: only the run that kills is lost
+                    for r in batch:
+                        submit([r])
+                    continue
+                outcomes = [_lost(batch[0], e)]
             fut.release()
-            store.write_outcome(out, r.run_id, outcome)
-            if outcome["status"] == "ok":
-                summary.done += 1
-            else:
-                summary.failed += 1
-            report()
+            for r, outcome in zip(batch, outcomes):
+                store.write_outcome(out, r.run_id, outcome)
+                if outcome["status"] == "ok":
+                    summary.done += 1
+                else:
+                    summary.failed += 1
+                report()
     finally:
         if futures:  # interrupted: do not leave work queued on a shared cluster
             client.cancel(list(futures))

@@ -277,7 +277,7 @@ def figures(result: RunResult, outdir: Path) -> list[Path]:
     a2.set_xlabel("time [s]")
     a2.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    return [save(fig, outdir / "fig1_pzt_force_limit.png")]
+    return [save(fig, outdir / "fig1_pzt_force_limit.png", tight=False)]  # laid out above
 
 
 PRESET = Preset("pzt-force-limit", finish, figures, CHANNELS)
