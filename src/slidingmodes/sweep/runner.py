@@ -415,8 +415,8 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
 
 def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, figures: bool,
              trajectories: bool, summary: SweepSummary, report: Callable[[], None]) -> None:
-    """Submit the pending runs in batches (:func:`batch_size`; the scenario is sent to every
-    worker once) and write each run folder as its batch completes. The runs of a batch whose
+    """Submit the pending runs in batches (:func:`batch_size`) and write each run folder as its
+    batch completes. The runs of a batch whose
     worker died are submitted again one by one, so that only the run that kills a worker is
     recorded as failed."""
     from distributed import as_completed
@@ -424,8 +424,9 @@ def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, fi
     token = uuid.uuid4().hex[:8]
     workers = sum(client.nthreads().values()) or 1
     size = batch_size(len(todo), workers)
-    scenario = client.scatter(plan.scenario, broadcast=True, hash=False) if size > 1 \
-        else plan.scenario
+    # the scenario travels with each task (a batch shares it): scattered to the workers once
+    # instead, it was lost with them when every worker had died at a run that kills its worker
+    scenario = plan.scenario
     futures: dict[Any, list[PlannedRun]] = {}
 
     def submit(batch: list[PlannedRun]) -> None:
