@@ -158,10 +158,10 @@ def execute_runs(scenario: Scenario, batch: list[dict[str, Any]], figures: bool,
 
 
 #: runs in one Dask task at most. A task costs the client, the scheduler and the worker some
-#: milliseconds each (its messages, its result, the worker's bookkeeping), ~30 ms of CPU a run
-#: on this machine with one run a task, measured with 300 runs of 10 ms; a batch of runs shares
-#: them. Small enough that the last batches still spread over the workers and that a restart
-#: after an interruption repeats little.
+#: milliseconds of CPU (its messages, the scenario sent with it and unpickled, the bookkeeping),
+#: which a batch shares (docs/performance.md: 300 runs of 10 ms took 32 s of CPU one a task,
+#: 18-19 s in batches). Small enough that the last batches still spread over the workers and
+#: that a restart after an interruption repeats little.
 MAX_BATCH = 8
 #: batches per worker at least (the plan is split finer when it is short)
 BATCHES_PER_WORKER = 4
