@@ -449,7 +449,8 @@ def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     otapp = ld(iw, H_F_TAU_APP)
     og = ld(iw, H_F_GAIN)
     gain = ld(iw, H_ACT) == ACT_GAIN
-    for i in range(nu):
+    cons = ld(iw, H_ACT) > ACT_GAIN  # ConstrainedActuation: the model's block, phases -1 and -2
+    for i in range(call_part(ld(iw, H_ADDR_MODEL), iw, fw, fw, fw, fw, 0.0, -1, 0, 0, 0) if cons else nu):
         st(fw, oureq + i, ld(fw, otau + i) / ld(fw, og + i) if gain else ld(fw, otau + i))
     sat = ld(iw, H_SAT)
     active = False
@@ -481,7 +482,7 @@ def _actuate(iw, fw, nv):  # pragma: no cover - compiled
     else:
         for i in range(nu):
             st(fw, ou + i, ld(fw, oureq + i))
-    for i in range(nv):
+    for i in range(call_part(ld(iw, H_ADDR_MODEL), iw, fw, fw, fw, fw, 0.0, -2, 0, 0, 0) if cons else nv):
         st(fw, otapp + i, ld(fw, ou + i) * ld(fw, og + i) if gain else ld(fw, ou + i))
     st(iw, H_SATURATED, 1 if active else 0)
     for i in range(nu):
