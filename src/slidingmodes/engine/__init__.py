@@ -9,6 +9,11 @@
   :mod:`.loop_kernels` -- the 1-DOF closed loop (plant RK4, sensors, the same step kernel);
 * :mod:`.world_loop` / :mod:`.world_kernels` -- the compound worlds' sites loop (world RK4,
   sensors, link, every site's step kernel; the couplings' kernel is :mod:`.couplings`);
+* :mod:`.constrained` / :mod:`.constrained_kernels` -- the five-bar worlds (eqs. (15)-(16) with
+  Baumgarte, RK4); :mod:`.constrained_model` / :mod:`.constrained_step` -- the constrained
+  model's and actuation's blocks and the five-bar controller's step;
+* :mod:`.multibody` / :mod:`.multibody_kernels` -- the Panda worlds' closed loop (table contact,
+  push, RK4, vector sensors, the step kernel by address);
 * :mod:`.simulate` -- :func:`simulate` / :func:`simulate_sites`, the assembler.
 
 The Python controller (:mod:`slidingmodes.control`) is the readable definition; the engine

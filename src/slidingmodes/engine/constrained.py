@@ -21,7 +21,7 @@ configuration space has nq != nv, Pinocchio buffers that are not views (checked 
 
 from __future__ import annotations
 
-from types import SimpleNamespace
+import math
 from typing import Any
 
 import numpy as np
@@ -94,8 +94,8 @@ class CompiledConstrainedDynamics:
 
     def __init__(self, world: ConstrainedWorld, operator: Any = None) -> None:
         from . import constrained_kernels as ck
-        from . import parts, program, step
-        from .registry import Encoding
+        from . import parts, step
+        from .multibody import bind_frame_table
 
         # the rigid-body step's checked view address and the program's frame table: the one
         # implementation of each, shared (docs/performance.md)
@@ -109,23 +109,12 @@ class CompiledConstrainedDynamics:
         self._pd = d = pm.createData()  # its own Data: the world's model keeps its cache
         self.nv = nv = world.nv
         fids = (model.constraint.a.fid, model.constraint.b.fid, world.handle.fid)
-        # the frame table of the engine's frame block (program.frame_table's layout), bound here
-        enc = Encoding(SimpleNamespace(nv=nv))  # type: ignore[arg-type]
-        rows = [enc.frame_row(f) for f in fids]
-        joints = program.frame_table(enc, model)
-        iw = np.asarray(enc.i, dtype=np.int64)
-        iw[K.H_NV] = nv
-        iw[K.H_NQ] = model.nq
-        iw[K.H_ADDR_J] = _address(d.J, (6, nv), "J")
-        for r, jid in enumerate(joints):
-            base = int(iw[K.H_O_JOINTS]) + r * K.JA_W
-            iw[base + K.JA_R] = _address(d.oMi[jid].rotation, (3, 3), f"oMi[{jid}].rotation")
-            iw[base + K.JA_P] = _address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
-            iw[base + K.JA_V] = _address(d.v[jid].vector, (6,), f"v[{jid}]")
-            iw[base + K.JA_A] = _address(d.a[jid].vector, (6,), f"a[{jid}]")
+        # the frame table of the engine's frame block bound to this Data (the one implementation,
+        # shared with the Panda worlds' loop)
+        iw, fw, rows = bind_frame_table(model, d, fids)
         _address(d.M, (nv, nv), "M")
         _address(d.nle, (nv,), "nle")
-        self._iw, self._fw = iw, np.asarray(enc.f, dtype=np.float64)
+        self._iw, self._fw = iw, fw
         self._M, self._nle = d.M, d.nle  # views of the Data's buffers
         self._lower = np.tril_indices(nv, -1)  # M's lower triangle from its upper (crba's)
         self._faddr = parts.part_address("frames")
@@ -166,7 +155,7 @@ class CompiledConstrainedDynamics:
         self._ck.frames(self._faddr, self._iw, self._fw, self._yt)
         pin.updateFramePlacements(m, d)
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        err = 0.0
+        errs: list[float] = []
         for o, fid in zip(self._out, fids):
             acc = pin.getFrameClassicalAcceleration(m, d, fid, lwa)
             fw = self._fw
@@ -174,7 +163,9 @@ class CompiledConstrainedDynamics:
                                  (fw[o + 12:o + 12 + 6 * nv].reshape(6, nv),
                                   pin.getFrameJacobian(m, d, fid, lwa)),
                                  (fw[o + 12 + 6 * nv:o + 15 + 6 * nv], acc.linear)):
-                err = max(err, float(np.max(np.abs(np.asarray(mine) - np.asarray(theirs)))))
+                errs.append(float(np.max(np.abs(np.asarray(mine) - np.asarray(theirs)))))
+        # every difference judged (a NaN is a disagreement: max() would have dropped it)
+        err = math.nan if any(math.isnan(e) for e in errs) else max(errs)
         if not err <= 1e-9:
             raise ModelError(f"the frames read from Pinocchio's Data in place disagree with "
                              f"Pinocchio by {err:.3g} (a pin/eigenpy version that does not "
