@@ -107,10 +107,18 @@ def _pzt_rk4_steps(y, t, u, h, n, p, record, row0, do_record):
 @nb.njit(cache=True, inline="always")
 def rk4_steps(kind, y, t, u, h, n, p, work, record, row0, do_record):
     """n RK4 steps of the rhs ``kind`` in place on ``y``; ``work`` is (5, size) scratch;
-    with ``do_record`` the state after step i goes to ``record[row0 + i]``."""
+    with ``do_record`` the state after step i goes to ``record[row0 + i]``. The PZT's steps
+    are inlined here; every other rhs is one call to :func:`_rk4_generic` (not inlined: the
+    loop that runs the PZT does not compile the generic branch into itself)."""
     if kind == RHS_PZT:
         _pzt_rk4_steps(y, t, u[0], h, n, p, record, row0, do_record)
         return
+    _rk4_generic(kind, y, t, u, h, n, p, work, record, row0, do_record)
+
+
+@nb.njit(cache=True)
+def _rk4_generic(kind, y, t, u, h, n, p, work, record, row0, do_record):
+    """:func:`rk4_steps` for any rhs of :func:`compiled_rhs` (the same arithmetic)."""
     m = y.size
     k1 = work[0]
     k2 = work[1]
