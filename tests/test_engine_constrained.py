@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
+from same_trajectory import assert_same_trajectory
 from slidingmodes.engine import constrained, simulate, simulate_sites
 from slidingmodes.environment.operator import HarmonicPath, Operator
 from slidingmodes.errors import ModelError
@@ -105,15 +106,7 @@ def _build(name, overrides):
 
 
 def _same(comp, ref, rtol=RTOL):
-    assert list(comp) == list(ref)
-    assert comp.specs == ref.specs
-    assert comp.meta == ref.meta
-    for key in ref:
-        a, r = np.asarray(comp[key], dtype=float), np.asarray(ref[key], dtype=float)
-        assert a.shape == r.shape, key
-        assert np.array_equal(np.isnan(a), np.isnan(r)), key
-        scale = float(np.nanmax(np.abs(r))) if np.any(np.isfinite(r)) else 0.0
-        np.testing.assert_allclose(a, r, rtol=rtol, atol=_atol(key, rtol, scale), err_msg=key)
+    assert_same_trajectory(comp, ref, rtol, lambda key, scale: _atol(key, rtol, scale))
 
 
 def test_fivebar_task_run_matches_the_python_world():

@@ -12,6 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
+from same_trajectory import assert_same_trajectory
 from slidingmodes.engine import multibody, simulate
 from slidingmodes.environment.frame_contact import Table
 from slidingmodes.errors import ParameterError
@@ -37,15 +38,7 @@ def _build(name, overrides):
 
 
 def _same(comp, ref, rtol=RTOL):
-    assert list(comp) == list(ref)
-    assert comp.specs == ref.specs
-    assert comp.meta == ref.meta
-    for key in ref:
-        a, r = np.asarray(comp[key], dtype=float), np.asarray(ref[key], dtype=float)
-        assert a.shape == r.shape, key
-        assert np.array_equal(np.isnan(a), np.isnan(r)), key
-        scale = float(np.nanmax(np.abs(r))) if np.any(np.isfinite(r)) else 0.0
-        np.testing.assert_allclose(a, r, rtol=rtol, atol=rtol * scale + ATOL, err_msg=key)
+    assert_same_trajectory(comp, ref, rtol, lambda key, scale: rtol * scale + ATOL)
 
 
 def _world(push_frame):

@@ -11,6 +11,7 @@ import warnings
 import numpy as np
 import pytest
 
+from same_trajectory import assert_same_trajectory
 from slidingmodes.engine import simulate_sites
 from slidingmodes.engine.world_loop import compile_world_loop, unsupported_reason
 from slidingmodes.errors import FaultWarning, ParameterError
@@ -48,15 +49,7 @@ def _compare(parts) -> None:
     faults = [{str(w.message) for w in ws if issubclass(w.category, FaultWarning)}
               for ws in (wc, wr)]
     assert faults[0] == faults[1]
-    assert list(comp) == list(ref)
-    assert comp.specs == ref.specs
-    assert comp.meta == ref.meta
-    for key in ref:
-        a, r = np.asarray(comp[key], dtype=float), np.asarray(ref[key], dtype=float)
-        assert a.shape == r.shape, key
-        assert np.array_equal(np.isnan(a), np.isnan(r)), key
-        scale = float(np.nanmax(np.abs(r))) if np.any(np.isfinite(r)) else 0.0
-        np.testing.assert_allclose(a, r, rtol=RTOL, atol=RTOL * scale + 1e-300, err_msg=key)
+    assert_same_trajectory(comp, ref, RTOL, lambda key, scale: RTOL * scale + 1e-300)
     return None
 
 

@@ -73,6 +73,20 @@ def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma:
 
 
 @njit(cache=True, error_model="numpy")
+def all_lost(iw, fw, ovl, r0, r1):  # pragma: no cover - compiled
+    """Level rows r0 .. r1 - 1 report every direction lost (rank 0, ratio 0, A stored empty)."""
+    for r in range(r0, r1):
+        vrow = ovl + r * K.LV_W
+        k = ld(iw, vrow + K.LV_DIM)
+        st(iw, vrow + K.LV_LOST, k)
+        st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
+        oas = ld(iw, vrow + K.LV_F_ASTORE)
+        for i in range(k * k):
+            st(fw, oas + i, 0.0)
+        st(fw, oas + k * k, 1.0)
+
+
+@njit(cache=True, error_model="numpy")
 def point_rows(iw, first, count, col):  # pragma: no cover - compiled
     """Point virtual rows first.. at their full J, J P and the target at VS column ``col``."""
     for r in range(first, first + count):
@@ -121,15 +135,7 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
     if nfix == nv:
         for c in range(nv):
             st(fw, otv + c, ld(fw, odfix + c))
-        for r in range(first, first + count):  # every direction of every level lost
-            vrow = ovl + r * K.LV_W
-            k = ld(iw, vrow + K.LV_DIM)
-            st(iw, vrow + K.LV_LOST, k)
-            st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
-            oas = ld(iw, vrow + K.LV_F_ASTORE)
-            for i in range(k * k):
-                st(fw, oas + i, 0.0)
-            st(fw, oas + k * k, 1.0)
+        all_lost(iw, fw, ovl, first, first + count)  # every direction of every level
         return
     ofix = ld(iw, blk + K.LM_I_FIX)
     ofree = ld(iw, blk + K.LM_I_FREE)
@@ -296,12 +302,4 @@ def _scaled(iw, fw, nv, n, first, kk, nfix, oout):  # pragma: no cover - compile
     for c in range(nv):
         x = ld(fw, otv + c) - ld(fw, osave + c)
         st(fw, oout + c, ld(fw, oref + c) + ld(fw, osave + c) + alpha * x)
-    for r in range(first + kk - 1, nlev + NG):
-        vrow = ovl + r * K.LV_W
-        k = ld(iw, vrow + K.LV_DIM)
-        st(iw, vrow + K.LV_LOST, k)
-        st(fw, ld(iw, vrow + K.LV_F_RATIO), 0.0)
-        oas = ld(iw, vrow + K.LV_F_ASTORE)
-        for i in range(k * k):
-            st(fw, oas + i, 0.0)
-        st(fw, oas + k * k, 1.0)
+    all_lost(iw, fw, ovl, first + kk - 1, nlev + NG)
