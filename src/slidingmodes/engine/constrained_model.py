@@ -62,6 +62,7 @@ from .layout import (
 from .memory import call_part, ld, st
 
 
+@njit(cache=True, error_model="numpy", inline="always")
 def block_offsets(cb_f: int, m: int, nv: int) -> tuple[int, ...]:
     """fw offsets of phi, J, Jdot_v, L, Jt, MiJt, a0, mu, tau' in the block at ``cb_f``, and
     its size (layout ``CB_F``)."""
@@ -93,13 +94,7 @@ def model_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragma: n
     call_part(ld(iw, cb + CB_ADDR_RIGID), iw, fw, q, v, F, t, a_, b_, c_, d_)  # M, M^-1, n
     call_part(ld(iw, H_ADDR_FRAMES), iw, fw, q, v, F, t, nv, nv, nv, nv)  # the tips
     m = ld(iw, cb + CB_M)
-    o_phi = ld(iw, cb + CB_F)
-    o_J = o_phi + m
-    o_jd = o_J + m * nv
-    o_L = o_jd + m
-    o_Jt = o_L + m * m
-    o_MJ = o_Jt + nv * m
-    o_a0 = o_MJ + nv * m
+    o_phi, o_J, o_jd, o_L, o_Jt, o_MJ, o_a0, _, _, _ = block_offsets(ld(iw, cb + CB_F), m, nv)
     ofr = ld(iw, H_O_FRAMES)
     oa = ld(iw, ofr + ld(iw, cb + CB_FA) * FR_W + FR_OUT)  # p (3), R (9), J (6 x nv), a (6)
     ob = ld(iw, ofr + ld(iw, cb + CB_FB) * FR_W + FR_OUT)
@@ -206,9 +201,7 @@ def _actuation(iw, fw, phase):  # pragma: no cover - compiled
         for i in range(na):
             st(fw, oureq + i, 0.0)
         return 0
-    o_J = ld(iw, cb + CB_F) + m
-    o_mu = o_J + m * nv + m + m * m + 2 * nv * m + nv
-    o_tp = o_mu + m
+    _, o_J, _, _, _, _, _, o_mu, o_tp, _ = block_offsets(ld(iw, cb + CB_F), m, nv)
     # mu = -(S_p J^T)^-1 S_p tau: A[i, j] = J[j, passive[i]], 2 x 2 LU with partial pivoting
     p0 = ld(iw, opas)
     p1 = ld(iw, opas + 1)
