@@ -241,3 +241,37 @@ def test_observer_bandwidth_removes_the_mass_error_limit_cycle() -> None:
     assert runs[math.inf]["f_m"]["chattering_index"] > 50.0
     assert runs[1000.0]["f_s"]["saturation_fraction"] == 0.0
     assert runs[1000.0]["f_m"]["chattering_index"] < chatter.CHATTER_LIMIT
+
+
+@pytest.mark.parametrize("n", [582, 393, 2 * 131, 4 * 67, 81 * 7 + 81, 5 * 4099, 12])
+def test_rfft_magnitude_is_the_dft_at_lengths_with_a_large_prime_factor(
+        n: int, rng: np.random.Generator) -> None:
+    """The split transform (one Cooley-Tukey step around the large prime factor) against the
+    definition of the DFT summed directly (and, at lengths scipy transforms as they are, the
+    plain path)."""
+    x = rng.standard_normal(n)
+    k = np.arange(n // 2 + 1)[:, None]
+    j = np.arange(n)[None, :]
+    if n <= 1000:
+        want = np.abs(np.exp(-2j * math.pi * ((k * j) % n) / n) @ x)
+    else:  # numpy's own FFT (a separate implementation) at the larger length
+        want = np.abs(np.fft.rfft(x))
+    got = chatter.rfft_magnitude(x)
+    assert got.shape == want.shape
+    assert_allclose(got, want, rtol=0, atol=1e-12 * float(np.max(want)))
+
+
+def test_rfft_magnitude_at_a_monte_carlo_seeds_length(rng: np.random.Generator) -> None:
+    """628 317 = 3^4 x 7757, the increments of a 10 pi s PZT run at 50 us: split (not
+    Bluestein over the whole length), and the same spectrum as numpy's FFT to rounding; the
+    frequency of a buzz at that length found as before."""
+    n = 628_317
+    split = chatter._split(n)
+    assert split is not None and split[:2] == (81, 7757)
+    x = rng.standard_normal(n)
+    want = np.abs(np.fft.rfft(x))
+    assert_allclose(chatter.rfft_magnitude(x), want, rtol=0, atol=1e-12 * float(np.max(want)))
+    t = np.arange(n + 1) * 50e-6
+    u = 0.01 * rng.standard_normal(n + 1) + np.where(np.sin(2 * math.pi * 1234.5 * t) >= 0,
+                                                     1.0, -1.0)
+    assert chatter.oscillation_frequency(t, u) == pytest.approx(1234.5, rel=1e-4)

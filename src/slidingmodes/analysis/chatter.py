@@ -154,6 +154,65 @@ def _trend_and_window(n: int) -> tuple[FloatArray, float, FloatArray]:
     return s, float(s @ s), w
 
 
+#: a length whose largest prime factor is above this is transformed by one Cooley-Tukey split
+#: (:func:`_split`) rather than by scipy's Bluestein over the whole length
+SPLIT_PRIME = 64
+
+
+def _largest_prime_factor(n: int) -> int:
+    p, f = 1, 2
+    while f * f <= n:
+        while n % f == 0:
+            p, n = f, n // f
+        f += 1
+    return max(p, n)
+
+
+@lru_cache(maxsize=4)
+def _split(n: int) -> tuple[int, int, Any] | None:
+    """For a length n = n1 * p with a large prime factor p (and n1 >= 2): (n1, p, the twiddle
+    factors exp(-2 pi i k1 j / n) of shape (n1 // 2 + 1, p), read-only); None for a length
+    scipy transforms fast as it is (or a prime one). Kept per length, like
+    :func:`_trend_and_window`."""
+    if n < 4 * SPLIT_PRIME or scipy.fft.next_fast_len(n, real=True) == n:
+        return None
+    p = _largest_prime_factor(n)
+    if p <= SPLIT_PRIME or p == n:
+        return None
+    n1 = n // p
+    k1 = np.arange(n1 // 2 + 1, dtype=np.int64)[:, None]
+    j = np.arange(p, dtype=np.int64)[None, :]
+    tw = np.exp((-2j * np.pi / n) * ((k1 * j) % n))
+    tw.flags.writeable = False
+    return n1, p, tw
+
+
+def rfft_magnitude(x: FloatArray) -> FloatArray:
+    """``|scipy.fft.rfft(x)|`` of a real 1-D signal (the one-sided amplitude spectrum, n // 2 + 1
+    bins), the same discrete Fourier transform computed faster at a length with a large prime
+    factor (a Monte Carlo seed's 628 317 = 3^4 x 7757 increments: scipy's Bluestein over the
+    whole length takes ~4x as long): one Cooley-Tukey step n = n1 * p, the n1-point transforms
+    of the real columns, the twiddle factors, then the p-point transforms of the n1 // 2 + 1
+    rows that real input needs (the other rows are their conjugates). It differs from scipy's
+    whole-length transform by rounding only (~1e-15 of the largest bin)."""
+    n = x.shape[0]
+    sp = _split(n)
+    if sp is None:
+        return np.abs(scipy.fft.rfft(x))  # scipy's: 2x numpy's at awkward lengths
+    n1, p, tw = sp
+    h1 = n1 // 2 + 1
+    # x[p * i + j] (i < n1, j < p): X[k1 + n1 * k2] = sum_j e^{-2 pi i j k2 / p}
+    #   [e^{-2 pi i j k1 / n} sum_i x[p i + j] e^{-2 pi i i k1 / n1}]
+    a = scipy.fft.rfft(x.reshape(n1, p), axis=0)  # (h1, p): k1 < h1
+    a *= tw
+    b = np.abs(scipy.fft.fft(a, axis=1, overwrite_x=True))  # |X[k1 + n1 k2]|, k1 < h1
+    full = np.empty((p, n1))  # full[k2, k1] = |X[k1 + n1 k2]|, so full.ravel()[k] = |X[k]|
+    full[:, :h1] = b.T
+    # k1 >= h1: X[k1 + n1 k2] = conj X[(n1 - k1) + n1 (p - 1 - k2)] (real input)
+    full[:, h1:] = b[n1 - h1:0:-1, ::-1].T if n1 - h1 > 0 else b[:0].T
+    return full.reshape(-1)[: n // 2 + 1]
+
+
 def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     """Frequency [Hz] of the largest spectral peak of each command's oscillation.
 
@@ -173,7 +232,7 @@ def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     for j in range(a.shape[1]):
         x = a[:, j] - np.mean(a[:, j])
         x = x - s * (s @ x) / ss
-        spec = np.abs(scipy.fft.rfft(x * w))  # scipy's: 2x numpy's at awkward lengths
+        spec = rfft_magnitude(x * w)
         spec[0] = 0.0
         if not np.any(spec > 1e-12 * max(1e-300, float(np.max(np.abs(a[:, j]))) * n)):
             continue

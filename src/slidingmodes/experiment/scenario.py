@@ -49,8 +49,16 @@ class Scenario(ABC):
         """Validated parameters: the defaults with ``overrides`` applied.
 
         Raises :class:`UnknownNameError` for a name that is not a parameter and
-        :class:`ParameterError` for a value out of range, before anything runs.
+        :class:`ParameterError` for a value out of range, before anything runs. A scenario
+        may check more here (a scenario file builds its experiment: ~10 ms);
+        :meth:`model_parameters` is the parameter model's part alone.
         """
+        return self.model_parameters(overrides)
+
+    def model_parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
+        """The parameter model's validation alone (names, types, ranges; the same values and
+        errors as :meth:`parameters`, without a scenario's further checks): what a sweep runs
+        for each of its runs, the full :meth:`parameters` once per distinct design."""
         overrides = dict(overrides or {})
         fields = self.Params.model_fields
         for key, val in list(overrides.items()):

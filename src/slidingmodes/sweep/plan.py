@@ -2,7 +2,9 @@
 
 A :class:`SweepPlan` is built and checked entirely before any run is submitted: unknown parameter
 names (valid names listed, nearest first), values out of range (each combination goes through the
-scenario's parameter model), conflicting options. Each planned run has a stable id made of its
+scenario's parameter model), conflicting options; the scenario's own checks (a scenario file
+builds its experiment, ~10 ms) run once per distinct design (:meth:`SweepPlan.designs`), not per
+seed. Each planned run has a stable id made of its
 swept values and a hash of its full validated parameters, so a sweep restarted with the same
 output folder finds the runs it already finished.
 """
@@ -22,7 +24,7 @@ from ..errors import ParameterError, UnknownNameError
 from ..experiment.scenario import Scenario
 
 SEED = "seed"
-MAX_RUNS = 100_000  # runs in one plan: each is validated (~3 ms) and held (~2 kB) before any runs
+MAX_RUNS = 100_000  # runs in one plan: each is validated (~0.1 ms) and held (~2 kB) before any runs
 
 
 @dataclass(frozen=True)
@@ -235,7 +237,10 @@ def build_plan(
     scenario_ref: str | None = None,
     vary: Mapping[str, Distribution] | None = None,
 ) -> SweepPlan:
-    """Every combination of ``grid`` (x seeds), each validated by the scenario's parameter model.
+    """Every combination of ``grid`` (x seeds), each validated by the scenario's parameter model
+    (:meth:`Scenario.model_parameters`), and every distinct design of the plan
+    (:meth:`SweepPlan.designs`: the seed at its default, each varied parameter at the smallest and
+    the largest value drawn) by the scenario's full :meth:`Scenario.parameters`.
 
     Args:
         scenario: the scenario to sweep.
@@ -245,8 +250,8 @@ def build_plan(
             seeds > 1); None leaves the seed at its default or fixed value.
         scenario_ref: what the user named (default: ``scenario.name``).
         vary: parameters drawn anew for every seed (:class:`Distribution`; needs ``seeds``);
-            each drawn value is validated as a ``--set`` value and recorded in the run's
-            parameters.
+            each drawn value is validated by the parameter model like a ``--set`` value and
+            recorded in the run's parameters.
 
     Raises:
         UnknownNameError: a grid or fixed name that is not a parameter (valid names, nearest first).
@@ -304,7 +309,8 @@ def build_plan(
             if seed is not None:
                 overrides[SEED] = seed
                 overrides.update({n: d.draw(seed, n) for n, d in vary.items()})
-            p = scenario.parameters(overrides)  # ParameterError / UnknownNameError, field named
+            # the model's names and ranges for every run (the full check: per design, below)
+            p = scenario.model_parameters(overrides)
             params = jsonable(p.model_dump())
             swept = {n: params[n] for n in names}
             if seed is not None:
@@ -316,6 +322,9 @@ def build_plan(
                     "after validation")
             seen[rid] = dict(zip(names, combo))
             runs.append(PlannedRun(rid, jsonable(overrides), params, swept))
-    return SweepPlan(scenario, scenario_ref or scenario.name,
+    plan = SweepPlan(scenario, scenario_ref or scenario.name,
                      {n: list(v) for n, v in zip(names, value_lists)}, jsonable(fixed),
                      seeds, tuple(runs), vary)
+    for design in plan.designs():  # the scenario's own checks (a file's experiment built)
+        scenario.parameters(design)
+    return plan
