@@ -72,6 +72,32 @@ def test_vary_is_validated() -> None:
         build_plan(sc, {}, seeds=3, vary=parse_vary(["x=uniform(100,200)"]))
 
 
+class CheckedQuadratic(Quadratic):
+    """Quadratic with a check of its own beyond the parameter model (as a scenario file builds
+    its experiment in ``parameters``): x above ``X_MAX`` is refused; the calls are counted."""
+
+    X_MAX = 2.5
+    calls = 0
+
+    def parameters(self, overrides=None):  # type: ignore[no-untyped-def]
+        p = super().parameters(overrides)
+        type(self).calls += 1
+        if p.x > self.X_MAX:
+            raise ParameterError("x", p.x, f"at most {self.X_MAX} (the scenario's own check)")
+        return p
+
+
+def test_the_scenarios_own_check_runs_once_per_design() -> None:
+    """Every run's values go through the parameter model; the scenario's own check (the
+    costly one of a scenario file) runs per design (the smallest and the largest draw), not
+    per seed, and still refuses a drawn value before anything runs."""
+    CheckedQuadratic.calls = 0
+    plan = build_plan(CheckedQuadratic(), {}, seeds=50, vary=parse_vary(["x=uniform(-2,2)"]))
+    assert len(plan.runs) == 50 and CheckedQuadratic.calls == len(plan.designs()) == 2
+    with pytest.raises(ParameterError, match="own check"):  # the largest draw is above 2.5
+        build_plan(CheckedQuadratic(), {}, seeds=50, vary=parse_vary(["x=uniform(-2,3)"]))
+
+
 def test_varied_values_are_recorded_in_the_table(tmp_path: Path) -> None:
     plan = build_plan(Quadratic(), {"k": [1.5, 2.0]}, seeds=3,
                       vary=parse_vary(["x=normal(1,0.3)"]))
