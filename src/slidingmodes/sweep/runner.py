@@ -49,6 +49,19 @@ WORKER_CONFIG: dict[str, Any] = {
     "distributed.worker.profile.enabled": False,  # its stack sampling every 10 ms
 }
 
+#: Dask settings of a local cluster's scheduler (in this process), nannies and workers: their
+#: periodic callbacks less often. By default every server checks its event loop every 20 ms and
+#: samples its process every 500 ms, and each nanny and worker reads its memory every 100 ms: an
+#: idle two-worker cluster cost this process ~60 ms and each worker ~25 ms of CPU per second
+#: (docs/performance.md), ~6 % of a core taken from the runs for the whole sweep. None of these
+#: callbacks does a run's work; a blocked event loop is still reported (after 3 s, as before).
+QUIET_CONFIG: dict[str, Any] = {
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.deploy.cluster-repr-interval": "10s",
+}
+
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted over the whole plan
 
 
@@ -282,7 +295,8 @@ def connect(*, workers: int = 2, scheduler: str | None = None,
             client.close()
         return
     # a run that kills its worker is retried once on another, then recorded as failed
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_CONFIG}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_CONFIG,
+                          **QUIET_CONFIG}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
                                **LOOPBACK, silence_logs=logging.ERROR)
         client = Client(cluster, set_as_default=False)
