@@ -74,23 +74,60 @@ def _all_sound(x: np.ndarray, positional: bool) -> bool:
         return math.isfinite(float(np.sum(x)))
 
 
+def _row_major_base(x: np.ndarray) -> np.ndarray | None:
+    """The row-major 2-D float64 array of which ``x`` is a column (the state a loop records
+    time-major), else None."""
+    b = x.base
+    if (not isinstance(b, np.ndarray) or b.ndim != 2 or not b.flags.c_contiguous
+            or b.dtype != np.float64 or x.dtype != np.float64 or x.shape[0] != b.shape[0]
+            or x.strides != (b.strides[0],)):
+        return None
+    offset = x.__array_interface__["data"][0] - b.__array_interface__["data"][0]
+    return b if 0 <= offset < b.strides[0] else None
+
+
+class _Extremes:
+    """Screens the columns of a row-major 2-D array (a loop's time-major state) together: one
+    contiguous pass for the max and one for the min of the whole array instead of strided
+    passes per column (a NaN makes both NaN, an infinity one of them)."""
+
+    def __init__(self) -> None:
+        self._done: dict[int, tuple[np.ndarray, float, float]] = {}
+
+    def sound(self, x: np.ndarray, positional: bool) -> bool:
+        """:func:`_all_sound` of ``x``: True at once when ``x`` is a column of an array whose
+        every element is finite (and, ``positional``, within EXPLODED); otherwise ``x``'s own
+        screen."""
+        b = _row_major_base(x)
+        if b is not None:
+            if id(b) not in self._done or self._done[id(b)][0] is not b:
+                with np.errstate(all="ignore"):
+                    self._done[id(b)] = (b, float(np.max(b)), float(np.min(b)))
+            _, top, bottom = self._done[id(b)]
+            if math.isfinite(top) and math.isfinite(bottom) and (
+                    not positional or (top <= EXPLODED and bottom >= -EXPLODED)):
+                return True
+        return _all_sound(x, positional)
+
+
 def divergence(traj: Trajectory) -> str | None:
     """The first sign of a diverged simulation in ``traj`` (module docstring), or None."""
     t = np.asarray(traj["t"], dtype=float) if "t" in traj else None
     start = 0  # before the first valid control step a controller channel may be undefined
     if "fault" in traj:
-        ok = np.flatnonzero(np.asarray(traj["fault"], dtype=float) == 0)
-        if ok.size == 0:
+        ok = np.asarray(traj["fault"], dtype=float) == 0
+        if ok.size == 0 or not ok.any():
             return None  # never acted: run_failure reports that instead
-        start = int(ok[0])
+        start = int(np.argmax(ok))
     first: tuple[int, str, str] | None = None
+    extremes = _Extremes()
     for name in _true_channels(traj):
         x = np.asarray(traj[name], dtype=float)
         if x.ndim != 1 or x.size == 0:
             continue
         spec = traj.specs.get(name)
         positional = spec is not None and spec.unit in ("m", "rad")
-        if _all_sound(x, positional):
+        if extremes.sound(x, positional):
             continue  # nothing non-finite, nothing beyond EXPLODED: the tests below find nothing
         bad = ~np.isfinite(x)
         bad[:start] = False
