@@ -151,7 +151,7 @@ def _trend_and_window(n: int) -> tuple[FloatArray, float, FloatArray]:
     w = np.asarray(np.hanning(n), dtype=np.float64)
     s.flags.writeable = False
     w.flags.writeable = False
-    return s, float(s @ s), w
+    return s, float(np.einsum("i,i->", s, s)), w
 
 
 #: a length whose largest prime factor is above this is transformed by one Cooley-Tukey split
@@ -231,7 +231,9 @@ def dominant_frequency(t: ArrayLike, u: ArrayLike) -> float | FloatArray:
     out = np.zeros(a.shape[1])
     for j in range(a.shape[1]):
         x = a[:, j] - np.mean(a[:, j])
-        x = x - s * (s @ x) / ss
+        # einsum, not BLAS: a multi-threaded BLAS's dot of a long run's samples costs ~30x
+        # the CPU (its threads spin), and a plain run's process has one
+        x = x - s * float(np.einsum("i,i->", s, x)) / ss
         spec = rfft_magnitude(x * w)
         spec[0] = 0.0
         if not np.any(spec > 1e-12 * max(1e-300, float(np.max(np.abs(a[:, j]))) * n)):
