@@ -53,9 +53,11 @@ def test_the_split_gives_the_longest_kernels_to_the_less_loaded_process() -> Non
     # the 1-DOF loop: this process compiles the step kernel, the helper the loop's kernel
     tasks = ["loop", "loop_init", "step", "part:manifold"]
     helper = precompile.split(tasks, here=["step"])
-    assert helper == ["loop"]
+    assert helper[0] == "loop" and "step" not in helper
     here = sum(precompile.COST[t] for t in tasks if t not in helper)
-    assert abs(here - precompile.COST["loop"]) < precompile.COST["loop"] / 2
+    there = sum(precompile.COST[t] for t in helper)
+    # balanced: moving any one kernel the other way would not make the longer side shorter
+    assert abs(here - there) <= min(precompile.COST[t] for t in tasks)
     assert precompile.split(["step"], here=["step"]) == []
 
 
@@ -81,3 +83,25 @@ def test_a_run_compiles_the_loop_for_the_helper_signature_only() -> None:
     run_sig, init_sig = loop_kernels.loop_signatures()
     assert [tuple(s) for s in loop_kernels.loop_run.signatures] == [tuple(run_sig)]
     assert [tuple(s) for s in loop_kernels.loop_init.signatures] == [tuple(init_sig)]
+
+
+def test_a_run_waits_for_the_helper_started_before_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    # start_early (the command line, before the design check) hands out the kernels; the run's
+    # own start then starts no second helper, leaves those kernels to the first and waits for it
+    monkeypatch.setenv(precompile.ENV, "1")
+    monkeypatch.setattr(precompile, "_seen", set())
+    monkeypatch.setattr(precompile, "_running", [])
+    monkeypatch.setattr(precompile, "cached", lambda task: False)
+    monkeypatch.setattr(precompile, "_compile", lambda task: compiled.append(task))
+    compiled: list[str] = []
+    tasks = ["loop", "loop_init", "step", "part:manifold"]
+    precompile.start_early(tasks, here=["step"])
+    (early,) = precompile._running
+    assert early.proc is not None and "loop" in early.tasks
+    early.proc.kill()  # its kernels do not matter here (a killed helper: the run compiles them)
+    run = precompile.start(tasks, here=["step"])
+    assert run.proc is None and run.earlier == [early] and run.all_tasks() == early.tasks
+    run.compile_others(tasks)
+    assert compiled == [t for t in tasks if t not in early.tasks]
+    assert run.wait() is False  # the killed helper did not succeed: reported, not raised
+    assert precompile._running == [] and early.proc.poll() is not None

@@ -139,6 +139,9 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
         check_out_folder(out, overwrite=overwrite)  # before anything is built or simulated
     sc = resolve(name)
     params = sc.parameters(parse_sets(sets))  # validated before anything runs
+    from ..experiment.warmup import start_compiling
+
+    start_compiling(sc, params)  # a cold cache: the kernels compile beside the design check
     if not force:
         check_design(name, parse_sets(sets))  # exit 2 when a linearized mode is unstable
     outdir = out if out is not None else new_run_dir(Path("runs"), sc.name)

@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..control.controller import SlidingModeController
 from ..core.trajectory import Trajectory
 from ..core.types import FloatArray
-from ..errors import FaultWarning
+from ..errors import FaultWarning, SlidingModesError
 from ..plants.models import ConstantInertiaModel
 from ..plants.piezo import PiezoStack
 from ..sim.sensors import Sensor, SensorBank
@@ -238,6 +238,42 @@ def compile_loop(
     return CompiledLoop(plan, world, controller, sensors, timing, record, seed)
 
 
+def _kernels(plan: _Plan) -> list[str]:
+    """The kernels a run of this plan uses (:mod:`.precompile`'s names)."""
+    from . import parts
+
+    blocks = ["part:" + name for name in (*parts.parts_used(plan.prog.iw), *parts.ALWAYS)]
+    return ["loop", "loop_init", "step", *blocks]
+
+
+#: what a run compiles itself while the first run's helper compiles the rest (:mod:`.precompile`)
+_HERE = ["step"]
+
+
+def start_compiling(
+    world: World,
+    controller: SlidingModeController,
+    sensors: Sequence[Sensor],
+    timing: Any,
+    *,
+    record: str = "control",
+    tau_init: ArrayLike | None = None,
+) -> bool:
+    """Start the first run's helper process for this loop's kernels now, before the run gets
+    to them (:func:`.precompile.start_early`: the command line calls it before the design check,
+    whose seconds then overlap the helper's compile); the run waits for it. Nothing happens when
+    the configuration is not the compiled loop's or its kernels are cached. Returns whether the
+    configuration is the compiled loop's."""
+    from . import precompile
+
+    try:
+        plan = _plan(world, controller, sensors, timing, record, tau_init)
+    except (_Unsupported, SlidingModesError):
+        return False
+    precompile.start_early(_kernels(plan), here=_HERE)
+    return True
+
+
 def presampled_noise(sensors: Sequence[Sensor], seed: int, n_ctrl: int,
                      samples_per_period: NDArray[np.int64]) -> tuple[FloatArray, NDArray[np.int64]]:
     """Every noise value each sensor will draw, from SensorBank's streams
@@ -295,11 +331,12 @@ class CompiledLoop:
 
         p = self._plan
         # the loop's kernels compile in a helper process while this one compiles the step
-        # kernel and the blocks (each is called by address: none contains another)
-        blocks = ["part:" + name for name in (*parts.parts_used(p.prog.iw), *parts.ALWAYS)]
-        helper = precompile.start(["loop", "loop_init", "step", *blocks], here=["step"])
+        # kernel and the blocks (each is called by address: none contains another); a helper
+        # started before the run for them (start_compiling) is waited for instead
+        tasks = _kernels(p)
+        helper = precompile.start(tasks, here=_HERE)
         step = kernels.step_address()
-        helper.compile_others([*blocks, "loop_init"])
+        helper.compile_others([t for t in tasks if t not in ("loop", "step")])
         helper.wait()  # then the helper's kernels load from the cache
         prog = p.prog.copy()  # this run's state
         n_ctrl = p.n_ctrl

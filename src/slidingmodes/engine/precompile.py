@@ -37,8 +37,8 @@ from typing import Any
 #: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache;
 #: ``limited``: in panda-limits' helper): only the split between the two processes reads them
 COST = {
-    "loop": 12.0, "loop_init": 1.5, "step": 7.5,
-    "part:manifold": 3.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
+    "loop": 6.0, "loop_init": 1.5, "step": 7.5,
+    "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
 }
 #: the longest a run waits for the helper (s, wall) before it compiles the rest itself
@@ -53,6 +53,9 @@ FREE_CORE = 0.5
 PARENT = "SLIDINGMODES_PRECOMPILE_PARENT"
 #: the kernels :func:`start` has seen in this process (the cache is checked once for each)
 _seen: set[str] = set()
+#: the helpers started in this process and not waited for yet (a later :func:`start` for the
+#: same kernels waits for them: :func:`start_early`)
+_running: list[Helper] = []
 #: this process's helpers: how many were started, the wall time spent waiting for them, this
 #: process's CPU time when the last one started and when it was waited for
 #: (tests/profile_cold_start.py prints them)
@@ -119,8 +122,11 @@ def split(tasks: Iterable[str], here: Iterable[str]) -> list[str]:
 class Helper:
     """A helper process compiling kernels into numba's cache (module docstring)."""
 
-    def __init__(self, tasks: list[str]) -> None:
+    def __init__(self, tasks: list[str], earlier: Iterable[Helper] = ()) -> None:
         self.tasks = tasks
+        #: helpers started before (:func:`start_early`) that compile kernels of this run:
+        #: :meth:`wait` waits for them too, :meth:`compile_others` leaves their kernels to them
+        self.earlier = list(earlier)
         self.proc: subprocess.Popen[bytes] | None = None
         if not tasks:
             return
@@ -140,22 +146,31 @@ class Helper:
         stats["helpers"] += 1
         stats["cpu_at_start"] = time.process_time()
         atexit.register(self.stop)
+        _running.append(self)
+
+    def all_tasks(self) -> list[str]:
+        """The kernels this helper and the earlier ones it waits for compile."""
+        return [*self.tasks, *(t for h in self.earlier for t in h.all_tasks())]
 
     def compile_others(self, tasks: Iterable[str]) -> None:
         """Compile here (or load) the kernels of ``tasks`` that are not the helper's."""
+        theirs = set(self.all_tasks())
         for t in tasks:
-            if t not in self.tasks:
+            if t not in theirs:
                 _compile(t)
 
     def wait(self, timeout: float = TIMEOUT) -> bool:
         """Wait until the helper has finished (True: it succeeded); stop it after ``timeout``
-        s or on Ctrl-C. Whatever it did not compile is compiled here on first use."""
-        if self.proc is None:
-            return False
+        s or on Ctrl-C (and the earlier helpers it was given, likewise). Whatever it did not
+        compile is compiled here on first use."""
+        earlier, self.earlier = self.earlier, []
+        ok = all([h.wait(timeout) for h in earlier])
+        if self.proc is None:  # none started here (nothing to do, or no interpreter)
+            return bool(earlier) and ok and not self.tasks
         t0 = time.perf_counter()
         stats["cpu_at_wait"] = time.process_time()
         try:
-            return self.proc.wait(timeout) == 0
+            return self.proc.wait(timeout) == 0 and ok
         except subprocess.TimeoutExpired:
             self.stop()
             return False
@@ -164,6 +179,8 @@ class Helper:
             raise
         finally:
             stats["waited"] += time.perf_counter() - t0
+            if self in _running:
+                _running.remove(self)
 
     def stop(self) -> None:
         """Kill the helper if it still runs (numba writes each cache file whole, by a rename)."""
@@ -175,18 +192,30 @@ class Helper:
 def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
     """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached and
     that :func:`split` gives it (this process compiles ``here`` and the rest on first use).
-    Call :meth:`Helper.wait` before the first use of a kernel of ``Helper.tasks``."""
+    Call :meth:`Helper.wait` before the first use of a kernel of ``Helper.all_tasks()``: a
+    helper started earlier in this process for some of ``tasks`` (:func:`start_early`) is
+    waited for with it."""
+    tasks = list(dict.fromkeys(tasks))
+    earlier = [h for h in _running if set(h.all_tasks()) & set(tasks)]
     mode = os.environ.get(ENV, "")
     cores = os.cpu_count() or 1
     if mode == "0" or cores < 2:
-        return Helper([])
+        return Helper([], earlier)
     if mode != "1" and os.getloadavg()[0] > cores - 1 + FREE_CORE:
-        return Helper([])  # no core to spare: a helper would only add its own work
-    tasks = [t for t in dict.fromkeys(tasks) if t not in _seen]
+        return Helper([], earlier)  # no core to spare: a helper would only add its own work
+    tasks = [t for t in tasks if t not in _seen]
     _seen.update(tasks)  # compiled or loaded in this process from here on: checked once
     todo = [t for t in tasks if not cached(t)]
     mine = [t for t in dict.fromkeys(here) if t in todo]
-    return Helper(split(todo, mine) if todo else [])
+    return Helper(split(todo, mine) if todo else [], earlier)
+
+
+def start_early(tasks: Iterable[str], here: Iterable[str] = ()) -> None:
+    """:func:`start` before the run reaches its kernels (the command line calls it once the
+    scenario is resolved, before the design check and the build: their few seconds overlap
+    the helper's compile). The run's own :func:`start` for these kernels then waits for this
+    helper instead of starting another."""
+    start(tasks, here)
 
 
 def main(argv: list[str]) -> int:

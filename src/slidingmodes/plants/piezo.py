@@ -30,7 +30,11 @@ from .models import ConstantInertiaModel, LinearForce
 PZT_PARAMS = 9
 
 
-@nb.njit(cache=True, inline="always")
+# not ``inline="always"``: numba's IR inlining of its four calls per RK4 step into the 1-DOF loop
+# took about 4 s of that loop's cold compile; compiled as a function of its own, LLVM inlines it
+# at each call site anyway (the loop's optimized module holds no call of it) -- the same
+# operations in the same order, so the same numbers
+@nb.njit(cache=True)
 def pzt_derivative(t: float, x: float, v: float, up: float, h: float, u: float,
                    p: np.ndarray) -> tuple[float, float, float, float]:
     """The PZT's right-hand side on scalars: (x', v', u_p', h') at state (x, v, u_p, h) with the

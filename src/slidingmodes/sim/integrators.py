@@ -9,7 +9,9 @@ inlined into their callers (``inline="always"``, numba's IR inlining: the same o
 same order): a call per stage, with five arrays passed, cost about as much as the arithmetic of
 the stage. For the PZT, :func:`rk4_steps` holds the state in scalars (``_pzt_rk4_steps`` on
 :func:`~slidingmodes.plants.piezo.pzt_derivative`, the rhs's scalar form): the same operations
-in the same order as the array loop, without storing and reloading the stages. The Axis1D's rhs
+in the same order as the array loop, without storing and reloading the stages.
+``pzt_derivative`` itself is a function of its own, which LLVM inlines (numba's IR inlining of
+its four calls per step cost about 4 s of the 1-DOF loop's cold compile). The Axis1D's rhs
 (a loop of sines) stays a call: inlined four times per RK4 step into the 1-DOF loop it
 multiplied the loop's compile time.
 """
