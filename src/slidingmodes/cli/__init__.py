@@ -20,6 +20,7 @@ one-line messages on stderr, never tracebacks (``--debug`` shows them).
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
@@ -53,6 +54,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: returns the exit status (see module docstring)."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
+    # no huge pages for numpy's large arrays (set before numpy is imported; an explicit
+    # NUMPY_MADVISE_HUGEPAGE wins): a run writes each of its trajectory arrays once, and where
+    # the kernel's transparent huge pages are "madvise" (with defrag "madvise", Ubuntu's default)
+    # numpy's madvise makes the first touch of each wait for the kernel's compaction -- measured
+    # here: 55 MB first written in 130-200 ms with it, 36-40 ms without; the default run's loop
+    # 0.20 s faster (docs/performance.md)
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     try:
         rv = cli.main(args=args, prog_name="slidingmodes", standalone_mode=False)
         return rv if isinstance(rv, int) else 0  # click returns an Exit's code here
