@@ -367,7 +367,7 @@ def manifold_scratch_size(k: int, nf: int) -> int:
 CI_POS = 0  # sensor index of the position
 CI_VEL = 1  # sensor index of the velocity, -1: backward difference of the position
 CI_FORCE = 2  # sensor index of the force signal the manifolds read, -1: none
-CI_RHS = 3  # identifier of the plant rhs (integrators.compiled_rhs)
+CI_RHS = 3  # identifier of the plant rhs (integrators.rhs_by_kind)
 CI_NSENS = 4
 CI_NTICKS = 5  # sensor ticks per control period
 CI_NSUB = 6  # RK4 steps per tick

@@ -4,7 +4,7 @@ Both integrate y' = f(t, y, u) with the command u held constant (zero-order hold
 classical RK4 steps of size ``h``. The compiled version takes a numba ``rhs(t, y, u, p, dy)``
 selected by an integer identifier (numba caches module-level functions only, and calling a
 first-class function argument costs several microseconds per call); the tests compare it against
-the reference. The PZT's right-hand side (and :func:`compiled_rhs`, :func:`rk4_steps`) are
+the reference. The PZT's right-hand side (and :func:`rhs_by_kind`, :func:`rk4_steps`) are
 inlined into their callers (``inline="always"``, numba's IR inlining: the same operations in the
 same order): a call per stage, with five arrays passed, cost about as much as the arithmetic of
 the stage. For the PZT, :func:`rk4_steps` holds the state in scalars (``_pzt_rk4_steps`` on
@@ -51,16 +51,17 @@ def rk4_reference(
     return y
 
 
-#: identifiers of the compiled right-hand sides known to :func:`compiled_rhs`
+#: identifiers of the compiled right-hand sides known to :func:`rhs_by_kind`
 RHS_PZT = 0
 RHS_AXIS = 1
 
 
 @nb.njit(cache=True, inline="always")
-def compiled_rhs(kind, t, y, u, p, dy):
-    """Dispatch to a compiled rhs by identifier (numba cannot cache first-class functions).
+def rhs_by_kind(kind, t, y, u, p, dy):
+    """Dispatch to a compiled rhs by identifier, in compiled code (numba cannot cache
+    first-class functions).
 
-    A new compiled world adds its rhs here under a new identifier.
+    A new compiled world adds its rhs here and in :data:`_ENTRIES` under a new identifier.
     """
     if kind == RHS_PZT:
         pzt_rhs(t, y, u, p, dy)
@@ -68,6 +69,22 @@ def compiled_rhs(kind, t, y, u, p, dy):
         axis_rhs(t, y, u, p, dy)
     else:
         raise ValueError("unknown compiled rhs")
+
+
+#: each identifier's compiled rhs, for calls from Python (:func:`compiled_rhs`)
+_ENTRIES = {RHS_PZT: pzt_rhs, RHS_AXIS: axis_rhs}
+
+
+def compiled_rhs(kind: int, t: float, y: FloatArray, u: FloatArray, p: FloatArray,
+                 dy: FloatArray) -> None:
+    """:func:`rhs_by_kind` called from Python (a world's ``derivative``: the linearization and
+    the integration-step check before a run): the rhs of that identifier alone is compiled (or
+    loaded). The jitted dispatcher, called from Python, compiled every rhs it knows: the PZT's
+    first run compiled the Axis1D's rhs too (about 1 s of its cold start)."""
+    fn = _ENTRIES.get(int(kind))
+    if fn is None:
+        raise ValueError("unknown compiled rhs")
+    fn(t, y, u, p, dy)
 
 
 @nb.njit(cache=True, inline="always")
@@ -120,7 +137,7 @@ def rk4_steps(kind, y, t, u, h, n, p, work, record, row0, do_record):
 
 @nb.njit(cache=True)
 def _rk4_generic(kind, y, t, u, h, n, p, work, record, row0, do_record):
-    """:func:`rk4_steps` for any rhs of :func:`compiled_rhs` (the same arithmetic)."""
+    """:func:`rk4_steps` for any rhs of :func:`rhs_by_kind` (the same arithmetic)."""
     m = y.size
     k1 = work[0]
     k2 = work[1]
@@ -128,16 +145,16 @@ def _rk4_generic(kind, y, t, u, h, n, p, work, record, row0, do_record):
     k4 = work[3]
     tmp = work[4]
     for i in range(n):
-        compiled_rhs(kind, t, y, u, p, k1)
+        rhs_by_kind(kind, t, y, u, p, k1)
         for j in range(m):
             tmp[j] = y[j] + 0.5 * h * k1[j]
-        compiled_rhs(kind, t + 0.5 * h, tmp, u, p, k2)
+        rhs_by_kind(kind, t + 0.5 * h, tmp, u, p, k2)
         for j in range(m):
             tmp[j] = y[j] + 0.5 * h * k2[j]
-        compiled_rhs(kind, t + 0.5 * h, tmp, u, p, k3)
+        rhs_by_kind(kind, t + 0.5 * h, tmp, u, p, k3)
         for j in range(m):
             tmp[j] = y[j] + h * k3[j]
-        compiled_rhs(kind, t + h, tmp, u, p, k4)
+        rhs_by_kind(kind, t + h, tmp, u, p, k4)
         for j in range(m):
             y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         t = t + h
