@@ -41,6 +41,11 @@ COST = {
     "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
 }
+#: CPU seconds a run started by :func:`start_early` spends before it compiles its share (the
+#: design check's linearization, the build, the integration-step check and the plant's rhs
+#: they compile: about 3 s of the first pzt-force-limit run): the split counts them as this
+#: process's
+AHEAD = 3.0
 #: the longest a run waits for the helper (s, wall) before it compiles the rest itself
 TIMEOUT = 900.0
 #: the environment variable that turns the helper off ("0") or on whatever the load ("1")
@@ -104,10 +109,11 @@ def cached(task: str) -> bool:
         return True
 
 
-def split(tasks: Iterable[str], here: Iterable[str]) -> list[str]:
+def split(tasks: Iterable[str], here: Iterable[str], ahead: float = 0.0) -> list[str]:
     """The kernels of ``tasks`` for the helper: the longest first, each to the less loaded of
-    the helper and this process, which compiles ``here`` anyway (by :data:`COST`)."""
-    load_here = sum(COST.get(t, 1.0) for t in here)
+    the helper and this process, which compiles ``here`` anyway (by :data:`COST`) after
+    ``ahead`` CPU seconds of other work."""
+    load_here = ahead + sum(COST.get(t, 1.0) for t in here)
     load_helper = 0.0
     out: list[str] = []
     for t in sorted(set(tasks) - set(here), key=lambda t: -COST.get(t, 1.0)):
@@ -189,7 +195,7 @@ class Helper:
             self.proc.wait()
 
 
-def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
+def start(tasks: Iterable[str], here: Iterable[str] = (), ahead: float = 0.0) -> Helper:
     """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached and
     that :func:`split` gives it (this process compiles ``here`` and the rest on first use).
     Call :meth:`Helper.wait` before the first use of a kernel of ``Helper.all_tasks()``: a
@@ -207,15 +213,16 @@ def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
     _seen.update(tasks)  # compiled or loaded in this process from here on: checked once
     todo = [t for t in tasks if not cached(t)]
     mine = [t for t in dict.fromkeys(here) if t in todo]
-    return Helper(split(todo, mine) if todo else [], earlier)
+    return Helper(split(todo, mine, ahead) if todo else [], earlier)
 
 
 def start_early(tasks: Iterable[str], here: Iterable[str] = ()) -> None:
     """:func:`start` before the run reaches its kernels (the command line calls it once the
     scenario is resolved, before the design check and the build: their few seconds overlap
     the helper's compile). The run's own :func:`start` for these kernels then waits for this
-    helper instead of starting another."""
-    start(tasks, here)
+    helper instead of starting another; this process has :data:`AHEAD` s of other work to do
+    first, so the helper takes a larger share."""
+    start(tasks, here, AHEAD)
 
 
 def main(argv: list[str]) -> int:
