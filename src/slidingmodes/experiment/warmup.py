@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..errors import SlidingModesError
 from .built import BuiltRun
 
 
@@ -37,7 +36,7 @@ def start_compiling(scenario: Any, params: Any) -> bool:
         if exp.simulation.engine == "reference":
             return False
         parts = build_experiment(exp, getattr(scenario, "base_dir", None))
-    except (SlidingModesError, ValueError, TypeError):  # the run says why, in its own words
+    except Exception:  # best effort only: the run builds again and says why, in its own words
         return False
     if not isinstance(parts, BuiltRun):
         return False
