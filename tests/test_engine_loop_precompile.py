@@ -105,3 +105,29 @@ def test_a_run_waits_for_the_helper_started_before_it(monkeypatch: pytest.Monkey
     assert compiled == [t for t in tasks if t not in early.tasks]
     assert run.wait() is False  # the killed helper did not succeed: reported, not raised
     assert precompile._running == [] and early.proc.poll() is not None
+
+
+def test_the_command_line_starts_the_loop_kernels_before_the_design_check(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # experiment/warmup.start_compiling (slidingmodes run, before check_design): the 1-DOF
+    # loop's kernels are handed out, with the step kernel left to the run; a world the compiled
+    # loop does not cover (a Panda) starts nothing; a warm cache builds nothing
+    from slidingmodes.experiment import warmup
+    from slidingmodes.experiment.files import load_builtin
+
+    started: list[tuple[list[str], list[str]]] = []
+    monkeypatch.setattr(precompile, "start_early",
+                        lambda tasks, here=(): started.append((list(tasks), list(here))))
+    monkeypatch.setattr(precompile, "cached", lambda task: False)
+    pzt = load_builtin("pzt-force-limit")
+    assert warmup.start_compiling(pzt, pzt.parameters({"duration": 0.01})) is True
+    assert len(started) == 1
+    tasks, here = started[0]
+    assert {"loop", "loop_init", "step", "part:manifold"} <= set(tasks) and here == ["step"]
+    panda = load_builtin("panda-plane")
+    assert warmup.start_compiling(panda, panda.parameters({})) is False
+    assert len(started) == 1
+    monkeypatch.setattr(precompile, "cached", lambda task: True)
+    monkeypatch.setattr(warmup, "BuiltRun", None)  # would fail if anything were built
+    assert warmup.start_compiling(pzt, pzt.parameters({})) is True
+    assert len(started) == 1
