@@ -164,8 +164,9 @@ def test_the_world_loop_names_what_the_teleoperator_still_lacks():
 
     p = _build("bilateral-xy", {"duration": 0.01})
     why = world_unsupported_reason(p.world, p.sites, p.sensors, p.timing, link=p.link)
-    assert why is not None and "TeleoperatorWorld" in why and "TeleoperatorModel" in why
-    with pytest.raises(ParameterError, match="TeleoperatorModel"):
+    assert why is not None and "TeleoperatorWorld" in why and "constrained dynamics" in why
+    assert "TeleoperatorModel" not in why  # the controller itself is covered (constrained_step)
+    with pytest.raises(ParameterError, match="TeleoperatorWorld"):
         simulate_sites(p.world, p.sites, p.sensors, p.timing, link=p.link, engine="compiled")
 
 

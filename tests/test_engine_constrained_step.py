@@ -167,7 +167,9 @@ def test_what_the_constrained_step_does_not_cover():
         warnings.simplefilter("ignore", DesignRuleWarning)
         xy = load_builtin("bilateral-xy").build({"duration": 0.01})
     why = [cs.unsupported_reason(s.controller) for s in xy.sites]
-    assert any("TeleoperatorModel" in str(w) for w in why), why
+    assert why == [None]  # the compound model (tests/test_engine_constrained_compound.py)
+    panda = load_builtin("panda-plane").build({"duration": 0.01}).controller
+    assert "RigidBodyModel" in str(cs.unsupported_reason(panda))
     p = _build()
     c = p.controller
     assert cs.unsupported_reason(c) is None

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..control.actuation import DirectActuation, GainActuation
-from ..control.constrained_actuation import ConstrainedActuation
+from ..control.constrained_actuation import ConstrainedActuation, TeleoperatorActuation
 from ..control.estimators import (
     DisturbanceObserver,
     EquivalentControlEstimate,
@@ -17,6 +17,7 @@ from ..control.estimators import (
     NoEstimate,
 )
 from ..control.saturation import ClipSaturation, NormSaturation, NoSaturation
+from ..plants.compound import TeleoperatorModel
 from ..plants.five_bar import ConstrainedRigidBodyModel
 from ..plants.models import ConstantInertiaModel, LinearForce
 from ..plants.rigid_body import RigidBodyModel
@@ -61,16 +62,42 @@ def _constrained_check(model: ConstrainedRigidBodyModel, path: str, controller: 
 def _constrained(model: ConstrainedRigidBodyModel, enc: Encoding) -> None:
     """The rigid-body model's terms, then P = N_phi M^-1 and a0 from the loop closure's two
     tip frames (:mod:`.constrained_model`; the frame rows are read from the same Data)."""
+    _constrained_block(model, enc)
+
+
+def _constrained_block(model: ConstrainedRigidBodyModel, enc: Encoding) -> list[int]:
+    """The constrained block of ``model`` on its own nv velocities (the program's, or the
+    first of a compound model's); returns the block (written at ``H_CONSTRAINED``)."""
     _rigid(model, enc)
     enc.i[K.H_MODEL] = K.MODEL_CONSTRAINED
-    m, nv = model.m, enc.nv
+    m, nv = model.m, model.nv
     block = [0] * K.CB_W
     block[K.CB_FA] = enc.frame_row(model.constraint.a.fid)
     block[K.CB_FB] = enc.frame_row(model.constraint.b.fid)
     block[K.CB_M] = m
+    block[K.CB_NM] = nv
     block[K.CB_F] = len(enc.f)
     enc.zeros(block_offsets(0, m, nv)[-1])
     enc.i[K.H_CONSTRAINED] = enc.ints(block)
+    return block
+
+
+def _teleoperator_check(model: TeleoperatorModel, path: str, controller: Any) -> str | None:
+    if type(model.master) is not ConstrainedRigidBodyModel:
+        return f"model: a TeleoperatorModel on a {type(model.master).__name__}"
+    if model.master.feedforward == "gravity":
+        return "model: a TeleoperatorModel with the gravity feedforward"
+    return _constrained_check(model.master, path, controller)
+
+
+@MODELS.encodes(TeleoperatorModel, check=_teleoperator_check)
+def _teleoperator(model: TeleoperatorModel, enc: Encoding) -> None:
+    """The five-bar's constrained block on the first nm velocities and the other velocities'
+    masses (M, P padded by :mod:`.constrained_model`: the compound model's M, P, n, a0)."""
+    _constrained_block(model.master, enc)
+    enc.i[K.H_NQ] = model.nq
+    cb = enc.i[K.H_CONSTRAINED]
+    enc.i[cb + K.CB_F_MASS] = enc.floats(model.ms_)
 
 
 def _matrix(value: Any, nv: int) -> np.ndarray[Any, Any] | None:
@@ -187,8 +214,31 @@ def _constrained_act(act: ConstrainedActuation, enc: Encoding) -> None:
     enc.i[cb + K.CB_O_ACT] = enc.ints([*act.actuated, *act.passive])
 
 
+def _teleoperator_act_check(act: TeleoperatorActuation, path: str,
+                            controller: Any) -> str | None:
+    model = controller.model
+    if type(model) is not TeleoperatorModel or act.master.model is not model.master:
+        return f"{path}: a TeleoperatorActuation on another model than the controller's"
+    if type(act.master) is not ConstrainedActuation:
+        return f"{path}: a TeleoperatorActuation of a {type(act.master).__name__}"
+    n = act.master.n_a + model.nv - model.nm
+    if len(controller.command_names(controller.nv)) != n:
+        return (f"{path}: a TeleoperatorActuation whose controller does not name its {n} "
+                "commands (command_names)")
+    return None
+
+
+@ACTUATIONS.encodes(TeleoperatorActuation, check=_teleoperator_act_check)
+def _teleoperator_act(act: TeleoperatorActuation, enc: Encoding) -> None:
+    """The five-bar's ConstrainedActuation on its nm velocities, then the other velocities'
+    forces as the last nv - nm commands (:mod:`.constrained_model`)."""
+    _constrained_act(act.master, enc)
+    enc.i[K.H_NU] = act.master.n_a + enc.nv - act.nm
+
+
 def _n_commands(enc: Encoding, n_u: int) -> int:
-    """The commands a bound acts on: the actuation's (a ConstrainedActuation's n_a) or n_u."""
+    """The commands a bound acts on: the actuation's (a ConstrainedActuation's n_a, a
+    TeleoperatorActuation's n_a + nv - nm) or n_u."""
     return int(enc.i[K.H_NU]) if enc.i[K.H_ACT] == K.ACT_CONSTRAINED else n_u
 
 
@@ -207,7 +257,11 @@ def _norm(sat: NormSaturation, enc: Encoding, n_u: int) -> None:
 
 def _clip_check(sat: ClipSaturation, path: str, controller: Any) -> str | None:
     act = controller.actuation
-    n = act.n_a if type(act) is ConstrainedActuation else controller.nv
+    n = controller.nv
+    if type(act) is ConstrainedActuation:
+        n = act.n_a
+    elif type(act) is TeleoperatorActuation:
+        n = act.master.n_a + controller.nv - act.nm
     if sat.lower.size not in (1, n) or sat.upper.size not in (1, n):
         return "a ClipSaturation whose bounds do not match the commands"
     return None

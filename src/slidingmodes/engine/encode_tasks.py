@@ -11,6 +11,7 @@ import numpy as np
 from ..manifolds.frame import FrameOrientation, FramePose, FramePosition
 from ..manifolds.tracking import JointTask
 from ..manifolds.virtual_constraint import AxisAlignment, FrameDistance, PointOnPlane
+from ..plants.compound import HandleTask
 from ..plants.five_bar import PlanarFramePosition
 from . import layout as K
 from .registry import TASKS, Encoding
@@ -98,3 +99,17 @@ def _planar(task: PlanarFramePosition, enc: Encoding) -> TaskRow:
     row = _row(task, K.T_POSITION, enc, task.fid)
     row[K.TK_PF] = enc.floats(np.eye(3)[:2])
     return row, (task.frame,)
+
+
+def _handle_check(task: HandleTask, path: str, controller: Any) -> str | None:
+    model = controller.model
+    if getattr(model, "master", None) is not task.inner.model or task.nv != controller.nv:
+        return f"{path}: a HandleTask built on another model than the controller's"
+    return None
+
+
+@TASKS.encodes(HandleTask, check=_handle_check)
+def _handle(task: HandleTask, enc: Encoding) -> TaskRow:
+    """The five-bar's planar frame position inside the compound plant: its frame row's
+    Jacobian is padded with zeros on the other velocities (:mod:`.constrained_model`)."""
+    return _planar(task.inner, enc)

@@ -295,6 +295,12 @@ MN_W = 30
 # (forces), MN_I_FAXES (2 nf ints: each force's and each integral's index j in the step's F, which
 # holds value F[2 j] and presence F[2 j + 1] of every scalar signal the program reads), MN_F_ADM
 # (the nf coefficients b_j), MN_F_S (state: the integral, m(q(0))), MN_HAS_EPREV (m(q(0)) is set)
+# and, on a compound constrained model (bilateral-xy's handle, :mod:`.constrained_model`), the task
+# terms w . (x(q) - x_0) of their coordinates: MN_I_TERMS the iw offset of 2 task rows (the position
+# coupling's coordinate | the force coupling's velocity and damped coordinates; -1: none),
+# MN_F_TERMS the fw offset of m_t(q(0)) then per coordinate w (k), x_0 (k), x (k), J (k x nv), J' v (k)
+MN_I_TERMS = MN_NREF
+MN_F_TERMS = MN_F_KS
 # ---- limit block (LimitedController, :mod:`.limited`; one block at iw[H_LIMITS]) ---------------
 LM_N = 0  # number of limits
 LM_O_ROWS = 1  # iw offset of the limit rows (LR_W each)
@@ -344,8 +350,11 @@ CB_M = 4  # constraint dimension m (2)
 CB_NA = 5  # actuated joints n_a (ConstrainedActuation; 0: none)
 CB_O_ACT = 6  # iw offset of the actuated velocity indices (n_a), then the passive ones (m)
 CB_F = 7  # fw offset: phi (m), J (m x nv), Jdot_v (m), L (m x m), Jt (nv x m), MiJt (nv x m),
-#           a0 (nv), mu (m), tau' (nv)
-CB_W = 8
+#           a0 (nv), mu (m), tau' (nv) (nv: CB_NM)
+CB_NM = 8  # the five-bar's velocities nm (its program's nv, or the first nm of a compound model's)
+CB_ADDR_FRAMES = 9  # a compound model: the frames block's address (H_ADDR_FRAMES: the wrapper)
+CB_F_MASS = 10  # a compound model: fw offset of the other velocities' masses (nv - nm)
+CB_W = 11
 
 # ---- return codes ------------------------------------------------------------------------------
 OK = 0

@@ -17,6 +17,7 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 | ``constrained_*`` | :mod:`.constrained_model` | a ``ConstrainedRigidBodyModel`` (and its actuation) |
+| ``compound_frames`` | :func:`~.constrained_model.frames_c` | a ``TeleoperatorModel`` (around ``frames``; with ``task``) |
 
 Each block keeps its body in its module, and the body *is* the C function (``_other_term`` is
 inlined into its wrapper ``terms_c``): it reads its arrays from (pointer, size) pairs itself, so
@@ -41,7 +42,7 @@ import numpy as np
 from numba import cfunc
 
 from . import layout as K
-from .constrained_model import manifold_c, model_c
+from .constrained_model import frames_c, manifold_c, model_c
 from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
@@ -73,6 +74,11 @@ CONSTRAINED: dict[str, tuple[Callable[..., Any], int]] = {
     "constrained_model": (model_c, K.H_ADDR_MODEL),
     "constrained_manifold": (manifold_c, K.H_ADDR_MANIFOLD),
 }
+#: a compound constrained model's frame block (TeleoperatorModel): at ``H_ADDR_FRAMES`` around the
+#: frames block (``CB_ADDR_FRAMES``); its couplings' task terms call the ``task`` block
+COMPOUND: dict[str, tuple[Callable[..., Any], int]] = {
+    "compound_frames": (frames_c, K.H_ADDR_FRAMES),
+}
 _compiled: dict[str, Any] = {}
 
 
@@ -80,7 +86,7 @@ def part_address(name: str) -> int:
     """The address of block ``name`` (:data:`PARTS`), compiled on the first call of this process
     (or loaded from numba's cache)."""
     if name not in _compiled:
-        fn = (PARTS | ALWAYS | CONSTRAINED)[name][0]
+        fn = (PARTS | ALWAYS | CONSTRAINED | COMPOUND)[name][0]
         _compiled[name] = cfunc(PART_C_SIGNATURE, cache=True, error_model="numpy")(fn)
     return int(_compiled[name].address)
 
@@ -153,6 +159,11 @@ def bind_parts(iw: np.ndarray) -> None:
         iw[cb + K.CB_ADDR_MANIFOLD] = iw[K.H_ADDR_MANIFOLD]
         for name, (_, slot) in CONSTRAINED.items():
             iw[slot] = part_address(name)
+        if int(iw[cb + K.CB_NM]) < int(iw[K.H_NV]):  # compound: the five-bar's first nm velocities
+            iw[cb + K.CB_ADDR_FRAMES] = iw[K.H_ADDR_FRAMES]
+            for name, (_, slot) in COMPOUND.items():
+                iw[slot] = part_address(name)
+            iw[K.H_ADDR_TASK] = part_address("task")
 
 
 def run_part(name: str, iw: np.ndarray, fw: np.ndarray, q: np.ndarray, v: np.ndarray) -> int:

@@ -10,7 +10,8 @@
 
 In the Python loop the controller's own ``engine`` setting (a plain string of
 :class:`~slidingmodes.control.controller.SlidingModeController`) chooses its step: ``"auto"``
-the compiled step of :mod:`.step` when it supports the controller (else the reference step),
+the compiled step of :mod:`.step` (of :mod:`.constrained_step` on a five-bar's constrained
+model or bilateral-xy's compound one) when it supports the controller (else the reference step),
 ``"compiled"`` that step or a ParameterError, ``"reference"`` the Python step.
 :func:`simulate_sites` does the same for the sites of a split controller; with
 ``engine="compiled"`` it runs the compiled world loop of :mod:`.world_loop` instead.

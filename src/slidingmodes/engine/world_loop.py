@@ -26,10 +26,11 @@ Supported (exact types; anything else gives ``None`` from :func:`compile_world_l
 * the link: any delay (a multiple of T) and loss.
 
 Not covered (the Python sites' loop runs): the x-y teleoperator
-(:class:`~slidingmodes.sim.bilateral_world.TeleoperatorWorld`: the step kernel has no model code
-for its compound five-bar model ``TeleoperatorModel`` (P = N_phi M^-1 from Pinocchio), its
-``HandleTask`` and its ``TeleoperatorActuation``; the Python loop integrates its five-bar master
-with the compiled integrator of :mod:`.constrained`), the paper's literal force manifold.
+(:class:`~slidingmodes.sim.bilateral_world.TeleoperatorWorld`: this loop's kernels have no code
+for its five-bar master's constrained dynamics and its operator; the Python sites' loop
+integrates the master with the compiled integrator of :mod:`.constrained` and steps each site's
+controller -- the compound ``TeleoperatorModel``, ``HandleTask`` and ``TeleoperatorActuation`` --
+with the compiled step of :mod:`.constrained_step`), the paper's literal force manifold.
 
 Defined differences (as the 1-DOF loop's): the controllers' Python workspaces are not advanced;
 FaultWarnings are issued after the run, once per kind and site; if a site's very first step
@@ -204,9 +205,10 @@ def _plan(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor],
                         if (r := program.unsupported_reason(st.controller)))
         raise _Unsupported(
             "the world is a TeleoperatorWorld: the Python sites' loop runs it, its five-bar "
-            "master integrated compiled (engine.constrained); the compiled world loop needs the "
-            "five-bar's constrained dynamics in its kernels and every site's controller "
-            f"compiled ({why or 'the controllers are supported'})")
+            "master integrated compiled (engine.constrained), each site's controller stepped "
+            "compiled (engine.constrained_step); the compiled world loop has no kernels for the "
+            "five-bar's constrained dynamics and the operator"
+            + (f" ({why})" if why else ""))
     if type(world) is not CoupledAxesWorld:
         raise _Unsupported(f"the world is a {type(world).__name__} (a CoupledAxesWorld needed)")
     Tc = timing.control_period

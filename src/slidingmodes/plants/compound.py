@@ -10,6 +10,7 @@ task.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -53,6 +54,23 @@ class TeleoperatorModel(ControlModel):
         self.ms_ = np.asarray(slave_masses, dtype=float)
         self.nm = master.nv
         self.nq = self.nv = self.nm + self.ms_.size
+
+    # the five-bar's Pinocchio model and Data (what the compiled step reads: engine.constrained_step)
+    @property
+    def pin_model(self) -> Any:
+        return self.master.pin_model
+
+    @property
+    def data(self) -> Any:
+        return self.master.data
+
+    @property
+    def feedforward(self) -> str:
+        return self.master.feedforward
+
+    @property
+    def _pin(self) -> Any:
+        return self.master._pin
 
     def evaluate(self, q: FloatArray, v: FloatArray) -> ModelState:
         nm = self.nm
