@@ -17,7 +17,7 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 | ``constrained_*`` | :mod:`.constrained_model` | a ``ConstrainedRigidBodyModel`` (and its actuation) |
-| ``compound_frames`` | :func:`~.constrained_model.frames_c` | a ``TeleoperatorModel`` (around ``frames``; with ``task``) |
+| ``compound_frames`` | :func:`~.constrained_model.frames_c` | a ``TeleoperatorModel`` (around ``frames``) |
 
 Each block keeps its body in its module, and the body *is* the C function (``_other_term`` is
 inlined into its wrapper ``terms_c``): it reads its arrays from (pointer, size) pairs itself, so
