@@ -185,3 +185,44 @@ def test_the_split_sites_and_what_the_compound_step_does_not_cover():
     c.laws = [c.laws[0], c.laws[0]]
     assert "more than one level" in str(cs.unsupported_reason(c))
     assert cs.compile_constrained_step(c) is None
+
+
+@pytest.mark.parametrize("options", [{}, {"force_noise": 0.02, "master_encoder_counts": 2048},
+                                     {"delay": 2e-3, "loss": 0.1, "force_noise": 0.01},
+                                     {"average": False, "sensor_period": 5e-4}])
+def test_the_compiled_ticks_give_the_sensor_banks_measurements_to_the_bit(options, monkeypatch):
+    """The teleoperator's control period with its ticks compiled (engine/teleop_ticks.py)
+    against the Python _advance (world.sample_many, SensorBank): every channel, the
+    measurements included, bit for bit (same integrator, same noise streams)."""
+    from slidingmodes.engine import teleop_ticks
+
+    def run(compiled_ticks):
+        p = _build(0.1, **options)
+        with monkeypatch.context() as mp:
+            if not compiled_ticks:
+                mp.setattr(teleop_ticks.CompiledTicks, "start", lambda self, *a, **k: None)
+            tr = simulate_sites(p.world, p.sites, p.sensors, p.timing, link=p.link, seed=3,
+                                tau_init=p.tau_init)
+        assert isinstance(p.world.compiled_ticks, teleop_ticks.CompiledTicks)
+        return tr
+
+    ref, comp = run(False), run(True)
+    assert list(comp) == list(ref) and comp.specs == ref.specs
+    for key in ref:
+        assert np.array_equal(comp[key], ref[key], equal_nan=True), key
+    if options.get("force_noise"):
+        assert float(np.std(np.diff(ref["F_e_x_meas"]))) > 1e-3  # the noise is in
+
+
+def test_what_the_compiled_ticks_do_not_cover():
+    from slidingmodes.engine import teleop_ticks
+    from slidingmodes.sim.sensors import Sensor
+
+    p = _build(0.01)
+    constrained.install(p.world)
+    assert teleop_ticks.unsupported_reason(p.world, p.sensors) is None
+    why = teleop_ticks.unsupported_reason(p.world, [*p.sensors, Sensor("x_h_x")])
+    assert "x_h_x" in str(why)
+    constrained.install(p.world, on=False)
+    assert p.world.compiled_ticks is None
+    assert "not installed" in str(teleop_ticks.unsupported_reason(p.world, p.sensors))

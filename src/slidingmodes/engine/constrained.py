@@ -54,7 +54,9 @@ def constrained_worlds(world: Any) -> list[ConstrainedWorld]:
 
 def install(world: Any, on: bool = True) -> list[str]:
     """Install (``on``) or remove the compiled integrator on every constrained world inside
-    ``world``; returns why it was not installed where it could not be (empty: all covered)."""
+    ``world`` (and on a ``TeleoperatorWorld`` whose master has it, its compiled control period's
+    ticks, :mod:`.teleop_ticks`); returns why it was not installed where it could not be
+    (empty: all covered)."""
     from ..sim.bilateral_world import TeleoperatorWorld
 
     why = []
@@ -74,6 +76,11 @@ def install(world: Any, on: bool = True) -> list[str]:
             w.compiled_dynamics = None
             if on and reason is not None:
                 why.append(reason)
+    if type(world) is TeleoperatorWorld:  # its control period's ticks (engine.teleop_ticks)
+        from .teleop_ticks import CompiledTicks
+
+        on_ticks = on and world.master.compiled_dynamics is not None
+        world.compiled_ticks = CompiledTicks(world) if on_ticks else None
     return why
 
 

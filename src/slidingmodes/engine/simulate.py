@@ -17,7 +17,8 @@ model or bilateral-xy's compound one) when it supports the controller (else the 
 ``engine="compiled"`` it runs the compiled world loop of :mod:`.world_loop` instead.
 
 Both install the compiled integrator of :mod:`.constrained` on a five-bar world
-(``ConstrainedWorld``, or a ``TeleoperatorWorld``'s master) for the Python loop unless
+(``ConstrainedWorld``, or a ``TeleoperatorWorld``'s master, with the teleoperator's compiled
+sensor ticks of :mod:`.teleop_ticks`) for the Python loop unless
 ``engine="reference"`` (or, in :func:`simulate`, ``compiled=False``) asks for the definition;
 the values agree with the Python world's to rounding.
 """

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -407,6 +408,9 @@ class TeleoperatorWorld(World):
         self.master = master
         self.slaves = slaves
         self.operator = operator
+        #: the engine's compiled control period for the sites' loop (engine.teleop_ticks), if
+        #: installed: ``start(bank, sensors, seed, h, n_sub, due, n_ctrl)`` -> advance or None
+        self.compiled_ticks: Any = None
         master.handle_force = lambda t, p, pd: operator.force(t, p, pd)[0]
         self._pin = load_pinocchio()
         self._model = master.plant.pin_model

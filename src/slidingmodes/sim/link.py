@@ -216,6 +216,21 @@ def _advance(world: SiteWorld, bank: SensorBank, y: FloatArray, t: float, u: Flo
     return states[-1].copy(), bank.read()
 
 
+def _periods(world: SiteWorld, bank: SensorBank, sensors: Sequence[Sensor], seed: int, h: float,
+             n_sub: int, due: list[list[int]], n_ctrl: int
+             ) -> Callable[[FloatArray, float, FloatArray], tuple[FloatArray,
+                                                                  dict[str, FloatArray]]]:
+    """The control period ``advance(y, t, u)``: the world's compiled one where the engine
+    installed it (``world.compiled_ticks``: the teleoperator's, engine.teleop_ticks; it takes
+    over ``bank`` after its first sample and read, and gives the same values) or
+    :func:`_advance`."""
+    ticks = getattr(world, "compiled_ticks", None)
+    advance = None if ticks is None else ticks.start(bank, sensors, seed, h, n_sub, due, n_ctrl)
+    if advance is not None:
+        return advance
+    return lambda y, t, u: _advance(world, bank, y, t, u, h, n_sub, due)
+
+
 def trajectory_channels(world: SiteWorld, T: FloatArray, Y: FloatArray, labels: list[str],
               meas_rec: FloatArray, recorded: dict[str, FloatArray]) -> dict[str, FloatArray]:
     """The recorded channels: time, the world's signals, the measurements, the controllers'."""
@@ -305,13 +320,13 @@ def simulate_sites(
 
     n_sub, due = sensor_schedule(sensors, timing)
     check_integration_step(world, Tc, timing.integration_step)
-    h = timing.integration_step
     n_ctrl = control_steps(timing)
     bank = SensorBank(sensors, seed)
     rng = np.random.default_rng([int(link.seed), 104729])
     y = world.initial_state()
     bank.sample(0.0, world.sample(0.0, y), range(len(sensors)))
     meas = bank.read()
+    advance = _periods(world, bank, sensors, seed, timing.integration_step, n_sub, due, n_ctrl)
     for s in sites:
         s.controller.reset(Measurement(0.0, _assemble(meas, world)), tau_init)
     multi = len(sites) > 1
@@ -374,7 +389,7 @@ def simulate_sites(
         meas_rec[k] = [float(meas[lb][0]) for lb in labels]
         Y[k] = y
         T[k] = t
-        y, meas = _advance(world, bank, y, t, u, h, n_sub, due)
+        y, meas = advance(y, t, u)
         if progress is not None and (k % report_every == 0 or k == n_ctrl - 1):
             progress((k + 1) / n_ctrl)
     if keys is None or C is None:  # pragma: no cover - n_ctrl >= 1 was checked

@@ -1,0 +1,166 @@
+"""The x-y teleoperator's sensor ticks compiled: bilateral-xy's control period in the Python
+sites' loop (:func:`slidingmodes.sim.link.simulate_sites`) without its per-tick Python.
+
+In the sites' loop a control period of a
+:class:`~slidingmodes.sim.bilateral_world.TeleoperatorWorld` is ``_advance``: the world's
+``integrate_ticks`` (its master by the compiled integrator of :mod:`.constrained`, its stages by
+``coupled_rk4``), ``sample_many`` (a dict of every signal at every tick: the handle state and the
+operator's force after a Pinocchio call, the stages' positions, velocities and wall forces) and
+:class:`~slidingmodes.sim.sensors.SensorBank` sampling the due sensors at each tick, then its
+``read``. :class:`CompiledTicks` is the same period with the same integrator, and at each tick
+one Pinocchio call (``computeAllTerms`` at the tick's master state, as ``handle_state``) and
+one compiled call (:func:`tick`): the handle state and the operator's force
+(``constrained_kernels.handle_state``), the tick's signals (the master's encoders q_a1 = q_0,
+q_a2 = q_2, F_h, x_m = P - P_0, v_m = P', each stage's x, v and wall force
+``environment.contact.contact_force``: the arithmetic of ``UnilateralSpring.force``) and the
+due sensors (``loop_kernels.sensor_value``: noise, quantization, faults, the averaging window,
+the noise pre-drawn from SensorBank's own streams by ``multibody.vector_noise``); then
+``loop_kernels.read_sensors``. The measurements are SensorBank's to the bit (tests).
+
+Installed by :func:`.constrained.install` on a ``TeleoperatorWorld`` whose master has the
+compiled integrator (``world.compiled_ticks``); :meth:`CompiledTicks.start` takes over a
+SensorBank after its first sample and read, or returns None (the Python ``_advance`` runs) when
+a sensor reads a signal outside the tick's (``unsupported_reason``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from ..core.types import FloatArray
+from ..environment.contact import contact_force
+from ..environment.operator import OPERATOR_PARAMS
+from ..sim.bilateral_world import DEVICE_PARAMS
+from ..sim.sensors import Sensor, SensorBank
+from . import constrained_kernels as ck
+from . import layout as K
+from .loop_kernels import read_sensors, sensor_value
+from .multibody import vector_noise
+
+#: the master's tick signals, in the order of the tick's signal vector (the stages' follow:
+#: x, v, F_e of each)
+MASTER_SIGNALS = ("q_a1", "q_a2", "F_h_x", "F_h_y", "x_m_x", "x_m_y", "v_m_x", "v_m_y")
+
+
+@nb.njit(cache=True, error_model="numpy")
+def tick(t, ym, ys, faddr, iwf, fwf, pw, hmode, ws, home, sp, n_dev, ci, sens_par, faults,
+         noise, noise_off, ss, src, due, sv):  # pragma: no cover - compiled
+    """One sensor tick at (t, [ym, ys]) with Pinocchio's Data at ym (module docstring): the
+    tick's signals into ``sv``, then every sensor i with ``due[i]``."""
+    oh = ck.handle_state(t, faddr, iwf, fwf, pw, hmode, ws)
+    nv = ym.size // 2
+    _, _, _, _, _, o_pd, o_f, _ = ck.ws_offsets(nv)
+    sv[0] = ym[0]
+    sv[1] = ym[2]
+    for r in range(2):
+        sv[2 + r] = ws[o_f + r]
+        sv[4 + r] = fwf[oh + r] - home[r]
+        sv[6 + r] = ws[o_pd + r]
+    for i in range(n_dev):
+        x = ys[i]
+        v = ys[n_dev + i]
+        sv[8 + 3 * i] = x
+        sv[9 + 3 * i] = v
+        o = 1 + i * DEVICE_PARAMS + 5 + OPERATOR_PARAMS  # the contact's (coupled_axes_rhs)
+        sv[10 + 3 * i] = contact_force(x, v, t, sp, o)
+    for i in range(ci[K.CI_NSENS]):
+        if due[i] != 0:
+            sensor_value(i, t, sv[src[i]], ci, sens_par, faults, noise, noise_off, ss)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def read(ci, sens_par, ss, meas):  # pragma: no cover - compiled
+    """SensorBank.read: the period's measurements (averaged or the latest)."""
+    read_sensors(ci, sens_par, ss, meas)
+
+
+def signal_names(world: Any) -> list[str]:
+    """The tick's signals of ``world`` (a TeleoperatorWorld), in the order of ``sv``."""
+    names = list(MASTER_SIGNALS)
+    for d in world.slaves.devices:
+        names += [f"x_{d.name}", f"v_{d.name}", d.force_signal]
+    return names
+
+
+def unsupported_reason(world: Any, sensors: Sequence[Sensor]) -> str | None:
+    """Why :class:`CompiledTicks` does not cover these sensors of ``world`` (None: it does)."""
+    cd = world.master.compiled_dynamics
+    if cd is None or cd.operator is not world.operator:
+        return "the master's compiled integrator with the operator's force is not installed"
+    names = signal_names(world)
+    for s in sensors:
+        if s.signal not in names:
+            return f"a sensor on '{s.signal}' (the ticks sample {names})"
+    return None
+
+
+class CompiledTicks:
+    """A TeleoperatorWorld's control periods for the sites' loop (module docstring)."""
+
+    def __init__(self, world: Any) -> None:
+        self.world = world
+
+    def start(self, bank: SensorBank, sensors: Sequence[Sensor], seed: int, h: float,
+              n_sub: int, due: list[list[int]], n_ctrl: int
+              ) -> Callable[[FloatArray, float, FloatArray], tuple[FloatArray,
+                                                                   dict[str, FloatArray]]] | None:
+        """The period's ``advance(y, t, u)`` -> (the state at its end, the measurements), taking
+        over ``bank`` after its first sample and read (its noise streams, last values), or None
+        when :func:`unsupported_reason` names something."""
+        w = self.world
+        if unsupported_reason(w, sensors) is not None:
+            return None
+        cd = w.master.compiled_dynamics
+        names = signal_names(w)
+        ns = len(sensors)
+        n_ticks = len(due)
+        src = np.array([names.index(s.signal) for s in sensors], dtype=np.int64)
+        par = np.array([(s.noise_std, s.quantization, 1.0 if s.average else 0.0)
+                        for s in sensors], dtype=float).reshape(ns, K.SP_SIZE)
+        faults = np.array([[float(i), float(t0), float(t1)] for i, s in enumerate(sensors)
+                           for t0, t1 in s.faults], dtype=float).reshape(-1, 3)
+        due_m = np.zeros((n_ticks, ns), dtype=np.int64)
+        for j, which in enumerate(due):
+            due_m[j, list(which)] = 1
+        per_period = due_m.sum(axis=0)
+        noise, noise_off = vector_noise(sensors, [1] * ns, seed, 1 + n_ctrl * per_period)
+        ci = np.zeros(K.CI_SIZE, dtype=np.int64)
+        ci[K.CI_NSENS] = ns
+        ci[K.CI_NFAULT] = faults.shape[0]
+        ss = np.zeros((ns, K.SS_SIZE))
+        for i, s in enumerate(sensors):  # the bank after its first sample and read
+            ss[i, K.SS_LAST] = float(np.asarray(bank._last[i]).reshape(-1)[0])
+            ss[i, K.SS_POS] = 1.0 if s.noise_std > 0 else 0.0
+        meas = np.zeros(ns)
+        sv = np.zeros(len(names))
+        labels = [s.label for s in sensors]
+        any_due = [bool(which) for which in due]
+        ar = np.arange(1, n_ticks + 1)
+        m = 2 * w.nvm
+        home = np.ascontiguousarray(w.home, dtype=float)
+        sp = w.slaves._p
+        n_dev = len(w.slaves.devices)
+        cat, pm, pd, yt, q, v = (cd._pin.computeAllTerms, cd._pm, cd._pd, cd._yt, cd._q, cd._v)
+        faddr, iwf, fwf, pw, ws = cd._faddr, cd._iw, cd._fw, cd._pw, cd._ws
+        hmode = int(ck.HF_OPERATOR)
+        integrate_ticks = w.integrate_ticks
+
+        def advance(y: FloatArray, t: float, u: FloatArray) -> tuple[FloatArray,
+                                                                     dict[str, FloatArray]]:
+            states = integrate_ticks(y, t, u, h, n_sub, n_ticks)
+            tick_t = np.asarray(t + h * n_sub * ar, dtype=float)  # as the Python loop's ticks
+            for j in range(n_ticks):
+                if any_due[j]:
+                    yt[:] = states[j, :m]
+                    cat(pm, pd, q, v)
+                    tick(float(tick_t[j]), yt, states[j, m:], faddr, iwf, fwf, pw, hmode, ws,
+                         home, sp, n_dev, ci, par, faults, noise, noise_off, ss, src, due_m[j],
+                         sv)
+            read(ci, par, ss, meas)
+            return states[-1].copy(), {lb: meas[i:i + 1].copy() for i, lb in enumerate(labels)}
+
+        return advance
