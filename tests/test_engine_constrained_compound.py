@@ -189,7 +189,8 @@ def test_the_split_sites_and_what_the_compound_step_does_not_cover():
 
 @pytest.mark.parametrize("options", [{}, {"force_noise": 0.02, "master_encoder_counts": 2048},
                                      {"delay": 2e-3, "loss": 0.1, "force_noise": 0.01},
-                                     {"average": False, "sensor_period": 5e-4}])
+                                     {"average": False, "sensor_period": 5e-4},
+                                     {"sensor_period": 1e-3}])
 def test_the_compiled_ticks_give_the_sensor_banks_measurements_to_the_bit(options, monkeypatch):
     """The teleoperator's control period with its ticks compiled (engine/teleop_ticks.py)
     against the Python _advance (world.sample_many, SensorBank): every channel, the

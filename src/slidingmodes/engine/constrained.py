@@ -22,6 +22,7 @@ configuration space has nq != nv, Pinocchio buffers that are not views (checked 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -198,10 +199,13 @@ class CompiledConstrainedDynamics:
         raise ModelError(f"the five-bar's dynamics are not finite at t = {t:.6g} s")
 
     def _steps(self, y: FloatArray, t: float, h: float, ua: FloatArray, n: int,
-               record: FloatArray | None, n_ticks: int = 1) -> FloatArray:
+               record: FloatArray | None, n_ticks: int = 1,
+               on_tick: Callable[[int], None] | None = None) -> FloatArray:
         """n RK4 steps from (t, y) with the tau in ``_tau``, ``n_ticks`` times, each tick from
         t + j n h (as one ``integrate`` per tick); ``record``: each step's state (one tick) or
-        each tick's last (several). Returns the final state."""
+        each tick's last (several). ``on_tick(j)`` is called with the Data (and ``_yt``) at the
+        state after tick j: the next tick's first evaluation's, the last tick's evaluated for
+        it. Returns the final state."""
         w, ck = self.world, self._ck
         cat, m, d, q, v = self._pin.computeAllTerms, self._pm, self._pd, self._q, self._v
         Mv, nle, fa, iw, fw, pw, ws = (self._M, self._nle, self._faddr, self._iw, self._fw,
@@ -209,6 +213,7 @@ class CompiledConstrainedDynamics:
         mode = self._mode()
         given = mode == ck.HF_GIVEN
         stage = ck.stage
+        project = w.projection
         yy, yt = self._y, self._yt
         yy[:] = y
         yt[:] = y
@@ -217,13 +222,21 @@ class CompiledConstrainedDynamics:
         for j in range(n_ticks):
             t = t0 + j * n * h
             for i in range(n):
-                for s, ts in ((0, t), (1, t + half), (2, t + half), (3, t + h)):
+                cat(m, d, q, v)
+                if on_tick is not None and i == 0 and j > 0:
+                    on_tick(j - 1)  # the Data at the state after tick j - 1
+                if given:
+                    self._given(t)
+                if not stage(0, t, h, Mv, nle, fa, iw, fw, pw, mode, ws):
+                    self._fail(t, ua)
+                th = t + half
+                for s, ts in ((1, th), (2, th), (3, t + h)):
                     cat(m, d, q, v)
                     if given:
                         self._given(ts)
                     if not stage(s, ts, h, Mv, nle, fa, iw, fw, pw, mode, ws):
                         self._fail(ts, ua)
-                if w.projection:
+                if project:
                     yy[:] = w.project(yy.copy())
                     yt[:] = yy
                 t = t + h
@@ -231,6 +244,10 @@ class CompiledConstrainedDynamics:
                     record[i] = yy
             if record is not None and n_ticks > 1:
                 record[j] = yy
+        if on_tick is not None:
+            yt[:] = yy
+            cat(m, d, q, v)
+            on_tick(n_ticks - 1)
         return yy.copy()
 
     # ---- the world's calls ------------------------------------------------------------------
@@ -242,18 +259,19 @@ class CompiledConstrainedDynamics:
         return self._steps(y, t, h, ua, n, record)
 
     def integrate_ticks(self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int,
-                        n_ticks: int, out: FloatArray) -> FloatArray:
+                        n_ticks: int, out: FloatArray,
+                        on_tick: Callable[[int], None] | None = None) -> FloatArray:
         """The teleoperator's master over n_ticks ticks of n_sub steps (its integrate_ticks:
         one ``integrate`` per tick from t + j n_sub h); the state after each tick into ``out``.
         The command is logged once: the ticks after the first log the same u, which leaves the
-        world's log as it is."""
+        world's log as it is. ``on_tick``: as :meth:`_steps` (the compiled ticks' sampling)."""
         ua = np.asarray(u, dtype=float).reshape(-1)
         self.world._log(t, ua)
         self._tau[:] = self.world._tau(ua)
         if n_ticks == 1:
-            out[0] = self._steps(y, t, h, ua, n_sub, None)
+            out[0] = self._steps(y, t, h, ua, n_sub, None, 1, on_tick)
             return np.asarray(out[0])
-        return self._steps(y, t, h, ua, n_sub, out, n_ticks)
+        return self._steps(y, t, h, ua, n_sub, out, n_ticks, on_tick)
 
     def _row(self, t: float, y: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
         """Every signal of ``ConstrainedWorld._instant`` at one instant."""

@@ -152,8 +152,9 @@ class CompoundStep(ConstrainedStep):
             x = sig.get(name)
             if x is None:
                 F[2 * j] = F[2 * j + 1] = 0.0
-            else:
-                F[2 * j] = float(np.asarray(x).ravel()[0])
+            else:  # the loop's (1,) arrays read directly
+                F[2 * j] = (x[0] if x.__class__ is np.ndarray and x.shape == (1,)
+                            else float(np.asarray(x).ravel()[0]))
                 F[2 * j + 1] = 1.0
         return super().step(measurement)
 

@@ -8,14 +8,16 @@ In the sites' loop a control period of a
 operator's force after a Pinocchio call, the stages' positions, velocities and wall forces) and
 :class:`~slidingmodes.sim.sensors.SensorBank` sampling the due sensors at each tick, then its
 ``read``. :class:`CompiledTicks` is the same period with the same integrator, and at each tick
-one Pinocchio call (``computeAllTerms`` at the tick's master state, as ``handle_state``) and
-one compiled call (:func:`tick`): the handle state and the operator's force
-(``constrained_kernels.handle_state``), the tick's signals (the master's encoders q_a1 = q_0,
-q_a2 = q_2, F_h, x_m = P - P_0, v_m = P', each stage's x, v and wall force
-``environment.contact.contact_force``: the arithmetic of ``UnilateralSpring.force``) and the
-due sensors (``loop_kernels.sensor_value``: noise, quantization, faults, the averaging window,
-the noise pre-drawn from SensorBank's own streams by ``multibody.vector_noise``); then
-``loop_kernels.read_sensors``. The measurements are SensorBank's to the bit (tests).
+one compiled call (:func:`tick`) on the integrator's Pinocchio Data at the tick's master state
+(the next tick's first evaluation's ``computeAllTerms``, the last tick's one more:
+``CompiledConstrainedDynamics._steps``' ``on_tick``): the handle state and the operator's force
+(``constrained_kernels.handle_state``, what the Python ``_master_tick`` calls), the tick's signals
+(the master's encoders q_a1 = q_0, q_a2 = q_2, F_h, x_m = P - P_0, v_m = P', each stage's x, v
+and wall force ``environment.contact.contact_force``: the arithmetic of
+``UnilateralSpring.force``) and the due sensors (``loop_kernels.sensor_value``: noise,
+quantization, faults, the averaging window, the noise pre-drawn from SensorBank's own streams by
+``multibody.vector_noise``); then ``loop_kernels.read_sensors``. The measurements, and so the
+whole run, are the Python period's to the bit (tests/test_engine_constrained_compound.py).
 
 Installed by :func:`.constrained.install` on a ``TeleoperatorWorld`` whose master has the
 compiled integrator (``world.compiled_ticks``); :meth:`CompiledTicks.start` takes over a
@@ -144,22 +146,23 @@ class CompiledTicks:
         home = np.ascontiguousarray(w.home, dtype=float)
         sp = w.slaves._p
         n_dev = len(w.slaves.devices)
-        cat, pm, pd, yt, q, v = (cd._pin.computeAllTerms, cd._pm, cd._pd, cd._yt, cd._q, cd._v)
+        yt = cd._yt
         faddr, iwf, fwf, pw, ws = cd._faddr, cd._iw, cd._fw, cd._pw, cd._ws
         hmode = int(ck.HF_OPERATOR)
         integrate_ticks = w.integrate_ticks
 
+        tick_t = np.zeros(n_ticks)
+
+        def on_tick(j: int, states: FloatArray) -> None:
+            """Tick j's sampling, the integrator's Data (and ``_yt``) at its master state."""
+            if any_due[j]:
+                tick(float(tick_t[j]), yt, states[j, m:], faddr, iwf, fwf, pw, hmode, ws, home,
+                     sp, n_dev, ci, par, faults, noise, noise_off, ss, src, due_m[j], sv)
+
         def advance(y: FloatArray, t: float, u: FloatArray) -> tuple[FloatArray,
                                                                      dict[str, FloatArray]]:
-            states = integrate_ticks(y, t, u, h, n_sub, n_ticks)
-            tick_t = np.asarray(t + h * n_sub * ar, dtype=float)  # as the Python loop's ticks
-            for j in range(n_ticks):
-                if any_due[j]:
-                    yt[:] = states[j, :m]
-                    cat(pm, pd, q, v)
-                    tick(float(tick_t[j]), yt, states[j, m:], faddr, iwf, fwf, pw, hmode, ws,
-                         home, sp, n_dev, ci, par, faults, noise, noise_off, ss, src, due_m[j],
-                         sv)
+            tick_t[:] = t + h * n_sub * ar  # as the Python loop's tick times
+            states = integrate_ticks(y, t, u, h, n_sub, n_ticks, on_tick)
             read(ci, par, ss, meas)
             return states[-1].copy(), {lb: meas[i:i + 1].copy() for i, lb in enumerate(labels)}
 

@@ -28,9 +28,11 @@ Supported (exact types; anything else gives ``None`` from :func:`compile_world_l
 Not covered (the Python sites' loop runs): the x-y teleoperator
 (:class:`~slidingmodes.sim.bilateral_world.TeleoperatorWorld`: this loop's kernels have no code
 for its five-bar master's constrained dynamics and its operator; the Python sites' loop
-integrates the master with the compiled integrator of :mod:`.constrained` and steps each site's
-controller -- the compound ``TeleoperatorModel``, ``HandleTask`` and ``TeleoperatorActuation`` --
-with the compiled step of :mod:`.constrained_step`), the paper's literal force manifold.
+integrates the master with the compiled integrator of :mod:`.constrained`, samples the sensors
+at each tick with the compiled ticks of :mod:`.teleop_ticks` and steps each site's controller --
+the compound ``TeleoperatorModel``, ``HandleTask`` and ``TeleoperatorActuation`` -- with the
+compiled step of :mod:`.constrained_step`; the per-period Python left is the loop itself: the
+controllers' measurements and channels, the link), the paper's literal force manifold.
 
 Defined differences (as the 1-DOF loop's): the controllers' Python workspaces are not advanced;
 FaultWarnings are issued after the run, once per kind and site; if a site's very first step
@@ -205,8 +207,9 @@ def _plan(world: Any, sites: Sequence[sim_link.Site], sensors: Sequence[Sensor],
                         if (r := program.unsupported_reason(st.controller)))
         raise _Unsupported(
             "the world is a TeleoperatorWorld: the Python sites' loop runs it, its five-bar "
-            "master integrated compiled (engine.constrained), each site's controller stepped "
-            "compiled (engine.constrained_step); the compiled world loop has no kernels for the "
+            "master integrated compiled (engine.constrained), its sensor ticks compiled "
+            "(engine.teleop_ticks), each site's controller stepped compiled "
+            "(engine.constrained_step); the compiled world loop has no kernels for the "
             "five-bar's constrained dynamics and the operator"
             + (f" ({why})" if why else ""))
     if type(world) is not CoupledAxesWorld:
