@@ -139,17 +139,21 @@ def test_the_compiled_step_gives_the_controllers_commands_and_channels():
     assert max(abs(x) for x in A["zeta_F_y"]) > 0  # the force couplings read the forces
 
 
-def test_a_closed_loop_matches_the_python_controller():
+@pytest.mark.parametrize("options", [{}, {"delay": 2e-3, "loss": 0.1, "force_noise": 0.01},
+                                     {"master_encoder_counts": 2048}])
+def test_a_closed_loop_matches_the_python_controller(options):
+    """Measured (0.2 s): the split link's run 2.7e-8 of a channel's scale (v_s_y), the master
+    encoders' 3.9e-9 (x_s_y), phi differing in its rounding only."""
     out = []
     for wrap in (None, cs.for_run):
-        p = _build(0.2)
+        p = _build(0.2, **options)
         constrained.install(p.world)
         sites = p.sites if wrap is None else [dataclasses.replace(s, controller=wrap(s.controller))
                                               for s in p.sites]
         out.append((sim_link.simulate_sites(p.world, sites, p.sensors, p.timing, link=p.link,
                                             seed=0, tau_init=p.tau_init), sites))
     (ref, _), (comp, sites) = out
-    assert isinstance(sites[0].controller.fast, cs.CompoundStep)
+    assert all(isinstance(s.controller.fast, cs.CompoundStep) for s in sites)
     assert_same_trajectory(comp, ref, 1e-7, lambda key, scale: (
         PHI_ATOL if key.startswith("phi") else 1e-7 * scale + 1e-18))
     assert float(np.max(np.abs(ref["F_h_y"]))) > 1e-3
