@@ -40,26 +40,21 @@ import ctypes
 import math
 from typing import Any
 
+import numpy as np
 from numba import carray, cfunc, njit
 
 from .hierarchy import solve_hierarchy
-from .laws import commit_law, reaching_law
+from .laws import commit_law
 from .layout import (
-    ACT_GAIN,
     EST_DOB,
     EST_EQUIVALENT,
-    EST_EXACT,
-    EST_NONE,
     F_DT,
-    F_EST_G,
-    F_NORM_BOUND,
     F_T,
     F_T_PREV,
     FAULT_COMMAND,
     FAULT_MEASUREMENT,
     FF_FULL,
     FF_GRAVITY,
-    H_ACT,
     H_ADDR_FRAMES,
     H_ADDR_G,
     H_ADDR_LIMITS,
@@ -76,12 +71,8 @@ from .layout import (
     H_DOB_HAS_V,
     H_DOB_HAS_Z,
     H_EST,
-    H_EST_DRIFT,
-    H_EST_FF,
     H_F_CH,
-    H_F_CLIP,
     H_F_DOB,
-    H_F_GAIN,
     H_F_L,
     H_F_M,
     H_F_MODEL,
@@ -94,13 +85,11 @@ from .layout import (
     H_F_U_PREV,
     H_F_UREQ,
     H_F_V,
-    H_F_VK,
     H_F_W,
     H_FF,
     H_FIRST,
     H_FORCE_USED,
     H_HAS_TPREV,
-    H_KMAX,
     H_KNOWN,
     H_LIMITS,
     H_MODEL,
@@ -111,13 +100,11 @@ from .layout import (
     H_NV,
     H_O_LEVELS,
     H_O_MANS,
-    H_SAT,
+    H_RIGID,
     H_SATURATED,
     LV_CH_RANK,
     LV_CH_SIGMA,
     LV_DIM,
-    LV_F_D,
-    LV_F_DRIFT,
     LV_F_EST,
     LV_F_J,
     LV_F_JP,
@@ -142,13 +129,14 @@ from .layout import (
     MODEL_CONSTANT,
     OK,
     RANK_CHANGED,
-    SAT_CLIP,
-    SAT_NORM,
     TASK_ERROR,
     TASK_OK,
 )
 from .linalg import cholesky, cholesky_inverse
-from .memory import call_part, call_step, ld, peek, st
+from .memory import call_part, ld, peek, st
+from .rigid_terms import rigid_terms
+from .step_call import call_step_at
+from .step_parts import actuate, estimate_targets
 
 
 @njit(cache=True, error_model="numpy")
@@ -262,6 +250,8 @@ def model_terms(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
     if ld(iw, H_MODEL) == MODEL_CONSTANT:
         _constant_model(iw, fw, q, v, nv)
         return 0
+    if ld(iw, H_RIGID) > 0:  # placements, J, M and b + g computed here (.rigid_terms)
+        rigid_terms(iw, fw, q, v, nv)
     aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
     oM = ld(iw, H_F_M)
     oP = ld(iw, H_F_P)
@@ -359,141 +349,6 @@ def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
     return TASK_OK
 
 
-@njit(cache=True, error_model="numpy")
-def _estimate(iw, fw, nv, dt):  # pragma: no cover - compiled
-    """Each level's d (estimator) and target -d - Psi(sigma), written at LV_F_D."""
-    est = ld(iw, H_EST)
-    g = ld(fw, F_EST_G)
-    a_filt = 1.0 if math.isinf(g) else 1.0 - math.exp(-g * dt)
-    otp = ld(iw, H_F_TAU_PREV)
-    odob = ld(iw, H_F_DOB)
-    ovel = ld(iw, H_F_V)
-    on = ld(iw, H_F_N)
-    oM = ld(iw, H_F_M)
-    if est == EST_DOB:  # joint-level disturbance observer, eq. (7) (estimators.DisturbanceObserver)
-        use_acc = ld(iw, H_FIRST) == 0 and ld(iw, H_DOB_HAS_V) == 1
-        for i in range(nv):
-            st(fw, odob + 5 * nv + i, ld(fw, on + i) if ld(iw, H_EST_FF) == 1 else 0.0)
-        for i in range(nv):
-            macc = 0.0
-            if use_acc:
-                for c in range(nv):
-                    macc += ld(fw, oM + i * nv + c) * ((ld(fw, ovel + c) - ld(fw, odob + nv + c)) / dt)
-            nff = ld(fw, odob + 5 * nv + i)
-            npv = ld(fw, odob + 2 * nv + i) if ld(iw, H_DOB_HAS_N) == 1 else nff
-            raw = ld(fw, otp + i) - npv - macc
-            if ld(iw, H_DOB_HAS_Z) == 0 or math.isinf(g):
-                zn = raw
-            else:
-                zn = ld(fw, odob + i) + a_filt * (raw - ld(fw, odob + i))
-            st(fw, odob + 4 * nv + i, zn)
-            st(fw, odob + 3 * nv + i, nff + zn)
-    ops = ld(iw, H_F_VK) + 11 * ld(iw, H_KMAX)
-    for li in range(ld(iw, H_NLEV)):
-        lrow = ld(iw, H_O_LEVELS) + li * LV_W
-        k = ld(iw, lrow + LV_DIM)
-        osig = ld(iw, lrow + LV_F_SIGMA)
-        odr = ld(iw, lrow + LV_F_DRIFT)
-        oJP = ld(iw, lrow + LV_F_JP)
-        od = ld(iw, lrow + LV_F_D)
-        oovr = ld(iw, lrow + LV_F_OVR)
-        oest = ld(iw, lrow + LV_F_EST)
-        ojpn = oest + 4 * k
-        if est == EST_EXACT:
-            for i in range(k):
-                st(fw, od + i, -ld(fw, ojpn + i) + ld(fw, odr + i))
-        elif est == EST_NONE:
-            for i in range(k):
-                st(fw, od + i, 0.0)
-        elif est == EST_DOB:
-            for i in range(k):
-                acc = 0.0
-                ri = oJP + i * nv
-                for c in range(nv):
-                    acc += ld(fw, ri + c) * ld(fw, odob + 3 * nv + c)
-                st(fw, od + i, -acc + ld(fw, odr + i))
-        else:  # equivalent-control estimate (estimators.EquivalentControlEstimate)
-            known = ld(iw, lrow + LV_KNOWN) == 1
-            for i in range(k):
-                x = -ld(fw, ojpn + i) if ld(iw, H_EST_FF) == 1 else 0.0
-                if ld(iw, H_EST_DRIFT) == 1:
-                    x = x + ld(fw, odr + i)
-                st(fw, oest + 2 * k + i, x)
-            for i in range(k):
-                ffn = ld(fw, oest + 2 * k + i)
-                ffp = ld(fw, oest + i) if ld(iw, lrow + LV_HAS_FF) == 1 else ffn
-                dsig = (ld(fw, osig + i) - ld(fw, oovr + i)) / dt if known else 0.0
-                acc = 0.0
-                ri = oJP + i * nv
-                for c in range(nv):
-                    acc += ld(fw, ri + c) * ld(fw, otp + c)
-                raw = dsig - acc - ffp
-                if ld(iw, lrow + LV_HAS_DU) == 0 or math.isinf(g):
-                    dun = raw
-                else:
-                    dun = ld(fw, oest + k + i) + a_filt * (raw - ld(fw, oest + k + i))
-                st(fw, oest + 3 * k + i, dun)
-                st(fw, od + i, ffn + dun)
-        reaching_law(iw, fw, lrow, k, osig, ops)
-        for i in range(k):
-            st(fw, od + i, -ld(fw, od + i) - ld(fw, ops + i))
-
-
-@njit(cache=True, error_model="numpy")
-def _actuate(iw, fw, nv):  # pragma: no cover - compiled
-    """u_req, the bound (eq. (6) or a clip), applied force; False when not finite (fault 2)."""
-    nu = ld(iw, H_NU)
-    otau = ld(iw, H_F_TAU)
-    ou = ld(iw, H_F_U)
-    oureq = ld(iw, H_F_UREQ)
-    otapp = ld(iw, H_F_TAU_APP)
-    og = ld(iw, H_F_GAIN)
-    gain = ld(iw, H_ACT) == ACT_GAIN
-    cons = ld(iw, H_ACT) > ACT_GAIN  # ConstrainedActuation: the model's block, phases -1 and -2
-    for i in range(call_part(ld(iw, H_ADDR_MODEL), iw, fw, fw, fw, fw, 0.0, -1, 0, 0, 0) if cons else nu):
-        st(fw, oureq + i, ld(fw, otau + i) / ld(fw, og + i) if gain else ld(fw, otau + i))
-    sat = ld(iw, H_SAT)
-    active = False
-    if sat == SAT_NORM:
-        ss = 0.0
-        for i in range(nu):
-            ss += ld(fw, oureq + i) * ld(fw, oureq + i)
-        nrm = math.sqrt(ss)
-        bound = ld(fw, F_NORM_BOUND)
-        if nrm <= bound:
-            for i in range(nu):
-                st(fw, ou + i, ld(fw, oureq + i))
-        else:
-            active = True
-            for i in range(nu):
-                st(fw, ou + i, ld(fw, oureq + i) * (bound / nrm))
-    elif sat == SAT_CLIP:
-        oc = ld(iw, H_F_CLIP)
-        for i in range(nu):
-            x = ld(fw, oureq + i)
-            y = x
-            if y < ld(fw, oc + i):
-                y = ld(fw, oc + i)
-            if y > ld(fw, oc + nu + i):
-                y = ld(fw, oc + nu + i)
-            if y != x:
-                active = True
-            st(fw, ou + i, y)
-    else:
-        for i in range(nu):
-            st(fw, ou + i, ld(fw, oureq + i))
-    for i in range(call_part(ld(iw, H_ADDR_MODEL), iw, fw, fw, fw, fw, 0.0, -2, 0, 0, 0) if cons else nv):
-        st(fw, otapp + i, ld(fw, ou + i) * ld(fw, og + i) if gain else ld(fw, ou + i))
-    st(iw, H_SATURATED, 1 if active else 0)
-    for i in range(nu):
-        if not math.isfinite(ld(fw, ou + i)):
-            return False
-    for i in range(nv):
-        if not math.isfinite(ld(fw, otapp + i)):
-            return False
-    return True
-
-
 def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - compiled
     """One discrete step (module docstring) on (pointer, size) pairs: q (H_NQ), the velocity
     estimate v of this sample (H_NV), F (nF), the program iw (niw) and the workspace fw (nfw).
@@ -538,14 +393,14 @@ def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - comp
     status = _levels(iw, fw, t, q, v, F, nv)
     if status != TASK_OK:
         return TASK_ERROR + status
-    _estimate(iw, fw, nv, dt)
+    estimate_targets(iw, fw, nv, dt)
     if ld(iw, H_LIMITS) == 0:
         solve_hierarchy(iw, fw, t, q, v, F, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
     else:  # a LimitedController: limits on top, the torque box inside (its block, .limited)
         status = call_part(ld(iw, H_ADDR_LIMITS), iw, fw, q, v, F, t, nv, 0, 0, 0)
         if status != TASK_OK:
             return TASK_ERROR + status
-    if not _actuate(iw, fw, nv):
+    if not actuate(iw, fw, nv):
         return FAULT_COMMAND
     # rank report (a change to a loss goes through Python for the warning), then commit
     ch = ld(iw, H_F_CH)
@@ -582,19 +437,32 @@ def step_address() -> int:
 
 
 #: the signature of :func:`step_entry` (typed: other arrays raise a TypeError, never compile)
-STEP_ENTRY_SIGNATURE = "int64(float64, f8[::1], f8[::1], f8[::1], i8[::1], f8[::1], int64)"
+STEP_ENTRY_SIGNATURE = ("int64(float64, f8[::1], f8[::1], f8[::1], int64, int64, int64, int64,"
+                        " int64)")
 _entry: list[Any] = []
 
 
-def _step_entry(t, q_, v_, F_, iw_, fw_, addr):  # pragma: no cover - compiled
-    return call_step(addr, t, q_, v_, F_, iw_, fw_)
+def _step_entry(t, q_, v_, F_, aiw, niw, afw, nfw, addr):  # pragma: no cover - compiled
+    return call_step_at(addr, t, q_, v_, F_, aiw, niw, afw, nfw)
 
 
 def step_entry() -> Any:
-    """The rigid-body step's entry from Python: ``step_entry()(t, q, v, F, iw, fw, addr)`` is
-    :func:`step_body` on (owned, contiguous float64 / int64) arrays, ``addr`` =
-    :func:`step_address`. Compiled (or loaded from numba's cache) on the first call of a
-    process, so that a run without a rigid-body step (the 1-DOF loop) never compiles it."""
+    """The rigid-body step's entry from Python: ``step_entry()(t, q, v, F, *array_args(iw, fw),
+    addr)`` is :func:`step_body` on the contiguous float64 q, v, F and the program ``iw`` (int64)
+    and workspace ``fw`` (float64) by address (:func:`array_args`: the caller keeps both alive and
+    in place), ``addr`` = :func:`step_address`. Compiled (or loaded from numba's cache) on the
+    first call of a process, so that a run without a rigid-body step (the 1-DOF loop) never
+    compiles it."""
     if not _entry:
         _entry.append(njit(STEP_ENTRY_SIGNATURE, cache=True, error_model="numpy")(_step_entry))
     return _entry[0]
+
+
+def array_args(iw: Any, fw: Any) -> tuple[int, int, int, int]:
+    """(address, size) of the program ``iw`` (contiguous int64) and of the workspace ``fw``
+    (contiguous float64): :func:`step_entry`'s arguments for them."""
+    if iw.dtype != np.int64 or fw.dtype != np.float64 or not (
+            iw.flags.c_contiguous and fw.flags.c_contiguous and iw.ndim == fw.ndim == 1):
+        raise TypeError("the program must be contiguous int64 and the workspace float64")
+    return (int(iw.__array_interface__["data"][0]), int(iw.size),
+            int(fw.__array_interface__["data"][0]), int(fw.size))

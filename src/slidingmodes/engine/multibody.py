@@ -14,8 +14,9 @@ loop as a short Python driver around compiled calls:
   quantization, faults and averaging; at the end of the period the measurement and the
   controller's q, v, F), after one ``computeAllTerms`` at the state when a sensor reads the
   contact frame (F_e, p_ee, F_n, F_push);
-* per control step, the controller's Pinocchio calls on its model's Data (``crba`` in the world
-  convention and ``rnea``, as :class:`~.step.FastStep` does), then
+* per control step, the controller's Pinocchio calls on its model's Data if its step makes any
+  (:attr:`.step.FastStep.pinocchio_calls`: none for a chain of 1-DOF joints, whose terms the
+  kernel computes, :mod:`.rigid_terms`), then
   :func:`.multibody_kernels.control`: the engine's step kernel called by address
   (:func:`.memory.call_step`, the program of the run's :class:`~.step.FastStep`), the fault
   hold and the records.
@@ -430,7 +431,7 @@ class CompiledMultibodyLoop:
         m, d, qv, vv, cat = self._pm, self._pd, self._q, self._v, self._pin.computeAllTerms
         q, v, F, st, fast = r.q, r.v, r.F, r.st, r.fast
         iwc, fwc, step_addr = fast.iw, fast.fw, kernels.step_address()
-        control_terms = self._control_terms(fast)
+        control_terms = fast.pinocchio_calls  # None: the step kernel computes every term
         reports: list[Reports] = []
         stage, sample, control = MK.stage, MK.sample, MK.control
         aba, free_stage, tau = self._pin.aba, MK.free_stage, self._tau
@@ -449,7 +450,7 @@ class CompiledMultibodyLoop:
                r.sv, r.T, r.Y, r.S, r.C, r.MEAS)
         for k in range(n_ctrl):
             t = k * Tc
-            if code == K.OK:
+            if code == K.OK and control_terms is not None:
                 control_terms(q, v)
             status = control(k, t, code, 0, *rec)
             while status == K.LOOP_STOPPED:
@@ -487,26 +488,6 @@ class CompiledMultibodyLoop:
         if w.push is None:
             return w.table is None, math.inf, -math.inf
         return w.table is None, float(w.push.start), float(w.push.start + w.push.duration)
-
-    def _control_terms(self, fast: Any) -> Callable[[FloatArray, FloatArray], None]:
-        """The Pinocchio calls of a control step on the controller model's Data (as
-        :class:`~.step.FastStep` makes them: its gravity for a gravity feedforward, ``crba`` in
-        the world convention, ``rnea(q, v, 0)``)."""
-        pin = self._pin
-        cm, cd = fast.model.pin_model, fast.model.data
-        crba, rnea, world_conv = pin.crba, pin.rnea, pin.Convention.WORLD
-        zero = np.zeros(self.nv)
-        if fast.model.feedforward == "gravity":
-            def terms(q: FloatArray, v: FloatArray) -> None:
-                pin.computeGeneralizedGravity(cm, cd, q)
-                crba(cm, cd, q, world_conv)
-                rnea(cm, cd, q, v, zero)
-            return terms
-
-        def terms_full(q: FloatArray, v: FloatArray) -> None:
-            crba(cm, cd, q, world_conv)
-            rnea(cm, cd, q, v, zero)
-        return terms_full
 
     def _trajectory(self, tb: SimpleNamespace, r: SimpleNamespace,
                     meta: dict[str, Any] | None) -> Trajectory:

@@ -45,6 +45,7 @@ kinematics of the last sample even after a fault-1 sample (the reference leaves 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -53,7 +54,7 @@ from ..control.controller import ControlOutput, SlidingModeController
 from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import FaultWarning, ModelError, ParameterError
 from . import layout as K
-from . import program
+from . import program, rigid_terms
 from .reports import Reports, fault_message
 
 if TYPE_CHECKING:
@@ -61,6 +62,7 @@ if TYPE_CHECKING:
 
 
 _F64 = np.dtype(np.float64)
+_RANK_CHANGED = K.RANK_CHANGED
 
 
 def buffer_address(arr: Any, shape: tuple[int, ...], what: str) -> int:
@@ -98,15 +100,23 @@ class FastStep:
         self.nv, self.nq = model.nv, model.nq
         self.n_u = model.nv
         prog = program.encode(controller)
-        self.iw, self.fw = prog.iw, prog.fw
+        iw, fw = prog.iw, prog.fw
+        # a chain of 1-DOF joints: placements, J, M and b + g in the kernel (.rigid_terms)
+        self._own_terms = (int(iw[K.H_MODEL]) == K.MODEL_PINOCCHIO
+                           and rigid_terms.supported(self._pm))
+        if self._own_terms:
+            ints, floats = rigid_terms.table(self._pm, list(prog.joints), iw.size, fw.size)
+            iw = np.concatenate([iw, np.asarray(ints, dtype=np.int64)])
+            fw = np.concatenate([fw, np.asarray(floats, dtype=np.float64)])
+            iw[K.H_RIGID] = prog.iw.size
+        self.iw, self.fw = iw, fw
         self.keys = tuple(prog.keys)
         self._last_ch: FloatArray | None = None
         self.force_signal = prog.force_signal
         self._force_size = prog.force_size
-        self._reports = Reports(controller, prog.iw, prog.task_names)
+        self._reports = Reports(controller, iw, prog.task_names)
         self._frame_order = prog.frames
         self._joints = prog.joints
-        iw, fw = self.iw, self.fw
         self._lv_off = self._reports.level_rows
         self._n_man = sum(len(lv.manifolds) for lv in controller.levels)
         self._u = fw[iw[K.H_F_U]:iw[K.H_F_U] + self.n_u]
@@ -138,6 +148,11 @@ class FastStep:
         helper = precompile.start(["step", *blocks], here=["step"])
         self._kernel = kernels.step_entry()
         self._addr = kernels.step_address()
+        self._args = (*kernels.array_args(iw, fw), self._addr)  # the entry's (iw, fw by address)
+        #: the Pinocchio calls of a sample before the kernel, ``(q, v) -> None`` (None: the
+        #: kernel computes every term itself)
+        self.pinocchio_calls: Callable[[FloatArray, FloatArray], None] | None = (
+            None if self._own_terms and not self._gravity else self._dynamics)
         helper.compile_others(blocks)
         helper.wait()
         self._q_prev: FloatArray | None = None
@@ -162,6 +177,8 @@ class FastStep:
             iw[base + KK.JA_P] = buffer_address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
             iw[base + KK.JA_V] = buffer_address(d.v[jid].vector, (6,), f"v[{jid}]")
             iw[base + KK.JA_A] = buffer_address(d.a_gf[jid].vector, (6,), f"a_gf[{jid}]")
+        if self._own_terms:  # placements, J, M, b + g, the frame joints' v, a_gf: the kernel's
+            rigid_terms.bind(iw, self.fw, o)
         from . import parts
 
         parts.bind_parts(iw)
@@ -171,6 +188,8 @@ class FastStep:
         pm, d = self._pm, self._pd
         if self._gravity:
             self._pin.computeGeneralizedGravity(pm, d, q)
+        if self._own_terms:  # no Pinocchio call: the kernel's own (.rigid_terms)
+            return
         self._crba(pm, d, q, self._world)
         if self._need_rnea:
             self._rnea(pm, d, q, v, self._zero)
@@ -190,9 +209,9 @@ class FastStep:
         vf = np.ascontiguousarray(v, dtype=float)
         self._dynamics(qf, vf)
         iw, fw = self.iw, self.fw
+        saved = fw.copy()  # the blocks write M, P, n, the frames of the run's workspace: put back
+        parts.run_part("model", iw, fw, qf, vf)  # first: it writes the frame joints' v, a_gf
         parts.run_part("frames", iw, fw, qf, vf)
-        saved = fw.copy()  # model_terms writes M, P, n of the run's workspace: put them back after
-        parts.run_part("model", iw, fw, qf, vf)
         pin.computeAllTerms(m, d, q, v)  # Pinocchio's answers (data.a for the accelerations)
         Mk = fw[iw[K.H_F_M]:iw[K.H_F_M] + nv * nv].reshape(nv, nv)
         nk = fw[iw[K.H_F_N]:iw[K.H_F_N] + nv]
@@ -278,24 +297,18 @@ class FastStep:
         channel values :attr:`channel_values`, in the order of :attr:`keys`), 1 or 2 a fault
         (nothing committed; :meth:`step` holds the last command), 16 + a task status for an
         orientation chart at pi or coincident frames (:meth:`step` raises the ModelError)."""
-        d = self._pd
-        if self.model.data is not d:  # the model's Data was replaced: rebind
-            self._pd = d = self.model.data
+        if self.model.data is not self._pd:  # the model's Data was replaced: rebind
+            self._pd = self.model.data
             self._bind()
-        if force is None:
-            force = self._dummy_force
-        pm = self._pm
-        if self._gravity:
-            self._pin.computeGeneralizedGravity(pm, d, q)
-        self._crba(pm, d, q, self._world)
-        if self._need_rnea:
-            self._rnea(pm, d, q, v, self._zero)
+        if self.pinocchio_calls is not None:
+            self.pinocchio_calls(q, v)
+        F = self._dummy_force if force is None else force
         try:
-            code = self._kernel(t, q, v, force, self.iw, self.fw, self._addr)
+            code = self._kernel(t, q, v, F, *self._args)
         except TypeError:  # not float64 contiguous arrays (or t not a float): convert once
-            q, v, force = (np.ascontiguousarray(x, dtype=float) for x in (q, v, force))
-            code = self._kernel(float(t), q, v, force, self.iw, self.fw, self._addr)
-        if code == K.RANK_CHANGED:
+            q, v, F = (np.ascontiguousarray(x, dtype=float) for x in (q, v, F))
+            code = self._kernel(float(t), q, v, F, *self._args)
+        if code == _RANK_CHANGED:
             self._reports.rank(self.iw, self.fw, stacklevel=4)
             self._kernels.commit_kernel(float(t), self.iw, self.fw)
             code = 0
@@ -320,17 +333,15 @@ class FastStep:
             if not all(np.isfinite(x).all() for x in others.values()):
                 return self._fault(1, fault_message(1, t))
         q = sig[self._pos]
-        if q.__class__ is not np.ndarray or q.dtype is not _F64:
-            q = np.asarray(q, dtype=float)
         vel = self._vel
         if vel is None:
+            if q.__class__ is not np.ndarray or q.dtype is not _F64:
+                q = np.asarray(q, dtype=float)
             if not np.isfinite(q).all():
                 return self._fault(1, fault_message(1, t))
             v = self._velocity(q, t)
-        else:
+        else:  # the kernel's entry converts what is not a contiguous float64 array (compute)
             v = sig[vel]
-            if v.__class__ is not np.ndarray or v.dtype is not _F64:
-                v = np.asarray(v, dtype=float)
         F = None
         if self.force_signal is not None:
             F = sig[self.force_signal]
