@@ -174,18 +174,17 @@ def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: n
     elif li == 0:  # PN = P: PC^T = J P, already formed by the level (LV_F_JP)
         for i in range(k * nv):
             st(fw, oPCt + i, ld(fw, oJP + i))
-    else:
+    else:  # each entry summed over b in order in a register (the same sums, no reloads)
         for j in range(k):
             rd = oPCt + j * nv
             rj = oJ + j * nv
             for c in range(nv):
-                st(fw, rd + c, 0.0)
-            for b in range(nv):
-                x = ld(fw, rj + b)
-                if x != 0.0:
-                    rs = oPN + b * nv
-                    for c in range(nv):
-                        st(fw, rd + c, ld(fw, rd + c) + (x * ld(fw, rs + c)))
+                acc = 0.0
+                for b in range(nv):
+                    x = ld(fw, rj + b)
+                    if x != 0.0:
+                        acc = acc + (x * ld(fw, oPN + b * nv + c))
+                st(fw, rd + c, acc)
     if not sel:
         for i in range(k):
             ri = oJ + i * nv
@@ -199,25 +198,24 @@ def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: n
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv):  # pragma: no cover - compiled
-    """PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update."""
+    """PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update (each entry
+    summed in a register in the order of the terms: j, then i)."""
     for i in range(k):
         ry = oYt + i * nv
         for c in range(nv):
-            st(fw, ry + c, 0.0)
-        for j in range(k):
-            x = ld(fw, oAinv + i * k + j)
-            if x != 0.0:
-                rj = oPCt + j * nv
-                for c in range(nv):
-                    st(fw, ry + c, ld(fw, ry + c) + (x * ld(fw, rj + c)))
-    for i in range(k):
-        rp = oPCt + i * nv
-        ry = oYt + i * nv
-        for a in range(nv):
-            x = ld(fw, rp + a)
-            ra = oPN + a * nv
-            for c in range(a, nv):
-                st(fw, ra + c, ld(fw, ra + c) - (x * ld(fw, ry + c)))
+            acc = 0.0
+            for j in range(k):
+                x = ld(fw, oAinv + i * k + j)
+                if x != 0.0:
+                    acc = acc + (x * ld(fw, oPCt + j * nv + c))
+            st(fw, ry + c, acc)
+    for a in range(nv):
+        ra = oPN + a * nv
+        for c in range(a, nv):
+            acc = ld(fw, ra + c)
+            for i in range(k):
+                acc = acc - (ld(fw, oPCt + i * nv + a) * ld(fw, oYt + i * nv + c))
+            st(fw, ra + c, acc)
     for a in range(nv):
         for c in range(a + 1, nv):
             st(fw, oPN + c * nv + a, ld(fw, oPN + a * nv + c))
@@ -337,20 +335,18 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
             lost = solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov)
         free -= k - lost
         st(iw, lrow + LV_LOST, lost)
-        if li == 0:  # C = J^T
-            for j in range(k):
-                fj = ld(fw, of + j)
-                rj = oJ + j * nv
-                for c in range(nv):
-                    st(fw, otau + c, ld(fw, otau + c) + (ld(fw, rj + c) * fj))
+        if li == 0:  # C = J^T (each entry summed over j in order in a register)
+            for c in range(nv):
+                acc = ld(fw, otau + c)
+                for j in range(k):
+                    acc = acc + (ld(fw, oJ + j * nv + c) * ld(fw, of + j))
+                st(fw, otau + c, acc)
         else:  # C f = M (PC f)
             for c in range(nv):
-                st(fw, og + c, 0.0)
-            for j in range(k):
-                fj = ld(fw, of + j)
-                rj = oPCt + j * nv
-                for c in range(nv):
-                    st(fw, og + c, ld(fw, og + c) + (ld(fw, rj + c) * fj))
+                acc = 0.0
+                for j in range(k):
+                    acc = acc + (ld(fw, oPCt + j * nv + c) * ld(fw, of + j))
+                st(fw, og + c, acc)
             for a in range(nv):
                 ra = oM + a * nv
                 acc = 0.0

@@ -250,16 +250,17 @@ def model_terms(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
     if ld(iw, H_MODEL) == MODEL_CONSTANT:
         _constant_model(iw, fw, q, v, nv)
         return 0
-    if ld(iw, H_RIGID) > 0:  # placements, J, M and b + g computed here (.rigid_terms)
-        rigid_terms(iw, fw, q, v, nv)
-    aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
     oM = ld(iw, H_F_M)
     oP = ld(iw, H_F_P)
-    for j in range(nv):
-        for i in range(j + 1):
-            x = peek(aM, i + nv * j)
-            st(fw, oM + i * nv + j, x)
-            st(fw, oM + j * nv + i, x)
+    if ld(iw, H_RIGID) > 0:  # placements, J, M (at oM) and b + g computed here (.rigid_terms)
+        rigid_terms(iw, fw, q, v, nv)
+    else:
+        aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
+        for j in range(nv):
+            for i in range(j + 1):
+                x = peek(aM, i + nv * j)
+                st(fw, oM + i * nv + j, x)
+                st(fw, oM + j * nv + i, x)
     if cholesky(fw, oM, nv, 0.0, ld(iw, H_F_L)):
         cholesky_inverse(fw, ld(iw, H_F_L), nv, ld(iw, H_F_W), oP)
     else:
@@ -332,16 +333,15 @@ def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
                 rp = oP + ld(iw, osel + i) * nv
                 for c in range(nv):
                     st(fw, ri + c, ld(fw, rp + c))
-            else:
+            else:  # each entry summed over b in order in a register (no reloads)
                 rj = oJl + i * nv
                 for c in range(nv):
-                    st(fw, ri + c, 0.0)
-                for b in range(nv):
-                    x = ld(fw, rj + b)
-                    if x != 0.0:
-                        rp = oP + b * nv
-                        for c in range(nv):
-                            st(fw, ri + c, ld(fw, ri + c) + (x * ld(fw, rp + c)))
+                    acc = 0.0
+                    for b in range(nv):
+                        x = ld(fw, rj + b)
+                        if x != 0.0:
+                            acc = acc + (x * ld(fw, oP + b * nv + c))
+                    st(fw, ri + c, acc)
             acc = 0.0
             for c in range(nv):
                 acc += ld(fw, ri + c) * ld(fw, on + c)

@@ -27,9 +27,10 @@ The products are Pinocchio's in another order: the results agree with Pinocchio'
 Covered models (:func:`supported`): nq = nv, every joint revolute or prismatic about a joint axis
 (``JointModelRX`` ... ``JointModelPZ``); any other model keeps Pinocchio's ``crba`` and ``rnea``.
 
-The table (iw at ``H_RIGID``; 0: not used): nb, fw offsets of the constants, of the scratch, the
-number of frame joints, fw offsets of their local v / a (12 each), of M (nv x nv, column-major),
-of n (nv), of J (6 x nv, column-major) and of the universe's placement; then per body (joint
+M is written where the step keeps it (``H_F_M``, symmetric). The table (iw at ``H_RIGID``; 0: not
+used): nb, fw offsets of the constants, of the scratch, the number of frame joints, fw offsets of
+their local v / a (12 each), of n (nv), of J (6 x nv, column-major) and of the universe's
+placement; then per body (joint
 1..nb) its parent body (-1: the universe), its velocity column, its configuration index, its type
 (0 revolute, 1 prismatic) and axis (0, 1, 2); then per frame joint its body (-1: the universe).
 Constants per body: mass, lever (3), rotational inertia at the centre of mass (9, row-major), the
@@ -46,7 +47,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .layout import H_ADDR_J, H_ADDR_M, H_ADDR_NLE, H_RIGID, JA_A, JA_P, JA_R, JA_V, JA_W
+from .layout import H_ADDR_J, H_ADDR_NLE, H_F_M, H_RIGID, JA_A, JA_P, JA_R, JA_V, JA_W
 from .memory import ld, st
 
 #: Pinocchio's joint models the block covers: (type, axis)
@@ -57,7 +58,7 @@ BODY_S = 43  # scratch per body
 S_Y = 18  # Y in a body's scratch
 S_R = 31  # oMi's R (column-major) and p in a body's scratch
 ROW = 5  # ints per body
-HEAD = 9  # ints before the body rows
+HEAD = 8  # ints before the body rows
 
 
 def supported(pin_model: Any) -> bool:
@@ -81,11 +82,10 @@ def table(pin_model: Any, joints: list[int], i0: int, f0: int) -> tuple[list[int
     o_univ = o_const + BODY_C * nb + nv + 3
     o_scr = o_univ + 12
     o_loc = o_scr + BODY_S * nb
-    o_M = o_loc + 12 * nja
-    o_n = o_M + nv * nv
+    o_n = o_loc + 12 * nja
     o_J = o_n + nv
     end = o_J + 6 * nv
-    ints = [nb, o_const, o_scr, nja, o_loc, o_M, o_n, o_J, o_univ]
+    ints = [nb, o_const, o_scr, nja, o_loc, o_n, o_J, o_univ]
     for j in range(1, nb + 1):
         jm = pin_model.joints[j]
         kind, axis = JOINTS[jm.shortname()]
@@ -107,14 +107,13 @@ def table(pin_model: Any, joints: list[int], i0: int, f0: int) -> tuple[list[int
 
 
 def bind(iw: Any, fw: Any, o_joints: int) -> None:
-    """Point the program's M, b + g (``H_ADDR_M``, ``H_ADDR_NLE``), world Jacobians
-    (``H_ADDR_J``) and its frame joints' placements, v and a_gf (``JA_*`` of the joint rows at
-    ``o_joints``) at the block's outputs in ``fw`` (which must stay this array)."""
+    """Point the program's b + g (``H_ADDR_NLE``), world Jacobians (``H_ADDR_J``) and its frame
+    joints' placements, v and a_gf (``JA_*`` of the joint rows at ``o_joints``) at the block's
+    outputs in ``fw`` (which must stay this array)."""
     o = int(iw[H_RIGID])
-    o_scr, nja, o_loc, o_M, o_n, o_J, o_univ = (int(iw[o + i]) for i in (2, 3, 4, 5, 6, 7, 8))
+    o_scr, nja, o_loc, o_n, o_J, o_univ = (int(iw[o + i]) for i in (2, 3, 4, 5, 6, 7))
     nb = int(iw[o])
     base = int(fw.__array_interface__["data"][0])
-    iw[H_ADDR_M] = base + 8 * o_M
     iw[H_ADDR_NLE] = base + 8 * o_n
     iw[H_ADDR_J] = base + 8 * o_J
     for r in range(nja):
@@ -158,7 +157,7 @@ def _kinematics(iw, fw, q, o, b, oc, osc, oJ):  # pragma: no cover - compiled
     k = ld(iw, r + 4)
     cb = oc + BODY_C * b + 13  # joint placement: R row-major, p
     dR = osc + BODY_S * b + S_R
-    pR = ld(iw, o + 8) if par < 0 else osc + BODY_S * par + S_R
+    pR = ld(iw, o + 7) if par < 0 else osc + BODY_S * par + S_R
     x = ld(q, ld(iw, r + 2))
     # liMi = placement * joint motion: R_l[:, k] = Rpl[:, k]; about axis k the columns i, j turn
     i = (k + 1) % 3
@@ -368,7 +367,7 @@ def _local(fw, oR, s, d):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy", inline="always")
 def rigid_terms(iw, fw, q, v, nv):  # pragma: no cover - compiled
-    """The placements, J, M (column-major), n = b + g and the frame joints' local v and a_gf of
+    """The placements, J, M (at ``H_F_M``), n = b + g and the frame joints' local v and a_gf of
     the table at ``H_RIGID`` (module docstring), at (q, v)."""
     o = ld(iw, H_RIGID)
     nb = ld(iw, o)
@@ -376,9 +375,9 @@ def rigid_terms(iw, fw, q, v, nv):  # pragma: no cover - compiled
     osc = ld(iw, o + 2)
     nja = ld(iw, o + 3)
     oloc = ld(iw, o + 4)
-    oM = ld(iw, o + 5)
-    on = ld(iw, o + 6)
-    oJ = ld(iw, o + 7)
+    on = ld(iw, o + 5)
+    oJ = ld(iw, o + 6)
+    oM = ld(iw, H_F_M)
     og = oc + BODY_C * nb + nv
     gx = ld(fw, og)
     gy = ld(fw, og + 1)

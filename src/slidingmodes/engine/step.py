@@ -6,13 +6,19 @@ objects. When every part of a discrete-time controller on a
 (:func:`unsupported_reason`), :func:`compile_step` encodes it (:mod:`.program`: each part's
 parameters written into an integer program and a float workspace, once per run) into a
 :class:`FastStep`, and the engine's one step kernel (:mod:`.kernels`) evaluates it at every
-sample, after two Pinocchio calls whose results the kernel reads in place: ``crba(q)`` in the
+sample. For a model of 1-DOF revolute or prismatic joints (the Panda, the UR5, the pendulums:
+:func:`.rigid_terms.supported`) the kernel computes the joint placements, the world joint
+Jacobians, M, b + g and the joints' velocities and bias accelerations itself
+(:mod:`.rigid_terms`: Pinocchio's forward kinematics, CRBA and RNEA in the world convention, to
+rounding) and the step makes no Pinocchio call (``computeGeneralizedGravity`` for a ``gravity``
+feedforward). Any other model is read after two Pinocchio calls, in place: ``crba(q)`` in the
 world convention (M, the joint placements and the world joint Jacobians) and ``rnea(q, v, 0)``
 (b + g, the joints' velocities and bias accelerations). Both give what ``computeAllTerms(q, v)``
 gives for these, bit for bit, without its centroidal terms, energies, ``dJ`` and com; the joint
 accelerations without gravity are ``a_gf + R^T g`` (:func:`~.kinematics.eval_frames`; this
-rounds differently from ``data.a``, ~1e-15 m/s^2). ``step`` then gives the same command and the
-same channels as the Python reference
+rounds differently from ``data.a``, ~1e-15 m/s^2). :meth:`FastStep.verify_binding` compares the
+kernel's terms with ``computeAllTerms`` and Pinocchio's frame functions once per run. ``step``
+then gives the same command and the same channels as the Python reference
 :meth:`SlidingModeController.step <slidingmodes.control.controller.SlidingModeController.step>`
 (to rounding, ~1e-13 relative), with the same fault handling (fault 1 and 2, held commands, one
 :class:`~slidingmodes.errors.FaultWarning` per kind), the same rank-loss report (channels and
@@ -38,8 +44,9 @@ compiles in the 1-DOF loop of :mod:`.loop` (with a ``ConstantInertiaModel``).
 Anything else (``ConstraintFunction``, bilateral manifolds, a constrained model...) runs on the
 reference; :func:`unsupported_reason` says why. Defined differences: during a compiled run the
 controller's Python workspace is not advanced except ``last_channels`` and ``warned`` (the kernel
-keeps the estimator, manifold, law and hold state), and the Pinocchio ``Data`` holds the
-kinematics of the last sample even after a fault-1 sample (the reference leaves it untouched).
+keeps the estimator, manifold, law and hold state), and where the step calls Pinocchio its
+``Data`` holds the kinematics of the last sample even after a fault-1 sample (the reference leaves
+it untouched; a step without Pinocchio calls leaves the Data as the last check left it).
 """
 
 from __future__ import annotations
@@ -290,18 +297,20 @@ class FastStep:
 
     def compute(self, t: float, q: FloatArray, v: FloatArray,
                 force: FloatArray | None = None) -> int:
-        """The control law on arrays (no Measurement, no channel dict): Pinocchio's ``crba``
-        and ``rnea`` (module docstring) then the kernel. ``q`` (nq,) [rad or m], ``v`` (nv,) the
-        velocity estimate, ``force`` (3,) the interaction force signal [N] if the controller
-        reads one, all float64. Returns the kernel code: 0 ok (the command is :attr:`u`, the
-        channel values :attr:`channel_values`, in the order of :attr:`keys`), 1 or 2 a fault
-        (nothing committed; :meth:`step` holds the last command), 16 + a task status for an
-        orientation chart at pi or coincident frames (:meth:`step` raises the ModelError)."""
-        if self.model.data is not self._pd:  # the model's Data was replaced: rebind
-            self._pd = self.model.data
-            self._bind()
-        if self.pinocchio_calls is not None:
-            self.pinocchio_calls(q, v)
+        """The control law on arrays (no Measurement, no channel dict): the step's Pinocchio
+        calls (:attr:`pinocchio_calls`, none for a chain of 1-DOF joints) then the kernel.
+        ``q`` (nq,) [rad or m], ``v`` (nv,) the velocity estimate, ``force`` (3,) the
+        interaction force signal [N] if the controller reads one, all float64. Returns the
+        kernel code: 0 ok (the command is :attr:`u`, the channel values
+        :attr:`channel_values`, in the order of :attr:`keys`), 1 or 2 a fault (nothing
+        committed; :meth:`step` holds the last command), 16 + a task status for an orientation
+        chart at pi or coincident frames (:meth:`step` raises the ModelError)."""
+        calls = self.pinocchio_calls
+        if calls is not None:  # (None: the kernel reads nothing of the Data)
+            if self.model.data is not self._pd:  # the model's Data was replaced: rebind
+                self._pd = self.model.data
+                self._bind()
+            calls(q, v)
         F = self._dummy_force if force is None else force
         try:
             code = self._kernel(t, q, v, F, *self._args)
@@ -438,6 +447,9 @@ class CompiledController:
         self.fast = compile_step(c, tau_init=ws.tau_prev, required=c.engine == "compiled")
         if self.fast is not None:
             self.fast.reset(ws.tau_prev, ws.u_prev)
+            self.step = self.fast.step  # type: ignore[method-assign]  # one call less a step
+        else:
+            self.__dict__.pop("step", None)
 
     def step(self, measurement: Measurement) -> ControlOutput:
         if self.fast is not None:
