@@ -305,12 +305,11 @@ class FastStep:
         :attr:`channel_values`, in the order of :attr:`keys`), 1 or 2 a fault (nothing
         committed; :meth:`step` holds the last command), 16 + a task status for an orientation
         chart at pi or coincident frames (:meth:`step` raises the ModelError)."""
-        calls = self.pinocchio_calls
-        if calls is not None:  # (None: the kernel reads nothing of the Data)
-            if self.model.data is not self._pd:  # the model's Data was replaced: rebind
-                self._pd = self.model.data
-                self._bind()
-            calls(q, v)
+        if self.model.data is not self._pd:  # the model's Data was replaced (a copy): rebind
+            self._pd = self.model.data
+            self._bind()
+        if self.pinocchio_calls is not None:
+            self.pinocchio_calls(q, v)
         F = self._dummy_force if force is None else force
         try:
             code = self._kernel(t, q, v, F, *self._args)
