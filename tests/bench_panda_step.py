@@ -13,17 +13,16 @@ Benchmarks (each stores ``us_per_step`` and ``ratio_to_computeAllTerms`` in its 
 * ``pinocchio_floor`` -- the binding calls the Python reference makes for this controller:
   computeAllTerms, updateFramePlacements, computeMinverse, getFrameJacobian and
   getFrameClassicalAcceleration (the frame's, once, as the model caches them);
-* ``step_dynamics`` -- the Pinocchio calls the compiled step makes instead: none for the Panda
-  (a chain of 1-DOF joints: the kernel computes its placements, Jacobians, M and b + g itself,
-  ``engine/rigid_terms.py``), else ``crba`` in the world convention and ``rnea(q, v, 0)``;
+* ``step_dynamics`` -- the Pinocchio calls the compiled step makes instead (``crba`` in the world
+  convention and ``rnea(q, v, 0)``: what the kernel reads, bit for bit as computeAllTerms gives it);
 * ``reference`` -- ``SlidingModeController.step`` with ``engine="reference"``;
 * ``compiled_step`` -- ``step`` with the compiled engine: Measurement in, ``ControlOutput``
   with the full channel dict (59 channels) out, as the simulator uses it;
 * ``compiled_law`` -- :meth:`FastStep.compute <slidingmodes.engine.step.FastStep.compute>`:
-  the step's Pinocchio calls (if any) plus the kernel, arrays in, command array out (what a
+  the step's Pinocchio calls plus the kernel, arrays in, command array out (what a
   real-time loop needs);
 * ``kernel`` -- the numba kernel alone (through its Python entry), with the Pinocchio calls of
-  the step (if any) already made;
+  the step already made;
 * ``limited_step`` -- one step of panda-limits' LimitedController (30 limits, torque box), both
   engines.
 """
@@ -155,7 +154,7 @@ def test_kernel(benchmark: Any) -> None:
     fast = s["controller"].fast
     q, v = s["q"], s["v"]
     F = np.zeros(3)
-    fast._dynamics(q, v)  # the Pinocchio calls of the step (none for the Panda)
+    fast._dynamics(q, v)  # the Pinocchio calls of the step
     args = (*array_args(fast.iw, fast.fw), step_address())
     step_kernel = step_entry()
     clock = iter(range(1, 10**9))

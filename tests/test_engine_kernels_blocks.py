@@ -1,40 +1,47 @@
 """What the compiled rigid-body step reads from Pinocchio, and which blocks a program with limits
 binds (engine/step.py, engine/parts.py).
 
-Where the step calls Pinocchio (a model that engine/rigid_terms.py does not cover, and the
-five-bar's constrained step), it calls ``crba`` (world convention) and ``rnea(q, v, 0)`` instead
-of ``computeAllTerms``; the module docstring of engine/step.py says they give computeAllTerms' M,
-b + g, joint Jacobians, placements and velocities bit for bit. That is checked here against
-computeAllTerms on a second Data, at random states of the five-bar (its constrained step's calls).
-The Panda's step calls no Pinocchio function (its terms are the kernel's: tests/
-test_engine_rigid_terms.py). The frames' J' v (from ``a_gf + R^T g``) is checked against
-Pinocchio's getFrameClassicalAcceleration for several robots by tests/test_engine_step.py
-(``check_binding``).
+The step calls ``crba`` (world convention) and ``rnea(q, v, 0)`` instead of ``computeAllTerms``;
+the module docstring of engine/step.py says they give computeAllTerms' M, b + g, joint Jacobians,
+placements and velocities bit for bit. That is checked here against computeAllTerms on a second
+Data, at random states of the Panda (the controllers of panda-plane and panda-limits). The frames'
+J' v (from ``a_gf + R^T g``) is checked against Pinocchio's getFrameClassicalAcceleration for
+several robots by tests/test_engine_step.py (``check_binding``).
 """
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
+from slidingmodes.core.types import Measurement
+from slidingmodes.engine import CompiledController, parts, program
 from slidingmodes.engine import layout as K
-from slidingmodes.engine import parts, program
 from slidingmodes.experiment.files import load_builtin
 
 pin = pytest.importorskip("pinocchio")
 
 
-def test_the_step_reads_what_computeAllTerms_gives_bit_for_bit() -> None:
-    from slidingmodes.engine import constrained_step
-
-    ctl = load_builtin("fivebar-task").build({"duration": 0.2}).controller
-    fast = constrained_step.compile_constrained_step(ctl)
-    assert fast is not None and fast.pinocchio_calls is not None  # crba and rnea
+@pytest.mark.parametrize("name", ["panda-plane", "panda-limits"])
+def test_the_step_reads_what_computeAllTerms_gives_bit_for_bit(name: str) -> None:
+    built = load_builtin(name).build({})
+    ctl = built.controller
+    ctl.engine = "compiled"
+    c = CompiledController(ctl)
+    q0 = built.plant.q0.copy()
+    m0 = Measurement(0.0, {"q": q0, "v": np.zeros(q0.size)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c.reset(m0, built.tau_init)
+    fast = c.fast
+    assert fast is not None
     m, d = fast._pm, fast._pd
     ref = m.createData()
     rng = np.random.default_rng(3)
     for _ in range(50):
-        q = rng.uniform(-3.0, 3.0, m.nq)
+        q = np.asarray(pin.randomConfiguration(m), dtype=float)
         v = 3.0 * rng.standard_normal(m.nv)
         fast._dynamics(q, v)
         pin.computeAllTerms(m, ref, q, v)

@@ -100,7 +100,6 @@ from .layout import (
     H_NV,
     H_O_LEVELS,
     H_O_MANS,
-    H_RIGID,
     H_SATURATED,
     LV_CH_RANK,
     LV_CH_SIGMA,
@@ -134,7 +133,6 @@ from .layout import (
 )
 from .linalg import cholesky, cholesky_inverse
 from .memory import call_part, ld, peek, st
-from .rigid_terms import rigid_terms
 from .step_call import call_step_at
 from .step_parts import actuate, estimate_targets
 
@@ -252,15 +250,12 @@ def model_terms(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
         return 0
     oM = ld(iw, H_F_M)
     oP = ld(iw, H_F_P)
-    if ld(iw, H_RIGID) > 0:  # placements, J, M (at oM) and b + g computed here (.rigid_terms)
-        rigid_terms(iw, fw, q, v, nv)
-    else:
-        aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
-        for j in range(nv):
-            for i in range(j + 1):
-                x = peek(aM, i + nv * j)
-                st(fw, oM + i * nv + j, x)
-                st(fw, oM + j * nv + i, x)
+    aM = ld(iw, H_ADDR_M)  # column-major: M[i, j] at i + nv j
+    for j in range(nv):
+        for i in range(j + 1):
+            x = peek(aM, i + nv * j)
+            st(fw, oM + i * nv + j, x)
+            st(fw, oM + j * nv + i, x)
     if cholesky(fw, oM, nv, 0.0, ld(iw, H_F_L)):
         cholesky_inverse(fw, ld(iw, H_F_L), nv, ld(iw, H_F_W), oP)
     else:

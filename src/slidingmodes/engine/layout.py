@@ -198,8 +198,7 @@ H_F_AINV = H_SIZE + 23  # kmax x kmax
 H_F_MODEL = H_SIZE + 24  # MODEL_CONSTANT: M, P = M^-1, K, B (nv x nv each)
 H_LIMITS = H_SIZE + 25  # iw offset of the limit block (LM_*), 0: no limits (a plain controller)
 H_CONSTRAINED = H_SIZE + 26  # iw offset of the constrained-model block (CB_*), 0: none
-H_RIGID = H_SIZE + 27  # iw offset of the rigid-terms table (.rigid_terms), 0: Pinocchio's M, b + g
-H_SIZE_ALL = H_SIZE + 28
+H_SIZE_ALL = H_SIZE + 27
 # ---- enums ---------------------------------------------------------------------------------------
 FF_FULL = 0
 FF_GRAVITY = 1

@@ -14,9 +14,8 @@ loop as a short Python driver around compiled calls:
   quantization, faults and averaging; at the end of the period the measurement and the
   controller's q, v, F), after one ``computeAllTerms`` at the state when a sensor reads the
   contact frame (F_e, p_ee, F_n, F_push);
-* per control step, the controller's Pinocchio calls on its model's Data if its step makes any
-  (:attr:`.step.FastStep.pinocchio_calls`: none for a chain of 1-DOF joints, whose terms the
-  kernel computes, :mod:`.rigid_terms`), then
+* per control step, the controller's Pinocchio calls on its model's Data
+  (:attr:`.step.FastStep.pinocchio_calls`), then
   :func:`.multibody_kernels.control`: the engine's step kernel called by address
   (:func:`.memory.call_step`, the program of the run's :class:`~.step.FastStep`), the fault
   hold and the records.
@@ -431,7 +430,7 @@ class CompiledMultibodyLoop:
         m, d, qv, vv, cat = self._pm, self._pd, self._q, self._v, self._pin.computeAllTerms
         q, v, F, st, fast = r.q, r.v, r.F, r.st, r.fast
         iwc, fwc, step_addr = fast.iw, fast.fw, kernels.step_address()
-        control_terms = fast.pinocchio_calls  # None: the step kernel computes every term
+        control_terms = fast.pinocchio_calls
         reports: list[Reports] = []
         stage, sample, control = MK.stage, MK.sample, MK.control
         aba, free_stage, tau = self._pin.aba, MK.free_stage, self._tau
@@ -450,7 +449,7 @@ class CompiledMultibodyLoop:
                r.sv, r.T, r.Y, r.S, r.C, r.MEAS)
         for k in range(n_ctrl):
             t = k * Tc
-            if code == K.OK and control_terms is not None:
+            if code == K.OK:
                 control_terms(q, v)
             status = control(k, t, code, 0, *rec)
             while status == K.LOOP_STOPPED:

@@ -6,12 +6,7 @@ objects. When every part of a discrete-time controller on a
 (:func:`unsupported_reason`), :func:`compile_step` encodes it (:mod:`.program`: each part's
 parameters written into an integer program and a float workspace, once per run) into a
 :class:`FastStep`, and the engine's one step kernel (:mod:`.kernels`) evaluates it at every
-sample. For a model of 1-DOF revolute or prismatic joints (the Panda, the UR5, the pendulums:
-:func:`.rigid_terms.supported`) the kernel computes the joint placements, the world joint
-Jacobians, M, b + g and the joints' velocities and bias accelerations itself
-(:mod:`.rigid_terms`: Pinocchio's forward kinematics, CRBA and RNEA in the world convention, to
-rounding) and the step makes no Pinocchio call (``computeGeneralizedGravity`` for a ``gravity``
-feedforward). Any other model is read after two Pinocchio calls, in place: ``crba(q)`` in the
+sample. The model is read after two Pinocchio calls, in place: ``crba(q)`` in the
 world convention (M, the joint placements and the world joint Jacobians) and ``rnea(q, v, 0)``
 (b + g, the joints' velocities and bias accelerations). Both give what ``computeAllTerms(q, v)``
 gives for these, bit for bit, without its centroidal terms, energies, ``dJ`` and com; the joint
@@ -61,7 +56,7 @@ from ..control.controller import ControlOutput, SlidingModeController
 from ..core.types import ChannelSpec, FloatArray, Measurement
 from ..errors import FaultWarning, ModelError, ParameterError
 from . import layout as K
-from . import program, rigid_terms
+from . import program
 from .reports import Reports, fault_message
 
 if TYPE_CHECKING:
@@ -108,14 +103,6 @@ class FastStep:
         self.n_u = model.nv
         prog = program.encode(controller)
         iw, fw = prog.iw, prog.fw
-        # a chain of 1-DOF joints: placements, J, M and b + g in the kernel (.rigid_terms)
-        self._own_terms = (int(iw[K.H_MODEL]) == K.MODEL_PINOCCHIO
-                           and rigid_terms.supported(self._pm))
-        if self._own_terms:
-            ints, floats = rigid_terms.table(self._pm, list(prog.joints), iw.size, fw.size)
-            iw = np.concatenate([iw, np.asarray(ints, dtype=np.int64)])
-            fw = np.concatenate([fw, np.asarray(floats, dtype=np.float64)])
-            iw[K.H_RIGID] = prog.iw.size
         self.iw, self.fw = iw, fw
         self.keys = tuple(prog.keys)
         self._last_ch: FloatArray | None = None
@@ -156,10 +143,8 @@ class FastStep:
         self._kernel = kernels.step_entry()
         self._addr = kernels.step_address()
         self._args = (*kernels.array_args(iw, fw), self._addr)  # the entry's (iw, fw by address)
-        #: the Pinocchio calls of a sample before the kernel, ``(q, v) -> None`` (None: the
-        #: kernel computes every term itself)
-        self.pinocchio_calls: Callable[[FloatArray, FloatArray], None] | None = (
-            None if self._own_terms and not self._gravity else self._dynamics)
+        #: the Pinocchio calls of a sample before the kernel, ``(q, v) -> None``
+        self.pinocchio_calls: Callable[[FloatArray, FloatArray], None] = self._dynamics
         helper.compile_others(blocks)
         helper.wait()
         self._q_prev: FloatArray | None = None
@@ -184,8 +169,6 @@ class FastStep:
             iw[base + KK.JA_P] = buffer_address(d.oMi[jid].translation, (3,), f"oMi[{jid}].translation")
             iw[base + KK.JA_V] = buffer_address(d.v[jid].vector, (6,), f"v[{jid}]")
             iw[base + KK.JA_A] = buffer_address(d.a_gf[jid].vector, (6,), f"a_gf[{jid}]")
-        if self._own_terms:  # placements, J, M, b + g, the frame joints' v, a_gf: the kernel's
-            rigid_terms.bind(iw, self.fw, o)
         from . import parts
 
         parts.bind_parts(iw)
@@ -195,8 +178,6 @@ class FastStep:
         pm, d = self._pm, self._pd
         if self._gravity:
             self._pin.computeGeneralizedGravity(pm, d, q)
-        if self._own_terms:  # no Pinocchio call: the kernel's own (.rigid_terms)
-            return
         self._crba(pm, d, q, self._world)
         if self._need_rnea:
             self._rnea(pm, d, q, v, self._zero)
@@ -298,7 +279,7 @@ class FastStep:
     def compute(self, t: float, q: FloatArray, v: FloatArray,
                 force: FloatArray | None = None) -> int:
         """The control law on arrays (no Measurement, no channel dict): the step's Pinocchio
-        calls (:attr:`pinocchio_calls`, none for a chain of 1-DOF joints) then the kernel.
+        calls (:attr:`pinocchio_calls`) then the kernel.
         ``q`` (nq,) [rad or m], ``v`` (nv,) the velocity estimate, ``force`` (3,) the
         interaction force signal [N] if the controller reads one, all float64. Returns the
         kernel code: 0 ok (the command is :attr:`u`, the channel values
@@ -308,8 +289,7 @@ class FastStep:
         if self.model.data is not self._pd:  # the model's Data was replaced (a copy): rebind
             self._pd = self.model.data
             self._bind()
-        if self.pinocchio_calls is not None:
-            self.pinocchio_calls(q, v)
+        self._dynamics(q, v)
         F = self._dummy_force if force is None else force
         try:
             code = self._kernel(t, q, v, F, *self._args)
