@@ -154,24 +154,31 @@ def closed_configuration(q_a: ArrayLike, geometry: FiveBarGeometry | None = None
     """
     geo = geometry or FiveBarGeometry()
     qa = _as_pair(q_a, "q_a", "rad")
+    return np.array(closed_elbows(float(qa[0]), float(qa[1]), geo))
+
+
+def closed_elbows(q1: float, q2: float, geo: FiveBarGeometry) -> tuple[float, float, float, float]:
+    """:func:`closed_configuration` on two finite floats, unchecked: (q_1, e_1, q_2, e_2), the
+    same operations in the same order on scalars (the sites' loop calls it every control step
+    through ``TeleoperatorWorld.measured_q``)."""
     l1, l2 = geo.proximal_length, geo.distal_length
-    A = geo.bases
-    E1 = A[0] + l1 * np.array([math.cos(qa[0]), math.sin(qa[0])])
-    E2 = A[1] + l1 * np.array([math.cos(qa[1]), math.sin(qa[1])])
-    d = E2 - E1
-    dn = float(np.hypot(d[0], d[1]))
+    s = geo.base_half_span
+    e1x, e1y = -s + l1 * math.cos(q1), 0.0 + l1 * math.sin(q1)
+    e2x, e2y = s + l1 * math.cos(q2), 0.0 + l1 * math.sin(q2)
+    dx, dy = e2x - e1x, e2y - e1y
+    dn = float(np.hypot(dx, dy))  # libm's hypot (math.hypot rounds differently)
     if not (1e-12 < dn < 2.0 * l2):
         raise ModelError(
-            f"the five-bar cannot close at q_a = {np.degrees(qa).round(3).tolist()} deg: elbow "
-            f"distance {dn:.6g} m must lie in (0, 2 l_2 = {2 * l2:g} m)"
+            f"the five-bar cannot close at q_a = {np.degrees([q1, q2]).round(3).tolist()} deg: "
+            f"elbow distance {dn:.6g} m must lie in (0, 2 l_2 = {2 * l2:g} m)"
         )
     h = math.sqrt(l2 * l2 - 0.25 * dn * dn)
-    P = E1 + 0.5 * d + h * np.array([-d[1], d[0]]) / dn
-    t1 = math.atan2(P[1] - E1[1], P[0] - E1[0])
-    t2 = math.atan2(P[1] - E2[1], P[0] - E2[0])
-    e1 = math.remainder(t1 - qa[0], 2.0 * math.pi)
-    e2 = math.remainder(t2 - qa[1], 2.0 * math.pi)
-    return np.array([qa[0], e1, qa[1], e2])
+    px = (e1x + 0.5 * dx) + (h * -dy) / dn
+    py = (e1y + 0.5 * dy) + (h * dx) / dn
+    t1 = math.atan2(py - e1y, px - e1x)
+    t2 = math.atan2(py - e2y, px - e2x)
+    return (q1, math.remainder(t1 - q1, 2.0 * math.pi), q2,
+            math.remainder(t2 - q2, 2.0 * math.pi))
 
 
 def handle_position(q_a: ArrayLike, geometry: FiveBarGeometry | None = None) -> FloatArray:

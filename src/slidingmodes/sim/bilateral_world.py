@@ -452,16 +452,17 @@ class TeleoperatorWorld(World):
         """q = [closed configuration of the measured (q_a1, q_a2) (4), x_s_x, x_s_y]; NaN when
         the encoders read NaN or the loop cannot close there (the controller then holds)."""
         from ..errors import ModelError
-        from ..plants.five_bar import closed_configuration
+        from ..plants.five_bar import closed_elbows
 
-        qa = np.array([float(view["q_a1"][0]), float(view["q_a2"][0])])
-        xs = [float(view["x_s_x"][0]), float(view["x_s_y"][0])]
-        try:
-            qm = (closed_configuration(qa, self.master.plant.geometry) if np.all(np.isfinite(qa))
-                  else np.full(self.nvm, math.nan))
+        q1, q2 = float(view["q_a1"][0]), float(view["q_a2"][0])
+        xs = (float(view["x_s_x"][0]), float(view["x_s_y"][0]))
+        nan = (math.nan,) * self.nvm
+        try:  # plants.five_bar.closed_configuration on the two floats
+            qm = (closed_elbows(q1, q2, self.master.plant.geometry)
+                  if math.isfinite(q1) and math.isfinite(q2) else nan)
         except ModelError:
-            qm = np.full(self.nvm, math.nan)
-        return np.concatenate([qm, xs])
+            qm = nan
+        return np.array(qm + xs)
 
     # -- physics ------------------------------------------------------------------------------
     def handle(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
