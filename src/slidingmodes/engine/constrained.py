@@ -273,9 +273,10 @@ class CompiledConstrainedDynamics:
             return np.asarray(out[0])
         return self._steps(y, t, h, ua, n_sub, out, n_ticks, on_tick)
 
-    def _row(self, t: float, y: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
-        """Every signal of ``ConstrainedWorld._instant`` at one instant."""
-        ck, nv, fw = self._ck, self.nv, self._fw
+    def _evaluate(self, t: float, y: FloatArray, u: FloatArray) -> None:
+        """``ConstrainedWorld._instant``'s evaluation at one instant into the buffers (``_yt``,
+        the frames, ``_lam``, ``_pdot``, ``_F``, M in the Data)."""
+        ck, fw = self._ck, self._fw
         ua = np.asarray(u, dtype=float).reshape(-1)
         self._yt[:] = y
         self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
@@ -289,14 +290,23 @@ class CompiledConstrainedDynamics:
         if not ck.dynamics(t, self._o_yt, self._M, self._nle, self._iw, fw, self._pw, mode,
                            self._ws):
             self._fail(t, ua)
-        oa, ob, oh = self._out
-        v = self._yt[nv:]
+
+    def _kinetic(self) -> float:
+        """0.5 v M v at the evaluated instant (M's lower triangle from its upper)."""
+        v = self._yt[self.nv:]
         M = np.array(self._M)
         M[self._lower] = M.T[self._lower]
-        return {"q": self._yt[:nv].copy(), "v": v.copy(), "lambda": self._lam.copy(),
+        return 0.5 * float(v @ M @ v)
+
+    def _row(self, t: float, y: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
+        """Every signal of ``ConstrainedWorld._instant`` at one instant."""
+        nv, fw = self.nv, self._fw
+        self._evaluate(t, y, u)
+        oa, ob, oh = self._out
+        return {"q": self._yt[:nv].copy(), "v": self._yt[nv:].copy(), "lambda": self._lam.copy(),
                 "phi": fw[oa:oa + 2] - fw[ob:ob + 2], "p_handle": fw[oh:oh + 2].copy(),
                 "v_handle": self._pdot.copy(), "F_h": self._F.copy(),
-                "kinetic_energy": np.array([0.5 * float(v @ M @ v)])}
+                "kinetic_energy": np.array([self._kinetic()])}
 
     def handle_state(self, t: float, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The handle's position P, velocity P' (world x, y) and the operator's force at (t, y)
@@ -314,9 +324,27 @@ class CompiledConstrainedDynamics:
         return self._row(t, y, u)
 
     def signals(self, t: FloatArray, Y: FloatArray) -> dict[str, FloatArray]:
-        """``ConstrainedWorld.signals`` for rows Y (nonempty) at times t."""
-        w = self.world
-        rows = [self._row(float(ti), yi, w.command_at(float(ti))) for ti, yi in zip(t, Y)]
-        out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-        out["kinetic_energy"] = out["kinetic_energy"][:, 0]
-        return out
+        """``ConstrainedWorld.signals`` for rows Y (nonempty) at times t (each row as
+        :meth:`sample`'s, written into the arrays in place)."""
+        w, nv, fw = self.world, self.nv, self._fw
+        n = len(Y)
+        oa, ob, oh = self._out
+        out = {k: np.empty((n, 2)) for k in ("lambda", "phi", "p_handle", "v_handle", "F_h")}
+        out["q"], out["v"], out["kinetic_energy"] = np.empty((n, nv)), np.empty((n, nv)), np.empty(n)
+        lam, phi, ph, vh, fh, ke = (out["lambda"], out["phi"], out["p_handle"], out["v_handle"],
+                                    out["F_h"], out["kinetic_energy"])
+        qo, vo = out["q"], out["v"]
+        yt = self._yt
+        for r, (ti, yi) in enumerate(zip(t, Y)):
+            tf = float(ti)
+            self._evaluate(tf, yi, w.command_at(tf))
+            qo[r] = yt[:nv]
+            vo[r] = yt[nv:]
+            lam[r] = self._lam
+            phi[r] = fw[oa:oa + 2] - fw[ob:ob + 2]
+            ph[r] = fw[oh:oh + 2]
+            vh[r] = self._pdot
+            fh[r] = self._F
+            ke[r] = self._kinetic()
+        return {k: out[k] for k in ("q", "v", "lambda", "phi", "p_handle", "v_handle", "F_h",
+                                    "kinetic_energy")}

@@ -164,6 +164,7 @@ class CompiledTicks:
             tick_t[:] = t + h * n_sub * ar  # as the Python loop's tick times
             states = integrate_ticks(y, t, u, h, n_sub, n_ticks, on_tick)
             read(ci, par, ss, meas)
-            return states[-1].copy(), {lb: meas[i:i + 1].copy() for i, lb in enumerate(labels)}
+            mc = meas.copy()  # the period's own: each label's (1,) a view of it
+            return states[-1].copy(), {lb: mc[i:i + 1] for i, lb in enumerate(labels)}
 
         return advance

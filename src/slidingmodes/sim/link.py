@@ -186,20 +186,34 @@ def site_owners(world: SiteWorld, sites: Sequence[Site], sensors: Sequence[Senso
 
 
 def merge_site_channels(channels: dict[str, float], site_channels: Mapping[str, float], si: int,
-                   name: str, multi: bool, dev_cmd: dict[str, int]) -> None:
+                   name: str, multi: bool, dev_cmd: dict[str, int],
+                   plan: dict[str, str | None] | None = None) -> None:
     """Add the channels of site ``si`` (``name``) to ``channels`` (see :func:`simulate_sites`:
-    each device's commands from its owner, the rest prefixed with the site when ``multi``)."""
+    each device's commands from its owner, the rest prefixed with the site when ``multi``).
+    ``plan``: the site's own memo of each key's name in ``channels`` (None: left out), filled
+    as keys come (the same site, ``multi`` and ``dev_cmd`` on every call)."""
+    if plan is None:
+        plan = {}
     for key, val in site_channels.items():
-        base = key[:-4] if key.endswith("_req") else key
-        if key.startswith("tau_") and base not in dev_cmd:
-            continue  # the generalized forces repeat the commands
-        if not multi:
-            channels[key] = val
-        elif base in dev_cmd:
-            if dev_cmd[base] == si:
-                channels[key] = val
+        if key in plan:
+            dest = plan[key]
         else:
-            channels[f"{name}_{key}"] = val
+            dest = plan[key] = _merged_name(key, si, name, multi, dev_cmd)
+        if dest is not None:
+            channels[dest] = val
+
+
+def _merged_name(key: str, si: int, name: str, multi: bool, dev_cmd: dict[str, int]
+                 ) -> str | None:
+    """The name site ``si``'s channel ``key`` has in the merged channels (None: left out)."""
+    base = key[:-4] if key.endswith("_req") else key
+    if key.startswith("tau_") and base not in dev_cmd:
+        return None  # the generalized forces repeat the commands
+    if not multi:
+        return key
+    if base in dev_cmd:
+        return key if dev_cmd[base] == si else None
+    return f"{name}_{key}"
 
 
 def _advance(world: SiteWorld, bank: SensorBank, y: FloatArray, t: float, u: FloatArray, h: float,
@@ -351,6 +365,8 @@ def simulate_sites(
     T = np.empty(n_ctrl)
     meas_rec = np.empty((n_ctrl, len(labels)))
     keys: list[str] | None = None
+    keys_t: tuple[str, ...] = ()
+    plans: list[dict[str, str | None]] = [{} for _ in sites]  # merge_site_channels' memos
     C: FloatArray | None = None
     u = np.zeros(world.n_u)
     report_every = max(1, n_ctrl // 200)
@@ -381,11 +397,15 @@ def simulate_sites(
             for i in s.devices:
                 for c in world.command_indices(i):
                     u[c] = out.u[c]
-            merge_site_channels(channels, out.channels, si, s.name, multi, dev_cmd)
+            merge_site_channels(channels, out.channels, si, s.name, multi, dev_cmd, plans[si])
         if keys is None:
             keys = list(channels)
+            keys_t = tuple(keys)
             C = np.full((n_ctrl, len(keys)), np.nan)
-        C[k] = [channels.get(key, math.nan) for key in keys]  # type: ignore[index]
+        if tuple(channels) == keys_t:  # the first step's keys in its order (as every step's)
+            C[k] = list(channels.values())  # type: ignore[index]
+        else:
+            C[k] = [channels.get(key, math.nan) for key in keys]  # type: ignore[index]
         meas_rec[k] = [float(meas[lb][0]) for lb in labels]
         Y[k] = y
         T[k] = t
