@@ -329,7 +329,8 @@ class CompiledConstrainedDynamics:
         w, nv, fw = self.world, self.nv, self._fw
         n = len(Y)
         oa, ob, oh = self._out
-        out = {k: np.empty((n, 2)) for k in ("lambda", "phi", "p_handle", "v_handle", "F_h")}
+        out: dict[str, FloatArray] = {k: np.empty((n, 2)) for k in ("lambda", "phi", "p_handle",
+                                                                     "v_handle", "F_h")}
         out["q"], out["v"], out["kinetic_energy"] = np.empty((n, nv)), np.empty((n, nv)), np.empty(n)
         lam, phi, ph, vh, fh, ke = (out["lambda"], out["phi"], out["p_handle"], out["v_handle"],
                                     out["F_h"], out["kinetic_energy"])

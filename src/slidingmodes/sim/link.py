@@ -216,6 +216,15 @@ def _merged_name(key: str, si: int, name: str, multi: bool, dev_cmd: dict[str, i
     return f"{name}_{key}"
 
 
+def _record_row(C: FloatArray, k: int, channels: dict[str, float], keys: list[str]) -> None:
+    """Row k of the recorded channels ``C``: each of ``keys`` (the first step's), NaN where
+    ``channels`` has none (their values in order when their keys are ``keys``, as usual)."""
+    if list(channels) == keys:
+        C[k] = list(channels.values())
+    else:
+        C[k] = [channels.get(key, math.nan) for key in keys]
+
+
 def _advance(world: SiteWorld, bank: SensorBank, y: FloatArray, t: float, u: FloatArray, h: float,
              n_sub: int, due: list[list[int]]) -> tuple[FloatArray, dict[str, FloatArray]]:
     """One control period of the world under the held command ``u`` with the sensors sampling
@@ -361,11 +370,9 @@ def simulate_sites(
     dev_cmd = {cmd_names[c]: owner_site[i] for i in range(world.n_devices)
                for c in world.command_indices(i)}
 
-    Y = np.empty((n_ctrl, world.n_state))
-    T = np.empty(n_ctrl)
+    Y, T = np.empty((n_ctrl, world.n_state)), np.empty(n_ctrl)
     meas_rec = np.empty((n_ctrl, len(labels)))
     keys: list[str] | None = None
-    keys_t: tuple[str, ...] = ()
     plans: list[dict[str, str | None]] = [{} for _ in sites]  # merge_site_channels' memos
     C: FloatArray | None = None
     u = np.zeros(world.n_u)
@@ -400,12 +407,8 @@ def simulate_sites(
             merge_site_channels(channels, out.channels, si, s.name, multi, dev_cmd, plans[si])
         if keys is None:
             keys = list(channels)
-            keys_t = tuple(keys)
             C = np.full((n_ctrl, len(keys)), np.nan)
-        if tuple(channels) == keys_t:  # the first step's keys in its order (as every step's)
-            C[k] = list(channels.values())  # type: ignore[index]
-        else:
-            C[k] = [channels.get(key, math.nan) for key in keys]  # type: ignore[index]
+        _record_row(C, k, channels, keys)  # type: ignore[arg-type]
         meas_rec[k] = [float(meas[lb][0]) for lb in labels]
         Y[k] = y
         T[k] = t
