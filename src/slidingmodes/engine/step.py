@@ -46,6 +46,7 @@ it untouched; a step without Pinocchio calls leaves the Data as the last check l
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
@@ -312,14 +313,26 @@ class FastStep:
         """The channel values of the last successful step, in the order of :attr:`keys`."""
         return self._ch
 
+    def _others_finite(self, sig: dict[str, Any]) -> bool:
+        """Whether every signal the program does not read is finite (as the reference checks
+        every signal): a one-sample float64 array by its one value, anything else by NumPy."""
+        used = self._used
+        for k, val in sig.items():
+            if k in used:
+                continue
+            if val.__class__ is np.ndarray and val.size == 1 and val.dtype is _F64:
+                if not math.isfinite(val.item()):
+                    return False
+            elif not np.isfinite(np.asarray(val)).all():
+                return False
+        return True
+
     def step(self, measurement: Measurement) -> ControlOutput:
         """``SlidingModeController.step`` for this controller (module docstring)."""
         sig = measurement.signals
         t = measurement.t
-        if len(sig) != self._n_used:
-            others = {k: np.asarray(val) for k, val in sig.items() if k not in self._used}
-            if not all(np.isfinite(x).all() for x in others.values()):
-                return self._fault(1, fault_message(1, t))
+        if len(sig) != self._n_used and not self._others_finite(sig):
+            return self._fault(1, fault_message(1, t))
         q = sig[self._pos]
         vel = self._vel
         if vel is None:
