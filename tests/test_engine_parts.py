@@ -4,6 +4,10 @@ tests/test_engine_step.py and tests/test_engine_loop.py (every block is used the
 
 from __future__ import annotations
 
+from typing import Any
+
+import pytest
+
 from slidingmodes.engine import parts, program
 from slidingmodes.experiment.files import load_builtin
 
@@ -21,3 +25,30 @@ def test_panda_plane_uses_the_multibody_blocks() -> None:
     # plane, hand and posture levels on Pinocchio: frames, Cartesian task maps, the 7 x 7
     # hierarchy, the model and the hand's timed reference; no interaction manifold
     assert _used("panda-plane") == ["frames", "task", "hierarchy", "model", "terms"]
+
+
+def _controller(name: str) -> Any:
+    built = load_builtin(name).build({"duration": 0.2})
+    sites = getattr(built, "sites", None)
+    return sites[0].controller if sites else built.controller
+
+
+def test_blocks_bound_names_every_block_bind_parts_binds(monkeypatch: pytest.MonkeyPatch) -> None:
+    # what a run's precompile helper is given (blocks_bound) is what the binding then loads:
+    # a constrained model's blocks (fivebar-task), a compound one's frames and task blocks
+    # (bilateral-xy), and the plain programs' blocks
+    asked: list[str] = []
+    monkeypatch.setattr(parts, "part_address", lambda name: asked.append(name) or 1)
+    expected = {
+        "fivebar-task": {"constrained_model", "constrained_manifold"},
+        "bilateral-xy": {"constrained_model", "constrained_manifold", "compound_frames", "task"},
+        "panda-plane": {"frames", "task", "hierarchy", "model", "terms"},
+        "pzt-force-limit": set(),
+    }
+    for name, must in expected.items():
+        iw = program.encode(_controller(name)).iw
+        asked.clear()
+        parts.bind_parts(iw)
+        bound = parts.blocks_bound(iw)
+        assert set(asked) == set(bound), name
+        assert must | set(parts.ALWAYS) <= set(bound), name

@@ -242,7 +242,7 @@ def _kernels(plan: _Plan) -> list[str]:
     """The kernels a run of this plan uses (:mod:`.precompile`'s names)."""
     from . import parts
 
-    blocks = ["part:" + name for name in (*parts.parts_used(plan.prog.iw), *parts.ALWAYS)]
+    blocks = ["part:" + name for name in parts.blocks_bound(plan.prog.iw)]
     return ["loop", "loop_init", "step", *blocks]
 
 

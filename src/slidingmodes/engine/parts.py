@@ -86,9 +86,25 @@ def part_address(name: str) -> int:
     """The address of block ``name`` (:data:`PARTS`), compiled on the first call of this process
     (or loaded from numba's cache)."""
     if name not in _compiled:
-        fn = (PARTS | ALWAYS | CONSTRAINED | COMPOUND)[name][0]
-        _compiled[name] = cfunc(PART_C_SIGNATURE, cache=True, error_model="numpy")(fn)
+        _compiled[name] = cfunc(PART_C_SIGNATURE, cache=True, error_model="numpy")(body(name))
     return int(_compiled[name].address)
+
+
+def body(name: str) -> Callable[..., Any]:
+    """The Python function block ``name`` compiles (its numba cache holds the block)."""
+    return (PARTS | ALWAYS | CONSTRAINED | COMPOUND)[name][0]
+
+
+def blocks_bound(iw: np.ndarray) -> list[str]:
+    """Every block :func:`bind_parts` binds for the program ``iw``: :func:`parts_used`, the
+    always-bound ones, and a constrained model's (a compound one's frames and task blocks too);
+    what a run's precompile helper can compile ahead."""
+    names = [*parts_used(iw), *ALWAYS]
+    if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:
+        names += list(CONSTRAINED)
+        if int(iw[int(iw[K.H_CONSTRAINED]) + K.CB_NM]) < int(iw[K.H_NV]):
+            names += [*COMPOUND, "task"]
+    return list(dict.fromkeys(names))
 
 
 def parts_used(iw: np.ndarray) -> list[str]:

@@ -40,6 +40,7 @@ COST = {
     "loop": 6.0, "loop_init": 1.5, "step": 7.5,
     "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
+    "part:constrained_model": 1.6, "part:constrained_manifold": 1.3, "part:compound_frames": 0.3,
 }
 #: CPU seconds a run started by :func:`start_early` spends before it compiles its share (the
 #: design check's linearization, the build, the integration-step check and the plant's rhs
@@ -94,7 +95,7 @@ def _functions(task: str) -> list[Callable[..., Any]]:
     if task == "loop_init":
         return [loop_kernels.loop_init.py_func]
     if task.startswith("part:"):
-        return [(parts.PARTS | parts.ALWAYS)[task[5:]][0]]
+        return [parts.body(task[5:])]
     raise ValueError(f"unknown kernel '{task}'")
 
 

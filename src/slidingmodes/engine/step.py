@@ -139,7 +139,7 @@ class FastStep:
 
         # the blocks compile in a helper process while this one compiles the step kernel (each
         # is called by address: none contains another), then load from numba's cache
-        blocks = ["part:" + name for name in (*parts.parts_used(iw), *parts.ALWAYS)]
+        blocks = ["part:" + name for name in parts.blocks_bound(iw)]
         helper = precompile.start(["step", *blocks], here=["step"])
         self._kernel = kernels.step_entry()
         self._addr = kernels.step_address()

@@ -339,8 +339,7 @@ class CompiledWorldLoop:
 
         p = self._plan
         # the sites' blocks compile in a helper process while this one compiles the step kernel
-        blocks = ["part:" + name for pr in p.progs for name in (*parts.parts_used(pr.iw),
-                                                                 *parts.ALWAYS)]
+        blocks = ["part:" + name for pr in p.progs for name in parts.blocks_bound(pr.iw)]
         helper = precompile.start(["step", *blocks], here=["step"])
         kernels.step_address()
         helper.compile_others(blocks)
