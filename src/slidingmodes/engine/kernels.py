@@ -132,8 +132,7 @@ from .layout import (
     TASK_OK,
 )
 from .linalg import cholesky, cholesky_inverse
-from .memory import call_part, ld, peek, st
-from .step_call import call_step_at
+from .memory import call_part, call_step_at, ld, peek, st
 from .step_parts import actuate, estimate_targets
 
 

@@ -145,6 +145,21 @@ def _borrow(typingctx, arr):  # pragma: no cover - compiled
 borrow: Any = intrinsic(_borrow)
 
 
+def _step_call_prefix(context, builder, signature, args):  # pragma: no cover - compiled
+    """The C step kernel ``int64 f(t, q*, v*, F*, nF, iw*, niw, fw*, nfw)`` at the address
+    ``args[0]`` and its first five arguments (t, q, v, F and F's size) from ``args[1:5]``."""
+    i64 = llvmir.IntType(64)
+    f64p = llvmir.DoubleType().as_pointer()
+    fnty = llvmir.FunctionType(i64, [llvmir.DoubleType(), f64p, f64p, f64p, i64,
+                                     i64.as_pointer(), i64, f64p, i64])
+    fn = builder.inttoptr(args[0], fnty.as_pointer())
+    call_args = [context.cast(builder, args[1], signature.args[1], types.float64)]
+    for k in (2, 3, 4):
+        call_args.append(context.make_array(signature.args[k])(context, builder, args[k]).data)
+    call_args.append(context.make_array(signature.args[4])(context, builder, args[4]).nitems)
+    return fn, call_args
+
+
 def _call_step(typingctx, addr, t, q, v, F, iw, fw):  # pragma: no cover - compiled
     """``int64 f(t, q*, v*, F*, nF, iw*, niw, fw*, nfw)`` at the address ``addr``: the step kernel
     compiled once as a C function (:func:`.kernels.step_address`), called from the loops without
@@ -154,15 +169,7 @@ def _call_step(typingctx, addr, t, q, v, F, iw, fw):  # pragma: no cover - compi
     sig = types.int64(addr, t, q, v, F, iw, fw)
 
     def codegen(context, builder, signature, args):
-        i64 = llvmir.IntType(64)
-        f64p = llvmir.DoubleType().as_pointer()
-        fnty = llvmir.FunctionType(i64, [llvmir.DoubleType(), f64p, f64p, f64p, i64,
-                                         i64.as_pointer(), i64, f64p, i64])
-        fn = builder.inttoptr(args[0], fnty.as_pointer())
-        call_args = [context.cast(builder, args[1], signature.args[1], types.float64)]
-        for k in (2, 3, 4):
-            call_args.append(context.make_array(signature.args[k])(context, builder, args[k]).data)
-        call_args.append(context.make_array(signature.args[4])(context, builder, args[4]).nitems)
+        fn, call_args = _step_call_prefix(context, builder, signature, args)
         for k in (5, 6):
             a = context.make_array(signature.args[k])(context, builder, args[k])
             call_args += [a.data, a.nitems]
@@ -171,9 +178,29 @@ def _call_step(typingctx, addr, t, q, v, F, iw, fw):  # pragma: no cover - compi
     return sig, codegen
 
 
-#: ``call_step(addr, t, q, v, F, iw, fw)``: the C step kernel at ``addr`` on these arrays
-#: (contiguous float64 q, v, F and fw, int64 iw)
+def _call_step_at(typingctx, addr, t, q, v, F, aiw, niw, afw, nfw):  # pragma: no cover - compiled
+    """:data:`call_step` with the program and workspace given by address (int64) and size: the
+    Python entry of :func:`.kernels.step_entry` (numba's dispatch unboxes every array argument
+    at every call, about 45 ns each here; a :class:`~.step.FastStep` owns them for the run)."""
+    ints = (addr, aiw, niw, afw, nfw)
+    if not all(isinstance(x, types.Integer) for x in ints):
+        return None
+    sig = types.int64(addr, t, q, v, F, aiw, niw, afw, nfw)
+
+    def codegen(context, builder, signature, args):
+        i64 = llvmir.IntType(64)
+        fn, call_args = _step_call_prefix(context, builder, signature, args)
+        call_args += [builder.inttoptr(args[5], i64.as_pointer()), args[6],
+                      builder.inttoptr(args[7], llvmir.DoubleType().as_pointer()), args[8]]
+        return builder.call(fn, call_args)
+
+    return sig, codegen
+
+
 call_step: Any = intrinsic(_call_step)
+#: ``call_step_at(addr, t, q, v, F, aiw, niw, afw, nfw)``: the C step kernel at ``addr`` on the
+#: contiguous float64 q, v, F and the program (int64) and workspace (float64) at these addresses
+call_step_at: Any = intrinsic(_call_step_at)
 
 
 def _call_part(typingctx, addr, iw, fw, q, v, F, t, a, b, c, d):  # pragma: no cover - compiled
