@@ -54,6 +54,7 @@ from .linalg import (
     cholesky_solve,
     jacobi_eigh,
     reflect,
+    row_times,
     sturm_count,
     tridiagonal_solve,
     tridiagonalize,
@@ -174,17 +175,9 @@ def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: n
     elif li == 0:  # PN = P: PC^T = J P, already formed by the level (LV_F_JP)
         for i in range(k * nv):
             st(fw, oPCt + i, ld(fw, oJP + i))
-    else:  # each entry summed over b in order in a register (the same sums, no reloads)
+    else:  # PC^T = J PN, row by row
         for j in range(k):
-            rd = oPCt + j * nv
-            rj = oJ + j * nv
-            for c in range(nv):
-                acc = 0.0
-                for b in range(nv):
-                    x = ld(fw, rj + b)
-                    if x != 0.0:
-                        acc = acc + (x * ld(fw, oPN + b * nv + c))
-                st(fw, rd + c, acc)
+            row_times(fw, oJ + j * nv, oPN, nv, oPCt + j * nv)
     if not sel:
         for i in range(k):
             ri = oJ + i * nv

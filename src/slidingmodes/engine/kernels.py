@@ -131,7 +131,7 @@ from .layout import (
     TASK_ERROR,
     TASK_OK,
 )
-from .linalg import cholesky, cholesky_inverse
+from .linalg import cholesky, cholesky_inverse, row_times
 from .memory import call_part, call_step_at, ld, peek, st
 from .step_parts import actuate, estimate_targets
 
@@ -327,15 +327,8 @@ def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
                 rp = oP + ld(iw, osel + i) * nv
                 for c in range(nv):
                     st(fw, ri + c, ld(fw, rp + c))
-            else:  # each entry summed over b in order in a register (no reloads)
-                rj = oJl + i * nv
-                for c in range(nv):
-                    acc = 0.0
-                    for b in range(nv):
-                        x = ld(fw, rj + b)
-                        if x != 0.0:
-                            acc = acc + (x * ld(fw, oP + b * nv + c))
-                    st(fw, ri + c, acc)
+            else:  # J P, row by row
+                row_times(fw, oJl + i * nv, oP, nv, ri)
             acc = 0.0
             for c in range(nv):
                 acc += ld(fw, ri + c) * ld(fw, on + c)

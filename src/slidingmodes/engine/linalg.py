@@ -8,6 +8,7 @@ offset (``oA``: entry (i, j) is ``a[oA + i * n + j]``), a vector is n contiguous
 is allocated. They are the building blocks of :mod:`.kernels`; ``tests/test_engine_step.py``
 checks them against numpy/LAPACK.
 
+* :func:`row_times` -- a row vector times a matrix (zeros of the row skipped).
 * :func:`cholesky` -- A - s I = L L^T (lower L), failure reported instead of NaN.
 * :func:`cholesky_solve`, :func:`cholesky_inverse` -- solves and the symmetric inverse from L.
 * :func:`jacobi_eigh` -- eigenvalues (ascending) and orthonormal eigenvectors by cyclic Jacobi.
@@ -29,6 +30,20 @@ from .memory import ld, st
 JACOBI_TOL = 1e-32
 #: sweeps after which Jacobi gives up (it converges quadratically: 6-8 sweeps for n = 7)
 JACOBI_SWEEPS = 60
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def row_times(a, orow, oM, n, oout):  # pragma: no cover - compiled
+    """out = r M for the row r (n entries at ``orow``) and the n x n matrix M at ``oM``, into n
+    entries at ``oout`` (not overlapping either): each entry summed over b in order in a
+    register, the zero entries of r skipped (the Jacobians' structural zeros)."""
+    for c in range(n):
+        acc = 0.0
+        for b in range(n):
+            x = ld(a, orow + b)
+            if x != 0.0:
+                acc = acc + (x * ld(a, oM + b * n + c))
+        st(a, oout + c, acc)
 
 
 @njit(cache=True, error_model="numpy")
