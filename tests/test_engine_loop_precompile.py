@@ -49,16 +49,50 @@ def test_a_helper_past_its_time_is_stopped() -> None:
     assert helper.proc.poll() is not None  # killed, not left running
 
 
-def test_the_split_gives_the_longest_kernels_to_the_less_loaded_process() -> None:
-    # the 1-DOF loop: this process compiles the step kernel, the helper the loop's kernel
-    tasks = ["loop", "loop_init", "step", "part:manifold"]
-    helper = precompile.split(tasks, here=["step"])
-    assert helper[0] == "loop" and "step" not in helper
-    here = sum(precompile.COST[t] for t in tasks if t not in helper)
-    there = sum(precompile.COST[t] for t in helper)
-    # balanced: moving any one kernel the other way would not make the longer side shorter
-    assert abs(here - there) <= min(precompile.COST[t] for t in tasks)
-    assert precompile.split(["step"], here=["step"]) == []
+def test_the_helper_gets_every_kernel_but_the_runs_own_the_longest_first() -> None:
+    # the 1-DOF loop: this process compiles the step kernel, the helper the others, the loop's
+    # kernel first (what the run takes back when it waits is the end of the list: the shortest)
+    tasks = ["loop_init", "loop", "step", "part:manifold"]
+    helper = precompile.order(tasks, here=["step"])
+    assert helper == ["loop", "part:manifold", "loop_init"]
+    assert precompile.order(["step"], here=["step"]) == []
+
+
+def test_each_kernel_is_claimed_by_one_process(tmp_path: Path) -> None:
+    assert precompile.claim(str(tmp_path), "part:frames") is True
+    assert precompile.claim(str(tmp_path), "part:frames") is False  # the other process has it
+    assert precompile.claim(str(tmp_path / "gone"), "step") is False  # the run stopped waiting
+
+
+def test_the_run_takes_back_what_the_helper_has_not_begun(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    # a helper that has claimed its first kernel and is still compiling it: the run compiles
+    # the rest itself, from the end of the list, and the helper then skips them (claimed)
+    compiled: list[str] = []
+    monkeypatch.setattr(precompile, "_compile", lambda task: compiled.append(task))
+    helper = precompile.Helper([])
+    helper.tasks = ["part:hierarchy", "part:task", "part:frames"]
+    helper.claims = str(tmp_path)
+    helper.proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        assert precompile.claim(helper.claims, "part:hierarchy")  # the helper's first
+        assert helper.take_back() is True
+        assert compiled == ["part:frames", "part:task"] == helper.taken
+        assert not precompile.claim(helper.claims, "part:task")  # the helper would skip it
+    finally:
+        helper.stop()
+    assert helper.claims == "" and not tmp_path.exists()  # the claim folder removed
+
+
+def test_a_helper_skips_the_kernels_its_run_claimed(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    compiled: list[str] = []
+    monkeypatch.setattr(precompile, "_compile", lambda task: compiled.append(task))
+    monkeypatch.setenv(precompile.CLAIMS, str(tmp_path))
+    monkeypatch.delenv(precompile.PARENT, raising=False)
+    assert precompile.claim(str(tmp_path), "part:task")
+    assert precompile.main(["part:hierarchy", "part:task", "part:frames"]) == 0
+    assert compiled == ["part:hierarchy", "part:frames"]
 
 
 def test_no_helper_when_turned_off_busy_or_already_seen(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -88,6 +122,7 @@ def test_a_run_compiles_the_loop_for_the_helper_signature_only() -> None:
 def test_a_run_waits_for_the_helper_started_before_it(monkeypatch: pytest.MonkeyPatch) -> None:
     # start_early (the command line, before the design check) hands out the kernels; the run's
     # own start then starts no second helper, leaves those kernels to the first and waits for it
+    # (what it takes back from a killed helper is nothing: it compiles those on first use)
     monkeypatch.setenv(precompile.ENV, "1")
     monkeypatch.setattr(precompile, "_seen", set())
     monkeypatch.setattr(precompile, "_running", [])
@@ -99,6 +134,7 @@ def test_a_run_waits_for_the_helper_started_before_it(monkeypatch: pytest.Monkey
     (early,) = precompile._running
     assert early.proc is not None and "loop" in early.tasks
     early.proc.kill()  # its kernels do not matter here (a killed helper: the run compiles them)
+    early.proc.wait()
     run = precompile.start(tasks, here=["step"])
     assert run.proc is None and run.earlier == [early] and run.all_tasks() == early.tasks
     run.compile_others(tasks)
@@ -111,7 +147,8 @@ def test_the_command_line_starts_the_loop_kernels_before_the_design_check(
         monkeypatch: pytest.MonkeyPatch) -> None:
     # experiment/warmup.start_compiling (slidingmodes run, before check_design): the 1-DOF
     # loop's kernels are handed out, with the step kernel left to the run; a world the compiled
-    # loop does not cover (a Panda) starts nothing; a warm cache builds nothing
+    # loop does not cover (a Panda) hands out the blocks its program binds, the same list as
+    # the run's own FastStep would; a warm cache builds nothing
     from slidingmodes.experiment import warmup
     from slidingmodes.experiment.files import load_builtin
 
@@ -125,9 +162,16 @@ def test_the_command_line_starts_the_loop_kernels_before_the_design_check(
     tasks, here = started[0]
     assert {"loop", "loop_init", "step", "part:manifold"} <= set(tasks) and here == ["step"]
     panda = load_builtin("panda-plane")
-    assert warmup.start_compiling(panda, panda.parameters({})) is False
-    assert len(started) == 1
+    assert warmup.start_compiling(panda, panda.parameters({})) is True
+    assert len(started) == 2
+    tasks, here = started[1]
+    built = panda.build({})
+    from slidingmodes.engine import parts, step
+
+    monkeypatch.setenv(precompile.ENV, "0")  # the step below compiles here, starts no helper
+    blocks = parts.blocks_bound(step.FastStep(built.controller).iw)
+    assert tasks == ["step", *("part:" + b for b in blocks)] and here == ["step"]
     monkeypatch.setattr(precompile, "cached", lambda task: True)
     monkeypatch.setattr(warmup, "BuiltRun", None)  # would fail if anything were built
     assert warmup.start_compiling(pzt, pzt.parameters({})) is True
-    assert len(started) == 1
+    assert len(started) == 2

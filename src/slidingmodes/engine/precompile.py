@@ -7,10 +7,14 @@ step kernel, a short-lived helper process compiles the others into numba's cache
 process then loads them from there. Only what is not cached yet is handed out, so a warm run
 starts no helper.
 
-:func:`start` splits the kernels between this process and the helper (the longest first, each
-to the less loaded one, by the measured costs :data:`COST`) and starts the helper
-(``python -m slidingmodes.engine.precompile TASK ...``, its own numba, the same cache folder);
-:meth:`Helper.wait` waits for it before this process loads the helper's kernels. Robust by
+:func:`start` gives the helper every kernel this process does not compile first (the longest
+first, by the measured costs :data:`COST`) and starts it (``python -m
+slidingmodes.engine.precompile TASK ...``, its own numba, the same cache folder);
+:meth:`Helper.wait` then compiles here the helper's kernels it has not begun yet, from the end
+of its list (each kernel is claimed by whichever process creates its file in the helper's claim
+folder first, so none is compiled twice), and waits for the one it is compiling before this
+process loads the helper's kernels: the two processes stay busy until the list is done, whatever
+the costs. Robust by
 construction: the helper writes nothing but numba's cache files (written to a temporary file
 and renamed by numba, so a kernel compiled by both processes is one of two complete files);
 if it fails, is killed or is still running after :data:`TIMEOUT` s, this process compiles what
@@ -27,26 +31,23 @@ from __future__ import annotations
 
 import atexit
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 #: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache;
-#: ``limited``: in panda-limits' helper): only the split between the two processes reads them
+#: ``limited``: in panda-limits' helper): only the order of the helper's list reads them
 COST = {
     "loop": 6.0, "loop_init": 1.5, "step": 7.5,
     "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
     "part:constrained_model": 1.6, "part:constrained_manifold": 1.3, "part:compound_frames": 0.3,
 }
-#: CPU seconds a run started by :func:`start_early` spends before it compiles its share (the
-#: design check's linearization, the build, the integration-step check and the plant's rhs
-#: they compile: about 3 s of the first pzt-force-limit run): the split counts them as this
-#: process's
-AHEAD = 3.0
 #: the longest a run waits for the helper (s, wall) before it compiles the rest itself
 TIMEOUT = 900.0
 #: the environment variable that turns the helper off ("0") or on whatever the load ("1")
@@ -57,6 +58,8 @@ ENV = "SLIDINGMODES_PRECOMPILE"
 FREE_CORE = 0.5
 #: the environment variable naming the helper's run (the helper stops when that process ends)
 PARENT = "SLIDINGMODES_PRECOMPILE_PARENT"
+#: the environment variable naming the helper's claim folder (:func:`claim`)
+CLAIMS = "SLIDINGMODES_PRECOMPILE_CLAIMS"
 #: the kernels :func:`start` has seen in this process (the cache is checked once for each)
 _seen: set[str] = set()
 #: the helpers started in this process and not waited for yet (a later :func:`start` for the
@@ -65,7 +68,8 @@ _running: list[Helper] = []
 #: this process's helpers: how many were started, the wall time spent waiting for them, this
 #: process's CPU time when the last one started and when it was waited for
 #: (tests/profile_cold_start.py prints them)
-stats = {"helpers": 0, "waited": 0.0, "cpu_at_start": 0.0, "cpu_at_wait": 0.0}
+#: and how many of the helpers' kernels this process took back (:meth:`Helper.take_back`)
+stats = {"helpers": 0, "waited": 0.0, "cpu_at_start": 0.0, "cpu_at_wait": 0.0, "taken": 0}
 
 
 def _compile(task: str) -> None:
@@ -110,20 +114,24 @@ def cached(task: str) -> bool:
         return True
 
 
-def split(tasks: Iterable[str], here: Iterable[str], ahead: float = 0.0) -> list[str]:
-    """The kernels of ``tasks`` for the helper: the longest first, each to the less loaded of
-    the helper and this process, which compiles ``here`` anyway (by :data:`COST`) after
-    ``ahead`` CPU seconds of other work."""
-    load_here = ahead + sum(COST.get(t, 1.0) for t in here)
-    load_helper = 0.0
-    out: list[str] = []
-    for t in sorted(set(tasks) - set(here), key=lambda t: -COST.get(t, 1.0)):
-        if load_helper <= load_here:
-            out.append(t)
-            load_helper += COST.get(t, 1.0)
-        else:
-            load_here += COST.get(t, 1.0)
-    return out
+def claim(folder: str, task: str) -> bool:
+    """Claim ``task`` in the claim folder ``folder`` (True: this process compiles it; False:
+    the other did, or the folder is gone: its run has stopped waiting)."""
+    try:
+        fd = os.open(os.path.join(folder, task.replace(":", "_")),
+                     os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except OSError:
+        return False
+    os.close(fd)
+    return True
+
+
+def order(tasks: Iterable[str], here: Iterable[str]) -> list[str]:
+    """The kernels of ``tasks`` for the helper: every one this process does not compile first
+    (``here``), the longest first (by :data:`COST`), so that what :meth:`Helper.wait` takes
+    back from the end of the list is the shortest."""
+    return sorted(dict.fromkeys(t for t in tasks if t not in set(here)),
+                  key=lambda t: -COST.get(t, 1.0))
 
 
 class Helper:
@@ -135,11 +143,19 @@ class Helper:
         #: :meth:`wait` waits for them too, :meth:`compile_others` leaves their kernels to them
         self.earlier = list(earlier)
         self.proc: subprocess.Popen[bytes] | None = None
+        #: the kernels of ``tasks`` :meth:`wait` compiled here (claimed before the helper)
+        self.taken: list[str] = []
+        self.claims = ""
         if not tasks:
             return
         env = dict(os.environ)
         env[ENV] = "0"  # the helper starts no helper
         env[PARENT] = str(os.getpid())
+        try:
+            self.claims = tempfile.mkdtemp(prefix="slidingmodes-precompile-")
+        except OSError:  # no claims: the helper compiles its list, this process waits
+            self.claims = ""
+        env[CLAIMS] = self.claims
         root = str(Path(__file__).resolve().parents[2])  # the folder of this very package
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         try:
@@ -149,6 +165,7 @@ class Helper:
                 env=env)
         except OSError:  # no interpreter to start: compile here
             self.proc = None
+            self._forget_claims()
             return
         stats["helpers"] += 1
         stats["cpu_at_start"] = time.process_time()
@@ -166,17 +183,38 @@ class Helper:
             if t not in theirs:
                 _compile(t)
 
+    def take_back(self) -> bool:
+        """Compile here the helper's kernels it has not begun, from the end of its list (never
+        its first: it has that one from its start), while it still runs; False when one of
+        them failed here (the run compiles what it needs on first use and reports it)."""
+        ok = True
+        for t in reversed(self.tasks[1:]):
+            if not self.claims or self.proc is None or self.proc.poll() is not None:
+                break
+            if claim(self.claims, t):
+                self.taken.append(t)
+                try:
+                    _compile(t)
+                except Exception:
+                    ok = False
+        return ok
+
     def wait(self, timeout: float = TIMEOUT) -> bool:
-        """Wait until the helper has finished (True: it succeeded); stop it after ``timeout``
-        s or on Ctrl-C (and the earlier helpers it was given, likewise). Whatever it did not
-        compile is compiled here on first use."""
+        """Compile here what the helper has not begun (:meth:`take_back`), then wait until it
+        has finished (True: all succeeded); stop it after ``timeout`` s or on Ctrl-C (and the
+        earlier helpers it was given, likewise). Whatever it did not compile is compiled here
+        on first use."""
         earlier, self.earlier = self.earlier, []
         ok = all([h.wait(timeout) for h in earlier])
         if self.proc is None:  # none started here (nothing to do, or no interpreter)
             return bool(earlier) and ok and not self.tasks
-        t0 = time.perf_counter()
         stats["cpu_at_wait"] = time.process_time()
+        t0 = time.perf_counter()
         try:
+            ok = self.take_back() and ok
+            stats["taken"] += len(self.taken)
+            t0 = time.perf_counter()
+            stats["cpu_at_wait"] = time.process_time()
             return self.proc.wait(timeout) == 0 and ok
         except subprocess.TimeoutExpired:
             self.stop()
@@ -186,6 +224,7 @@ class Helper:
             raise
         finally:
             stats["waited"] += time.perf_counter() - t0
+            self._forget_claims()
             if self in _running:
                 _running.remove(self)
 
@@ -194,11 +233,18 @@ class Helper:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+        self._forget_claims()
+
+    def _forget_claims(self) -> None:
+        """Remove the claim folder (the helper, if still running, then claims nothing more)."""
+        if self.claims:
+            shutil.rmtree(self.claims, ignore_errors=True)
+            self.claims = ""
 
 
-def start(tasks: Iterable[str], here: Iterable[str] = (), ahead: float = 0.0) -> Helper:
-    """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached and
-    that :func:`split` gives it (this process compiles ``here`` and the rest on first use).
+def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
+    """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached, all
+    but ``here`` (which this process compiles first: :func:`order`).
     Call :meth:`Helper.wait` before the first use of a kernel of ``Helper.all_tasks()``: a
     helper started earlier in this process for some of ``tasks`` (:func:`start_early`) is
     waited for with it."""
@@ -213,17 +259,15 @@ def start(tasks: Iterable[str], here: Iterable[str] = (), ahead: float = 0.0) ->
     tasks = [t for t in tasks if t not in _seen]
     _seen.update(tasks)  # compiled or loaded in this process from here on: checked once
     todo = [t for t in tasks if not cached(t)]
-    mine = [t for t in dict.fromkeys(here) if t in todo]
-    return Helper(split(todo, mine, ahead) if todo else [], earlier)
+    return Helper(order(todo, here) if todo else [], earlier)
 
 
 def start_early(tasks: Iterable[str], here: Iterable[str] = ()) -> None:
     """:func:`start` before the run reaches its kernels (the command line calls it once the
     scenario is resolved, before the design check and the build: their few seconds overlap
     the helper's compile). The run's own :func:`start` for these kernels then waits for this
-    helper instead of starting another; this process has :data:`AHEAD` s of other work to do
-    first, so the helper takes a larger share."""
-    start(tasks, here, AHEAD)
+    helper instead of starting another (and takes back what it has not begun)."""
+    start(tasks, here)
 
 
 def main(argv: list[str]) -> int:
@@ -231,10 +275,13 @@ def main(argv: list[str]) -> int:
     stops before the next kernel when the run that started it has ended (killed)."""
     status = 0
     parent = os.environ.get(PARENT, "")
+    claims = os.environ.get(CLAIMS, "")
     try:
         for task in argv:
             if parent and str(os.getppid()) != parent:
                 return 1
+            if claims and not claim(claims, task):
+                continue  # the run compiles it (or has stopped waiting)
             try:
                 _compile(task)
             except Exception:  # the run compiles it itself

@@ -1,44 +1,77 @@
 """The first run's kernels started compiling as soon as the run is known (issue 9, target 2).
 
-After a fresh install the first run compiles its kernels, half of them in a helper process
+After a fresh install the first run compiles its kernels, part of them in a helper process
 (:mod:`slidingmodes.engine.precompile`). The run itself reaches them only after the design
 check (a linearization, several seconds cold) and the build; :func:`start_compiling`, called by
 ``slidingmodes run`` right after the parameters are validated, builds the experiment (a few
-milliseconds) and starts that helper then, so that those seconds overlap its compile. Only the
-compiled 1-DOF loop is started this way (:func:`slidingmodes.engine.loop.start_compiling`);
-every other run starts its helper where it reaches its kernels, as before. With the kernels
-cached (every run after the first) nothing is built or started.
+milliseconds) and starts that helper then, so that those seconds overlap its compile: for the
+compiled 1-DOF loop its kernels (:func:`slidingmodes.engine.loop.start_compiling`), for every
+other compiled run (a robot's step, a five-bar, the sites of a compound world, each case of an
+experiment with cases) the blocks each controller's program binds (:func:`kernels_of`). The
+run's own :func:`~slidingmodes.engine.precompile.start`, where it reaches its kernels, then
+waits for that helper instead of starting another. With the kernels cached (every run after
+the first) nothing is built or started.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from .built import BuiltRun
+from .built import BuiltCases, BuiltRun, BuiltSites
+
+
+def kernels_of(built: Any) -> list[str]:
+    """The kernels (:mod:`~slidingmodes.engine.precompile`'s names) of the compiled step and
+    the blocks that the programs of ``built``'s controllers bind (a
+    :class:`~.built.BuiltRun`, :class:`~.built.BuiltSites` or :class:`~.built.BuiltCases`);
+    the controllers the engine does not encode add nothing, and none at all gives []."""
+    from ..engine import parts, program
+
+    if isinstance(built, BuiltCases):
+        runs: list[Any] = [c.parts for c in built.cases]
+    else:
+        runs = [built]
+    controllers = []
+    for r in runs:
+        if isinstance(r, BuiltSites):
+            controllers += [s.controller for s in r.sites]
+        elif isinstance(r, BuiltRun):
+            controllers.append(r.controller)
+    blocks: list[str] = []
+    for c in controllers:
+        if program.unsupported_reason(c) is not None:
+            continue
+        blocks += ["part:" + name for name in parts.blocks_bound(program.encode(c).iw)]
+    return list(dict.fromkeys(["step", *blocks])) if blocks else []
 
 
 def start_compiling(scenario: Any, params: Any) -> bool:
     """Start compiling the kernels of the run of ``scenario`` with the validated ``params``
     (a pydantic model of its parameters) when they are not cached; True when a helper's
-    kernels were handed out (or already cached), False when the run is not the compiled 1-DOF
-    loop or could not be built here (the run then reports its own errors)."""
+    kernels were handed out (or already cached), False when the run is not compiled or could
+    not be built here (the run then reports its own errors)."""
     from ..engine import loop, precompile
 
     experiment_of = getattr(scenario, "experiment", None)
     if experiment_of is None:
         return False
-    if precompile.cached("loop") and precompile.cached("step"):
-        return True  # a warm cache: nothing to start, nothing to build
+    if precompile.cached("step"):
+        return True  # a warm cache: nothing to build (a run's own blocks start where it is)
     from .build import build_experiment
 
     try:
         exp = experiment_of(params)
         if exp.simulation.engine == "reference":
             return False
-        parts = build_experiment(exp, getattr(scenario, "base_dir", None))
+        built = build_experiment(exp, getattr(scenario, "base_dir", None))
+        if isinstance(built, BuiltRun) and loop.start_compiling(
+                built.world, built.controller, built.sensors, built.timing,
+                record=exp.timing.record, tau_init=built.tau_init):
+            return True  # the compiled 1-DOF loop
+        tasks = kernels_of(built)
     except Exception:  # best effort only: the run builds again and says why, in its own words
         return False
-    if not isinstance(parts, BuiltRun):
+    if not tasks:
         return False
-    return loop.start_compiling(parts.world, parts.controller, parts.sensors, parts.timing,
-                                record=exp.timing.record, tau_init=parts.tau_init)
+    precompile.start_early(tasks, here=["step"])
+    return True
