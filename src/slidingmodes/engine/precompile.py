@@ -47,6 +47,53 @@ COST = {
     "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
     "part:constrained_model": 1.6, "part:constrained_manifold": 1.3, "part:compound_frames": 0.3,
+    "jit:world_run": 7.0, "jit:world_init": 1.0, "jit:mb_signals": 3.5, "jit:mb_stage": 3.0,
+    "jit:mb_free_stage": 0.7, "jit:mb_sample": 1.0, "jit:mb_control": 0.8,
+    "jit:ck_dynamics": 2.0, "jit:ck_stage": 0.7, "jit:ck_frames": 0.1, "jit:ck_handle_state": 0.5,
+    "jit:tt_tick": 2.0, "jit:tt_read": 0.3,
+}
+_I, _F = "int64[::1]", "float64[::1]"
+_I2, _F2, _FF = "int64[:, ::1]", "float64[:, ::1]", "float64[::1, :]"
+#: the world loops' kernels called from Python (task -> module, function, the argument types
+#: their callers pass: all arrays new or Pinocchio's column-major M, ``_FF``); a run of each
+#: built-in compiles no other signature of them (tests/test_precompile_worlds.py)
+JIT: dict[str, tuple[str, str, tuple[str, ...]]] = {
+    "jit:world_init": ("world_kernels", "world_init", (
+        _I, _I2, _F2, _F2, _F, _I, _F, _F, _F2, _F)),
+    "jit:world_run": ("world_kernels", "world_run", (
+        "int64", "int64", "int64", "float64", "float64", _I, _I, _I2, _I, _F2, _F2, _F, _I, _I2,
+        _F, _I, _F, _I2, _I, _I2, _I2, _I, _F2, _I, _I2, _I, _I, _I, _F2, "float64", _F, _F,
+        _F2, _F2, _F, _F, _F2, "float64[:, :, :, ::1]", "float64[:, :, ::1]", _F, _F2, _F2, _F2,
+        _F2, _F2, _F2, _F, _F, _F, _F, _F, _F2, _F2, _F2, "int64")),
+    "jit:mb_signals": ("multibody_kernels", "signals", ("float64", "boolean", _I, _F, _I, _F, _F)),
+    "jit:mb_stage": ("multibody_kernels", "stage", (_I, _F, _I, _F)),
+    "jit:mb_free_stage": ("multibody_kernels", "free_stage", (_I, _F)),
+    "jit:mb_sample": ("multibody_kernels", "sample", (
+        "int64", "float64", "boolean", "boolean", _I, _F, _I, _F, _F, _I, _F2, _F2, _F, _I, _F2,
+        _I, _I2, _F, _I, _F, _F, _F)),
+    "jit:mb_control": ("multibody_kernels", "control", (
+        "int64", "float64", "int64", "int64", _I, _F, _F, _F, _F, _F, _F, _F, "int64", _F, _I, _F,
+        _I, _F, _F, _F, _F2, _F2, _F2, _F2)),
+    "jit:ck_frames": ("constrained_kernels", "frames", ("int64", _I, _F, _F)),
+    "jit:ck_dynamics": ("constrained_kernels", "dynamics", (
+        "float64", "int64", _FF, _F, _I, _F, _F, "int64", _F)),
+    "jit:ck_stage": ("constrained_kernels", "stage", (
+        "int64", "float64", "float64", _FF, _F, "int64", _I, _F, _F, "int64", _F)),
+    "jit:ck_handle_state": ("constrained_kernels", "handle_state", (
+        "float64", "int64", _I, _F, _F, "int64", _F)),
+    "jit:tt_tick": ("teleop_ticks", "tick", (
+        "float64", _F, _F, "int64", _I, _F, _F, "int64", _F, _F, _F, "int64", _I, _F2, _F2, _F,
+        _I, _F2, _I, _I, _F)),
+    "jit:tt_read": ("teleop_ticks", "read", (_I, _F2, _F2, _F)),
+}
+#: the kernels each world's compiled loop calls from Python, by the world's class name
+WORLD_KERNELS = {
+    "CoupledAxesWorld": ["jit:world_init", "jit:world_run"],
+    "MultibodyWorld": ["jit:mb_signals", "jit:mb_stage", "jit:mb_free_stage", "jit:mb_sample",
+                       "jit:mb_control"],
+    "ConstrainedWorld": ["jit:ck_frames", "jit:ck_dynamics", "jit:ck_stage"],
+    "TeleoperatorWorld": ["jit:ck_frames", "jit:ck_dynamics", "jit:ck_stage",
+                          "jit:ck_handle_state", "jit:tt_tick", "jit:tt_read"],
 }
 #: the longest a run waits for the helper (s, wall) before it compiles the rest itself
 TIMEOUT = 900.0
@@ -60,6 +107,8 @@ FREE_CORE = 0.5
 PARENT = "SLIDINGMODES_PRECOMPILE_PARENT"
 #: the environment variable naming the helper's claim folder (:func:`claim`)
 CLAIMS = "SLIDINGMODES_PRECOMPILE_CLAIMS"
+#: the prefix of the marker the helper leaves in its claim folder once a kernel is compiled
+DONE = "done-"
 #: the kernels :func:`start` has seen in this process (the cache is checked once for each)
 _seen: set[str] = set()
 #: the helpers started in this process and not waited for yet (a later :func:`start` for the
@@ -84,8 +133,34 @@ def _compile(task: str) -> None:
         loop_kernels.loop_init.compile(loop_kernels.loop_signatures()[1])
     elif task.startswith("part:"):
         parts.part_address(task[5:])
+    elif task in JIT:
+        dispatcher(task).compile(signature(task))
     else:
         raise ValueError(f"unknown kernel '{task}'")
+
+
+def dispatcher(task: str) -> Any:
+    """The jitted function of the :data:`JIT` kernel ``task``."""
+    import importlib
+
+    module, name, _ = JIT[task]
+    return getattr(importlib.import_module(f"{__package__}.{module}"), name)
+
+
+def signature(task: str) -> tuple[Any, ...]:
+    """The argument types of the :data:`JIT` kernel ``task`` (numba types)."""
+    from numba.core import types
+
+    out = []
+    for t in JIT[task][2]:
+        name, _, dims = t.partition("[")
+        if not dims:
+            out.append(getattr(types, name))
+            continue
+        axes = [d.strip() for d in dims.rstrip("]").split(",")]
+        layout = "C" if axes[-1] == "::1" else "F" if axes[0] == "::1" else "A"
+        out.append(types.Array(getattr(types, name), len(axes), layout))
+    return tuple(out)
 
 
 def _functions(task: str) -> list[Callable[..., Any]]:
@@ -100,6 +175,8 @@ def _functions(task: str) -> list[Callable[..., Any]]:
         return [loop_kernels.loop_init.py_func]
     if task.startswith("part:"):
         return [parts.body(task[5:])]
+    if task in JIT:
+        return [dispatcher(task).py_func]
     raise ValueError(f"unknown kernel '{task}'")
 
 
@@ -143,7 +220,7 @@ class Helper:
         #: :meth:`wait` waits for them too, :meth:`compile_others` leaves their kernels to them
         self.earlier = list(earlier)
         self.proc: subprocess.Popen[bytes] | None = None
-        #: the kernels of ``tasks`` :meth:`wait` compiled here (claimed before the helper)
+        #: the kernels of ``tasks`` this process compiled (claimed before the helper did)
         self.taken: list[str] = []
         self.claims = ""
         if not tasks:
@@ -171,6 +248,30 @@ class Helper:
         stats["cpu_at_start"] = time.process_time()
         atexit.register(self.stop)
         _running.append(self)
+        for t in tasks:
+            if t in JIT:
+                _first_use(dispatcher(t), t, self)
+
+    def claim_or_wait(self, task: str) -> None:
+        """Before this process compiles ``task`` on first use: claim it (then it compiles it
+        itself) or, when the helper has it, wait until the helper has compiled it (it then
+        loads from the cache), or has ended, or :data:`TIMEOUT` s."""
+        if task in self.taken or not self.claims:
+            return
+        if claim(self.claims, task):
+            self.taken.append(task)
+            return
+        done = os.path.join(self.claims, (DONE + task).replace(":", "_"))
+        t0 = time.perf_counter()
+        try:
+            while (self.proc is not None and self.proc.poll() is None
+                   and not os.path.exists(done) and time.perf_counter() - t0 < TIMEOUT):
+                time.sleep(0.01)
+        except BaseException:
+            self.stop()
+            raise
+        finally:
+            stats["waited"] += time.perf_counter() - t0
 
     def all_tasks(self) -> list[str]:
         """The kernels this helper and the earlier ones it waits for compile."""
@@ -242,6 +343,20 @@ class Helper:
             self.claims = ""
 
 
+def _first_use(fn: Any, task: str, helper: Helper) -> None:
+    """Make the jitted ``fn``'s next compile (its first call with new argument types, in this
+    process) claim ``task`` or wait for ``helper`` to compile it first
+    (:meth:`Helper.claim_or_wait`); the hook then removes itself."""
+    compile_here = type(fn).compile.__get__(fn)
+
+    def compile_first(sig: Any) -> Any:
+        fn.__dict__.pop("compile", None)
+        helper.claim_or_wait(task)
+        return compile_here(sig)
+
+    fn.compile = compile_first
+
+
 def start(tasks: Iterable[str], here: Iterable[str] = ()) -> Helper:
     """Start compiling, in a helper process, the kernels of ``tasks`` that are not cached, all
     but ``here`` (which this process compiles first: :func:`order`).
@@ -286,6 +401,8 @@ def main(argv: list[str]) -> int:
                 _compile(task)
             except Exception:  # the run compiles it itself
                 status = 1
+            if claims:
+                claim(claims, DONE + task)  # a run waiting for it loads it now
     except KeyboardInterrupt:  # Ctrl-C reaches the whole process group
         return 130
     return status

@@ -7,7 +7,9 @@ check (a linearization, several seconds cold) and the build; :func:`start_compil
 milliseconds) and starts that helper then, so that those seconds overlap its compile: for the
 compiled 1-DOF loop its kernels (:func:`slidingmodes.engine.loop.start_compiling`), for every
 other compiled run (a robot's step, a five-bar, the sites of a compound world, each case of an
-experiment with cases) the blocks each controller's program binds (:func:`kernels_of`). The
+experiment with cases) the blocks each controller's program binds and the kernels its world's
+loop calls (:func:`kernels_of`). Those the run reaches first (a world's kernels its design
+check calls) it compiles itself, unless the helper has begun them (it then waits for it). The
 run's own :func:`~slidingmodes.engine.precompile.start`, where it reaches its kernels, then
 waits for that helper instead of starting another. With the kernels cached (every run after
 the first) nothing is built or started.
@@ -21,18 +23,21 @@ from .built import BuiltCases, BuiltRun, BuiltSites
 
 
 def kernels_of(built: Any) -> list[str]:
-    """The kernels (:mod:`~slidingmodes.engine.precompile`'s names) of the compiled step and
-    the blocks that the programs of ``built``'s controllers bind (a
-    :class:`~.built.BuiltRun`, :class:`~.built.BuiltSites` or :class:`~.built.BuiltCases`);
+    """The kernels (:mod:`~slidingmodes.engine.precompile`'s names) of the compiled step, the
+    blocks that the programs of ``built``'s controllers bind and the world loops' kernels
+    (:data:`~slidingmodes.engine.precompile.WORLD_KERNELS`) of a
+    :class:`~.built.BuiltRun`, :class:`~.built.BuiltSites` or :class:`~.built.BuiltCases`;
     the controllers the engine does not encode add nothing, and none at all gives []."""
-    from ..engine import parts, program
+    from ..engine import parts, precompile, program
 
     if isinstance(built, BuiltCases):
         runs: list[Any] = [c.parts for c in built.cases]
     else:
         runs = [built]
     controllers = []
+    worlds: list[str] = []
     for r in runs:
+        worlds += precompile.WORLD_KERNELS.get(type(r.world).__name__, [])
         if isinstance(r, BuiltSites):
             controllers += [s.controller for s in r.sites]
         elif isinstance(r, BuiltRun):
@@ -42,7 +47,7 @@ def kernels_of(built: Any) -> list[str]:
         if program.unsupported_reason(c) is not None:
             continue
         blocks += ["part:" + name for name in parts.blocks_bound(program.encode(c).iw)]
-    return list(dict.fromkeys(["step", *blocks])) if blocks else []
+    return list(dict.fromkeys(["step", *blocks, *worlds])) if blocks else []
 
 
 def start_compiling(scenario: Any, params: Any) -> bool:
