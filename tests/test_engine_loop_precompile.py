@@ -170,7 +170,8 @@ def test_the_command_line_starts_the_loop_kernels_before_the_design_check(
 
     monkeypatch.setenv(precompile.ENV, "0")  # the step below compiles here, starts no helper
     blocks = parts.blocks_bound(step.FastStep(built.controller).iw)
-    assert tasks == ["step", *("part:" + b for b in blocks)] and here == ["step"]
+    worlds = precompile.WORLD_KERNELS["MultibodyWorld"]  # the multibody loop's own kernels
+    assert tasks == ["step", *("part:" + b for b in blocks), *worlds] and here == ["step"]
     monkeypatch.setattr(precompile, "cached", lambda task: True)
     monkeypatch.setattr(warmup, "BuiltRun", None)  # would fail if anything were built
     assert warmup.start_compiling(pzt, pzt.parameters({})) is True
