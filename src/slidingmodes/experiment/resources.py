@@ -46,13 +46,15 @@ class Estimate:
 
 
 def machine_memory() -> int:
-    """Physical memory of the machine [bytes] (psutil, else sysconf)."""
+    """Physical memory of the machine [bytes] (sysconf where it has it, the same figure as
+    psutil's ``virtual_memory().total`` on Linux, without psutil's import: 30-60 ms of every
+    run; psutil elsewhere)."""
     try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):  # no sysconf (Windows)
         import psutil
 
         return int(psutil.virtual_memory().total)
-    except (ImportError, OSError):  # pragma: no cover - psutil is a dependency
-        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
 
 
 def run_estimate(timing: Timing, world: Any, sensors: Sequence[Any],
