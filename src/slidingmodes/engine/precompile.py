@@ -38,7 +38,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 #: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache;
 #: ``limited``: in panda-limits' helper): only the order of the helper's list reads them
@@ -158,7 +158,8 @@ def signature(task: str) -> tuple[Any, ...]:
             out.append(getattr(types, name))
             continue
         axes = [d.strip() for d in dims.rstrip("]").split(",")]
-        layout = "C" if axes[-1] == "::1" else "F" if axes[0] == "::1" else "A"
+        layout: Literal["C", "F", "A"] = (
+            "C" if axes[-1] == "::1" else "F" if axes[0] == "::1" else "A")
         out.append(types.Array(getattr(types, name), len(axes), layout))
     return tuple(out)
 
@@ -205,10 +206,14 @@ def claim(folder: str, task: str) -> bool:
 
 def order(tasks: Iterable[str], here: Iterable[str]) -> list[str]:
     """The kernels of ``tasks`` for the helper: every one this process does not compile first
-    (``here``), the longest first (by :data:`COST`), so that what :meth:`Helper.wait` takes
-    back from the end of the list is the shortest."""
+    (``here``), the blocks before the world loops' kernels (:data:`JIT`), each the longest
+    first (by :data:`COST`), so that what :meth:`Helper.wait` takes back from the end of the
+    list is a world kernel, then the shortest: a world kernel shares its callees (the sensors,
+    the references, the couplings) with the step kernel this process has just compiled, so
+    here they are compiled already; the helper would compile them again (measured on
+    bilateral-1dof with ``world_run`` first in the helper's list: 7 s of CPU more in all)."""
     return sorted(dict.fromkeys(t for t in tasks if t not in set(here)),
-                  key=lambda t: -COST.get(t, 1.0))
+                  key=lambda t: (t in JIT, -COST.get(t, 1.0)))
 
 
 class Helper:
