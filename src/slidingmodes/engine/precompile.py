@@ -7,14 +7,16 @@ step kernel, a short-lived helper process compiles the others into numba's cache
 process then loads them from there. Only what is not cached yet is handed out, so a warm run
 starts no helper.
 
-:func:`start` gives the helper every kernel this process does not compile first (the longest
-first, by the measured costs :data:`COST`) and starts it (``python -m
-slidingmodes.engine.precompile TASK ...``, its own numba, the same cache folder);
+:func:`start` gives the helper every kernel this process does not compile first (in the order
+of :func:`order`) and starts it (``python -m slidingmodes.engine.precompile TASK ...``, its own
+numba, the same cache folder);
 :meth:`Helper.wait` then compiles here the helper's kernels it has not begun yet, from the end
 of its list (each kernel is claimed by whichever process creates its file in the helper's claim
 folder first, so none is compiled twice), and waits for the one it is compiling before this
 process loads the helper's kernels: the two processes stay busy until the list is done, whatever
-the costs. Robust by
+the costs. The world loops' kernels (:data:`JIT`: jitted functions their callers call from
+Python with arguments built where they call them) are claimed by this process on their first
+compile here, or waited for when the helper has begun them (:func:`_first_use`). Robust by
 construction: the helper writes nothing but numba's cache files (written to a temporary file
 and renamed by numba, so a kernel compiled by both processes is one of two complete files);
 if it fails, is killed or is still running after :data:`TIMEOUT` s, this process compiles what
