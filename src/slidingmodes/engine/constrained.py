@@ -1,13 +1,16 @@
-"""The five-bar world's compiled integrator: Pinocchio once per evaluation, the rest compiled.
+"""The five-bar world's compiled integrator: Pinocchio twice per evaluation, the rest compiled.
 
 :class:`~slidingmodes.sim.constrained_world.ConstrainedWorld` is the definition: every
 right-hand side evaluates its ``ConstrainedRigidBodyModel`` (``computeAllTerms``, M^-1, the
 constraint terms with L, J~, N_phi, P, the handle through the bindings) and then eqs. (15)-(16)
 in NumPy, 48-160 us per evaluation here. :class:`CompiledConstrainedDynamics` makes one
-evaluation two calls: Pinocchio's ``computeAllTerms`` on its own Data, then
-:func:`.constrained_kernels.stage`, which reads that Data in place (the engine's frame block on a
-frame table of tip 1, tip 2 and the handle; M and nle) and does the friction, the handle force's
-J_P^T F, eqs. (15)-(16) with the Baumgarte terms and the RK4 stage (3.3 us per evaluation in all,
+evaluation three calls: Pinocchio's ``crba`` (world convention: M, the placements, the joint
+Jacobians) and ``rnea(q, v, 0)`` (b + g, the joints' velocities and a_gf) on its own Data -- the
+rigid-body step's two calls (:mod:`.step`), ``computeAllTerms``' M and nle to the bit -- then
+:func:`.constrained_kernels.stage_at`, which reads that Data in place (the engine's frame block on
+a frame table of tip 1, tip 2 and the handle bound to ``a_gf``; M and b + g) and does the
+friction, the handle force's J_P^T F, eqs. (15)-(16) with the Baumgarte terms and the RK4 stage;
+its arrays are bound once in an int64 table of addresses (four scalar arguments to dispatch,
 docs/performance.md). The world's ``integrate``, ``sample`` and ``signals`` and the
 teleoperator's ``integrate_ticks`` and tick signals run it when it is installed (:func:`install`,
 done by :func:`slidingmodes.engine.simulate` and ``simulate_sites`` unless the reference engine
@@ -31,6 +34,13 @@ from ..core.types import FloatArray
 from ..errors import ModelError
 from ..sim.constrained_world import ConstrainedWorld
 from . import layout as K
+
+#: the compiled ticks' hook of :meth:`CompiledConstrainedDynamics.integrate_ticks`
+#: (:mod:`.teleop_ticks`): ``(f, g, ticks_table)``, two compiled calls on the ticks' arrays
+#: bound by address in the int64 table at ``ticks_table``: ``f(t, h, stage_table, j,
+#: ticks_table)`` tick j then the RK4 step's stage 0 at t (:func:`.constrained_kernels.stage_at`
+#: on ``stage_table``), ``g(j, ticks_table)`` tick j alone
+Ticks = tuple[Callable[[float, float, int, int, int], bool], Callable[[int, int], None], int]
 
 
 def unsupported_reason(world: Any) -> str | None:
@@ -112,18 +122,21 @@ class CompiledConstrainedDynamics:
         self._ck = ck
         self.world = world
         model = world.model
-        self._pin = model._pin
+        self._pin = pin = model._pin
+        self._crba, self._rnea = pin.crba, pin.rnea
+        self._zero = np.zeros(world.nv)  # rnea's q'' = 0: tau = b + g
+        self._world_conv = pin.Convention.WORLD
         self._pm = pm = model.pin_model
         self._pd = d = pm.createData()  # its own Data: the world's model keeps its cache
         self.nv = nv = world.nv
         fids = (model.constraint.a.fid, model.constraint.b.fid, world.handle.fid)
         # the frame table of the engine's frame block bound to this Data (the one implementation,
         # shared with the Panda worlds' loop)
-        iw, fw, rows = bind_frame_table(model, d, fids)
+        iw, fw, rows = bind_frame_table(model, d, fids, a_gf=True)  # after crba + rnea
         _address(d.M, (nv, nv), "M")
-        _address(d.nle, (nv,), "nle")
+        _address(d.tau, (nv,), "tau")
         self._iw, self._fw = iw, fw
-        self._M, self._nle = d.M, d.nle  # views of the Data's buffers
+        self._M, self._nle = d.M, d.tau  # views of the Data's buffers (rnea(q, v, 0) = b + g)
         self._lower = np.tril_indices(nv, -1)  # M's lower triangle from its upper (crba's)
         self._faddr = parts.part_address("frames")
         self._out = [int(iw[int(iw[K.H_O_FRAMES]) + r * K.FR_W + K.FR_OUT]) for r in rows[:3]]
@@ -142,7 +155,7 @@ class CompiledConstrainedDynamics:
                                              operator.kernel_params(1)])
         self._pw, self._tau = pw, pw[o_tau:o_tau + nv]
         o_y, o_yt, _, o_qdd, o_lam, o_pd, o_f, n_ws = (int(x) for x in ck.ws_offsets(nv))
-        self._ws = ws = np.zeros(n_ws)
+        self._ws = ws = np.zeros(n_ws + int(ck.scratch_size(nv)))  # dynamics' work after it
         self._y = ws[o_y:o_y + 2 * nv]
         self._yt = ws[o_yt:o_yt + 2 * nv]
         self._q, self._v = self._yt[:nv], self._yt[nv:]  # views: Pinocchio's arguments
@@ -151,7 +164,29 @@ class CompiledConstrainedDynamics:
         self._pdot = ws[o_pd:o_pd + 2]
         self._F = ws[o_f:o_f + 2]
         self._o_yt = o_yt
+        # stage_at's table: the stage's arrays by address, bound once (the buffers live as long
+        # as this object: views of its Data and its own arrays)
+        tab = np.zeros(int(ck.T_SIZE), dtype=np.int64)
+        tab[ck.T_M] = _address(d.M, (nv, nv), "M")
+        tab[ck.T_NLE] = _address(d.tau, (nv,), "tau")
+        tab[ck.T_NV] = nv
+        tab[ck.T_FADDR] = self._faddr
+        for slot, n_slot, arr in ((ck.T_IW, ck.T_NIW, iw), (ck.T_FW, ck.T_NFW, fw),
+                                  (ck.T_PW, ck.T_NPW, pw), (ck.T_WS, ck.T_NWS, ws)):
+            tab[slot] = arr.ctypes.data
+            tab[n_slot] = arr.size
+        self._tab = tab
         self._check(fids)
+
+    def _terms(self) -> None:
+        """Pinocchio at the Data's state ``_yt``: ``crba`` (WORLD convention: M's upper
+        triangle, the placements and the joint Jacobians) and ``rnea(q, v, 0)`` (b + g in
+        ``tau``, the joints' velocities and a_gf), what the stage reads, as the rigid-body step
+        calls them (:mod:`.step`): ``computeAllTerms``' M and nle to the bit, without its
+        centroidal terms, energies, ``dJ`` and com (nonLinearEffects' nle rounds differently
+        at some states: tests/test_engine_constrained_by_address.py)."""
+        self._crba(self._pm, self._pd, self._q, self._world_conv)
+        self._rnea(self._pm, self._pd, self._q, self._v, self._zero)
 
     def _check(self, fids: tuple[int, int, int]) -> None:
         """The frame block's answers against Pinocchio's at a state the Data never held."""
@@ -159,8 +194,9 @@ class CompiledConstrainedDynamics:
         q0, _, _ = self.world.plant.initial_state()
         self._yt[:nv] = np.asarray(q0, dtype=float) + np.linspace(0.05, -0.04, nv)
         self._yt[nv:] = np.linspace(-0.5, 0.4, nv)
-        pin.computeAllTerms(m, d, self._q, self._v)
-        self._ck.frames(self._faddr, self._iw, self._fw, self._yt)
+        self._terms()
+        self._ck.frames(self._faddr, self._iw, self._fw, self._yt)  # read by the stage so
+        pin.computeAllTerms(m, d, self._q, self._v)  # Pinocchio's own answers (data.a)
         pin.updateFramePlacements(m, d)
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         errs: list[float] = []
@@ -200,54 +236,77 @@ class CompiledConstrainedDynamics:
 
     def _steps(self, y: FloatArray, t: float, h: float, ua: FloatArray, n: int,
                record: FloatArray | None, n_ticks: int = 1,
-               on_tick: Callable[[int], None] | None = None) -> FloatArray:
+               ticks: Ticks | None = None) -> FloatArray:
         """n RK4 steps from (t, y) with the tau in ``_tau``, ``n_ticks`` times, each tick from
         t + j n h (as one ``integrate`` per tick); ``record``: each step's state (one tick) or
-        each tick's last (several). ``on_tick(j)`` is called with the Data (and ``_yt``) at the
-        state after tick j: the next tick's first evaluation's, the last tick's evaluated for
-        it. Returns the final state."""
-        w, ck = self.world, self._ck
-        cat, m, d, q, v = self._pin.computeAllTerms, self._pm, self._pd, self._q, self._v
-        Mv, nle, fa, iw, fw, pw, ws = (self._M, self._nle, self._faddr, self._iw, self._fw,
-                                       self._pw, self._ws)
+        each tick's last (several). ``ticks`` (:data:`Ticks`, the operator's force mode only):
+        tick j's compiled sampling on the Data (and ``_yt``) at the state after tick j -- in
+        the next tick's first evaluation's call (``ticks[0]``: tick j, then that stage), the
+        last tick's after one more Pinocchio evaluation (``ticks[1]``).
+        Returns the final state."""
+        w, stage, tab = self.world, self._ck.stage_at, int(self._tab.ctypes.data)
+        crba, rnea, m, d, q, v = self._crba, self._rnea, self._pm, self._pd, self._q, self._v
+        z = self._zero
+        W = self._world_conv
         mode = self._mode()
-        given = mode == ck.HF_GIVEN
-        stage = ck.stage
+        self._tab[self._ck.T_MODE] = mode
+        given = mode == self._ck.HF_GIVEN
+        if given and ticks is not None:
+            raise ValueError("the compiled ticks need the operator's handle force")
         project = w.projection
         yy, yt = self._y, self._yt
         yy[:] = y
         yt[:] = y
         half = 0.5 * h
         t0 = t
+        each_step = record is not None and n_ticks == 1
+        tick_stage, ttab = (None, 0) if ticks is None else (ticks[0], ticks[2])
         for j in range(n_ticks):
             t = t0 + j * n * h
             for i in range(n):
-                cat(m, d, q, v)
-                if on_tick is not None and i == 0 and j > 0:
-                    on_tick(j - 1)  # the Data at the state after tick j - 1
+                crba(m, d, q, W)
+                rnea(m, d, q, v, z)
                 if given:
                     self._given(t)
-                if not stage(0, t, h, Mv, nle, fa, iw, fw, pw, mode, ws):
+                if i == 0 and j > 0 and tick_stage is not None:  # tick j - 1, then stage 0
+                    ok = tick_stage(t, h, tab, j - 1, ttab)
+                else:
+                    ok = stage(0, t, h, tab)
+                if not ok:
                     self._fail(t, ua)
                 th = t + half
-                for s, ts in ((1, th), (2, th), (3, t + h)):
-                    cat(m, d, q, v)
-                    if given:
-                        self._given(ts)
-                    if not stage(s, ts, h, Mv, nle, fa, iw, fw, pw, mode, ws):
-                        self._fail(ts, ua)
+                crba(m, d, q, W)
+                rnea(m, d, q, v, z)
+                if given:
+                    self._given(th)
+                if not stage(1, th, h, tab):
+                    self._fail(th, ua)
+                crba(m, d, q, W)
+                rnea(m, d, q, v, z)
+                if given:
+                    self._given(th)
+                if not stage(2, th, h, tab):
+                    self._fail(th, ua)
+                t1 = t + h
+                crba(m, d, q, W)
+                rnea(m, d, q, v, z)
+                if given:
+                    self._given(t1)
+                if not stage(3, t1, h, tab):
+                    self._fail(t1, ua)
                 if project:
                     yy[:] = w.project(yy.copy())
                     yt[:] = yy
-                t = t + h
-                if record is not None and n_ticks == 1:
-                    record[i] = yy
+                t = t1
+                if each_step:
+                    record[i] = yy  # type: ignore[index]
             if record is not None and n_ticks > 1:
                 record[j] = yy
-        if on_tick is not None:
+        if ticks is not None:
             yt[:] = yy
-            cat(m, d, q, v)
-            on_tick(n_ticks - 1)
+            crba(m, d, q, W)
+            rnea(m, d, q, v, z)
+            ticks[1](n_ticks - 1, ttab)
         return yy.copy()
 
     # ---- the world's calls ------------------------------------------------------------------
@@ -259,19 +318,18 @@ class CompiledConstrainedDynamics:
         return self._steps(y, t, h, ua, n, record)
 
     def integrate_ticks(self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int,
-                        n_ticks: int, out: FloatArray,
-                        on_tick: Callable[[int], None] | None = None) -> FloatArray:
+                        n_ticks: int, out: FloatArray, ticks: Ticks | None = None) -> FloatArray:
         """The teleoperator's master over n_ticks ticks of n_sub steps (its integrate_ticks:
         one ``integrate`` per tick from t + j n_sub h); the state after each tick into ``out``.
         The command is logged once: the ticks after the first log the same u, which leaves the
-        world's log as it is. ``on_tick``: as :meth:`_steps` (the compiled ticks' sampling)."""
+        world's log as it is. ``ticks``: as :meth:`_steps` (the compiled ticks' sampling)."""
         ua = np.asarray(u, dtype=float).reshape(-1)
         self.world._log(t, ua)
         self._tau[:] = self.world._tau(ua)
         if n_ticks == 1:
-            out[0] = self._steps(y, t, h, ua, n_sub, None, 1, on_tick)
+            out[0] = self._steps(y, t, h, ua, n_sub, None, 1, ticks)
             return np.asarray(out[0])
-        return self._steps(y, t, h, ua, n_sub, out, n_ticks, on_tick)
+        return self._steps(y, t, h, ua, n_sub, out, n_ticks, ticks)
 
     def _evaluate(self, t: float, y: FloatArray, u: FloatArray) -> None:
         """``ConstrainedWorld._instant``'s evaluation at one instant into the buffers (``_yt``,
@@ -279,7 +337,7 @@ class CompiledConstrainedDynamics:
         ck, fw = self._ck, self._fw
         ua = np.asarray(u, dtype=float).reshape(-1)
         self._yt[:] = y
-        self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
+        self._terms()
         mode = self._mode()
         if mode == ck.HF_GIVEN:
             self._given(t)
@@ -313,7 +371,7 @@ class CompiledConstrainedDynamics:
         (a teleoperator's tick signals; F is zero without the operator)."""
         ck = self._ck
         self._yt[:] = y
-        self._pin.computeAllTerms(self._pm, self._pd, self._q, self._v)
+        self._terms()
         mode = ck.HF_OPERATOR if self.operator is not None else ck.HF_NONE
         self._F[:] = 0.0
         oh = int(ck.handle_state(t, self._faddr, self._iw, self._fw, self._pw, mode, self._ws))

@@ -1,8 +1,9 @@
 """Compiled kernels of the five-bar's constrained dynamics (:mod:`.constrained`).
 
 What :meth:`slidingmodes.sim.constrained_world.ConstrainedWorld._evaluate` and ``integrate`` do
-after Pinocchio's ``computeAllTerms`` -- the two tips' and the handle's placement, LOCAL_WORLD_ALIGNED
-Jacobian and classical acceleration at q'' = 0 (the engine's own frame block,
+after Pinocchio (``crba`` and ``rnea(q, v, 0)``, or ``computeAllTerms``: the frame table says
+which joint accelerations it reads) -- the two tips' and the handle's placement,
+LOCAL_WORLD_ALIGNED Jacobian and classical acceleration at q'' = 0 (the engine's own frame block,
 :func:`~.kinematics.eval_frames`, called by address on a frame table of :mod:`.layout`, reading
 Pinocchio's Data in place), the friction, the handle force's J_P^T F (given, or the operator's
 impedance), the multipliers of eq. (15) with the Baumgarte terms, q'' of eq. (16) and the RK4
@@ -17,7 +18,12 @@ Two flat arrays carry everything else (few arguments: numba's dispatch costs per
   loop closed), :data:`P_HROW` (the handle's frame row), the operator's parameters (two axes of
   ``OPERATOR_PARAMS``), the generalized force tau (nv);
 * ``ws`` (state and outputs, :func:`ws_offsets`): y (2 nv), the stage point yt (2 nv), k_1..k_4
-  (4 x 2 nv), q'' (nv), lambda (2), the handle velocity (2), the handle force F (2).
+  (4 x 2 nv), q'' (nv), lambda (2), the handle velocity (2), the handle force F (2); then
+  :func:`dynamics`' work arrays (:func:`scratch_size`: no allocation per evaluation).
+
+:func:`stage_at` is :func:`stage` with these arrays (and Pinocchio's M and b + g) given by
+address in an int64 table (``T_*``, :func:`~.memory.f64_at`): numba's dispatch unboxes every
+array argument at every call (~45 ns each), an integer costs a few.
 
 The frame table's rows (:mod:`.layout` ``FR_*``): 0 tip a, 1 tip b, then the handle's.
 """
@@ -32,7 +38,7 @@ from numba import njit
 from ..environment.operator import OPERATOR_PARAMS, operator_force
 from ..plants.five_bar import SINGULAR_RCOND
 from .layout import FR_OUT, FR_W, H_NV, H_O_FRAMES
-from .memory import call_part
+from .memory import call_part, f64_at, f64_at_c, f64_at_f, i64_at
 
 #: the handle force: none, given (F read), the operator's (F written from ``hp``)
 HF_NONE = 0
@@ -47,6 +53,22 @@ P_SIZE = 4
 #: frame rows of the two tips (the handle's: par[2 nv + P_HROW])
 FA = 0
 FB = 1
+#: :func:`stage_at`'s table (int64): the addresses (and sizes) of :func:`stage`'s arrays and its
+#: scalar arguments, bound once (:class:`~.constrained.CompiledConstrainedDynamics`)
+T_M = 0  # M (nv x nv, column-major: Pinocchio's Data.M)
+T_NLE = 1  # nle (nv)
+T_NV = 2
+T_FADDR = 3  # the frame block's address
+T_IW = 4
+T_NIW = 5
+T_FW = 6
+T_NFW = 7
+T_PW = 8
+T_NPW = 9
+T_MODE = 10  # the handle force's mode (HF_*)
+T_WS = 11
+T_NWS = 12
+T_SIZE = 13
 
 
 @njit(cache=True, error_model="numpy")
@@ -57,7 +79,7 @@ def frame_out(iwf, row):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def frames(faddr, iwf, fwf, y):  # pragma: no cover - compiled
-    """The frame block on the Data ``computeAllTerms`` just filled (y = [q, v])."""
+    """The frame block on the Data Pinocchio just filled at y = [q, v] (:mod:`.constrained`)."""
     nv = y.size // 2
     return call_part(faddr, iwf, fwf, y[:nv], y[nv:], y[nv:], 0.0, nv, nv, nv, nv)
 
@@ -82,6 +104,13 @@ def ws_offsets(nv):  # pragma: no cover - compiled
     o_pd = o_lam + 2
     o_f = o_pd + 2
     return o_y, o_yt, o_ks, o_qdd, o_lam, o_pd, o_f, o_f + 2
+
+
+@njit(cache=True, error_model="numpy")
+def scratch_size(nv):  # pragma: no cover - compiled
+    """The float64 :func:`dynamics` works in after ``ws``'s :func:`ws_offsets` size (its
+    Cholesky factor, vectors and 2 x 2 blocks: no allocation per evaluation)."""
+    return nv * nv + 7 * nv + 14
 
 
 @njit(cache=True, error_model="numpy")
@@ -130,9 +159,15 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
     oa = frame_out(iwf, FA)
     ob = frame_out(iwf, FB)
     oh = frame_out(iwf, int(pw[o_s + P_HROW]))
-    C = np.empty((nv, nv))
-    f = np.empty(nv)
-    x = np.empty(nv)
+    # the work arrays: views of ws after its layout (scratch_size), not allocated per call
+    n_ws = ws_offsets(nv)[7]
+    if ws.size < n_ws + scratch_size(nv):
+        raise ValueError("ws holds no room for dynamics' work arrays (scratch_size)")
+    wk = np.int64(ws.ctypes.data) + 8 * n_ws
+    C = f64_at_c(wk, nv, nv)
+    f = f64_at(wk + 8 * nv * nv, nv)
+    x = f64_at(wk + 8 * (nv * nv + nv), nv)
+    wk += 8 * (nv * nv + 2 * nv)
     if not _cholesky(Mu, nv, C):
         for i in range(nv):
             ws[o_qdd + i] = math.nan
@@ -157,9 +192,10 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
     if pw[o_s + P_CLOSED] != 0.0:
         ja = oa + 12
         jb = ob + 12
-        J = np.empty((2, nv))
-        MiJt = np.empty((nv, 2))
-        col = np.empty(nv)
+        J = f64_at_c(wk, 2, nv)
+        MiJt = f64_at_c(wk + 16 * nv, nv, 2)
+        col = f64_at(wk + 32 * nv, nv)
+        wk += 40 * nv
         for r in range(2):
             for i in range(nv):
                 J[r, i] = fwf[ja + r * nv + i] - fwf[jb + r * nv + i]
@@ -167,9 +203,12 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
             _solve(C, nv, col, f)  # f reused: M^-1 J_r^T
             for i in range(nv):
                 MiJt[i, r] = f[i]
-        A = np.zeros((2, 2))
-        Jv = np.zeros(2)
-        JMf = np.zeros(2)
+        A = f64_at_c(wk, 2, 2)
+        Jv = f64_at(wk + 32, 2)
+        JMf = f64_at(wk + 48, 2)
+        A[:] = 0.0
+        Jv[:] = 0.0
+        JMf[:] = 0.0
         for r in range(2):
             for i in range(nv):
                 A[r, 0] += J[r, i] * MiJt[i, 0]
@@ -178,7 +217,7 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
                 JMf[r] += J[r, i] * x[i]
         a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
         det = a * d - b * c
-        L = np.empty((2, 2))
+        L = f64_at_c(wk + 64, 2, 2)
         if not (abs(det) > SINGULAR_RCOND * (a + d) ** 2) or not math.isfinite(det):
             L[:] = math.nan
         else:
@@ -189,7 +228,7 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
         w = pw[o_s + P_WB]
         aa = ja + 6 * nv  # the classical accelerations' linear part
         ab = jb + 6 * nv
-        rhs = np.empty(2)
+        rhs = f64_at(wk + 96, 2)
         for r in range(2):
             gamma = ((fwf[aa + r] - fwf[ab + r]) + 2.0 * w * Jv[r]
                      + w * w * (fwf[oa + r] - fwf[ob + r]))
@@ -236,8 +275,8 @@ def rk4_stage(s, h, ws, nv):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def stage(s, t, h, Mu, nle, faddr, iwf, fwf, pw, hmode, ws):  # pragma: no cover - compiled
-    """One evaluation of an RK4 step at yt (Pinocchio's Data at yt: ``computeAllTerms`` just
-    ran there) and its stage ``s``; with ``hmode`` HF_GIVEN the frames and F are already there.
+    """One evaluation of an RK4 step at yt (Pinocchio's Data at yt: its calls just ran
+    there) and its stage ``s``; with ``hmode`` HF_GIVEN the frames and F are already there.
     False: q'' is not finite (nothing advanced)."""
     nv = nle.size
     o_yt = 2 * nv
@@ -248,6 +287,17 @@ def stage(s, t, h, Mu, nle, faddr, iwf, fwf, pw, hmode, ws):  # pragma: no cover
         return False
     rk4_stage(s, h, ws, nv)
     return True
+
+
+@njit(cache=True, error_model="numpy")
+def stage_at(s, t, h, tab):  # pragma: no cover - compiled
+    """:func:`stage` with its arrays and scalars read from the int64 table at the address
+    ``tab`` (``T_*``): four scalar arguments to dispatch instead of eleven."""
+    tb = i64_at(tab, T_SIZE)
+    nv = tb[T_NV]
+    return stage(s, t, h, f64_at_f(tb[T_M], nv, nv), f64_at(tb[T_NLE], nv), tb[T_FADDR],
+                 i64_at(tb[T_IW], tb[T_NIW]), f64_at(tb[T_FW], tb[T_NFW]),
+                 f64_at(tb[T_PW], tb[T_NPW]), tb[T_MODE], f64_at(tb[T_WS], tb[T_NWS]))
 
 
 @njit(cache=True, error_model="numpy")

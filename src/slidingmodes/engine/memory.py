@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from llvmlite import ir as llvmir
-from numba import carray, njit, types
+from numba import carray, farray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -116,6 +116,33 @@ def borrowed_f64(x):  # pragma: no cover - compiled
 def borrowed_i64(x):  # pragma: no cover - compiled
     """:func:`borrowed_f64` for int64 arrays."""
     return carray(_i64_pointer(x.ctypes.data), x.size)
+
+
+@njit(cache=True, error_model="numpy")
+def f64_at(addr, n):  # pragma: no cover - compiled
+    """The ``n`` float64 at the address ``addr`` as a contiguous 1-D array without an owner
+    (valid while the memory's owner lives): a kernel's arrays given by address, as
+    :data:`call_step_at` gives the step's (numba's dispatch unboxes every array argument at
+    every call, about 45 ns each; an int64 costs a few)."""
+    return carray(_f64_pointer(addr), n)
+
+
+@njit(cache=True, error_model="numpy")
+def f64_at_c(addr, n, m):  # pragma: no cover - compiled
+    """:func:`f64_at` as a row-major n x m array."""
+    return carray(_f64_pointer(addr), (n, m))
+
+
+@njit(cache=True, error_model="numpy")
+def f64_at_f(addr, n, m):  # pragma: no cover - compiled
+    """:func:`f64_at` as a column-major n x m array (an Eigen matrix's buffer)."""
+    return farray(_f64_pointer(addr), (n, m))
+
+
+@njit(cache=True, error_model="numpy")
+def i64_at(addr, n):  # pragma: no cover - compiled
+    """:func:`f64_at` for int64 memory."""
+    return carray(_i64_pointer(addr), n)
 
 
 def _borrow(typingctx, arr):  # pragma: no cover - compiled

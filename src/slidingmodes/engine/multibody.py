@@ -126,12 +126,15 @@ def compile_multibody(world: Any, controller: Any, sensors: Sequence[Sensor], ti
         return None
 
 
-def bind_frame_table(plant: Any, data: Any, fids: Sequence[int]) -> tuple[NDArray[np.int64],
-                                                                          FloatArray, list[int]]:
+def bind_frame_table(plant: Any, data: Any, fids: Sequence[int], a_gf: bool = False
+                     ) -> tuple[NDArray[np.int64], FloatArray, list[int]]:
     """The engine's frame block's table for frames ``fids`` of a Pinocchio model with nq = nv
     (``plant.pin_model``), bound to ``data``'s buffers after ``computeAllTerms`` (the joint
-    accelerations ``data.a``), in :mod:`.layout`: (iw, fw, each frame's row). The five-bar's
-    :class:`~.constrained.CompiledConstrainedDynamics` binds its table the same way."""
+    accelerations ``data.a``), or with ``a_gf`` after ``crba`` (WORLD convention: the joint
+    Jacobians) and ``rnea`` (``data.a_gf``, the gravity added back per placement as the
+    rigid-body step's table does: :func:`.program.frame_table`), in :mod:`.layout`: (iw, fw,
+    each frame's row). The five-bar's :class:`~.constrained.CompiledConstrainedDynamics` binds
+    its table the same way."""
     from . import program
     from .registry import Encoding
     from .step import buffer_address
@@ -139,7 +142,7 @@ def bind_frame_table(plant: Any, data: Any, fids: Sequence[int]) -> tuple[NDArra
     nv = int(plant.pin_model.nv)
     enc = Encoding(SimpleNamespace(nv=nv))  # type: ignore[arg-type]
     rows = [enc.frame_row(f) for f in fids]
-    joints = program.frame_table(enc, plant)
+    joints = program.frame_table(enc, plant, a_gf=a_gf)
     iw = np.asarray(enc.i, dtype=np.int64)
     iw[K.H_NV] = nv
     iw[K.H_NQ] = int(plant.pin_model.nq)
@@ -150,7 +153,8 @@ def bind_frame_table(plant: Any, data: Any, fids: Sequence[int]) -> tuple[NDArra
         iw[base + K.JA_P] = buffer_address(data.oMi[jid].translation, (3,),
                                            f"oMi[{jid}].translation")
         iw[base + K.JA_V] = buffer_address(data.v[jid].vector, (6,), f"v[{jid}]")
-        iw[base + K.JA_A] = buffer_address(data.a[jid].vector, (6,), f"a[{jid}]")
+        acc = data.a_gf[jid] if a_gf else data.a[jid]
+        iw[base + K.JA_A] = buffer_address(acc.vector, (6,), f"a{'_gf' if a_gf else ''}[{jid}]")
     return iw, np.asarray(enc.f, dtype=np.float64), rows
 
 

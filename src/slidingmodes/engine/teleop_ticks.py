@@ -8,9 +8,11 @@ In the sites' loop a control period of a
 operator's force after a Pinocchio call, the stages' positions, velocities and wall forces) and
 :class:`~slidingmodes.sim.sensors.SensorBank` sampling the due sensors at each tick, then its
 ``read``. :class:`CompiledTicks` is the same period with the same integrator, and at each tick
-one compiled call (:func:`tick`) on the integrator's Pinocchio Data at the tick's master state
-(the next tick's first evaluation's ``computeAllTerms``, the last tick's one more:
-``CompiledConstrainedDynamics._steps``' ``on_tick``): the handle state and the operator's force
+with a due sensor one compiled tick (:func:`tick`) on the integrator's Pinocchio Data at the
+tick's master state: the next tick's first evaluation's Pinocchio calls, the tick made in the same
+compiled call as that evaluation's stage (:func:`tick_stage`), the last tick's after one more
+(:func:`tick_at`; ``CompiledConstrainedDynamics._steps``' ``ticks``), every array bound once by
+address in an int64 table (``TT_*``): the handle state and the operator's force
 (``constrained_kernels.handle_state``, what the Python ``_master_tick`` calls), the tick's signals
 (the master's encoders q_a1 = q_0, q_a2 = q_2, F_h, x_m = P - P_0, v_m = P', each stage's x, v
 and wall force ``environment.contact.contact_force``: the arithmetic of
@@ -41,6 +43,7 @@ from ..sim.sensors import Sensor, SensorBank
 from . import constrained_kernels as ck
 from . import layout as K
 from .loop_kernels import read_sensors, sensor_value
+from .memory import f64_at, f64_at_c, i64_at
 from .multibody import vector_noise
 
 #: the master's tick signals, in the order of the tick's signal vector (the stages' follow:
@@ -72,6 +75,73 @@ def tick(t, ym, ys, faddr, iwf, fwf, pw, hmode, ws, home, sp, n_dev, ci, sens_pa
     for i in range(ci[K.CI_NSENS]):
         if due[i] != 0:
             sensor_value(i, t, sv[src[i]], ci, sens_par, faults, noise, noise_off, ss)
+
+
+#: :func:`tick_at`'s table (int64): the tick's arrays by address (and their sizes), bound once
+TT_STAGE = 0  # the master integrator's stage table (constrained_kernels.T_*): its Data, ws
+TT_T = 1  # the ticks' times (n_ticks)
+TT_NT = 2  # n_ticks
+TT_STATES = 3  # the period's states (n_ticks x n_state, row-major)
+TT_NSTATE = 4
+TT_M = 5  # the master's share of a state (2 nv)
+TT_HOME = 6  # the handle's home (2)
+TT_SP = 7  # the stages' parameters
+TT_NSP = 8
+TT_NDEV = 9
+TT_CI = 10
+TT_NCI = 11
+TT_PAR = 12  # the sensors' parameters (n_sensors x SP_SIZE)
+TT_NSENS = 13
+TT_FAULTS = 14  # (n_faults x 3)
+TT_NFAULT = 15
+TT_NOISE = 16
+TT_NNOISE = 17
+TT_NOISE_OFF = 18  # int64 (n_sensors)
+TT_SS = 19  # the sensors' state (n_sensors x SS_SIZE)
+TT_SRC = 20  # int64 (n_sensors)
+TT_DUE = 21  # int64 (n_ticks x n_sensors)
+TT_SV = 22  # the tick's signals
+TT_NSV = 23
+TT_SIZE = 24
+
+
+@nb.njit(cache=True, error_model="numpy")
+def tick_at(j, ttab):  # pragma: no cover - compiled
+    """Tick j of the period (:func:`tick`) with every array read from the int64 table at the
+    address ``ttab`` (``TT_*``): two scalar arguments to dispatch instead of 21."""
+    tb = i64_at(ttab, TT_SIZE)
+    ns = tb[TT_NSENS]
+    due = i64_at(tb[TT_DUE] + 8 * j * ns, ns)
+    any_due = False
+    for i in range(ns):
+        if due[i] != 0:
+            any_due = True
+    if not any_due:
+        return  # no sensor due at this tick: nothing to sample
+    st = i64_at(tb[TT_STAGE], ck.T_SIZE)
+    nv = st[ck.T_NV]
+    n_ws = st[ck.T_NWS]
+    ws = f64_at(st[ck.T_WS], n_ws)
+    n_state = tb[TT_NSTATE]
+    nt = tb[TT_NT]
+    ys = f64_at(tb[TT_STATES] + 8 * (j * n_state + tb[TT_M]), n_state - tb[TT_M])
+    tick(f64_at(tb[TT_T], nt)[j], f64_at(st[ck.T_WS] + 8 * ck.ws_offsets(nv)[1], 2 * nv), ys, st[ck.T_FADDR],
+         i64_at(st[ck.T_IW], st[ck.T_NIW]), f64_at(st[ck.T_FW], st[ck.T_NFW]),
+         f64_at(st[ck.T_PW], st[ck.T_NPW]), st[ck.T_MODE], ws, f64_at(tb[TT_HOME], 2),
+         f64_at(tb[TT_SP], tb[TT_NSP]), tb[TT_NDEV], i64_at(tb[TT_CI], tb[TT_NCI]),
+         f64_at_c(tb[TT_PAR], ns, K.SP_SIZE), f64_at_c(tb[TT_FAULTS], tb[TT_NFAULT], 3),
+         f64_at(tb[TT_NOISE], tb[TT_NNOISE]), i64_at(tb[TT_NOISE_OFF], ns),
+         f64_at_c(tb[TT_SS], ns, K.SS_SIZE), i64_at(tb[TT_SRC], ns),
+         due, f64_at(tb[TT_SV], tb[TT_NSV]))
+
+
+@nb.njit(cache=True, error_model="numpy")
+def tick_stage(t, h, tab, j, ttab):  # pragma: no cover - compiled
+    """Tick j (:func:`tick_at`), then the master's RK4 stage 0 at t on the same Data
+    (:func:`.constrained_kernels.stage_at` on the table ``tab``): the two calls the
+    integrator makes at the first evaluation of tick j + 1, in one."""
+    tick_at(j, ttab)
+    return ck.stage_at(0, t, h, tab)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -140,29 +210,38 @@ class CompiledTicks:
         meas = np.zeros(ns)
         sv = np.zeros(len(names))
         labels = [s.label for s in sensors]
-        any_due = [bool(which) for which in due]
         ar = np.arange(1, n_ticks + 1)
         m = 2 * w.nvm
         home = np.ascontiguousarray(w.home, dtype=float)
-        sp = w.slaves._p
-        n_dev = len(w.slaves.devices)
-        yt = cd._yt
-        faddr, iwf, fwf, pw, ws = cd._faddr, cd._iw, cd._fw, cd._pw, cd._ws
-        hmode = int(ck.HF_OPERATOR)
+        sp = np.ascontiguousarray(w.slaves._p, dtype=float)
+        tick_t = np.zeros(n_ticks)
+        states = np.empty((n_ticks, w.n_state))  # the period's, reused (advance copies its last)
+        tt = np.zeros(TT_SIZE, dtype=np.int64)
+        tt[TT_STAGE] = cd._tab.ctypes.data
+        tt[TT_NT] = n_ticks
+        tt[TT_NSTATE] = w.n_state
+        tt[TT_M] = m
+        tt[TT_NDEV] = len(w.slaves.devices)
+        tt[TT_NSENS] = ns
+        tt[TT_NFAULT] = faults.shape[0]
+        for slot, arr in ((TT_T, tick_t), (TT_STATES, states), (TT_HOME, home), (TT_SP, sp),
+                          (TT_CI, ci), (TT_PAR, par), (TT_FAULTS, faults), (TT_NOISE, noise),
+                          (TT_NOISE_OFF, noise_off), (TT_SS, ss), (TT_SRC, src), (TT_DUE, due_m),
+                          (TT_SV, sv)):
+            if not arr.flags.c_contiguous:
+                raise ValueError("the compiled ticks' arrays must be contiguous")
+            tt[slot] = arr.ctypes.data
+        tt[TT_NSP], tt[TT_NCI], tt[TT_NNOISE], tt[TT_NSV] = sp.size, ci.size, noise.size, sv.size
+        # the arrays the table points into live as long as advance (its closure holds them)
+        keep = (tt, tick_t, states, home, sp, ci, par, faults, noise, noise_off, ss, src, due_m,
+                sv, cd)
+        ticks = (tick_stage, tick_at, int(tt.ctypes.data))
         integrate_ticks = w.integrate_ticks
 
-        tick_t = np.zeros(n_ticks)
-
-        def on_tick(j: int, states: FloatArray) -> None:
-            """Tick j's sampling, the integrator's Data (and ``_yt``) at its master state."""
-            if any_due[j]:
-                tick(float(tick_t[j]), yt, states[j, m:], faddr, iwf, fwf, pw, hmode, ws, home,
-                     sp, n_dev, ci, par, faults, noise, noise_off, ss, src, due_m[j], sv)
-
-        def advance(y: FloatArray, t: float, u: FloatArray) -> tuple[FloatArray,
-                                                                     dict[str, FloatArray]]:
+        def advance(y: FloatArray, t: float, u: FloatArray, _keep: Any = keep
+                    ) -> tuple[FloatArray, dict[str, FloatArray]]:
             tick_t[:] = t + h * n_sub * ar  # as the Python loop's tick times
-            states = integrate_ticks(y, t, u, h, n_sub, n_ticks, on_tick)
+            integrate_ticks(y, t, u, h, n_sub, n_ticks, ticks, states)
             read(ci, par, ss, meas)
             mc = meas.copy()  # the period's own: each label's (1,) a view of it
             return states[-1].copy(), {lb: mc[i:i + 1] for i, lb in enumerate(labels)}

@@ -485,21 +485,23 @@ class TeleoperatorWorld(World):
 
     def integrate_ticks(
         self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int, n_ticks: int,
-        on_tick: Any = None,
+        ticks: Any = None, out: FloatArray | None = None,
     ) -> FloatArray:
-        """The states after each tick (n_ticks, n_state). ``on_tick(j, out)``: the engine's
-        compiled ticks (engine.teleop_ticks), called by the master's compiled integrator with
-        its Pinocchio Data at the master's state after tick j (the stages' rows of ``out``
-        already integrated)."""
+        """The states after each tick (n_ticks, n_state), into ``out`` when given. ``ticks``:
+        the engine's compiled ticks (engine.teleop_ticks, on ``out``), called by the master's
+        compiled integrator with its Pinocchio Data at the master's state after tick j (the
+        stages' rows of ``out`` already integrated)."""
         m = 2 * self.nvm
-        out = np.empty((n_ticks, self.n_state))
+        if out is None:
+            out = np.empty((n_ticks, self.n_state))
         out[:, m:] = self.slaves.integrate_ticks(y[m:], t, u[2:], h, n_sub, n_ticks)
         ym = y[:m]
         cd = self.master.compiled_dynamics  # the engine's compiled integrator, if installed
         if cd is not None:
-            hook = None if on_tick is None else (lambda j: on_tick(j, out))
-            cd.integrate_ticks(ym, t, u[:2], h, n_sub, n_ticks, out[:, :m], hook)
+            cd.integrate_ticks(ym, t, u[:2], h, n_sub, n_ticks, out[:, :m], ticks)
             return out
+        if ticks is not None:
+            raise ValueError("the compiled ticks need the master's compiled integrator")
         for j in range(n_ticks):
             ym = self.master.integrate(ym, t + j * n_sub * h, u[:2], h, n_sub)
             out[j, :m] = ym
