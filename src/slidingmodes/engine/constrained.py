@@ -175,7 +175,7 @@ class CompiledConstrainedDynamics:
                                   (ck.T_PW, ck.T_NPW, pw), (ck.T_WS, ck.T_NWS, ws)):
             tab[slot] = arr.ctypes.data
             tab[n_slot] = arr.size
-        self._tab = tab
+        self._tab, self._tab_addr = tab, int(tab.ctypes.data)
         self._check(fids)
 
     def _terms(self) -> None:
@@ -244,7 +244,7 @@ class CompiledConstrainedDynamics:
         the next tick's first evaluation's call (``ticks[0]``: tick j, then that stage), the
         last tick's after one more Pinocchio evaluation (``ticks[1]``).
         Returns the final state."""
-        w, stage, tab = self.world, self._ck.stage_at, int(self._tab.ctypes.data)
+        w, stage, tab = self.world, self._ck.stage_at, self._tab_addr
         crba, rnea, m, d, q, v = self._crba, self._rnea, self._pm, self._pd, self._q, self._v
         z = self._zero
         W = self._world_conv

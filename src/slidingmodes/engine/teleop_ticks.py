@@ -217,7 +217,7 @@ class CompiledTicks:
         tick_t = np.zeros(n_ticks)
         states = np.empty((n_ticks, w.n_state))  # the period's, reused (advance copies its last)
         tt = np.zeros(TT_SIZE, dtype=np.int64)
-        tt[TT_STAGE] = cd._tab.ctypes.data
+        tt[TT_STAGE] = cd._tab_addr
         tt[TT_NT] = n_ticks
         tt[TT_NSTATE] = w.n_state
         tt[TT_M] = m

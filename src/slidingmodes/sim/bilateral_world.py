@@ -34,7 +34,8 @@ import numpy as np
 from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import CONTACT_PARAMS, UnilateralSpring, contact_force
 from ..environment.operator import OPERATOR_PARAMS, Operator, operator_force
-from ..errors import ParameterError
+from ..errors import ModelError, ParameterError
+from ..plants.five_bar import closed_elbows
 from .constrained_world import ConstrainedWorld
 from .integrators import rk4_reference
 from .world import World
@@ -451,9 +452,6 @@ class TeleoperatorWorld(World):
     def measured_q(self, view: dict[str, FloatArray]) -> FloatArray:
         """q = [closed configuration of the measured (q_a1, q_a2) (4), x_s_x, x_s_y]; NaN when
         the encoders read NaN or the loop cannot close there (the controller then holds)."""
-        from ..errors import ModelError
-        from ..plants.five_bar import closed_elbows
-
         q1, q2 = float(view["q_a1"][0]), float(view["q_a2"][0])
         xs = (float(view["x_s_x"][0]), float(view["x_s_y"][0]))
         nan = (math.nan,) * self.nvm

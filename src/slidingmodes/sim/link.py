@@ -369,6 +369,7 @@ def simulate_sites(
     cmd_names = sites[0].controller.command_names(world.n_u)
     dev_cmd = {cmd_names[c]: owner_site[i] for i in range(world.n_devices)
                for c in world.command_indices(i)}
+    site_cmds = [[c for i in s.devices for c in world.command_indices(i)] for s in sites]
 
     Y, T = np.empty((n_ctrl, world.n_state)), np.empty(n_ctrl)
     meas_rec = np.empty((n_ctrl, len(labels)))
@@ -401,9 +402,9 @@ def simulate_sites(
             views = [meas]
         for si, s in enumerate(sites):
             out = s.controller.step(Measurement(t, _assemble(views[si], world)))
-            for i in s.devices:
-                for c in world.command_indices(i):
-                    u[c] = out.u[c]
+            uo = out.u
+            for c in site_cmds[si]:  # the site's devices' commands
+                u[c] = uo[c]
             merge_site_channels(channels, out.channels, si, s.name, multi, dev_cmd, plans[si])
         if keys is None:
             keys = list(channels)
