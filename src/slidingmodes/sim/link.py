@@ -402,9 +402,8 @@ def simulate_sites(
             views = [meas]
         for si, s in enumerate(sites):
             out = s.controller.step(Measurement(t, _assemble(views[si], world)))
-            uo = out.u
             for c in site_cmds[si]:  # the site's devices' commands
-                u[c] = uo[c]
+                u[c] = out.u[c]
             merge_site_channels(channels, out.channels, si, s.name, multi, dev_cmd, plans[si])
         if keys is None:
             keys = list(channels)
