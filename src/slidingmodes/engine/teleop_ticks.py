@@ -125,7 +125,8 @@ def tick_at(j, ttab):  # pragma: no cover - compiled
     n_state = tb[TT_NSTATE]
     nt = tb[TT_NT]
     ys = f64_at(tb[TT_STATES] + 8 * (j * n_state + tb[TT_M]), n_state - tb[TT_M])
-    tick(f64_at(tb[TT_T], nt)[j], f64_at(st[ck.T_WS] + 8 * ck.ws_offsets(nv)[1], 2 * nv), ys, st[ck.T_FADDR],
+    ym = f64_at(st[ck.T_WS] + 8 * ck.ws_offsets(nv)[1], 2 * nv)  # the stage point yt
+    tick(f64_at(tb[TT_T], nt)[j], ym, ys, st[ck.T_FADDR],
          i64_at(st[ck.T_IW], st[ck.T_NIW]), f64_at(st[ck.T_FW], st[ck.T_NFW]),
          f64_at(st[ck.T_PW], st[ck.T_NPW]), st[ck.T_MODE], ws, f64_at(tb[TT_HOME], 2),
          f64_at(tb[TT_SP], tb[TT_NSP]), tb[TT_NDEV], i64_at(tb[TT_CI], tb[TT_NCI]),
