@@ -57,7 +57,8 @@ COST = {
 _I, _F = "int64[::1]", "float64[::1]"
 _I2, _F2, _FF = "int64[:, ::1]", "float64[:, ::1]", "float64[::1, :]"
 #: the world loops' kernels called from Python (task -> module, function, the argument types
-#: their callers pass: all arrays new or Pinocchio's column-major M, ``_FF``); a run of each
+#: their callers pass: all arrays new or Pinocchio's column-major M, ``_FF``; the stage and
+#: tick kernels take their arrays by address, from a table); a run of each
 #: built-in compiles no other signature of them (tests/test_precompile_worlds.py)
 JIT: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "jit:world_init": ("world_kernels", "world_init", (
@@ -79,13 +80,10 @@ JIT: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "jit:ck_frames": ("constrained_kernels", "frames", ("int64", _I, _F, _F)),
     "jit:ck_dynamics": ("constrained_kernels", "dynamics", (
         "float64", "int64", _FF, _F, _I, _F, _F, "int64", _F)),
-    "jit:ck_stage": ("constrained_kernels", "stage", (
-        "int64", "float64", "float64", _FF, _F, "int64", _I, _F, _F, "int64", _F)),
+    "jit:ck_stage": ("constrained_kernels", "stage_at", ("int64", "float64", "float64", "int64")),
     "jit:ck_handle_state": ("constrained_kernels", "handle_state", (
         "float64", "int64", _I, _F, _F, "int64", _F)),
-    "jit:tt_tick": ("teleop_ticks", "tick", (
-        "float64", _F, _F, "int64", _I, _F, _F, "int64", _F, _F, _F, "int64", _I, _F2, _F2, _F,
-        _I, _F2, _I, _I, _F)),
+    "jit:tt_tick": ("teleop_ticks", "tick_stage", ("float64", "float64", "int64", "int64", "int64")),
     "jit:tt_read": ("teleop_ticks", "read", (_I, _F2, _F2, _F)),
 }
 #: the kernels each world's compiled loop calls from Python, by the world's class name
