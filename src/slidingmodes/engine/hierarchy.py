@@ -113,11 +113,11 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
         return 0
     if last:
         # A = Q T Q^T: count the lost directions on T, solve through T (no eigenvectors)
-        tridiagonalize(fw, oA, k, oW, od, oe, ob)
+        tridiagonalize(fw, oA, k, oA, od, oe, ob)  # in place: A is not read after it
         lost = sturm_count(fw, od, oe, k, thr)
         for i in range(k):
             st(fw, oz + i, ld(fw, orr + i))
-        reflect(fw, oW, k, ob, oz, np.bool_(True))
+        reflect(fw, oA, k, ob, oz, np.bool_(True))
         if not tridiagonal_solve(fw, od, oe, k, mu if lost > 0 else 0.0, oz, of, ol):
             if lost == 0 and tridiagonal_solve(fw, od, oe, k, mu, oz, of, ol):
                 lost = 0  # at the threshold: the damped solution
@@ -125,7 +125,7 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
                 for i in range(k):
                     st(fw, of + i, math.nan)
                 return lost
-        reflect(fw, oW, k, ob, of, np.bool_(False))
+        reflect(fw, oA, k, ob, of, np.bool_(False))
         return lost
     jacobi_eigh(fw, oA, k, oW, os_, oV)
     lost = 0
@@ -160,9 +160,15 @@ def solve_level(iw, fw, lrow, k, last, free, scale, oA, oAinv, ov):  # pragma: n
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: no cover
-    """PC^T = J PN (PN symmetric) and A = J PC of level ``li`` (a joint selection: rows of PN)."""
-    if sel:
+def _project(iw, fw, nv, li, k, last, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pragma: no cover
+    """PC^T = J PN (PN symmetric) and A = J PC of level ``li`` (a joint selection: rows of PN,
+    read in place at the lowest level, where nothing changes PN after it)."""
+    if sel and last:
+        for i in range(k):
+            jj = ld(iw, osel + i)
+            for j in range(k):
+                st(fw, oA + i * k + j, ld(fw, oPN + ld(iw, osel + j) * nv + jj))
+    elif sel:
         for j in range(k):
             rs = oPN + ld(iw, osel + j) * nv
             rd = oPCt + j * nv
@@ -292,7 +298,7 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
         otg = ld(iw, lrow + LV_F_D)
         sel = ld(iw, lrow + LV_SEL) == 1
         osel = ld(iw, lrow + LV_I_SEL)
-        _project(iw, fw, nv, li, k, oJ, oJP, sel, osel, oPN, oPCt, oA)
+        _project(iw, fw, nv, li, k, last, oJ, oJP, sel, osel, oPN, oPCt, oA)
         # reference scale: trace of the unprojected J P J^T; r = target - J P tau
         scale = 0.0
         for i in range(k):
@@ -310,11 +316,12 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
                 acc += ld(fw, ri + c) * ld(fw, otau + c)
             st(fw, ov + i, ld(fw, otg + i) - acc)
         scale = max(scale, 1e-300)
-        for i in range(k):
-            for j in range(i + 1, k):
-                m = 0.5 * (ld(fw, oA + i * k + j) + ld(fw, oA + j * k + i))
-                st(fw, oA + i * k + j, m)
-                st(fw, oA + j * k + i, m)
+        if not (sel and li > 0):  # a selection of the symmetric PN below the first level is
+            for i in range(k):  # symmetric already (bit for bit)
+                for j in range(i + 1, k):
+                    m = 0.5 * (ld(fw, oA + i * k + j) + ld(fw, oA + j * k + i))
+                    st(fw, oA + i * k + j, m)
+                    st(fw, oA + j * k + i, m)
         oas = ld(iw, lrow + LV_F_ASTORE)
         for i in range(k * k):
             st(fw, oas + i, ld(fw, oA + i))
@@ -338,7 +345,8 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
             for c in range(nv):
                 acc = 0.0
                 for j in range(k):
-                    acc = acc + (ld(fw, oPCt + j * nv + c) * ld(fw, of + j))
+                    pc = oPN + ld(iw, osel + j) * nv if sel and last else oPCt + j * nv
+                    acc = acc + (ld(fw, pc + c) * ld(fw, of + j))
                 st(fw, og + c, acc)
             for a in range(nv):
                 ra = oM + a * nv

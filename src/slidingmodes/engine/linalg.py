@@ -197,10 +197,11 @@ def tridiagonalize(a, oA, n, oW, od, oe, ob):  # pragma: no cover - compiled
     T: diagonal at ``od`` (n), off-diagonal at ``oe`` (n - 1 used). The reflectors
     H_k = I - b_k v_k v_k^T are kept for :func:`reflect`: v_k in column k of the scratch matrix
     at ``oW`` (n x n) below the subdiagonal, b_k at ``ob`` (n; 0 for an identity reflector).
-    Backward stable.
+    Backward stable. ``oW`` may be ``oA`` (A is then overwritten).
     """
-    for i in range(n * n):
-        st(a, oW + i, ld(a, oA + i))
+    if oW != oA:
+        for i in range(n * n):
+            st(a, oW + i, ld(a, oA + i))
     for k in range(n):
         st(a, ob + k, 0.0)
     for k in range(n - 2):

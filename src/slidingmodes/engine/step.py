@@ -173,15 +173,30 @@ class FastStep:
         from . import parts
 
         parts.bind_parts(iw)
+        self._bind_calls()
+
+    def _bind_calls(self) -> None:
+        """:attr:`_calls`: the Pinocchio calls of a sample (module docstring) into the bound
+        Data, as a closure over the model, the Data and the bindings (no attribute look-ups in
+        the step; rebuilt by :meth:`_bind` when the model's Data is replaced)."""
+        pm, d = self._pm, self._pd
+        gravity = self._pin.computeGeneralizedGravity if self._gravity else None
+        crba, world = self._crba, self._world
+        rnea = self._rnea if self._need_rnea else None
+        zero = self._zero
+
+        def calls(q: FloatArray, v: FloatArray) -> None:
+            if gravity is not None:
+                gravity(pm, d, q)
+            crba(pm, d, q, world)
+            if rnea is not None:
+                rnea(pm, d, q, v, zero)
+
+        self._calls = calls
 
     def _dynamics(self, q: FloatArray, v: FloatArray) -> None:
         """The Pinocchio calls of a sample (module docstring), into the bound Data."""
-        pm, d = self._pm, self._pd
-        if self._gravity:
-            self._pin.computeGeneralizedGravity(pm, d, q)
-        self._crba(pm, d, q, self._world)
-        if self._need_rnea:
-            self._rnea(pm, d, q, v, self._zero)
+        self._calls(q, v)
 
     def check_binding(self, q: FloatArray, v: FloatArray) -> float:
         """Largest difference between what the kernel reads and derives from the Data at
@@ -290,7 +305,7 @@ class FastStep:
         if self.model.data is not self._pd:  # the model's Data was replaced (a copy): rebind
             self._pd = self.model.data
             self._bind()
-        self._dynamics(q, v)
+        self._calls(q, v)
         F = self._dummy_force if force is None else force
         try:
             code = self._kernel(t, q, v, F, *self._args)

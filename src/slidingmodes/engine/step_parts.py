@@ -37,6 +37,7 @@ from .layout import (
     H_F_UREQ,
     H_F_V,
     H_F_VK,
+    H_F_X,
     H_FIRST,
     H_KMAX,
     H_NLEV,
@@ -74,13 +75,16 @@ def estimate_targets(iw, fw, nv, dt):  # pragma: no cover - compiled
     oM = ld(iw, H_F_M)
     if est == EST_DOB:  # joint-level disturbance observer, eq. (7) (estimators.DisturbanceObserver)
         use_acc = ld(iw, H_FIRST) == 0 and ld(iw, H_DOB_HAS_V) == 1
-        for i in range(nv):
+        oacc = ld(iw, H_F_X)  # the differenced acceleration (v - v_prev) / dt: the hierarchy's
+        for i in range(nv):  # nv of scratch, free until it runs; nv divisions, not nv^2
             st(fw, odob + 5 * nv + i, ld(fw, on + i) if ld(iw, H_EST_FF) == 1 else 0.0)
+            if use_acc:
+                st(fw, oacc + i, (ld(fw, ovel + i) - ld(fw, odob + nv + i)) / dt)
         for i in range(nv):
             macc = 0.0
             if use_acc:
                 for c in range(nv):
-                    macc += ld(fw, oM + i * nv + c) * ((ld(fw, ovel + c) - ld(fw, odob + nv + c)) / dt)
+                    macc += ld(fw, oM + i * nv + c) * ld(fw, oacc + c)
             nff = ld(fw, odob + 5 * nv + i)
             npv = ld(fw, odob + 2 * nv + i) if ld(iw, H_DOB_HAS_N) == 1 else nff
             raw = ld(fw, otp + i) - npv - macc
