@@ -188,6 +188,17 @@ def test_linear_algebra_kernels_match_lapack(rng: np.random.Generator) -> None:
         kept = U[:, s > 1e-8 * scale]
         assert_allclose(kept.T @ buf[oy:oy + n], kept.T @ f_ref, rtol=0,
                         atol=1e-10 * np.max(np.abs(f_ref)))
+        # the reduction in place (the hierarchy's lowest level: A overwritten by the reflectors)
+        buf[oI:oI + n * n] = A.ravel()
+        la.tridiagonalize(buf, oI, n, oI, od, oe, ob)
+        T = np.diag(buf[od:od + n]) + np.diag(buf[oe:oe + n - 1], 1) + np.diag(buf[oe:oe + n - 1], -1)
+        assert_allclose(np.linalg.eigvalsh(T), s_ref, rtol=0, atol=1e-13 * scale)
+        buf[oz:oz + n] = r
+        la.reflect(buf, oI, n, ob, oz, True)
+        assert la.tridiagonal_solve(buf, od, oe, n, mu, oz, oy, ol)
+        la.reflect(buf, oI, n, ob, oy, False)
+        assert_allclose(kept.T @ buf[oy:oy + n], kept.T @ f_ref, rtol=0,
+                        atol=1e-10 * np.max(np.abs(f_ref)))
         if rank == n:  # Cholesky: factor, solve, inverse; the shifted factor fails past s_min
             assert la.cholesky(buf, oA, n, 0.0, oL)
             L = np.tril(buf[oL:oL + n * n].reshape(n, n))

@@ -196,9 +196,10 @@ def _project(iw, fw, nv, li, k, last, oJ, oJP, sel, osel, oPN, oPCt, oA):  # pra
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv):  # pragma: no cover - compiled
-    """PN <- PN - PC Ainv PC^T: Y^T = Ainv PC^T, then a symmetric rank-k update (each entry
-    summed in a register in the order of the terms: j, then i)."""
+def _update_projector(fw, nv, k, oPNr, oPN, oPCt, oYt, oAinv):  # pragma: no cover - compiled
+    """PN <- PN - PC Ainv PC^T, PN read at ``oPNr`` (P itself below the first level) and
+    written at ``oPN``: Y^T = Ainv PC^T, then a symmetric rank-k update (each entry summed in a
+    register in the order of the terms: j, then i)."""
     for i in range(k):
         ry = oYt + i * nv
         for c in range(nv):
@@ -210,8 +211,9 @@ def _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv):  # pragma: no cover - c
             st(fw, ry + c, acc)
     for a in range(nv):
         ra = oPN + a * nv
+        rr = oPNr + a * nv
         for c in range(a, nv):
-            acc = ld(fw, ra + c)
+            acc = ld(fw, rr + c)
             for i in range(k):
                 acc = acc - (ld(fw, oPCt + i * nv + a) * ld(fw, oYt + i * nv + c))
             st(fw, ra + c, acc)
@@ -286,8 +288,6 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
     ov = ld(iw, H_F_VK)
     oM = ld(iw, H_F_M)
     og = ld(iw, H_F_X)  # nv: PC f
-    for i in range(nv * nv):
-        st(fw, oPN + i, ld(fw, oP + i))
     free = nv
     for li in range(nlev):
         lrow = ld(iw, H_O_LEVELS) + li * LV_W
@@ -298,7 +298,8 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
         otg = ld(iw, lrow + LV_F_D)
         sel = ld(iw, lrow + LV_SEL) == 1
         osel = ld(iw, lrow + LV_I_SEL)
-        _project(iw, fw, nv, li, k, last, oJ, oJP, sel, osel, oPN, oPCt, oA)
+        oPNr = oP if li == 0 else oPN  # PN = P at the first level: read in place
+        _project(iw, fw, nv, li, k, last, oJ, oJP, sel, osel, oPNr, oPCt, oA)
         # reference scale: trace of the unprojected J P J^T; r = target - J P tau
         scale = 0.0
         for i in range(k):
@@ -345,7 +346,7 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
             for c in range(nv):
                 acc = 0.0
                 for j in range(k):
-                    pc = oPN + ld(iw, osel + j) * nv if sel and last else oPCt + j * nv
+                    pc = oPNr + ld(iw, osel + j) * nv if sel and last else oPCt + j * nv
                     acc = acc + (ld(fw, pc + c) * ld(fw, of + j))
                 st(fw, og + c, acc)
             for a in range(nv):
@@ -356,7 +357,7 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
                 st(fw, otau + a, ld(fw, otau + a) + (acc))
         if last:
             break
-        _update_projector(fw, nv, k, oPN, oPCt, oYt, oAinv)
+        _update_projector(fw, nv, k, oPNr, oPN, oPCt, oYt, oAinv)
     return 0
 
 
