@@ -173,12 +173,19 @@ class FastStep:
         from . import parts
 
         parts.bind_parts(iw)
+        self._calls: Callable[[FloatArray, FloatArray], None] = self._first_calls
+
+    def _first_calls(self, q: FloatArray, v: FloatArray) -> None:
+        """:attr:`_calls` until the first sample after :meth:`_bind`: builds the closure
+        (:meth:`_bind_calls`) from the bindings as they are then (a subclass may replace
+        them after ``__init__``: :class:`~.constrained_step.CompoundStep`), then calls it."""
         self._bind_calls()
+        self._calls(q, v)
 
     def _bind_calls(self) -> None:
         """:attr:`_calls`: the Pinocchio calls of a sample (module docstring) into the bound
         Data, as a closure over the model, the Data and the bindings (no attribute look-ups in
-        the step; rebuilt by :meth:`_bind` when the model's Data is replaced)."""
+        the step; built again after :meth:`_bind`, when the model's Data is replaced)."""
         pm, d = self._pm, self._pd
         gravity = self._pin.computeGeneralizedGravity if self._gravity else None
         crba, world = self._crba, self._world
