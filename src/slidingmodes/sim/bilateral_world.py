@@ -34,7 +34,8 @@ import numpy as np
 from ..core.types import ChannelSpec, FloatArray
 from ..environment.contact import CONTACT_PARAMS, UnilateralSpring, contact_force
 from ..environment.operator import OPERATOR_PARAMS, Operator, operator_force
-from ..errors import ParameterError
+from ..errors import ModelError, ParameterError
+from ..plants.five_bar import closed_elbows
 from .constrained_world import ConstrainedWorld
 from .integrators import rk4_reference
 from .world import World
@@ -451,9 +452,6 @@ class TeleoperatorWorld(World):
     def measured_q(self, view: dict[str, FloatArray]) -> FloatArray:
         """q = [closed configuration of the measured (q_a1, q_a2) (4), x_s_x, x_s_y]; NaN when
         the encoders read NaN or the loop cannot close there (the controller then holds)."""
-        from ..errors import ModelError
-        from ..plants.five_bar import closed_elbows
-
         q1, q2 = float(view["q_a1"][0]), float(view["q_a2"][0])
         xs = (float(view["x_s_x"][0]), float(view["x_s_y"][0]))
         nan = (math.nan,) * self.nvm
@@ -485,21 +483,23 @@ class TeleoperatorWorld(World):
 
     def integrate_ticks(
         self, y: FloatArray, t: float, u: FloatArray, h: float, n_sub: int, n_ticks: int,
-        on_tick: Any = None,
+        ticks: Any = None, out: FloatArray | None = None,
     ) -> FloatArray:
-        """The states after each tick (n_ticks, n_state). ``on_tick(j, out)``: the engine's
-        compiled ticks (engine.teleop_ticks), called by the master's compiled integrator with
-        its Pinocchio Data at the master's state after tick j (the stages' rows of ``out``
-        already integrated)."""
+        """The states after each tick (n_ticks, n_state), into ``out`` when given. ``ticks``:
+        the engine's compiled ticks (engine.teleop_ticks, on ``out``), called by the master's
+        compiled integrator with its Pinocchio Data at the master's state after tick j (the
+        stages' rows of ``out`` already integrated)."""
         m = 2 * self.nvm
-        out = np.empty((n_ticks, self.n_state))
+        if out is None:
+            out = np.empty((n_ticks, self.n_state))
         out[:, m:] = self.slaves.integrate_ticks(y[m:], t, u[2:], h, n_sub, n_ticks)
         ym = y[:m]
         cd = self.master.compiled_dynamics  # the engine's compiled integrator, if installed
         if cd is not None:
-            hook = None if on_tick is None else (lambda j: on_tick(j, out))
-            cd.integrate_ticks(ym, t, u[:2], h, n_sub, n_ticks, out[:, :m], hook)
+            cd.integrate_ticks(ym, t, u[:2], h, n_sub, n_ticks, out[:, :m], ticks)
             return out
+        if ticks is not None:
+            raise ValueError("the compiled ticks need the master's compiled integrator")
         for j in range(n_ticks):
             ym = self.master.integrate(ym, t + j * n_sub * h, u[:2], h, n_sub)
             out[j, :m] = ym
