@@ -11,6 +11,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -65,6 +66,14 @@ class Constant(Reference):
         return self.value.copy(), z, z.copy()
 
 
+#: a Sinusoid sampled at this many instants or more keeps its last sampling (parameters, instants,
+#: values) and returns a copy of those values when sampled again with equal parameters at equal
+#: instants: a Monte Carlo's seeds all sample the same reference at the same instants (628 318 of
+#: them, ~7 ms of ``np.cos`` a seed, against ~1.5 ms for the comparison and the copy)
+SAMPLE_REUSE_MIN = 10000
+_LAST_SINUSOID_SAMPLE: list[tuple[Any, FloatArray, FloatArray] | None] = [None]
+
+
 @dataclass(frozen=True)
 class Sinusoid(Reference):
     """r(t) = offset + amplitude * cos(omega t + phase), componentwise.
@@ -99,8 +108,20 @@ class Sinusoid(Reference):
         return self.offset.size
 
     def sample(self, times: ArrayLike) -> FloatArray:
-        ts = np.atleast_1d(np.asarray(times, dtype=float))[:, None]
-        return self.offset + self.amplitude * np.cos(self.omega * ts + self.phase)
+        ts = np.atleast_1d(np.asarray(times, dtype=float))
+        if ts.ndim != 1 or ts.size < SAMPLE_REUSE_MIN:
+            return self._sample(ts)
+        key = (self.offset.tobytes(), self.amplitude.tobytes(), self.omega.tobytes(),
+               self.phase.tobytes())
+        last = _LAST_SINUSOID_SAMPLE[0]  # one tuple, replaced whole (threads see one or another)
+        if last is not None and last[0] == key and np.array_equal(last[1], ts):
+            return np.array(last[2])
+        out = self._sample(ts)
+        _LAST_SINUSOID_SAMPLE[0] = (key, ts.copy(), out.copy())
+        return out
+
+    def _sample(self, ts: FloatArray) -> FloatArray:
+        return self.offset + self.amplitude * np.cos(self.omega * ts[:, None] + self.phase)
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         if self.offset.size == 1:  # scalar fast path, same values

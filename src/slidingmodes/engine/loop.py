@@ -280,17 +280,18 @@ def presampled_noise(sensors: Sequence[Sensor], seed: int, n_ctrl: int,
     ``default_rng([seed, i])`` in its order: one sample at t = 0, then ``samples_per_period[i]``
     per control period; returns the values and each sensor's first offset. (numpy's Generator
     gives the same numbers in one call as in the bank's 4096-blocks: it keeps no buffered normal
-    between calls.)"""
-    parts: list[FloatArray] = []
+    between calls.) Each stream is drawn in place into its slice of the one array (no
+    concatenation: a Monte Carlo seed's two streams are 2 x 628 319 values)."""
     off = np.zeros(len(sensors), dtype=np.int64)
+    counts = [1 + n_ctrl * int(samples_per_period[i]) if s.noise_std > 0 else 0
+              for i, s in enumerate(sensors)]
+    noise = np.empty(sum(counts))
     o = 0
-    for i, s in enumerate(sensors):
+    for i, n in enumerate(counts):
         off[i] = o
-        if s.noise_std > 0:
-            n = 1 + n_ctrl * int(samples_per_period[i])
-            parts.append(np.random.default_rng([seed, i]).standard_normal(n))
+        if n:
+            np.random.default_rng([seed, i]).standard_normal(out=noise[o:o + n])
             o += n
-    noise = np.concatenate(parts) if parts else np.zeros(0)
     return noise, off
 
 

@@ -17,6 +17,8 @@ from ..errors import ParameterError
 
 #: number of slots of a contact in a 1-DOF kernel parameter vector
 CONTACT_PARAMS = 5
+#: :meth:`UnilateralSpring.force` of columns this long or longer computes in place
+FORCE_IN_PLACE_MIN = 1024
 
 
 @nb.njit(cache=True, inline="always")
@@ -63,10 +65,29 @@ class UnilateralSpring:
 
     def force(self, x: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Vectorized F_e [N] for arrays of x [m], v [m/s], t [s]."""
+        xa, va, ta = np.asarray(x), np.asarray(v), np.asarray(t)
+        if (xa.ndim == 1 and xa.shape == va.shape == ta.shape and xa.size >= FORCE_IN_PLACE_MIN
+                and xa.dtype == va.dtype == ta.dtype == np.float64):
+            return self._force_in_place(xa, va, ta)
         pen = np.asarray(x) - self.x_e
         f = np.where(pen > 0, self.k_e * pen + self.c_e * np.asarray(v), 0.0)
         f = np.where(np.asarray(t) >= self.t_on, f, 0.0)
         return np.maximum(f, 0.0)
+
+    def _force_in_place(self, x: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """:meth:`force` of equal-length 1-D float64 arrays (a trajectory's columns): the same
+        operations on each sample (k_e pen + c_e v, the two masks to 0.0, the max with 0.0) in
+        one result array and one mask, without the temporaries of the broadcasting form."""
+        f = x - self.x_e  # pen
+        mask = np.greater(f, 0.0)
+        np.logical_not(mask, out=mask)  # not pen > 0 (NaN included): 0.0
+        np.multiply(f, self.k_e, out=f)
+        f += np.multiply(v, self.c_e)
+        np.copyto(f, 0.0, where=mask)
+        np.greater_equal(t, self.t_on, out=mask)
+        np.logical_not(mask, out=mask)  # not t >= t_on: 0.0
+        np.copyto(f, 0.0, where=mask)
+        return np.maximum(f, 0.0, out=f)
 
 
 def no_contact_params() -> np.ndarray:
