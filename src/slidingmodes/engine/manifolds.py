@@ -86,10 +86,12 @@ from .memory import call_part, ld, st
 mode_rule = njit(cache=True, error_model="numpy")(hysteretic_mode)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _task_error(iw, fw, mrow, t, q, v, nv, oJ, s):  # pragma: no cover - compiled
     """x, J (at oJ), J' v, r, r', r'', e, e' of a manifold (scratch at s, see MN_F_S), and the
-    e_{k-1} update. Returns a task status."""
+    e_{k-1} update. Returns a task status. Inlined into its one caller, :func:`eval_manifold`
+    (numba's IR inlining; LLVM had kept it a call): the PZT's manifold block 7-11 % faster
+    (docs/performance.md, branch ``pzt``), the same operations."""
     k = ld(iw, mrow + MN_DIM)
     ox, ojd, orr, ord_, ordd = s, s + k, s + 2 * k, s + 3 * k, s + 4 * k
     oe, oed, oep = s + 5 * k, s + 6 * k, s + 7 * k
