@@ -4,7 +4,8 @@ runs in chunks, so the interrupt is seen between them), writing the run folder -
 status 130 and the one word 'interrupted', no traceback, within :data:`LATENCY` seconds.
 
 The child marks each phase on stderr (a wrapper around the phase's function); for the compiled
-loop the parent waits a second after the mark so that the signal lands inside compiled code."""
+loop the parent waits 0.3 s after the mark, in a run made longer (:data:`RUNNING_DURATION`), so
+that the signal lands inside compiled code."""
 
 from __future__ import annotations
 
@@ -20,6 +21,10 @@ import pytest
 
 #: from the signal to the end of the process [s] (the issue's "promptly"; the machine is shared)
 LATENCY = 2.5
+#: simulated time of the "running" case [s] (four contact cycles: 1.26 million control steps, the
+#: warm compiled loop ~0.6-1.8 s here): the default 31.4 s ended within the 1 s wait once the
+#: loop got faster, so the signal arrived after the run
+RUNNING_DURATION = 20 * 3.141592653589793
 
 CHILD = textwrap.dedent("""
     import sys
@@ -52,6 +57,8 @@ def _interrupt_at(phase: str, wait: float, tmp_path: Path) -> tuple[int, str, fl
     warm = "warm" if phase == "running" else "cold"
     args = [sys.executable, "-c", CHILD, warm, "run", "pzt-force-limit", "--quiet", "--json",
             "--out", str(tmp_path / "run")]
+    if phase == "running":  # a loop of ~1-2 s: the signal lands inside it however fast it runs
+        args += ["--set", f"duration={RUNNING_DURATION}"]
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
                             env=env)
@@ -75,7 +82,7 @@ def _interrupt_at(phase: str, wait: float, tmp_path: Path) -> tuple[int, str, fl
     return proc.returncode, "".join(lines) + rest, latency
 
 
-@pytest.mark.parametrize("phase, wait", [("loading", 0.0), ("building", 0.0), ("running", 1.0),
+@pytest.mark.parametrize("phase, wait", [("loading", 0.0), ("building", 0.0), ("running", 0.3),
                                          ("writing", 0.0)])
 def test_sigint_ends_the_run_promptly(phase: str, wait: float, tmp_path: Path) -> None:
     rc, err, latency = _interrupt_at(phase, wait, tmp_path)
