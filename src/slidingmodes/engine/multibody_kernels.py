@@ -346,7 +346,9 @@ def control(k, t, code, resume, iwc, fwc, st, row, last_row, q, v, F, step, meas
     for i in range(2 * nv):
         Y[k, i] = ws[i]
     T[k] = t
-    signals(t, True, iwf, fwf, pi, ws, sv)
+    # kin = True as a run-time bool (k >= 0 always): a literal True would compile signals a
+    # second time, for Literal[bool](True), beside the bool the Python calls and sample use
+    signals(t, k >= 0, iwf, fwf, pi, ws, sv)
     for i in range(SIG_SIZE):
         S[k, i] = sv[2 * nv + i]
     o_s, _, _, _, _, o_u, _, _, _, _, _, _, _, _, _ = offsets(nv)
