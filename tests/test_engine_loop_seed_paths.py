@@ -10,7 +10,7 @@ import pytest
 
 from slidingmodes import references
 from slidingmodes.engine.loop import presampled_noise
-from slidingmodes.environment.contact import FORCE_IN_PLACE_MIN, UnilateralSpring
+from slidingmodes.environment.contact import UnilateralSpring
 from slidingmodes.references import SAMPLE_REUSE_MIN, Sinusoid
 from slidingmodes.sim.sensors import Sensor, SensorBank
 
@@ -78,8 +78,8 @@ def _broadcast_force(c: UnilateralSpring, x, v, t):
 
 
 @pytest.mark.parametrize("c_e", [0.0, 12.5])
-def test_the_in_place_contact_force_is_the_broadcasting_one(c_e):
-    n = FORCE_IN_PLACE_MIN + 500
+def test_the_contact_force_is_its_broadcasting_definition(c_e):
+    n = 1524
     rng = np.random.default_rng(5)
     c = UnilateralSpring(x_e=2.05e-5, k_e=1.3e6, c_e=c_e, t_on=0.02)
     Y = np.empty((n, 4))  # a trajectory's state: x and v are strided columns
@@ -97,8 +97,10 @@ def test_the_in_place_contact_force_is_the_broadcasting_one(c_e):
     np.testing.assert_array_equal(got, want)
     assert np.array_equal(np.signbit(got), np.signbit(want))
     assert (got > 0).sum() > n // 4 and (got == 0).sum() > n // 4  # both sides were there
-    # short input goes the broadcasting way
+    # short input, broadcasting and scalars: the same numbers
     with np.errstate(all="ignore"):
         np.testing.assert_array_equal(c.force(x[:10], v[:10], t[:10]),
                                       _broadcast_force(c, x[:10], v[:10], t[:10]))
     assert float(c.force(2.06e-5, 0.0, 1.0)) == float(_broadcast_force(c, 2.06e-5, 0.0, 1.0))
+    np.testing.assert_array_equal(c.force(x[:10], 0.5, 1.0), _broadcast_force(c, x[:10], 0.5, 1.0))
+    assert np.ndim(c.force(2.06e-5, 0.0, 1.0)) == 0

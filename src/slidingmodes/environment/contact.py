@@ -17,8 +17,6 @@ from ..errors import ParameterError
 
 #: number of slots of a contact in a 1-DOF kernel parameter vector
 CONTACT_PARAMS = 5
-#: :meth:`UnilateralSpring.force` of columns this long or longer computes in place
-FORCE_IN_PLACE_MIN = 1024
 
 
 @nb.njit(cache=True, inline="always")
@@ -64,30 +62,25 @@ class UnilateralSpring:
         return np.array([1.0, self.x_e, self.k_e, self.c_e, self.t_on])
 
     def force(self, x: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Vectorized F_e [N] for arrays of x [m], v [m/s], t [s]."""
-        xa, va, ta = np.asarray(x), np.asarray(v), np.asarray(t)
-        if (xa.ndim == 1 and xa.shape == va.shape == ta.shape and xa.size >= FORCE_IN_PLACE_MIN
-                and xa.dtype == va.dtype == ta.dtype == np.float64):
-            return self._force_in_place(xa, va, ta)
-        pen = np.asarray(x) - self.x_e
-        f = np.where(pen > 0, self.k_e * pen + self.c_e * np.asarray(v), 0.0)
-        f = np.where(np.asarray(t) >= self.t_on, f, 0.0)
-        return np.maximum(f, 0.0)
-
-    def _force_in_place(self, x: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """:meth:`force` of equal-length 1-D float64 arrays (a trajectory's columns): the same
-        operations on each sample (k_e pen + c_e v, the two masks to 0.0, the max with 0.0) in
-        one result array and one mask, without the temporaries of the broadcasting form."""
-        f = x - self.x_e  # pen
-        mask = np.greater(f, 0.0)
-        np.logical_not(mask, out=mask)  # not pen > 0 (NaN included): 0.0
+        """Vectorized F_e [N] for x [m], v [m/s], t [s] (broadcast together; a scalar for
+        scalars): k_e pen + c_e v where pen = x - x_e > 0 and t >= t_on, else 0 (NaN included),
+        then max(., 0). Computed in one result array and one mask: a trajectory's columns
+        (strided, 628 000 samples a Monte Carlo seed) make no other temporaries of their length."""
+        xa, va, ta = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(v, dtype=float),
+                                         np.asarray(t, dtype=float))
+        f = np.array(xa)  # pen = x - x_e, in place
+        f -= self.x_e
+        mask = np.empty(f.shape, dtype=bool)
+        np.greater(f, 0.0, out=mask)
+        np.logical_not(mask, out=mask)  # not pen > 0: 0.0
         np.multiply(f, self.k_e, out=f)
-        f += np.multiply(v, self.c_e)
+        f += np.multiply(va, self.c_e)
         np.copyto(f, 0.0, where=mask)
-        np.greater_equal(t, self.t_on, out=mask)
+        np.greater_equal(ta, self.t_on, out=mask)
         np.logical_not(mask, out=mask)  # not t >= t_on: 0.0
         np.copyto(f, 0.0, where=mask)
-        return np.maximum(f, 0.0, out=f)
+        np.maximum(f, 0.0, out=f)
+        return f if f.ndim else f[()]
 
 
 def no_contact_params() -> np.ndarray:
