@@ -275,25 +275,14 @@ class CompiledConstrainedDynamics:
                 if not ok:
                     self._fail(t, ua)
                 th = t + half
-                crba(m, d, q, W)
-                rnea(m, d, q, v, z)
-                if given:
-                    self._given(th)
-                if not stage(1, th, h, tab):
-                    self._fail(th, ua)
-                crba(m, d, q, W)
-                rnea(m, d, q, v, z)
-                if given:
-                    self._given(th)
-                if not stage(2, th, h, tab):
-                    self._fail(th, ua)
                 t1 = t + h
-                crba(m, d, q, W)
-                rnea(m, d, q, v, z)
-                if given:
-                    self._given(t1)
-                if not stage(3, t1, h, tab):
-                    self._fail(t1, ua)
+                for s, ts in ((1, th), (2, th), (3, t1)):
+                    crba(m, d, q, W)
+                    rnea(m, d, q, v, z)
+                    if given:
+                        self._given(ts)
+                    if not stage(s, ts, h, tab):
+                        self._fail(ts, ua)
                 if project:
                     yy[:] = w.project(yy.copy())
                     yt[:] = yy
