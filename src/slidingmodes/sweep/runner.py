@@ -430,9 +430,12 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
 def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, figures: bool,
              trajectories: bool, summary: SweepSummary, report: Callable[[], None]) -> None:
     """Submit the pending runs in batches (:func:`batch_size`) and write each run folder as its
-    batch completes. The runs of a batch whose
-    worker died are submitted again one by one, so that only the run that kills a worker is
-    recorded as failed."""
+    batch completes.
+
+    A task whose worker died (the scheduler has already retried it once) may not hold the run
+    that killed it: the tasks queued on a worker die with it. Its runs are therefore run again
+    after the rest, one at a time with nothing else in flight, so that only a run that kills its
+    worker on its own is recorded as failed."""
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]
@@ -443,7 +446,7 @@ def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, fi
     scenario = plan.scenario
     futures: dict[Any, list[PlannedRun]] = {}
 
-    def submit(batch: list[PlannedRun]) -> None:
+    def submit(batch: list[PlannedRun]) -> Any:
         key = f"slidingmodes-{token}-{batch[0].run_id}" + (f"-{len(batch)}" if len(batch) > 1
                                                           else "")
         if len(batch) == 1:
@@ -453,32 +456,41 @@ def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, fi
             fut = client.submit(execute_runs, scenario, [r.overrides for r in batch], figures,
                                 trajectories, key=key, pure=False, retries=0)
         futures[fut] = batch
-        pending.add(fut)
+        return fut
+
+    def record(batch: list[PlannedRun], outcomes: list[dict[str, Any]]) -> None:
+        for r, outcome in zip(batch, outcomes):
+            store.write_outcome(out, r.run_id, outcome)
+            if outcome["status"] == "ok":
+                summary.done += 1
+            else:
+                summary.failed += 1
+            report()
 
     pending = as_completed(loop=client.loop)
     for i in range(0, len(todo), size):
-        submit(todo[i:i + size])
+        pending.add(submit(todo[i:i + size]))
+    suspects: list[PlannedRun] = []  # runs of tasks whose worker died, to run again alone
     try:
         for fut in pending:
             batch = futures.pop(fut)
             try:
                 res = fut.result()
-                outcomes = [res] if len(batch) == 1 else list(res)
-            except Exception as e:  # the worker died, or the result could not be sent back
+            except Exception:  # the worker died, or the result could not be sent back
                 fut.release()
-                if len(batch) > 1:  # again one by one: only the run that kills is lost
-                    for r in batch:
-                        submit([r])
-                    continue
-                outcomes = [_lost(batch[0], e)]
+                suspects.extend(batch)
+                continue
             fut.release()
-            for r, outcome in zip(batch, outcomes):
-                store.write_outcome(out, r.run_id, outcome)
-                if outcome["status"] == "ok":
-                    summary.done += 1
-                else:
-                    summary.failed += 1
-                report()
+            record(batch, [res] if len(batch) == 1 else list(res))
+        for r in suspects:  # alone now: a death is this run's own
+            fut = submit([r])
+            try:
+                outcome = fut.result()
+            except Exception as e:
+                outcome = _lost(r, e)
+            futures.pop(fut)
+            fut.release()
+            record([r], [outcome])
     finally:
         if futures:  # interrupted: do not leave work queued on a shared cluster
             client.cancel(list(futures))
