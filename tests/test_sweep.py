@@ -204,7 +204,7 @@ def test_sweep_table_failures_and_resume_in_process(tmp_path: Path) -> None:
 def test_a_run_that_kills_its_worker_is_recorded_and_the_others_finish(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # two runs a task (one task per worker): the batch that holds x = 2 dies with its worker,
-    # and its runs are then submitted one by one, so that only x = 2 is lost
+    # and its runs are then run again alone after the rest, so that only x = 2 is lost
     monkeypatch.setattr(runner, "BATCHES_PER_WORKER", 1)
     assert runner.batch_size(4, 2) == 2
     plan = build_plan(Killer(), {"x": [1.0, 2.0, 3.0, 4.0]})
@@ -437,3 +437,14 @@ def test_sweep_refuses_a_server_that_is_not_a_dask_scheduler(
     err = capsys.readouterr().err
     assert rc == 1 and "did not answer as a Dask scheduler" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_runs_queued_behind_a_run_that_kills_its_worker_are_not_lost(tmp_path: Path) -> None:
+    # one worker, one run a task: the runs queued on the worker die with it at x = 2 (twice: the
+    # scheduler's retry) and are run again alone after the rest; only x = 2 is recorded as failed
+    plan = build_plan(Killer(), {"x": [2.0, 1.0, 3.0, 4.0, 5.0]})
+    s = run_sweep(plan, tmp_path, workers=1, metric_figures=False)
+    assert (s.done, s.failed) == (4, 1)
+    df = pd.read_parquet(tmp_path / "results.parquet").set_index("x")
+    assert df.loc[2.0, "status"] == "failed" and df.loc[2.0, "error"].startswith("KilledWorker")
+    assert (df.drop(index=2.0)["status"] == "ok").all()
