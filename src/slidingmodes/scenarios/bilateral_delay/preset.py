@@ -52,6 +52,7 @@ from slidingmodes.experiment.files import ExperimentScenario, load_home
 from slidingmodes.experiment.homes import home_folder
 from slidingmodes.experiment.resources import check_resources
 from slidingmodes.experiment.scenario import ProgressFn, Scenario, param
+from slidingmodes.experiment.schema import Experiment
 from slidingmodes.manifolds.bilateral import DesignRuleWarning
 from slidingmodes.sim.link import Link
 
@@ -184,6 +185,13 @@ class BilateralDelay(Scenario):
     def _run_params(self, p: Any, d: float) -> ScenarioParams:
         base = p.model_dump(exclude={"delays", "smoothing", "oscillation_bound"})
         return self.pair.Params(**{**base, "delay": d, "split": True})
+
+    def first_point(self, p: Any) -> tuple[Experiment, Path]:
+        """The experiment of the study's first run (its smallest delay) and the folder its paths
+        are relative to: what the first run's kernels are compiled from before the study
+        starts (:mod:`slidingmodes.experiment.warmup`)."""
+        d = min(float(d) for d in p.delays)
+        return self.pair.experiment(self._run_params(p, d)), self.pair.base_dir
 
     def parameters(self, overrides: Mapping[str, Any] | None = None) -> ScenarioParams:
         """The study's parameters; the experiment of every delay is built (checked) here."""

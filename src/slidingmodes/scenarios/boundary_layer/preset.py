@@ -168,6 +168,14 @@ def build_law(law: str, T: float, p: BoundaryLayerParams) -> dict[str, Any]:
     }
 
 
+def simulation(law: str, T: float, p: BoundaryLayerParams) -> dict[str, Any]:
+    """The keyword arguments of the :func:`~slidingmodes.engine.simulate` call of one (law, T)
+    run (every integration substep recorded)."""
+    parts = build_law(law, T, p)
+    return {"world": parts["world"], "controller": parts["controller"],
+            "sensors": parts["sensors"], "timing": parts["timing"], "record": "integration"}
+
+
 def true_sigma(traj: Trajectory, G: float) -> np.ndarray:
     """sigma = G (x - x_ref) + (x' - x_ref') from the true state, at every recorded instant."""
     ref = reference()
@@ -305,6 +313,12 @@ class BoundaryLayer(Scenario):
                 check_estimate(est, where=f"{self.name} (law {law!r}, T = {T:g} s)")
         return p
 
+    def first_point(self, p: Any) -> dict[str, Any]:
+        """The study's first simulation (:func:`simulation` of its first law at its first T):
+        what the first run's kernels are compiled from before the study starts
+        (:mod:`slidingmodes.experiment.warmup`)."""
+        return simulation(p.laws[0], sorted(p.T_values)[0], p)
+
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
         Ts = list(p.T_values)
         T_rep = min(Ts, key=lambda x: abs(math.log(x / p.representative_T)))
@@ -323,11 +337,9 @@ class BoundaryLayer(Scenario):
             sup[law], sup_s[law], pred[law] = [], [], []
             ok = True
             for T in Ts:
-                parts = build_law(law, T, p)
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always", FaultWarning)
-                    traj = simulate(parts["world"], parts["controller"], parts["sensors"],
-                                    parts["timing"], record="integration")
+                    traj = simulate(**simulation(law, T, p))
                 faults[law] = faults.get(law, 0) + sum(
                     1 for w in caught if issubclass(w.category, FaultWarning))
                 s = true_sigma(traj, p.G)
