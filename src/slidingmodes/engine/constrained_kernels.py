@@ -38,7 +38,18 @@ from numba import njit
 from ..environment.operator import OPERATOR_PARAMS, operator_force
 from ..plants.five_bar import SINGULAR_RCOND
 from .layout import FR_OUT, FR_W, H_NV, H_O_FRAMES
-from .memory import call_part, f64_at, f64_at_c, f64_at_f, i64_at
+from .memory import F1, FF, I1, call_part, f64_at, f64_at_c, f64_at_f, i64_at
+
+#: the argument types of this module's kernels called from Python, as their callers pass them
+#: (:mod:`.constrained`: new C-contiguous arrays, Pinocchio's column-major M; the stage takes its
+#: arrays by address, from a table): what the first run's helper compiles
+#: (:mod:`.precompile`; tests/test_precompile_worlds.py checks that a run compiles no other)
+SIGNATURES: dict[str, tuple[str, ...]] = {
+    "frames": ("int64", I1, F1, F1),
+    "dynamics": ("float64", "int64", FF, F1, I1, F1, F1, "int64", F1),
+    "stage_at": ("int64", "float64", "float64", "int64"),
+    "handle_state": ("float64", "int64", I1, F1, F1, "int64", F1),
+}
 
 #: the handle force: none, given (F read), the operator's (F written from ``hp``)
 HF_NONE = 0

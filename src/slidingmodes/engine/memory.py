@@ -21,6 +21,13 @@ from numba.extending import intrinsic
 
 from . import layout  # noqa: F401  (drops stale cached kernels before these compile)
 
+#: the notation of a kernel's argument types in its module's ``SIGNATURES`` (the types its
+#: callers pass from Python, which the first run's helper compiles ahead:
+#: :func:`.precompile.signature`): numba's scalar type names, and arrays as int64 / float64 of
+#: one or two C-contiguous axes, or Pinocchio's column-major matrix (``FF``)
+I1, F1, I2, F2, FF = ("int64[::1]", "float64[::1]", "int64[:, ::1]", "float64[:, ::1]",
+                      "float64[::1, :]")
+
 
 def _peek(typingctx, addr, index):  # pragma: no cover - compiled
     """The float64 at ``addr + 8 * index`` (memory owned by Pinocchio's Data, read in place)."""

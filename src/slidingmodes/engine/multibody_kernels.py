@@ -50,7 +50,20 @@ from .layout import (
 )
 from .linalg import cholesky, cholesky_solve
 from .loop_kernels import read_sensors, sensor_value
-from .memory import call_part, call_step, peek
+from .memory import F1, F2, I1, I2, call_part, call_step, peek
+
+#: the argument types of this module's kernels called from Python, as
+#: :class:`~.multibody.CompiledMultibodyLoop` passes them (all arrays new, C-contiguous): what
+#: the first run's helper compiles (:mod:`.precompile`)
+SIGNATURES: dict[str, tuple[str, ...]] = {
+    "signals": ("float64", "boolean", I1, F1, I1, F1, F1),
+    "stage": (I1, F1, I1, F1),
+    "free_stage": (I1, F1),
+    "sample": ("int64", "float64", "boolean", "boolean", I1, F1, I1, F1, F1, I1, F2, F2, F1, I1,
+               F2, I1, I2, F1, I1, F1, F1, F1),
+    "control": ("int64", "float64", "int64", "int64", I1, F1, F1, F1, F1, F1, F1, F1, "int64",
+                F1, I1, F1, I1, F1, F1, F1, F2, F2, F2, F2),
+}
 
 #: ``pi`` slots
 P_NV = 0

@@ -54,37 +54,25 @@ COST = {
     "jit:ck_dynamics": 2.0, "jit:ck_stage": 0.7, "jit:ck_frames": 0.1, "jit:ck_handle_state": 0.5,
     "jit:tt_tick": 2.0, "jit:tt_read": 0.3,
 }
-_I, _F = "int64[::1]", "float64[::1]"
-_I2, _F2, _FF = "int64[:, ::1]", "float64[:, ::1]", "float64[::1, :]"
-#: the world loops' kernels called from Python (task -> module, function, the argument types
-#: their callers pass: all arrays new or Pinocchio's column-major M, ``_FF``; the stage and
-#: tick kernels take their arrays by address, from a table); a run of each
-#: built-in compiles no other signature of them (tests/test_precompile_worlds.py)
-JIT: dict[str, tuple[str, str, tuple[str, ...]]] = {
-    "jit:world_init": ("world_kernels", "world_init", (
-        _I, _I2, _F2, _F2, _F, _I, _F, _F, _F2, _F)),
-    "jit:world_run": ("world_kernels", "world_run", (
-        "int64", "int64", "int64", "float64", "float64", _I, _I, _I2, _I, _F2, _F2, _F, _I, _I2,
-        _F, _I, _F, _I2, _I, _I2, _I2, _I, _F2, _I, _I2, _I, _I, _I, _F2, "float64", _F, _F,
-        _F2, _F2, _F, _F, _F2, "float64[:, :, :, ::1]", "float64[:, :, ::1]", _F, _F2, _F2, _F2,
-        _F2, _F2, _F2, _F, _F, _F, _F, _F, _F2, _F2, _F2, "int64")),
-    "jit:mb_signals": ("multibody_kernels", "signals", ("float64", "boolean", _I, _F, _I, _F, _F)),
-    "jit:mb_stage": ("multibody_kernels", "stage", (_I, _F, _I, _F)),
-    "jit:mb_free_stage": ("multibody_kernels", "free_stage", (_I, _F)),
-    "jit:mb_sample": ("multibody_kernels", "sample", (
-        "int64", "float64", "boolean", "boolean", _I, _F, _I, _F, _F, _I, _F2, _F2, _F, _I, _F2,
-        _I, _I2, _F, _I, _F, _F, _F)),
-    "jit:mb_control": ("multibody_kernels", "control", (
-        "int64", "float64", "int64", "int64", _I, _F, _F, _F, _F, _F, _F, _F, "int64", _F, _I, _F,
-        _I, _F, _F, _F, _F2, _F2, _F2, _F2)),
-    "jit:ck_frames": ("constrained_kernels", "frames", ("int64", _I, _F, _F)),
-    "jit:ck_dynamics": ("constrained_kernels", "dynamics", (
-        "float64", "int64", _FF, _F, _I, _F, _F, "int64", _F)),
-    "jit:ck_stage": ("constrained_kernels", "stage_at", ("int64", "float64", "float64", "int64")),
-    "jit:ck_handle_state": ("constrained_kernels", "handle_state", (
-        "float64", "int64", _I, _F, _F, "int64", _F)),
-    "jit:tt_tick": ("teleop_ticks", "tick_stage", ("float64", "float64", "int64", "int64", "int64")),
-    "jit:tt_read": ("teleop_ticks", "read", (_I, _F2, _F2, _F)),
+#: the world loops' kernels called from Python (task -> module, function); their argument types
+#: are beside them, in their module's ``SIGNATURES`` (as their callers pass them: all arrays new
+#: or Pinocchio's column-major M; the stage and tick kernels take their arrays by address, from
+#: a table); a run of each built-in compiles no other signature of them
+#: (tests/test_precompile_worlds.py)
+JIT: dict[str, tuple[str, str]] = {
+    "jit:world_init": ("world_kernels", "world_init"),
+    "jit:world_run": ("world_kernels", "world_run"),
+    "jit:mb_signals": ("multibody_kernels", "signals"),
+    "jit:mb_stage": ("multibody_kernels", "stage"),
+    "jit:mb_free_stage": ("multibody_kernels", "free_stage"),
+    "jit:mb_sample": ("multibody_kernels", "sample"),
+    "jit:mb_control": ("multibody_kernels", "control"),
+    "jit:ck_frames": ("constrained_kernels", "frames"),
+    "jit:ck_dynamics": ("constrained_kernels", "dynamics"),
+    "jit:ck_stage": ("constrained_kernels", "stage_at"),
+    "jit:ck_handle_state": ("constrained_kernels", "handle_state"),
+    "jit:tt_tick": ("teleop_ticks", "tick_stage"),
+    "jit:tt_read": ("teleop_ticks", "read"),
 }
 #: the kernels each world's compiled loop calls from Python, by the world's class name
 WORLD_KERNELS = {
@@ -139,20 +127,25 @@ def _compile(task: str) -> None:
         raise ValueError(f"unknown kernel '{task}'")
 
 
-def dispatcher(task: str) -> Any:
-    """The jitted function of the :data:`JIT` kernel ``task``."""
+def _module(task: str) -> Any:
+    """The module of the :data:`JIT` kernel ``task``."""
     import importlib
 
-    module, name, _ = JIT[task]
-    return getattr(importlib.import_module(f"{__package__}.{module}"), name)
+    return importlib.import_module(f"{__package__}.{JIT[task][0]}")
+
+
+def dispatcher(task: str) -> Any:
+    """The jitted function of the :data:`JIT` kernel ``task``."""
+    return getattr(_module(task), JIT[task][1])
 
 
 def signature(task: str) -> tuple[Any, ...]:
-    """The argument types of the :data:`JIT` kernel ``task`` (numba types)."""
+    """The argument types of the :data:`JIT` kernel ``task`` (numba types), from its module's
+    ``SIGNATURES`` (in :data:`~.memory.I1`'s notation)."""
     from numba.core import types
 
     out = []
-    for t in JIT[task][2]:
+    for t in _module(task).SIGNATURES[JIT[task][1]]:
         name, _, dims = t.partition("[")
         if not dims:
             out.append(getattr(types, name))

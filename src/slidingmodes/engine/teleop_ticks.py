@@ -43,8 +43,16 @@ from ..sim.sensors import Sensor, SensorBank
 from . import constrained_kernels as ck
 from . import layout as K
 from .loop_kernels import read_sensors, sensor_value
-from .memory import f64_at, f64_at_c, i64_at
+from .memory import F1, F2, I1, f64_at, f64_at_c, i64_at
 from .multibody import vector_noise
+
+#: the argument types of this module's kernels called from Python, as :class:`CompiledTicks`
+#: passes them (the ticks' arrays by address, from a table): what the first run's helper
+#: compiles (:mod:`.precompile`)
+SIGNATURES: dict[str, tuple[str, ...]] = {
+    "tick_stage": ("float64", "float64", "int64", "int64", "int64"),
+    "read": (I1, F2, F2, F1),
+}
 
 #: the master's tick signals, in the order of the tick's signal vector (the stages' follow:
 #: x, v, F_e of each)

@@ -44,7 +44,19 @@ from .layout import (
     OK,
 )
 from .loop_kernels import read_sensors, sensor_value
-from .memory import borrow, call_step
+from .memory import F1, F2, I1, I2, borrow, call_step
+
+#: the argument types of this module's kernels called from Python, as
+#: :class:`~.world_loop.CompiledWorldLoop` passes them (all arrays new, C-contiguous): what the
+#: first run's helper compiles (:mod:`.precompile`)
+SIGNATURES: dict[str, tuple[str, ...]] = {
+    "world_init": (I1, I2, F2, F2, F1, I1, F1, F1, F2, F1),
+    "world_run": (
+        "int64", "int64", "int64", "float64", "float64", I1, I1, I2, I1, F2, F2, F1, I1, I2,
+        F1, I1, F1, I2, I1, I2, I2, I1, F2, I1, I2, I1, I1, I1, F2, "float64", F1, F1,
+        F2, F2, F1, F1, F2, "float64[:, :, :, ::1]", "float64[:, :, ::1]", F1, F2, F2, F2,
+        F2, F2, F2, F1, F1, F1, F1, F1, F2, F2, F2, "int64"),
+}
 
 # ---- sensor signal kinds -------------------------------------------------------------------------
 SK_X = 0
