@@ -71,7 +71,7 @@ def start_compiling(scenario: Any, params: Any) -> bool:
     ``first_point`` (module docstring); True when a helper's kernels were handed out (or
     already cached), False when the run is not compiled or could not be built here (the run
     then reports its own errors)."""
-    from ..engine import loop, precompile
+    from ..engine import precompile
     from .files import StudyScenario
 
     experiment_of = getattr(scenario, "experiment", None)
@@ -95,28 +95,31 @@ def start_compiling(scenario: Any, params: Any) -> bool:
         if exp.simulation.engine == "reference":
             return False
         built = build_experiment(exp, base_dir)
-        if isinstance(built, BuiltRun) and loop.start_compiling(
-                built.world, built.controller, built.sensors, built.timing,
-                record=exp.timing.record, tau_init=built.tau_init):
-            return True  # the compiled 1-DOF loop
+        if isinstance(built, BuiltRun):
+            return _start_simulation(built.world, built.controller, built.sensors, built.timing,
+                                     record=exp.timing.record, tau_init=built.tau_init)
         tasks = kernels_of(built)
     except Exception:  # best effort only: the run builds again and says why, in its own words
         return False
-    if not tasks:
-        return False
-    precompile.start_early(tasks, here=["step"])
-    return True
+    return _start(tasks)
 
 
 def _start_simulation(world: Any, controller: Any, sensors: Any, timing: Any,
                       record: str = "control", tau_init: Any = None) -> bool:
-    """:func:`start_compiling` of one :func:`slidingmodes.engine.simulate` call's arguments."""
-    from ..engine import loop, precompile
+    """:func:`start_compiling` of one :func:`slidingmodes.engine.simulate` call's arguments:
+    the compiled 1-DOF loop's kernels, or the step's, the program's blocks and the world's."""
+    from ..engine import loop
 
     if loop.start_compiling(world, controller, sensors, timing, record=record,
                             tau_init=tau_init):
         return True  # the compiled 1-DOF loop
-    tasks = _kernels([world], [controller])
+    return _start(_kernels([world], [controller]))
+
+
+def _start(tasks: list[str]) -> bool:
+    """Hand ``tasks`` to the first run's helper (this process compiles the step kernel)."""
+    from ..engine import precompile
+
     if not tasks:
         return False
     precompile.start_early(tasks, here=["step"])
