@@ -47,7 +47,7 @@ CHILD = textwrap.dedent("""
     loop_kernels.loop_run = mark("running", loop_kernels.loop_run)
     runs.write_run = mark("writing", runs.write_run)
     print("PHASE ready", file=sys.stderr, flush=True)
-    sys.exit(cli.main(sys.argv[2:]))
+    cli.entry(sys.argv[2:])  # what the slidingmodes command runs
 """)
 
 

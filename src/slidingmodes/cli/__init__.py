@@ -20,9 +20,12 @@ one-line messages on stderr, never tracebacks (``--debug`` shows them).
 
 from __future__ import annotations
 
+import atexit
 import os
 import sys
+import threading
 from collections.abc import Sequence
+from typing import NoReturn
 
 import click
 
@@ -42,7 +45,7 @@ from .deploy import deploy_cmd
 from .robot_sim import robot_sim_cmd
 from .sweep import sweep_cmd
 
-__all__ = ["cli", "main", "parse_sets", "parse_value"]
+__all__ = ["cli", "entry", "main", "parse_sets", "parse_value"]
 
 for _command in (list_cmd, describe_cmd, export_cmd, run_cmd, report_cmd, sweep_cmd, analyze_cmd):
     cli.add_command(_command)
@@ -96,3 +99,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         click.echo(f"internal error: {type(e).__name__}: {e} (rerun with --debug for the "
                    "traceback)", err=True)
         return 1
+
+
+def entry(argv: Sequence[str] | None = None) -> NoReturn:
+    """The ``slidingmodes`` command (and ``python -m slidingmodes``): :func:`main`, then the
+    process ends without the interpreter's teardown.
+
+    Freeing every module a run has loaded (numba's compiled code, Pinocchio, pandas, pyarrow,
+    matplotlib) took 0.2-0.8 s of every command here (docs/performance.md), after its last file
+    was written and closed, and writes nothing. What Python's own exit does that matters is
+    done first, in its order: the non-daemon threads joined (threading's shutdown, which also
+    ends concurrent.futures' workers), the atexit handlers run (logging's flush, temporary
+    folders and other ``weakref.finalize`` clean-ups, multiprocessing's children, Dask's),
+    stdout and stderr flushed. With ``--debug`` an error propagates as a traceback, as before.
+    """
+    rc = main(argv)
+    try:
+        shutdown = getattr(threading, "_shutdown", None)
+        if shutdown is not None:
+            shutdown()
+        else:  # pragma: no cover - every CPython has it
+            for t in threading.enumerate():
+                if t is not threading.main_thread() and not t.daemon:
+                    t.join()
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BaseException:  # anything odd (Ctrl-C now, a closed stream): Python's own exit
+        sys.exit(rc)
+    os._exit(rc)
