@@ -1,6 +1,6 @@
 """The compiled step of a :class:`~slidingmodes.control.limited.LimitedController` (issue 11).
 
-:func:`limited_hierarchy` replaces the step kernel's :func:`~.hierarchy.hierarchy` call when the
+:func:`limited_c` replaces the step kernel's :func:`~.hierarchy.hierarchy` call when the
 program has a limit block (``H_LIMITS``, :mod:`.encode_limits`) and does what
 ``LimitedController._solve_step`` does, in the same order: tau_free (the levels alone); the
 torque box (effort limit, rate limit rho T (1 - RATE_TOL) around tau_{k-1}); every limit's e,
@@ -51,8 +51,10 @@ from .layout import (
     TK_W,
 )
 from .limited_box import (
+    BOX,
     NG,
     box_offsets,
+    in_box,
     point_rows,
     solve_in_box,
     torque_box,
@@ -84,7 +86,7 @@ def _offsets(iw, n, nv):  # pragma: no cover - compiled
             o + 2 * m + 8 * n)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
     """sigma, J, drift (UnilateralLimit.evaluate), J P, gap channels; a task status."""
     blk = ld(iw, H_LIMITS)
@@ -142,7 +144,7 @@ def _evaluate(iw, fw, q, v, nv, n):  # pragma: no cover - compiled
     return TASK_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
     """d of every limit row (the estimator's level_disturbance, the limits stacked as one set
     of level terms) and its target -d - D sigma."""
@@ -233,7 +235,7 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
             first = _gather(iw, fw, nv, n, oact, na)
         point_rows(iw, 0, nlev + NG, K.VS_T)
         otau = oPf + nv * nv  # (nv floats between P_f and P_f^-1)
-        solve_in_box(iw, fw, nv, n, first, otau)
+        in_box(iw, fw, nv, first, otau)
     for i in range(n):
         acc = 0.0
         for c in range(nv):
@@ -243,7 +245,7 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
         st(fw, oout + i, acc + ld(fw, od + i) + D * ld(fw, osig + i))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     """The mode rule of every limit (pushes as LimitedController._limit_rows); the active
     limits listed at K.LM_I_ACT. Returns their number."""
@@ -315,7 +317,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     return na
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - compiled
     """LimitedController._set_aside: where a limit level lost directions, the active limits
     with push J P tau - target <= -delta are set aside for this step and the hierarchy solved
@@ -354,7 +356,7 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
         for r in range(NG):
             st(iw, ovl + r * K.LV_W + K.LV_DIM, 0)
     point_rows(iw, 0, nlev + NG, K.VS_T)
-    nfix2 = solve_in_box(iw, fw, nv, n, first2, otry)
+    nfix2 = in_box(iw, fw, nv, first2, otry)
     ok = True
     k = 0
     for r in range(na):
@@ -393,15 +395,25 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
         return first2, nfix2
     first = _gather(iw, fw, nv, n, oact, na)
     point_rows(iw, 0, nlev + NG, K.VS_T)
-    nfix = solve_in_box(iw, fw, nv, n, first, otau)
+    nfix = in_box(iw, fw, nv, first, otau)
     return first, nfix
 
 
-@njit(cache=True, error_model="numpy")
-def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
-    """LimitedController._solve_step (module docstring): tau at H_F_TAU, the levels' rank loss
-    of the final solve in their rows, the limit channels. Returns a task status."""
+def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_out):  # pragma: no cover
+    """The C block ``limited`` (:mod:`.parts`) of the step kernel: LimitedController._solve_step
+    (module docstring) for ``nv`` joints: tau at H_F_TAU, the levels' rank loss of the final
+    solve in their rows, the limit channels; returns a task status. With ``mode`` =
+    :data:`~.limited_box.BOX`, :func:`~.limited_box.solve_in_box` from the first limit slot
+    ``box_first`` to ``box_out`` instead (:func:`~.limited_box.in_box`: the block's own steps call it by
+    address, so that its code is not linked into each of them). The block's body is this C
+    function itself (no jitted body under it: its code goes through LLVM once)."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
     blk = ld(iw, H_LIMITS)
+    if mode == BOX:
+        return solve_in_box(iw, fw, nv, ld(iw, blk + K.LM_N), box_first, box_out)
+    q = carray(qp, ld(iw, H_NQ))
+    v = carray(vp, ld(iw, H_NV))
     n = ld(iw, blk + K.LM_N)
     nlev = ld(iw, H_NLEV)
     orows = ld(iw, blk + K.LM_O_ROWS)
@@ -436,7 +448,7 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
             st(fw, otau + c, ld(fw, otfree + c))
     else:
         point_rows(iw, 0, nlev + NG, K.VS_T)
-        nfix = solve_in_box(iw, fw, nv, n, first, otau)
+        nfix = in_box(iw, fw, nv, first, otau)
         if na > 0:
             first, nfix = _set_aside(iw, fw, nv, n, na, first, nfix, otau)
         for li in range(nlev):  # the final solve's rank report
@@ -477,8 +489,3 @@ def limited_hierarchy(iw, fw, q, v, nv):  # pragma: no cover - compiled
         st(fw, ch + ld(iw, ocl + li), math.sqrt(ss))
     return TASK_OK
 
-
-def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a, b, c, d):  # pragma: no cover - compiled
-    """:func:`limited_hierarchy` (nv ``a``) as a C block of the step kernel (:mod:`.parts`)."""
-    iw = carray(iwp, niw)
-    return limited_hierarchy(iw, carray(fwp, nfw), carray(qp, iw[H_NQ]), carray(vp, iw[H_NV]), a)

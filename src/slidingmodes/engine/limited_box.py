@@ -25,10 +25,13 @@ from .layout import (
     H_O_LEVELS,
 )
 from .linalg import cholesky, cholesky_inverse
-from .memory import ld, st
+from .memory import call_part, ld, st
 
 #: the limit levels of the virtual table (one per priority group), before the levels
 NG = len(PRIORITY_GROUPS)
+#: the ``limited`` block's second argument (``b``) that makes it :func:`solve_in_box`
+#: (:func:`in_box`); the step kernel passes 0: the limits' step
+BOX = 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -97,7 +100,7 @@ def point_rows(iw, first, count, col):  # pragma: no cover - compiled
         st(iw, vrow + K.LV_F_D, ld(iw, srow + col))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def torque_box(iw, fw, nv, n):  # pragma: no cover - compiled
     """The torque box [lo, hi] of this step (LimitedController.box)."""
     olo, ohi, _, _, _, _, _, _, _, _, _, _, _ = box_offsets(iw, n, nv)
@@ -194,6 +197,15 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
 
 
 @njit(cache=True, error_model="numpy")
+def in_box(iw, fw, nv, first, oout):  # pragma: no cover - compiled
+    """:func:`solve_in_box` through the ``limited`` block's own entry (``H_ADDR_LIMITS`` with
+    ``b`` = :data:`BOX`: ``limited.limited_c``), so that its code is compiled once in the block
+    instead of linked, optimized and turned into machine code again under each of its four
+    callers in :mod:`.limited` (and each of their callers). Returns the joints fixed."""
+    return call_part(ld(iw, K.H_ADDR_LIMITS), iw, fw, fw, fw, fw, 0.0, nv, BOX, first, oout)
+
+
+@njit(cache=True, error_model="numpy")
 def solve_in_box(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
     """control.limited.solve_bounded over the virtual levels from ``first`` (the first limit
     level used; NG: no limit) with tau_ref = tau_{k-1}; tau at oout. Returns the joints fixed."""
@@ -280,7 +292,7 @@ def solve_in_box(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
     return nfix
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _scaled(iw, fw, nv, n, first, kk, nfix, oout):  # pragma: no cover - compiled
     """control.limited._scaled: levels 1..kk-1 as accepted (their increment at the save
     buffer), level kk's increment on the same joints scaled by the largest alpha in [0, 1]
