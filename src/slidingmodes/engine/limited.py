@@ -403,10 +403,17 @@ def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_ou
     """The C block ``limited`` (:mod:`.parts`) of the step kernel: LimitedController._solve_step
     (module docstring) for ``nv`` joints: tau at H_F_TAU, the levels' rank loss of the final
     solve in their rows, the limit channels; returns a task status. With ``mode`` =
-    :data:`~.limited_box.BOX`, :func:`~.limited_box.solve_in_box` from the first limit slot
-    ``box_first`` to ``box_out`` instead (:func:`~.limited_box.in_box`: the block's own steps call it by
-    address, so that its code is not linked into each of them). The block's body is this C
-    function itself (no jitted body under it: its code goes through LLVM once)."""
+    :data:`~.limited_box.BOX`: :func:`~.limited_box.solve_in_box` from the first limit slot
+    ``box_first``, tau at ``box_out``, instead (:func:`~.limited_box.in_box`: the block's steps
+    call the box through this entry, by address, so that its code is not linked into each of
+    them). The step kernel passes ``mode`` 0.
+
+    The block's body is this C function itself (no jitted body under it: its code goes through
+    LLVM once), and its steps with one caller (``_evaluate``, ``_disturbance``, ``_modes``,
+    ``_set_aside``; :mod:`.limited_box`'s ``torque_box`` and ``_scaled``) are inlined into it or
+    into :func:`~.limited_box.solve_in_box` (numba's ``inline="always"``): each jitted callee is
+    a library of its own whose code numba links, optimizes and turns into machine code again in
+    every caller above it."""
     iw = carray(iwp, niw)
     fw = carray(fwp, nfw)
     blk = ld(iw, H_LIMITS)
@@ -488,4 +495,3 @@ def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_ou
             ss += acc * acc
         st(fw, ch + ld(iw, ocl + li), math.sqrt(ss))
     return TASK_OK
-
