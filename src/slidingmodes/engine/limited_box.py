@@ -1,6 +1,10 @@
 """The torque box of the compiled limits' step (:mod:`.limited`): the box of a sample, the
 hierarchy solved inside it for the increment (control.limited.solve_bounded, _solve_reduced,
 _scaled) over the virtual level table, and the buffers they use after the limit block's floats.
+
+:func:`solve_in_box` has four callers in :mod:`.limited`; they call it by address through the
+``limited`` block's own entry (:func:`in_box`), so that its code is compiled once in the block
+and not again, linked, under each of them.
 """
 from __future__ import annotations
 
