@@ -448,3 +448,17 @@ def test_runs_queued_behind_a_run_that_kills_its_worker_are_not_lost(tmp_path: P
     df = pd.read_parquet(tmp_path / "results.parquet").set_index("x")
     assert df.loc[2.0, "status"] == "failed" and df.loc[2.0, "error"].startswith("KilledWorker")
     assert (df.drop(index=2.0)["status"] == "ok").all()
+
+
+def test_batches_keep_the_order_and_end_with_one_run_a_task() -> None:
+    """Every pending run once, in order; the last ``workers`` batches' worth one run a task,
+    the rest in tasks of batch_size runs."""
+    for n, w in [(0, 2), (5, 2), (40, 2), (100, 2), (1000, 2), (37, 3)]:
+        todo = list(range(n))
+        got = runner.batches(todo, w)  # type: ignore[arg-type]
+        assert [r for b in got for r in b] == todo
+        size = runner.batch_size(n, w)
+        tail = min(n, size * w) if size > 1 else n
+        assert all(len(b) == 1 for b in got[len(got) - tail:])
+        assert all(1 <= len(b) <= size for b in got)
+        assert sum(len(b) == size for b in got) >= (n - tail) // size

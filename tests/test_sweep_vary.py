@@ -126,12 +126,22 @@ def test_varied_values_are_recorded_in_the_table(tmp_path: Path) -> None:
 def test_sweep_refuses_an_unstable_design_before_running(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "s"
+    import psutil
+
+    me = psutil.Process()
+    before = {p.pid for p in me.children(recursive=True)}
     rc = main(["sweep", "pzt-force-limit", "--grid", "k_e=1e7,3e7", "--set", "duration=0.01",
                "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "spectral radius" in err and "force" in err and "--force" in err
     assert "Traceback" not in err
     assert not out.exists()  # nothing ran, nothing written
+    # the local cluster started beside the design check is closed with its worker processes
+    # (multiprocessing's resource tracker stays: one per process, it ends with it)
+    left = [p for p in me.children(recursive=True) if p.pid not in before and p.is_running()
+            and p.status() != psutil.STATUS_ZOMBIE
+            and "multiprocessing.resource_tracker" not in " ".join(p.cmdline())]
+    assert left == [], [p.cmdline() for p in left]
 
 
 def test_sweep_checks_each_design_once_and_force_skips_it(
@@ -149,6 +159,18 @@ def test_sweep_checks_each_design_once_and_force_skips_it(
                                    results=Path(out) / "results.parquet")
 
     monkeypatch.setattr(runner, "run_sweep", fake_run)
+    started: list[list[str]] = []
+
+    class FakeStart:  # the local cluster started beside the checks: closed by the command
+        def __init__(self, workers: int, *, imports: tuple[str, ...] = ()) -> None:
+            started.append(["started"])
+
+        def close(self) -> None:
+            started[-1].append("closed")
+
+    import slidingmodes.sweep.cluster as cluster
+
+    monkeypatch.setattr(cluster, "LocalStart", FakeStart)
     argv = ["sweep", "pzt-force-limit", "--grid", "F_r=8,11.5", "--seeds", "4", "--vary",
             "mass_scale=uniform(0.9,1.1)", "--set", "duration=0.01", "--out", str(tmp_path / "s"),
             "--quiet"]
@@ -156,5 +178,7 @@ def test_sweep_checks_each_design_once_and_force_skips_it(
     # two grid values x (smallest, largest) drawn mass_scale; the seed is not part of a design
     assert len(checked) == 4 and {c["F_r"] for c in checked} == {8, 11.5}
     assert all("seed" not in c and c["duration"] == 0.01 for c in checked)
+    assert started == [["started", "closed"]]
     checked.clear()
     assert main([*argv, "--force"]) == 0 and checked == [] and ran == [8, 8]
+    assert started == [["started", "closed"]]  # nothing to overlap: run_sweep starts its own

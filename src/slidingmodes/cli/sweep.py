@@ -96,8 +96,9 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
 
     require_extra("distributed", extra="sweep", feature="slidingmodes sweep (Dask)")
     require_extra("pandas", extra="sweep", feature="slidingmodes sweep (its results table)")
+    from ..sweep.cluster import WARM_IMPORTS, LocalStart, check_workers, probe_scheduler, scheduler_address
     from ..sweep.plan import build_plan, parse_grid, parse_vary
-    from ..sweep.runner import check_workers, probe_scheduler, run_sweep, scheduler_address
+    from ..sweep.runner import has_pending, run_sweep
     from .analyze import check_design
 
     if scheduler is not None and workers is not None:
@@ -112,23 +113,33 @@ def sweep_cmd(name: str, grids: tuple[str, ...], sets: tuple[str, ...], seeds: i
                       scenario_ref=name, vary=parse_vary(varies))  # validated before running
     if scheduler is not None:  # an unreachable cluster fails fast, before the design check
         probe_scheduler(scheduler_address(scheduler), scheduler)
-    if not force:
-        for design in plan.designs():  # exit 2 when a design's linearized loop is unstable
-            check_design(name, design)
 
     def _terminate(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, _terminate)
+    started = None
     try:
+        if not force and scheduler is None and has_pending(plan, out, retry_failed=retry_failed,
+                                                           extend=extend):
+            # the local cluster starts (3-8 s) while the designs are checked; a refused design,
+            # an error or an interrupt closes it again (run_sweep's own finally, or below)
+            started = LocalStart(2 if workers is None else workers,
+                                 imports=(*WARM_IMPORTS, type(sc).__module__))
+        if not force:
+            for design in plan.designs():  # exit 2 when a design's linearized loop is unstable
+                check_design(name, design)
         with _SweepProgress(f"sweep {sc.name}", len(plan.runs), enabled=not quiet) as prog:
             summary = run_sweep(plan, out, workers=2 if workers is None else workers,
                                 scheduler=scheduler, figures=figures, trajectories=trajectories,
-                                retry_failed=retry_failed, extend=extend, progress=prog)
+                                retry_failed=retry_failed, extend=extend, progress=prog,
+                                started=started)
     except KeyboardInterrupt:
         raise _SweepInterrupted(f"sweep interrupted; the finished runs are kept in {out}/runs: "
                                 "run the same command again to do the rest") from None
     finally:
+        if started is not None:
+            started.close()  # (a no-op when run_sweep has closed it)
         signal.signal(signal.SIGTERM, previous)
     if as_json:
         click.echo(json.dumps({

@@ -12,61 +12,25 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import logging
 import os
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..errors import ParameterError, SlidingModesError
 from ..experiment.scenario import Scenario
 from . import store
+from .cluster import LOOPBACK, SchedulerError, connect
 from .plan import PlannedRun, SweepPlan, build_plan
 
-CONNECT_TIMEOUT = 5.0  # [s] to reach an existing scheduler (the error comes well within 10 s)
+if TYPE_CHECKING:
+    from .cluster import LocalStart
 
-#: LocalCluster options that keep every listening socket on 127.0.0.1: TCP on loopback (the
-#: in-process transport would put the HTTP servers on every interface), no dashboard, and the
-#: scheduler's HTTP server (health, metrics) on a free loopback port instead of 8787
-LOOPBACK: dict[str, Any] = {
-    "host": "127.0.0.1", "protocol": "tcp", "dashboard_address": None,
-    "scheduler_kwargs": {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-}
-
-#: Dask settings of a local cluster's worker processes. Dask starts its workers with
-#: MALLOC_TRIM_THRESHOLD_ = 64 KiB (memory handed back to the system at every free); a run allocates
-#: and frees some 400 MB of arrays (the trajectory, the metrics' spectra), so every run page-faulted
-#: all of it in again: ~220 k page faults and 0.7-0.9 s of system CPU per pzt-force-limit run. With
-#: large arrays from the heap (not a fresh mmap each: MALLOC_MMAP_THRESHOLD_, the setting that
-#: matters) and the freed memory kept, the next run reuses it (~2 k page faults). Each worker then
-#: holds about one run's peak memory.
-WORKER_CONFIG: dict[str, Any] = {
-    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 2**33,
-    "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": 2**32,
-    "distributed.worker.profile.enabled": False,  # its stack sampling every 10 ms
-}
-
-#: Dask settings of a local cluster's scheduler (in this process), nannies and workers: their
-#: periodic callbacks less often. By default every server checks its event loop every 20 ms and
-#: samples its process every 500 ms, and each nanny and worker reads its memory every 100 ms: an
-#: idle two-worker cluster cost this process ~60 ms and each worker ~25 ms of CPU per second
-#: (docs/performance.md), ~6 % of a core taken from the runs for the whole sweep. None of these
-#: callbacks does a run's work; a blocked event loop is still reported (after 3 s, as before).
-QUIET_CONFIG: dict[str, Any] = {
-    "distributed.admin.tick.interval": "1s",
-    "distributed.admin.system-monitor.interval": "5s",
-    "distributed.worker.memory.monitor-interval": "1s",
-    "distributed.deploy.cluster-repr-interval": "10s",
-}
+__all__ = ["LOOPBACK", "SchedulerError", "connect", "execute_run", "execute_runs", "run_sweep"]
 
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, left), counted over the whole plan
-
-
-class SchedulerError(SlidingModesError, ConnectionError):
-    """The Dask scheduler named by ``--scheduler`` cannot be reached or used."""
 
 
 #: prefix of the temporary folder in which a worker writes a run (``<prefix><pid>-<random>``)
@@ -74,7 +38,6 @@ TEMP_PREFIX = "slidingmodes-run-"
 
 
 def _pid_alive(pid: int) -> bool:
-    import os
 
     try:
         os.kill(pid, 0)
@@ -116,7 +79,6 @@ def execute_run(scenario: Scenario, overrides: dict[str, Any], figures: bool,
     (file name -> bytes of the run folder written by :func:`slidingmodes.runs.write_run`).
     ``clean``: first remove the temporary folders that dead workers left
     (:func:`remove_stale_temp_folders`; :func:`execute_runs` does it once for its batch)."""
-    import os
     import socket
     import tempfile
     import traceback
@@ -187,124 +149,24 @@ def batch_size(pending: int, workers: int) -> int:
     return max(1, min(MAX_BATCH, pending // max(1, BATCHES_PER_WORKER * workers)))
 
 
+def batches(todo: list[PlannedRun], workers: int) -> list[list[PlannedRun]]:
+    """``todo`` cut into tasks of :func:`batch_size` runs, in order, except the last
+    ``workers`` batches' worth of runs, one run a task: the tasks run in about the order
+    submitted, so the workers end within about one run of each other instead of one waiting for
+    the other's last batch (up to :data:`MAX_BATCH` runs, ~3.6 s of one core for 8 seeds of
+    ``pzt-force-limit``)."""
+    size = batch_size(len(todo), workers)
+    tail = max(0, len(todo) - size * max(1, workers))
+    head = [todo[i:min(i + size, tail)] for i in range(0, tail, size)]
+    return head + [[r] for r in todo[tail:]]
+
+
 def _lost(run: PlannedRun, exc: BaseException) -> dict[str, Any]:
     """The outcome of a run whose worker died or whose result could not be fetched."""
     return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "traceback": "",
             "warnings": [], "n_warnings": 0, "started": "", "finished": _now(),
             "wall_time_s": float("nan"), "cpu_time_s": float("nan"), "host": "", "pid": -1,
             "files": {}}
-
-
-def scheduler_address(text: str) -> str:
-    """``HOST:PORT`` or ``tcp://HOST:PORT`` (also ``tls://``) as a Dask address.
-
-    Raises :class:`ParameterError` for anything else, before any connection is tried."""
-    addr = text.strip() if "://" in text else f"tcp://{text.strip()}"
-    scheme, _, loc = addr.partition("://")
-    host, _, port = loc.rpartition(":")
-    if scheme not in ("tcp", "tls") or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ParameterError("--scheduler", text, "a scheduler address tcp://HOST:PORT "
-                             "(for example tcp://127.0.0.1:8786)")
-    return addr
-
-
-def probe_scheduler(addr: str, given: str) -> None:
-    """Ask the scheduler who it is (Dask's ``identity``), so that a closed port, a server that
-    is not a Dask scheduler or a scheduler without workers fails fast and clearly.
-
-    Raises :class:`SchedulerError` within about :data:`CONNECT_TIMEOUT` seconds."""
-    import asyncio
-    import socket
-
-    from distributed.comm import connect as comm_connect
-
-    host, _, port = addr.partition("://")[2].rpartition(":")
-    try:  # a plain TCP connection first: nothing listening and "not Dask" are told apart
-        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
-        connected = True
-    except OSError:
-        connected = False
-
-    async def ask() -> Any:
-        comm = await comm_connect(addr, timeout=CONNECT_TIMEOUT)
-        try:
-            await comm.write({"op": "identity"})
-            return await asyncio.wait_for(comm.read(), CONNECT_TIMEOUT / 2)
-        finally:
-            comm.abort()
-
-    try:
-        ident = asyncio.run(asyncio.wait_for(ask(), CONNECT_TIMEOUT + 1.0))
-    except Exception as e:
-        if connected:  # something listens there, and its answer is not Dask's (or none came)
-            raise SchedulerError(
-                f"'{given}' accepted the connection but did not answer as a Dask scheduler "
-                f"within {CONNECT_TIMEOUT / 2:g} s ({type(e).__name__}); is it the "
-                "scheduler's address (dask scheduler prints it)?") from None
-        raise SchedulerError(
-            f"cannot reach the Dask scheduler at '{given}' within {CONNECT_TIMEOUT:g} s "
-            f"({type(e).__name__}: {e}); start one (dask scheduler) and its workers, or omit "
-            "--scheduler for a local cluster") from None
-    if not isinstance(ident, dict) or ident.get("type") != "Scheduler":
-        raise SchedulerError(f"'{given}' answered, but not as a Dask scheduler")
-    if not ident.get("n_workers"):
-        raise SchedulerError(f"the Dask scheduler at '{given}' has no workers: start some "
-                             f"(dask worker {addr}) before the sweep")
-
-
-def check_workers(workers: int, *, local: bool = True) -> None:
-    """Refuses a worker count that is not an integer >= 1 or, for a local cluster, more than
-    this machine's cores (each local worker is a process with a few hundred MB)."""
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError("--workers", workers, "an integer >= 1")
-    cores = os.cpu_count() or 1
-    if local and workers > cores:
-        raise ParameterError("--workers", workers,
-                             f"at most {cores}, the cores of this machine (each local worker is "
-                             "a process of its own with a few hundred MB; more than the cores "
-                             "only share them); for more, --scheduler on a Dask cluster")
-
-
-@contextlib.contextmanager
-def connect(*, workers: int = 2, scheduler: str | None = None,
-            processes: bool = True) -> Iterator[Any]:
-    """A Dask client: on a new local cluster (127.0.0.1, ``workers`` processes with one thread
-    each, no dashboard), or on the existing scheduler at address ``scheduler``.
-
-    Raises:
-        ParameterError: ``workers`` < 1, a malformed ``scheduler`` address.
-        SchedulerError: the scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds,
-            is not a Dask scheduler, or has no workers.
-    """
-    check_workers(workers, local=scheduler is None)
-    import dask
-    from distributed import Client, LocalCluster
-
-    if scheduler is not None:
-        addr = scheduler_address(scheduler)
-        probe_scheduler(addr, scheduler)
-        try:
-            client = Client(addr, timeout=CONNECT_TIMEOUT, set_as_default=False)
-        except Exception as e:
-            raise SchedulerError(
-                f"cannot connect a client to the Dask scheduler at '{scheduler}' within "
-                f"{CONNECT_TIMEOUT:g} s ({type(e).__name__}: {e})") from None
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    # a run that kills its worker is retried once on another, then recorded as failed
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_CONFIG,
-                          **QUIET_CONFIG}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               **LOOPBACK, silence_logs=logging.ERROR)
-        client = Client(cluster, set_as_default=False)
-        try:
-            yield client
-        finally:
-            client.close()
-            cluster.close()
 
 
 @dataclass
@@ -342,6 +204,7 @@ def run_sweep(
     metric_figures: bool = True,
     processes: bool = True,
     progress: ProgressFn | None = None,
+    started: LocalStart | None = None,
 ) -> SweepSummary:
     """Run every planned run not yet done, writing each run folder as it completes.
 
@@ -358,6 +221,9 @@ def run_sweep(
         metric_figures: draw one figure per metric when the table is written.
         processes: local cluster of processes (True) or of threads in this process (tests).
         progress: called with (done, failed, left) at the start and after each run.
+        started: a local cluster already starting (:class:`LocalStart`) to run on instead of
+            a new one (``workers`` and ``processes`` are then its own); this call closes it
+            (in the background while the table and its figures are written).
 
     Returns the :class:`SweepSummary`; the table is ``out/results.parquet``.
     """
@@ -368,20 +234,48 @@ def run_sweep(
         grid, seeds = store.merged_grid(out, plan.grid, plan.fixed, plan.seeds)
         plan = build_plan(plan.scenario, grid, fixed=plan.fixed, seeds=seeds,
                           scenario_ref=plan.scenario_ref, vary=plan.vary)
-    store.check(out, plan, extended=extend)  # before connecting: a wrong folder fails fast
-    todo, _, _ = _pending(plan, out, retry_failed)
-    ctx: Any = contextlib.nullcontext(client)
-    if todo and client is None:
-        ctx = connect(workers=workers, scheduler=scheduler, processes=processes)
-    with ctx as cl:  # a scheduler that cannot be reached fails here, nothing written yet
-        with store.locked(out):
-            store.check(out, plan, extended=extend)  # again under the lock
-            summary = _run_locked(cl, plan, out, figures, trajectories, retry_failed, extend,
-                                  metric_figures, progress)
-        if client is None and scheduler is None:  # a local cluster: its workers are gone
-            remove_stale_temp_folders()
+    local = client is None and scheduler is None
+    try:
+        store.check(out, plan, extended=extend)  # before connecting: a wrong folder fails fast
+        todo, _, _ = _pending(plan, out, retry_failed)
+        if todo and local and started is None:
+            from .cluster import LocalStart
+
+            started = LocalStart(workers, processes=processes)
+        ctx: Any = contextlib.nullcontext(client)
+        if todo and started is not None:
+            ctx = contextlib.nullcontext(started.client())
+        elif todo and client is None:
+            ctx = connect(workers=workers, scheduler=scheduler, processes=processes)
+        with ctx as cl:  # a scheduler that cannot be reached fails here, nothing written yet
+            with store.locked(out):
+                store.check(out, plan, extended=extend)  # again under the lock
+                summary = _run_locked(cl, plan, out, figures, trajectories, retry_failed,
+                                      extend, metric_figures, progress,
+                                      None if started is None else started.close_in_background)
+    finally:
+        if started is not None:
+            started.close()
+    if local:  # a local cluster: its workers are gone
+        remove_stale_temp_folders()
     summary.wall_time = time.perf_counter() - t0
     return summary
+
+
+def has_pending(plan: SweepPlan, out: str | Path, *, retry_failed: bool = False,
+                extend: bool = False) -> bool:
+    """Whether :func:`run_sweep` with these arguments has runs to do (False too when it would
+    refuse the folder: it says why itself, before any cluster is used)."""
+    out = Path(out)
+    try:
+        if extend:
+            grid, seeds = store.merged_grid(out, plan.grid, plan.fixed, plan.seeds)
+            plan = build_plan(plan.scenario, grid, fixed=plan.fixed, seeds=seeds,
+                              scenario_ref=plan.scenario_ref, vary=plan.vary)
+        store.check(out, plan, extended=extend)
+    except Exception:
+        return False
+    return bool(_pending(plan, out, retry_failed)[0])
 
 
 def _pending(plan: SweepPlan, out: Path,
@@ -401,8 +295,11 @@ def _pending(plan: SweepPlan, out: Path,
 
 def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajectories: bool,
                 retry_failed: bool, extend: bool, metric_figures: bool,
-                progress: ProgressFn | None) -> SweepSummary:
-    """Run the pending runs of ``plan`` (the folder's lock held) and write the table."""
+                progress: ProgressFn | None,
+                release: Callable[[], None] | None = None) -> SweepSummary:
+    """Run the pending runs of ``plan`` (the folder's lock held) and write the table;
+    ``release`` (when given) is called once the runs are over, before the table is written
+    (a local cluster's close begins there)."""
     from .report import write_sweep_report
     from .results import write_results
 
@@ -421,6 +318,8 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
         if todo and client is not None:  # (None: nothing was pending before the lock)
             _execute(client, plan, todo, out, figures, trajectories, summary, report)
     finally:
+        if release is not None:
+            release()
         summary.failed_total = prior_failed + summary.failed
         summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
         write_sweep_report(out)
@@ -440,7 +339,6 @@ def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, fi
 
     token = uuid.uuid4().hex[:8]
     workers = sum(client.nthreads().values()) or 1
-    size = batch_size(len(todo), workers)
     # the scenario travels with each task (a batch shares it): scattered to the workers once
     # instead, it was lost with them when every worker had died at a run that kills its worker
     scenario = plan.scenario
@@ -468,8 +366,8 @@ def _execute(client: Any, plan: SweepPlan, todo: list[PlannedRun], out: Path, fi
             report()
 
     pending = as_completed(loop=client.loop)
-    for i in range(0, len(todo), size):
-        pending.add(submit(todo[i:i + size]))
+    for batch in batches(todo, workers):
+        pending.add(submit(batch))
     suspects: list[PlannedRun] = []  # runs of tasks whose worker died, to run again alone
     try:
         for fut in pending:
