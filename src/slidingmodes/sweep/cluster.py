@@ -1,7 +1,7 @@
 """The Dask cluster of a sweep: a new local one bound to 127.0.0.1 (worker processes, one
-thread each, no dashboard), started and closed in the background (:class:`LocalStart`: its start
-overlaps ``slidingmodes sweep``'s design checks, its close the table and figures), or an existing
-scheduler (``--scheduler``) probed and connected to."""
+thread each, no dashboard), started in the background (:class:`LocalStart`: its start overlaps
+``slidingmodes sweep``'s design checks), or an existing scheduler (``--scheduler``) probed and
+connected to."""
 
 from __future__ import annotations
 
@@ -181,15 +181,13 @@ def _import_modules(names: tuple[str, ...]) -> None:
 
 class LocalStart:
     """A local cluster (:func:`connect`) started in a background thread, so that its start (the
-    scheduler, the nannies spawning their workers, the workers' imports: 6-8 s here) overlaps
-    what the caller does meanwhile (``slidingmodes sweep``: its design checks); and closed in a
-    background thread (:meth:`close_in_background`) while the caller writes the table and its
-    figures.
+    scheduler, the nannies spawning their workers, the workers' imports: 3-8 s here) overlaps
+    what the caller does meanwhile (``slidingmodes sweep``: its design checks).
 
     :meth:`client` waits for the start and returns the client (or raises the start's error);
-    :meth:`close` waits for the start and for the close, and is the one place the cluster ends:
+    :meth:`close` waits for the start, then closes the cluster (once; later calls do nothing):
     call it in a ``finally`` (an interrupt or an error while the cluster starts still closes
-    it; its worker processes never outlive this process's call)."""
+    it, with its worker processes)."""
 
     def __init__(self, workers: int = 2, *, processes: bool = True,
                  imports: tuple[str, ...] = WARM_IMPORTS) -> None:
@@ -199,7 +197,6 @@ class LocalStart:
         self._ctx: Any = None
         self._client: Any = None
         self._error: BaseException | None = None
-        self._closer: Any = None
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._start, args=(workers, processes, imports),
                                         name="slidingmodes-cluster-start", daemon=True)
@@ -225,25 +222,10 @@ class LocalStart:
             raise self._error
         return self._client
 
-    def _close(self) -> None:
+    def close(self) -> None:
+        """Close the cluster (waiting for its start first)."""
+        self._thread.join()
         with self._lock:
             ctx, self._ctx = self._ctx, None
         if ctx is not None:
             ctx.__exit__(None, None, None)
-
-    def close_in_background(self) -> None:
-        """Start closing the cluster (after the start) without waiting for it."""
-        import threading
-
-        self._thread.join()
-        if self._closer is None:
-            self._closer = threading.Thread(target=self._close, daemon=True,
-                                            name="slidingmodes-cluster-close")
-            self._closer.start()
-
-    def close(self) -> None:
-        """Close the cluster (waiting for its start and, if begun, its background close)."""
-        self._thread.join()
-        if self._closer is not None:
-            self._closer.join()
-        self._close()

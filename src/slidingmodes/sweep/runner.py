@@ -221,9 +221,9 @@ def run_sweep(
         metric_figures: draw one figure per metric when the table is written.
         processes: local cluster of processes (True) or of threads in this process (tests).
         progress: called with (done, failed, left) at the start and after each run.
-        started: a local cluster already starting (:class:`LocalStart`) to run on instead of
-            a new one (``workers`` and ``processes`` are then its own); this call closes it
-            (in the background while the table and its figures are written).
+        started: a local cluster already starting (:class:`~.cluster.LocalStart`) to run on
+            instead of a new one (``workers`` and ``processes`` are then its own); this call
+            closes it.
 
     Returns the :class:`SweepSummary`; the table is ``out/results.parquet``.
     """
@@ -251,8 +251,7 @@ def run_sweep(
             with store.locked(out):
                 store.check(out, plan, extended=extend)  # again under the lock
                 summary = _run_locked(cl, plan, out, figures, trajectories, retry_failed,
-                                      extend, metric_figures, progress,
-                                      None if started is None else started.close_in_background)
+                                      extend, metric_figures, progress)
     finally:
         if started is not None:
             started.close()
@@ -295,11 +294,8 @@ def _pending(plan: SweepPlan, out: Path,
 
 def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajectories: bool,
                 retry_failed: bool, extend: bool, metric_figures: bool,
-                progress: ProgressFn | None,
-                release: Callable[[], None] | None = None) -> SweepSummary:
-    """Run the pending runs of ``plan`` (the folder's lock held) and write the table;
-    ``release`` (when given) is called once the runs are over, before the table is written
-    (a local cluster's close begins there)."""
+                progress: ProgressFn | None) -> SweepSummary:
+    """Run the pending runs of ``plan`` (the folder's lock held) and write the table."""
     from .report import write_sweep_report
     from .results import write_results
 
@@ -318,8 +314,6 @@ def _run_locked(client: Any, plan: SweepPlan, out: Path, figures: bool, trajecto
         if todo and client is not None:  # (None: nothing was pending before the lock)
             _execute(client, plan, todo, out, figures, trajectories, summary, report)
     finally:
-        if release is not None:
-            release()
         summary.failed_total = prior_failed + summary.failed
         summary.results, summary.figures = write_results(plan, out, figures=metric_figures)
         write_sweep_report(out)
