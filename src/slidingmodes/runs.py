@@ -14,7 +14,6 @@ import platform
 import re
 import shutil
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -171,27 +170,22 @@ def write_run(
     r = outdir / "run.json"
     r.write_text(json.dumps(info, indent=2) + "\n")
     paths["run"] = r
-    with ThreadPoolExecutor(1, thread_name_prefix="slidingmodes-parquet") as pool:
-        written = None
-        if trajectory:
-            # Parquet's encoding and compression run without the GIL: beside the figures
-            tp = outdir / "trajectory.parquet"
-            written = pool.submit(result.trajectory.to_parquet, tp)
-            paths["trajectory"] = tp
-        for name, table in result.tables.items():
-            p = outdir / f"{name}.parquet"
-            table.to_parquet(p)
-            paths[name] = p
-        if figures:
-            for i, f in enumerate(scenario.figures(result, outdir)):
-                paths[f"figure{i}"] = f
-            anim = result.extra.get("animation")
-            if isinstance(anim, dict):
-                a = _animation(result, outdir, anim)
-                if a is not None:
-                    paths["animation"] = a
-        if written is not None:
-            written.result()  # its error, if any, is this call's
+    if trajectory:
+        tp = outdir / "trajectory.parquet"
+        result.trajectory.to_parquet(tp)
+        paths["trajectory"] = tp
+    for name, table in result.tables.items():
+        p = outdir / f"{name}.parquet"
+        table.to_parquet(p)
+        paths[name] = p
+    if figures:
+        for i, f in enumerate(scenario.figures(result, outdir)):
+            paths[f"figure{i}"] = f
+        anim = result.extra.get("animation")
+        if isinstance(anim, dict):
+            a = _animation(result, outdir, anim)
+            if a is not None:
+                paths["animation"] = a
     if report:
         from .analysis.report import write_report
 
