@@ -157,7 +157,7 @@ H_ADDR_INTER = 41  # the InteractionManifold family (manifolds.eval_interaction)
 H_ADDR_HIER = 42  # the hierarchy other than one scalar joint level (hierarchy.hierarchy)
 H_ADDR_MODEL = 43  # M, P = M^-1 and n of a RigidBodyModel from Pinocchio (kernels.model_terms)
 H_ADDR_TERMS = 44  # Circle, Ramp and Waypoints reference terms (kinematics._other_term)
-H_ADDR_LIMITS = 45  # a LimitedController's limits and torque box (limited.limited_hierarchy)
+H_ADDR_LIMITS = 45  # a LimitedController's limits and torque box (limited.limited_c)
 H_COMMIT_ONLY = 46  # 1: the step kernel only commits (kernels.commit_kernel, after a rank report)
 H_ADDR_MANIFOLD = 47  # every manifold (manifolds.eval_manifold), bound for every program
 H_SIZE = 48

@@ -185,6 +185,14 @@ def cached(task: str) -> bool:
         return True
 
 
+def package_root() -> Path:
+    """The folder this package was imported from, as it was imported (not resolved): numba's
+    cache files are keyed by a function's source path as imported, so a helper importing the
+    package through another spelling of the folder (a symlink resolved) would compile into
+    cache entries the run never looks up -- every kernel compiled twice (branch `lim` measured
+    77 compiles, 115 s of CPU instead of 37 and 69 s, through a symlinked folder)."""
+    return Path(os.path.abspath(__file__)).parents[2]
+
 def claim(folder: str, task: str) -> bool:
     """Claim ``task`` in the claim folder ``folder`` (True: this process compiles it; False:
     the other did, or the folder is gone: its run has stopped waiting)."""
@@ -231,7 +239,7 @@ class Helper:
         except OSError:  # no claims: the helper compiles its list, this process waits
             self.claims = ""
         env[CLAIMS] = self.claims
-        root = str(Path(__file__).resolve().parents[2])  # the folder of this very package
+        root = str(package_root())
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         try:
             self.proc = subprocess.Popen(
