@@ -52,3 +52,32 @@ def test_blocks_bound_names_every_block_bind_parts_binds(monkeypatch: pytest.Mon
         bound = parts.blocks_bound(iw)
         assert set(asked) == set(bound), name
         assert must | set(parts.ALWAYS) <= set(bound), name
+
+
+def test_each_estimator_binds_its_own_block_only() -> None:
+    # the estimators with a state are blocks of their own (engine/estimators.py), bound at
+    # H_ADDR_EST by the program's estimator: a program with one never compiles the other; the
+    # exact model and no estimate have none (address 0, never called)
+    from slidingmodes.control.estimators import (
+        DisturbanceObserver,
+        EquivalentControlEstimate,
+        ExactModel,
+        NoEstimate,
+    )
+    from slidingmodes.engine import layout as K
+
+    ctl = load_builtin("pzt-force-limit").build({}).controller
+    cases = [(DisturbanceObserver(300.0), ["dob"]), (EquivalentControlEstimate(), ["equivalent"]),
+             (ExactModel(), []), (NoEstimate(), [])]
+    addresses = set()
+    for est, block in cases:
+        ctl.estimator = est
+        iw = program.encode(ctl).iw
+        assert parts.estimate_block(iw) == block, est
+        assert set(parts.blocks_bound(iw)) - set(parts.parts_used(iw)) - set(parts.ALWAYS) \
+            == set(block), est
+        parts.bind_parts(iw)
+        addr = int(iw[K.H_ADDR_EST])
+        assert (addr == 0) == (not block), est
+        addresses.add(addr)
+    assert len(addresses) == 3  # two blocks, and 0

@@ -13,9 +13,9 @@ Pinocchio's ``crba`` and ``rnea``, and the 1-DOF closed loop of :mod:`.loop_kern
 3. frame kinematics and every manifold of every level (tracking, interaction, force-limited,
    their per-run state, their channels), the stacked sigma, J, drift and the sigma_{k-1} override
    of a mode switch;
-4. JP = J P, J P n, the estimator (exact model, none, equivalent-control estimate eq. (8) /
-   physics notes A.6, joint-level disturbance observer eq. (7) / A.7), targets -d - Psi(sigma)
-   with the reaching law of each level;
+4. JP = J P, J P n, the estimator (exact model, none; the equivalent-control estimate eq. (8) /
+   physics notes A.6 and the joint-level disturbance observer eq. (7) / A.7 are blocks of their
+   own, :mod:`.estimators`), targets -d - Psi(sigma) with the reaching law of each level;
 5. the strict hierarchy of :func:`~slidingmodes.control.hierarchy.solve_hierarchy` (eqs. (23),
    (29), (36)) with its rank-loss rule (a LimitedController: its limits and torque box,
    :func:`~.limited.limited_hierarchy`);
@@ -46,6 +46,7 @@ from numba import carray, cfunc, njit
 from .hierarchy import solve_hierarchy
 from .laws import commit_law
 from .layout import (
+    EST_COMMIT,
     EST_DOB,
     EST_EQUIVALENT,
     F_DT,
@@ -55,6 +56,7 @@ from .layout import (
     FAULT_MEASUREMENT,
     FF_FULL,
     FF_GRAVITY,
+    H_ADDR_EST,
     H_ADDR_FRAMES,
     H_ADDR_G,
     H_ADDR_LIMITS,
@@ -67,12 +69,8 @@ from .layout import (
     H_CH_SAT,
     H_CH_TAU,
     H_COMMIT_ONLY,
-    H_DOB_HAS_N,
-    H_DOB_HAS_V,
-    H_DOB_HAS_Z,
     H_EST,
     H_F_CH,
-    H_F_DOB,
     H_F_L,
     H_F_M,
     H_F_MODEL,
@@ -110,8 +108,6 @@ from .layout import (
     LV_F_OVR,
     LV_F_SIGMA,
     LV_F_SPREV,
-    LV_HAS_DU,
-    LV_HAS_FF,
     LV_HAS_SPREV,
     LV_I_SEL,
     LV_KNOWN,
@@ -156,16 +152,8 @@ def _commit(iw, fw, t):  # pragma: no cover - compiled
         st(fw, ch + ld(iw, otau + 1 + i), ld(fw, otapp + i))
     st(fw, ch + ld(iw, H_CH_SAT), 1.0 if ld(iw, H_SATURATED) == 1 else 0.0)
     st(fw, ch + ld(iw, H_CH_FAULT), 0.0)
-    if est == EST_DOB:
-        odob = ld(iw, H_F_DOB)
-        ovel = ld(iw, H_F_V)
-        for i in range(nv):
-            st(fw, odob + i, ld(fw, odob + 4 * nv + i))
-            st(fw, odob + nv + i, ld(fw, ovel + i))
-            st(fw, odob + 2 * nv + i, ld(fw, odob + 5 * nv + i))
-        st(iw, H_DOB_HAS_Z, 1)
-        st(iw, H_DOB_HAS_V, 1)
-        st(iw, H_DOB_HAS_N, 1)
+    if est == EST_DOB or est == EST_EQUIVALENT:  # its block (estimators): the new state kept
+        call_part(ld(iw, H_ADDR_EST), iw, fw, fw, fw, fw, 0.0, EST_COMMIT, 0, 0, 0)
     for li in range(nlev):
         lrow = ld(iw, H_O_LEVELS) + li * LV_W
         k = ld(iw, lrow + LV_DIM)
@@ -175,13 +163,6 @@ def _commit(iw, fw, t):  # pragma: no cover - compiled
             st(fw, osp + i, ld(fw, osg + i))
         st(iw, lrow + LV_HAS_SPREV, 1)
         commit_law(iw, fw, lrow, k)
-        if est == EST_EQUIVALENT:
-            oest = ld(iw, lrow + LV_F_EST)
-            for i in range(k):
-                st(fw, oest + i, ld(fw, oest + 2 * k + i))
-                st(fw, oest + k + i, ld(fw, oest + 3 * k + i))
-            st(iw, lrow + LV_HAS_FF, 1)
-            st(iw, lrow + LV_HAS_DU, 1)
     otp = ld(iw, H_F_TAU_PREV)
     for i in range(nv):
         st(fw, otp + i, ld(fw, otapp + i))
@@ -380,7 +361,7 @@ def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - comp
     status = _levels(iw, fw, t, q, v, F, nv)
     if status != TASK_OK:
         return TASK_ERROR + status
-    estimate_targets(iw, fw, nv, dt)
+    estimate_targets(iw, fw)
     if ld(iw, H_LIMITS) == 0:
         solve_hierarchy(iw, fw, t, q, v, F, nv, ld(iw, H_F_P), ld(iw, H_F_TAU))
     else:  # a LimitedController: limits on top, the torque box inside (its block, .limited)

@@ -160,7 +160,9 @@ H_ADDR_TERMS = 44  # Circle, Ramp and Waypoints reference terms (kinematics._oth
 H_ADDR_LIMITS = 45  # a LimitedController's limits and torque box (limited.limited_hierarchy)
 H_COMMIT_ONLY = 46  # 1: the step kernel only commits (kernels.commit_kernel, after a rank report)
 H_ADDR_MANIFOLD = 47  # every manifold (manifolds.eval_manifold), bound for every program
-H_SIZE = 48
+H_ADDR_EST = 48  # the estimator's block (estimators: a DisturbanceObserver's or an
+#                  EquivalentControlEstimate's; 0: ExactModel, NoEstimate)
+H_SIZE = 49
 # ---- float header fw[0:F_SIZE] and fw offsets kept in the int header --------------------------
 F_T = 0
 F_RANK_TOL = 1
@@ -228,6 +230,8 @@ MODEL_CONSTANT = 1  # constant M and P, n = K q + B v (ConstantInertiaModel)
 MODEL_CONSTRAINED = 2  # ConstrainedRigidBodyModel: P = N_phi M^-1, a0 (.constrained_model)
 RATE_VELOCITY = 0
 RATE_DIFFERENCE = 1
+EST_ESTIMATE = 0  # the phases of an estimator's block (estimators): this step's estimate,
+EST_COMMIT = 1  # and its commit after a successful step
 # ---- level table ---------------------------------------------------------------------------------
 LV_DIM = 0
 LV_MAN0 = 1

@@ -18,6 +18,8 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
 | ``constrained_*`` | :mod:`.constrained_model` | a ``ConstrainedRigidBodyModel`` (and its actuation) |
 | ``compound_frames`` | :func:`~.constrained_model.frames_c` | a ``TeleoperatorModel`` (around ``frames``) |
+| ``dob`` | :func:`~.estimators.dob_c` | a ``DisturbanceObserver`` (at ``H_ADDR_EST``) |
+| ``equivalent`` | :func:`~.estimators.equivalent_c` | an ``EquivalentControlEstimate`` (``H_ADDR_EST``) |
 
 Each block keeps its body in its module, and the body *is* the C function (``_other_term`` is
 inlined into its wrapper ``terms_c``): it reads its arrays from (pointer, size) pairs itself, so
@@ -43,6 +45,7 @@ from numba import cfunc
 
 from . import layout as K
 from .constrained_model import frames_c, manifold_c, model_c
+from .estimators import dob_c, equivalent_c
 from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
@@ -79,6 +82,12 @@ CONSTRAINED: dict[str, tuple[Callable[..., Any], int]] = {
 COMPOUND: dict[str, tuple[Callable[..., Any], int]] = {
     "compound_frames": (frames_c, K.H_ADDR_FRAMES),
 }
+#: the estimators with a state (:mod:`.estimators`), by the program's ``H_EST``: its block at
+#: ``H_ADDR_EST`` (the exact model and no estimate have none: 0)
+ESTIMATES: dict[int, tuple[str, Callable[..., Any]]] = {
+    K.EST_DOB: ("dob", dob_c),
+    K.EST_EQUIVALENT: ("equivalent", equivalent_c),
+}
 _compiled: dict[str, Any] = {}
 
 
@@ -92,14 +101,22 @@ def part_address(name: str) -> int:
 
 def body(name: str) -> Callable[..., Any]:
     """The Python function block ``name`` compiles (its numba cache holds the block)."""
-    return (PARTS | ALWAYS | CONSTRAINED | COMPOUND)[name][0]
+    estimates = {n: (fn, K.H_ADDR_EST) for n, fn in ESTIMATES.values()}
+    return (PARTS | ALWAYS | CONSTRAINED | COMPOUND | estimates)[name][0]
+
+
+def estimate_block(iw: np.ndarray) -> list[str]:
+    """The estimator's block of the program ``iw`` (:data:`ESTIMATES`), or none."""
+    est = ESTIMATES.get(int(iw[K.H_EST]))
+    return [est[0]] if est else []
 
 
 def blocks_bound(iw: np.ndarray) -> list[str]:
     """Every block :func:`bind_parts` binds for the program ``iw``: :func:`parts_used`, the
-    always-bound ones, and a constrained model's (a compound one's frames and task blocks too);
-    what a run's precompile helper can compile ahead."""
-    names = [*parts_used(iw), *ALWAYS]
+    always-bound ones, the estimator's (:func:`estimate_block`) and a constrained model's (a
+    compound one's frames and task blocks too); what a run's precompile helper can compile
+    ahead."""
+    names = [*parts_used(iw), *ALWAYS, *estimate_block(iw)]
     if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:
         names += list(CONSTRAINED)
         if int(iw[int(iw[K.H_CONSTRAINED]) + K.CB_NM]) < int(iw[K.H_NV]):
@@ -169,6 +186,8 @@ def bind_parts(iw: np.ndarray) -> None:
     for name, (_, slot) in PARTS.items():
         iw[slot] = part_address(name) if name in used else 0
     iw[K.H_ADDR_MANIFOLD] = part_address("manifold")
+    est = estimate_block(iw)  # the estimator's block, or 0 (none: the exact model, no estimate)
+    iw[K.H_ADDR_EST] = part_address(est[0]) if est else 0
     if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:  # its blocks around the rigid-body ones
         cb = int(iw[K.H_CONSTRAINED])
         iw[cb + K.CB_ADDR_RIGID] = iw[K.H_ADDR_MODEL]
