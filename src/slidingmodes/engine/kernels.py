@@ -44,6 +44,7 @@ import numpy as np
 from numba import carray, cfunc, njit
 
 from .hierarchy import solve_hierarchy
+from .jit_options import CALLEE
 from .laws import commit_law
 from .layout import (
     EST_COMMIT,
@@ -132,7 +133,7 @@ from .memory import call_part, call_step_at, ld, peek, st
 from .step_parts import actuate, estimate_targets
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _commit(iw, fw, t):  # pragma: no cover - compiled
     """Command channels and the commit of a successful step (estimates, holds, sigma_{k-1})."""
     nv = ld(iw, H_NV)
@@ -253,7 +254,7 @@ def model_terms(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
     return 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
     """Every manifold, the stacked sigma / J / drift and sigma_{k-1} of every level, J P and
     J P n, the sigma channels. Returns TASK_OK or a task status."""
