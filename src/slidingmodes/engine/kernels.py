@@ -18,7 +18,7 @@ Pinocchio's ``crba`` and ``rnea``, and the 1-DOF closed loop of :mod:`.loop_kern
    own, :mod:`.estimators`), targets -d - Psi(sigma) with the reaching law of each level;
 5. the strict hierarchy of :func:`~slidingmodes.control.hierarchy.solve_hierarchy` (eqs. (23),
    (29), (36)) with its rank-loss rule (a LimitedController: its limits and torque box,
-   :func:`~.limited.limited_hierarchy`);
+   :func:`~.limited.limited_c`);
 6. the actuation map and its bound (eq. (6) or a clip), fault 2 on a non-finite command (the
    estimates are not committed), the rank report, the channels, and the commit.
 

@@ -324,7 +324,8 @@ LM_I_ACT = 14  # iw offset of n ints: a list of limit indices
 LM_I_FIX = 15  # iw offset of nv ints: the joints fixed at a bound, in order
 LM_I_FREE = 16  # iw offset of nv ints: the joints left free
 LM_I_WAS = 17  # iw offset of n ints: the limits active before this step
-LM_W = 18
+LM_ADDR_BOX = 18  # address of the ``limited_box`` block (limited_box.box_c, :mod:`.parts`)
+LM_W = 19
 # ---- limit rows ----------------------------------------------------------------------------------
 LR_TASK = 0  # task row index
 LR_KIND = 1  # 0: position (sigma = G e + e'), 1: velocity (sigma = e)

@@ -51,12 +51,10 @@ from .layout import (
     TK_W,
 )
 from .limited_box import (
-    BOX,
     NG,
     box_offsets,
     in_box,
     point_rows,
-    solve_in_box,
     torque_box,
 )
 from .manifolds import mode_rule
@@ -402,11 +400,11 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
 def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_out):  # pragma: no cover
     """The C block ``limited`` (:mod:`.parts`) of the step kernel: LimitedController._solve_step
     (module docstring) for ``nv`` joints: tau at H_F_TAU, the levels' rank loss of the final
-    solve in their rows, the limit channels; returns a task status. With ``mode`` =
-    :data:`~.limited_box.BOX`: :func:`~.limited_box.solve_in_box` from the first limit slot
-    ``box_first``, tau at ``box_out``, instead (:func:`~.limited_box.in_box`: the block's steps
-    call the box through this entry, by address, so that its code is not linked into each of
-    them). The step kernel passes ``mode`` 0.
+    solve in their rows, the limit channels; returns a task status. Its steps call
+    :func:`~.limited_box.solve_in_box` by address (:func:`~.limited_box.in_box`: the
+    ``limited_box`` block, a library of its own compiled beside this one), so that its code is
+    not linked into each of them. ``mode``, ``box_first``, ``box_out``: the blocks' common
+    signature, unused here (the step kernel passes 0).
 
     The block's body is this C function itself (no jitted body under it: its code goes through
     LLVM once), and its steps with one caller (``_evaluate``, ``_disturbance``, ``_modes``,
@@ -417,8 +415,6 @@ def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_ou
     iw = carray(iwp, niw)
     fw = carray(fwp, nfw)
     blk = ld(iw, H_LIMITS)
-    if mode == BOX:
-        return solve_in_box(iw, fw, nv, ld(iw, blk + K.LM_N), box_first, box_out)
     q = carray(qp, ld(iw, H_NQ))
     v = carray(vp, ld(iw, H_NV))
     n = ld(iw, blk + K.LM_N)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import carray, njit
 
 from ..manifolds.limits import PRIORITY_GROUPS
 from . import layout as K
@@ -33,9 +33,6 @@ from .memory import call_part, ld, st
 
 #: the limit levels of the virtual table (one per priority group), before the levels
 NG = len(PRIORITY_GROUPS)
-#: the ``limited`` block's second argument (``b``) that makes it :func:`solve_in_box`
-#: (:func:`in_box`); the step kernel passes 0: the limits' step
-BOX = 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -202,11 +199,23 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
 
 @njit(cache=True, error_model="numpy")
 def in_box(iw, fw, nv, first, oout):  # pragma: no cover - compiled
-    """:func:`solve_in_box` through the ``limited`` block's own entry (``H_ADDR_LIMITS`` with
-    ``b`` = :data:`BOX`: ``limited.limited_c``), so that its code is compiled once in the block
-    instead of linked, optimized and turned into machine code again under each of its four
-    callers in :mod:`.limited` (and each of their callers). Returns the joints fixed."""
-    return call_part(ld(iw, K.H_ADDR_LIMITS), iw, fw, fw, fw, fw, 0.0, nv, BOX, first, oout)
+    """:func:`solve_in_box` through the ``limited_box`` block (:func:`box_c`, its address at
+    the limit block's ``LM_ADDR_BOX``), so that its code is compiled once, in a library of its
+    own that the precompile helper compiles beside the ``limited`` block, instead of linked,
+    optimized and turned into machine code again under each of its four callers in
+    :mod:`.limited` (and each of their callers). Returns the joints fixed."""
+    return call_part(ld(iw, ld(iw, K.H_LIMITS) + K.LM_ADDR_BOX), iw, fw, fw, fw, fw, 0.0, nv,
+                     0, first, oout)
+
+
+def box_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_out):  # pragma: no cover
+    """The C block ``limited_box`` (:mod:`.parts`): :func:`solve_in_box` from the first limit
+    slot ``box_first``, tau at ``box_out`` (the ``limited`` block's steps call it by address,
+    :func:`in_box`); returns the joints fixed. ``qp``, ``vp``, ``Fp``, ``t`` and ``mode`` are
+    the blocks' common signature, unused here."""
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    return solve_in_box(iw, fw, nv, ld(iw, ld(iw, K.H_LIMITS) + K.LM_N), box_first, box_out)
 
 
 @njit(cache=True, error_model="numpy")

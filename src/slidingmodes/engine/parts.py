@@ -15,7 +15,8 @@ kinematics, the Cartesian task maps, the interaction manifolds or the n x n hier
 | ``hierarchy`` | :func:`~.hierarchy.hierarchy_c` | anything but one scalar joint level, or limits |
 | ``model`` | :func:`~.kernels.model_terms` | a ``RigidBodyModel`` (Pinocchio's M, nle, g) |
 | ``terms`` | :func:`~.kinematics._other_term` | a ``Circle``, ``Ramp`` or ``Waypoints`` reference |
-| ``limited`` | :func:`~.limited.limited_hierarchy` | a ``LimitedController`` (limits, torque box) |
+| ``limited`` | :func:`~.limited.limited_c` | a ``LimitedController`` (limits, torque box) |
+| ``limited_box`` | :func:`~.limited_box.box_c` | with ``limited`` (its bounded solve, at ``LM_ADDR_BOX``) |
 | ``constrained_*`` | :mod:`.constrained_model` | a ``ConstrainedRigidBodyModel`` (and its actuation) |
 | ``compound_frames`` | :func:`~.constrained_model.frames_c` | a ``TeleoperatorModel`` (around ``frames``) |
 | ``dob`` | :func:`~.estimators.dob_c` | a ``DisturbanceObserver`` (at ``H_ADDR_EST``) |
@@ -50,6 +51,7 @@ from .hierarchy import hierarchy_c
 from .kernels import model_terms
 from .kinematics import eval_frames, task_c, terms_c
 from .limited import limited_c
+from .limited_box import box_c
 from .manifolds import eval_interaction, eval_manifold
 
 #: the C signature of every block: (iw*, niw, fw*, nfw, q*, v*, F*, nF, t, a, b, c, d) -> int64
@@ -65,6 +67,12 @@ PARTS: dict[str, tuple[Callable[..., Any], int]] = {
     "model": (model_terms, K.H_ADDR_MODEL),
     "terms": (terms_c, K.H_ADDR_TERMS),
     "limited": (limited_c, K.H_ADDR_LIMITS),
+}
+#: the ``limited`` block's bounded solve (:func:`~.limited_box.in_box` calls it by address): a
+#: block of its own so that the two compile side by side (panda-limits' one ``limited`` kernel was
+#: the longest compile of any built-in); its slot is in the limit block (``iw[H_LIMITS] + slot``)
+LIMITED: dict[str, tuple[Callable[..., Any], int]] = {
+    "limited_box": (box_c, K.LM_ADDR_BOX),
 }
 #: compiled like the blocks but bound for every program (:func:`bind_parts`)
 ALWAYS: dict[str, tuple[Callable[..., Any], int]] = {
@@ -102,7 +110,7 @@ def part_address(name: str) -> int:
 def body(name: str) -> Callable[..., Any]:
     """The Python function block ``name`` compiles (its numba cache holds the block)."""
     estimates = {n: (fn, K.H_ADDR_EST) for n, fn in ESTIMATES.values()}
-    return (PARTS | ALWAYS | CONSTRAINED | COMPOUND | estimates)[name][0]
+    return (PARTS | LIMITED | ALWAYS | CONSTRAINED | COMPOUND | estimates)[name][0]
 
 
 def estimate_block(iw: np.ndarray) -> list[str]:
@@ -117,6 +125,8 @@ def blocks_bound(iw: np.ndarray) -> list[str]:
     compound one's frames and task blocks too); what a run's precompile helper can compile
     ahead."""
     names = [*parts_used(iw), *ALWAYS, *estimate_block(iw)]
+    if int(iw[K.H_LIMITS]) != 0:
+        names += list(LIMITED)
     if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:
         names += list(CONSTRAINED)
         if int(iw[int(iw[K.H_CONSTRAINED]) + K.CB_NM]) < int(iw[K.H_NV]):
@@ -186,6 +196,9 @@ def bind_parts(iw: np.ndarray) -> None:
     for name, (_, slot) in PARTS.items():
         iw[slot] = part_address(name) if name in used else 0
     iw[K.H_ADDR_MANIFOLD] = part_address("manifold")
+    if int(iw[K.H_LIMITS]) != 0:
+        for name, (_, slot) in LIMITED.items():
+            iw[int(iw[K.H_LIMITS]) + slot] = part_address(name)
     est = estimate_block(iw)  # the estimator's block, or 0 (none: the exact model, no estimate)
     iw[K.H_ADDR_EST] = part_address(est[0]) if est else 0
     if int(iw[K.H_MODEL]) == K.MODEL_CONSTRAINED:  # its blocks around the rigid-body ones

@@ -43,10 +43,12 @@ from pathlib import Path
 from typing import Any, Literal
 
 #: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache;
-#: ``limited``: in panda-limits' helper): only the order of the helper's list reads them
+#: ``limited`` and ``limited_box``: branch ``lim``'s split of the block, each compiled alone;
+#: ``dob``, ``equivalent``: branch ``est``): only the order of the helper's list reads them
 COST = {
     "loop": 6.0, "loop_init": 1.5, "step": 7.5,
-    "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 28.0,
+    "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 10.6,
+    "part:limited_box": 8.1, "part:dob": 0.7, "part:equivalent": 0.6,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
     "part:constrained_model": 1.6, "part:constrained_manifold": 1.3, "part:compound_frames": 0.3,
     "jit:world_run": 7.0, "jit:world_init": 1.0, "jit:mb_signals": 3.5, "jit:mb_stage": 3.0,
