@@ -263,7 +263,7 @@ def _orientation(fw, out, pf, v, nv, ox, oJ, ojd, r0, sc):  # pragma: no cover -
     return TASK_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def joint_task(iw, fw, row, q, nv, ox, oJ, ojd):  # pragma: no cover - compiled
     """JointTask: x = q[indices], J the selection rows, J' v = 0 (small: inlined by callers)."""
     pi = ld(iw, row + TK_PI)
@@ -414,7 +414,7 @@ def task_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t_, row, ox, oJ, ojd):  # pragma:
 
 
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def eval_reference(iw, fw, o_terms, start, count, t, o_r, o_rd, o_rdd):  # pragma: no cover
     """r, r', r'' (dim each, at fw offsets o_r, o_rd, o_rdd) of the sum of the reference terms
     start..start+count-1 at time t [s]."""

@@ -83,7 +83,7 @@ from .memory import call_part, ld, st
 
 #: the reference's mode rule, compiled once (one definition: manifolds.mode_rule); also the
 #: limits' (engine/limited.py)
-mode_rule = njit(cache=True, error_model="numpy")(hysteretic_mode)
+mode_rule = njit(cache=True, error_model="numpy", forceinline=True)(hysteretic_mode)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -47,6 +47,30 @@ def _peek(typingctx, addr, index):  # pragma: no cover - compiled
 peek: Any = intrinsic(_peek)
 
 
+#: the access types of :data:`ld` / :data:`st` told to LLVM (type-based alias analysis): the
+#: program ``iw`` (int64) and the workspace ``fw`` (float64) are separate memory, so a store into
+#: one never makes LLVM load the other's entries again. Only these two dtypes are tagged; every
+#: other access (numba's own indexing included) stays untagged, so it may alias anything.
+_TBAA_TYPES = {types.int64: "int64", types.float64: "float64"}
+
+
+def _tbaa(builder: Any, dtype: Any, instr: Any) -> Any:
+    """``instr`` (a load or store of ``dtype``) with its TBAA access tag, when it has one: LLVM
+    then knows that an int64 and a float64 access never touch the same memory (every int64 /
+    float64 array the step's code reads with ``ld`` and writes with ``st`` is one or the other,
+    never both). The root and type nodes are named, so the tags of two modules linked together
+    are the same."""
+    name = _TBAA_TYPES.get(dtype)
+    if name is not None:
+        mod = builder.module
+        root = mod.add_metadata(["slidingmodes.engine tbaa"])
+        node = mod.add_metadata([name, root,
+                                 llvmir.Constant(llvmir.IntType(64), 0)])
+        instr.set_metadata("tbaa", mod.add_metadata([node, node,
+                                                     llvmir.Constant(llvmir.IntType(64), 0)]))
+    return instr
+
+
 def _ld(typingctx, arr, index):  # pragma: no cover - compiled
     if not isinstance(arr, types.Array) or not isinstance(index, types.Integer):
         return None
@@ -55,7 +79,7 @@ def _ld(typingctx, arr, index):  # pragma: no cover - compiled
     def codegen(context, builder, signature, args):
         ary = context.make_array(signature.args[0])(context, builder, args[0])
         idx = context.cast(builder, args[1], signature.args[1], types.intp)
-        return builder.load(builder.gep(ary.data, [idx]))
+        return _tbaa(builder, signature.args[0].dtype, builder.load(builder.gep(ary.data, [idx])))
 
     return sig, codegen
 
@@ -69,7 +93,7 @@ def _st(typingctx, arr, index, value):  # pragma: no cover - compiled
         ary = context.make_array(signature.args[0])(context, builder, args[0])
         idx = context.cast(builder, args[1], signature.args[1], types.intp)
         val = context.cast(builder, args[2], signature.args[2], signature.args[0].dtype)
-        builder.store(val, builder.gep(ary.data, [idx]))
+        _tbaa(builder, signature.args[0].dtype, builder.store(val, builder.gep(ary.data, [idx])))
         return context.get_dummy_value()
 
     return sig, codegen
