@@ -411,21 +411,14 @@ def hysteretic_segments(
     below = a < off
     i = 0
     n = a.size
-    while i < n:
-        if not state:
-            nxt = np.flatnonzero(above[i:])
-            if nxt.size == 0:
-                break
-            i += int(nxt[0])
-            starts.append(i)
-            state = True
-        else:
-            nxt = np.flatnonzero(below[i:])
-            if nxt.size == 0:
-                break
-            i += int(nxt[0])
-            stops.append(i)
-            state = False
+    while i < n:  # argmax of a boolean array stops at its first True (no index list built)
+        crossing = below if state else above
+        j = i + int(np.argmax(crossing[i:]))
+        if not crossing[j]:
+            break
+        i = j
+        (stops if state else starts).append(i)
+        state = not state
     if state:
         stops.append(n)
     segs = list(zip(starts, stops))
@@ -454,7 +447,9 @@ def count_switches(flag: ArrayLike, *, t: ArrayLike | None = None,
     """Changes of a 0/1 mode channel (e.g. ``force_mode``) that last at least ``min_duration``
     [s]: runs of either value shorter than it are absorbed into their surroundings first."""
     f = np.asarray(flag, dtype=float)
-    keep = ~np.isnan(f)
+    keep: Any = ~np.isnan(f)
+    if keep.all():
+        keep = slice(None)  # every sample: no copies
     f = f[keep]
     if f.size < 2:
         return 0

@@ -56,9 +56,20 @@ def transitions(x: FloatArray) -> int:
 
 
 def exclude_after(t: FloatArray, events: FloatArray, window: float) -> BoolArray:
-    """Mask that is False within ``window`` seconds after any event time."""
+    """Mask that is False within ``window`` seconds after any event time (``te <= t < te +
+    window``). Sample times in order (a trajectory's) are cut by bisection, others sample by
+    sample: the same mask."""
     keep = np.ones(t.shape, dtype=bool)
-    for te in np.atleast_1d(events):
+    events = np.atleast_1d(events)
+    if events.size == 0:
+        return keep
+    if t.ndim == 1 and bool(np.all(t[1:] >= t[:-1])):  # ordered (no NaN): [lo, hi) each
+        lo = np.searchsorted(t, events, side="left")
+        hi = np.searchsorted(t, events + window, side="left")
+        for a, b in zip(lo.tolist(), hi.tolist()):
+            keep[a:b] = False
+        return keep
+    for te in events:
         keep &= ~((t >= te) & (t < te + window))
     return keep
 

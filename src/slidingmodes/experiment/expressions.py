@@ -27,6 +27,7 @@ import math
 import operator
 import re
 from collections.abc import Callable, Mapping
+from functools import lru_cache
 from typing import Any
 
 from ..errors import ConfigError, nearest_first
@@ -42,6 +43,8 @@ MAX_INT_BITS = 4096
 MAX_ELEMENTS = 100_000
 #: most evaluated nodes of one expression
 MAX_OPERATIONS = 100_000
+#: parsed expression texts kept (:func:`_parse`; a built-in file has a few hundred)
+PARSED_KEPT = 4096
 
 _FULL = re.compile(r"^\$\{(.*)\}$", re.DOTALL)
 _PART = re.compile(r"\$\{([^}]*)\}")
@@ -131,7 +134,11 @@ def _depth(tree: ast.AST) -> int:
     return deepest
 
 
+@lru_cache(maxsize=PARSED_KEPT)
 def _parse(expr: str) -> ast.Expression:
+    """The checked syntax tree of ``expr``, kept per text (a sweep's runs resolve the same
+    file's expressions once a run; the evaluator only reads the tree). A refused text raises
+    each time (nothing is kept for it)."""
     if len(expr) > MAX_TEXT:
         raise _Limit(f"more than {MAX_TEXT} characters")
     try:

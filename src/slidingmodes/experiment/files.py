@@ -191,8 +191,9 @@ class ExperimentScenario(Scenario):
         self.source: str | None = None
         self.template = {k: v for k, v in raw.items() if k not in ("parameters", "__text__")}
         self.Params = params_model(table, where)  # type: ignore[misc]
-        #: the values and experiment :meth:`parameters` last checked (for the run that follows)
-        self._validated: tuple[dict[str, Any], Experiment] | None = None
+        #: the values, experiment and built parts :meth:`parameters` last checked (for the run
+        #: that follows: built once, then simulated)
+        self._validated: tuple[dict[str, Any], Experiment, Built] | None = None
         defaults = self.Params().model_dump()
         self.name = str(substitute(raw.get("name", Path(where).stem), defaults))  # type: ignore[misc]
         self.summary = str(raw.get("description", ""))  # type: ignore[misc]
@@ -231,16 +232,18 @@ class ExperimentScenario(Scenario):
         check_windows(exp, self.where)
         check_built(exp, parts, self.where)
         check_resources(parts, exp.timing.record, where=self.where)
-        self._validated = (p.model_dump(), exp)  # the run that follows need not resolve it again
+        # the run that follows neither resolves nor builds it again (the checks only read it)
+        self._validated = (p.model_dump(), exp, parts)
         return p
 
-    def _experiment_of_run(self, p: BaseModel) -> Experiment:
-        """The experiment :meth:`parameters` just resolved and checked for these values (taken
-        once), else resolved now: a run resolves and validates its experiment once."""
+    def _experiment_of_run(self, p: BaseModel) -> tuple[Experiment, Built | None]:
+        """The experiment :meth:`parameters` just resolved, built and checked for these values,
+        with its built parts (taken once: a build is simulated once), else the experiment
+        resolved now and no parts: a run resolves, validates and builds its experiment once."""
         done, self._validated = self._validated, None
         if done is not None and done[0] == p.model_dump():
-            return done[1]
-        return self.experiment(p)
+            return done[1], done[2]
+        return self.experiment(p), None
 
     def build(self, overrides: Mapping[str, Any] | None = None) -> Built:
         """Every object of the experiment for the defaults with ``overrides`` (validated), ready
@@ -288,7 +291,7 @@ class ExperimentScenario(Scenario):
         return docs
 
     def execute(self, p: Any, progress: ProgressFn | None = None) -> RunResult:
-        exp = self._experiment_of_run(p)
+        exp, built = self._experiment_of_run(p)
         pre = self.preset(exp)
         options = dict(exp.preset_options)
         n = pre.runs(options) if pre is not None else 1
@@ -298,7 +301,7 @@ class ExperimentScenario(Scenario):
         with ctx as caught:
             for cat in recorded:
                 warnings.simplefilter("always", cat)
-            traj, parts = run_experiment(exp, self.base_dir, progress=first)
+            traj, parts = run_experiment(exp, self.base_dir, progress=first, parts=built)
             fin = Finished(traj, {}, {})
             if pre is not None:
                 try:

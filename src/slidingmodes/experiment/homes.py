@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import os
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -39,13 +40,31 @@ def home_file(folder: Path) -> Path | None:
     return None
 
 
+def _homes(root: Path) -> list[tuple[str, Path, bool]]:
+    """(scenario name, folder, whether it holds an experiment file) of every home under
+    ``root``, in name order: one scan of the folder by ``os.scandir`` and a ``stat`` per file
+    looked for (the same answers as ``Path.is_dir`` / ``Path.is_file``, without building a
+    ``Path`` per question: a sweep seed looks its preset up twice)."""
+    found = []
+    with os.scandir(root) as entries:
+        folders = sorted((e.name, e.path) for e in entries
+                         if not e.name.startswith(("_", ".")) and e.is_dir())
+    for name, path in folders:
+        files = [os.path.isfile(os.path.join(path, f)) for f in HOME_FILES]
+        if any(files):
+            found.append((name.replace("_", "-"), root / name, files[0]))
+    return found
+
+
 def home_folders(root: Path = BUILTIN_ROOT) -> dict[str, Path]:
     """Every home under ``root``: scenario name (folder name, ``_`` read as ``-``) -> folder."""
-    found = {}
-    for folder in sorted(root.iterdir()):
-        if folder.is_dir() and not folder.name.startswith(("_", ".")) and home_file(folder):
-            found[folder.name.replace("_", "-")] = folder
-    return found
+    return {name: folder for name, folder, _ in _homes(root)}
+
+
+def experiment_homes(root: Path = BUILTIN_ROOT) -> dict[str, Path]:
+    """The homes under ``root`` that hold an experiment file (``experiment.toml``, not only a
+    study): scenario name -> folder."""
+    return {name: folder for name, folder, experiment in _homes(root) if experiment}
 
 
 def home_folder(name: str, root: Path = BUILTIN_ROOT) -> Path:

@@ -20,7 +20,7 @@ from ..core.trajectory import Trajectory
 from ..core.types import MetricSpec
 from ..errors import ConfigError, UnknownNameError
 from .built import Built
-from .homes import BUILTIN_ROOT, PRESET_FILE, home_folders, load_module
+from .homes import BUILTIN_ROOT, PRESET_FILE, experiment_homes, load_module
 from .scenario import ProgressFn
 from .schema import Experiment
 
@@ -88,7 +88,7 @@ def preset_path(value: str, base_dir: Path, root: Path = BUILTIN_ROOT) -> Path:
     if value.endswith(".py"):
         p = Path(value)
         return p if p.is_absolute() else Path(base_dir) / p
-    names = {n: f for n, f in home_folders(root).items() if (f / "experiment.toml").is_file()}
+    names = experiment_homes(root)
     if value not in names:
         raise UnknownNameError("preset", value, names)
     return names[value] / PRESET_FILE

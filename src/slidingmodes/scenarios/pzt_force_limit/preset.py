@@ -111,25 +111,28 @@ def compute_metrics(traj: Any, F_r: float, contact_time: float) -> dict[str, Any
     free_end = min(contact_time, TWO_PI)
     free_start = FREE_START if min(free_end, float(t[-1]) if t.size else 0.0) >= SHORT_FREE else 0.0
     free = (t >= free_start) & (t < free_end)
-    entries = t[1:][np.diff(fm.astype(int)) == 1]
-    exits = t[1:][np.diff(fm.astype(int)) == -1]
+    step = np.diff(fm.view(np.int8))  # +1 where the limit is entered, -1 where it is left
+    entries = t[1:][step == 1]
+    exits = t[1:][step == -1]
     limited = fm & mt.exclude_after(t, entries, 5e-3)
     pos2 = (~fm) & (t >= contact_time + 0.5) & mt.exclude_after(t, exits, 10e-3)
     late = t >= contact_time
     cycles = chatter.count_events(Fe[late], CONTACT_ON, CONTACT_OFF, t=t[late],
                                   min_duration=MIN_EVENT)
     switches = chatter.count_switches(traj["force_mode"], t=t, min_duration=MIN_EVENT)
+    # each selection taken once for its RMS and its maximum
+    e_free, e_pos2, f_limited = e[free], e[pos2], Fe[limited] - F_r
     m: dict[str, Any] = {
-        "rms_error_free": mt.rms(e, free),
-        "max_error_free": mt.max_abs(e, free),
-        "rms_error_position_contact": mt.rms(e, pos2),
-        "max_error_position_contact": mt.max_abs(e, pos2),
+        "rms_error_free": mt.rms(e_free),
+        "max_error_free": mt.max_abs(e_free),
+        "rms_error_position_contact": mt.rms(e_pos2),
+        "max_error_position_contact": mt.max_abs(e_pos2),
         "mode_switches": switches,
         "contact_cycles": cycles,
         "switches_per_cycle": switches / cycles if cycles else 0.0,
         "samples_force_mode": int(np.count_nonzero(fm)),
-        "rms_force_error_limited": mt.rms(Fe - F_r, limited),
-        "max_force_error_limited": mt.max_abs(Fe - F_r, limited),
+        "rms_force_error_limited": mt.rms(f_limited),
+        "max_force_error_limited": mt.max_abs(f_limited),
         "force_overshoot": float(np.max(Fe[fm] - F_r)) if fm.any() else math.nan,
         "max_giveway": float(np.max(-e[fm])) if fm.any() else math.nan,
         "max_F_e": float(np.max(Fe)),
