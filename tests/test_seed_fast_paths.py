@@ -3,6 +3,8 @@
 
 * :func:`~slidingmodes.analysis.metrics.exclude_after` cuts ordered sample times by bisection:
   the mask of the definition ``te <= t < te + window`` sample by sample;
+* :func:`~slidingmodes.analysis.metrics.at_or_after` selects the samples ``t >= t0`` of ordered
+  times by a slice: the samples of the mask;
 * :func:`~slidingmodes.analysis.chatter.hysteretic_segments` finds each crossing with the first
   True of a boolean array: the segments of a sample-by-sample Schmitt trigger;
 * :func:`~slidingmodes.analysis.chatter.count_switches` of a mode without a missing sample uses it
@@ -23,7 +25,7 @@ import numpy as np
 import pytest
 
 from slidingmodes.analysis import chatter
-from slidingmodes.analysis.metrics import exclude_after
+from slidingmodes.analysis.metrics import at_or_after, exclude_after
 from slidingmodes.errors import ConfigError
 from slidingmodes.experiment import build as build_module
 from slidingmodes.experiment import build_run
@@ -62,6 +64,24 @@ def test_exclude_after_is_the_mask_of_its_definition(case: str) -> None:
         assert np.array_equal(exclude_after(t, events[:0], window), np.ones(t.shape, bool))
         assert np.array_equal(exclude_after(t, float(events[0]), window),
                               _excluded_by_definition(t, events[:1], window))
+
+
+@pytest.mark.parametrize("case", ["ordered", "repeated", "shuffled", "nan"])
+def test_at_or_after_selects_the_samples_of_the_mask(case: str) -> None:
+    rng = np.random.default_rng(12)
+    t = np.sort(rng.uniform(0.0, 1.0, 300))
+    if case == "repeated":
+        t = np.repeat(np.round(t, 2), 3)
+    elif case == "shuffled":
+        t = rng.permutation(t)
+    elif case == "nan":
+        t[40] = np.nan
+    x = rng.standard_normal(t.size)
+    for t0 in (-np.inf, -1.0, 0.0, float(t[7]), 0.5, 1.0, 2.0, np.inf, np.nan):
+        sel = at_or_after(t, t0)
+        assert np.array_equal(x[sel], x[t >= t0])
+        assert np.array_equal(t[sel], t[t >= t0], equal_nan=True)
+        assert isinstance(sel, slice) == (case in ("ordered", "repeated"))
 
 
 def _schmitt_by_definition(x: np.ndarray, on: float, off: float) -> list[tuple[int, int]]:

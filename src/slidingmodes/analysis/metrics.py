@@ -55,6 +55,19 @@ def transitions(x: FloatArray) -> int:
     return int(np.count_nonzero(a[1:] != a[:-1])) if a.size > 1 else 0
 
 
+def _ordered(t: FloatArray) -> bool:
+    """Sample times in order (non-decreasing, no NaN): a trajectory's."""
+    return t.ndim == 1 and bool(np.all(t[1:] >= t[:-1]))
+
+
+def at_or_after(t: FloatArray, t0: float) -> slice | BoolArray:
+    """The samples with ``t >= t0``: a slice of ordered sample times (views, no copies of the
+    channels it selects), else the mask ``t >= t0``; either selects the same samples."""
+    if _ordered(t):
+        return slice(int(np.searchsorted(t, t0, side="left")), None)
+    return t >= t0
+
+
 def exclude_after(t: FloatArray, events: FloatArray, window: float) -> BoolArray:
     """Mask that is False within ``window`` seconds after any event time (``te <= t < te +
     window``). Sample times in order (a trajectory's) are cut by bisection, others sample by
@@ -63,7 +76,7 @@ def exclude_after(t: FloatArray, events: FloatArray, window: float) -> BoolArray
     events = np.atleast_1d(events)
     if events.size == 0:
         return keep
-    if t.ndim == 1 and bool(np.all(t[1:] >= t[:-1])):  # ordered (no NaN): [lo, hi) each
+    if _ordered(t):  # [lo, hi) each
         lo = np.searchsorted(t, events, side="left")
         hi = np.searchsorted(t, events + window, side="left")
         for a, b in zip(lo.tolist(), hi.tolist()):

@@ -116,7 +116,7 @@ def compute_metrics(traj: Any, F_r: float, contact_time: float) -> dict[str, Any
     exits = t[1:][step == -1]
     limited = fm & mt.exclude_after(t, entries, 5e-3)
     pos2 = (~fm) & (t >= contact_time + 0.5) & mt.exclude_after(t, exits, 10e-3)
-    late = t >= contact_time
+    late = mt.at_or_after(t, contact_time)
     cycles = chatter.count_events(Fe[late], CONTACT_ON, CONTACT_OFF, t=t[late],
                                   min_duration=MIN_EVENT)
     switches = chatter.count_switches(traj["force_mode"], t=t, min_duration=MIN_EVENT)
