@@ -158,8 +158,10 @@ def test_just_below_nyquist_is_accepted() -> None:
 
 
 def test_a_zero_amplitude_reference_has_no_content() -> None:
+    """A frequency above Nyquist is no aliasing when the sinusoid has no amplitude: accepted."""
     sc = load_builtin("pzt-force-limit")
-    sc.parameters({"x_r_omega": 2 * NYQUIST, "x_r_amplitude": 0.0})
+    p = sc.parameters({"x_r_omega": 2 * NYQUIST, "x_r_amplitude": 0.0})
+    assert p.x_r_omega == 2 * NYQUIST and p.x_r_amplitude == 0.0
 
 
 def test_the_overrun_band_never_releases_the_limit_far_above_it() -> None:
