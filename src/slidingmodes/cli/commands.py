@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -16,6 +15,7 @@ from .common import (
     UsageFailure,
     console,
     fmt,
+    keep_freed_memory,
     parse_sets,
     print_metrics,
     resolve,
@@ -86,30 +86,32 @@ def export_cmd(name: str, out: Path | None, overwrite: bool) -> None:
     click.echo(f"wrote {out}", err=True)
 
 
+#: what writing the run folder imports before its figures (``trajectory.parquet``): imported
+#: by the warm-up thread beside the simulation, not after it
+_BEFORE_FIGURES = ("pyarrow.parquet",)
+
+
 class _WarmDuringRun:
     """The run's progress function that, at the simulation's first report, starts matplotlib's
-    warm-up (:func:`~slidingmodes.analysis.figures.warm_in_background`) beside it: the compiled
-    loop and the metrics' FFT run without the GIL, so the import has the interpreter to itself
-    while they run (started before the run, it competed with the run's own imports and numba's
-    set-up instead, and was over before the loop began)."""
+    warm-up (:func:`~slidingmodes.analysis.figures.warm_in_background`, with the Parquet
+    writer's import first) beside it: the compiled loop and the metrics' FFT run without the
+    GIL, so the imports have the interpreter to themselves while they run (started before the
+    run, it competed with the run's own imports and numba's set-up instead, and was over before
+    the loop began). Nothing waits for it but the first figure (``figures.pyplot``): the run
+    folder's JSON and Parquet files are written while it may still run."""
 
     def __init__(self, progress: Progress, *, enabled: bool) -> None:
         self._progress = progress
         self._enabled = enabled
-        self._wait: Callable[[], None] | None = None
+        self._started = False
 
     def __call__(self, fraction: float) -> None:
-        if self._enabled and self._wait is None:
+        if self._enabled and not self._started:
             from ..analysis.figures import warm_in_background
 
-            self._wait = warm_in_background()
+            warm_in_background(imports=_BEFORE_FIGURES)
+            self._started = True
         self._progress(fraction)
-
-    def wait(self) -> None:
-        """Wait for the warm-up, if it was started (a run that never reported draws its figure
-        without it)."""
-        if self._wait is not None:
-            self._wait()
 
 
 @click.command("run")
@@ -137,6 +139,7 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
 
     if out is not None:
         check_out_folder(out, overwrite=overwrite)  # before anything is built or simulated
+    keep_freed_memory()
     sc = resolve(name)
     params = sc.parameters(parse_sets(sets))  # validated before anything runs
     from ..experiment.warmup import start_compiling
@@ -149,7 +152,6 @@ def run_cmd(name: str, sets: tuple[str, ...], out: Path | None, as_json: bool,
         warm = _WarmDuringRun(prog, enabled=not no_figures)
         result = sc.run(params.model_dump(), progress=warm)
     failure = run_failure(result)
-    warm.wait()
     paths = write_run(sc, result, outdir, figures=not no_figures, overwrite=overwrite,
                       failure=failure)
     if as_json:

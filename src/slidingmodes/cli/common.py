@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -18,6 +20,12 @@ if TYPE_CHECKING:  # the CLI imports its parts when a command runs (a fast start
     from ..experiment.scenario import Scenario
 
 DEFAULT_SCENARIO = "pzt-force-limit"
+
+#: glibc's ``mallopt`` parameters (malloc.h) and the values :func:`keep_freed_memory` sets: the
+#: largest mmap threshold glibc accepts (32 MiB on 64 bits), and a trim threshold of 2 GiB
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 * 2**20
+TRIM_THRESHOLD = 2**31 - 1
 
 
 class UsageFailure(click.ClickException):
@@ -46,6 +54,32 @@ class FailedRun(click.ClickException):
 #: the longest --set value [characters] and the integer range of one (TOML's, 64-bit)
 MAX_SET_TEXT = 100_000
 INT_RANGE = (-(2**63), 2**63 - 1)
+
+
+def keep_freed_memory() -> bool:
+    """Let glibc's malloc keep the memory a run frees for its next allocations (a run's
+    temporaries of 5-50 MB each: the metrics' arrays, the Parquet columns) instead of returning
+    it to the kernel and faulting it in again page by page: blocks up to 32 MiB from the heap,
+    not from a new mapping each, and the heap not trimmed below 2 GiB of free space. The
+    process holds its peak memory until it exits. Measured here on the default run: 99 700 ->
+    73 400 page faults, 0.35-0.38 -> 0.24-0.31 s of system CPU (docs/performance.md). Not done
+    when ``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_`` or ``GLIBC_TUNABLES`` is set (the
+    user's choice wins) or where there is no glibc; returns whether both were set."""
+    if not sys.platform.startswith("linux") or any(
+            v in os.environ for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_",
+                                      "GLIBC_TUNABLES")):
+        return False
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (AttributeError, OSError):  # musl and others: no mallopt
+        return False
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    mallopt.restype = ctypes.c_int
+    # the mmap threshold first: setting either turns glibc's own adjustment of both off
+    return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
+        mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD))
 
 
 def parse_value(text: str) -> Any:
