@@ -1,6 +1,6 @@
 """The figure helpers' warm-up thread and single-draw save (analysis/figures.py), and the run
 command's malloc settings (cli/common.py): what each promises, checked against matplotlib's own
-output and the process's own state. No timings."""
+output and the kernel's page-fault count. No timings."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from slidingmodes.analysis import figures
-from slidingmodes.cli import common
 
 
 @pytest.fixture(autouse=True)
@@ -104,18 +103,47 @@ def test_a_laid_out_figure_is_drawn_once_and_its_png_is_matplotlibs(tmp_path: Pa
     assert a.shape == b.shape and np.array_equal(a, b)
 
 
+_FAULTS = """
+import resource, sys
+import numpy as np
+from slidingmodes.cli.common import keep_freed_memory
+ok = keep_freed_memory() if sys.argv[1] == "1" else None
+def rounds():  # six 8 MiB temporaries alive at once, then all freed, as a run's metrics do
+    xs = [np.ones(2**20) for _ in range(6)]
+    del xs
+rounds()
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(3):
+    rounds()
+print(ok, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+"""
+
+
+def _faults(keep: bool, **env: str) -> tuple[str, int]:
+    import os
+    import subprocess
+
+    full = {k: v for k, v in os.environ.items()
+            if k not in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES")}
+    full.update(env, NUMPY_MADVISE_HUGEPAGE="0")
+    out = subprocess.run([sys.executable, "-c", _FAULTS, "1" if keep else "0"], env=full,
+                         capture_output=True, text=True, check=True).stdout.split()
+    return out[0], int(out[1])
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-def test_keep_freed_memory_sets_glibcs_thresholds_unless_the_user_did(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_keep_freed_memory_reuses_freed_pages_unless_the_user_chose() -> None:
     import ctypes
 
     try:
         ctypes.CDLL(None).mallopt  # noqa: B018
     except AttributeError:
         pytest.skip("no mallopt (not glibc)")
-    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "131072")
-    assert common.keep_freed_memory() is False
-    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_")
-    for v in ("MALLOC_MMAP_THRESHOLD_", "GLIBC_TUNABLES"):
-        monkeypatch.delenv(v, raising=False)
-    assert common.keep_freed_memory() is True  # glibc accepted both values
+    _, default = _faults(False)
+    ok, kept = _faults(True)
+    assert ok == "True"
+    assert default > 10_000  # glibc's own thresholds: the freed blocks faulted in again
+    assert kept < default / 10  # the same pages reused
+    ok, chosen = _faults(True, MALLOC_TRIM_THRESHOLD_="131072")
+    assert ok == "False"  # the user's setting wins: nothing set, the blocks given back
+    assert chosen > 10 * max(kept, 1)
