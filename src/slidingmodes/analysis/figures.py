@@ -102,7 +102,8 @@ def save(fig: Figure, path: Path, *, tight: bool = True) -> Path:
     twice); a figure already laid out by ``fig.tight_layout()`` passes False and is drawn once.
     (``tight_layout`` leaves the figure a placeholder layout engine, which lays out nothing but
     for which ``savefig`` would first draw the whole figure without rendering -- the text and
-    ticks laid out a second time, 0.05-0.1 s for a two-axes figure: it is removed here.)"""
+    ticks laid out a second time, ~0.04 s of CPU for pzt-force-limit's two-axes figure
+    (docs/performance.md): it is removed here.)"""
     if not tight:
         _drop_placeholder_layout(fig)
     fig.savefig(path, dpi=110, bbox_inches="tight" if tight else None)
