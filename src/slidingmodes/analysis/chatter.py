@@ -35,7 +35,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import scipy.fft
 from numpy.typing import ArrayLike
 
 from ..core.types import FloatArray, MetricSpec
@@ -174,6 +173,8 @@ def _split(n: int) -> tuple[int, int, Any] | None:
     factors exp(-2 pi i k1 j / n) of shape (n1 // 2 + 1, p), read-only); None for a length
     scipy transforms fast as it is (or a prime one). Kept per length, like
     :func:`_trend_and_window`."""
+    import scipy.fft  # here, not at import: the CLI's warm-up thread imports it beside the run
+
     if n < 4 * SPLIT_PRIME or scipy.fft.next_fast_len(n, real=True) == n:
         return None
     p = _largest_prime_factor(n)
@@ -195,6 +196,8 @@ def rfft_magnitude(x: FloatArray) -> FloatArray:
     of the real columns, the twiddle factors, then the p-point transforms of the n1 // 2 + 1
     rows that real input needs (the other rows are their conjugates). It differs from scipy's
     whole-length transform by rounding only (~1e-15 of the largest bin)."""
+    import scipy.fft  # (see _split)
+
     n = x.shape[0]
     sp = _split(n)
     if sp is None:

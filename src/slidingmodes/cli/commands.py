@@ -86,9 +86,9 @@ def export_cmd(name: str, out: Path | None, overwrite: bool) -> None:
     click.echo(f"wrote {out}", err=True)
 
 
-#: what writing the run folder imports before its figures (``trajectory.parquet``): imported
-#: by the warm-up thread beside the simulation, not after it
-_BEFORE_FIGURES = ("pyarrow.parquet",)
+#: what the run needs after its simulation, before its figures (the metrics' spectra, then
+#: ``trajectory.parquet``): imported by the warm-up thread beside the simulation, not after it
+_BEFORE_FIGURES = ("scipy.fft", "pyarrow.parquet")
 
 
 class _WarmDuringRun:
