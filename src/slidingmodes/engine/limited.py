@@ -15,6 +15,10 @@ table (NG limit-level slots, then the levels; the header's table, M (P_f^-1 when
 the tolerances swapped for the call). The rank loss reported is the final solve's. The box and
 the solve inside it (``solve_bounded``, its scaled path) are :mod:`.limited_box`; the set-aside
 rule (``LimitedController._set_aside``) is :func:`_set_aside` here.
+
+Counters that reach a jitted callee start as ``int(0)`` (a run-time int, as in
+:mod:`.limited_box`): a literal ``0`` made numba compile ``_push_of`` and ``_gather`` a second
+time, for ``Literal[int](0)``.
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from numba import carray, njit
 
 from . import layout as K
 from .hierarchy import hierarchy
+from .jit_options import CALLEE
 from .kinematics import eval_task, joint_task
 from .layout import (
     EST_DOB,
@@ -73,7 +78,7 @@ def float_count(n: int, nv: int) -> int:
     return 4 * n * nv + 10 * n + 13 * nv + 2 * nv * nv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _offsets(iw, n, nv):  # pragma: no cover - compiled
     """fw offsets of the limit rows' J, J P, sigma, drift, d, target, the pushes (final, free,
     now, one), and the gathered active rows' J, J P and target."""
@@ -170,7 +175,7 @@ def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
         st(fw, otg + i, -d - D * ld(fw, osig + i))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
     """The limit levels of the virtual table (LimitedController.limit_levels): the rows
     ``iw[oact:oact + na]`` (J, J P, target) grouped by priority, one level per group with an
@@ -212,7 +217,7 @@ def _gather(iw, fw, nv, n, oact, na):  # pragma: no cover - compiled
     return first
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
     """push = sigma' + D sigma of every limit under the motion with the limits
     ``iw[oact:oact + na]`` on top, inside the torque box (LimitedController._limit_rows.push_of),
@@ -401,7 +406,7 @@ def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_ou
     """The C block ``limited`` (:mod:`.parts`) of the step kernel: LimitedController._solve_step
     (module docstring) for ``nv`` joints: tau at H_F_TAU, the levels' rank loss of the final
     solve in their rows, the limit channels; returns a task status. Its steps call
-    :func:`~.limited_box.solve_in_box` by address (:func:`~.limited_box.in_box`: the
+    the bounded solve :func:`~.limited_box.box_c` by address (:func:`~.limited_box.in_box`: the
     ``limited_box`` block, a library of its own compiled beside this one), so that its code is
     not linked into each of them. ``mode``, ``box_first``, ``box_out``: the blocks' common
     signature, unused here (the step kernel passes 0).
@@ -409,7 +414,7 @@ def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_ou
     The block's body is this C function itself (no jitted body under it: its code goes through
     LLVM once), and its steps with one caller (``_evaluate``, ``_disturbance``, ``_modes``,
     ``_set_aside``; :mod:`.limited_box`'s ``torque_box`` and ``_scaled``) are inlined into it or
-    into :func:`~.limited_box.solve_in_box` (numba's ``inline="always"``): each jitted callee is
+    into :func:`~.limited_box.box_c` (numba's ``inline="always"``): each jitted callee is
     a library of its own whose code numba links, optimizes and turns into machine code again in
     every caller above it."""
     iw = carray(iwp, niw)

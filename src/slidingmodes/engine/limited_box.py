@@ -2,9 +2,15 @@
 hierarchy solved inside it for the increment (control.limited.solve_bounded, _solve_reduced,
 _scaled) over the virtual level table, and the buffers they use after the limit block's floats.
 
-:func:`solve_in_box` has four callers in :mod:`.limited`; they call it by address through the
-``limited`` block's own entry (:func:`in_box`), so that its code is compiled once in the block
+The bounded solve (:func:`box_c`, the ``limited_box`` block) has four callers in :mod:`.limited`;
+they call it by address (:func:`in_box`), so that its code is compiled once, in its own block,
 and not again, linked, under each of them.
+
+Counters and flags that reach a jitted callee start as ``int(0)`` / ``bool(...)``, run-time
+values: with a literal ``0`` numba types the callee's first call with ``Literal[int](0)``
+(before the loop's increments are typed) and compiles a second specialization of it and its
+callees, which is never called (branch ``cold``: ``_solve_reduced``, ``_solve_virtual``,
+``cholesky``, ``hierarchy``, ... here; ``_push_of`` and ``_gather`` in :mod:`.limited`).
 """
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ from numba import carray, njit
 from ..manifolds.limits import PRIORITY_GROUPS
 from . import layout as K
 from .hierarchy import hierarchy
+from .jit_options import CALLEE
 from .layout import (
     F_DAMPING,
     F_DT,
@@ -35,7 +42,7 @@ from .memory import call_part, ld, st
 NG = len(PRIORITY_GROUPS)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def box_offsets(iw, n, nv):  # pragma: no cover - compiled
     """fw offsets of the box buffers (nv each; P_f, P_f^-1: nv x nv) after :func:`_offsets`."""
     o = ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n
@@ -43,14 +50,14 @@ def box_offsets(iw, n, nv):  # pragma: no cover - compiled
             o + 8 * nv, o + 9 * nv, o + 10 * nv, o + 11 * nv, o + 12 * nv + nv * nv)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def save_offset(iw, n, nv):  # pragma: no cover - compiled
     """fw offset of the nv floats after :func:`box_offsets`' buffers: the increment levels
-    1..k-1 accepted (:func:`solve_in_box`)."""
+    1..k-1 accepted (:func:`box_c`)."""
     return ld(iw, ld(iw, H_LIMITS) + K.LM_F) + 4 * n * nv + 10 * n + 12 * nv + 2 * nv * nv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma: no cover
     """The engine's hierarchy over the virtual rows first..first + count - 1 (their buffers
     already pointed at), for ``nvs`` joints with inverse inertia at oP and its inverse at oM;
@@ -76,7 +83,7 @@ def _solve_virtual(iw, fw, nvs, first, count, oP, oM, reduced, otau):  # pragma:
     st(fw, F_DAMPING, s_damp)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def all_lost(iw, fw, ovl, r0, r1):  # pragma: no cover - compiled
     """Level rows r0 .. r1 - 1 report every direction lost (rank 0, ratio 0, A stored empty)."""
     for r in range(r0, r1):
@@ -90,7 +97,7 @@ def all_lost(iw, fw, ovl, r0, r1):  # pragma: no cover - compiled
         st(fw, oas + k * k, 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def point_rows(iw, first, count, col):  # pragma: no cover - compiled
     """Point virtual rows first.. at their full J, J P and the target at VS column ``col``."""
     for r in range(first, first + count):
@@ -123,7 +130,7 @@ def torque_box(iw, fw, nv, n):  # pragma: no cover - compiled
         st(fw, ohi + i, hi)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - compiled
     """control.limited._solve_reduced: the virtual levels first..first + count - 1 solved for
     the increment with the joints K.LM_I_FIX[:nfix] held at d_fix; the increment at otv."""
@@ -197,9 +204,9 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
         st(fw, otv + c, ld(fw, otv + c) + ld(fw, ored + a))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def in_box(iw, fw, nv, first, oout):  # pragma: no cover - compiled
-    """:func:`solve_in_box` through the ``limited_box`` block (:func:`box_c`, its address at
+    """The bounded solve through the ``limited_box`` block (:func:`box_c`, its address at
     the limit block's ``LM_ADDR_BOX``), so that its code is compiled once, in a library of its
     own that the precompile helper compiles beside the ``limited`` block, instead of linked,
     optimized and turned into machine code again under each of its four callers in
@@ -209,19 +216,20 @@ def in_box(iw, fw, nv, first, oout):  # pragma: no cover - compiled
 
 
 def box_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_out):  # pragma: no cover
-    """The C block ``limited_box`` (:mod:`.parts`): :func:`solve_in_box` from the first limit
-    slot ``box_first``, tau at ``box_out`` (the ``limited`` block's steps call it by address,
-    :func:`in_box`); returns the joints fixed. ``qp``, ``vp``, ``Fp``, ``t`` and ``mode`` are
-    the blocks' common signature, unused here."""
+    """The C block ``limited_box`` (:mod:`.parts`): control.limited.solve_bounded over the
+    virtual levels from the first limit slot ``box_first`` (the first limit level used; NG: no
+    limit) with tau_ref = tau_{k-1}; tau at ``box_out``. Returns the joints fixed. The
+    ``limited`` block's steps call it by address (:func:`in_box`). ``qp``, ``vp``, ``Fp``,
+    ``t`` and ``mode`` are the blocks' common signature, unused here.
+
+    The solve is the body of this C function itself (no jitted function under it whose library
+    numba would optimize and turn into machine code once alone and again linked here: 4 178 LLVM
+    IR instructions less to compile, docs/performance.md, branch ``cold``)."""
     iw = carray(iwp, niw)
     fw = carray(fwp, nfw)
-    return solve_in_box(iw, fw, nv, ld(iw, ld(iw, K.H_LIMITS) + K.LM_N), box_first, box_out)
-
-
-@njit(cache=True, error_model="numpy")
-def solve_in_box(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
-    """control.limited.solve_bounded over the virtual levels from ``first`` (the first limit
-    level used; NG: no limit) with tau_ref = tau_{k-1}; tau at oout. Returns the joints fixed."""
+    n = ld(iw, ld(iw, K.H_LIMITS) + K.LM_N)
+    first = box_first
+    oout = box_out
     blk = ld(iw, H_LIMITS)
     nlev = ld(iw, H_NLEV)
     olo, ohi, odlo, odhi, odfix, _, otv, oref, opref, oover, _, _, _ = box_offsets(iw, n, nv)
@@ -303,6 +311,8 @@ def solve_in_box(iw, fw, nv, n, first, oout):  # pragma: no cover - compiled
     for c in range(nv):
         st(fw, oout + c, ld(fw, oref + c) + ld(fw, otv + c))
     return nfix
+
+
 
 
 @njit(cache=True, error_model="numpy", inline="always")
