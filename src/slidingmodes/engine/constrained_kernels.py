@@ -37,6 +37,7 @@ from numba import njit
 
 from ..environment.operator import OPERATOR_PARAMS, operator_force
 from ..plants.five_bar import SINGULAR_RCOND
+from .jit_options import CALLEE
 from .layout import FR_OUT, FR_W, H_NV, H_O_FRAMES
 from .memory import F1, FF, I1, call_part, f64_at, f64_at_c, f64_at_f, i64_at
 
@@ -82,7 +83,7 @@ T_NWS = 12
 T_SIZE = 13
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def frame_out(iwf, row):  # pragma: no cover - compiled
     """fw offset of frame ``row``'s outputs: p (3), R (9), J6 (6 x nv, row-major), a6 (6)."""
     return iwf[iwf[H_O_FRAMES] + row * FR_W + FR_OUT]
@@ -124,7 +125,7 @@ def scratch_size(nv):  # pragma: no cover - compiled
     return nv * nv + 7 * nv + 14
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _cholesky(M, nv, C):  # pragma: no cover - compiled
     """Lower Cholesky factor of the symmetric M (upper triangle read) into C; False: not SPD."""
     for j in range(nv):
@@ -143,7 +144,7 @@ def _cholesky(M, nv, C):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _solve(C, nv, b, x):  # pragma: no cover - compiled
     """x = M^-1 b with M = C C^T."""
     for i in range(nv):
@@ -259,7 +260,7 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
     return ok
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def rk4_stage(s, h, ws, nv):  # pragma: no cover - compiled
     """Stage ``s`` (0..3) of the reference's RK4 step from y given q'' at yt: k_s = [v(yt),
     q''], then the next stage's point into yt, or (s = 3) the step's result into y and yt. Same
@@ -284,11 +285,14 @@ def rk4_stage(s, h, ws, nv):  # pragma: no cover - compiled
             ws[o_yt + i] = ws[o_y + i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def stage(s, t, h, Mu, nle, faddr, iwf, fwf, pw, hmode, ws):  # pragma: no cover - compiled
     """One evaluation of an RK4 step at yt (Pinocchio's Data at yt: its calls just ran
     there) and its stage ``s``; with ``hmode`` HF_GIVEN the frames and F are already there.
-    False: q'' is not finite (nothing advanced)."""
+    False: q'' is not finite (nothing advanced). Inlined into :func:`stage_at`, its one
+    compiled caller (a library of its own, with :func:`dynamics` linked in, was optimized and
+    turned into machine code once alone and again in stage_at's: 6 119 LLVM IR instructions);
+    called from Python it compiles alone."""
     nv = nle.size
     o_yt = 2 * nv
     if hmode != HF_GIVEN:

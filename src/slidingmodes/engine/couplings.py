@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from .jit_options import CALLEE
 from .layout import (
     F_DT,
     H_F_CH,
@@ -46,7 +47,7 @@ def _dot(fw, o, x, nv):  # pragma: no cover - compiled
     return acc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def eval_coupling(iw, fw, mrow, kind, q, v, F, nv, oJ, r0, osig, odr):  # pragma: no cover
     """One coupling manifold (module docstring) into row r0 of its level (J row at oJ)."""
     orow = ld(iw, mrow + MN_F_FMAP)

@@ -1,5 +1,8 @@
-"""numba options shared by the step kernel's jitted parts (:mod:`.kernels`, :mod:`.step_parts`,
-:mod:`.laws`).
+"""numba options shared by the jitted functions of the engine that only compiled code calls: the
+step kernel's parts (:mod:`.kernels`, :mod:`.step_parts`, :mod:`.laws`), the limits' blocks'
+steps (:mod:`.limited`, :mod:`.limited_box`) and the world kernels' callees
+(:mod:`.constrained_kernels`, :mod:`.multibody_kernels`, :mod:`.world_kernels`,
+:mod:`.teleop_ticks`, :mod:`.couplings`).
 
 :data:`CALLEE` is for a jitted function that only other compiled code calls, never Python: numba
 then builds no CPython wrapper (the unboxing of each array argument and the boxing of the

@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from .constrained_kernels import frame_out, rk4_stage, ws_offsets
+from .jit_options import CALLEE
 from .layout import (
     FAULT_COMMAND,
     FAULT_MEASUREMENT,
@@ -118,7 +119,7 @@ def offsets(nv):  # pragma: no cover - compiled
     return o_s, o_n, o_c, o_pf, o_fr, o_u, o_m, o_l, o_b, o_x, o_fe, o_p, o_fp, o_tx, o_tx + nv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def free_tau(pi, ws):  # pragma: no cover - compiled
     """u - friction v at yt into the free evaluation's tau (the world's ``aba`` argument
     without an interaction, element by element as there)."""
@@ -130,7 +131,7 @@ def free_tau(pi, ws):  # pragma: no cover - compiled
         ws[o_t + i] = ws[o_u + i] - ws[o_fr + i] * ws[o_v + i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _advance(s, t0, h, pi, ws):  # pragma: no cover - compiled
     """The RK4 stage bookkeeping after q'' at yt (``rk4_stage``) and the stage counter."""
     nv = pi[P_NV]
@@ -162,7 +163,7 @@ def free_stage(pi, ws):  # pragma: no cover - compiled
     return ok
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _frames(iwf, fwf, pi, ws):  # pragma: no cover - compiled
     """The frame block on the Data ``computeAllTerms`` just filled at yt."""
     nv = pi[P_NV]
@@ -171,7 +172,7 @@ def _frames(iwf, fwf, pi, ws):  # pragma: no cover - compiled
               ws[o + nv:o + 2 * nv], 0.0, nv, nv, nv, nv)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def interaction(t, iwf, fwf, pi, ws):  # pragma: no cover - compiled
     """``MultibodyWorld._interaction`` at (t, yt): F_e, p_ee, F_push and tau_ext = J_c^T F_c +
     J_p^T F_push into ``ws`` (the frames are computed here, at yt)."""

@@ -42,6 +42,7 @@ from ..sim.bilateral_world import DEVICE_PARAMS
 from ..sim.sensors import Sensor, SensorBank
 from . import constrained_kernels as ck
 from . import layout as K
+from .jit_options import CALLEE
 from .loop_kernels import read_sensors, sensor_value
 from .memory import F1, F2, I1, f64_at, f64_at_c, i64_at
 from .multibody import vector_noise
@@ -59,7 +60,7 @@ SIGNATURES: dict[str, tuple[str, ...]] = {
 MASTER_SIGNALS = ("q_a1", "q_a2", "F_h_x", "F_h_y", "x_m_x", "x_m_y", "v_m_x", "v_m_y")
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", **CALLEE)
 def tick(t, ym, ys, faddr, iwf, fwf, pw, hmode, ws, home, sp, n_dev, ci, sens_par, faults,
          noise, noise_off, ss, src, due, sv):  # pragma: no cover - compiled
     """One sensor tick at (t, [ym, ys]) with Pinocchio's Data at ym (module docstring): the

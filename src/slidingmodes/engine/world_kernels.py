@@ -25,6 +25,7 @@ import numba as nb
 from ..environment.contact import contact_force
 from ..environment.operator import OPERATOR_PARAMS, operator_force
 from ..sim.bilateral_world import DEVICE_PARAMS, coupled_rk4
+from .jit_options import CALLEE
 from .layout import (
     CI_NSENS,
     CI_NSUB,
@@ -111,7 +112,7 @@ def world_init(ci, sens_dev, sens_par, faults, noise, noise_off, wp, y, ss, meas
     read_sensors(ci, sens_par, ss, meas)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, **CALLEE)
 def _link(k, wi, Tc, sens_site, meas, integ, ring, fifo, last, pair_src, pair_dst, lost, vval,
           vint):
     """The running integrals, the packets over the link and every site's view (simulate_sites)."""
@@ -159,7 +160,7 @@ def _link(k, wi, Tc, sens_site, meas, integ, ring, fifo, last, pair_src, pair_ds
                 vint[b, i] = last[p, 1, i]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, **CALLEE)
 def _site_step(si, t, wi, iw, fw, multi, vval, vint, q_idx, sc_idx, sc_int, n_sc, v0, q_prev,
                ss_site, q, v, F, step):
     """The site's measurement (all signals finite, q, the backward-difference velocity, the
@@ -200,7 +201,7 @@ def _site_step(si, t, wi, iw, fw, multi, vval, vint, q_idx, sc_idx, sc_int, n_sc
     return call_step(step, t, q, v, F, iw, fw)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, **CALLEE)
 def _site_outcome(code, si, t, iw, fw, q, q_prev, ss_site, row, last_row):
     """The site's channel row after its step (as _outcome of the 1-DOF loop); False when
     Python must handle the code."""
@@ -226,7 +227,7 @@ def _site_outcome(code, si, t, iw, fw, q, q_prev, ss_site, row, last_row):
     return False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, **CALLEE)
 def _advance(t, h, ci, sens_dev, sens_par, faults, noise, noise_off, due, wp, y, u, out, ss,
              meas):
     """One control period of the world under the held command u, the sensors' samples at their
