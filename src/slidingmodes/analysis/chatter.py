@@ -35,7 +35,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import scipy.fft
 from numpy.typing import ArrayLike
 
 from ..core.types import FloatArray, MetricSpec
@@ -174,6 +173,8 @@ def _split(n: int) -> tuple[int, int, Any] | None:
     factors exp(-2 pi i k1 j / n) of shape (n1 // 2 + 1, p), read-only); None for a length
     scipy transforms fast as it is (or a prime one). Kept per length, like
     :func:`_trend_and_window`."""
+    import scipy.fft  # here, not at import: the CLI's warm-up thread imports it beside the run
+
     if n < 4 * SPLIT_PRIME or scipy.fft.next_fast_len(n, real=True) == n:
         return None
     p = _largest_prime_factor(n)
@@ -195,6 +196,8 @@ def rfft_magnitude(x: FloatArray) -> FloatArray:
     of the real columns, the twiddle factors, then the p-point transforms of the n1 // 2 + 1
     rows that real input needs (the other rows are their conjugates). It differs from scipy's
     whole-length transform by rounding only (~1e-15 of the largest bin)."""
+    import scipy.fft  # (see _split)
+
     n = x.shape[0]
     sp = _split(n)
     if sp is None:
@@ -411,21 +414,14 @@ def hysteretic_segments(
     below = a < off
     i = 0
     n = a.size
-    while i < n:
-        if not state:
-            nxt = np.flatnonzero(above[i:])
-            if nxt.size == 0:
-                break
-            i += int(nxt[0])
-            starts.append(i)
-            state = True
-        else:
-            nxt = np.flatnonzero(below[i:])
-            if nxt.size == 0:
-                break
-            i += int(nxt[0])
-            stops.append(i)
-            state = False
+    while i < n:  # argmax of a boolean array stops at its first True (no index list built)
+        crossing = below if state else above
+        j = i + int(np.argmax(crossing[i:]))
+        if not crossing[j]:
+            break
+        i = j
+        (stops if state else starts).append(i)
+        state = not state
     if state:
         stops.append(n)
     segs = list(zip(starts, stops))
@@ -454,7 +450,9 @@ def count_switches(flag: ArrayLike, *, t: ArrayLike | None = None,
     """Changes of a 0/1 mode channel (e.g. ``force_mode``) that last at least ``min_duration``
     [s]: runs of either value shorter than it are absorbed into their surroundings first."""
     f = np.asarray(flag, dtype=float)
-    keep = ~np.isnan(f)
+    keep: Any = ~np.isnan(f)
+    if keep.all():
+        keep = slice(None)  # every sample: no copies
     f = f[keep]
     if f.size < 2:
         return 0
