@@ -369,7 +369,7 @@ def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     call_part(ld(iw, H_ADDR_HIER), iw, fw, fw, fw, fw, 0.0, nv, oP, otau, nv)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def solve_hierarchy(iw, fw, t, q, v, F, nv, oP, otau):  # pragma: no cover - compiled
     """The hierarchy as the step kernel calls it: one scalar joint level here, any other
     hierarchy through its C block (:func:`hierarchy_c`, compiled on first use)."""

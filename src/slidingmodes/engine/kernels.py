@@ -133,7 +133,7 @@ from .memory import call_part, call_step_at, ld, peek, st
 from .step_parts import actuate, estimate_targets
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
 def _commit(iw, fw, t):  # pragma: no cover - compiled
     """Command channels and the commit of a successful step (estimates, holds, sigma_{k-1})."""
     nv = ld(iw, H_NV)
@@ -254,7 +254,7 @@ def model_terms(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
     return 0
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
 def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
     """Every manifold, the stacked sigma / J / drift and sigma_{k-1} of every level, J P and
     J P n, the sigma channels. Returns TASK_OK or a task status."""
@@ -318,21 +318,10 @@ def _levels(iw, fw, t, q, v, F, nv):  # pragma: no cover - compiled
     return TASK_OK
 
 
-def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - compiled
-    """One discrete step (module docstring) on (pointer, size) pairs: q (H_NQ), the velocity
-    estimate v of this sample (H_NV), F (nF), the program iw (niw) and the workspace fw (nfw).
-
-    Compiled only as the C function of :func:`step_address` (the compiled loops call it by
-    address, Python through :func:`step_entry`; with ``H_COMMIT_ONLY`` set it only commits:
-    :func:`commit_kernel`): a jitted function of its own, wrapped by a C
-    function, had its code go through LLVM twice (its library, then linked into the wrapper's).
-    """
-    iw = carray(iwp, niw)
-    fw = carray(fwp, nfw)
-    if ld(iw, H_COMMIT_ONLY) == 1:  # commit_kernel: the commit after a rank report
-        st(iw, H_COMMIT_ONLY, 0)
-        _commit(iw, fw, t)
-        return OK
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
+def _control(t, qp, vp, Fp, nF, iw, fw):  # pragma: no cover - compiled
+    """Steps 1-6 of the module docstring up to the commit: OK when the step is to be committed,
+    else the code :func:`step_body` returns (a fault, a task error, a rank report)."""
     q = carray(qp, iw[H_NQ])
     v = carray(vp, iw[H_NV])
     F = carray(Fp, nF)
@@ -385,6 +374,28 @@ def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - comp
     for li in range(ld(iw, H_NLEV)):
         lrow = ld(iw, H_O_LEVELS) + li * LV_W
         st(iw, lrow + LV_RANK, ld(iw, lrow + LV_LOST))
+    return OK
+
+
+def step_body(t, qp, vp, Fp, nF, iwp, niw, fwp, nfw):  # pragma: no cover - compiled
+    """One discrete step (module docstring) on (pointer, size) pairs: q (H_NQ), the velocity
+    estimate v of this sample (H_NV), F (nF), the program iw (niw) and the workspace fw (nfw).
+
+    Compiled only as the C function of :func:`step_address` (the compiled loops call it by
+    address, Python through :func:`step_entry`; with ``H_COMMIT_ONLY`` set it only commits:
+    :func:`commit_kernel`): a jitted function of its own, wrapped by a C
+    function, had its code go through LLVM twice (its library, then linked into the wrapper's).
+    Its parts are LLVM-inlined into it (``forceinline``: each is called once here, so its code
+    is not duplicated, and no call passes the arrays' fields and checks a status per part).
+    """
+    iw = carray(iwp, niw)
+    fw = carray(fwp, nfw)
+    if ld(iw, H_COMMIT_ONLY) == 1:  # commit_kernel: the commit after a rank report
+        st(iw, H_COMMIT_ONLY, 0)
+    else:
+        code = _control(t, qp, vp, Fp, nF, iw, fw)
+        if code != OK:
+            return code
     _commit(iw, fw, t)
     return OK
 

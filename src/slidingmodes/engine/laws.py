@@ -25,7 +25,7 @@ from .layout import (
 from .memory import ld, st
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
 def _sign(s):  # pragma: no cover - compiled
     """np.sign: 1, -1, 0, or NaN for NaN."""
     return 1.0 if s > 0 else (-1.0 if s < 0 else (0.0 if s == 0 else s))
@@ -47,7 +47,7 @@ def _finite_time(fw, p, k, osig, opsi):  # pragma: no cover - compiled
         st(fw, opsi + i, coef * ld(fw, osig + i))
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
 def reaching_law(iw, fw, lrow, k, osig, opsi):  # pragma: no cover - compiled
     """Psi(sigma) of the level's reaching law (control.reaching) at opsi."""
     kind = ld(iw, lrow + LV_LAW)

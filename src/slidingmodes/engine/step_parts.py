@@ -49,7 +49,7 @@ from .layout import (
 from .memory import call_part, ld, st
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
 def estimate_targets(iw, fw):  # pragma: no cover - compiled
     """Each level's d (the estimator) and target -d - Psi(sigma), written at LV_F_D: a
     DisturbanceObserver's or an EquivalentControlEstimate's d from its block (:mod:`.estimators`,
@@ -76,7 +76,7 @@ def estimate_targets(iw, fw):  # pragma: no cover - compiled
             st(fw, od + i, -ld(fw, od + i) - ld(fw, ops + i))
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", forceinline=True, **CALLEE)
 def actuate(iw, fw, nv):  # pragma: no cover - compiled
     """u_req, the bound (eq. (6) or a clip), applied force; False when not finite (fault 2)."""
     nu = ld(iw, H_NU)
