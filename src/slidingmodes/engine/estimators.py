@@ -62,6 +62,20 @@ def _filter(g, dt):  # pragma: no cover - compiled
     return 1.0 if math.isinf(g) else 1.0 - math.exp(-g * dt)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def rows_disturbance(fw, oJP, ox, odr, od, k, nv):  # pragma: no cover - compiled
+    """d = -J P x + drift of k rows (J P at ``oJP``, rows of nv; the drift at ``odr``; d written
+    at ``od``) from a joint-level vector x at ``ox``: the observer's tau_dis for a level's rows
+    (:func:`dob_c`) and for the limit rows (:func:`~.limited.limited_c`, which also takes the
+    exact model's d from it with x = n): the one form of a row's d from a joint-level term."""
+    for i in range(k):
+        acc = 0.0
+        ri = oJP + i * nv
+        for c in range(nv):
+            acc += ld(fw, ri + c) * ld(fw, ox + c)
+        st(fw, od + i, -acc + ld(fw, odr + i))
+
+
 def dob_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, phase, b_, c_, d_):  # pragma: no cover - compiled
     """The disturbance observer's block: ``EST_ESTIMATE`` -- tau_dis = n_ff + z_new with
     z_new = z + a (tau_prev - n_prev - M (v - v_prev)/dt - z), then each level's
@@ -108,15 +122,8 @@ def dob_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, phase, b_, c_, d_):  # pragma: 
         st(fw, odob + 3 * nv + i, nff + zn)
     for li in range(ld(iw, H_NLEV)):
         lrow = ld(iw, H_O_LEVELS) + li * LV_W
-        odr = ld(iw, lrow + LV_F_DRIFT)
-        oJP = ld(iw, lrow + LV_F_JP)
-        od = ld(iw, lrow + LV_F_D)
-        for i in range(ld(iw, lrow + LV_DIM)):
-            acc = 0.0
-            ri = oJP + i * nv
-            for c in range(nv):
-                acc += ld(fw, ri + c) * ld(fw, odob + 3 * nv + c)
-            st(fw, od + i, -acc + ld(fw, odr + i))
+        rows_disturbance(fw, ld(iw, lrow + LV_F_JP), odob + 3 * nv, ld(iw, lrow + LV_F_DRIFT),
+                         ld(iw, lrow + LV_F_D), ld(iw, lrow + LV_DIM), nv)
     return 0
 
 

@@ -27,6 +27,7 @@ import math
 from numba import carray, njit
 
 from . import layout as K
+from .estimators import rows_disturbance
 from .hierarchy import hierarchy
 from .jit_options import CALLEE
 from .kinematics import eval_task, joint_task
@@ -154,25 +155,16 @@ def _disturbance(iw, fw, nv, n):  # pragma: no cover - compiled
     blk = ld(iw, H_LIMITS)
     _, oJP, osig, odr, od, otg, _, _, _, _, _, _, _ = _offsets(iw, n, nv)
     est = ld(iw, H_EST)
-    odob = ld(iw, H_F_DOB)
-    on = ld(iw, H_F_N)
+    if est == EST_EXACT or est == EST_DOB:  # -J P n + drift, or -J P tau_dis + drift
+        ox = ld(iw, H_F_N) if est == EST_EXACT else ld(iw, H_F_DOB) + 3 * nv
+        rows_disturbance(fw, oJP, ox, odr, od, n, nv)
+    else:  # no estimate (LimitedController accepts no other estimator)
+        for i in range(n):
+            st(fw, od + i, 0.0)
     for i in range(n):
-        rjp = oJP + i * nv
-        d = 0.0
-        if est == EST_EXACT:
-            acc = 0.0
-            for c in range(nv):
-                acc += ld(fw, rjp + c) * ld(fw, on + c)
-            d = -acc + ld(fw, odr + i)
-        elif est == EST_DOB:
-            acc = 0.0
-            for c in range(nv):
-                acc += ld(fw, rjp + c) * ld(fw, odob + 3 * nv + c)
-            d = -acc + ld(fw, odr + i)
         lrow = ld(iw, blk + K.LM_O_ROWS) + i * K.LR_W
         D = ld(fw, ld(iw, lrow + K.LR_F) + 3)
-        st(fw, od + i, d)
-        st(fw, otg + i, -d - D * ld(fw, osig + i))
+        st(fw, otg + i, -ld(fw, od + i) - D * ld(fw, osig + i))
 
 
 @njit(cache=True, error_model="numpy", **CALLEE)
