@@ -334,7 +334,9 @@ def test_stale_kernel_caches_are_dropped():
 def test_pzt_scalar_rk4_equals_the_python_rk4_bit_for_bit():
     """Both loops integrate the PZT with rk4_steps' scalar branch (the state in registers, the
     rhs's scalar form pzt_derivative): it must give the Python RK4 (rk4_reference over the
-    array rhs) bit for bit, in free motion, into the contact and recording every substep."""
+    array rhs) bit for bit, in free motion, into the contact, recording every substep and not
+    recording (the branch's two loops: the second holds no store, so the compiler keeps the
+    parameters and their reciprocals in registers)."""
     from slidingmodes.plants.piezo import PiezoStack
     from slidingmodes.sim.world import OneDofWorld
 
@@ -347,3 +349,10 @@ def test_pzt_scalar_rk4_equals_the_python_rk4_bit_for_bit():
     np.testing.assert_array_equal(rec_c, rec_p)
     fe = w.signals(np.zeros(2000), rec_c)["F_e"]
     assert fe[0] == 0.0 and np.any(fe > 0)  # starts free, reaches the contact
+    # without a record: the same final state, and the same as the Python RK4 from states on
+    # the way, in and out of the contact
+    np.testing.assert_array_equal(w.integrate(y0, 0.0, np.array([70.0]), 5e-6, 2000), yp)
+    for j0 in range(100, 2000, 300):
+        y_j, t_j, u = rec_p[j0 - 1], j0 * 5e-6, np.array([70.0 - 0.01 * j0])
+        np.testing.assert_array_equal(w.integrate(y_j, t_j, u, 5e-6, 10),
+                                      w.integrate(y_j, t_j, u, 5e-6, 10, compiled=False))
