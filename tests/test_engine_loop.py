@@ -335,8 +335,8 @@ def test_pzt_scalar_rk4_equals_the_python_rk4_bit_for_bit():
     """Both loops integrate the PZT with rk4_steps' scalar branch (the state in registers, the
     rhs's scalar form pzt_derivative): it must give the Python RK4 (rk4_reference over the
     array rhs) bit for bit, in free motion, into the contact, recording every substep and not
-    recording (the branch's two loops: the second holds no store, so the compiler keeps the
-    parameters and their reciprocals in registers)."""
+    recording (the loop's stores of the record are conditional: without them the compiler may
+    schedule the same operations otherwise, never change them)."""
     from slidingmodes.plants.piezo import PiezoStack
     from slidingmodes.sim.world import OneDofWorld
 

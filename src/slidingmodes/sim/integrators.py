@@ -88,52 +88,35 @@ def compiled_rhs(kind: int, t: float, y: FloatArray, u: FloatArray, p: FloatArra
 
 
 @nb.njit(cache=True, inline="always")
-def _pzt_rk4_step(t, x0, x1, x2, x3, u, h, p):
-    """One RK4 step of the PZT from (t, x0..x3) with the command u held: its state after it.
-    The one RK4 step of :func:`_pzt_rk4_steps` (both of its loops call it)."""
-    hh = 0.5 * h
-    h6 = h / 6.0
-    a0, a1, a2, a3 = pzt_derivative(t, x0, x1, x2, x3, u, p)
-    b0, b1, b2, b3 = pzt_derivative(t + 0.5 * h, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2,
-                                    x3 + hh * a3, u, p)
-    c0, c1, c2, c3 = pzt_derivative(t + 0.5 * h, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2,
-                                    x3 + hh * b3, u, p)
-    d0, d1, d2, d3 = pzt_derivative(t + h, x0 + h * c0, x1 + h * c1, x2 + h * c2,
-                                    x3 + h * c3, u, p)
-    x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
-    x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-    x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-    x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-    return x0, x1, x2, x3
-
-
-@nb.njit(cache=True, inline="always")
 def _pzt_rk4_steps(y, t, u, h, n, p, record, row0, do_record):
     """The RK4 steps of :func:`rk4_steps` for the PZT, its state held in scalars: the same
     operations in the same order as the array loop (so the same numbers, bit for bit), but
     without the stores and reloads of the stage arrays (which the compiler must keep: it cannot
-    prove that ``y``, the stages and ``p`` do not overlap).
-
-    Two loops, one with the record's stores and one without any store: in the second the
-    compiler may keep the parameters (and the reciprocals ``pzt_derivative`` forms from them)
-    in registers over all ``n`` steps; with a store in the loop it must read them again after
-    each step (``record`` might overlap ``p``), and divide again."""
+    prove that ``y``, the stages and ``p`` do not overlap), and with ``p`` read once."""
     x0 = y[0]
     x1 = y[1]
     x2 = y[2]
     x3 = y[3]
-    if do_record:
-        for i in range(n):
-            x0, x1, x2, x3 = _pzt_rk4_step(t, x0, x1, x2, x3, u, h, p)
-            t = t + h
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for i in range(n):
+        a0, a1, a2, a3 = pzt_derivative(t, x0, x1, x2, x3, u, p)
+        b0, b1, b2, b3 = pzt_derivative(t + 0.5 * h, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2,
+                                        x3 + hh * a3, u, p)
+        c0, c1, c2, c3 = pzt_derivative(t + 0.5 * h, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2,
+                                        x3 + hh * b3, u, p)
+        d0, d1, d2, d3 = pzt_derivative(t + h, x0 + h * c0, x1 + h * c1, x2 + h * c2,
+                                        x3 + h * c3, u, p)
+        x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        t = t + h
+        if do_record:
             record[row0 + i, 0] = x0
             record[row0 + i, 1] = x1
             record[row0 + i, 2] = x2
             record[row0 + i, 3] = x3
-    else:
-        for i in range(n):
-            x0, x1, x2, x3 = _pzt_rk4_step(t, x0, x1, x2, x3, u, h, p)
-            t = t + h
     y[0] = x0
     y[1] = x1
     y[2] = x2
