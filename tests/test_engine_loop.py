@@ -356,3 +356,24 @@ def test_pzt_scalar_rk4_equals_the_python_rk4_bit_for_bit():
         y_j, t_j, u = rec_p[j0 - 1], j0 * 5e-6, np.array([70.0 - 0.01 * j0])
         np.testing.assert_array_equal(w.integrate(y_j, t_j, u, 5e-6, 10),
                                       w.integrate(y_j, t_j, u, 5e-6, 10, compiled=False))
+
+
+def test_kept_returns_its_argument_bit_for_bit():
+    """memory.kept, the optimization barrier of the sensors' quantization branch, is the
+    identity on every float64: signed zeros, subnormals, infinities and NaN payloads."""
+    import numba as nb
+
+    from slidingmodes.engine.memory import kept
+
+    @nb.njit
+    def through(a, out):
+        for i in range(a.size):
+            out[i] = kept(a[i])
+
+    bits = np.array([0, 1 << 63, 1, 0x000FFFFFFFFFFFFF, 0x7FF0000000000000, 0xFFF0000000000000,
+                     0x7FF8000000000001, 0xFFF4000000000123, 0x3FF0000000000001,
+                     0x7FEFFFFFFFFFFFFF], dtype=np.uint64)
+    a = bits.view(np.float64)
+    out = np.empty_like(a)
+    through(a, out)
+    assert out.view(np.uint64).tolist() == bits.tolist()

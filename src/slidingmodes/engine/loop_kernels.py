@@ -72,7 +72,7 @@ from .layout import (
     SS_POS,
     SS_SUM,
 )
-from .memory import borrow, call_step
+from .memory import borrow, call_step, kept
 
 
 @nb.njit(cache=True, inline="always")
@@ -112,7 +112,9 @@ def sensor_value(i, t, val, ci, sens_par, faults, noise, noise_off, ss):
         ss[i, SS_POS] = pos + 1
     q = sens_par[i, SP_QUANT]
     if q > 0:
-        val = np.rint(val / q) * q
+        # kept: the division stays inside the branch (if-converted, it was computed for every
+        # sample and selected: its latency on the loop's chain even with q = 0; ~2 % of a step)
+        val = np.rint(kept(val) / q) * q
     for f in range(ci[CI_NFAULT]):
         if int(faults[f, 0]) == i and faults[f, 1] <= t and t < faults[f, 2]:
             val = np.nan

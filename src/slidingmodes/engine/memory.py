@@ -203,6 +203,30 @@ def _borrow(typingctx, arr):  # pragma: no cover - compiled
 borrow: Any = intrinsic(_borrow)
 
 
+def _kept(typingctx, x):  # pragma: no cover - compiled
+    """``x`` (float64) itself, through an empty assembler statement marked as having side
+    effects: the same bits, but the optimizer may not compute it, or anything that depends on
+    it, before the branch that holds it (no if-conversion into a select)."""
+    if not isinstance(x, types.Float) or x.bitwidth != 64:
+        return None
+    sig = types.float64(x)
+
+    def codegen(context, builder, signature, args):
+        i64 = llvmir.IntType(64)
+        bits = builder.bitcast(args[0], i64)
+        fnty = llvmir.FunctionType(i64, [i64])
+        out = builder.asm(fnty, "", "=r,0", [bits], side_effect=True)
+        return builder.bitcast(out, llvmir.DoubleType())
+
+    return sig, codegen
+
+
+#: ``kept(x)`` is ``x`` in a branch the compiler must keep a branch: a cheap conditional step
+#: (a sensor's quantization) is otherwise computed for every sample and selected, and its
+#: latency then lies on the loop's dependency chain even when the condition is false
+kept: Any = intrinsic(_kept)
+
+
 def _step_call_prefix(context, builder, signature, args):  # pragma: no cover - compiled
     """The C step kernel ``int64 f(t, q*, v*, F*, nF, iw*, niw, fw*, nfw)`` at the address
     ``args[0]`` and its first five arguments (t, q, v, F and F's size) from ``args[1:5]``."""
