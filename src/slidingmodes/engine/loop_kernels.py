@@ -113,7 +113,7 @@ def sensor_value(i, t, val, ci, sens_par, faults, noise, noise_off, ss):
     q = sens_par[i, SP_QUANT]
     if q > 0:
         # kept: the division stays inside the branch (if-converted, it was computed for every
-        # sample and selected: its latency on the loop's chain even with q = 0; ~2 % of a step)
+        # sample and selected: its latency on the loop's chain even with q = 0; ~1 % of a step)
         val = np.rint(kept(val) / q) * q
     for f in range(ci[CI_NFAULT]):
         if int(faults[f, 0]) == i and faults[f, 1] <= t and t < faults[f, 2]:

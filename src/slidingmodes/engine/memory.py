@@ -7,7 +7,8 @@
   compare and a select) to every access, which costs about a third of a small matrix product;
 * :func:`borrowed_f64`, :func:`borrowed_i64` -- the same memory without a reference-counted
   owner: compiled code takes and releases a reference (an atomic operation) each time an owned
-  array crosses a function boundary, so the step kernel hands borrowed views to its helpers.
+  array crosses a function boundary, so the step kernel hands borrowed views to its helpers;
+* :data:`kept` -- a float64 unchanged, in a branch the compiler must keep (not if-converted).
 """
 
 from __future__ import annotations
