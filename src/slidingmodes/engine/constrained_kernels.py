@@ -26,6 +26,14 @@ address in an int64 table (``T_*``, :func:`~.memory.f64_at`): numba's dispatch u
 array argument at every call (~45 ns each), an integer costs a few.
 
 The frame table's rows (:mod:`.layout` ``FR_*``): 0 tip a, 1 tip b, then the handle's.
+
+Sizes passed to a jitted callee are run-time integers (``two = np.int64(2)``,
+``np.int64(T_SIZE)``): numba types a literal argument as ``Literal[int](...)`` and compiles the
+callee once more for each literal (:func:`~.memory.f64_at_c` five times, :func:`~.memory.i64_at`
+three in bilateral-xy's kernels, docs/performance.md); the values are the same, so is the
+arithmetic. The small callees with one compiled caller (or a one-line body) are inlined by numba
+(``inline="always"``: :func:`frame_out`, :func:`_cholesky`, :func:`rk4_stage`, :func:`stage`),
+not compiled and optimized as libraries of their own.
 """
 
 from __future__ import annotations
@@ -83,7 +91,7 @@ T_NWS = 12
 T_SIZE = 13
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", inline="always")
 def frame_out(iwf, row):  # pragma: no cover - compiled
     """fw offset of frame ``row``'s outputs: p (3), R (9), J6 (6 x nv, row-major), a6 (6)."""
     return iwf[iwf[H_O_FRAMES] + row * FR_W + FR_OUT]
@@ -125,7 +133,7 @@ def scratch_size(nv):  # pragma: no cover - compiled
     return nv * nv + 7 * nv + 14
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", inline="always")
 def _cholesky(M, nv, C):  # pragma: no cover - compiled
     """Lower Cholesky factor of the symmetric M (upper triangle read) into C; False: not SPD."""
     for j in range(nv):
@@ -202,10 +210,11 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
             f[i] = f[i] + (fwf[jh + i] * ws[o_f] + fwf[jh + nv + i] * ws[o_f + 1])
     _solve(C, nv, f, x)  # M^-1 f
     if pw[o_s + P_CLOSED] != 0.0:
+        two = np.int64(2)  # a run-time size: one f64_at / f64_at_c for every size (module docstring)
         ja = oa + 12
         jb = ob + 12
-        J = f64_at_c(wk, 2, nv)
-        MiJt = f64_at_c(wk + 16 * nv, nv, 2)
+        J = f64_at_c(wk, two, nv)
+        MiJt = f64_at_c(wk + 16 * nv, nv, two)
         col = f64_at(wk + 32 * nv, nv)
         wk += 40 * nv
         for r in range(2):
@@ -215,9 +224,9 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
             _solve(C, nv, col, f)  # f reused: M^-1 J_r^T
             for i in range(nv):
                 MiJt[i, r] = f[i]
-        A = f64_at_c(wk, 2, 2)
-        Jv = f64_at(wk + 32, 2)
-        JMf = f64_at(wk + 48, 2)
+        A = f64_at_c(wk, two, two)
+        Jv = f64_at(wk + 32, two)
+        JMf = f64_at(wk + 48, two)
         A[:] = 0.0
         Jv[:] = 0.0
         JMf[:] = 0.0
@@ -229,7 +238,7 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
                 JMf[r] += J[r, i] * x[i]
         a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
         det = a * d - b * c
-        L = f64_at_c(wk + 64, 2, 2)
+        L = f64_at_c(wk + 64, two, two)
         if not (abs(det) > SINGULAR_RCOND * (a + d) ** 2) or not math.isfinite(det):
             L[:] = math.nan
         else:
@@ -240,7 +249,7 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
         w = pw[o_s + P_WB]
         aa = ja + 6 * nv  # the classical accelerations' linear part
         ab = jb + 6 * nv
-        rhs = f64_at(wk + 96, 2)
+        rhs = f64_at(wk + 96, two)
         for r in range(2):
             gamma = ((fwf[aa + r] - fwf[ab + r]) + 2.0 * w * Jv[r]
                      + w * w * (fwf[oa + r] - fwf[ob + r]))
@@ -260,7 +269,7 @@ def dynamics(t, o_y, Mu, nle, iwf, fwf, pw, hmode, ws):  # pragma: no cover - co
     return ok
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", inline="always")
 def rk4_stage(s, h, ws, nv):  # pragma: no cover - compiled
     """Stage ``s`` (0..3) of the reference's RK4 step from y given q'' at yt: k_s = [v(yt),
     q''], then the next stage's point into yt, or (s = 3) the step's result into y and yt. Same
@@ -308,7 +317,7 @@ def stage(s, t, h, Mu, nle, faddr, iwf, fwf, pw, hmode, ws):  # pragma: no cover
 def stage_at(s, t, h, tab):  # pragma: no cover - compiled
     """:func:`stage` with its arrays and scalars read from the int64 table at the address
     ``tab`` (``T_*``): four scalar arguments to dispatch instead of eleven."""
-    tb = i64_at(tab, T_SIZE)
+    tb = i64_at(tab, np.int64(T_SIZE))
     nv = tb[T_NV]
     return stage(s, t, h, f64_at_f(tb[T_M], nv, nv), f64_at(tb[T_NLE], nv), tb[T_FADDR],
                  i64_at(tb[T_IW], tb[T_NIW]), f64_at(tb[T_FW], tb[T_NFW]),

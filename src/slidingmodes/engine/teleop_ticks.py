@@ -25,6 +25,12 @@ Installed by :func:`.constrained.install` on a ``TeleoperatorWorld`` whose maste
 compiled integrator (``world.compiled_ticks``); :meth:`CompiledTicks.start` takes over a
 SensorBank after its first sample and read, or returns None (the Python ``_advance`` runs) when
 a sensor reads a signal outside the tick's (``unsupported_reason``).
+
+Sizes passed to a jitted callee are run-time integers (``np.int64(TT_SIZE)``, ``np.int64(2)``,
+...), and :func:`tick_stage` calls ``stage_at(np.int64(0), ...)``: a literal argument is typed
+``Literal[int](...)`` and numba compiles the callee once more for it (``stage_at``, with
+``stage`` inlined, a second time for ``Literal[int](0)``: 5 602 LLVM IR instructions;
+docs/performance.md). :func:`tick` is inlined into :func:`tick_at`, its one caller.
 """
 
 from __future__ import annotations
@@ -42,7 +48,6 @@ from ..sim.bilateral_world import DEVICE_PARAMS
 from ..sim.sensors import Sensor, SensorBank
 from . import constrained_kernels as ck
 from . import layout as K
-from .jit_options import CALLEE
 from .loop_kernels import read_sensors, sensor_value
 from .memory import F1, F2, I1, f64_at, f64_at_c, i64_at
 from .multibody import vector_noise
@@ -60,7 +65,7 @@ SIGNATURES: dict[str, tuple[str, ...]] = {
 MASTER_SIGNALS = ("q_a1", "q_a2", "F_h_x", "F_h_y", "x_m_x", "x_m_y", "v_m_x", "v_m_y")
 
 
-@nb.njit(cache=True, error_model="numpy", **CALLEE)
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def tick(t, ym, ys, faddr, iwf, fwf, pw, hmode, ws, home, sp, n_dev, ci, sens_par, faults,
          noise, noise_off, ss, src, due, sv):  # pragma: no cover - compiled
     """One sensor tick at (t, [ym, ys]) with Pinocchio's Data at ym (module docstring): the
@@ -118,7 +123,7 @@ TT_SIZE = 24
 def tick_at(j, ttab):  # pragma: no cover - compiled
     """Tick j of the period (:func:`tick`) with every array read from the int64 table at the
     address ``ttab`` (``TT_*``): two scalar arguments to dispatch instead of 21."""
-    tb = i64_at(ttab, TT_SIZE)
+    tb = i64_at(ttab, np.int64(TT_SIZE))
     ns = tb[TT_NSENS]
     due = i64_at(tb[TT_DUE] + 8 * j * ns, ns)
     any_due = False
@@ -127,7 +132,7 @@ def tick_at(j, ttab):  # pragma: no cover - compiled
             any_due = True
     if not any_due:
         return  # no sensor due at this tick: nothing to sample
-    st = i64_at(tb[TT_STAGE], ck.T_SIZE)
+    st = i64_at(tb[TT_STAGE], np.int64(ck.T_SIZE))
     nv = st[ck.T_NV]
     n_ws = st[ck.T_NWS]
     ws = f64_at(st[ck.T_WS], n_ws)
@@ -137,11 +142,11 @@ def tick_at(j, ttab):  # pragma: no cover - compiled
     ym = f64_at(st[ck.T_WS] + 8 * ck.ws_offsets(nv)[1], 2 * nv)  # the stage point yt
     tick(f64_at(tb[TT_T], nt)[j], ym, ys, st[ck.T_FADDR],
          i64_at(st[ck.T_IW], st[ck.T_NIW]), f64_at(st[ck.T_FW], st[ck.T_NFW]),
-         f64_at(st[ck.T_PW], st[ck.T_NPW]), st[ck.T_MODE], ws, f64_at(tb[TT_HOME], 2),
+         f64_at(st[ck.T_PW], st[ck.T_NPW]), st[ck.T_MODE], ws, f64_at(tb[TT_HOME], np.int64(2)),
          f64_at(tb[TT_SP], tb[TT_NSP]), tb[TT_NDEV], i64_at(tb[TT_CI], tb[TT_NCI]),
-         f64_at_c(tb[TT_PAR], ns, K.SP_SIZE), f64_at_c(tb[TT_FAULTS], tb[TT_NFAULT], 3),
+         f64_at_c(tb[TT_PAR], ns, np.int64(K.SP_SIZE)), f64_at_c(tb[TT_FAULTS], tb[TT_NFAULT], np.int64(3)),
          f64_at(tb[TT_NOISE], tb[TT_NNOISE]), i64_at(tb[TT_NOISE_OFF], ns),
-         f64_at_c(tb[TT_SS], ns, K.SS_SIZE), i64_at(tb[TT_SRC], ns),
+         f64_at_c(tb[TT_SS], ns, np.int64(K.SS_SIZE)), i64_at(tb[TT_SRC], ns),
          due, f64_at(tb[TT_SV], tb[TT_NSV]))
 
 
@@ -151,7 +156,7 @@ def tick_stage(t, h, tab, j, ttab):  # pragma: no cover - compiled
     (:func:`.constrained_kernels.stage_at` on the table ``tab``): the two calls the
     integrator makes at the first evaluation of tick j + 1, in one."""
     tick_at(j, ttab)
-    return ck.stage_at(0, t, h, tab)
+    return ck.stage_at(np.int64(0), t, h, tab)
 
 
 @nb.njit(cache=True, error_model="numpy")
