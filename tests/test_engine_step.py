@@ -152,8 +152,24 @@ def panda_plane_levels(model: Any, plant: RigidBodyPlant) -> list[Level]:
 
 # ------------------------------------------------------------------------------------------------
 # the small linear algebra against numpy
+def _entries(module: Any, names: tuple[str, ...]) -> Any:
+    """Jitted entries from Python to ``module``'s kernels ``names``: only compiled code calls
+    them (``jit_options.CALLEE``: no CPython wrapper of their own)."""
+    from types import SimpleNamespace
+
+    from numba import njit
+
+    def entry(fn: Any) -> Any:
+        return njit(lambda *args: fn(*args))
+
+    return SimpleNamespace(**{name: entry(getattr(module, name)) for name in names})
+
+
 def test_linear_algebra_kernels_match_lapack(rng: np.random.Generator) -> None:
-    from slidingmodes.engine import linalg as la
+    from slidingmodes.engine import linalg
+
+    la = _entries(linalg, ("jacobi_eigh", "tridiagonalize", "sturm_count", "reflect",
+                           "tridiagonal_solve", "cholesky", "cholesky_solve", "cholesky_inverse"))
 
     for n, rank in ((7, 7), (7, 4), (3, 2), (6, 6), (2, 1)):
         B = rng.standard_normal((n, rank)) * rng.uniform(0.1, 3.0, rank)

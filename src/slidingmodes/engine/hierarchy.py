@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import carray, njit
 
+from .jit_options import CALLEE
 from .layout import (
     F_DAMPING,
     F_RANK_TOL,
@@ -361,7 +362,7 @@ def hierarchy_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, oP, otau, d_):  # pra
     return 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def hierarchy(iw, fw, nv, oP, otau):  # pragma: no cover - compiled
     """:func:`hierarchy_c` on arrays, by address (``H_ADDR_HIER``, bound by :mod:`.parts` for
     every program that may call it): the entry of :mod:`.limited`, which so does not link the

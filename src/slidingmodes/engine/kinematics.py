@@ -28,6 +28,7 @@ import numpy as np
 from numba import carray, njit
 
 from ..manifolds.frame import chart_coefficients
+from .jit_options import CALLEE
 from .layout import (
     FR_COLS,
     FR_JOINT,
@@ -173,7 +174,7 @@ def eval_frames(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, a_, b_, c_, d_):  # pragm
 _c_coeffs = njit(cache=True, error_model="numpy", inline="always")(chart_coefficients)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _skew(fw, ox, oS):  # pragma: no cover - compiled
     """[x]_x (3 x 3, row-major at oS) of the 3-vector at ox."""
     st(fw, oS, 0.0)
@@ -187,7 +188,7 @@ def _skew(fw, ox, oS):  # pragma: no cover - compiled
     st(fw, oS + 8, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _orientation(fw, out, pf, v, nv, ox, oJ, ojd, r0, sc):  # pragma: no cover - compiled
     """FrameOrientation into rows r0..r0+2 of x (ox), J (oJ, rows of nv) and J' v (ojd);
     ``sc``: offset of 60 floats of scratch. Returns a task status."""
@@ -509,7 +510,7 @@ def _other_term(fw, kind, pf, m, dim, t, o_r, o_rd, o_rdd):  # pragma: no cover 
                 st(fw, o_rdd + i, ld(fw, o_rdd + i) + (6.0 * c0 * dx + 2.0 * c1))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def eval_task(iw, fw, row, o_frames, q, v, nv, ox, oJ, ojd, sc):  # pragma: no cover - compiled
     """:func:`task_c` on arrays, by address (``H_ADDR_TASK``, bound by :mod:`.parts` for every
     program that may call it): the entry of :mod:`.limited`, which so does not link the task

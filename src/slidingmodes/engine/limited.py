@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import carray, njit
 
 from . import layout as K
@@ -228,7 +229,7 @@ def _push_of(iw, fw, nv, n, oact, na, oout):  # pragma: no cover - compiled
         first = NG
         if na > 0:
             first = _gather(iw, fw, nv, n, oact, na)
-        point_rows(iw, 0, nlev + NG, K.VS_T)
+        point_rows(iw, np.int64(0), nlev + NG, K.VS_T)
         otau = oPf + nv * nv  # (nv floats between P_f and P_f^-1)
         in_box(iw, fw, nv, first, otau)
     for i in range(n):
@@ -249,12 +250,12 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
     orows = ld(iw, blk + K.LM_O_ROWS)
     oact = ld(iw, blk + K.LM_I_ACT)
     owas = ld(iw, blk + K.LM_I_WAS)
-    nw = 0
+    nw = np.int64(0)
     for i in range(n):
         if ld(iw, orows + i * K.LR_W + K.LR_ACTIVE) == 1:
             st(iw, owas + nw, i)
             nw += 1
-    _push_of(iw, fw, nv, n, owas, 0, ofree)
+    _push_of(iw, fw, nv, n, owas, np.int64(0), ofree)
     if nw > 0:
         _push_of(iw, fw, nv, n, owas, nw, onow)
     for i in range(n):
@@ -267,7 +268,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
             i = ld(iw, owas + w)
             delta = ld(fw, ld(iw, orows + i * K.LR_W + K.LR_F) + 5)
             if ld(fw, ofree + i) <= -delta:
-                m = 0
+                m = np.int64(0)
                 for u in range(nw):
                     if u != w:
                         st(iw, oact + m, ld(iw, owas + u))
@@ -275,7 +276,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
                 _push_of(iw, fw, nv, n, oact, m, oone)
                 st(fw, opush + i, ld(fw, oone + i))
     ch = ld(iw, H_F_CH)
-    na = 0
+    na = np.int64(0)
     for i in range(n):
         lrow = orows + i * K.LR_W
         pf = ld(iw, lrow + K.LR_F)
@@ -304,7 +305,7 @@ def _modes(iw, fw, nv, n):  # pragma: no cover - compiled
             if ld(iw, lrow + K.LR_ACTIVE) == 0 and ld(fw, oone + i) > -ld(fw, ld(iw, lrow + K.LR_F) + 5):
                 st(iw, lrow + K.LR_ACTIVE, 1)
                 st(fw, ch + ld(iw, lrow + K.LR_CH_ACT), 1.0)
-        na = 0
+        na = np.int64(0)
         for i in range(n):
             if ld(iw, orows + i * K.LR_W + K.LR_ACTIVE) == 1:
                 st(iw, oact + na, i)
@@ -332,7 +333,7 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
     orows = ld(iw, blk + K.LM_O_ROWS)
     oact = ld(iw, blk + K.LM_I_ACT)
     okeep = ld(iw, blk + K.LM_I_WAS)  # (the pushes are done: its list is free)
-    m = 0
+    m = np.int64(0)
     for r in range(na):
         i = ld(iw, oact + r)
         acc = 0.0
@@ -350,7 +351,7 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
     else:
         for r in range(NG):
             st(iw, ovl + r * K.LV_W + K.LV_DIM, 0)
-    point_rows(iw, 0, nlev + NG, K.VS_T)
+    point_rows(iw, np.int64(0), nlev + NG, K.VS_T)
     nfix2 = in_box(iw, fw, nv, first2, otry)
     ok = True
     k = 0
@@ -389,7 +390,7 @@ def _set_aside(iw, fw, nv, n, na, first, nfix, otau):  # pragma: no cover - comp
             st(fw, otau + c, ld(fw, otry + c))
         return first2, nfix2
     first = _gather(iw, fw, nv, n, oact, na)
-    point_rows(iw, 0, nlev + NG, K.VS_T)
+    point_rows(iw, np.int64(0), nlev + NG, K.VS_T)
     nfix = in_box(iw, fw, nv, first, otau)
     return first, nfix
 
@@ -447,7 +448,7 @@ def limited_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_ou
         for c in range(nv):
             st(fw, otau + c, ld(fw, otfree + c))
     else:
-        point_rows(iw, 0, nlev + NG, K.VS_T)
+        point_rows(iw, np.int64(0), nlev + NG, K.VS_T)
         nfix = in_box(iw, fw, nv, first, otau)
         if na > 0:
             first, nfix = _set_aside(iw, fw, nv, n, na, first, nfix, otau)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import carray, njit
 
 from ..manifolds.limits import PRIORITY_GROUPS
@@ -141,7 +142,7 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
     ovs = ld(iw, blk + K.LM_O_VSRC)
     if nfix == 0:
         point_rows(iw, first, count, K.VS_TINC)
-        _solve_virtual(iw, fw, nv, first, count, oP, ld(iw, H_F_M), False, otv)
+        _solve_virtual(iw, fw, nv, first, count, oP, ld(iw, H_F_M), np.bool_(False), otv)
         return
     if nfix == nv:
         for c in range(nv):
@@ -150,7 +151,7 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
         return
     ofix = ld(iw, blk + K.LM_I_FIX)
     ofree = ld(iw, blk + K.LM_I_FREE)
-    nf = 0
+    nf = np.int64(0)
     for c in range(nv):
         fixed = False
         for m in range(nfix):
@@ -196,7 +197,7 @@ def _solve_reduced(iw, fw, nv, n, first, count, nfix):  # pragma: no cover - com
         st(iw, vrow + K.LV_F_J, orj)
         st(iw, vrow + K.LV_F_JP, orjp)
         st(iw, vrow + K.LV_F_D, ort)
-    _solve_virtual(iw, fw, nf, first, count, oPf, oMf, True, ored)
+    _solve_virtual(iw, fw, nf, first, count, oPf, oMf, np.bool_(True), ored)
     for c in range(nv):
         st(fw, otv + c, ld(fw, odfix + c))
     for a in range(nf):
@@ -265,7 +266,7 @@ def box_c(iwp, niw, fwp, nfw, qp, vp, Fp, nF, t, nv, mode, box_first, box_out): 
     for c in range(nv):
         st(fw, osave + c, 0.0)
         st(fw, otv + c, 0.0)
-    nfix = 0
+    nfix = np.int64(0)
     for kk in range(1, nlev + NG + 1 - first):
         n_prev = nfix
         above = 0

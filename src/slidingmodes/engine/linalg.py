@@ -24,6 +24,7 @@ import math
 
 from numba import njit
 
+from .jit_options import CALLEE
 from .memory import ld, st
 
 #: cyclic Jacobi stops when the off-diagonal mass is below this fraction of the diagonal's
@@ -46,7 +47,7 @@ def row_times(a, orow, oM, n, oout):  # pragma: no cover - compiled
         st(a, oout + c, acc)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def cholesky(a, oA, n, shift, oL):  # pragma: no cover - compiled
     """Factor A - shift I = L L^T for symmetric A (only entries (i, j), j <= i, are read).
 
@@ -74,7 +75,7 @@ def cholesky(a, oA, n, shift, oL):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def cholesky_solve(a, oL, n, ob, ox):  # pragma: no cover - compiled
     """x = (L L^T)^-1 b for the lower factor L at ``oL``; ``ox`` may equal ``ob``."""
     for i in range(n):
@@ -90,7 +91,7 @@ def cholesky_solve(a, oL, n, ob, ox):  # pragma: no cover - compiled
         st(a, ox + i, s / ld(a, oL + i * n + i))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def cholesky_inverse(a, oL, n, oW, oI):  # pragma: no cover - compiled
     """(L L^T)^-1, full symmetric, at ``oI``; ``oW`` (n x n) is scratch for L^-1."""
     for j in range(n):  # W = L^-1 (lower), column by column
@@ -112,7 +113,7 @@ def cholesky_inverse(a, oL, n, oW, oI):  # pragma: no cover - compiled
             st(a, oI + j * n + i, s)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def jacobi_eigh(a, oA, n, oW, ow, oV):  # pragma: no cover - compiled
     """Eigen-decomposition of symmetric A (fully read): A = V diag(w) V^T.
 
@@ -190,7 +191,7 @@ def jacobi_eigh(a, oA, n, oW, ow, oV):  # pragma: no cover - compiled
     return sweeps
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def tridiagonalize(a, oA, n, oW, od, oe, ob):  # pragma: no cover - compiled
     """Householder reduction A = Q T Q^T of symmetric A (fully read), Q = H_0 H_1 ... H_{n-3}.
 
@@ -244,7 +245,7 @@ def tridiagonalize(a, oA, n, oW, od, oe, ob):  # pragma: no cover - compiled
         st(a, oe + n - 2, ld(a, oW + (n - 1) * n + n - 2))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def sturm_count(a, od, oe, n, x):  # pragma: no cover - compiled
     """Number of eigenvalues < x of the symmetric tridiagonal T (diagonal od, off-diagonal oe):
     the negative pivots of T - x I = L D L^T (Sylvester's law of inertia)."""
@@ -261,7 +262,7 @@ def sturm_count(a, od, oe, n, x):  # pragma: no cover - compiled
     return count
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def reflect(a, oW, n, ob, ox, transpose):  # pragma: no cover - compiled
     """x <- Q^T x (``transpose``) or Q x, with the reflectors of :func:`tridiagonalize`."""
     for step in range(n - 2):
@@ -277,7 +278,7 @@ def reflect(a, oW, n, ob, ox, transpose):  # pragma: no cover - compiled
             st(a, ox + i, ld(a, ox + i) - (s * ld(a, oW + i * n + k)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compiled
     """y = T^-1 z (``mu`` = 0, T positive definite) or the damped y = (T^2 + mu^2 I)^-1 T z.
 
@@ -338,7 +339,7 @@ def tridiagonal_solve(a, od, oe, n, mu, oz, oy, ol):  # pragma: no cover - compi
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def count_below(a, oA, n, x, oW, od, oe, ob):  # pragma: no cover - compiled
     """Number of eigenvalues of symmetric A (fully read) that are < x (:func:`tridiagonalize`
     then :func:`sturm_count`; scratch W n x n, d, e, b n each)."""

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from .constrained_kernels import frame_out, rk4_stage, ws_offsets
@@ -97,7 +96,7 @@ SIG_FP = 7
 SIG_SIZE = 10
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def offsets(nv):  # pragma: no cover - compiled
     """Offsets in ``ws``: (scalars, normal, point, push force, friction, command, M, factor L,
     rhs b, solution x, F_e, p_ee, F_push, J^T F, size); the generalized force of the free
@@ -119,7 +118,7 @@ def offsets(nv):  # pragma: no cover - compiled
     return o_s, o_n, o_c, o_pf, o_fr, o_u, o_m, o_l, o_b, o_x, o_fe, o_p, o_fp, o_tx, o_tx + nv
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", inline="always")
 def free_tau(pi, ws):  # pragma: no cover - compiled
     """u - friction v at yt into the free evaluation's tau (the world's ``aba`` argument
     without an interaction, element by element as there)."""
@@ -131,7 +130,7 @@ def free_tau(pi, ws):  # pragma: no cover - compiled
         ws[o_t + i] = ws[o_u + i] - ws[o_fr + i] * ws[o_v + i]
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", inline="always")
 def _advance(s, t0, h, pi, ws):  # pragma: no cover - compiled
     """The RK4 stage bookkeeping after q'' at yt (``rk4_stage``) and the stage counter."""
     nv = pi[P_NV]
@@ -163,13 +162,22 @@ def free_stage(pi, ws):  # pragma: no cover - compiled
     return ok
 
 
-@njit(cache=True, error_model="numpy", **CALLEE)
+@njit(cache=True, error_model="numpy", inline="always")
 def _frames(iwf, fwf, pi, ws):  # pragma: no cover - compiled
     """The frame block on the Data ``computeAllTerms`` just filled at yt."""
     nv = pi[P_NV]
     o = 2 * nv
     call_part(pi[P_FADDR], iwf, fwf, ws[o:o + nv], ws[o + nv:o + 2 * nv],
               ws[o + nv:o + 2 * nv], 0.0, nv, nv, nv, nv)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_dot(a, o, x, ox, n):  # pragma: no cover - compiled
+    """sum_i a[o + i] x[ox + i] over n terms, in order (a Jacobian row times v)."""
+    s = 0.0
+    for i in range(n):
+        s += a[o + i] * x[ox + i]
+    return s
 
 
 @njit(cache=True, error_model="numpy", **CALLEE)
@@ -182,37 +190,38 @@ def interaction(t, iwf, fwf, pi, ws):  # pragma: no cover - compiled
     _frames(iwf, fwf, pi, ws)
     oc = frame_out(iwf, pi[P_ROW_C])
     jc = oc + 12
-    pd = np.empty(3)
     for r in range(3):
         ws[o_p + r] = fwf[oc + r]
-        s = 0.0
-        for i in range(nv):
-            s += fwf[jc + r * nv + i] * ws[o_v + i]
-        pd[r] = s
+    pd0 = _row_dot(fwf, jc, ws, o_v, nv)  # the contact point's velocity J_c v
+    pd1 = _row_dot(fwf, jc + nv, ws, o_v, nv)
+    pd2 = _row_dot(fwf, jc + 2 * nv, ws, o_v, nv)
     for i in range(nv):
         ws[o_tx + i] = 0.0
-    Fc = np.zeros(3)
+    f0 = f1 = f2 = 0.0  # the contact force F_c
     if pi[P_TABLE] != 0:  # table_force
         n0, n1, n2 = ws[o_n], ws[o_n + 1], ws[o_n + 2]
         delta = -(n0 * (ws[o_p] - ws[o_c]) + n1 * (ws[o_p + 1] - ws[o_c + 1])
                   + n2 * (ws[o_p + 2] - ws[o_c + 2]))
         if delta > 0.0:
-            vn = n0 * pd[0] + n1 * pd[1] + n2 * pd[2]
+            vn = n0 * pd0 + n1 * pd1 + n2 * pd2
             fn = ws[o_s + W_K] * delta - ws[o_s + W_D] * vn
             if fn > 0.0:
                 ct = ws[o_s + W_CT]
-                for r in range(3):
-                    Fc[r] = fn * ws[o_n + r]
-                    if ct > 0.0:
-                        Fc[r] -= ct * (pd[r] - vn * ws[o_n + r])
-    any_c = Fc[0] != 0.0 or Fc[1] != 0.0 or Fc[2] != 0.0
+                f0, f1, f2 = fn * n0, fn * n1, fn * n2
+                if ct > 0.0:
+                    f0 -= ct * (pd0 - vn * n0)
+                    f1 -= ct * (pd1 - vn * n1)
+                    f2 -= ct * (pd2 - vn * n2)
+    any_c = f0 != 0.0 or f1 != 0.0 or f2 != 0.0
+    ws[o_fe] = -f0 if any_c else 0.0
+    ws[o_fe + 1] = -f1 if any_c else 0.0
+    ws[o_fe + 2] = -f2 if any_c else 0.0
     for r in range(3):
-        ws[o_fe + r] = -Fc[r] if any_c else 0.0
         ws[o_fp + r] = 0.0
     if any_c:
         for i in range(nv):
-            ws[o_tx + i] = (fwf[jc + i] * Fc[0] + fwf[jc + nv + i] * Fc[1]
-                            + fwf[jc + 2 * nv + i] * Fc[2])
+            ws[o_tx + i] = (fwf[jc + i] * f0 + fwf[jc + nv + i] * f1
+                            + fwf[jc + 2 * nv + i] * f2)
     if pi[P_PUSH] != 0:  # Push.value
         s = (t - ws[o_s + W_PUSH_START]) / ws[o_s + W_PUSH_DURATION]
         if s >= 0.0 and s < 1.0:
