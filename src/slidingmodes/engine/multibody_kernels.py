@@ -118,7 +118,7 @@ def offsets(nv):  # pragma: no cover - compiled
     return o_s, o_n, o_c, o_pf, o_fr, o_u, o_m, o_l, o_b, o_x, o_fe, o_p, o_fp, o_tx, o_tx + nv
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def free_tau(pi, ws):  # pragma: no cover - compiled
     """u - friction v at yt into the free evaluation's tau (the world's ``aba`` argument
     without an interaction, element by element as there)."""
@@ -130,7 +130,7 @@ def free_tau(pi, ws):  # pragma: no cover - compiled
         ws[o_t + i] = ws[o_u + i] - ws[o_fr + i] * ws[o_v + i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _advance(s, t0, h, pi, ws):  # pragma: no cover - compiled
     """The RK4 stage bookkeeping after q'' at yt (``rk4_stage``) and the stage counter."""
     nv = pi[P_NV]
@@ -162,7 +162,7 @@ def free_stage(pi, ws):  # pragma: no cover - compiled
     return ok
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", **CALLEE)
 def _frames(iwf, fwf, pi, ws):  # pragma: no cover - compiled
     """The frame block on the Data ``computeAllTerms`` just filled at yt."""
     nv = pi[P_NV]
