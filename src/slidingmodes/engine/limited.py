@@ -16,9 +16,10 @@ the tolerances swapped for the call). The rank loss reported is the final solve'
 the solve inside it (``solve_bounded``, its scaled path) are :mod:`.limited_box`; the set-aside
 rule (``LimitedController._set_aside``) is :func:`_set_aside` here.
 
-Counters that reach a jitted callee start as ``int(0)`` (a run-time int, as in
-:mod:`.limited_box`): a literal ``0`` made numba compile ``_push_of`` and ``_gather`` a second
-time, for ``Literal[int](0)``.
+Counters and constants that reach a jitted callee are ``np.int64(0)`` (a run-time int64, as in
+:mod:`.limited_box`): a counter starting at a literal ``0`` (``m = 0; m += 1``), or a literal
+argument, made numba compile ``_push_of``, ``_gather`` and ``point_rows`` a second time, for
+``Literal[int](0)`` (``int(0)`` would do as well, but ruff's UP018 rewrites it to ``0``).
 """
 from __future__ import annotations
 

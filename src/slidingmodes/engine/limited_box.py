@@ -6,11 +6,13 @@ The bounded solve (:func:`box_c`, the ``limited_box`` block) has four callers in
 they call it by address (:func:`in_box`), so that its code is compiled once, in its own block,
 and not again, linked, under each of them.
 
-Counters and flags that reach a jitted callee start as ``int(0)`` / ``bool(...)``, run-time
-values: with a literal ``0`` numba types the callee's first call with ``Literal[int](0)``
-(before the loop's increments are typed) and compiles a second specialization of it and its
-callees, which is never called (branch ``cold``: ``_solve_reduced``, ``_solve_virtual``,
-``cholesky``, ``hierarchy``, ... here; ``_push_of`` and ``_gather`` in :mod:`.limited`).
+Counters and flags that reach a jitted callee start as ``np.int64(0)`` / ``np.bool_(...)``,
+run-time values: with a literal ``0`` numba types the callee's first call with
+``Literal[int](0)`` (before the loop's increments are typed) and compiles a second
+specialization of it and its callees, which is never called (``_solve_reduced``,
+``_solve_virtual`` -- three, with its literal flags --, ``cholesky``, ``cholesky_inverse``,
+``hierarchy`` here; ``_push_of``, ``_gather``, ``point_rows`` in :mod:`.limited`;
+docs/performance.md, branch ``coldlim``).
 """
 from __future__ import annotations
 
