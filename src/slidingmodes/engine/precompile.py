@@ -44,17 +44,19 @@ from typing import Any, Literal
 
 #: CPU seconds each kernel's cold compile took (2-core machine, a fresh process, empty cache;
 #: ``limited`` and ``limited_box``: branch ``lim``'s split of the block, each compiled alone;
-#: ``dob``, ``equivalent``: branch ``est``): only the order of the helper's list reads them
+#: ``dob``, ``equivalent``: branch ``est``; the limit blocks, ``hierarchy`` and the ``mb_*``
+#: kernels: branch ``coldlim``, load 3-4; the ``ck_*`` and ``tt_*`` kernels: branch ``coldck``,
+#: load 8-10): only the order of the helper's list reads them
 COST = {
     "loop": 6.0, "loop_init": 1.5, "step": 7.5,
-    "part:manifold": 4.0, "part:hierarchy": 8.0, "part:task": 2.5, "part:limited": 10.6,
-    "part:limited_box": 8.1, "part:dob": 0.7, "part:equivalent": 0.6,
+    "part:manifold": 4.0, "part:hierarchy": 6.5, "part:task": 2.5, "part:limited": 6.0,
+    "part:limited_box": 3.5, "part:dob": 0.7, "part:equivalent": 0.6,
     "part:interaction": 1.5, "part:terms": 1.0, "part:model": 0.5, "part:frames": 0.5,
     "part:constrained_model": 1.6, "part:constrained_manifold": 1.3, "part:compound_frames": 0.3,
-    "jit:world_run": 7.0, "jit:world_init": 1.0, "jit:mb_signals": 3.5, "jit:mb_stage": 3.0,
-    "jit:mb_free_stage": 0.7, "jit:mb_sample": 1.0, "jit:mb_control": 0.8,
-    "jit:ck_dynamics": 2.0, "jit:ck_stage": 0.7, "jit:ck_frames": 0.1, "jit:ck_handle_state": 0.5,
-    "jit:tt_tick": 2.0, "jit:tt_read": 0.3,
+    "jit:world_run": 7.0, "jit:world_init": 1.0, "jit:mb_signals": 1.5, "jit:mb_stage": 1.5,
+    "jit:mb_free_stage": 0.3, "jit:mb_sample": 0.7, "jit:mb_control": 0.8,
+    "jit:ck_dynamics": 2.9, "jit:ck_stage": 1.8, "jit:ck_frames": 0.6, "jit:ck_handle_state": 0.4,
+    "jit:tt_tick": 2.9, "jit:tt_read": 0.2,
 }
 #: the world loops' kernels called from Python (task -> module, function); their argument types
 #: are beside them, in their module's ``SIGNATURES`` (as their callers pass them: all arrays new
