@@ -222,7 +222,7 @@ def _kept(typingctx, x):  # pragma: no cover - compiled
     return sig, codegen
 
 
-#: ``kept(x)`` is ``x`` in a branch the compiler must keep a branch: a cheap conditional step
+#: ``kept(x)`` is ``x``, and the branch that holds it stays a branch: a cheap conditional step
 #: (a sensor's quantization) is otherwise computed for every sample and selected, and its
 #: latency then lies on the loop's dependency chain even when the condition is false
 kept: Any = intrinsic(_kept)
